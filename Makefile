@@ -1,0 +1,44 @@
+# Quick start: `make demo` and `make test`. Both create .venv when it is
+# missing, install the package into it (editable, with the dev extra) and
+# Graphviz when `dot` is missing and we are root, then run.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test lint format graphviz setup clean
+
+setup: $(STAMP) graphviz
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade --quiet pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+graphviz:
+	@if command -v dot >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Graphviz (Debian package graphviz)"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null) \
+	    || echo "warning: could not install graphviz; diagram rendering will write .dot files only"; \
+	else \
+	  echo "note: Graphviz 'dot' not found; install it with: sudo apt-get install graphviz"; \
+	fi
+
+demo: setup
+	$(BIN)/bikebot demo --out out
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+test: setup lint
+	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+clean:
+	rm -rf out .pytest_cache

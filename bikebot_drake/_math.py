@@ -1,0 +1,47 @@
+"""Scalar-type-agnostic helpers for the single-source equations.
+
+The equations in :mod:`bikebot_drake.plant.equations` must run unchanged on
+floats, numpy arrays (batched, one column per sample), and numpy object
+arrays of pydrake ``AutoDiffXd`` or ``symbolic.Expression``. Arithmetic and
+``np.sin`` etc. already do; a branch on a value does not, so it goes through
+:func:`where`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.symbolic import Formula, if_then_else
+
+
+def _is_formula(cond) -> bool:
+    if isinstance(cond, Formula):
+        return True
+    arr = np.asarray(cond)
+    return arr.dtype == object and arr.size > 0 and isinstance(arr.flat[0], Formula)
+
+
+def where(cond, a, b):
+    """Elementwise ``a if cond else b``.
+
+    Uses ``np.where`` for bool conditions (floats, AutoDiffXd, batches) and
+    ``symbolic.if_then_else`` when ``cond`` is a symbolic Formula, so the
+    branch survives conversion to Expression. A 0-d result is returned as a
+    scalar.
+    """
+    if _is_formula(cond):
+        out = np.vectorize(if_then_else, otypes=[object])(cond, a, b)
+    else:
+        out = np.where(cond, a, b)
+    return out[()] if np.ndim(out) == 0 else out
+
+
+def stack(rows) -> np.ndarray:
+    """Stack scalar or same-shaped array rows along a new first axis, keeping
+    object dtype for AutoDiffXd/Expression entries."""
+    rows = [np.asarray(r) for r in rows]
+    shape = np.broadcast_shapes(*(r.shape for r in rows))
+    dtype = object if any(r.dtype == object for r in rows) else float
+    out = np.empty((len(rows),) + shape, dtype=dtype)
+    for i, r in enumerate(rows):
+        out[i, ...] = r
+    return out

@@ -1,0 +1,35 @@
+"""The bikebot plant: its equations (written once) and its Drake systems."""
+
+from bikebot_drake.plant import equations
+from bikebot_drake.plant.bikebot import (
+    ACTUATION_NAMES,
+    ACTUATION_UNITS,
+    DERIVED_NAMES,
+    DERIVED_UNITS,
+    STATE_NAMES,
+    STATE_UNITS,
+    BikebotActuation,
+    BikebotDerived,
+    BikebotPlant,
+    BikebotPlant_,
+    BikebotSignals,
+    BikebotSignals_,
+    BikebotState,
+)
+
+__all__ = [
+    "ACTUATION_NAMES",
+    "ACTUATION_UNITS",
+    "DERIVED_NAMES",
+    "DERIVED_UNITS",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "BikebotActuation",
+    "BikebotDerived",
+    "BikebotPlant",
+    "BikebotPlant_",
+    "BikebotSignals",
+    "BikebotSignals_",
+    "BikebotState",
+    "equations",
+]

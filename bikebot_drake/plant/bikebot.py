@@ -1,0 +1,158 @@
+"""BikebotPlant: the riderless bikebot with gyrobalancer as a Drake system.
+
+Planar kinematics with the nonholonomic constraint at the rear contact
+(Eqs. 1-2), the roll dynamics of Eq. (12) with the gyro torque of Eq. (11),
+and mechanical stops on steering and pivot. The equations themselves live in
+:mod:`bikebot_drake.plant.equations`; this module only wires them into
+Drake.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+try:
+    from pydrake.common.containers import namedview
+except ImportError:  # pragma: no cover - older pydrake layout
+    from pydrake.systems.framework import namedview
+
+from bikebot_drake._math import stack
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import equations as eq
+
+#: Continuous state of BikebotPlant, in order, with units.
+STATE_NAMES = ("x", "y", "yaw", "speed", "accel", "steer", "roll", "roll_rate", "pivot")
+STATE_UNITS = ("m", "m", "rad", "m/s", "m/s^2", "rad", "rad", "rad/s", "rad")
+#: Input "actuation" of BikebotPlant, in order, with units.
+ACTUATION_NAMES = ("jerk", "steer_rate", "pivot_rate")
+ACTUATION_UNITS = ("m/s^3", "rad/s", "rad/s")
+#: Output "derived" of BikebotPlant (functions of the state only).
+DERIVED_NAMES = ("yaw_rate", "steering_torque", "gravity_torque", "steer_at_stop", "pivot_at_stop")
+DERIVED_UNITS = ("rad/s", "N m", "N m", "1", "1")
+
+BikebotState = namedview("BikebotState", STATE_NAMES)
+BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
+BikebotDerived = namedview("BikebotDerived", DERIVED_NAMES)
+BikebotSignalsVector = namedview("BikebotSignalsVector", eq.SIGNAL_NAMES)
+
+
+def derived_outputs(p: BikebotParams, state):
+    """The plant's "derived" output as an array (first axis DERIVED_NAMES)."""
+    _, _, _, speed, _, steer, roll, _, pivot = (state[i] for i in range(9))
+    return stack(
+        [
+            eq.yaw_rate(p, speed, steer, roll),
+            eq.steering_torque(p, speed, steer, roll),
+            eq.gravity_torque(p, roll),
+            eq.at_stop(steer, p.steer_max) + 0 * speed,
+            eq.at_stop(pivot, p.phi_w_max) + 0 * speed,
+        ]
+    )
+
+
+@TemplateSystem.define("BikebotPlant_")
+def BikebotPlant_(T):
+    class Impl(LeafSystem_[T]):
+        """The riderless bikebot with gyroscopic balancer (paper Sec. 3.1).
+
+        Continuous state (in order): x, y (m; rear contact C2 in frame N),
+        yaw (rad), speed v_r (m/s), accel v_r' (m/s^2), steer phi (rad),
+        roll phi_b (rad), roll_rate (rad/s), pivot phi_w (rad). Use
+        :data:`BikebotState` to name it.
+
+        Input port "actuation": jerk u_r = v_r'' (m/s^3), steer_rate (rad/s),
+        pivot_rate u_w (rad/s).
+
+        Output ports:
+            "state": the continuous state (no direct feedthrough).
+            "derived": yaw_rate (Eq. 1, rad/s), steering_torque (tau_s of
+                Sec. 3.4, N m), gravity_torque (N m), steer_at_stop and
+                pivot_at_stop (1.0 while the angle is at its stop, where a
+                rate pushing further is cut). All are functions of the state
+                alone, so the plant has no direct feedthrough. Signals that
+                also depend on the actuation (yaw acceleration, gyro torque
+                of Eq. 11, roll acceleration) are computed by
+                :func:`bikebot_drake.plant.equations.signals` from logged
+                state and actuation, or live by :class:`BikebotSignals`.
+
+        Dynamics: x' = v cos(yaw), y' = v sin(yaw), yaw' from Eq. (1),
+        speed' = accel, accel' = jerk, steer' = steer_rate, roll' =
+        roll_rate, roll_rate' from Eq. (12) with the gyro torque of Eq. (11)
+        and u_psi = d/dt Eq. (1), pivot' = pivot_rate. Steer and pivot stop
+        at +-steer_max and +-phi_w_max: a rate beyond a stop is cut before it
+        enters Eq. (12). Nothing else is added to the paper's roll equation.
+
+        Args:
+            params: :class:`BikebotParams` (Table 1 by default).
+        """
+
+        def _construct(self, params: BikebotParams | None = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if params is None:
+                params = BikebotParams()
+            if not isinstance(params, BikebotParams):
+                raise TypeError(f"BikebotPlant(params) needs a BikebotParams, got {type(params).__name__}")
+            self.params = params
+            state_index = self.DeclareContinuousState(len(STATE_NAMES))
+            self.DeclareVectorInputPort("actuation", len(ACTUATION_NAMES))
+            self.DeclareStateOutputPort("state", state_index)
+            self.DeclareVectorOutputPort(
+                "derived",
+                len(DERIVED_NAMES),
+                self._calc_derived,
+                prerequisites_of_calc={self.all_state_ticket()},
+            )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            u = self.get_input_port(0).Eval(context)
+            derivatives.get_mutable_vector().SetFromVector(eq.plant_dynamics(self.params, x, u))
+
+        def _calc_derived(self, context, output):
+            x = context.get_continuous_state_vector().CopyToVector()
+            output.SetFromVector(derived_outputs(self.params, x))
+
+    return Impl
+
+
+BikebotPlant = BikebotPlant_[None]
+
+
+@TemplateSystem.define("BikebotSignals_")
+def BikebotSignals_(T):
+    class Impl(LeafSystem_[T]):
+        """Derived signals that depend on state and actuation, for live logging.
+
+        Input ports: "state" (BikebotPlant's state), "actuation" (the same
+        actuation the plant receives). Output port "signals": the values of
+        :func:`bikebot_drake.plant.equations.signals`, in the order of
+        ``SIGNAL_NAMES`` (yaw_rate, yaw_accel, roll_accel, gyro_torque,
+        steering_torque, gravity_torque, steer_rate_applied,
+        pivot_rate_applied, steer_at_stop, pivot_at_stop).
+        """
+
+        def _construct(self, params: BikebotParams | None = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.params = BikebotParams() if params is None else params
+            self.DeclareVectorInputPort("state", len(STATE_NAMES))
+            self.DeclareVectorInputPort("actuation", len(ACTUATION_NAMES))
+            self.DeclareVectorOutputPort("signals", len(eq.SIGNAL_NAMES), self._calc)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, converter=converter)
+
+        def _calc(self, context, output):
+            x = self.get_input_port(0).Eval(context)
+            u = self.get_input_port(1).Eval(context)
+            s = eq.signals(self.params, x, u)
+            output.SetFromVector(np.array([s[k] for k in eq.SIGNAL_NAMES]))
+
+    return Impl
+
+
+BikebotSignals = BikebotSignals_[None]

@@ -1,0 +1,1 @@
+"""Runnable studies built on the plant (later: the paper's scenarios)."""

@@ -1,0 +1,170 @@
+"""Open-loop runs of BikebotPlant: the bike released at a small roll with no
+actuation falls, as an inverted pendulum must.
+
+At standstill with zero steering and a still flywheel pivot, Eq. (12)
+reduces to J_t phi_b'' = m_b g h_b sin(phi_b): an inverted pendulum whose
+linearization has the roll eigenvalues +-lambda, lambda = sqrt(m_b g h_b /
+J_t) (3.70 rad/s for Table 1). Released at phi_0 from rest, the small-angle
+solution is phi_0 cosh(lambda t); the nonlinear one (sin phi_b < phi_b)
+reaches the fall angle a little later. This scenario shows both.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import STATE_NAMES, BikebotPlant
+from bikebot_drake.plant import equations as eq
+
+
+@dataclass(frozen=True)
+class OpenLoopConfig:
+    """An open-loop run.
+
+    Args:
+        roll0: initial roll, rad (default 1 deg).
+        speed0: initial speed, m/s (default 0: standstill).
+        steer0: initial steering angle, rad.
+        actuation: constant (jerk m/s^3, steer_rate rad/s, pivot_rate rad/s).
+        duration: s, > 0; the run also ends when |roll| passes params.roll_fall.
+        params: physical parameters.
+    """
+
+    roll0: float = math.radians(1.0)
+    speed0: float = 0.0
+    steer0: float = 0.0
+    actuation: tuple = (0.0, 0.0, 0.0)
+    duration: float = 3.0
+    params: BikebotParams = field(default_factory=BikebotParams)
+
+    def __post_init__(self):
+        for name in ("roll0", "speed0", "steer0", "duration"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"OpenLoopConfig.{name} must be a finite number, got {v!r}")
+        if self.duration <= 0:
+            raise ValueError(f"OpenLoopConfig.duration must be > 0 s, got {self.duration!r}")
+        if self.speed0 < 0:
+            raise ValueError(f"OpenLoopConfig.speed0 must be >= 0 m/s, got {self.speed0!r}")
+        if abs(self.roll0) >= self.params.roll_fall:
+            raise ValueError(
+                f"OpenLoopConfig.roll0 = {math.degrees(self.roll0):.1f} deg is already beyond "
+                f"roll_fall = {math.degrees(self.params.roll_fall):.1f} deg"
+            )
+        if len(self.actuation) != 3 or not all(math.isfinite(a) for a in self.actuation):
+            raise ValueError(f"OpenLoopConfig.actuation must be 3 finite numbers, got {self.actuation!r}")
+
+
+@dataclass
+class OpenLoopResult:
+    """Time series (t in s; state rows named by STATE_NAMES) and metrics."""
+
+    config: OpenLoopConfig
+    t: np.ndarray
+    state: np.ndarray
+    metrics: dict
+
+    def series(self, name: str) -> np.ndarray:
+        return self.state[STATE_NAMES.index(name)]
+
+
+def roll_eigenvalue(p: BikebotParams) -> float:
+    """lambda = sqrt(m_b g h_b / J_t(0)) (1/s): the unstable roll eigenvalue
+    at the upright standstill, from Eq. (12) linearised."""
+    return math.sqrt(p.m_b * p.g * p.h_b / eq.roll_inertia(p, 0.0))
+
+
+def simulate_open_loop(
+    config: OpenLoopConfig = OpenLoopConfig(), *, sample_period: float = 0.005
+) -> OpenLoopResult:
+    """Release the bike and let it fall.
+
+    Returns:
+        OpenLoopResult with metrics: fell (bool), fall_time_s (time |roll|
+        reached roll_fall, or None), predicted_fall_time_s (linearised:
+        acosh(roll_fall / roll0) / lambda, for a release from rest at
+        standstill), roll_eigenvalue_per_s, sim_time_s, wall_time_s.
+    """
+    p = config.params
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", BikebotPlant(p))
+    source = builder.AddNamedSystem("actuation", ConstantVectorSource(np.array(config.actuation, float)))
+    builder.Connect(source.get_output_port(), plant.get_input_port(0))
+    logger = builder.AddNamedSystem("state_log", VectorLogSink(len(STATE_NAMES), sample_period))
+    builder.Connect(plant.get_output_port(0), logger.get_input_port())
+    diagram = builder.Build()
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    x0 = np.zeros(len(STATE_NAMES))
+    x0[STATE_NAMES.index("roll")] = config.roll0
+    x0[STATE_NAMES.index("speed")] = config.speed0
+    x0[STATE_NAMES.index("steer")] = config.steer0
+    plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
+    integrator = simulator.get_mutable_integrator()
+    integrator.set_target_accuracy(1e-8)
+
+    roll_i = STATE_NAMES.index("roll")
+    outcome = {"fall_time_s": None, "cause": None}
+
+    def monitor(root_context):
+        x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
+        if not np.all(np.isfinite(x)):
+            outcome["cause"] = "non-finite state"
+        elif abs(x[roll_i]) >= p.roll_fall:
+            outcome["cause"] = "fell"
+        else:
+            return EventStatus.Succeeded()
+        outcome["fall_time_s"] = root_context.get_time()
+        return EventStatus.ReachedTermination(diagram, outcome["cause"])
+
+    simulator.set_monitor(monitor)
+    wall = time.perf_counter()
+    simulator.AdvanceTo(config.duration)
+    wall = time.perf_counter() - wall
+    log = logger.FindLog(context)
+    lam = roll_eigenvalue(p)
+    predicted = None
+    if config.speed0 == 0 and config.roll0 != 0 and not any(config.actuation):
+        predicted = math.acosh(p.roll_fall / abs(config.roll0)) / lam
+    metrics = {
+        "fell": outcome["cause"] == "fell",
+        "end_cause": outcome["cause"] or "duration reached",
+        "fall_time_s": outcome["fall_time_s"],
+        "predicted_fall_time_s": predicted,
+        "roll_eigenvalue_per_s": lam,
+        "sim_time_s": float(context.get_time()),
+        "wall_time_s": wall,
+    }
+    return OpenLoopResult(
+        config=config, t=log.sample_times().copy(), state=log.data().copy(), metrics=metrics
+    )
+
+
+def save_open_loop(result: OpenLoopResult, out_dir) -> dict:
+    """Write series (npz), metrics and config (JSON) and the figure (PNG,
+    PDF, SVG) to ``out_dir``; return the paths written."""
+    from bikebot_drake.plotting import plot_open_loop
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"series": out / "open_loop_fall.npz", "json": out / "open_loop_fall.json"}
+    np.savez(paths["series"], t=result.t, state=result.state, state_names=np.array(STATE_NAMES))
+    cfg = asdict(result.config)
+    cfg["params"] = result.config.params.to_dict()
+    paths["json"].write_text(json.dumps({"config": cfg, "metrics": result.metrics}, indent=2) + "\n")
+    fig = plot_open_loop(result)
+    for ext in ("png", "pdf", "svg"):
+        paths[ext] = out / f"open_loop_fall.{ext}"
+        fig.savefig(paths[ext], dpi=150, bbox_inches="tight")
+    return paths

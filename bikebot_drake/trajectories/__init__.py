@@ -1,0 +1,23 @@
+"""Reference trajectories (closed form, four derivatives) and their source."""
+
+from bikebot_drake.trajectories.library import (
+    Circle,
+    FigureEight,
+    Line,
+    SmoothFigureEight,
+    SpeedProfileLine,
+    Trajectory,
+)
+from bikebot_drake.trajectories.source import REFERENCE_NAMES, Reference, TrajectorySource
+
+__all__ = [
+    "Circle",
+    "FigureEight",
+    "Line",
+    "REFERENCE_NAMES",
+    "Reference",
+    "SmoothFigureEight",
+    "SpeedProfileLine",
+    "Trajectory",
+    "TrajectorySource",
+]
