@@ -9,8 +9,10 @@ arrays of pydrake ``AutoDiffXd`` or ``symbolic.Expression``. Arithmetic and
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
-from pydrake.symbolic import Formula, if_then_else
+from pydrake.symbolic import Expression, Formula, if_then_else
 
 
 def _is_formula(cond) -> bool:
@@ -45,3 +47,12 @@ def stack(rows) -> np.ndarray:
     for i, r in enumerate(rows):
         out[i, ...] = r
     return out
+
+
+def errstate_for(T):
+    """Floating-point error handling for evaluating the equations on scalar
+    type T. Building symbolic if_then_else nodes leaves a spurious "invalid"
+    flag that numpy reports after object-dtype ufuncs; for Expression that
+    flag means nothing, so it is ignored. Floats and AutoDiffXd keep numpy's
+    defaults, so a genuine NaN still warns."""
+    return np.errstate(invalid="ignore") if T is Expression else contextlib.nullcontext()

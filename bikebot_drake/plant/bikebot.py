@@ -18,7 +18,7 @@ try:
 except ImportError:  # pragma: no cover - older pydrake layout
     from pydrake.systems.framework import namedview
 
-from bikebot_drake._math import stack
+from bikebot_drake._math import errstate_for, stack
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 
@@ -111,11 +111,14 @@ def BikebotPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
             u = self.get_input_port(0).Eval(context)
-            derivatives.get_mutable_vector().SetFromVector(eq.plant_dynamics(self.params, x, u))
+            with errstate_for(T):
+                xdot = eq.plant_dynamics(self.params, x, u)
+            derivatives.get_mutable_vector().SetFromVector(xdot)
 
         def _calc_derived(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(derived_outputs(self.params, x))
+            with errstate_for(T):
+                output.SetFromVector(derived_outputs(self.params, x))
 
     return Impl
 
@@ -139,9 +142,16 @@ def BikebotSignals_(T):
         def _construct(self, params: BikebotParams | None = None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.params = BikebotParams() if params is None else params
-            self.DeclareVectorInputPort("state", len(STATE_NAMES))
-            self.DeclareVectorInputPort("actuation", len(ACTUATION_NAMES))
-            self.DeclareVectorOutputPort("signals", len(eq.SIGNAL_NAMES), self._calc)
+            ports = [
+                self.DeclareVectorInputPort("state", len(STATE_NAMES)),
+                self.DeclareVectorInputPort("actuation", len(ACTUATION_NAMES)),
+            ]
+            self.DeclareVectorOutputPort(
+                "signals",
+                len(eq.SIGNAL_NAMES),
+                self._calc,
+                prerequisites_of_calc={port.ticket() for port in ports},
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)
@@ -149,7 +159,8 @@ def BikebotSignals_(T):
         def _calc(self, context, output):
             x = self.get_input_port(0).Eval(context)
             u = self.get_input_port(1).Eval(context)
-            s = eq.signals(self.params, x, u)
+            with errstate_for(T):
+                s = eq.signals(self.params, x, u)
             output.SetFromVector(np.array([s[k] for k in eq.SIGNAL_NAMES]))
 
     return Impl

@@ -1,0 +1,26 @@
+"""The README's parameter table and quick start stay true to the code."""
+
+import math
+import re
+from pathlib import Path
+
+from bikebot_drake.params import BikebotParams, units
+
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+
+
+def test_parameter_table_lists_every_field_with_its_default_and_unit():
+    rows = dict(
+        (m.group(1), (float(m.group(2)), m.group(3).strip()))
+        for m in re.finditer(r"^\| `(\w+)` \| ([-0-9.e]+)[^|]*\| ([^|]+)\|", README, re.M)
+    )
+    p = BikebotParams().to_dict()
+    assert set(rows) == set(p)
+    for name, (value, unit) in rows.items():
+        assert math.isclose(value, p[name], rel_tol=1e-5), name
+        assert unit == units()[name], name
+
+
+def test_quick_start_is_the_two_commands():
+    block = README.split("## Quick start", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
+    assert block.split("\n") == ["", "make demo", "make test", ""]
