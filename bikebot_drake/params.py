@@ -40,6 +40,12 @@ class BikebotParams:
     (zero is a legitimate limit: ``m_h = 0`` is the riderless bike,
     ``I_z = 0`` or ``omega_s = 0`` a bike without gyroscope, ``l_t = 0`` a
     fork without trail); ``angle`` fields have their own open intervals.
+
+    Note on Table 1's gyro limits: braking from u_w^max at gamma_w^max takes
+    (u_w^max)^2 / (2 gamma_w^max) = 3 rad of pivot travel, nearly the whole
+    range 2 phi_w^max = 3.14 rad, so the bound f_wc of Eq. (21) lets the
+    pivot reach 6 rad/s only within about 8 deg of the far stop: the
+    acceleration limit, not the rate limit, sets the usable pivot rate.
     """
 
     # --- Table 1: the bikebot ---------------------------------------------

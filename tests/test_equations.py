@@ -173,3 +173,18 @@ def test_signals_match_the_individual_equations():
     np.testing.assert_allclose(s["gyro_torque"], eq.gyro_torque(P, x[6], x[7], w, x[8], u[2]))
     np.testing.assert_allclose(s["roll_accel"], eq.plant_dynamics(P, x, u)[7])
     assert set(s) == set(eq.SIGNAL_NAMES)
+
+
+def test_steer_rate_for_yaw_accel_inverts_the_yaw_acceleration():
+    for _ in range(20):
+        v, a, phi, roll, droll, dphi = RNG.uniform(-0.6, 0.6, 6) + np.array([1.5, 0, 0, 0, 0, 0])
+        target = eq.yaw_accel(P, v, a, phi, dphi, roll, droll)
+        assert eq.steer_rate_for_yaw_accel(P, v, a, phi, target, roll, droll) == pytest.approx(
+            dphi, abs=1e-12
+        )
+
+
+def test_rate_limit_flags():
+    x = np.zeros(9)
+    s = eq.signals(P, x, np.array([0.0, P.steer_rate_max, -0.5 * P.u_w_max]))
+    assert s["steer_rate_over_limit"] == 1.0 and s["pivot_rate_over_limit"] == 0.0

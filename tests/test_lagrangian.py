@@ -188,3 +188,54 @@ def test_flywheel_roll_inertia_and_gyroscopic_terms_match_the_convention(flywhee
     assert model_gyro == pytest.approx(
         -p.I_z * p.omega_s * np.cos(pivot) * (pivot_rate + w * np.sin(roll)), rel=1e-12
     )
+
+
+@pytest.fixture(scope="module")
+def full_roll_equation():
+    # Rigid bike + flywheel + the trail's potential (the support line shifted by d at G).
+    d = sp.symbols("d")
+    L = _rigid_bike_lagrangian() + _flywheel_kinetic_energy() + m * g * d * sp.sin(phi)
+    return sp.expand(_roll_equation(L)), d
+
+
+@pytest.mark.parametrize("sample", range(6))
+def test_full_model_at_speed_matches_the_lagrangian_up_to_the_papers_small_gyro_terms(
+    full_roll_equation, sample
+):
+    # Everything on at once: speed, Table 1 flywheel, trail, pivot angle and rate.
+    # The paper's g_w keeps only part of the terms of order I_z x (body rate)^2; the
+    # exact Lagrangian differs from Eq. (12) by those, about 0.01 N m here. The
+    # yaw-rate gyro term g_w psi' sin(phi_b) that the convention fixes is about 1 N m
+    # at these states, so a wrong sign or the printed cos(phi_b) form fails.
+    roll_eq, dsym = full_roll_equation
+    p = BikebotParams()
+    rng = np.random.default_rng(100 + sample)
+    speed, accel = rng.uniform(1.5, 3.0), rng.uniform(-1, 1)
+    steer, steer_rate, yaw = rng.uniform(-0.35, 0.35, 3)
+    roll = rng.choice([-1, 1]) * rng.uniform(0.2, 0.5)
+    roll_rate, pivot, pivot_rate = rng.uniform(-0.5, 0.5, 3)
+    w = eq.yaw_rate(p, speed, steer, roll)
+    dw = eq.yaw_accel(p, speed, accel, steer, steer_rate, roll, roll_rate)
+    values = dict(
+        v=speed,
+        a=accel,
+        w=w,
+        dw=dw,
+        roll=roll,
+        droll=roll_rate,
+        ddroll=0.0,
+        pivot=pivot,
+        dpivot=pivot_rate,
+        yaw=yaw,
+        symbols={**_symbols(p), dsym: p.l_t * np.tan(steer) * p.l_b / p.l},
+    )
+    r0 = _numeric(roll_eq, values)
+    values["ddroll"] = 1.0
+    inertia = _numeric(roll_eq, values) - r0
+    lagrange_torque = -r0  # the torque that balances the roll equation at zero roll acceleration
+    model_ddroll = eq.roll_accel(p, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate)
+    J_t = eq.roll_inertia(p, pivot)
+    assert inertia == pytest.approx(J_t, rel=1e-12)
+    assert abs(model_ddroll * J_t - lagrange_torque) < 0.05
+    gw = eq.gyro_gain(p, roll, roll_rate, w, pivot)
+    assert abs(gw * w * np.sin(roll)) > 0.3  # the convention's term is large enough to be seen

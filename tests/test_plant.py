@@ -154,6 +154,11 @@ def test_pivot_and_steer_stops_cut_the_rate_and_say_so():
     plant.get_input_port(0).FixValue(context, [0.0, -1.0, 2.0])
     xdot = plant.EvalTimeDerivatives(context).CopyToVector()
     assert xdot[8] == 0.0 and xdot[5] == 0.0
+    # The cut rates, not the commanded ones, enter Eq. (12).
+    assert xdot[7] == eq.roll_accel(P, 0.0, 0.0, x[5], 0.0, 0.0, 0.0, x[8], 0.0)
+    assert xdot[7] != eq.roll_accel(P, 0.0, 0.0, x[5], -1.0, 0.0, 0.0, x[8], 2.0)
+    sig = eq.signals(P, x, np.array([0.0, -1.0, 2.0]))
+    assert sig["pivot_rate_applied"] == 0.0 and sig["steer_rate_applied"] == 0.0
     derived = dict(zip(DERIVED_NAMES, plant.GetOutputPort("derived").Eval(context), strict=True))
     assert derived["pivot_at_stop"] == 1.0 and derived["steer_at_stop"] == 1.0
     plant.get_input_port(0).FixValue(context, [0.0, 1.0, -2.0])  # back inside: passes

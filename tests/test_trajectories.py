@@ -122,6 +122,15 @@ def test_smooth_figure_eight_mean_speed():
         (lambda: FigureEight(radius=3.0, speed=4.5), r"needs a lean of .* beyond BikebotParams\.roll_fall"),
         (lambda: SmoothFigureEight(radius=6.0, speed=4.0), r"peak speed = .* exceeds BikebotParams\.v_max"),
         (lambda: Circle(turn=0), r"Circle\.turn must be \+1 \(right\) or -1 \(left\)"),
+        # SmoothFigureEight: its tightest turn is 0.42 R, at its own (lower) speed there
+        (
+            lambda: SmoothFigureEight(radius=3.0, speed=1.0),
+            r"tightest turn is 0\.42 R\): turning radius 1\.2588\d* m needs a steering angle",
+        ),
+        (
+            lambda: SmoothFigureEight(radius=6.0, speed=6.0, params=BikebotParams(v_max=20.0)),
+            r"tightest turn is 0\.42 R\): .* needs a lean of",
+        ),
     ],
 )
 def test_bad_references_raise(make, match):

@@ -30,7 +30,7 @@ ACTUATION_NAMES = ("jerk", "steer_rate", "pivot_rate")
 ACTUATION_UNITS = ("m/s^3", "rad/s", "rad/s")
 #: Output "derived" of BikebotPlant (functions of the state only).
 DERIVED_NAMES = ("yaw_rate", "steering_torque", "gravity_torque", "steer_at_stop", "pivot_at_stop")
-DERIVED_UNITS = ("rad/s", "N m", "N m", "1", "1")
+DERIVED_UNITS = ("rad/s", "N m (righting: > 0 pushes toward -roll)", "N m", "1", "1")
 
 BikebotState = namedview("BikebotState", STATE_NAMES)
 BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
@@ -68,7 +68,8 @@ def BikebotPlant_(T):
         Output ports:
             "state": the continuous state (no direct feedthrough).
             "derived": yaw_rate (Eq. 1, rad/s), steering_torque (tau_s of
-                Sec. 3.4, N m), gravity_torque (N m), steer_at_stop and
+                Sec. 3.4, N m; a righting torque, > 0 pushes toward -roll),
+                gravity_torque (N m, > 0 pushes toward +roll), steer_at_stop and
                 pivot_at_stop (1.0 while the angle is at its stop, where a
                 rate pushing further is cut). All are functions of the state
                 alone, so the plant has no direct feedthrough. Signals that
@@ -142,6 +143,8 @@ def BikebotSignals_(T):
         def _construct(self, params: BikebotParams | None = None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self.params = BikebotParams() if params is None else params
+            if not isinstance(self.params, BikebotParams):
+                raise TypeError(f"BikebotSignals(params) needs a BikebotParams, got {type(params).__name__}")
             ports = [
                 self.DeclareVectorInputPort("state", len(STATE_NAMES)),
                 self.DeclareVectorInputPort("actuation", len(ACTUATION_NAMES)),

@@ -57,6 +57,15 @@ def yaw_accel(p: BikebotParams, speed, accel, steer, steer_rate, roll, roll_rate
     return np.cos(p.eps) / (p.l * np.cos(roll)) * bracket
 
 
+def steer_rate_for_yaw_accel(p: BikebotParams, speed, accel, steer, yaw_accel_, roll, roll_rate):
+    """Steering rate phi' (rad/s) that gives yaw acceleration ``yaw_accel_``:
+    :func:`yaw_accel` solved for phi' (the conversion of u_psi to the
+    steering actuator, Remark 1 differentiated). Singular at zero speed.
+    """
+    rest = accel * np.tan(steer) + speed * np.tan(steer) * np.tan(roll) * roll_rate
+    return (yaw_accel_ * p.l * np.cos(roll) / np.cos(p.eps) - rest) * np.cos(steer) ** 2 / speed
+
+
 def steer_for_yaw_rate(p: BikebotParams, speed, yaw_rate_, roll):
     """Steering angle (rad) that gives yaw rate ``yaw_rate_`` at ``speed``:
     Eq. (1) inverted, as in Remark 1. Singular at zero speed."""
@@ -162,6 +171,19 @@ def trail_torque(p: BikebotParams, steer, roll):
     return p.m_b * p.g * p.l_t * p.l_b * np.tan(steer) * np.cos(roll) / p.l
 
 
+def _rigid_roll_torque(p: BikebotParams, speed, steer, roll):
+    """The terms of f in Eq. (12) that do not involve the flywheel (N m):
+    centripetal, yaw-rate centrifugal, gravity and trail."""
+    c, s = np.cos(roll), np.sin(roll)
+    w = yaw_rate(p, speed, steer, roll)
+    return (
+        -p.m_b * p.h_b * c * speed * w
+        + p.m_b * p.h_b**2 * c * s * w**2
+        + gravity_torque(p, roll)
+        + trail_torque(p, steer, roll)
+    )
+
+
 def roll_drift(p: BikebotParams, speed, steer, roll, roll_rate, pivot):
     """f of Eq. (12) (N m): the roll torque at zero yaw acceleration and zero
     pivot rate,
@@ -170,26 +192,21 @@ def roll_drift(p: BikebotParams, speed, steer, roll, roll_rate, pivot):
             + m_b g h_b sin(phi_b) + g_w psi' sin(phi_b)
             + m_b g l_t l_b tan(phi) cos(phi_b) / l,
 
-    with psi' from Eq. (1) and the gyro part g_w psi' sin(phi_b) of the
-    project's convention (READING-NOTES).
+    with psi' from Eq. (1). The gyro part g_w psi' sin(phi_b) is
+    :func:`gyro_torque` at zero pivot rate (the project's convention,
+    READING-NOTES).
     """
-    c, s = np.cos(roll), np.sin(roll)
     w = yaw_rate(p, speed, steer, roll)
-    return (
-        -p.m_b * p.h_b * c * speed * w
-        + p.m_b * p.h_b**2 * c * s * w**2
-        + gravity_torque(p, roll)
-        + gyro_gain(p, roll, roll_rate, w, pivot) * w * s
-        + trail_torque(p, steer, roll)
-    )
+    return _rigid_roll_torque(p, speed, steer, roll) + gyro_torque(p, roll, roll_rate, w, pivot, 0 * roll)
 
 
 def steering_torque(p: BikebotParams, speed, steer, roll):
-    """Steering-induced balance torque tau_s of Sec. 3.4 (N m).
+    """Steering-induced balance torque tau_s of Sec. 3.4 (N m), a righting
+    torque: unlike the other torques here, tau_s > 0 pushes toward -roll.
 
-    The steering terms of f (centripetal and trail), with the sign flipped so
-    that tau_s > 0 is the torque that rights a bike leaning to +roll when it
-    steers to +phi:
+    It is the steering terms of f (centripetal and trail) with the sign
+    flipped, as the paper defines it, so that steering to +phi rights a bike
+    leaning to +roll when tau_s > 0:
 
         tau_s = m_b h_b cos(phi_b) v psi' - m_b g l_t l_b tan(phi) cos(phi_b) / l
               = m_b tan(phi) / l * (h_b cos(eps) v^2 - g l_t l_b cos(phi_b)).
@@ -204,6 +221,19 @@ def steering_torque(p: BikebotParams, speed, steer, roll):
     return p.m_b * p.h_b * c * speed * w - trail_torque(p, steer, roll)
 
 
+def roll_torque(p: BikebotParams, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate):
+    """Right-hand side of Eq. (12) (N m): f + g_psi u_psi + g_w u_w, written
+    as the rigid terms + g_psi u_psi + the gyro torque of Eq. (11), which
+    holds both g_w psi' sin(phi_b) and g_w u_w."""
+    w = yaw_rate(p, speed, steer, roll)
+    u_psi = yaw_accel(p, speed, accel, steer, steer_rate, roll, roll_rate)
+    return (
+        _rigid_roll_torque(p, speed, steer, roll)
+        + yaw_accel_gain(p, roll) * u_psi
+        + gyro_torque(p, roll, roll_rate, w, pivot, pivot_rate)
+    )
+
+
 def roll_accel(p: BikebotParams, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate):
     """Roll acceleration phi_b'' of Eq. (12) (rad/s^2):
 
@@ -211,13 +241,7 @@ def roll_accel(p: BikebotParams, speed, accel, steer, steer_rate, roll, roll_rat
 
     with u_psi = psi'' from :func:`yaw_accel` and u_w the pivot rate.
     """
-    w = yaw_rate(p, speed, steer, roll)
-    u_psi = yaw_accel(p, speed, accel, steer, steer_rate, roll, roll_rate)
-    torque = (
-        roll_drift(p, speed, steer, roll, roll_rate, pivot)
-        + yaw_accel_gain(p, roll) * u_psi
-        + gyro_gain(p, roll, roll_rate, w, pivot) * pivot_rate
-    )
+    torque = roll_torque(p, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate)
     return torque / roll_inertia(p, pivot)
 
 
@@ -290,6 +314,8 @@ SIGNAL_NAMES = (
     "pivot_rate_applied",
     "steer_at_stop",
     "pivot_at_stop",
+    "steer_rate_over_limit",
+    "pivot_rate_over_limit",
 )
 
 
@@ -299,8 +325,9 @@ def signals(p: BikebotParams, state, actuation) -> dict:
     Returns a dict keyed by :data:`SIGNAL_NAMES`: yaw_rate (rad/s),
     yaw_accel (rad/s^2), roll_accel (rad/s^2), gyro_torque (N m, Eq. 11),
     steering_torque (N m, tau_s of Sec. 3.4), gravity_torque (N m), the
-    steering and pivot rates after the stops (rad/s), and the stop flags
-    (1.0 at a stop). Works on logged arrays (first axis = component, second =
+    steering and pivot rates after the stops (rad/s), the stop flags (1.0 at
+    a stop) and rate-limit flags (1.0 when the commanded rate is at or beyond
+    steer_rate_max or u_w_max). Works on logged arrays (first axis = component, second =
     time) as on single samples.
     """
     _, _, _, speed, accel, steer, roll, roll_rate, pivot = (state[i] for i in range(9))
@@ -318,4 +345,8 @@ def signals(p: BikebotParams, state, actuation) -> dict:
         "pivot_rate_applied": pivot_rate,
         "steer_at_stop": at_stop(steer, p.steer_max),
         "pivot_at_stop": at_stop(pivot, p.phi_w_max),
+        # The plant applies rates as commanded (inside the stops); these flags
+        # say when a command broke the actuator's rate limit.
+        "steer_rate_over_limit": at_stop(actuation[1], p.steer_rate_max),
+        "pivot_rate_over_limit": at_stop(actuation[2], p.u_w_max),
     }

@@ -255,14 +255,9 @@ class SmoothFigureEight(Trajectory):
             "SmoothFigureEight", self.params, speed=float(v.max()), radius=None, speed_name="peak speed"
         )
         i = int(np.argmax(v**2 * curvature))
-        _check_envelope(
-            "SmoothFigureEight",
-            self.params,
-            speed=float(v[i]),
-            radius=float(1 / curvature[i]),
-            speed_name="speed",
-        )
-        _check_envelope("SmoothFigureEight", self.params, speed=0.0, radius=float(1 / curvature.max()))
+        owner = "SmoothFigureEight (radius is a shape scale; the tightest turn is 0.42 R)"
+        _check_envelope(owner, self.params, speed=float(v[i]), radius=float(1 / curvature[i]))
+        _check_envelope(owner, self.params, speed=0.0, radius=float(1 / curvature.max()))
 
     def derivatives(self, t):
         t = np.asarray(t, dtype=float)

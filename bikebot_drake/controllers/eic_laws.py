@@ -1,0 +1,452 @@
+"""The EIC tracking-and-balance laws (paper Secs. 2.2 and 3.2), written once.
+
+Functions over numpy-style values (floats, batches with samples along the
+last axis, AutoDiffXd object arrays), called by :class:`EicController`, by
+the linearization in tracking-error coordinates and by batched sweeps.
+
+The pieces, in the order the controller uses them:
+
+1. :func:`tracking_errors`: e_p, e_p', e_p'' of the rear contact against r_d.
+2. :func:`external_jerk`: u_N^ext of Eq. (6).
+3. :func:`external_input`: u^ext = R_psi^-1 (Psi psi' + u_N) of Eq. (7).
+4. :func:`solve_bem`: the balance equilibrium phi_b^e of Eq. (13),
+   f(phi_b^e) + g_psi(phi_b^e) u_psi^ext = 0, with the external state
+   (v, psi') held and the steering that Eq. (1) needs for psi' at that lean.
+5. :func:`bem_derivatives`: phi_b^e and its first and second directional
+   derivatives along the nominal external vector field N_ext of Eq. (8).
+6. :func:`internal_yaw_accel`: u_psi^int of Eq. (14).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import equations as eq
+
+# ---------------------------------------------------------------------------
+# Gains
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EicGains:
+    """Gains of the EIC controller.
+
+    The tracking error obeys e''' + b2 e'' + b1 e' + b0 e = d_p (Eq. 17); the
+    roll error e'' + a1 e' + a0 e = d_phi (Eq. 27). Units: a0 in 1/s^2, a1 in
+    1/s, b0 in 1/s^3, b1 in 1/s^2, b2 in 1/s.
+
+    The paper prints a0 = 25, a1 = 180 (Sec. 4.1). Those give roll-error poles
+    at -0.14 and -179.9 rad/s: the slow one lets the roll drift off its
+    equilibrium for tens of seconds, and the fast one is beyond what a 100 Hz
+    loop can realise (docs/gains.md has the evidence). The defaults here swap
+    the two numbers, a1 = 25, a0 = 180, poles -12.5 +- 4.9j rad/s, which is
+    what the printed values most plausibly were; :meth:`paper` gives the
+    printed set.
+    """
+
+    a0: float = 180.0
+    a1: float = 25.0
+    b0: float = 3.0
+    b1: float = 6.0
+    b2: float = 10.0
+
+    def __post_init__(self):
+        for name in ("a0", "a1", "b0", "b1", "b2"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+                raise ValueError(f"EicGains.{name} must be a finite number > 0, got {v!r}")
+        if not self.b2 * self.b1 > self.b0:  # Routh-Hurwitz for a cubic
+            raise ValueError(
+                f"EicGains: s^3 + b2 s^2 + b1 s + b0 is not Hurwitz (needs b2 b1 > b0, "
+                f"got b2 b1 = {self.b2 * self.b1:g}, b0 = {self.b0:g})"
+            )
+
+    @classmethod
+    def paper(cls) -> EicGains:
+        """The gains as printed in Sec. 4.1: a0 = 25, a1 = 180, b = (3, 6, 10)."""
+        return cls(a0=25.0, a1=180.0)
+
+    def replace(self, **changes) -> EicGains:
+        import dataclasses
+
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise ValueError(f"EicGains has no field {unknown[0]!r}; fields are {sorted(names)}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        import dataclasses
+
+        return dataclasses.asdict(self)
+
+    def tracking_poles(self) -> np.ndarray:
+        """Roots of s^3 + b2 s^2 + b1 s + b0 (1/s)."""
+        return np.roots([1.0, self.b2, self.b1, self.b0])
+
+    def roll_poles(self) -> np.ndarray:
+        """Roots of s^2 + a1 s + a0 (1/s)."""
+        return np.roots([1.0, self.a1, self.a0])
+
+
+# ---------------------------------------------------------------------------
+# External law: Eqs. (6)-(7)
+# ---------------------------------------------------------------------------
+
+
+def external_state(p: BikebotParams, state):
+    """(r, r', r'') of the rear contact from a plant state, shape (3, 2, ...)."""
+    yaw, speed, accel, steer, roll = state[2], state[3], state[4], state[5], state[6]
+    w = eq.yaw_rate(p, speed, steer, roll)
+    return eq.stack(
+        [
+            eq.stack([state[0], state[1]]),
+            eq.rear_contact_velocity(speed, yaw),
+            eq.rear_contact_acceleration(speed, accel, yaw, w),
+        ]
+    )
+
+
+def tracking_errors(r, reference):
+    """e_p, e_p', e_p'' (m, m/s, m/s^2), shape (3, 2, ...), from the external
+    state ``r`` (3, 2, ...) and the reference 10-vector (order-major)."""
+    return eq.stack([r[k] - eq.stack([reference[2 * k], reference[2 * k + 1]]) for k in range(3)])
+
+
+def external_jerk(gains: EicGains, e, rd3):
+    """u_N^ext of Eq. (6) (m/s^3): r_d''' - b2 e'' - b1 e' - b0 e."""
+    return rd3 - gains.b2 * e[2] - gains.b1 * e[1] - gains.b0 * e[0]
+
+
+def external_input(speed, accel, yaw, yaw_rate_, u_N):
+    """u^ext = R_psi^-1 (Psi psi' + u_N) of Eq. (7): returns (u_r, u_psi) in
+    (m/s^3, rad/s^2). Singular at zero speed (det R_psi = v)."""
+    P = eq.Psi(speed, accel, yaw, yaw_rate_)
+    w0 = P[0] * yaw_rate_ + u_N[0]
+    w1 = P[1] * yaw_rate_ + u_N[1]
+    c, s = np.cos(yaw), np.sin(yaw)
+    return c * w0 + s * w1, (-s * w0 + c * w1) / speed
+
+
+def kinematics_from_flat(r1, r2):
+    """(speed, accel, yaw, yaw_rate) from the rear contact's velocity r1 and
+    acceleration r2 (each (2, ...)): the flat outputs' inverse."""
+    speed = np.sqrt(r1[0] ** 2 + r1[1] ** 2)
+    accel = (r1[0] * r2[0] + r1[1] * r2[1]) / speed
+    yaw = np.arctan2(r1[1], r1[0])
+    yaw_rate_ = (r1[0] * r2[1] - r1[1] * r2[0]) / speed**2
+    return speed, accel, yaw, yaw_rate_
+
+
+# ---------------------------------------------------------------------------
+# Balance equilibrium manifold: Eq. (13)
+# ---------------------------------------------------------------------------
+
+
+class EicError(RuntimeError):
+    """Base of the EIC controller's typed errors. Attributes: ``time`` (s)."""
+
+    def __init__(self, message: str, time: float | None = None):
+        self.time = time
+        where_ = f"t = {time:.3f} s: " if time is not None else ""
+        super().__init__(where_ + message)
+
+
+class BemInfeasibleError(EicError):
+    """Eq. (13) has no solution in (-pi/2, pi/2) for the given external input.
+
+    Attributes: time (s), speed (m/s), yaw_rate (rad/s), yaw_accel (rad/s^2).
+    """
+
+    def __init__(self, speed, yaw_rate_, yaw_accel_, time=None):
+        self.speed, self.yaw_rate, self.yaw_accel = float(speed), float(yaw_rate_), float(yaw_accel_)
+        super().__init__(
+            f"no balance equilibrium (Eq. 13) in (-90, 90) deg for speed {self.speed:.3f} m/s, "
+            f"yaw rate {self.yaw_rate:.3f} rad/s, u_psi^ext {self.yaw_accel:.3f} rad/s^2",
+            time,
+        )
+
+
+class LowSpeedError(EicError):
+    """The speed is below the EIC controller's minimum: the external law is
+    singular at standstill (det R_psi = v). Attributes: time (s), speed (m/s),
+    v_min (m/s)."""
+
+    def __init__(self, speed, v_min, time=None):
+        self.speed, self.v_min = float(speed), float(v_min)
+        super().__init__(
+            f"speed {self.speed:.3f} m/s is below the EIC minimum v_min = {self.v_min:.3f} m/s "
+            "(the external law of Eq. 7 is singular at standstill; the supervisor hands low "
+            "speeds to the gyrobalancer)",
+            time,
+        )
+
+
+#: Newton stops when |F| is below this fraction of m_b g h_b (N m).
+BEM_RELATIVE_TOLERANCE = 1e-11
+_ROLL_LIMIT = math.pi / 2 - 1e-6
+
+
+def bem_residual(p: BikebotParams, roll, speed, yaw_rate_, yaw_accel_, pivot):
+    """F(phi_b) = f(phi_b) + g_psi(phi_b) u_psi of Eq. (13) (N m) at zero roll
+    rate, with the external state (v, psi') held: the steering in f is the
+    angle Eq. (1) needs for psi' at roll phi_b."""
+    steer = eq.steer_for_yaw_rate(p, speed, yaw_rate_, roll)
+    return eq.roll_drift(p, speed, steer, roll, 0 * roll, pivot) + eq.yaw_accel_gain(p, roll) * yaw_accel_
+
+
+def _value(x):
+    x = np.asarray(x)
+    if x.dtype == object:
+        return np.vectorize(lambda a: a.value() if hasattr(a, "value") else float(a), otypes=[float])(x)
+    return x.astype(float)
+
+
+def _bracket_root(f, guess):
+    """Root of scalar f in (-pi/2, pi/2) nearest to ``guess``, or None."""
+    grid = np.linspace(-_ROLL_LIMIT, _ROLL_LIMIT, 721)
+    vals = np.array([f(g) for g in grid])
+    sign_change = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) <= 0)[0]
+    if sign_change.size == 0:
+        return None
+    roots = [brentq(f, grid[i], grid[i + 1], xtol=1e-14, rtol=1e-14) for i in sign_change]
+    return min(roots, key=lambda r: abs(r - guess))
+
+
+def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None, time=None):
+    """phi_b^e (rad) solving Eq. (13), elementwise over batches.
+
+    Newton's method from ``guess`` (default: the first-order lean
+    atan(v psi' / g)), with the derivative by central differences and steps
+    limited to 0.2 rad, until |F| < BEM_RELATIVE_TOLERANCE * m_b g h_b. An
+    element that does not converge in 30 steps is solved by bracketing on a
+    0.25 deg grid over (-90, 90) deg and Brent's method, taking the root
+    nearest the guess. With AutoDiffXd inputs the float root is refined by one
+    Newton step in AutoDiffXd, which carries the exact derivatives
+    d phi_b^e / d(inputs) of the implicit function theorem.
+
+    Raises:
+        BemInfeasibleError: no root in (-pi/2, pi/2) for some element.
+    """
+    v, w, u, pw = (_value(a) for a in (speed, yaw_rate_, yaw_accel_, pivot))
+    v, w, u, pw = np.broadcast_arrays(v, w, u, pw)
+    tol = BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b
+    x = np.arctan(v * w / p.g) if guess is None else np.broadcast_to(_value(guess), v.shape).astype(float)
+    x = np.clip(x, -_ROLL_LIMIT, _ROLL_LIMIT)
+    h = 1e-7
+    with np.errstate(all="ignore"):
+        for _ in range(30):
+            F = bem_residual(p, x, v, w, u, pw)
+            done = np.abs(F) < tol
+            if np.all(done):
+                break
+            dF = (bem_residual(p, x + h, v, w, u, pw) - bem_residual(p, x - h, v, w, u, pw)) / (2 * h)
+            step = np.clip(-F / np.where(dF == 0, 1.0, dF), -0.2, 0.2)
+            x = np.where(done, x, np.clip(x + step, -_ROLL_LIMIT, _ROLL_LIMIT))
+        F = bem_residual(p, x, v, w, u, pw)
+    bad = ~(np.abs(F) < tol)
+    for idx in zip(*np.nonzero(np.atleast_1d(bad)), strict=False):
+        args = tuple(np.atleast_1d(a)[idx] for a in (v, w, u, pw))
+        root = _bracket_root(lambda r, a=args: bem_residual(p, r, *a), np.atleast_1d(x)[idx])
+        if root is None:
+            raise BemInfeasibleError(args[0], args[1], args[2], time)
+        if np.ndim(x) == 0:
+            x = np.asarray(root)
+        else:
+            x[idx] = root
+    x = x[()] if np.ndim(x) == 0 else x
+    if any(np.asarray(a).dtype == object for a in (speed, yaw_rate_, yaw_accel_, pivot)):
+        # One Newton step in AutoDiffXd from the float root: value unchanged to
+        # tolerance, derivatives -F_theta / F_phi (implicit function theorem).
+        F = bem_residual(p, x, speed, yaw_rate_, yaw_accel_, pivot)
+        dF = (
+            _value(bem_residual(p, x + h, speed, yaw_rate_, yaw_accel_, pivot))
+            - _value(bem_residual(p, x - h, speed, yaw_rate_, yaw_accel_, pivot))
+        ) / (2 * h)
+        return x - F / dF
+    return x
+
+
+# ---------------------------------------------------------------------------
+# Directional derivatives along N_ext: Eq. (8)
+# ---------------------------------------------------------------------------
+
+#: Time step (s) of the central differences along the nominal flow.
+FLOW_STEP = 0.01
+
+
+def _error_flow_matrix(gains: EicGains, tau: float) -> np.ndarray:
+    """exp(A tau) for e''' = -b2 e'' - b1 e' - b0 e, state (e, e', e'')."""
+    A = np.array([[0, 1, 0], [0, 0, 1], [-gains.b0, -gains.b1, -gains.b2]], float)
+    return expm(A * tau)
+
+
+def _taylor_reference(reference, tau):
+    """r_d^(k)(t + tau), k = 0..3, from the derivatives at t up to the 4th
+    (the reference port carries no more; r_d^(5) is taken as zero)."""
+    d = [eq.stack([reference[2 * k], reference[2 * k + 1]]) for k in range(5)]
+    out = []
+    for k in range(4):
+        acc = 0 * d[k]
+        for j in range(k, 5):
+            acc = acc + d[j] * tau ** (j - k) / math.factorial(j - k)
+        out.append(acc)
+    return out
+
+
+def bem_derivatives(
+    p: BikebotParams, gains: EicGains, state, reference, guess=None, time=None, step: float = FLOW_STEP
+):
+    """phi_b^e and its first two directional derivatives along N_ext (Eq. 8).
+
+    Along the nominal external vector field the tracking error obeys the
+    linear ODE e''' = -b2 e'' - b1 e' - b0 e exactly (READING-NOTES), so the
+    external state at t + tau is r_d(t + tau) + e(tau) with e(tau) =
+    exp(A tau) e(0), and u_N = r_d''' - sum b_i e^(i) along it. The
+    equilibrium phi_b^e is solved at tau = -step, 0, +step (pivot held) and
+    differenced centrally: L phi = (phi_+ - phi_-) / (2 step), L^2 phi =
+    (phi_+ - 2 phi_0 + phi_-) / step^2, errors O(step^2). The reference at
+    t + tau is its Taylor polynomial to 4th order, so the second derivative
+    neglects r_d^(5) (zero on lines; v^5 / R^4 on circles).
+
+    Returns:
+        (phi_e, L phi_e, L^2 phi_e, u_r_ext, u_psi_ext) in (rad, rad/s,
+        rad/s^2, m/s^3, rad/s^2), the last two at tau = 0.
+    """
+    r = external_state(p, state)
+    e = tracking_errors(r, reference)
+    pivot = state[8]
+    rolls, ext = [], None
+    for tau in (-step, 0.0, step):
+        M = _error_flow_matrix(gains, tau)
+        rd = _taylor_reference(reference, tau)
+        et = [M[k, 0] * e[0] + M[k, 1] * e[1] + M[k, 2] * e[2] for k in range(3)]
+        r1, r2 = rd[1] + et[1], rd[2] + et[2]
+        u_N = external_jerk(gains, et, rd[3])
+        speed, accel, yaw, w = kinematics_from_flat(r1, r2)
+        u_r, u_psi = external_input(speed, accel, yaw, w, u_N)
+        if tau == 0.0:
+            ext = (u_r, u_psi)
+        rolls.append(solve_bem(p, speed, w, u_psi, pivot, guess=guess, time=time))
+    phi_m, phi_0, phi_p = rolls
+    return (
+        phi_0,
+        (phi_p - phi_m) / (2 * step),
+        (phi_p - 2 * phi_0 + phi_m) / step**2,
+        ext[0],
+        ext[1],
+    )
+
+
+# ---------------------------------------------------------------------------
+# Internal law: Eq. (14)
+# ---------------------------------------------------------------------------
+
+
+def internal_yaw_accel(p: BikebotParams, gains: EicGains, state, phi_e, dphi_e, ddphi_e):
+    """u_psi^int of Eq. (14) (rad/s^2) and v^int (rad/s^2):
+
+        v^int = L^2 phi_e - a1 (phi_b' - L phi_e) - a0 (phi_b - phi_e),
+        u_psi^int = g_psi(phi_b)^-1 (-f(phi_b) + J_t v^int),
+
+    with f of Eq. (12) at the actual state (steer, roll, roll rate, pivot).
+    With u_w = 0 this makes phi_b'' = v^int exactly.
+    """
+    speed, steer, roll, roll_rate, pivot = state[3], state[5], state[6], state[7], state[8]
+    v_int = ddphi_e - gains.a1 * (roll_rate - dphi_e) - gains.a0 * (roll - phi_e)
+    f = eq.roll_drift(p, speed, steer, roll, roll_rate, pivot)
+    u_int = (-f + eq.roll_inertia(p, pivot) * v_int) / eq.yaw_accel_gain(p, roll)
+    return u_int, v_int
+
+
+# ---------------------------------------------------------------------------
+# One controller evaluation: Eqs. (6)-(14) and the conversion to actuation
+# ---------------------------------------------------------------------------
+
+#: Diagnostics of one EIC evaluation, in order, with units.
+DIAGNOSTIC_NAMES = (
+    "roll_e",  # phi_b^e of Eq. (13), rad
+    "roll_e_rate",  # L phi_b^e along N_ext, rad/s
+    "roll_e_accel",  # L^2 phi_b^e, rad/s^2
+    "u_r_ext",  # u_r^ext of Eq. (7), m/s^3
+    "u_psi_ext",  # u_psi^ext of Eq. (7), rad/s^2
+    "u_psi_int",  # u_psi^int of Eq. (14), rad/s^2
+    "v_int",  # v^int of Eq. (14), rad/s^2
+    "d_0",  # u_psi^int - u_psi^ext of Eq. (19), rad/s^2
+    "e_x",  # X - X_d, m
+    "e_y",  # Y - Y_d, m
+    "e_p",  # |e_p|, m
+    "steer_rate_cmd",  # steering rate before saturation, rad/s
+    "saturated",  # 1.0 when the steering command was limited
+)
+DIAGNOSTIC_UNITS = (
+    "rad", "rad/s", "rad/s^2", "m/s^3", "rad/s^2", "rad/s^2", "rad/s^2", "rad/s^2",
+    "m", "m", "m", "rad/s", "1",
+)  # fmt: skip
+
+#: Default minimum speed (m/s) of the EIC controller. Below about 0.51 m/s
+#: the trail term outweighs the centripetal one and the steering-induced
+#: balance torque changes sign (Sec. 3.4 with l_t kept), and the steering
+#: rate needed for a given yaw acceleration grows as 1/v.
+V_MIN = 0.5
+
+
+def _clip(x, limit):
+    return eq.where(x > limit, limit + 0 * x, eq.where(x < -limit, -limit + 0 * x, x))
+
+
+def eic_control(
+    p: BikebotParams, gains: EicGains, state, reference, *, guess=None, time=None, v_min: float = V_MIN
+):
+    """One evaluation of controller C (Eq. 15): u_r = u_r^ext, u_psi = u_psi^int.
+
+    The yaw acceleration u_psi^int goes to the steering actuator through
+    :func:`~bikebot_drake.plant.equations.steer_rate_for_yaw_accel` (Eq. 1
+    differentiated), limited to +-steer_rate_max and to zero against the
+    steering stop; ``saturated`` says when either bit.
+
+    Returns:
+        (actuation, diagnostics): actuation (jerk, steer_rate, pivot_rate =
+        0) and a dict keyed by :data:`DIAGNOSTIC_NAMES`.
+
+    Raises:
+        LowSpeedError: the speed is below ``v_min``.
+        BemInfeasibleError: Eq. (13) has no solution.
+    """
+    speed = state[3]
+    if np.any(_value(speed) < v_min):
+        raise LowSpeedError(np.min(_value(speed)), v_min, time)
+    phi_e, dphi_e, ddphi_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, guess, time)
+    u_psi, v_int = internal_yaw_accel(p, gains, state, phi_e, dphi_e, ddphi_e)
+    steer_rate_cmd = eq.steer_rate_for_yaw_accel(p, speed, state[4], state[5], u_psi, state[6], state[7])
+    steer_rate = eq.stopped_rate(state[5], _clip(steer_rate_cmd, p.steer_rate_max), p.steer_max)
+    saturated = eq.where(
+        _value(steer_rate) != _value(steer_rate_cmd), 1.0 + 0 * _value(speed), 0.0 * _value(speed)
+    )
+    r = external_state(p, state)
+    e = tracking_errors(r, reference)
+    diagnostics = {
+        "roll_e": phi_e,
+        "roll_e_rate": dphi_e,
+        "roll_e_accel": ddphi_e,
+        "u_r_ext": u_r,
+        "u_psi_ext": u_psi_ext,
+        "u_psi_int": u_psi,
+        "v_int": v_int,
+        "d_0": u_psi - u_psi_ext,
+        "e_x": e[0][0],
+        "e_y": e[0][1],
+        # |e_p| from values: for logging, and sqrt has no derivative at e = 0.
+        "e_p": np.hypot(_value(e[0][0]), _value(e[0][1])) + 0 * e[0][0],
+        "steer_rate_cmd": steer_rate_cmd,
+        "saturated": saturated,
+    }
+    actuation = eq.stack([u_r, steer_rate, 0 * u_r])
+    return actuation, diagnostics
