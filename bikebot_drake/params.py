@@ -72,7 +72,7 @@ class BikebotParams:
     eps_d: float = _f(2.0, "rad/s^2", "dead band on d_0 of Eq. (22)", "positive")
     # --- Actuators and operating envelope (the project's choices) ---------
     steer_max: float = _f(40.0 * _DEG, "rad", "steering angle limit (40 deg; mechanical stop)", "steer_limit")
-    steer_rate_max: float = _f(3.0, "rad/s", "steering rate limit of the steering motor", "positive")
+    steer_rate_max: float = _f(6.0, "rad/s", "steering rate limit of the steering motor", "positive")
     v_max: float = _f(5.0, "m/s", "largest speed a reference may ask for", "positive")
     roll_fall: float = _f(
         30.0 * _DEG, "rad", "roll beyond which the bike counts as fallen (30 deg)", "roll_limit"

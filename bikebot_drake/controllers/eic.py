@@ -80,6 +80,7 @@ def EicController_(T):
                 # Discrete state: held actuation, held diagnostics, BEM warm start.
                 self._xd = self.DeclareDiscreteState(BasicVector_[T](np.zeros(n_u + n_d + 1)))
                 self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+                self.DeclareInitializationDiscreteUpdateEvent(self._update)
                 self.DeclareVectorOutputPort(
                     "actuation",
                     n_u,
@@ -113,7 +114,7 @@ def EicController_(T):
         def _update(self, context, discrete_state):
             held = context.get_discrete_state(self._xd).value()
             warm = held[-1]
-            guess = None if context.get_time() == 0 else warm
+            guess = warm if held.any() else None  # the first sample has no warm start
             u, d = self._evaluate(context, guess)
             discrete_state.set_value(self._xd, np.concatenate([u, d, [d[0]]]))
 

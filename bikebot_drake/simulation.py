@@ -1,0 +1,371 @@
+"""Closed-loop simulation: a config (data), the diagram it builds, and the
+result of running it.
+
+    config = SimulationConfig(scenario="circle", radius=6.0, speed=2.1)
+    diagram, handles = build_diagram(config)
+    result = simulate(config)             # SimulationResult
+    result.save("out/run"); SimulationResult.load("out/run")
+
+A config is plain data (frozen dataclasses), so it can be saved as JSON,
+compared, and sent to a worker process; pydrake systems cannot be pickled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import VectorLogSink
+
+from bikebot_drake.controllers import DIAGNOSTIC_NAMES, EicController, EicError, EicGains
+from bikebot_drake.controllers.eic_laws import solve_bem
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES, BikebotPlant
+from bikebot_drake.plant import equations as eq
+from bikebot_drake.sensors import Sensors, SensorConfig
+from bikebot_drake.trajectories import (
+    REFERENCE_NAMES,
+    Circle,
+    FigureEight,
+    Line,
+    SmoothFigureEight,
+    Trajectory,
+    TrajectorySource,
+)
+
+#: Tracking scenarios of Sec. 4.2 (Figs. 6-7) and a smooth variant.
+TRACKING_SCENARIOS = ("line", "circle", "figure8", "figure8-smooth")
+CONTROLLERS = ("C",)
+SENSOR_MODES = ("ideal", "paper")
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Everything a closed-loop run depends on.
+
+    Args:
+        scenario: one of TRACKING_SCENARIOS.
+        radius: m (circle and "8"; ignored on the line).
+        speed: m/s.
+        duration: s.
+        controller: "C" (the EIC controller of Eq. 15).
+        gains: EicGains.
+        period: controller period in s, or None for the continuous-time law.
+        sensors: "ideal" (full-state feedback) or "paper" (SensorConfig noise).
+        sensor_config: used when sensors == "paper".
+        seed: integer >= 0; seeds the start perturbation and the sensor noise.
+        params: BikebotParams of plant and controller.
+        start_offset: m, lateral offset of the start from the reference (to
+            the right, +Y at yaw 0).
+        perturbation: scale of the seeded random part of the start: lateral
+            N(0, 0.1 m), yaw N(0, 2 deg), roll N(0, 1 deg), each times this.
+        transient: s; metrics are computed from this time on.
+        log_period: s, sampling of the logged series.
+    """
+
+    scenario: str = "circle"
+    radius: float = 6.0
+    speed: float = 2.1
+    duration: float = 60.0
+    controller: str = "C"
+    gains: EicGains = field(default_factory=EicGains)
+    period: float | None = 0.01
+    sensors: str = "ideal"
+    sensor_config: SensorConfig = field(default_factory=SensorConfig)
+    seed: int = 0
+    params: BikebotParams = field(default_factory=BikebotParams)
+    start_offset: float = 0.3
+    perturbation: float = 1.0
+    transient: float = 10.0
+    log_period: float = 0.01
+
+    def __post_init__(self):
+        if self.scenario not in TRACKING_SCENARIOS:
+            raise ValueError(
+                f"SimulationConfig.scenario must be one of {TRACKING_SCENARIOS}, got {self.scenario!r}"
+            )
+        if self.controller not in CONTROLLERS:
+            raise ValueError(
+                f"SimulationConfig.controller must be one of {CONTROLLERS}, got {self.controller!r}"
+            )
+        if self.sensors not in SENSOR_MODES:
+            raise ValueError(f"SimulationConfig.sensors must be one of {SENSOR_MODES}, got {self.sensors!r}")
+        for name in ("radius", "speed", "duration", "log_period"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"SimulationConfig.{name} must be a finite number > 0, got {v!r}")
+        for name in ("start_offset", "perturbation", "transient"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"SimulationConfig.{name} must be a finite number, got {v!r}")
+        if self.perturbation < 0 or self.transient < 0:
+            raise ValueError("SimulationConfig.perturbation and transient must be >= 0")
+        if self.period is not None and not (math.isfinite(self.period) and self.period > 0):
+            raise ValueError(f"SimulationConfig.period must be None or > 0 s, got {self.period!r}")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ValueError(f"SimulationConfig.seed must be an integer >= 0, got {self.seed!r}")
+        self.trajectory()  # validates radius and speed against the bike
+
+    def replace(self, **changes) -> SimulationConfig:
+        return dataclasses.replace(self, **changes)
+
+    def trajectory(self) -> Trajectory:
+        p = self.params
+        if self.scenario == "line":
+            return Line(speed=self.speed, duration=self.duration, params=p)
+        if self.scenario == "circle":
+            return Circle(radius=self.radius, speed=self.speed, duration=self.duration, params=p)
+        if self.scenario == "figure8":
+            return FigureEight(radius=self.radius, speed=self.speed, duration=self.duration, params=p)
+        return SmoothFigureEight(radius=self.radius, speed=self.speed, duration=self.duration, params=p)
+
+    # -- records ------------------------------------------------------------
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["params"] = self.params.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SimulationConfig:
+        d = dict(d)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"SimulationConfig has no field {unknown[0]!r}")
+        if "gains" in d:
+            d["gains"] = EicGains(**d["gains"])
+        if "sensor_config" in d:
+            d["sensor_config"] = SensorConfig(**d["sensor_config"])
+        if "params" in d:
+            d["params"] = BikebotParams.from_dict(d["params"])
+        return cls(**d)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> SimulationConfig:
+        return cls.from_dict(json.loads(text))
+
+
+def initial_state(config: SimulationConfig) -> np.ndarray:
+    """The plant's initial state: on the reference at t = 0 (position, yaw,
+    speed), moved sideways by start_offset plus the seeded perturbation,
+    upright-equilibrium roll for the reference's curvature at the start
+    (Eq. 13 with u_psi = 0) plus the perturbation, and the steering Eq. (1)
+    needs for the reference's yaw rate."""
+    p = config.params
+    s = config.trajectory().initial_state()
+    d = config.trajectory().derivatives(0.0)
+    rng = np.random.default_rng((config.seed, 7919))
+    k = config.perturbation
+    lateral = config.start_offset + k * 0.1 * rng.standard_normal()
+    dyaw = k * math.radians(2.0) * rng.standard_normal()
+    droll = k * math.radians(1.0) * rng.standard_normal()
+    yaw = s["yaw"]
+    w = (d[1, 0] * d[2, 1] - d[1, 1] * d[2, 0]) / s["speed"] ** 2
+    roll_e = float(solve_bem(p, s["speed"], w, 0.0, 0.0))
+    x = np.zeros(len(STATE_NAMES))
+    x[0] = s["x"] - lateral * math.sin(yaw)
+    x[1] = s["y"] + lateral * math.cos(yaw)
+    x[2] = yaw + dyaw
+    x[3] = s["speed"]
+    x[4] = s["accel"]
+    x[6] = roll_e + droll
+    x[5] = float(eq.steer_for_yaw_rate(p, s["speed"], w, x[6]))
+    return x
+
+
+def build_diagram(config: SimulationConfig):
+    """The closed loop: trajectory -> controller -> plant, with sensors
+    between plant and controller when ``config.sensors == "paper"``, and
+    loggers on state, reference, actuation and diagnostics.
+
+    Returns:
+        (diagram, handles): handles maps "trajectory", "sensors" (or None),
+        "controller", "plant" and "loggers" (a dict with keys "state",
+        "reference", "actuation", "diagnostics") to the systems.
+    """
+    builder = DiagramBuilder()
+    p = config.params
+    traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
+    plant = builder.AddNamedSystem("plant", BikebotPlant(p))
+    ctl = builder.AddNamedSystem("eic_controller", EicController(p, config.gains, config.period))
+    sensors = None
+    feedback = plant.GetOutputPort("state")
+    if config.sensors == "paper":
+        sensor_cfg = config.sensor_config
+        if config.period is not None:
+            sensor_cfg = dataclasses.replace(
+                sensor_cfg, period=config.period, gps_period=max(sensor_cfg.gps_period, config.period)
+            )
+        sensors = builder.AddNamedSystem("sensors", Sensors(sensor_cfg, config.seed))
+        builder.Connect(plant.GetOutputPort("state"), sensors.GetInputPort("state"))
+        feedback = sensors.GetOutputPort("measured_state")
+    builder.Connect(feedback, ctl.GetInputPort("state"))
+    builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
+    builder.Connect(ctl.GetOutputPort("actuation"), plant.GetInputPort("actuation"))
+    loggers = {}
+    for name, port in (
+        ("state", plant.GetOutputPort("state")),
+        ("reference", traj.GetOutputPort("reference")),
+        ("actuation", ctl.GetOutputPort("actuation")),
+        ("diagnostics", ctl.GetOutputPort("diagnostics")),
+    ):
+        loggers[name] = builder.AddNamedSystem(f"{name}_log", VectorLogSink(port.size(), config.log_period))
+        builder.Connect(port, loggers[name].get_input_port())
+    diagram = builder.Build()
+    diagram.set_name("bikebot_closed_loop")
+    handles = {"trajectory": traj, "sensors": sensors, "controller": ctl, "plant": plant, "loggers": loggers}
+    return diagram, handles
+
+
+SERIES_NAMES = {
+    "state": STATE_NAMES,
+    "reference": REFERENCE_NAMES,
+    "actuation": ACTUATION_NAMES,
+    "diagnostics": DIAGNOSTIC_NAMES,
+}
+
+
+@dataclass
+class SimulationResult:
+    """Named time series and metrics of one run.
+
+    ``series[group]`` is an array (len(names), len(t)) for group in "state",
+    "reference", "actuation", "diagnostics"; :meth:`get` fetches one signal
+    by name, e.g. ``result.get("roll")`` or ``result.get("roll_e")``.
+    """
+
+    config: SimulationConfig
+    t: np.ndarray
+    series: dict
+    metrics: dict
+
+    def get(self, name: str) -> np.ndarray:
+        for group, names in SERIES_NAMES.items():
+            if name in names:
+                return self.series[group][names.index(name)]
+        raise KeyError(f"no series {name!r}; names are {sum(map(list, SERIES_NAMES.values()), [])}")
+
+    def position_error(self) -> np.ndarray:
+        """|r_C2 - r_d| of the true state (m)."""
+        return np.hypot(
+            self.get("x") - self.series["reference"][0], self.get("y") - self.series["reference"][1]
+        )
+
+    def save(self, out_dir) -> dict:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {"series": out / "series.npz", "json": out / "result.json"}
+        np.savez(paths["series"], t=self.t, **self.series)
+        paths["json"].write_text(
+            json.dumps({"config": self.config.to_dict(), "metrics": self.metrics}, indent=2) + "\n"
+        )
+        return paths
+
+    @classmethod
+    def load(cls, out_dir) -> SimulationResult:
+        out = Path(out_dir)
+        data = json.loads((out / "result.json").read_text())
+        with np.load(out / "series.npz") as z:
+            series = {k: z[k] for k in SERIES_NAMES}
+            t = z["t"]
+        return cls(SimulationConfig.from_dict(data["config"]), t, series, data["metrics"])
+
+
+def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float) -> dict:
+    cfg = result.config
+    t = result.t
+    mask = t >= cfg.transient
+    e = result.position_error()
+    roll_err = np.degrees(np.abs(result.get("roll") - result.get("roll_e")))
+
+    def stat(fn, x):
+        return float(fn(x[mask])) if mask.any() else None
+
+    return {
+        "position_error_mean_m": stat(np.mean, e),
+        "position_error_std_m": stat(np.std, e),
+        "position_error_max_m": stat(np.max, e),
+        "roll_error_max_deg": stat(np.max, roll_err),
+        "roll_error_mean_deg": stat(np.mean, roll_err),
+        "steer_max_deg": stat(np.max, np.degrees(np.abs(result.get("steer")))),
+        "saturated_fraction": stat(np.mean, result.get("saturated")),
+        "fell": cause == "fell",
+        "end_cause": cause,
+        "completed": cause == "duration reached",
+        "transient_s": cfg.transient,
+        "sim_time_s": end_time,
+        "wall_time_s": wall,
+        "real_time_factor": end_time / wall if wall > 0 else None,
+    }
+
+
+def simulate(config: SimulationConfig) -> SimulationResult:
+    """Run the closed loop of ``config`` for ``config.duration``.
+
+    The run ends early, with the time and the cause in the metrics
+    (``end_cause``), when the state becomes non-finite, when |roll| passes
+    ``params.roll_fall`` ("fell"), when the controller raises an EicError
+    (speed below its minimum, no balance equilibrium), or when the integrator
+    gives up. The same config (and seed) gives bit-identical results.
+
+    Metrics (after ``config.transient``): position_error_mean_m, _std_m,
+    _max_m (true |r_C2 - r_d|), roll_error_max_deg and _mean_deg (roll
+    against phi_b^e), steer_max_deg, saturated_fraction, fell, end_cause,
+    completed, sim_time_s, wall_time_s, real_time_factor.
+    """
+    diagram, h = build_diagram(config)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant = h["plant"]
+    x0 = initial_state(config)
+    plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
+    if h["sensors"] is not None:
+        h["sensors"].set_initial_measurement(h["sensors"].GetMyMutableContextFromRoot(context), x0)
+    integrator = simulator.get_mutable_integrator()
+    integrator.set_target_accuracy(1e-6)
+    if config.period is not None:
+        integrator.set_maximum_step_size(config.period)
+    roll_i, p = STATE_NAMES.index("roll"), config.params
+    outcome = {"cause": "duration reached"}
+
+    def monitor(root_context):
+        x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
+        if not np.all(np.isfinite(x)):
+            outcome["cause"] = "non-finite state"
+        elif abs(x[roll_i]) > p.roll_fall:
+            outcome["cause"] = "fell"
+        else:
+            return EventStatus.Succeeded()
+        return EventStatus.ReachedTermination(diagram, outcome["cause"])
+
+    simulator.set_monitor(monitor)
+    wall = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(config.duration)
+    except EicError as err:
+        outcome["cause"] = f"controller: {err}"
+    except RuntimeError as err:
+        outcome["cause"] = f"integrator: {str(err).splitlines()[0]}"
+    wall = time.perf_counter() - wall
+    series = {}
+    t = None
+    for name, logger in h["loggers"].items():
+        log = logger.FindLog(context)
+        series[name] = log.data().copy()
+        t = log.sample_times().copy() if t is None else t
+    n = min(len(t), *(s.shape[1] for s in series.values()))
+    series = {k: v[:, :n] for k, v in series.items()}
+    result = SimulationResult(config, t[:n], series, {})
+    result.metrics = _metrics(result, outcome["cause"], float(context.get_time()), wall)
+    return result
