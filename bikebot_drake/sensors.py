@@ -59,7 +59,8 @@ class SensorConfig:
         ratio = self.gps_period / self.period
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(
-                f"SensorConfig.gps_period = {self.gps_period:g} s must be a multiple of period = {self.period:g} s"
+                f"SensorConfig.gps_period = {self.gps_period:g} s must be a multiple of "
+                f"period = {self.period:g} s"
             )
 
     def sigmas(self) -> np.ndarray:

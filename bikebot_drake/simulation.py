@@ -29,7 +29,7 @@ from bikebot_drake.controllers.eic_laws import solve_bem
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES, BikebotPlant
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.sensors import Sensors, SensorConfig
+from bikebot_drake.sensors import SensorConfig, Sensors
 from bikebot_drake.trajectories import (
     REFERENCE_NAMES,
     Circle,
