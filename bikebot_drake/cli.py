@@ -6,6 +6,10 @@ work itself lives in the package's functions.
                       [--duration T] [--set NAME=VALUE ...] [--params FILE]
                       [--out DIR] [--json FILE]
     bikebot params [--set NAME=VALUE ...] [--params FILE] [--json FILE]
+    bikebot simulate [--scenario {line,circle,figure8,figure8-smooth}]
+                     [--radius R] [--speed V] [--duration T] [--controller C]
+                     [--sensors {ideal,paper}] [--seed N] [--period S|none]
+                     [--set NAME=VALUE ...] [--params FILE] [--out DIR] [--json FILE]
 
 A bad option value exits with status 2 and a one-line message.
 """
@@ -25,7 +29,21 @@ class CliError(Exception):
     """A user error, reported in one line."""
 
 
-def _params(args) -> BikebotParams:
+def _split_sets(items):
+    """--set NAME=VALUE items as a dict of floats."""
+    changes = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise CliError(f"--set expects NAME=VALUE, got {item!r}")
+        try:
+            changes[name.strip()] = float(value)
+        except ValueError:
+            raise CliError(f"--set {name}: {value!r} is not a number") from None
+    return changes
+
+
+def _params(args, changes=None) -> BikebotParams:
     p = BikebotParams()
     if getattr(args, "params", None):
         path = Path(args.params)
@@ -35,15 +53,8 @@ def _params(args) -> BikebotParams:
             p = BikebotParams.load(path)
         except json.JSONDecodeError as e:
             raise CliError(f"--params: {path} is not valid JSON ({e.msg}, line {e.lineno})") from None
-    changes = {}
-    for item in getattr(args, "set", None) or []:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise CliError(f"--set expects NAME=VALUE, got {item!r}")
-        try:
-            changes[name.strip()] = float(value)
-        except ValueError:
-            raise CliError(f"--set {name}: {value!r} is not a number") from None
+    if changes is None:
+        changes = _split_sets(getattr(args, "set", None))
     return p.replace(**changes) if changes else p
 
 
@@ -74,6 +85,58 @@ def _cmd_open_loop(args) -> int:
     return 0
 
 
+def _cmd_simulate(args) -> int:
+    import dataclasses
+
+    from bikebot_drake.controllers import EicGains
+    from bikebot_drake.plotting import plot_tracking, save_figure
+    from bikebot_drake.simulation import SimulationConfig, simulate
+
+    changes = _split_sets(args.set)
+    gain_names = {f.name for f in dataclasses.fields(EicGains)}
+    gains = EicGains().replace(**{k: v for k, v in changes.items() if k in gain_names})
+    params = _params(args, {k: v for k, v in changes.items() if k not in gain_names})
+    if args.period.lower() == "none":
+        period = None
+    else:
+        try:
+            period = float(args.period)
+        except ValueError:
+            raise CliError(f"--period: {args.period!r} is neither a number of seconds nor 'none'") from None
+    config = SimulationConfig(
+        scenario=args.scenario,
+        radius=args.radius,
+        speed=args.speed,
+        duration=args.duration,
+        controller=args.controller,
+        gains=gains,
+        period=period,
+        sensors=args.sensors,
+        seed=args.seed,
+        params=params,
+        transient=args.transient,
+    )
+    result = simulate(config)
+    paths = result.save(args.out)
+    fig_paths = save_figure(plot_tracking(result), Path(args.out) / "tracking")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(paths["json"].read_text())
+    m = result.metrics
+    print(
+        f"{config.scenario} R={config.radius:g} m v={config.speed:g} m/s: {m['end_cause']} "
+        f"at t = {m['sim_time_s']:.2f} s (real-time factor {m['real_time_factor']:.1f})"
+    )
+    if m["position_error_mean_m"] is not None:
+        print(
+            f"after {config.transient:g} s: position error mean {m['position_error_mean_m']:.4f} m, "
+            f"std {m['position_error_std_m']:.4f} m, max {m['position_error_max_m']:.4f} m; "
+            f"roll error max {m['roll_error_max_deg']:.3f} deg; steering max {m['steer_max_deg']:.1f} deg"
+        )
+    print(f"wrote {fig_paths[0]} (also .pdf, .svg), {paths['series']}, {paths['json']}")
+    return 0 if m["completed"] else 1
+
+
 def _cmd_params(args) -> int:
     p = _params(args)
     if args.json:
@@ -95,7 +158,7 @@ def _parser() -> argparse.ArgumentParser:
             "--set",
             action="append",
             metavar="NAME=VALUE",
-            help="override a parameter (SI units), repeatable, e.g. --set omega_s=300",
+            help="override a parameter or gain (SI units), repeatable, e.g. --set omega_s=300",
         )
         sp.add_argument("--params", metavar="FILE", help="parameters JSON (from `bikebot params --json`)")
 
@@ -111,6 +174,21 @@ def _parser() -> argparse.ArgumentParser:
     ol.add_argument("--json", help="also write the metrics JSON here")
     add_params_options(ol)
 
+    si = sub.add_parser("simulate", help="run a closed-loop tracking scenario")
+    si.add_argument("--scenario", default="circle", choices=["line", "circle", "figure8", "figure8-smooth"])
+    si.add_argument("--radius", type=float, default=6.0, help="m (default 6)")
+    si.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
+    si.add_argument("--duration", type=float, default=60.0, help="s (default 60)")
+    si.add_argument("--controller", default="C", choices=["C"], help="C: EIC controller of Eq. (15)")
+    si.add_argument("--sensors", default="ideal", choices=["ideal", "paper"])
+    si.add_argument("--seed", type=int, default=0)
+    si.add_argument("--period", default="0.01", help="controller period in s, or 'none' (continuous)")
+    si.add_argument("--transient", type=float, default=10.0, help="s excluded from the metrics (default 10)")
+    si.add_argument("--out", default="out/simulate", help="output folder")
+    si.add_argument("--json", help="also write the result JSON (config and metrics) here")
+    add_params_options(si)
+    si.set_defaults(set=None)
+
     pa = sub.add_parser("params", help="print the parameter table or save it as JSON")
     pa.add_argument("--json", help="write the parameters to this JSON file")
     add_params_options(pa)
@@ -125,6 +203,8 @@ def main(argv=None) -> int:
             return _cmd_open_loop(args)
         if args.command == "open-loop":
             return _cmd_open_loop(args)
+        if args.command == "simulate":
+            return _cmd_simulate(args)
         return _cmd_params(args)
     except (CliError, ValueError) as e:
         print(f"bikebot {args.command}: error: {e}", file=sys.stderr)

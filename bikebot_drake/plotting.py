@@ -43,3 +43,95 @@ def plot_open_loop(result):
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def _arc_length(x, y):
+    return np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+
+
+def plot_tracking(result, title: str | None = None):
+    """A closed-loop run in the manner of Fig. 6: XY path against the
+    reference, position error over time, roll and phi_b^e over arc length, and
+    the control inputs (steering angle, speed, steering rate)."""
+    r, cfg = result, result.config
+    x, y = r.get("x"), r.get("y")
+    xd, yd = r.series["reference"][0], r.series["reference"][1]
+    t = r.t
+    fig, axs = plt.subplots(2, 2, figsize=(11, 8))
+    ax = axs[0, 0]
+    ax.plot(xd, yd, "k--", lw=1, label="reference $r_d$")
+    ax.plot(x, y, lw=1.5, label="bikebot $r_{C_2}$")
+    ax.plot(x[:1], y[:1], "o", color="C0", label="start")
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m), positive to the right")
+    ax.invert_yaxis()  # frame N has Z down: Y to the right of X when seen from above
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    ax.set_title("Path (seen from above)")
+    ax = axs[0, 1]
+    ax.plot(t, r.position_error(), lw=1.2)
+    ax.axvline(cfg.transient, color="k", lw=0.8, ls=":", label=f"transient ({cfg.transient:g} s)")
+    m = r.metrics
+    if m.get("position_error_mean_m") is not None:
+        ax.axhline(
+            m["position_error_mean_m"],
+            color="C3",
+            lw=0.8,
+            label=f"mean after transient {m['position_error_mean_m']:.3f} m",
+        )
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(r"position error $\|e_p\|$ (m)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.set_title("Tracking error")
+    ax = axs[1, 0]
+    s = _arc_length(x, y)
+    ax.plot(s, np.degrees(r.get("roll")), lw=1.5, label=r"roll $\varphi_b$")
+    ax.plot(s, np.degrees(r.get("roll_e")), "--", lw=1.2, label=r"BEM $\varphi_b^e$ (Eq. 13)")
+    ax.set_xlabel("arc length (m)")
+    ax.set_ylabel("angle (deg)")
+    ax.legend(fontsize=8)
+    ax.set_title("Roll and balance equilibrium")
+    ax = axs[1, 1]
+    ax.plot(t, np.degrees(r.get("steer")), lw=1.2, label=r"steering $\phi$ (deg)")
+    ax.plot(
+        t,
+        np.degrees(r.get("steer_rate")) / 10,
+        lw=0.8,
+        alpha=0.7,
+        label=r"steering rate $\dot\phi$ (10 deg/s)",
+    )
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("steering (deg), steering rate (10 deg/s)")
+    ax2 = ax.twinx()
+    ax2.plot(t, r.get("speed"), color="C2", lw=1.2, label="speed $v_r$ (m/s)")
+    ax2.set_ylabel("speed $v_r$ (m/s)", color="C2")
+    lines = ax.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=8, loc="upper right")
+    ax.set_title("Control inputs")
+    for a in axs.ravel():
+        a.grid(alpha=0.3)
+    if title is None:
+        title = (
+            f"{cfg.scenario}, R = {cfg.radius:g} m, v = {cfg.speed:g} m/s, controller {cfg.controller}, "
+            f"{cfg.sensors} sensors, seed {cfg.seed} — {m.get('end_cause')}"
+        )
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig, path_stem) -> list:
+    """Save as PNG, PDF and SVG; return the paths."""
+    from pathlib import Path
+
+    stem = Path(path_stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in ("png", "pdf", "svg"):
+        path = stem.with_suffix(f".{ext}")
+        fig.savefig(path, dpi=150, bbox_inches="tight")
+        paths.append(path)
+    plt.close(fig)
+    return paths

@@ -29,6 +29,7 @@ from bikebot_drake.controllers.eic_laws import solve_bem
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES, BikebotPlant
 from bikebot_drake.plant import equations as eq
+from bikebot_drake.plant.bikebot import NonFiniteError
 from bikebot_drake.sensors import SensorConfig, Sensors
 from bikebot_drake.trajectories import (
     REFERENCE_NAMES,
@@ -355,6 +356,8 @@ def simulate(config: SimulationConfig) -> SimulationResult:
         simulator.AdvanceTo(config.duration)
     except EicError as err:
         outcome["cause"] = f"controller: {err}"
+    except NonFiniteError as err:
+        outcome["cause"] = f"non-finite state: {err}"
     except RuntimeError as err:
         outcome["cause"] = f"integrator: {str(err).splitlines()[0]}"
     wall = time.perf_counter() - wall

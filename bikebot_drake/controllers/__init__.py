@@ -10,6 +10,7 @@ from bikebot_drake.controllers.eic_laws import (
     EicError,
     EicGains,
     LowSpeedError,
+    NonFiniteInputError,
 )
 
 __all__ = [
@@ -24,4 +25,5 @@ __all__ = [
     "EicError",
     "EicGains",
     "LowSpeedError",
+    "NonFiniteInputError",
 ]

@@ -189,6 +189,15 @@ class LowSpeedError(EicError):
         )
 
 
+class NonFiniteInputError(EicError):
+    """The controller's state or reference input holds NaN or infinity.
+    Attributes: time (s), names (the offending components)."""
+
+    def __init__(self, names, time=None):
+        self.names = list(names)
+        super().__init__(f"non-finite controller input: {', '.join(self.names)}", time)
+
+
 #: Newton stops when |F| is below this fraction of m_b g h_b (N m).
 BEM_RELATIVE_TOLERANCE = 1e-11
 _ROLL_LIMIT = math.pi / 2 - 1e-6
@@ -417,10 +426,18 @@ def eic_control(
         0) and a dict keyed by :data:`DIAGNOSTIC_NAMES`.
 
     Raises:
+        NonFiniteInputError: NaN or infinity in state or reference.
         LowSpeedError: the speed is below ``v_min``.
         BemInfeasibleError: Eq. (13) has no solution.
     """
     speed = state[3]
+    values = np.concatenate([_value(state).ravel(), _value(reference).ravel()])
+    if not np.all(np.isfinite(values)):
+        from bikebot_drake.plant.bikebot import STATE_NAMES
+        from bikebot_drake.trajectories.source import REFERENCE_NAMES
+
+        names = [n for n, v in zip(STATE_NAMES + REFERENCE_NAMES, values, strict=False) if not np.isfinite(v)]
+        raise NonFiniteInputError(names or ["(batch)"], time)
     if np.any(_value(speed) < v_min):
         raise LowSpeedError(np.min(_value(speed)), v_min, time)
     phi_e, dphi_e, ddphi_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, guess, time)

@@ -33,6 +33,19 @@ DERIVED_NAMES = ("yaw_rate", "steering_torque", "gravity_torque", "steer_at_stop
 DERIVED_UNITS = ("rad/s", "N m (righting: > 0 pushes toward -roll)", "N m", "1", "1")
 
 BikebotState = namedview("BikebotState", STATE_NAMES)
+
+
+class NonFiniteError(FloatingPointError):
+    """A float BikebotPlant was asked for derivatives at a non-finite state or
+    actuation. Raised instead of letting NaN reach the integrator, whose
+    error control can otherwise loop without end. Attributes: time (s),
+    names (the offending state or actuation components)."""
+
+    def __init__(self, time, names):
+        self.time, self.names = time, names
+        super().__init__(f"t = {time:.3f} s: non-finite BikebotPlant input or state: {', '.join(names)}")
+
+
 BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
 BikebotDerived = namedview("BikebotDerived", DERIVED_NAMES)
 BikebotSignalsVector = namedview("BikebotSignalsVector", eq.SIGNAL_NAMES)
@@ -112,6 +125,13 @@ def BikebotPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
             u = self.get_input_port(0).Eval(context)
+            if T is float and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+                bad = [
+                    n
+                    for n, v in zip(STATE_NAMES + ACTUATION_NAMES, np.concatenate([x, u]), strict=True)
+                    if not np.isfinite(v)
+                ]
+                raise NonFiniteError(context.get_time(), bad)
             with errstate_for(T):
                 xdot = eq.plant_dynamics(self.params, x, u)
             derivatives.get_mutable_vector().SetFromVector(xdot)

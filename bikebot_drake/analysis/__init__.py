@@ -1,0 +1,1 @@
+"""Analyses: linearization (and, later, regions of attraction and switching speeds)."""
