@@ -137,6 +137,79 @@ def _cmd_simulate(args) -> int:
     return 0 if m["completed"] else 1
 
 
+def _cmd_study(args) -> int:
+    from bikebot_drake.plotting import save_figure
+    from bikebot_drake.scenarios import tracking_study as ts
+
+    if args.seeds < 1 or args.workers < 1:
+        raise CliError("--seeds and --workers must be >= 1")
+    configs = ts.study_configs(duration=args.duration, seeds=args.seeds)
+    records = ts.run_study(args.out, configs=configs, workers=args.workers)
+    rows = ts.summarize(records)
+    out = Path(args.out)
+    (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "summary.md").write_text(ts.markdown_table(rows))
+    for sensors in ("ideal", "paper"):
+        save_figure(ts.plot_study(rows, sensors), out / f"fig7_{sensors}")
+    print(ts.markdown_table(rows))
+    print(f"wrote {out / 'summary.md'}, {out / 'summary.json'}, {out}/fig7_ideal.png, {out}/fig7_paper.png")
+    return 0
+
+
+def _cmd_gains(args) -> int:
+    import numpy as np
+
+    from bikebot_drake.analysis.linearization import gain_stability_map, linearize_line
+    from bikebot_drake.controllers import EicGains
+    from bikebot_drake.plotting import plot_gain_map, save_figure
+
+    params = _params(args)
+    a0s = np.logspace(0, 3.3, args.n)
+    a1s = np.logspace(0, 2.6, args.n)
+    cont = gain_stability_map(a0s, a1s, speed=args.speed, period=None, params=params)
+    samp = gain_stability_map(a0s, a1s, speed=args.speed, period=args.period, params=params)
+    marks = [("defaults (a0=180, a1=25)", (180, 25), "o"), ("printed (a0=25, a1=180)", (25, 180), "X")]
+    fig = plot_gain_map(a0s, a1s, cont, samp, speed=args.speed, period=args.period, marks=marks)
+    paths = save_figure(fig, Path(args.out) / "gain_map")
+    for name, g in (("defaults", EicGains()), ("printed", EicGains.paper())):
+        for period in (None, args.period):
+            lin = linearize_line(params, g, speed=args.speed, period=period)
+            eigs = ", ".join(
+                f"{e.real:.3g}{e.imag:+.3g}j" for e in sorted(lin.eigenvalues, key=lambda e: e.real)
+            )
+            kind = "continuous" if period is None else f"{1 / period:g} Hz"
+            print(f"{name:9s} {kind:10s} stable={lin.stable}: {eigs}")
+    print(f"wrote {paths[0]} (also .pdf, .svg)")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    """The most complete job the project has: the open-loop fall, then the
+    paper's "8" (R = 6 m, 2.1 m/s, paper-like sensors, 60 s) under the EIC
+    controller C at 100 Hz (Fig. 6c, 6f)."""
+    out = Path(args.out)
+    ns = argparse.Namespace(
+        roll0_deg=1.0, speed=0.0, steer_deg=0.0, duration=3.0, json=None, out=str(out), set=None, params=None
+    )
+    _cmd_open_loop(ns)
+    ns = argparse.Namespace(
+        scenario="figure8",
+        radius=6.0,
+        speed=2.1,
+        duration=60.0,
+        controller="C",
+        sensors="paper",
+        seed=0,
+        period="0.01",
+        transient=10.0,
+        out=str(out / "figure8"),
+        json=None,
+        set=None,
+        params=None,
+    )
+    return _cmd_simulate(ns)
+
+
 def _cmd_params(args) -> int:
     p = _params(args)
     if args.json:
@@ -189,6 +262,21 @@ def _parser() -> argparse.ArgumentParser:
     add_params_options(si)
     si.set_defaults(set=None)
 
+    st = sub.add_parser("study", help="the paper's tracking study (Figs. 6-7); resumable")
+    st.add_argument(
+        "--out", default="out/tracking_study", help="output folder (runs are kept; rerun resumes)"
+    )
+    st.add_argument("--duration", type=float, default=60.0, help="s per run (default 60)")
+    st.add_argument("--seeds", type=int, default=4, help="seeded runs per condition (default 4)")
+    st.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+
+    ga = sub.add_parser("gains", help="map of roll gains (a0, a1) that stabilise straight-line motion")
+    ga.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
+    ga.add_argument("--period", type=float, default=0.01, help="controller period for the sampled map, s")
+    ga.add_argument("--n", type=int, default=25, help="grid points per axis (default 25)")
+    ga.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
+    add_params_options(ga)
+
     pa = sub.add_parser("params", help="print the parameter table or save it as JSON")
     pa.add_argument("--json", help="write the parameters to this JSON file")
     add_params_options(pa)
@@ -199,12 +287,15 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "demo":
-            args.roll0_deg, args.speed, args.steer_deg, args.duration, args.json = 1.0, 0.0, 0.0, 3.0, None
-            return _cmd_open_loop(args)
+            return _cmd_demo(args)
         if args.command == "open-loop":
             return _cmd_open_loop(args)
         if args.command == "simulate":
             return _cmd_simulate(args)
+        if args.command == "study":
+            return _cmd_study(args)
+        if args.command == "gains":
+            return _cmd_gains(args)
         return _cmd_params(args)
     except (CliError, ValueError) as e:
         print(f"bikebot {args.command}: error: {e}", file=sys.stderr)

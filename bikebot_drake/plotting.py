@@ -135,3 +135,27 @@ def save_figure(fig, path_stem) -> list:
         paths.append(path)
     plt.close(fig)
     return paths
+
+
+def plot_gain_map(a0s, a1s, stable_continuous, stable_sampled, *, speed: float, period: float, marks=None):
+    """Which roll gains (a0, a1) give a stable straight-line loop at ``speed``,
+    continuous-time and sampled every ``period`` (zero-order hold)."""
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
+    for ax, stable, title in zip(
+        axs,
+        (stable_continuous, stable_sampled),
+        ("continuous-time controller", f"sampled at {1 / period:g} Hz (ZOH)"),
+        strict=True,
+    ):
+        ax.pcolormesh(a0s, a1s, stable.astype(float), cmap="RdYlGn", vmin=0, vmax=1, shading="nearest")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$a_0$ (1/s$^2$)")
+        ax.set_title(f"{title}, v = {speed:g} m/s\n(green: stable, red: unstable)")
+        for label, (a0, a1), style in marks or []:
+            ax.plot(a0, a1, style, ms=9, mec="k", label=label)
+        if marks:
+            ax.legend(fontsize=8, loc="lower right")
+    axs[0].set_ylabel(r"$a_1$ (1/s)")
+    fig.tight_layout()
+    return fig

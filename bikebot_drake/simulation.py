@@ -298,6 +298,8 @@ def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float)
         "position_error_max_m": stat(np.max, e),
         "roll_error_max_deg": stat(np.max, roll_err),
         "roll_error_mean_deg": stat(np.mean, roll_err),
+        "roll_error_std_deg": stat(np.std, roll_err),
+        "samples": int(mask.sum()),
         "steer_max_deg": stat(np.max, np.degrees(np.abs(result.get("steer")))),
         "saturated_fraction": stat(np.mean, result.get("saturated")),
         "fell": cause == "fell",

@@ -366,3 +366,42 @@ def test_saturation_is_reported():
     )
     assert r.metrics["saturated_fraction"] > 0
     assert np.abs(r.get("steer_rate")).max() <= 0.3 + 1e-12
+
+
+def test_config_and_result_round_trip(tmp_path):
+    from bikebot_drake.simulation import SimulationResult
+
+    cfg = SimulationConfig(
+        scenario="line",
+        duration=1.0,
+        gains=EicGains(a0=150.0),
+        params=P.replace(m_b=50.0),
+        sensors="paper",
+        seed=5,
+    )
+    assert SimulationConfig.from_json(cfg.to_json()) == cfg
+    with pytest.raises(ValueError, match="SimulationConfig has no field 'colour'"):
+        SimulationConfig.from_dict({"colour": "red"})
+    r = simulate(cfg)
+    r.save(tmp_path)
+    back = SimulationResult.load(tmp_path)
+    assert back.config == cfg and back.metrics == r.metrics
+    np.testing.assert_array_equal(back.get("roll"), r.get("roll"))
+    with pytest.raises(KeyError, match="no series 'rol'"):
+        r.get("rol")
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(scenario="spiral"), r"SimulationConfig\.scenario must be one of"),
+        (dict(sensors="perfect"), r"SimulationConfig\.sensors must be one of"),
+        (dict(duration=0.0), r"SimulationConfig\.duration must be a finite number > 0"),
+        (dict(period=-0.01), r"SimulationConfig\.period must be None or > 0 s"),
+        (dict(seed=-1), r"SimulationConfig\.seed must be an integer >= 0"),
+        (dict(speed=9.0), r"exceeds BikebotParams\.v_max"),
+    ],
+)
+def test_bad_configs_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SimulationConfig(**kwargs)

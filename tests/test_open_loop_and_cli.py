@@ -93,3 +93,74 @@ def test_bad_options_exit_2_with_one_line(argv, message, tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_simulate_cli_writes_results_and_routes_gains_and_params(tmp_path):
+    out = tmp_path / "sim"
+    rc = main(
+        [
+            "simulate",
+            "--scenario",
+            "line",
+            "--speed",
+            "1.7",
+            "--duration",
+            "3",
+            "--transient",
+            "1",
+            "--set",
+            "a0=150",
+            "--set",
+            "m_b=50",
+            "--out",
+            str(out),
+            "--json",
+            str(tmp_path / "r.json"),
+        ]
+    )
+    assert rc == 0
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["config"]["gains"]["a0"] == 150.0 and data["config"]["params"]["m_b"] == 50.0
+    assert data["metrics"]["completed"] and data["metrics"]["position_error_mean_m"] < 0.5
+    for name in ("tracking.png", "tracking.pdf", "tracking.svg", "series.npz"):
+        assert (out / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["simulate", "--radius", "-3"], "SimulationConfig.radius must be a finite number > 0"),
+        (["simulate", "--set", "a1=0"], "EicGains.a1 must be a finite number > 0"),
+        (["simulate", "--period", "fast"], "--period: 'fast' is neither a number"),
+        (["simulate", "--radius", "1", "--scenario", "circle"], "needs a steering angle"),
+        (["study", "--seeds", "0"], "--seeds and --workers must be >= 1"),
+    ],
+)
+def test_simulate_bad_options_exit_2_with_one_line(argv, message, tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "bikebot_drake.cli", *argv, "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_study_resumes_without_rerunning_finished_runs(tmp_path):
+    from bikebot_drake.scenarios import tracking_study as ts
+    from bikebot_drake.simulation import SimulationConfig
+
+    configs = [
+        SimulationConfig(scenario="line", speed=2.1, duration=2.0, transient=0.5, seed=s) for s in (0, 1)
+    ]
+    first = ts.run_study(tmp_path, configs=configs[:1], workers=1, progress=False)
+    marker = tmp_path / "runs" / f"{ts.run_key(configs[0])}.json"
+    stamp = marker.stat().st_mtime_ns
+    both = ts.run_study(tmp_path, configs=configs, workers=1, progress=False)
+    assert marker.stat().st_mtime_ns == stamp  # the finished run was not redone
+    assert both[0] == first[0] and len(both) == 2
+    rows = ts.summarize(both)
+    assert rows[0]["runs"] == 2 and rows[0]["position_error_mean_m"] > 0
+    assert "| line | - | 2.1 |" in ts.markdown_table(rows)
