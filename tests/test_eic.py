@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import DiagramBuilder
 
 from bikebot_drake.analysis.linearization import (
@@ -405,3 +406,27 @@ def test_config_and_result_round_trip(tmp_path):
 def test_bad_configs_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SimulationConfig(**kwargs)
+
+
+@pytest.mark.parametrize("period", [None, 0.01])
+def test_controller_converts_to_autodiff_with_exact_derivatives(period):
+    from pydrake.autodiffutils import InitializeAutoDiff
+    from pydrake.systems.analysis import Simulator_
+
+    x = np.array([0.1, -0.2, 0.05, 2.0, 0.1, 0.1, 0.01, 0.02, 0.3])
+    ref = line_reference(2.0)
+    ad = EicController(P, EicGains(), period=period).ToAutoDiffXd()
+    ctx = ad.CreateDefaultContext()
+    ad.GetInputPort("state").FixValue(ctx, InitializeAutoDiff(x).ravel())
+    ad.GetInputPort("reference").FixValue(ctx, np.array([AutoDiffXd(r) for r in ref]))
+    if period is not None:
+        Simulator_[AutoDiffXd](ad, ctx).AdvanceTo(0.001)  # take the first sample
+    u = ad.GetOutputPort("actuation").Eval(ctx)
+    jac = np.array([ui.derivatives() for ui in u[:2]])
+    h = 1e-4  # the BEM is solved to 1e-11 relative: smaller steps difference its tolerance
+
+    def f(z):
+        return eic_control(P, EicGains(), z, ref)[0][:2]
+
+    fd = np.column_stack([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(9)])
+    np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-5)

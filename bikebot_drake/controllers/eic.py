@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 try:
@@ -16,6 +17,7 @@ from bikebot_drake.controllers.eic_laws import (
     DIAGNOSTIC_NAMES,
     V_MIN,
     EicGains,
+    _value,
     eic_control,
 )
 from bikebot_drake.params import BikebotParams
@@ -74,8 +76,22 @@ def EicController_(T):
             n_u, n_d = len(ACTUATION_NAMES), len(DIAGNOSTIC_NAMES)
             self._n_u, self._n_d = n_u, n_d
             if period is None:
-                self.DeclareVectorOutputPort("actuation", n_u, self._calc_actuation_continuous)
-                self.DeclareVectorOutputPort("diagnostics", n_d, self._calc_diagnostics_continuous)
+                # One evaluation per context change feeds both outputs.
+                self._cache = self.DeclareCacheEntry(
+                    "eic_control",
+                    ValueProducer(
+                        allocate=AbstractValue.Make(BasicVector_[T](n_u + n_d)).Clone,
+                        calc=self._calc_cache,
+                    ),
+                    {self._state_port.ticket(), self._ref_port.ticket(), self.time_ticket()},
+                )
+                deps = {self._cache.ticket()}
+                self.DeclareVectorOutputPort(
+                    "actuation", n_u, self._calc_actuation_continuous, prerequisites_of_calc=deps
+                )
+                self.DeclareVectorOutputPort(
+                    "diagnostics", n_d, self._calc_diagnostics_continuous, prerequisites_of_calc=deps
+                )
             else:
                 # Discrete state: held actuation, held diagnostics, BEM warm start.
                 self._xd = self.DeclareDiscreteState(BasicVector_[T](np.zeros(n_u + n_d + 1)))
@@ -105,24 +121,27 @@ def EicController_(T):
             u, diag = eic_control(self.params, self.gains, x, ref, guess=guess, time=t, v_min=self.v_min)
             return u, np.array([diag[k] for k in DIAGNOSTIC_NAMES])
 
+        def _calc_cache(self, context, value):
+            u, d = self._evaluate(context)
+            value.get_mutable_value().SetFromVector(np.concatenate([u, d]))
+
         def _calc_actuation_continuous(self, context, output):
-            output.SetFromVector(self._evaluate(context)[0])
+            output.SetFromVector(self._cache.Eval(context).CopyToVector()[: self._n_u])
 
         def _calc_diagnostics_continuous(self, context, output):
-            output.SetFromVector(self._evaluate(context)[1])
+            output.SetFromVector(self._cache.Eval(context).CopyToVector()[self._n_u :])
 
         def _update(self, context, discrete_state):
-            held = context.get_discrete_state(self._xd).value()
-            warm = held[-1]
-            guess = warm if held.any() else None  # the first sample has no warm start
+            held = _value(context.get_discrete_state(self._xd).CopyToVector())
+            guess = held[-1] if held.any() else None  # the first sample has no warm start
             u, d = self._evaluate(context, guess)
             discrete_state.set_value(self._xd, np.concatenate([u, d, [d[0]]]))
 
         def _calc_actuation_held(self, context, output):
-            output.SetFromVector(context.get_discrete_state(self._xd).value()[: self._n_u])
+            output.SetFromVector(context.get_discrete_state(self._xd).CopyToVector()[: self._n_u])
 
         def _calc_diagnostics_held(self, context, output):
-            held = context.get_discrete_state(self._xd).value()
+            held = context.get_discrete_state(self._xd).CopyToVector()
             output.SetFromVector(held[self._n_u : self._n_u + self._n_d])
 
     return Impl
