@@ -210,6 +210,49 @@ def _cmd_demo(args) -> int:
     return _cmd_simulate(ns)
 
 
+def _cmd_orbit_feasibility(args) -> int:
+    import math
+
+    from bikebot_drake.controllers.gyro_laws import (
+        OrbitGains,
+        max_orbit_amplitude,
+        momentum_for_orbit,
+        orbit_requirements,
+    )
+    from bikebot_drake.plotting import plot_orbit_feasibility, save_figure
+
+    p = _params(args)
+    g = OrbitGains(b=args.b, amplitude=math.radians(args.amplitude_deg))
+    H = p.I_z * p.omega_s
+    A = max_orbit_amplitude(p, g)
+    req = orbit_requirements(p, g)
+    need = momentum_for_orbit(p, g)
+    print(f"flywheel momentum I_z omega_s = {H:.3f} N m s, orbit b = {g.b:g} m/s^2")
+    print(f"largest holdable roll amplitude: {math.degrees(A):.3f} deg")
+    if req.feasible:
+        print(
+            f"orbit of {args.amplitude_deg:g} deg: feasible; pivot up to {math.degrees(req.pivot_max):.1f} deg, "
+            f"rate {req.pivot_rate_max:.2f} rad/s, acceleration {req.pivot_accel_max:.2f} rad/s^2"
+        )
+    else:
+        print(
+            f"orbit of {args.amplitude_deg:g} deg: NOT feasible (needs |sin phi_w| up to "
+            f"{req.sin_pivot_max:.2f}, pivot rate {req.pivot_rate_max:.3g} rad/s)"
+        )
+    print(
+        f"momentum needed for {args.amplitude_deg:g} deg within Eq. (21): {need:.2f} N m s "
+        f"({need / H:.2f} x this flywheel; omega_s = {need / p.I_z * 60 / (2 * math.pi):.0f} rpm at this I_z)"
+    )
+    s50 = math.sin(math.radians(50.0))
+    H50 = req.sin_pivot_max * H / s50 if math.isfinite(req.sin_pivot_max) else float("nan")
+    print(f"momentum for the pivot swing of +-50 deg that Sec. 4.2 reports at this orbit: {H50:.2f} N m s")
+    paths = save_figure(
+        plot_orbit_feasibility(p, paper_amplitude=g.amplitude), Path(args.out) / "orbit_feasibility"
+    )
+    print(f"wrote {paths[0]} (also .pdf, .svg)")
+    return 0
+
+
 def _cmd_params(args) -> int:
     p = _params(args)
     if args.json:
@@ -277,6 +320,14 @@ def _parser() -> argparse.ArgumentParser:
     ga.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
     add_params_options(ga)
 
+    of = sub.add_parser("orbit-feasibility", help="which stationary roll orbits the gyro can hold (Eq. 21)")
+    of.add_argument("--b", type=float, default=1.0, help="orbit parameter b of Eq. (30), m/s^2 (default 1)")
+    of.add_argument(
+        "--amplitude-deg", type=float, default=2.0, help="orbit to check, deg (default 2, Fig. 10)"
+    )
+    of.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
+    add_params_options(of)
+
     pa = sub.add_parser("params", help="print the parameter table or save it as JSON")
     pa.add_argument("--json", help="write the parameters to this JSON file")
     add_params_options(pa)
@@ -296,6 +347,8 @@ def main(argv=None) -> int:
             return _cmd_study(args)
         if args.command == "gains":
             return _cmd_gains(args)
+        if args.command == "orbit-feasibility":
+            return _cmd_orbit_feasibility(args)
         return _cmd_params(args)
     except (CliError, ValueError) as e:
         print(f"bikebot {args.command}: error: {e}", file=sys.stderr)

@@ -159,3 +159,50 @@ def plot_gain_map(a0s, a1s, stable_continuous, stable_sampled, *, speed: float, 
     axs[0].set_ylabel(r"$a_1$ (1/s)")
     fig.tight_layout()
     return fig
+
+
+def plot_orbit_feasibility(p, bs=(0.5, 1.0, 2.0, 4.0), paper_amplitude=None, momenta=None):
+    """Largest roll amplitude of the orbit O_b that the gyro can hold within
+    Eq. (21), against flywheel momentum I_z omega_s, for several b; Table 1's
+    momentum and the paper's orbit (Fig. 10) marked."""
+    import math
+
+    from bikebot_drake.controllers.gyro_laws import OrbitGains, max_orbit_amplitude, momentum_for_orbit
+
+    H0 = p.I_z * p.omega_s
+    momenta = np.linspace(0.25 * H0, 4 * H0, 40) if momenta is None else momenta
+    A_paper = math.radians(2.0) if paper_amplitude is None else paper_amplitude
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for b in bs:
+        g = OrbitGains(b=b)
+        amps = [math.degrees(max_orbit_amplitude(p.replace(omega_s=H / p.I_z), g, tol=1e-5)) for H in momenta]
+        ax.plot(momenta, amps, lw=1.8, label=f"b = {b:g} m/s$^2$")
+    H_need = momentum_for_orbit(p, OrbitGains(b=1.0), A_paper)
+    ax.axvline(H0, color="k", ls="--", lw=1, label=f"Table 1: $I_z\\omega_s$ = {H0:.2f} N m s")
+    ax.axhline(
+        math.degrees(A_paper),
+        color="C3",
+        ls=":",
+        lw=1,
+        label=f"paper's orbit (Fig. 10): {math.degrees(A_paper):g} deg",
+    )
+    ax.plot(
+        [H_need],
+        [math.degrees(A_paper)],
+        "o",
+        color="C3",
+        mec="k",
+        label=f"needed at b = 1: {H_need:.1f} N m s",
+    )
+    ax.set_xlabel(r"flywheel momentum $I_z\omega_s$ (N m s)")
+    ax.set_ylabel("largest holdable roll amplitude (deg)")
+    ax.set_title(
+        r"Orbits $\mathcal{O}_b$ the gyro can hold within Eq. (21) "
+        f"($\\varphi_w^{{max}}$ = {math.degrees(p.phi_w_max):.0f} deg, "
+        f"$u_w^{{max}}$ = {p.u_w_max:g} rad/s, $\\gamma_w^{{max}}$ = {p.gamma_w_max:g} rad/s$^2$)",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -164,3 +164,12 @@ def test_study_resumes_without_rerunning_finished_runs(tmp_path):
     rows = ts.summarize(both)
     assert rows[0]["runs"] == 2 and rows[0]["position_error_mean_m"] > 0
     assert "| line | - | 2.1 |" in ts.markdown_table(rows)
+
+
+def test_orbit_feasibility_cli(tmp_path, capsys):
+    assert main(["orbit-feasibility", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "orbit of 2 deg: NOT feasible" in out  # Table 1 cannot hold Fig. 10's orbit
+    assert (tmp_path / "orbit_feasibility.png").stat().st_size > 0
+    assert main(["orbit-feasibility", "--set", "omega_s=400", "--out", str(tmp_path)]) == 0
+    assert "orbit of 2 deg: feasible" in capsys.readouterr().out

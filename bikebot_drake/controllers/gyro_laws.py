@@ -1,0 +1,279 @@
+"""The gyrobalancer laws (paper Secs. 3.2-3.3), written once.
+
+Functions over numpy-style values (floats, batches, AutoDiffXd), for the
+gyrobalancer controller, sweeps and analyses:
+
+- :func:`pivot_rate_bounds`: f_wc^-(phi_w) <= u_w <= f_wc^+(phi_w) of
+  Eq. (21), with the READING-NOTES form sqrt(2 gamma (phi_w^max - phi_w))
+  near the stop (the largest rate that can still be braked in time).
+- :func:`gyro_enhanced_tracking`: u_w^0 of Eq. (22), with g_w^-1 g_psi, and
+  the corrected steering law of Eq. (23); d_0 and d-bar_0.
+- :func:`orbital_energy`, :func:`orbital_law`, :func:`orbital_lyapunov`:
+  the stationary orbital balance of Eqs. (28)-(31) with the readings of
+  READING-NOTES (the factor b in E; gamma = g / (b I_z omega_s);
+  xi_3 = sin(phi_w); u_g = cos(phi_w) u_w).
+- :func:`orbit_requirements`, :func:`max_orbit_amplitude`,
+  :func:`momentum_for_orbit`: what the orbit O_b of amplitude A asks of the
+  pivot, and which orbits a flywheel can hold within Eq. (21).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bikebot_drake._math import where
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import equations as eq
+
+# ---------------------------------------------------------------------------
+# Pivot limits: Eq. (21)
+# ---------------------------------------------------------------------------
+
+
+def pivot_rate_upper_bound(p: BikebotParams, pivot):
+    """f_wc^+(phi_w) (rad/s): u_w^max up to phi_w1 = phi_w^max - (u_w^max)^2 /
+    (2 gamma_w^max), then sqrt(2 gamma_w^max (phi_w^max - phi_w)), and 0 at or
+    beyond the stop. Continuous at phi_w1."""
+    room = p.phi_w_max - pivot
+    braking = np.sqrt(2 * p.gamma_w_max * where(room > 0, room, 0 * room))
+    return where(braking < p.u_w_max, braking, p.u_w_max + 0 * braking)
+
+
+def pivot_rate_bounds(p: BikebotParams, pivot):
+    """(f_wc^-(phi_w), f_wc^+(phi_w)) of Eq. (21), rad/s; f_wc^- = -f_wc^+(-phi_w)."""
+    return -pivot_rate_upper_bound(p, -pivot), pivot_rate_upper_bound(p, pivot)
+
+
+# ---------------------------------------------------------------------------
+# Gyro-enhanced tracking: Eqs. (16)-(24)
+# ---------------------------------------------------------------------------
+
+
+def gyro_enhanced_tracking(p: BikebotParams, state, u_psi_int, u_psi_ext):
+    """Controller C-bar's gyro and steering laws, Eqs. (22)-(23).
+
+    With d_0 = u_psi^int - u_psi^ext (Eq. 19) and k = g_psi / g_w (so that a
+    pivot rate u_w changes the needed yaw acceleration by -u_w / k):
+
+        u_w^0 = sign(k d_0) min(|k| (|d_0| - eps_d), |f_wc^+-(phi_w)|)  if |d_0| > eps_d,
+        u_w^0 = 0                                                        otherwise,
+        u-bar_psi^int = u_psi^int - g_w u_w^0 / g_psi,
+        d-bar_0 = d_0 - g_w u_w^0 / g_psi,
+
+    using f_wc^+ for a positive u_w^0 and f_wc^- for a negative one.
+
+    Returns:
+        (u_w0, u_psi_bar, d_0, d_bar_0) in (rad/s, rad/s^2, rad/s^2, rad/s^2).
+    """
+    speed, steer, roll, roll_rate, pivot = state[3], state[5], state[6], state[7], state[8]
+    w = eq.yaw_rate(p, speed, steer, roll)
+    g_w = eq.gyro_gain(p, roll, roll_rate, w, pivot)
+    g_psi = eq.yaw_accel_gain(p, roll)
+    d_0 = u_psi_int - u_psi_ext
+    k = g_psi / g_w
+    lo, hi = pivot_rate_bounds(p, pivot)
+    want = k * (np.abs(d_0) - p.eps_d)
+    positive = k * d_0 > 0
+    bound = where(positive, hi, -lo)
+    magnitude = where(np.abs(want) < bound, np.abs(want), bound)
+    u_w0 = where(np.abs(d_0) > p.eps_d, where(positive, magnitude, -magnitude), 0 * d_0)
+    correction = g_w * u_w0 / g_psi
+    return u_w0, u_psi_int - correction, d_0, d_0 - correction
+
+
+# ---------------------------------------------------------------------------
+# Stationary orbital balance: Eqs. (28)-(31)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OrbitGains:
+    """Parameters of the orbital law of Eq. (31).
+
+    Args:
+        b: orbit parameter of Eq. (30), m/s^2 (> 0): on O_b the roll obeys
+            xi_2' = -(b / h_b) sin(xi_1), a pendulum of angular frequency
+            sqrt(b / h_b). The paper uses b = 1.
+        amplitude: desired roll amplitude xi_1^* of the orbit, rad (>= 0;
+            0 asks for the upright equilibrium, E_d = 0).
+        kappa_1, kappa_2: gains of Eq. (31), > 0.
+    """
+
+    b: float = 1.0
+    amplitude: float = math.radians(2.0)
+    kappa_1: float = 1.0
+    kappa_2: float = 1.0
+
+    def __post_init__(self):
+        for name in ("b", "kappa_1", "kappa_2"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"OrbitGains.{name} must be a finite number > 0, got {v!r}")
+        a = self.amplitude
+        if not (isinstance(a, (int, float)) and math.isfinite(a) and 0 <= a < math.pi / 2):
+            raise ValueError(f"OrbitGains.amplitude must lie in [0, pi/2) rad, got {a!r}")
+
+
+def orbit_constants(p: BikebotParams, g: OrbitGains):
+    """(L, gamma) of Eq. (31): L = (g + b) m_b h_b^2 / (I_z omega_s b) (s) and
+    gamma = g / (b I_z omega_s) (READING-NOTES; printed with L for I_z)."""
+    momentum = p.I_z * p.omega_s
+    if momentum <= 0:
+        raise ValueError("the orbital law needs a spinning flywheel: BikebotParams.I_z * omega_s must be > 0")
+    L = (p.g + g.b) * p.m_b * p.h_b**2 / (momentum * g.b)
+    return L, p.g / (g.b * momentum)
+
+
+def orbital_energy(p: BikebotParams, g: OrbitGains, roll, roll_rate):
+    """E(xi) = 0.5 m_b h_b^2 xi_2^2 + m_b h_b b (1 - cos xi_1) (J per m/s^2 of
+    b: the factor b of READING-NOTES), and E_d = m_b h_b b (1 - cos xi_1^*)."""
+    E = 0.5 * p.m_b * p.h_b**2 * roll_rate**2 + p.m_b * p.h_b * g.b * (1 - np.cos(roll))
+    E_d = p.m_b * p.h_b * g.b * (1 - math.cos(g.amplitude))
+    return E, E_d
+
+
+def orbital_law(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot, *, gamma: float | None = None):
+    """u_g of Eq. (31) and the pivot rate u_w = u_g / cos(phi_w).
+
+        v_g = xi_2 Delta E + gamma kappa_1 (xi_3 + L xi_2),
+        u_g = (L b / h_b) (sin xi_1 + kappa_2 v_g),
+
+    with xi = (roll, roll rate, sin(pivot)). Near the pivot's +-90 deg the
+    division by cos(phi_w) is guarded: |cos| is floored at 0.05 (the rate
+    limits of Eq. 21 cut in long before).
+
+    ``gamma`` overrides the READING-NOTES value g / (b I_z omega_s), so the
+    printed reading g / (b L omega_s) can be tried.
+
+    Returns:
+        (u_w, u_g, v_g) in (rad/s, 1/s, J/s).
+    """
+    L, gamma_rn = orbit_constants(p, g)
+    gamma = gamma_rn if gamma is None else gamma
+    E, E_d = orbital_energy(p, g, roll, roll_rate)
+    xi3 = np.sin(pivot)
+    v_g = roll_rate * (E - E_d) + gamma * g.kappa_1 * (xi3 + L * roll_rate)
+    u_g = L * g.b / p.h_b * (np.sin(roll) + g.kappa_2 * v_g)
+    c = np.cos(pivot)
+    c = where(np.abs(c) < 0.05, 0.05 + 0 * c, c)
+    return u_g / c, u_g, v_g
+
+
+def orbital_lyapunov(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot):
+    """V1 of Appendix C: 0.5 Delta E^2 + 0.5 kappa_1 (xi_3 + L xi_2)^2."""
+    L, _ = orbit_constants(p, g)
+    E, E_d = orbital_energy(p, g, roll, roll_rate)
+    return 0.5 * (E - E_d) ** 2 + 0.5 * g.kappa_1 * (np.sin(pivot) + L * roll_rate) ** 2
+
+
+def simplified_roll_dynamics(p: BikebotParams, roll, u_g):
+    """xi_2' of the simplified model Eq. (29): (g / h_b) sin xi_1 -
+    I_z omega_s u_g / (m_b h_b^2) (rad/s^2)."""
+    return p.g / p.h_b * np.sin(roll) - p.I_z * p.omega_s / (p.m_b * p.h_b**2) * u_g
+
+
+# ---------------------------------------------------------------------------
+# Orbit feasibility
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OrbitRequirement:
+    """What holding the orbit O_b of roll amplitude A asks of the pivot, on
+    the orbit (xi_3 + L xi_2 = 0, the invariant set of Lemma 2).
+
+    pivot_max: largest |phi_w| (rad; nan when |sin phi_w| would exceed 1).
+    pivot_rate_max: largest |u_w| (rad/s).
+    pivot_accel_max: largest |phi_w''| (rad/s^2).
+    sin_pivot_max: largest |sin phi_w| = L A_rate, with A_rate the largest
+        roll rate on the orbit (the READING-NOTES estimate).
+    roll_rate_max: rad/s.
+    feasible: within phi_w^max, u_w^max and gamma_w^max.
+    """
+
+    amplitude: float
+    pivot_max: float
+    pivot_rate_max: float
+    pivot_accel_max: float
+    sin_pivot_max: float
+    roll_rate_max: float
+    feasible: bool
+
+
+def orbit_requirements(p: BikebotParams, g: OrbitGains, amplitude: float | None = None, n: int = 721):
+    """Sample the orbit of amplitude A (default ``g.amplitude``) and return
+    the pivot's angle, rate and acceleration it needs (OrbitRequirement).
+
+    On O_b (Eq. 30) the roll is a pendulum: xi_2^2 = 2 (b / h_b)
+    (cos xi_1 - cos A). On O_g, sin(phi_w) = -L xi_2, so u_g = L (b / h_b)
+    sin xi_1, u_w = u_g / cos(phi_w), and phi_w'' = d u_w / dt.
+    """
+    A = g.amplitude if amplitude is None else float(amplitude)
+    L, _ = orbit_constants(p, g)
+    w = g.b / p.h_b
+    roll = A * np.sin(np.linspace(-np.pi / 2, np.pi / 2, n))
+    rate = np.sqrt(np.maximum(2 * w * (np.cos(roll) - math.cos(A)), 0.0))
+    s = L * rate
+    rate_max = float(rate.max()) if A > 0 else 0.0
+    if s.max() >= 1.0:
+        return OrbitRequirement(A, math.nan, math.inf, math.inf, float(s.max()), rate_max, False)
+    c = np.sqrt(1 - s**2)
+    u_g = L * w * np.sin(roll)
+    u_w = u_g / c
+    # phi_w'' = d/dt (u_g / c), with sin(phi_w) = -L xi_2, (sin phi_w)' = u_g,
+    # d u_g/dt = L w cos(xi_1) xi_2 and d c/dt = -sin(phi_w) u_g / c:
+    # phi_w'' = L xi_2 (w cos(xi_1) / c - u_g^2 / c^3), the same magnitude on
+    # both halves of the orbit (xi_2 = +-rate).
+    accel = L * rate * (w * np.cos(roll) / c - u_g**2 / c**3)
+    pivot = np.arcsin(s)
+    req = OrbitRequirement(
+        amplitude=A,
+        pivot_max=float(pivot.max()),
+        pivot_rate_max=float(np.abs(u_w).max()),
+        pivot_accel_max=float(np.abs(accel).max()),
+        sin_pivot_max=float(s.max()),
+        roll_rate_max=rate_max,
+        feasible=bool(
+            pivot.max() <= p.phi_w_max
+            and np.abs(u_w).max() <= p.u_w_max
+            and np.abs(accel).max() <= p.gamma_w_max
+        ),
+    )
+    return req
+
+
+def max_orbit_amplitude(p: BikebotParams, g: OrbitGains, tol: float = 1e-6) -> float:
+    """Largest roll amplitude (rad) whose orbit the flywheel can hold within
+    Eq. (21) (bisection on :func:`orbit_requirements`; 0 if none)."""
+    lo, hi = 0.0, math.radians(45.0)
+    if orbit_requirements(p, g, hi).feasible:
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if orbit_requirements(p, g, mid).feasible else (lo, mid)
+    return lo
+
+
+def momentum_for_orbit(p: BikebotParams, g: OrbitGains, amplitude: float | None = None) -> float:
+    """Smallest flywheel momentum I_z omega_s (N m s) that holds the orbit of
+    ``amplitude`` (default g.amplitude) within Eq. (21), at the given I_z
+    (omega_s scaled)."""
+    A = g.amplitude if amplitude is None else amplitude
+
+    def ok(h):
+        return orbit_requirements(p.replace(omega_s=h / p.I_z), g, A).feasible
+
+    lo, hi = 1e-3, 1.0
+    while not ok(hi):
+        lo, hi = hi, hi * 2
+        if hi > 1e5:
+            raise ValueError(
+                f"no flywheel momentum below 1e5 N m s holds an orbit of {math.degrees(A):.2f} deg"
+            )
+    for _ in range(60):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
