@@ -231,7 +231,8 @@ def _cmd_orbit_feasibility(args) -> int:
     print(f"largest holdable roll amplitude: {math.degrees(A):.3f} deg")
     if req.feasible:
         print(
-            f"orbit of {args.amplitude_deg:g} deg: feasible; pivot up to {math.degrees(req.pivot_max):.1f} deg, "
+            f"orbit of {args.amplitude_deg:g} deg: feasible; "
+            f"pivot up to {math.degrees(req.pivot_max):.1f} deg, "
             f"rate {req.pivot_rate_max:.2f} rad/s, acceleration {req.pivot_accel_max:.2f} rad/s^2"
         )
     else:
