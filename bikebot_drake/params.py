@@ -89,11 +89,7 @@ class BikebotParams:
         Raises:
             ValueError: a name is not a field, or a value is not physical.
         """
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(changes) - names)
-        if unknown:
-            raise ValueError(f"BikebotParams has no field {unknown[0]!r}; fields are {sorted(names)}")
-        return dataclasses.replace(self, **changes)
+        return replace_checked(self, changes)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -121,6 +117,15 @@ class BikebotParams:
     @classmethod
     def load(cls, path) -> BikebotParams:
         return cls.from_json(Path(path).read_text())
+
+
+def replace_checked(obj, changes: dict):
+    """dataclasses.replace that names an unknown field in a ValueError."""
+    names = {f.name for f in dataclasses.fields(obj)}
+    unknown = sorted(set(changes) - names)
+    if unknown:
+        raise ValueError(f"{type(obj).__name__} has no field {unknown[0]!r}; fields are {sorted(names)}")
+    return dataclasses.replace(obj, **changes)
 
 
 def units() -> dict:

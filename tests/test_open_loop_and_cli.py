@@ -81,6 +81,11 @@ def test_set_and_params_file_reach_the_run(tmp_path):
         (["open-loop", "--set", "m_b=heavy"], "--set m_b: 'heavy' is not a number"),
         (["open-loop", "--duration", "-1"], "OpenLoopConfig.duration must be > 0 s"),
         (["open-loop", "--params", "/nonexistent.json"], "--params: no such file"),
+        (["simulate", "--radius", "-3"], "SimulationConfig.radius must be a finite number > 0"),
+        (["simulate", "--set", "a1=0"], "EicGains.a1 must be a finite number > 0"),
+        (["simulate", "--period", "fast"], "--period: 'fast' is neither a number"),
+        (["simulate", "--radius", "1", "--scenario", "circle"], "needs a steering angle"),
+        (["study", "--seeds", "0"], "--seeds and --workers must be >= 1"),
     ],
 )
 def test_bad_options_exit_2_with_one_line(argv, message, tmp_path):
@@ -124,28 +129,6 @@ def test_simulate_cli_writes_results_and_routes_gains_and_params(tmp_path):
     assert data["metrics"]["completed"] and data["metrics"]["position_error_mean_m"] < 0.5
     for name in ("tracking.png", "tracking.pdf", "tracking.svg", "series.npz"):
         assert (out / name).stat().st_size > 0
-
-
-@pytest.mark.parametrize(
-    "argv,message",
-    [
-        (["simulate", "--radius", "-3"], "SimulationConfig.radius must be a finite number > 0"),
-        (["simulate", "--set", "a1=0"], "EicGains.a1 must be a finite number > 0"),
-        (["simulate", "--period", "fast"], "--period: 'fast' is neither a number"),
-        (["simulate", "--radius", "1", "--scenario", "circle"], "needs a steering angle"),
-        (["study", "--seeds", "0"], "--seeds and --workers must be >= 1"),
-    ],
-)
-def test_simulate_bad_options_exit_2_with_one_line(argv, message, tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "bikebot_drake.cli", *argv, "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr
 
 
 def test_study_resumes_without_rerunning_finished_runs(tmp_path):

@@ -19,6 +19,7 @@ The pieces, in the order the controller uses them:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -26,7 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
-from bikebot_drake.params import BikebotParams
+from bikebot_drake.params import BikebotParams, replace_checked
 from bikebot_drake.plant import equations as eq
 
 # ---------------------------------------------------------------------------
@@ -74,17 +75,9 @@ class EicGains:
         return cls(a0=25.0, a1=180.0)
 
     def replace(self, **changes) -> EicGains:
-        import dataclasses
-
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(changes) - names)
-        if unknown:
-            raise ValueError(f"EicGains has no field {unknown[0]!r}; fields are {sorted(names)}")
-        return dataclasses.replace(self, **changes)
+        return replace_checked(self, changes)
 
     def to_dict(self) -> dict:
-        import dataclasses
-
         return dataclasses.asdict(self)
 
     def tracking_poles(self) -> np.ndarray:
