@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format graphviz setup clean
+.PHONY: demo test lint format graphviz setup clean diagrams
 
 setup: $(STAMP) graphviz
 
@@ -28,6 +28,9 @@ graphviz:
 
 demo: setup
 	$(BIN)/bikebot demo --out out
+
+diagrams: setup
+	$(BIN)/bikebot diagram --config C --out diagrams --format svg,png
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -254,6 +254,21 @@ def _cmd_orbit_feasibility(args) -> int:
     return 0
 
 
+def _cmd_diagram(args) -> int:
+    import shutil
+
+    from bikebot_drake.diagrams import render
+
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    paths = render(args.config, args.out, formats, args.depth)
+    if shutil.which("dot") is None:
+        print(
+            "Graphviz 'dot' not found: wrote the .dot file only; install it with: sudo apt-get install graphviz"
+        )
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
 def _cmd_params(args) -> int:
     p = _params(args)
     if args.json:
@@ -329,6 +344,12 @@ def _parser() -> argparse.ArgumentParser:
     of.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
     add_params_options(of)
 
+    dg = sub.add_parser("diagram", help="render the closed-loop diagram with Graphviz")
+    dg.add_argument("--config", default="C", choices=["C"], help="C: EIC controller with paper-like sensors")
+    dg.add_argument("--out", default="diagrams", help="output folder (default diagrams/)")
+    dg.add_argument("--format", default="svg,png", help="comma-separated: svg, png, pdf (default svg,png)")
+    dg.add_argument("--depth", type=int, default=1, help="subsystem depth to expand (default 1)")
+
     pa = sub.add_parser("params", help="print the parameter table or save it as JSON")
     pa.add_argument("--json", help="write the parameters to this JSON file")
     add_params_options(pa)
@@ -350,6 +371,8 @@ def main(argv=None) -> int:
             return _cmd_gains(args)
         if args.command == "orbit-feasibility":
             return _cmd_orbit_feasibility(args)
+        if args.command == "diagram":
+            return _cmd_diagram(args)
         return _cmd_params(args)
     except (CliError, ValueError) as e:
         print(f"bikebot {args.command}: error: {e}", file=sys.stderr)
