@@ -263,7 +263,8 @@ def _cmd_diagram(args) -> int:
     paths = render(args.config, args.out, formats, args.depth)
     if shutil.which("dot") is None:
         print(
-            "Graphviz 'dot' not found: wrote the .dot file only; install it with: sudo apt-get install graphviz"
+            "Graphviz 'dot' not found: wrote the .dot file only; "
+            "install it with: sudo apt-get install graphviz"
         )
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
