@@ -89,7 +89,7 @@ def _cmd_simulate(args) -> int:
     import dataclasses
 
     from bikebot_drake.controllers import EicGains
-    from bikebot_drake.plotting import plot_tracking, save_figure
+    from bikebot_drake.plotting import plot_gyro_run, plot_tracking, save_figure
     from bikebot_drake.simulation import SimulationConfig, simulate
 
     changes = _split_sets(args.set)
@@ -119,6 +119,8 @@ def _cmd_simulate(args) -> int:
     result = simulate(config)
     paths = result.save(args.out)
     fig_paths = save_figure(plot_tracking(result), Path(args.out) / "tracking")
+    if config.uses_gyro:
+        fig_paths = save_figure(plot_gyro_run(result), Path(args.out) / "gyro") + fig_paths
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(paths["json"].read_text())
@@ -132,6 +134,19 @@ def _cmd_simulate(args) -> int:
             f"after {config.transient:g} s: position error mean {m['position_error_mean_m']:.4f} m, "
             f"std {m['position_error_std_m']:.4f} m, max {m['position_error_max_m']:.4f} m; "
             f"roll error max {m['roll_error_max_deg']:.3f} deg; steering max {m['steer_max_deg']:.1f} deg"
+        )
+    if config.uses_gyro:
+        switches = (
+            ", ".join(
+                f"{s['from']}->{s['to']} at {s['time_s']:.2f} s ({s['speed_mps']:.2f} m/s)"
+                for s in m["switches"]
+            )
+            or "none"
+        )
+        amp = m["orbit_amplitude_deg"]
+        print(
+            f"switches: {switches}; pivot max {m['pivot_max_deg']:.1f} deg; orbit amplitude "
+            + ("-" if amp is None else f"{amp:.2f} deg")
         )
     print(f"wrote {fig_paths[0]} (also .pdf, .svg), {paths['series']}, {paths['json']}")
     return 0 if m["completed"] else 1
@@ -308,11 +323,20 @@ def _parser() -> argparse.ArgumentParser:
     add_params_options(ol)
 
     si = sub.add_parser("simulate", help="run a closed-loop tracking scenario")
-    si.add_argument("--scenario", default="circle", choices=["line", "circle", "figure8", "figure8-smooth"])
+    si.add_argument(
+        "--scenario",
+        default="circle",
+        choices=["line", "circle", "figure8", "figure8-smooth", "stationary", "switching"],
+    )
     si.add_argument("--radius", type=float, default=6.0, help="m (default 6)")
     si.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
     si.add_argument("--duration", type=float, default=60.0, help="s (default 60)")
-    si.add_argument("--controller", default="C", choices=["C"], help="C: EIC controller of Eq. (15)")
+    si.add_argument(
+        "--controller",
+        default="C",
+        choices=["C", "Cbar"],
+        help="moving-mode law: C (Eq. 15) or Cbar (gyro-enhanced, Eq. 24)",
+    )
     si.add_argument("--sensors", default="ideal", choices=["ideal", "paper"])
     si.add_argument("--seed", type=int, default=0)
     si.add_argument("--period", default="0.01", help="controller period in s, or 'none' (continuous)")

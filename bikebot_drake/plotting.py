@@ -206,3 +206,89 @@ def plot_orbit_feasibility(p, bs=(0.5, 1.0, 2.0, 4.0), paper_amplitude=None, mom
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def plot_gyro_run(result, title: str | None = None):
+    """Gyro scenarios in the manner of Figs. 10-11: roll and speed, pivot and
+    steering against time with the switch instants marked, the roll and pivot
+    phase portraits, and the XY path."""
+    r, cfg, m = result, result.config, result.metrics
+    t = r.t
+    fig, axs = plt.subplots(2, 2, figsize=(11, 8))
+    switches = m.get("switches") or []
+
+    def mark(ax):
+        for k, s in enumerate(switches):
+            ax.axvline(s["time_s"], color="k", lw=0.7, ls="--", label="switch" if k == 0 else None)
+
+    ax = axs[0, 0]
+    ax.plot(t, np.degrees(r.get("roll")), label=r"roll $\varphi_b$ (deg)")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(r"roll $\varphi_b$ (deg)")
+    ax2 = ax.twinx()
+    ax2.plot(t, r.get("speed"), color="C2", label="speed $v_r$ (m/s)")
+    ax2.axhline(cfg.switch.v1, color="C2", lw=0.6, ls=":")
+    ax2.axhline(cfg.switch.v2, color="C2", lw=0.6, ls="-.")
+    ax2.set_ylabel(f"speed $v_r$ (m/s); v1* = {cfg.switch.v1:g}, v2* = {cfg.switch.v2:g}", color="C2")
+    mark(ax)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper left")
+    ax.set_title("Roll and speed (Fig. 11a)")
+    ax = axs[0, 1]
+    ax.plot(t, np.degrees(r.get("pivot")), label=r"pivot $\varphi_w$")
+    ax.plot(t, np.degrees(r.get("steer")), label=r"steering $\phi$")
+    ax.axhline(np.degrees(cfg.params.phi_w_max), color="C0", lw=0.6, ls=":", label="pivot stop")
+    mark(ax)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("angle (deg)")
+    ax.legend(fontsize=8)
+    ax.set_title("Pivot and steering (Fig. 11b)")
+    ax = axs[1, 0]
+    stationary = r.get("mode").round() != 1
+    ax.plot(
+        np.degrees(r.get("roll"))[stationary],
+        np.degrees(r.get("roll_rate"))[stationary],
+        lw=0.8,
+        label="roll (gyro modes)",
+    )
+    ax.plot(
+        np.degrees(r.get("pivot"))[stationary] / 10,
+        np.degrees(r.get("pivot_rate"))[stationary] / 10,
+        lw=0.8,
+        label="pivot (angle and rate / 10)",
+    )
+    A = np.degrees(cfg.orbit.amplitude)
+    ax.axvline(A, color="C3", lw=0.7, ls=":", label=f"requested orbit +-{A:g} deg")
+    ax.axvline(-A, color="C3", lw=0.7, ls=":")
+    ax.set_xlabel("angle (deg)")
+    ax.set_ylabel("rate (deg/s)")
+    ax.legend(fontsize=8)
+    ax.set_title("Phase portraits (Fig. 10)")
+    ax = axs[1, 1]
+    ax.plot(r.series["reference"][0], r.series["reference"][1], "k--", lw=1, label="reference")
+    ax.plot(r.get("x"), r.get("y"), lw=1.5, label="bikebot")
+    for s in switches:
+        ax.plot(
+            s["state"]["x"],
+            s["state"]["y"],
+            "o",
+            ms=6,
+            label=f"{s['from']} -> {s['to']} at {s['time_s']:.1f} s",
+        )
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m), positive to the right")
+    ax.invert_yaxis()
+    ax.legend(fontsize=7)
+    ax.set_title("Path (Fig. 11c)")
+    for a in axs.ravel():
+        a.grid(alpha=0.3)
+    H = cfg.params.I_z * cfg.params.omega_s
+    if title is None:
+        title = (
+            f"{cfg.scenario}, controller {cfg.controller}, flywheel {H:.2f} N m s, b = {cfg.orbit.b:g}, "
+            f"{cfg.sensors} sensors — {m.get('end_cause')}"
+        )
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig

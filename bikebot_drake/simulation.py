@@ -22,10 +22,20 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from bikebot_drake.controllers import DIAGNOSTIC_NAMES, EicController, EicError, EicGains
+from bikebot_drake.controllers.eic_laws import V_MIN as V_MIN_EIC
 from bikebot_drake.controllers.eic_laws import solve_bem
+from bikebot_drake.controllers.gyro import GYRO_DIAGNOSTIC_NAMES, GyroBalancerController
+from bikebot_drake.controllers.gyro_laws import OrbitGains
+from bikebot_drake.controllers.supervisor import (
+    MODE_NAMES,
+    MOVING,
+    STATIONARY,
+    SwitchConfig,
+    SwitchSupervisor,
+)
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES, BikebotPlant
 from bikebot_drake.plant import equations as eq
@@ -36,14 +46,20 @@ from bikebot_drake.trajectories import (
     Circle,
     FigureEight,
     Line,
+    Rest,
     SmoothFigureEight,
+    SpeedProfileLine,
     Trajectory,
     TrajectorySource,
 )
 
 #: Tracking scenarios of Sec. 4.2 (Figs. 6-7) and a smooth variant.
 TRACKING_SCENARIOS = ("line", "circle", "figure8", "figure8-smooth")
-CONTROLLERS = ("C",)
+#: Gyro scenarios of Sec. 4.2: standstill balance (Fig. 10) and the
+#: stationary-moving-stationary switch along a line (Fig. 11).
+GYRO_SCENARIOS = ("stationary", "switching")
+SCENARIOS = TRACKING_SCENARIOS + GYRO_SCENARIOS
+CONTROLLERS = ("C", "Cbar")
 SENSOR_MODES = ("ideal", "paper")
 
 
@@ -52,11 +68,14 @@ class SimulationConfig:
     """Everything a closed-loop run depends on.
 
     Args:
-        scenario: one of TRACKING_SCENARIOS.
-        radius: m (circle and "8"; ignored on the line).
-        speed: m/s.
-        duration: s.
-        controller: "C" (the EIC controller of Eq. 15).
+        scenario: one of SCENARIOS: the tracking scenarios, "stationary"
+            (released at ``roll0`` at standstill, Fig. 10) or "switching" (at
+            rest, accelerate along a line to ``speed``, cruise, decelerate to
+            rest, Fig. 11).
+        radius: m (circle and "8"; ignored otherwise).
+        speed: m/s (the cruise speed of "switching"; ignored by "stationary").
+        duration: s ("switching" uses its own profile's length).
+        controller: "C" (Eq. 15) or "Cbar" (Eq. 24): the moving-mode law.
         gains: EicGains.
         period: controller period in s, or None for the continuous-time law.
         sensors: "ideal" (full-state feedback) or "paper" (SensorConfig noise).
@@ -69,6 +88,9 @@ class SimulationConfig:
             N(0, 0.1 m), yaw N(0, 2 deg), roll N(0, 1 deg), each times this.
         transient: s; metrics are computed from this time on.
         log_period: s, sampling of the logged series.
+        orbit: OrbitGains of the stationary orbital law.
+        switch: SwitchConfig (v1*, v2*, transition time).
+        roll0: rad, initial roll of "stationary" and "switching".
     """
 
     scenario: str = "circle"
@@ -86,12 +108,13 @@ class SimulationConfig:
     perturbation: float = 1.0
     transient: float = 10.0
     log_period: float = 0.01
+    orbit: OrbitGains = field(default_factory=OrbitGains)
+    switch: SwitchConfig = field(default_factory=SwitchConfig)
+    roll0: float = math.radians(-1.2)
 
     def __post_init__(self):
-        if self.scenario not in TRACKING_SCENARIOS:
-            raise ValueError(
-                f"SimulationConfig.scenario must be one of {TRACKING_SCENARIOS}, got {self.scenario!r}"
-            )
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"SimulationConfig.scenario must be one of {SCENARIOS}, got {self.scenario!r}")
         if self.controller not in CONTROLLERS:
             raise ValueError(
                 f"SimulationConfig.controller must be one of {CONTROLLERS}, got {self.controller!r}"
@@ -113,6 +136,15 @@ class SimulationConfig:
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"SimulationConfig.seed must be an integer >= 0, got {self.seed!r}")
         self.trajectory()  # validates radius and speed against the bike
+        if self.uses_gyro and self.period is None:
+            raise ValueError(
+                "SimulationConfig.period: the gyrobalancer and the supervisor are sampled; give a period"
+            )
+        if self.uses_gyro and self.switch.v1 <= V_MIN_EIC:
+            raise ValueError(
+                f"SwitchConfig.v1 = {self.switch.v1:g} m/s must exceed the EIC controller's minimum "
+                f"speed {V_MIN_EIC:g} m/s"
+            )
 
     def replace(self, **changes) -> SimulationConfig:
         return dataclasses.replace(self, **changes)
@@ -125,7 +157,20 @@ class SimulationConfig:
             return Circle(radius=self.radius, speed=self.speed, duration=self.duration, params=p)
         if self.scenario == "figure8":
             return FigureEight(radius=self.radius, speed=self.speed, duration=self.duration, params=p)
-        return SmoothFigureEight(radius=self.radius, speed=self.speed, duration=self.duration, params=p)
+        if self.scenario == "figure8-smooth":
+            return SmoothFigureEight(radius=self.radius, speed=self.speed, duration=self.duration, params=p)
+        if self.scenario == "stationary":
+            return Rest(duration=self.duration, params=p)
+        return SpeedProfileLine(speed=self.speed, params=p)
+
+    @property
+    def uses_gyro(self) -> bool:
+        """True when the diagram holds the gyrobalancer (C-bar, or a gyro scenario)."""
+        return self.controller == "Cbar" or self.scenario in GYRO_SCENARIOS
+
+    @property
+    def run_duration(self) -> float:
+        return self.trajectory().duration if self.scenario == "switching" else self.duration
 
     # -- records ------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -146,6 +191,10 @@ class SimulationConfig:
             d["sensor_config"] = SensorConfig(**d["sensor_config"])
         if "params" in d:
             d["params"] = BikebotParams.from_dict(d["params"])
+        if "orbit" in d:
+            d["orbit"] = OrbitGains(**d["orbit"])
+        if "switch" in d:
+            d["switch"] = SwitchConfig(**d["switch"])
         return cls(**d)
 
     def to_json(self) -> str:
@@ -164,6 +213,11 @@ def initial_state(config: SimulationConfig) -> np.ndarray:
     needs for the reference's yaw rate."""
     p = config.params
     s = config.trajectory().initial_state()
+    if config.scenario in GYRO_SCENARIOS:
+        x = np.zeros(len(STATE_NAMES))
+        x[0], x[1], x[2] = s["x"], s["y"], s["yaw"]
+        x[6] = config.roll0
+        return x
     d = config.trajectory().derivatives(0.0)
     rng = np.random.default_rng((config.seed, 7919))
     k = config.perturbation
@@ -198,7 +252,11 @@ def build_diagram(config: SimulationConfig):
     p = config.params
     traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
     plant = builder.AddNamedSystem("plant", BikebotPlant(p))
-    ctl = builder.AddNamedSystem("eic_controller", EicController(p, config.gains, config.period))
+    gyro = supervisor = None
+    low_speed = "idle" if config.uses_gyro else "raise"
+    ctl = builder.AddNamedSystem(
+        "eic_controller", EicController(p, config.gains, config.period, on_low_speed=low_speed)
+    )
     sensors = None
     feedback = plant.GetOutputPort("state")
     if config.sensors == "paper":
@@ -212,19 +270,55 @@ def build_diagram(config: SimulationConfig):
         feedback = sensors.GetOutputPort("measured_state")
     builder.Connect(feedback, ctl.GetInputPort("state"))
     builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
-    builder.Connect(ctl.GetOutputPort("actuation"), plant.GetInputPort("actuation"))
+    if config.uses_gyro:
+        gyro = builder.AddNamedSystem(
+            "gyro_controller",
+            GyroBalancerController(
+                p, config.gains, config.orbit, config.switch, config.controller, config.period
+            ),
+        )
+        if config.scenario in GYRO_SCENARIOS:
+            supervisor = builder.AddNamedSystem(
+                "supervisor", SwitchSupervisor(config.switch, config.period, initial_mode=STATIONARY)
+            )
+            builder.Connect(feedback, supervisor.GetInputPort("state"))
+            mode_port = supervisor.GetOutputPort("mode")
+        else:
+            mode_port = builder.AddNamedSystem(
+                "mode_moving", ConstantVectorSource(np.array([float(MOVING), 0.0, 1.0]))
+            ).get_output_port()
+        builder.Connect(feedback, gyro.GetInputPort("state"))
+        builder.Connect(traj.GetOutputPort("reference"), gyro.GetInputPort("reference"))
+        builder.Connect(ctl.GetOutputPort("actuation"), gyro.GetInputPort("eic_actuation"))
+        builder.Connect(ctl.GetOutputPort("diagnostics"), gyro.GetInputPort("eic_diagnostics"))
+        builder.Connect(mode_port, gyro.GetInputPort("mode"))
+        actuation = gyro.GetOutputPort("actuation")
+    else:
+        actuation = ctl.GetOutputPort("actuation")
+    builder.Connect(actuation, plant.GetInputPort("actuation"))
     loggers = {}
-    for name, port in (
+    ports = [
         ("state", plant.GetOutputPort("state")),
         ("reference", traj.GetOutputPort("reference")),
-        ("actuation", ctl.GetOutputPort("actuation")),
+        ("actuation", actuation),
         ("diagnostics", ctl.GetOutputPort("diagnostics")),
-    ):
+    ]
+    if gyro is not None:
+        ports.append(("gyro_diagnostics", gyro.GetOutputPort("diagnostics")))
+    for name, port in ports:
         loggers[name] = builder.AddNamedSystem(f"{name}_log", VectorLogSink(port.size(), config.log_period))
         builder.Connect(port, loggers[name].get_input_port())
     diagram = builder.Build()
     diagram.set_name("bikebot_closed_loop")
-    handles = {"trajectory": traj, "sensors": sensors, "controller": ctl, "plant": plant, "loggers": loggers}
+    handles = {
+        "trajectory": traj,
+        "sensors": sensors,
+        "controller": ctl,
+        "plant": plant,
+        "loggers": loggers,
+        "gyro": gyro,
+        "supervisor": supervisor,
+    }
     return diagram, handles
 
 
@@ -233,6 +327,7 @@ SERIES_NAMES = {
     "reference": REFERENCE_NAMES,
     "actuation": ACTUATION_NAMES,
     "diagnostics": DIAGNOSTIC_NAMES,
+    "gyro_diagnostics": GYRO_DIAGNOSTIC_NAMES,
 }
 
 
@@ -252,7 +347,7 @@ class SimulationResult:
 
     def get(self, name: str) -> np.ndarray:
         for group, names in SERIES_NAMES.items():
-            if name in names:
+            if name in names and group in self.series:
                 return self.series[group][names.index(name)]
         raise KeyError(f"no series {name!r}; names are {sum(map(list, SERIES_NAMES.values()), [])}")
 
@@ -277,7 +372,7 @@ class SimulationResult:
         out = Path(out_dir)
         data = json.loads((out / "result.json").read_text())
         with np.load(out / "series.npz") as z:
-            series = {k: z[k] for k in SERIES_NAMES}
+            series = {k: z[k] for k in SERIES_NAMES if k in z}
             t = z["t"]
         return cls(SimulationConfig.from_dict(data["config"]), t, series, data["metrics"])
 
@@ -292,7 +387,9 @@ def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float)
     def stat(fn, x):
         return float(fn(x[mask])) if mask.any() else None
 
+    gyro = _gyro_metrics(result) if "gyro_diagnostics" in result.series else {}
     return {
+        **gyro,
         "position_error_mean_m": stat(np.mean, e),
         "position_error_std_m": stat(np.std, e),
         "position_error_max_m": stat(np.max, e),
@@ -309,6 +406,53 @@ def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float)
         "sim_time_s": end_time,
         "wall_time_s": wall,
         "real_time_factor": end_time / wall if wall > 0 else None,
+    }
+
+
+def _gyro_metrics(result: SimulationResult) -> dict:
+    """Switches (from the logged mode), pivot extremes, and the roll
+    amplitude over the last 10 s of the last stationary phase."""
+    t = result.t
+    mode = result.get("mode").round().astype(int)
+    speed = result.get("speed")
+    switches = []
+    for i in np.nonzero(np.diff(mode))[0] + 1:
+        switches.append(
+            {
+                "time_s": float(t[i]),
+                "from": MODE_NAMES[int(mode[i - 1])],
+                "to": MODE_NAMES[int(mode[i])],
+                "speed_mps": float(speed[i]),
+                "state": dict(zip(STATE_NAMES, map(float, result.series["state"][:, i]), strict=True)),
+            }
+        )
+    u_w = result.get("pivot_rate")
+    dt = np.diff(t)
+    accel = np.abs(np.diff(u_w)) / dt if len(t) > 1 else np.zeros(0)
+    amplitude = None
+    stationary = mode == STATIONARY
+    if stationary.any():
+        # last contiguous stationary stretch
+        end = int(np.nonzero(stationary)[0][-1])
+        start = end
+        while start > 0 and stationary[start - 1]:
+            start -= 1
+        window = (t >= t[end] - 10.0) & (np.arange(len(t)) >= start) & (np.arange(len(t)) <= end)
+        if t[end] - t[start] >= 10.0 - 1e-9:
+            roll = result.get("roll")[window]
+            amplitude = float(np.degrees(0.5 * (roll.max() - roll.min())))
+    p = result.config.params
+    return {
+        "switches": switches,
+        "pivot_max_deg": float(np.degrees(np.abs(result.get("pivot")).max())),
+        "pivot_rate_max_rad_s": float(np.abs(u_w).max()),
+        "pivot_accel_max_rad_s2": float(accel.max()) if accel.size else 0.0,
+        "pivot_limits_respected": bool(
+            np.abs(result.get("pivot")).max() <= p.phi_w_max + 1e-3
+            and np.abs(u_w).max() <= p.u_w_max + 1e-9
+            and (accel.max() if accel.size else 0.0) <= p.gamma_w_max * (1 + 1e-6)
+        ),
+        "orbit_amplitude_deg": amplitude,
     }
 
 
@@ -355,7 +499,7 @@ def simulate(config: SimulationConfig) -> SimulationResult:
     wall = time.perf_counter()
     try:
         simulator.Initialize()
-        simulator.AdvanceTo(config.duration)
+        simulator.AdvanceTo(config.run_duration)
     except EicError as err:
         outcome["cause"] = f"controller: {err}"
     except NonFiniteError as err:

@@ -13,6 +13,7 @@ from bikebot_drake.controllers.gyro_laws import (
     max_orbit_amplitude,
     momentum_for_orbit,
     orbit_constants,
+    orbit_inertia,
     orbit_requirements,
     orbital_energy,
     orbital_law,
@@ -25,6 +26,7 @@ from bikebot_drake.plant import equations as eq
 
 P = BikebotParams()
 G = OrbitGains()
+GP = OrbitGains(inertia="paper")  # Eq. (31) exactly as the paper derives it on Eq. (29)
 
 
 def test_pivot_rate_bounds():
@@ -70,24 +72,29 @@ def test_lemma_1_and_the_pivot_bounds_hold_for_every_sample():
     np.testing.assert_allclose(g_psi * u_int, g_psi * u_bar + g_w * u_w0, rtol=1e-12, atol=1e-9)
 
 
-def test_orbital_energy_is_constant_on_the_orbit():
-    # On O_b (Eq. 30) xi_2' = -(b / h_b) sin xi_1: E, with its factor b, is conserved at E_d.
+@pytest.mark.parametrize("g", [GP, G], ids=["paper", "plant"])
+def test_orbital_energy_is_constant_on_the_orbit(g):
+    # On O_b, xi_2' = -(b m_b h_b / J) sin xi_1 (Eq. 30 when J = m_b h_b^2): E, with
+    # its factor b, is conserved at E_d.
+    w = g.b * P.m_b * P.h_b / orbit_inertia(P, g)
     sol = solve_ivp(
-        lambda t, y: [y[1], -G.b / P.h_b * math.sin(y[0])],
+        lambda t, y: [y[1], -w * math.sin(y[0])],
         (0, 10),
-        [G.amplitude, 0.0],
+        [g.amplitude, 0.0],
         rtol=1e-11,
         atol=1e-13,
         dense_output=True,
     )
     t = np.linspace(0, 10, 500)
     roll, rate = sol.sol(t)
-    E, E_d = orbital_energy(P, G, roll, rate)
+    E, E_d = orbital_energy(P, g, roll, rate)
     np.testing.assert_allclose(E, E_d, rtol=1e-7)
 
 
-def test_lyapunov_derivative_is_exactly_appendix_c_on_eq_29():
-    # dV1/dt = -(g + b) m_b h_b kappa_2 v_g^2 on the simplified model, by the chain rule.
+@pytest.mark.parametrize("inertia", ["paper", "plant"])
+def test_lyapunov_derivative_is_exactly_appendix_c_on_eq_29(inertia):
+    # dV1/dt = -(g + b) m_b h_b kappa_2 v_g^2 on the simplified model with the roll
+    # inertia J the law is built on, by the chain rule.
     rng = np.random.default_rng(2)
     for _ in range(50):
         roll, rate, pivot = rng.uniform(-0.1, 0.1), rng.uniform(-0.2, 0.2), rng.uniform(-1.2, 1.2)
@@ -96,9 +103,11 @@ def test_lyapunov_derivative_is_exactly_appendix_c_on_eq_29():
             kappa_1=rng.uniform(0.1, 3),
             kappa_2=rng.uniform(0.1, 3),
             amplitude=rng.uniform(0, 0.05),
+            inertia=inertia,
         )
         _, u_g, v_g = orbital_law(P, g, roll, rate, pivot)
-        xdot = np.array([rate, simplified_roll_dynamics(P, roll, u_g), u_g])  # (xi_1, xi_2, xi_3)'
+        J = orbit_inertia(P, g)
+        xdot = np.array([rate, simplified_roll_dynamics(P, roll, u_g, J), u_g])  # (xi_1, xi_2, xi_3)'
         h = 1e-6
 
         def V(xi):
@@ -128,7 +137,7 @@ def test_v1_never_increases_with_the_reading_notes_gamma_and_does_with_the_print
     # xi_3 = sin(phi_w) stays inside [-1, 1]: with Table 1's the transient runs the
     # pivot into 90 deg, where Eq. (29) no longer describes the gyro.
     p = P.replace(omega_s=3 * P.omega_s)
-    g = OrbitGains(amplitude=math.radians(0.8), kappa_1=kappa_1, kappa_2=kappa_2)
+    g = OrbitGains(amplitude=math.radians(0.8), kappa_1=kappa_1, kappa_2=kappa_2, inertia="paper")
     sol, V = _simulate_eq_29(p, g)
     assert sol.success and np.abs(sol.y[2]).max() < 0.9
     assert np.all(np.diff(V) <= 1e-9 * V[0])
@@ -142,7 +151,7 @@ def test_v1_never_increases_with_the_reading_notes_gamma_and_does_with_the_print
 def test_orbit_requirement_matches_the_reading_notes_estimate():
     # sin(phi_w) ~ (g + b) m_b h_b A / (I_z omega_s sqrt(b / h_b)) for small A.
     for A in (0.2, 0.5, 1.0):
-        req = orbit_requirements(P, G, math.radians(A))
+        req = orbit_requirements(P, GP, math.radians(A))
         estimate = (
             (P.g + G.b) * P.m_b * P.h_b * math.radians(A) / (P.I_z * P.omega_s * math.sqrt(G.b / P.h_b))
         )

@@ -56,13 +56,24 @@ def EicController_(T):
                 outputs (zero-order hold). ``None`` gives the continuous-time
                 controller (outputs computed from the inputs whenever
                 evaluated; direct feedthrough), used for linearization.
-            v_min: m/s; below it the controller raises LowSpeedError.
+            v_min: m/s; below it the external law is singular.
+            on_low_speed: "raise" (LowSpeedError below v_min, the default) or
+                "idle" (zero actuation and zero diagnostics below v_min, for
+                diagrams where a supervisor hands low speeds to the gyro).
 
         Raises (during simulation):
             LowSpeedError, BemInfeasibleError (see eic_laws), with the time.
         """
 
-        def _construct(self, params=None, gains=None, period=PAPER_PERIOD, v_min=V_MIN, converter=None):
+        def _construct(
+            self,
+            params=None,
+            gains=None,
+            period=PAPER_PERIOD,
+            v_min=V_MIN,
+            on_low_speed="raise",
+            converter=None,
+        ):
             LeafSystem_[T].__init__(self, converter)
             self.params = BikebotParams() if params is None else params
             self.gains = EicGains() if gains is None else gains
@@ -70,7 +81,11 @@ def EicController_(T):
                 raise ValueError(f"EicController.period must be None or > 0 s, got {period!r}")
             if not (np.isfinite(v_min) and v_min > 0):
                 raise ValueError(f"EicController.v_min must be > 0 m/s, got {v_min!r}")
-            self.period, self.v_min = period, v_min
+            if on_low_speed not in ("raise", "idle"):
+                raise ValueError(
+                    f"EicController.on_low_speed must be 'raise' or 'idle', got {on_low_speed!r}"
+                )
+            self.period, self.v_min, self.on_low_speed = period, v_min, on_low_speed
             self._state_port = self.DeclareVectorInputPort("state", len(STATE_NAMES))
             self._ref_port = self.DeclareVectorInputPort("reference", len(REFERENCE_NAMES))
             n_u, n_d = len(ACTUATION_NAMES), len(DIAGNOSTIC_NAMES)
@@ -111,13 +126,24 @@ def EicController_(T):
                 )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.gains, other.period, other.v_min, converter=converter)
+            Impl._construct(
+                self,
+                other.params,
+                other.gains,
+                other.period,
+                other.v_min,
+                other.on_low_speed,
+                converter=converter,
+            )
 
         def _evaluate(self, context, guess=None):
             x = self._state_port.Eval(context)
             ref = self._ref_port.Eval(context)
             t = context.get_time()
             t = t.value() if hasattr(t, "value") else float(t)
+            if self.on_low_speed == "idle" and _value(x[3]) < self.v_min:
+                zero = 0 * x[3]
+                return np.array([zero] * self._n_u), np.array([zero] * self._n_d)
             u, diag = eic_control(self.params, self.gains, x, ref, guess=guess, time=t, v_min=self.v_min)
             return u, np.array([diag[k] for k in DIAGNOSTIC_NAMES])
 

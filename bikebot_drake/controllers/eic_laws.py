@@ -118,14 +118,25 @@ def external_jerk(gains: EicGains, e, rd3):
     return rd3 - gains.b2 * e[2] - gains.b1 * e[1] - gains.b0 * e[0]
 
 
+def _external_w(speed, accel, yaw, yaw_rate_, u_N):
+    P = eq.Psi(speed, accel, yaw, yaw_rate_)
+    return P[0] * yaw_rate_ + u_N[0], P[1] * yaw_rate_ + u_N[1]
+
+
+def external_speed_input(speed, accel, yaw, yaw_rate_, u_N):
+    """u_r^ext, the first row of Eq. (7) (m/s^3): the heading component of
+    Psi psi' + u_N. Unlike u_psi^ext it is defined at standstill, where it is
+    the along-track part of the tracking law (the low-speed speed control)."""
+    w0, w1 = _external_w(speed, accel, yaw, yaw_rate_, u_N)
+    return np.cos(yaw) * w0 + np.sin(yaw) * w1
+
+
 def external_input(speed, accel, yaw, yaw_rate_, u_N):
     """u^ext = R_psi^-1 (Psi psi' + u_N) of Eq. (7): returns (u_r, u_psi) in
-    (m/s^3, rad/s^2). Singular at zero speed (det R_psi = v)."""
-    P = eq.Psi(speed, accel, yaw, yaw_rate_)
-    w0 = P[0] * yaw_rate_ + u_N[0]
-    w1 = P[1] * yaw_rate_ + u_N[1]
-    c, s = np.cos(yaw), np.sin(yaw)
-    return c * w0 + s * w1, (-s * w0 + c * w1) / speed
+    (m/s^3, rad/s^2). u_psi is singular at zero speed (det R_psi = v)."""
+    w0, w1 = _external_w(speed, accel, yaw, yaw_rate_, u_N)
+    u_r = external_speed_input(speed, accel, yaw, yaw_rate_, u_N)
+    return u_r, (-np.sin(yaw) * w0 + np.cos(yaw) * w1) / speed
 
 
 def kinematics_from_flat(r1, r2):

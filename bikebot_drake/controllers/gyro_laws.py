@@ -100,12 +100,23 @@ class OrbitGains:
         amplitude: desired roll amplitude xi_1^* of the orbit, rad (>= 0;
             0 asks for the upright equilibrium, E_d = 0).
         kappa_1, kappa_2: gains of Eq. (31), > 0.
+        inertia: "plant" (default) or "paper". The paper derives Eq. (31) on
+            Eq. (29), which takes the roll inertia as m_b h_b^2; the plant's is
+            J_t = m_b h_b^2 + J_b + ... (12 % more for Table 1), so on the
+            real roll dynamics E of the paper is not conserved on the orbit.
+            "plant" puts J = J_t(0) where the derivation has m_b h_b^2 (in E,
+            in L = (g + b) J / (I_z omega_s b) and in u_g's gain
+            L b m_b h_b / J), which keeps E constant on O_b and Appendix C's
+            dV1/dt = -(g + b) m_b h_b kappa_2 v_g^2 exact for
+            J xi_2' = m_b g h_b sin xi_1 - I_z omega_s u_g. "paper" is
+            Eq. (31) as printed (with the READING-NOTES readings).
     """
 
     b: float = 1.0
     amplitude: float = math.radians(2.0)
     kappa_1: float = 1.0
     kappa_2: float = 1.0
+    inertia: str = "plant"
 
     def __post_init__(self):
         for name in ("b", "kappa_1", "kappa_2"):
@@ -115,22 +126,32 @@ class OrbitGains:
         a = self.amplitude
         if not (isinstance(a, (int, float)) and math.isfinite(a) and 0 <= a < math.pi / 2):
             raise ValueError(f"OrbitGains.amplitude must lie in [0, pi/2) rad, got {a!r}")
+        if self.inertia not in ("plant", "paper"):
+            raise ValueError(f"OrbitGains.inertia must be 'plant' or 'paper', got {self.inertia!r}")
+
+
+def orbit_inertia(p: BikebotParams, g: OrbitGains) -> float:
+    """The roll inertia J (kg m^2) the orbital law is built on: m_b h_b^2
+    (Eq. 29, "paper") or J_t at zero pivot ("plant")."""
+    return p.m_b * p.h_b**2 if g.inertia == "paper" else float(eq.roll_inertia(p, 0.0))
 
 
 def orbit_constants(p: BikebotParams, g: OrbitGains):
-    """(L, gamma) of Eq. (31): L = (g + b) m_b h_b^2 / (I_z omega_s b) (s) and
-    gamma = g / (b I_z omega_s) (READING-NOTES; printed with L for I_z)."""
+    """(L, gamma) of Eq. (31): L = (g + b) J / (I_z omega_s b) (s), J as in
+    :func:`orbit_inertia` (m_b h_b^2 in the paper), and gamma = g / (b I_z
+    omega_s) (READING-NOTES; printed with L for I_z)."""
     momentum = p.I_z * p.omega_s
     if momentum <= 0:
         raise ValueError("the orbital law needs a spinning flywheel: BikebotParams.I_z * omega_s must be > 0")
-    L = (p.g + g.b) * p.m_b * p.h_b**2 / (momentum * g.b)
+    L = (p.g + g.b) * orbit_inertia(p, g) / (momentum * g.b)
     return L, p.g / (g.b * momentum)
 
 
 def orbital_energy(p: BikebotParams, g: OrbitGains, roll, roll_rate):
-    """E(xi) = 0.5 m_b h_b^2 xi_2^2 + m_b h_b b (1 - cos xi_1) (J per m/s^2 of
-    b: the factor b of READING-NOTES), and E_d = m_b h_b b (1 - cos xi_1^*)."""
-    E = 0.5 * p.m_b * p.h_b**2 * roll_rate**2 + p.m_b * p.h_b * g.b * (1 - np.cos(roll))
+    """E(xi) = 0.5 J xi_2^2 + m_b h_b b (1 - cos xi_1) (the factor b of
+    READING-NOTES; J = m_b h_b^2 in the paper, see OrbitGains.inertia), and
+    E_d = m_b h_b b (1 - cos xi_1^*), in J."""
+    E = 0.5 * orbit_inertia(p, g) * roll_rate**2 + p.m_b * p.h_b * g.b * (1 - np.cos(roll))
     E_d = p.m_b * p.h_b * g.b * (1 - math.cos(g.amplitude))
     return E, E_d
 
@@ -139,7 +160,9 @@ def orbital_law(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot, *, gamm
     """u_g of Eq. (31) and the pivot rate u_w = u_g / cos(phi_w).
 
         v_g = xi_2 Delta E + gamma kappa_1 (xi_3 + L xi_2),
-        u_g = (L b / h_b) (sin xi_1 + kappa_2 v_g),
+        u_g = (L b m_b h_b / J) (sin xi_1 + kappa_2 v_g),
+
+    which is (L b / h_b)(...) of the paper when J = m_b h_b^2.
 
     with xi = (roll, roll rate, sin(pivot)). Near the pivot's +-90 deg the
     division by cos(phi_w) is guarded: |cos| is floored at 0.05 (the rate
@@ -156,7 +179,7 @@ def orbital_law(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot, *, gamm
     E, E_d = orbital_energy(p, g, roll, roll_rate)
     xi3 = np.sin(pivot)
     v_g = roll_rate * (E - E_d) + gamma * g.kappa_1 * (xi3 + L * roll_rate)
-    u_g = L * g.b / p.h_b * (np.sin(roll) + g.kappa_2 * v_g)
+    u_g = L * g.b * p.m_b * p.h_b / orbit_inertia(p, g) * (np.sin(roll) + g.kappa_2 * v_g)
     c = np.cos(pivot)
     c = where(np.abs(c) < 0.05, 0.05 + 0 * c, c)
     return u_g / c, u_g, v_g
@@ -169,10 +192,12 @@ def orbital_lyapunov(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot):
     return 0.5 * (E - E_d) ** 2 + 0.5 * g.kappa_1 * (np.sin(pivot) + L * roll_rate) ** 2
 
 
-def simplified_roll_dynamics(p: BikebotParams, roll, u_g):
-    """xi_2' of the simplified model Eq. (29): (g / h_b) sin xi_1 -
-    I_z omega_s u_g / (m_b h_b^2) (rad/s^2)."""
-    return p.g / p.h_b * np.sin(roll) - p.I_z * p.omega_s / (p.m_b * p.h_b**2) * u_g
+def simplified_roll_dynamics(p: BikebotParams, roll, u_g, inertia: float | None = None):
+    """xi_2' of the simplified model Eq. (29): (m_b g h_b sin xi_1 -
+    I_z omega_s u_g) / J (rad/s^2), J = m_b h_b^2 as in the paper unless
+    given."""
+    J = p.m_b * p.h_b**2 if inertia is None else inertia
+    return (p.m_b * p.g * p.h_b * np.sin(roll) - p.I_z * p.omega_s * u_g) / J
 
 
 # ---------------------------------------------------------------------------
@@ -207,13 +232,14 @@ def orbit_requirements(p: BikebotParams, g: OrbitGains, amplitude: float | None 
     """Sample the orbit of amplitude A (default ``g.amplitude``) and return
     the pivot's angle, rate and acceleration it needs (OrbitRequirement).
 
-    On O_b (Eq. 30) the roll is a pendulum: xi_2^2 = 2 (b / h_b)
-    (cos xi_1 - cos A). On O_g, sin(phi_w) = -L xi_2, so u_g = L (b / h_b)
-    sin xi_1, u_w = u_g / cos(phi_w), and phi_w'' = d u_w / dt.
+    On O_b (Eq. 30) the roll is a pendulum: xi_2^2 = 2 w (cos xi_1 - cos A)
+    with w = b m_b h_b / J (b / h_b in the paper). On O_g, sin(phi_w) =
+    -L xi_2, so u_g = L w sin xi_1, u_w = u_g / cos(phi_w), and phi_w'' =
+    d u_w / dt.
     """
     A = g.amplitude if amplitude is None else float(amplitude)
     L, _ = orbit_constants(p, g)
-    w = g.b / p.h_b
+    w = g.b * p.m_b * p.h_b / orbit_inertia(p, g)  # squared frequency of the orbit
     roll = A * np.sin(np.linspace(-np.pi / 2, np.pi / 2, n))
     rate = np.sqrt(np.maximum(2 * w * (np.cos(roll) - math.cos(A)), 0.0))
     s = L * rate

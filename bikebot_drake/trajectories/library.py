@@ -372,3 +372,33 @@ class SpeedProfileLine(Trajectory):
         state = super().initial_state(t)
         state["yaw"] = self.heading  # defined even at rest
         return state
+
+
+@dataclass(frozen=True)
+class Rest(Trajectory):
+    """Standing still at ``start`` facing ``heading`` (the stationary
+    scenario): every derivative is zero.
+
+    Args:
+        duration: s, > 0.
+        heading: rad.
+        start: (X, Y), m.
+    """
+
+    duration: float = 60.0
+    heading: float = 0.0
+    start: tuple = (0.0, 0.0)
+    params: BikebotParams = field(default_factory=BikebotParams, repr=False, compare=False)
+
+    def __post_init__(self):
+        _positive("Rest", "duration", self.duration, "s")
+
+    def derivatives(self, t):
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((ORDERS, 2) + t.shape)
+        out[0, 0] += self.start[0]
+        out[0, 1] += self.start[1]
+        return out
+
+    def initial_state(self, t: float = 0.0) -> dict:
+        return {"x": self.start[0], "y": self.start[1], "yaw": self.heading, "speed": 0.0, "accel": 0.0}

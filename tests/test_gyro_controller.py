@@ -1,0 +1,107 @@
+"""GyroBalancerController and SwitchSupervisor in closed loop: the
+supervisor's switch sequence, the pivot limits, Lemma 1 per step, and what
+Table 1's flywheel does in the gyro scenarios."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bikebot_drake.controllers.gyro import limit_pivot_rate
+from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, TRANSITION, SwitchConfig, next_mode
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.simulation import SimulationConfig, simulate
+from bikebot_drake.trajectories import SpeedProfileLine
+
+P = BikebotParams()
+P2 = P.replace(omega_s=2 * P.omega_s)  # 11.3 N m s: holds a 2 deg orbit within Eq. (21)
+
+
+def test_switch_sequence_on_a_speed_profile():
+    cfg = SwitchConfig(v1=1.2, v2=1.9, transition=5.0)
+    prof = SpeedProfileLine(speed=2.0, t_rest=2.0, t_accel=6.0, t_cruise=5.0, t_decel=6.0, t_rest_end=8.0)
+    dt = 0.001
+    t = np.arange(0, prof.duration, dt)
+    v = prof.arc(t)[1]
+    mode, since, armed, events = STATIONARY, 0.0, False, []
+    for ti, vi in zip(t, v, strict=True):
+        new, armed = next_mode(mode, vi, ti - since, armed, cfg)
+        if new != mode:
+            events.append((new, ti))
+            mode, since = new, ti
+    up = t[np.argmax(v > 1.2)]
+    down = t[np.nonzero(v > 1.9)[0][-1] + 1]
+    assert [e[0] for e in events] == [MOVING, TRANSITION, STATIONARY]
+    assert events[0][1] == pytest.approx(up, abs=dt) and events[1][1] == pytest.approx(down, abs=dt)
+    assert events[2][1] == pytest.approx(down + 5.0, abs=2 * dt)
+
+
+def test_plain_threshold_would_chatter_and_the_armed_switch_does_not():
+    cfg = SwitchConfig(v1=1.2, v2=1.9)
+    # at 1.5 m/s, accelerating: moving, not yet armed, so no switch back
+    assert next_mode(MOVING, 1.5, 0.1, False, cfg) == (MOVING, False)
+    assert next_mode(MOVING, 1.95, 0.1, False, cfg) == (MOVING, True)
+    assert next_mode(MOVING, 1.85, 0.1, True, cfg) == (TRANSITION, False)
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(v1=0.0), r"SwitchConfig\.v1 must be"),
+        (dict(v2=-1.0), r"SwitchConfig\.v2 must be"),
+        (dict(transition=-1.0), r"SwitchConfig\.transition must be a finite number >= 0"),
+    ],
+)
+def test_bad_switch_config_raises(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SwitchConfig(**kwargs)
+
+
+def test_limit_pivot_rate():
+    assert limit_pivot_rate(P, 0.0, 5.0, 0.0, 0.01) == pytest.approx(P.gamma_w_max * 0.01)
+    # u_w^max is reachable only within 8 deg of the far stop (phi_w <= phi_w1 = -1.43 rad)
+    assert limit_pivot_rate(P, -1.5, 100.0, 5.99, 0.01) == P.u_w_max
+    assert limit_pivot_rate(P, 0.0, 100.0, 5.99, 0.01) == pytest.approx(5.99 - 0.06)  # braking toward f_wc
+    assert limit_pivot_rate(P, P.phi_w_max, 1.0, 0.0, 0.01) == 0.0
+
+
+@pytest.fixture(scope="module")
+def switching_feasible():
+    return simulate(SimulationConfig(scenario="switching", speed=2.0, params=P2))
+
+
+def test_switching_goes_stationary_moving_stationary_within_limits(switching_feasible):
+    r = switching_feasible
+    m = r.metrics
+    assert m["completed"] and not m["fell"]
+    assert [(s["from"], s["to"]) for s in m["switches"]] == [
+        ("stationary", "moving"),
+        ("moving", "transition"),
+        ("transition", "stationary"),
+    ]
+    assert m["switches"][0]["speed_mps"] == pytest.approx(1.2, abs=0.05)
+    assert m["switches"][1]["speed_mps"] == pytest.approx(1.9, abs=0.05)
+    moving = r.get("mode").round() == MOVING
+    assert r.position_error()[moving].max() < 0.4  # Fig. 11's figure
+    assert m["pivot_limits_respected"]
+    assert np.abs(r.get("steer"))[r.get("mode").round() == STATIONARY][-100:].max() < math.radians(0.1)
+
+
+def test_table_1_flywheel_cannot_hold_the_release_at_minus_1_2_deg():
+    # -1.2 deg is beyond the 1.11 deg orbit Table 1's flywheel can hold (docs/gyro.md).
+    r = simulate(SimulationConfig(scenario="stationary", duration=10.0))
+    assert r.metrics["fell"] and r.metrics["sim_time_s"] < 5.0
+    assert r.metrics["pivot_limits_respected"]
+
+
+def test_cbar_tracks_like_c_and_keeps_lemma_1_where_the_pivot_follows_its_command():
+    base = SimulationConfig(scenario="circle", radius=4.0, speed=2.6, duration=20.0)
+    c, cbar = simulate(base), simulate(base.replace(controller="Cbar"))
+    assert c.metrics["completed"] and cbar.metrics["completed"]
+    assert cbar.metrics["pivot_limits_respected"] and np.abs(cbar.get("pivot")).max() > 0  # the gyro acts
+    d0, db = cbar.get("d_0"), cbar.get("d_bar_0")
+    follows = np.abs(cbar.get("u_w") - cbar.get("u_w_cmd")) < 1e-9
+    assert np.all(np.abs(db[follows]) <= np.abs(d0[follows]) + 1e-9)  # Lemma 1
+    # where gamma_w^max holds the pivot back, the applied u_w is not u_w^0 and the
+    # lemma's premise fails; that share is small
+    assert np.mean(np.abs(db) > np.abs(d0) + 1e-9) < 0.05
