@@ -285,6 +285,19 @@ def _cmd_diagram(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from bikebot_drake.scenarios.compare import compare_c_cbar, markdown_table
+
+    rows = compare_c_cbar(speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "compare_c_cbar.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "compare_c_cbar.md").write_text(markdown_table(rows))
+    print(markdown_table(rows))
+    print(f"wrote {out / 'compare_c_cbar.md'}, {out / 'compare_c_cbar.json'}")
+    return 0
+
+
 def _cmd_params(args) -> int:
     p = _params(args)
     if args.json:
@@ -375,6 +388,13 @@ def _parser() -> argparse.ArgumentParser:
     dg.add_argument("--format", default="svg,png", help="comma-separated: svg, png, pdf (default svg,png)")
     dg.add_argument("--depth", type=int, default=1, help="subsystem depth to expand (default 1)")
 
+    co = sub.add_parser("compare", help="controller C against C-bar on the line and circles (Figs. 8-9)")
+    co.add_argument("--speed", type=float, default=2.6, help="m/s (default 2.6)")
+    co.add_argument("--duration", type=float, default=40.0, help="s (default 40)")
+    co.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
+    co.add_argument("--seed", type=int, default=0)
+    co.add_argument("--out", default="out/compare", help="output folder")
+
     pa = sub.add_parser("params", help="print the parameter table or save it as JSON")
     pa.add_argument("--json", help="write the parameters to this JSON file")
     add_params_options(pa)
@@ -398,6 +418,8 @@ def main(argv=None) -> int:
             return _cmd_orbit_feasibility(args)
         if args.command == "diagram":
             return _cmd_diagram(args)
+        if args.command == "compare":
+            return _cmd_compare(args)
         return _cmd_params(args)
     except (CliError, ValueError) as e:
         print(f"bikebot {args.command}: error: {e}", file=sys.stderr)

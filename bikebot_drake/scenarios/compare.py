@@ -1,0 +1,80 @@
+"""Controller C against C-bar (Figs. 8-9): same start, same seed.
+
+Theorem 1 says C-bar's error *bound* is no larger than C's; this study
+reports, per scenario, whether the error itself is, with the integrated
+(int |e_p| dt after the transient) and peak position errors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bikebot_drake.simulation import SimulationConfig, simulate
+
+CASES = (("line", 6.0), ("circle", 6.0), ("circle", 4.0))
+
+
+def compare_c_cbar(
+    *,
+    speed: float = 2.6,
+    duration: float = 40.0,
+    sensors: str = "paper",
+    seed: int = 0,
+    base: SimulationConfig | None = None,
+) -> list[dict]:
+    """Run each case of CASES under C and C-bar; return one row per case."""
+    base = SimulationConfig() if base is None else base
+    rows = []
+    for scenario, radius in CASES:
+        cfg = base.replace(
+            scenario=scenario, radius=radius, speed=speed, duration=duration, sensors=sensors, seed=seed
+        )
+        row = {
+            "scenario": scenario,
+            "radius_m": None if scenario == "line" else radius,
+            "speed_mps": speed,
+            "sensors": sensors,
+            "seed": seed,
+        }
+        for name in ("C", "Cbar"):
+            r = simulate(cfg.replace(controller=name))
+            mask = r.t >= cfg.transient
+            e = r.position_error()
+            row[name] = {
+                "integrated_error_m_s": float(np.trapezoid(e[mask], r.t[mask])) if mask.any() else None,
+                "peak_error_m": float(e[mask].max()) if mask.any() else None,
+                "mean_error_m": r.metrics["position_error_mean_m"],
+                "end_cause": r.metrics["end_cause"],
+                "pivot_max_deg": r.metrics.get("pivot_max_deg", 0.0),
+                "gyro_active_fraction": float(np.mean(np.abs(r.get("u_w")) > 0)) if name == "Cbar" else 0.0,
+            }
+        c, cb = row["C"], row["Cbar"]
+        row["cbar_smaller_integrated"] = (
+            c["integrated_error_m_s"] is not None and cb["integrated_error_m_s"] < c["integrated_error_m_s"]
+        )
+        row["cbar_smaller_peak"] = c["peak_error_m"] is not None and cb["peak_error_m"] < c["peak_error_m"]
+        rows.append(row)
+    return rows
+
+
+def markdown_table(rows: list[dict]) -> str:
+    out = (
+        "| trajectory | R (m) | v (m/s) | C: int e dt (m s) | C-bar: int e dt (m s) | C: peak (m) "
+        "| C-bar: peak (m) | C-bar smaller? | C-bar gyro active | C-bar pivot max (deg) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    for r in rows:
+        c, b = r["C"], r["Cbar"]
+        radius = "-" if r["radius_m"] is None else f"{r['radius_m']:g}"
+        verdict = (
+            ("integrated yes" if r["cbar_smaller_integrated"] else "integrated no")
+            + ", "
+            + ("peak yes" if r["cbar_smaller_peak"] else "peak no")
+        )
+        out += (
+            f"| {r['scenario']} | {radius} | {r['speed_mps']:g} | {c['integrated_error_m_s']:.4f} | "
+            f"{b['integrated_error_m_s']:.4f} | {c['peak_error_m']:.4f} | {b['peak_error_m']:.4f} | "
+            f"{verdict} | "
+            f"{100 * b['gyro_active_fraction']:.0f} % | {b['pivot_max_deg']:.1f} |\n"
+        )
+    return out
