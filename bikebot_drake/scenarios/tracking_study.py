@@ -221,10 +221,14 @@ def plot_study(rows: list[dict], sensors: str = "paper"):
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    axs[0].axvline(0.15, color="k", ls=":", lw=0.8, label="paper: < 0.15 m")
-    for ax in axs[1:]:
-        ax.axvline(0.8, color="k", ls=":", lw=0.8, label="paper: < 0.8 m at 2.1 m/s")
-    for ax in axs:
+    for ax, mark, label in zip(
+        axs,
+        (0.15, 0.8, 0.8),
+        ("paper: < 0.15 m", "paper: < 0.8 m at 2.1 m/s", "paper: < 0.8 m at 2.1 m/s"),
+        strict=True,
+    ):
+        ax.axvline(mark, color="k", ls=":", lw=0.8, label=label)
+        ax.set_xlim(0, max(ax.get_xlim()[1], 1.1 * mark))
         ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
