@@ -88,7 +88,7 @@ def test_switching_goes_stationary_moving_stationary_within_limits(switching_fea
 
 
 def test_table_1_flywheel_cannot_hold_the_release_at_minus_1_2_deg():
-    # -1.2 deg is beyond the 1.11 deg orbit Table 1's flywheel can hold (docs/gyro.md).
+    # -1.2 deg is beyond the 1.06 deg orbit Table 1's flywheel can hold (docs/gyro.md).
     r = simulate(SimulationConfig(scenario="stationary", duration=10.0))
     assert r.metrics["fell"] and r.metrics["sim_time_s"] < 5.0
     assert r.metrics["pivot_limits_respected"]
