@@ -125,8 +125,10 @@ def _cmd_simulate(args) -> int:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(paths["json"].read_text())
     m = result.metrics
+    curved = config.scenario in ("circle", "figure8", "figure8-smooth")
+    shape = f"{config.scenario} R={config.radius:g} m" if curved else config.scenario
     print(
-        f"{config.scenario} R={config.radius:g} m v={config.speed:g} m/s: {m['end_cause']} "
+        f"{shape} v={config.speed:g} m/s: {m['end_cause']} "
         f"at t = {m['sim_time_s']:.2f} s (real-time factor {m['real_time_factor']:.1f})"
     )
     if m["position_error_mean_m"] is not None:
