@@ -81,7 +81,8 @@ def plot_tracking(result, title: str | None = None):
         )
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(r"position error $\|e_p\|$ (m)")
-    ax.set_yscale("log")
+    if np.nanmax(r.position_error()) > 0:
+        ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.set_title("Tracking error")
     ax = axs[1, 0]

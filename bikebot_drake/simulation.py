@@ -140,6 +140,11 @@ class SimulationConfig:
             raise ValueError(
                 "SimulationConfig.period: the gyrobalancer and the supervisor are sampled; give a period"
             )
+        if self.scenario == "switching" and self.speed <= max(self.switch.v1, self.switch.v2):
+            raise ValueError(
+                f"SimulationConfig.speed = {self.speed:g} m/s: the switching scenario must cruise above "
+                f"v1* = {self.switch.v1:g} and v2* = {self.switch.v2:g} m/s"
+            )
         if self.uses_gyro and self.switch.v1 <= V_MIN_EIC:
             raise ValueError(
                 f"SwitchConfig.v1 = {self.switch.v1:g} m/s must exceed the EIC controller's minimum "
@@ -253,7 +258,9 @@ def build_diagram(config: SimulationConfig):
     traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
     plant = builder.AddNamedSystem("plant", BikebotPlant(p))
     gyro = supervisor = None
-    low_speed = "idle" if config.uses_gyro else "raise"
+    # Only a supervisor hands low speeds to the gyro; elsewhere a slow bike is
+    # an error of the run, as under controller C.
+    low_speed = "idle" if config.scenario in GYRO_SCENARIOS else "raise"
     ctl = builder.AddNamedSystem(
         "eic_controller", EicController(p, config.gains, config.period, on_low_speed=low_speed)
     )
@@ -387,7 +394,7 @@ def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float)
     def stat(fn, x):
         return float(fn(x[mask])) if mask.any() else None
 
-    gyro = _gyro_metrics(result) if "gyro_diagnostics" in result.series else {}
+    gyro = _gyro_metrics(result, cause) if "gyro_diagnostics" in result.series else {}
     return {
         **gyro,
         "position_error_mean_m": stat(np.mean, e),
@@ -409,7 +416,7 @@ def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float)
     }
 
 
-def _gyro_metrics(result: SimulationResult) -> dict:
+def _gyro_metrics(result: SimulationResult, cause: str) -> dict:
     """Switches (from the logged mode), pivot extremes, and the roll
     amplitude over the last 10 s of the last stationary phase."""
     t = result.t
@@ -427,7 +434,8 @@ def _gyro_metrics(result: SimulationResult) -> dict:
             }
         )
     u_w = result.get("pivot_rate")
-    dt = np.diff(t)
+    # a held rate changes once per controller period, whatever the log period
+    dt = np.maximum(np.diff(t), result.config.period or 0.0)
     accel = np.abs(np.diff(u_w)) / dt if len(t) > 1 else np.zeros(0)
     amplitude = None
     stationary = mode == STATIONARY
@@ -438,7 +446,8 @@ def _gyro_metrics(result: SimulationResult) -> dict:
         while start > 0 and stationary[start - 1]:
             start -= 1
         window = (t >= t[end] - 10.0) & (np.arange(len(t)) >= start) & (np.arange(len(t)) <= end)
-        if t[end] - t[start] >= 10.0 - 1e-9:
+        ended_in_it = end == len(t) - 1 and cause != "duration reached"  # a fall is no orbit
+        if t[end] - t[start] >= 10.0 - 1e-9 and not ended_in_it:
             roll = result.get("roll")[window]
             amplitude = float(np.degrees(0.5 * (roll.max() - roll.min())))
     p = result.config.params

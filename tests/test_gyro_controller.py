@@ -105,3 +105,44 @@ def test_cbar_tracks_like_c_and_keeps_lemma_1_where_the_pivot_follows_its_comman
     # where gamma_w^max holds the pivot back, the applied u_w is not u_w^0 and the
     # lemma's premise fails; that share is small
     assert np.mean(np.abs(db) > np.abs(d0) + 1e-9) < 0.05
+
+
+def test_switching_config_must_cruise_above_both_thresholds():
+    with pytest.raises(ValueError, match=r"switching scenario must cruise above v1\* = 1\.2 and v2\* = 1\.9"):
+        SimulationConfig(scenario="switching", speed=1.6)
+
+
+def test_below_v1_the_moving_mode_hands_back_even_unarmed():
+    assert next_mode(MOVING, 1.0, 3.0, False, SwitchConfig()) == (TRANSITION, False)
+
+
+def test_cbar_tracking_logs_no_phantom_switch_and_keeps_low_speed_an_error():
+    r = simulate(SimulationConfig(scenario="line", controller="Cbar", duration=2.0, transient=0.5))
+    assert r.metrics["switches"] == [] and np.all(r.get("mode") == MOVING)
+    from bikebot_drake.simulation import build_diagram
+
+    _, h = build_diagram(SimulationConfig(scenario="line", controller="Cbar"))
+    assert h["controller"].on_low_speed == "raise"
+
+
+def test_compare_marks_runs_that_did_not_finish_as_not_comparable():
+    from bikebot_drake.scenarios.compare import markdown_table
+
+    done = {
+        "integrated_error_m_s": 1.0,
+        "peak_error_m": 0.1,
+        "end_cause": "duration reached",
+        "pivot_max_deg": 0.0,
+        "gyro_active_fraction": 0.0,
+    }
+    fell = dict(done, integrated_error_m_s=None, peak_error_m=None, end_cause="fell")
+    row = {
+        "scenario": "line",
+        "radius_m": None,
+        "speed_mps": 2.6,
+        "C": done,
+        "Cbar": fell,
+        "cbar_smaller_integrated": None,
+        "cbar_smaller_peak": None,
+    }
+    assert "not comparable (C: duration reached; C-bar: fell)" in markdown_table([row])

@@ -185,3 +185,7 @@ def test_bad_orbit_gains_raise(kwargs, match):
 def test_orbital_law_needs_a_spinning_flywheel():
     with pytest.raises(ValueError, match="needs a spinning flywheel"):
         orbital_law(P.replace(omega_s=0.0), G, 0.01, 0.0, 0.0)
+
+
+def test_momentum_for_the_upright_orbit_is_zero():
+    assert momentum_for_orbit(P, G, 0.0) == 0.0

@@ -28,7 +28,7 @@ MOVING_LAWS = ("C", "Cbar")
 #: Diagnostics of GyroBalancerController, in order.
 GYRO_DIAGNOSTIC_NAMES = (
     "u_w_cmd",  # pivot rate the active law asks for, rad/s
-    "u_w",  # pivot rate after Eq. (21) and the acceleration limit, rad/s
+    "u_w",  # pivot rate applied: Eq. (21) bound, then the acceleration limit, rad/s
     "d_0",  # Eq. (19), rad/s^2 (moving mode)
     "d_bar_0",  # Eq. (20) with the applied u_w, rad/s^2 (moving mode)
     "u_psi_bar",  # corrected yaw acceleration of Eq. (23), rad/s^2 (moving mode)
@@ -39,9 +39,12 @@ GYRO_DIAGNOSTIC_NAMES = (
 
 
 def limit_pivot_rate(p: BikebotParams, pivot, u_w_cmd, u_w_prev, dt):
-    """The pivot rate actually applied: within f_wc^-(phi_w) <= u_w <=
-    f_wc^+(phi_w) of Eq. (21), and changed by at most gamma_w^max dt from the
-    previous sample (the acceleration limit)."""
+    """The pivot rate actually applied: the command clipped to f_wc^-(phi_w)
+    <= u_w <= f_wc^+(phi_w) of Eq. (21), then changed by at most
+    gamma_w^max dt from the previous sample. The acceleration limit has the
+    last word: if the previous rate is above the bound (a sampled pivot
+    braking along the continuous bound lags it slightly), the rate comes down
+    at gamma_w^max rather than jumping; the plant's stop catches the rest."""
     lo, hi = pivot_rate_bounds(p, pivot)
     u = min(max(u_w_cmd, lo), hi)
     step = p.gamma_w_max * dt
@@ -114,6 +117,8 @@ class GyroBalancerController(LeafSystem):
         self._n_u = n_u
         self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(n_u + n_d)))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 1e-6, self._update)
+        # So the held outputs (and the logged mode) are the law's from t = 0 on.
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclareVectorOutputPort(
             "actuation",
             n_u,

@@ -292,7 +292,11 @@ def momentum_for_orbit(p: BikebotParams, g: OrbitGains, amplitude: float | None 
     def ok(h):
         return orbit_requirements(p.replace(omega_s=h / p.I_z), g, A).feasible
 
+    if A <= 0:
+        return 0.0  # the upright equilibrium needs no swing
     lo, hi = 1e-3, 1.0
+    if ok(lo):
+        return lo
     while not ok(hi):
         lo, hi = hi, hi * 2
         if hi > 1e5:

@@ -52,12 +52,17 @@ def next_mode(
     send the bike back to the gyro at once after every start; Fig. 11 shows
     one switch each way.) transition -> stationary after ``cfg.transition``
     s, or back to moving if the speed rises above both thresholds again.
+    Whatever the arming, moving -> transition when the speed falls below
+    v1*.
     """
     if mode == STATIONARY:
         return (MOVING, speed > cfg.v2) if speed > cfg.v1 else (STATIONARY, False)
     if mode == MOVING:
         armed = armed or speed > cfg.v2
-        return (TRANSITION, False) if armed and speed < cfg.v2 else (MOVING, armed)
+        # below v1* the steering balance is not trusted, armed or not
+        if (armed and speed < cfg.v2) or speed < cfg.v1:
+            return TRANSITION, False
+        return MOVING, armed
     if speed > max(cfg.v1, cfg.v2):
         return MOVING, True
     return (STATIONARY, False) if time_in_mode >= cfg.transition else (TRANSITION, False)

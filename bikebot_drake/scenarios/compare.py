@@ -49,10 +49,12 @@ def compare_c_cbar(
                 "gyro_active_fraction": float(np.mean(np.abs(r.get("u_w")) > 0)) if name == "Cbar" else 0.0,
             }
         c, cb = row["C"], row["Cbar"]
+        # only runs that both went the full length compare (a fall shortens the integral)
+        both = c["end_cause"] == cb["end_cause"] == "duration reached"
         row["cbar_smaller_integrated"] = (
-            c["integrated_error_m_s"] is not None and cb["integrated_error_m_s"] < c["integrated_error_m_s"]
+            cb["integrated_error_m_s"] < c["integrated_error_m_s"] if both else None
         )
-        row["cbar_smaller_peak"] = c["peak_error_m"] is not None and cb["peak_error_m"] < c["peak_error_m"]
+        row["cbar_smaller_peak"] = cb["peak_error_m"] < c["peak_error_m"] if both else None
         rows.append(row)
     return rows
 
@@ -63,18 +65,25 @@ def markdown_table(rows: list[dict]) -> str:
         "| C-bar: peak (m) | C-bar smaller? | C-bar gyro active | C-bar pivot max (deg) |\n"
         "|---|---|---|---|---|---|---|---|---|---|\n"
     )
+
+    def num(v):
+        return "-" if v is None else f"{v:.4f}"
+
     for r in rows:
         c, b = r["C"], r["Cbar"]
         radius = "-" if r["radius_m"] is None else f"{r['radius_m']:g}"
-        verdict = (
-            ("integrated yes" if r["cbar_smaller_integrated"] else "integrated no")
-            + ", "
-            + ("peak yes" if r["cbar_smaller_peak"] else "peak no")
-        )
+        if r["cbar_smaller_integrated"] is None:
+            verdict = f"not comparable (C: {c['end_cause']}; C-bar: {b['end_cause']})"
+        else:
+            verdict = (
+                "integrated "
+                + ("yes" if r["cbar_smaller_integrated"] else "no")
+                + ", peak "
+                + ("yes" if r["cbar_smaller_peak"] else "no")
+            )
         out += (
-            f"| {r['scenario']} | {radius} | {r['speed_mps']:g} | {c['integrated_error_m_s']:.4f} | "
-            f"{b['integrated_error_m_s']:.4f} | {c['peak_error_m']:.4f} | {b['peak_error_m']:.4f} | "
-            f"{verdict} | "
-            f"{100 * b['gyro_active_fraction']:.0f} % | {b['pivot_max_deg']:.1f} |\n"
+            f"| {r['scenario']} | {radius} | {r['speed_mps']:g} | {num(c['integrated_error_m_s'])} | "
+            f"{num(b['integrated_error_m_s'])} | {num(c['peak_error_m'])} | {num(b['peak_error_m'])} | "
+            f"{verdict} | {100 * b['gyro_active_fraction']:.0f} % | {b['pivot_max_deg']:.1f} |\n"
         )
     return out
