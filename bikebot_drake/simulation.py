@@ -223,14 +223,13 @@ def initial_state(config: SimulationConfig) -> np.ndarray:
         x[0], x[1], x[2] = s["x"], s["y"], s["yaw"]
         x[6] = config.roll0
         return x
-    d = config.trajectory().derivatives(0.0)
     rng = np.random.default_rng((config.seed, 7919))
     k = config.perturbation
     lateral = config.start_offset + k * 0.1 * rng.standard_normal()
     dyaw = k * math.radians(2.0) * rng.standard_normal()
     droll = k * math.radians(1.0) * rng.standard_normal()
     yaw = s["yaw"]
-    w = (d[1, 0] * d[2, 1] - d[1, 1] * d[2, 0]) / s["speed"] ** 2
+    w = s["yaw_rate"]
     roll_e = float(solve_bem(p, s["speed"], w, 0.0, 0.0))
     x = np.zeros(len(STATE_NAMES))
     x[0] = s["x"] - lateral * math.sin(yaw)

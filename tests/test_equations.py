@@ -125,6 +125,15 @@ def test_eq_2_is_the_third_derivative_of_planar_motion():
         np.testing.assert_allclose(eq.rear_contact_jerk(v, a, yaw, w, j, dw), fd, rtol=1e-7, atol=1e-8)
 
 
+def test_kinematics_from_flat_inverts_the_planar_velocity_and_acceleration():
+    v, a, yaw, w = RNG.uniform(0.3, 3, 8), RNG.uniform(-1, 1, 8), RNG.uniform(-3, 3, 8), RNG.uniform(-1, 1, 8)
+    back = eq.kinematics_from_flat(
+        eq.rear_contact_velocity(v, yaw), eq.rear_contact_acceleration(v, a, yaw, w)
+    )
+    for got, want in zip(back, (v, a, yaw, w), strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+
+
 def test_det_R_psi_is_the_speed():
     v, yaw = RNG.uniform(0, 3, 5), RNG.uniform(-3, 3, 5)
     R = eq.R_psi(v, yaw)

@@ -96,7 +96,7 @@ def test_speed_profile_line():
     assert tr.duration == 20.0
     t = np.linspace(0, tr.duration, 400)
     assert np.all(tr.arc(t)[1] >= -1e-12) and np.all(tr.arc(t)[1] <= 2.0 + 1e-12)
-    assert tr.initial_state() == {"x": 0.0, "y": 0.0, "yaw": 0.0, "speed": 0.0, "accel": 0.0}
+    assert tr.initial_state() == {"x": 0.0, "y": 0.0, "yaw": 0.0, "speed": 0.0, "accel": 0.0, "yaw_rate": 0.0}
 
 
 def test_smooth_figure_eight_mean_speed():

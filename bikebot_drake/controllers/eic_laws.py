@@ -139,16 +139,6 @@ def external_input(speed, accel, yaw, yaw_rate_, u_N):
     return u_r, (-np.sin(yaw) * w0 + np.cos(yaw) * w1) / speed
 
 
-def kinematics_from_flat(r1, r2):
-    """(speed, accel, yaw, yaw_rate) from the rear contact's velocity r1 and
-    acceleration r2 (each (2, ...)): the flat outputs' inverse."""
-    speed = np.sqrt(r1[0] ** 2 + r1[1] ** 2)
-    accel = (r1[0] * r2[0] + r1[1] * r2[1]) / speed
-    yaw = np.arctan2(r1[1], r1[0])
-    yaw_rate_ = (r1[0] * r2[1] - r1[1] * r2[0]) / speed**2
-    return speed, accel, yaw, yaw_rate_
-
-
 # ---------------------------------------------------------------------------
 # Balance equilibrium manifold: Eq. (13)
 # ---------------------------------------------------------------------------
@@ -343,7 +333,7 @@ def bem_derivatives(
         et = [M[k, 0] * e[0] + M[k, 1] * e[1] + M[k, 2] * e[2] for k in range(3)]
         r1, r2 = rd[1] + et[1], rd[2] + et[2]
         u_N = external_jerk(gains, et, rd[3])
-        speed, accel, yaw, w = kinematics_from_flat(r1, r2)
+        speed, accel, yaw, w = eq.kinematics_from_flat(r1, r2)
         u_r, u_psi = external_input(speed, accel, yaw, w, u_N)
         if tau == 0.0:
             ext = (u_r, u_psi)

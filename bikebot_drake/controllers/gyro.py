@@ -13,6 +13,7 @@ from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains
 from bikebot_drake.controllers.gyro_laws import (
     OrbitGains,
     gyro_enhanced_tracking,
+    gyro_yaw_accel_equivalent,
     orbital_energy,
     orbital_law,
     pivot_rate_bounds,
@@ -146,9 +147,7 @@ class GyroBalancerController(LeafSystem):
             else:
                 u_w_cmd = -self.k_center * pivot
             u_w = limit_pivot_rate(p, pivot, float(u_w_cmd), u_w_prev, self.period)
-            w = eq.yaw_rate(p, speed, steer, roll)
-            g_w, g_psi = eq.gyro_gain(p, roll, roll_rate, w, pivot), eq.yaw_accel_gain(p, roll)
-            u_bar = d["u_psi_int"] - g_w * u_w / g_psi
+            u_bar = d["u_psi_int"] - gyro_yaw_accel_equivalent(p, x, u_w)
             d_0, d_bar = d["u_psi_int"] - d["u_psi_ext"], u_bar - d["u_psi_ext"]
             steer_rate = eq.steer_rate_for_yaw_accel(p, speed, accel, steer, u_bar, roll, roll_rate)
         else:

@@ -52,6 +52,15 @@ def pivot_rate_bounds(p: BikebotParams, pivot):
 # ---------------------------------------------------------------------------
 
 
+def gyro_yaw_accel_equivalent(p: BikebotParams, state, pivot_rate):
+    """g_w u_w / g_psi (rad/s^2): the yaw acceleration whose roll torque a
+    pivot rate u_w replaces (Eq. 16), so u-bar_psi = u_psi - this keeps the
+    balancing torque of Eq. (14) unchanged."""
+    speed, steer, roll, roll_rate, pivot = state[3], state[5], state[6], state[7], state[8]
+    w = eq.yaw_rate(p, speed, steer, roll)
+    return eq.gyro_gain(p, roll, roll_rate, w, pivot) * pivot_rate / eq.yaw_accel_gain(p, roll)
+
+
 def gyro_enhanced_tracking(p: BikebotParams, state, u_psi_int, u_psi_ext):
     """Controller C-bar's gyro and steering laws, Eqs. (22)-(23).
 
@@ -80,7 +89,7 @@ def gyro_enhanced_tracking(p: BikebotParams, state, u_psi_int, u_psi_ext):
     bound = where(positive, hi, -lo)
     magnitude = where(np.abs(want) < bound, np.abs(want), bound)
     u_w0 = where(np.abs(d_0) > p.eps_d, where(positive, magnitude, -magnitude), 0 * d_0)
-    correction = g_w * u_w0 / g_psi
+    correction = gyro_yaw_accel_equivalent(p, state, u_w0)
     return u_w0, u_psi_int - correction, d_0, d_0 - correction
 
 

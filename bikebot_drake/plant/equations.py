@@ -96,6 +96,18 @@ def Psi(speed, accel, yaw, yaw_rate_):
     return stack([speed * yaw_rate_ * c + 2 * accel * s, speed * yaw_rate_ * s - 2 * accel * c])
 
 
+def kinematics_from_flat(r1, r2):
+    """(speed, accel, yaw, yaw_rate) in (m/s, m/s^2, rad, rad/s) from the rear
+    contact's velocity r1 and acceleration r2 (each (2, ...)): the inverse of
+    :func:`rear_contact_velocity` and :func:`rear_contact_acceleration`.
+    Undefined at zero speed."""
+    speed = np.sqrt(r1[0] ** 2 + r1[1] ** 2)
+    accel = (r1[0] * r2[0] + r1[1] * r2[1]) / speed
+    yaw = np.arctan2(r1[1], r1[0])
+    yaw_rate_ = (r1[0] * r2[1] - r1[1] * r2[0]) / speed**2
+    return speed, accel, yaw, yaw_rate_
+
+
 def rear_contact_jerk(speed, accel, yaw, yaw_rate_, jerk, yaw_accel_):
     """Eq. (2): r''' = R_psi [u_r, u_psi]^T - Psi psi' (m/s^3), shape (2, ...)."""
     R = R_psi(speed, yaw)

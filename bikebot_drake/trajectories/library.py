@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import equations as eq
 
 ORDERS = 5  # position and its first four derivatives
 
@@ -92,13 +93,22 @@ class Trajectory:
         return d.reshape((2 * ORDERS,) + d.shape[2:])
 
     def initial_state(self, t: float = 0.0) -> dict:
-        """Position (m), yaw (rad), speed (m/s) and accel (m/s^2) of the
-        reference at time t, for a bike started on it."""
+        """Position (m), yaw (rad), speed (m/s), accel (m/s^2) and yaw rate
+        (rad/s) of the reference at time t, for a bike started on it (zeros
+        for the derived quantities at rest)."""
         d = self.derivatives(np.asarray(float(t)))
-        v = float(np.hypot(d[1, 0], d[1, 1]))
-        yaw = float(np.arctan2(d[1, 1], d[1, 0]))
-        accel = float((d[1, 0] * d[2, 0] + d[1, 1] * d[2, 1]) / v) if v > 0 else 0.0
-        return {"x": float(d[0, 0]), "y": float(d[0, 1]), "yaw": yaw, "speed": v, "accel": accel}
+        state = {
+            "x": float(d[0, 0]),
+            "y": float(d[0, 1]),
+            "yaw": 0.0,
+            "speed": 0.0,
+            "accel": 0.0,
+            "yaw_rate": 0.0,
+        }
+        if np.hypot(d[1, 0], d[1, 1]) > 0:
+            speed, accel, yaw, w = eq.kinematics_from_flat(d[1], d[2])
+            state.update(yaw=float(yaw), speed=float(speed), accel=float(accel), yaw_rate=float(w))
+        return state
 
 
 @dataclass(frozen=True)
@@ -401,4 +411,11 @@ class Rest(Trajectory):
         return out
 
     def initial_state(self, t: float = 0.0) -> dict:
-        return {"x": self.start[0], "y": self.start[1], "yaw": self.heading, "speed": 0.0, "accel": 0.0}
+        return {
+            "x": self.start[0],
+            "y": self.start[1],
+            "yaw": self.heading,
+            "speed": 0.0,
+            "accel": 0.0,
+            "yaw_rate": 0.0,
+        }
