@@ -58,6 +58,32 @@ def _params(args, changes=None) -> BikebotParams:
     return p.replace(**changes) if changes else p
 
 
+#: --set names of the orbital law and the supervisor (the rest are BikebotParams or EicGains).
+ORBIT_SET_NAMES = {
+    "orbit_b": "b",
+    "orbit_amplitude_deg": "amplitude",
+    "energy_rate": "energy_rate",
+    "centering_rate": "centering_rate",
+    "kappa_1": "kappa_1",
+    "kappa_2": "kappa_2",
+}
+SWITCH_SET_NAMES = {"v1": "v1", "v2": "v2", "transition": "transition"}
+
+
+def _orbit_and_switch(changes: dict):
+    """Pop the orbit and supervisor settings out of --set changes."""
+    import math
+
+    from bikebot_drake.controllers.gyro_laws import OrbitGains
+    from bikebot_drake.controllers.supervisor import SwitchConfig
+
+    orbit = {ORBIT_SET_NAMES[k]: changes.pop(k) for k in list(changes) if k in ORBIT_SET_NAMES}
+    if "amplitude" in orbit:
+        orbit["amplitude"] = math.radians(orbit["amplitude"])
+    switch = {SWITCH_SET_NAMES[k]: changes.pop(k) for k in list(changes) if k in SWITCH_SET_NAMES}
+    return OrbitGains(**orbit), SwitchConfig(**switch)
+
+
 def _cmd_open_loop(args) -> int:
     from bikebot_drake.scenarios.open_loop import OpenLoopConfig, save_open_loop, simulate_open_loop
 
@@ -87,6 +113,7 @@ def _cmd_open_loop(args) -> int:
 
 def _cmd_simulate(args) -> int:
     import dataclasses
+    import math
 
     from bikebot_drake.controllers import EicGains
     from bikebot_drake.plotting import plot_gyro_run, plot_tracking, save_figure
@@ -94,8 +121,9 @@ def _cmd_simulate(args) -> int:
 
     changes = _split_sets(args.set)
     gain_names = {f.name for f in dataclasses.fields(EicGains)}
-    gains = EicGains().replace(**{k: v for k, v in changes.items() if k in gain_names})
-    params = _params(args, {k: v for k, v in changes.items() if k not in gain_names})
+    gains = EicGains().replace(**{k: changes.pop(k) for k in list(changes) if k in gain_names})
+    orbit, switch = _orbit_and_switch(changes)
+    params = _params(args, changes)
     if args.period.lower() == "none":
         period = None
     else:
@@ -115,6 +143,9 @@ def _cmd_simulate(args) -> int:
         seed=args.seed,
         params=params,
         transient=args.transient,
+        orbit=orbit,
+        switch=switch,
+        roll0=math.radians(args.roll0_deg),
     )
     result = simulate(config)
     paths = result.save(args.out)
@@ -149,7 +180,10 @@ def _cmd_simulate(args) -> int:
         print(
             f"switches: {switches}; pivot max {m['pivot_max_deg']:.1f} deg; orbit amplitude "
             + ("-" if amp is None else f"{amp:.2f} deg")
+            + ("" if m["orbit_energy_error"] is None else f", |E - E_d| / E_d {m['orbit_energy_error']:.3f}")
         )
+        for problem in m["orbit_problems"]:
+            print(f"note: {problem}")
     print(f"wrote {fig_paths[0]} (also .pdf, .svg), {paths['series']}, {paths['json']}")
     return 0 if m["completed"] else 1
 
@@ -205,26 +239,14 @@ def _cmd_demo(args) -> int:
     paper's "8" (R = 6 m, 2.1 m/s, paper-like sensors, 60 s) under the EIC
     controller C at 100 Hz (Fig. 6c, 6f)."""
     out = Path(args.out)
-    ns = argparse.Namespace(
-        roll0_deg=1.0, speed=0.0, steer_deg=0.0, duration=3.0, json=None, out=str(out), set=None, params=None
+    parse = _parser().parse_args
+    _cmd_open_loop(parse(["open-loop", "--roll0-deg", "1", "--duration", "3", "--out", str(out)]))
+    return _cmd_simulate(
+        parse(
+            ["simulate", "--scenario", "figure8", "--radius", "6", "--speed", "2.1", "--duration", "60"]
+            + ["--controller", "C", "--sensors", "paper", "--out", str(out / "figure8")]
+        )
     )
-    _cmd_open_loop(ns)
-    ns = argparse.Namespace(
-        scenario="figure8",
-        radius=6.0,
-        speed=2.1,
-        duration=60.0,
-        controller="C",
-        sensors="paper",
-        seed=0,
-        period="0.01",
-        transient=10.0,
-        out=str(out / "figure8"),
-        json=None,
-        set=None,
-        params=None,
-    )
-    return _cmd_simulate(ns)
 
 
 def _cmd_orbit_feasibility(args) -> int:
@@ -321,7 +343,9 @@ def _parser() -> argparse.ArgumentParser:
             "--set",
             action="append",
             metavar="NAME=VALUE",
-            help="override a parameter or gain (SI units), repeatable, e.g. --set omega_s=300",
+            help="override a parameter or gain (SI units), repeatable, e.g. --set omega_s=300; "
+            "also the orbital law's orbit_b, orbit_amplitude_deg, energy_rate, centering_rate, "
+            "kappa_1, kappa_2 and the supervisor's v1, v2, transition",
         )
         sp.add_argument("--params", metavar="FILE", help="parameters JSON (from `bikebot params --json`)")
 
@@ -356,6 +380,12 @@ def _parser() -> argparse.ArgumentParser:
     si.add_argument("--seed", type=int, default=0)
     si.add_argument("--period", default="0.01", help="controller period in s, or 'none' (continuous)")
     si.add_argument("--transient", type=float, default=10.0, help="s excluded from the metrics (default 10)")
+    si.add_argument(
+        "--roll0-deg",
+        type=float,
+        default=-1.2,
+        help="initial roll of the stationary and switching scenarios, deg (default -1.2, Fig. 10)",
+    )
     si.add_argument("--out", default="out/simulate", help="output folder")
     si.add_argument("--json", help="also write the result JSON (config and metrics) here")
     add_params_options(si)

@@ -16,6 +16,7 @@ import dataclasses
 import json
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from bikebot_drake.controllers import DIAGNOSTIC_NAMES, EicController, EicError,
 from bikebot_drake.controllers.eic_laws import V_MIN as V_MIN_EIC
 from bikebot_drake.controllers.eic_laws import solve_bem
 from bikebot_drake.controllers.gyro import GYRO_DIAGNOSTIC_NAMES, GyroBalancerController
-from bikebot_drake.controllers.gyro_laws import OrbitGains
+from bikebot_drake.controllers.gyro_laws import OrbitGains, orbit_design_problems, orbit_rates
 from bikebot_drake.controllers.supervisor import (
     MODE_NAMES,
     MOVING,
@@ -417,7 +418,9 @@ def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float)
 
 def _gyro_metrics(result: SimulationResult, cause: str) -> dict:
     """Switches (from the logged mode), pivot extremes, and the roll
-    amplitude over the last 10 s of the last stationary phase."""
+    amplitude and the mean |E - E_d| / E_d over the last 10 s of the last
+    stationary phase (None when that phase is shorter or ends in a fall), and
+    the orbital law's gains and time scales."""
     t = result.t
     mode = result.get("mode").round().astype(int)
     speed = result.get("speed")
@@ -436,7 +439,7 @@ def _gyro_metrics(result: SimulationResult, cause: str) -> dict:
     # a held rate changes once per controller period, whatever the log period
     dt = np.maximum(np.diff(t), result.config.period or 0.0)
     accel = np.abs(np.diff(u_w)) / dt if len(t) > 1 else np.zeros(0)
-    amplitude = None
+    amplitude = energy_error = None
     stationary = mode == STATIONARY
     if stationary.any():
         # last contiguous stationary stretch
@@ -449,7 +452,11 @@ def _gyro_metrics(result: SimulationResult, cause: str) -> dict:
         if t[end] - t[start] >= 10.0 - 1e-9 and not ended_in_it:
             roll = result.get("roll")[window]
             amplitude = float(np.degrees(0.5 * (roll.max() - roll.min())))
+            E, E_d = result.get("energy")[window], result.get("energy_target")[window]
+            if np.all(E_d > 0):
+                energy_error = float(np.mean(np.abs(E - E_d) / E_d))
     p = result.config.params
+    rates = orbit_rates(p, result.config.orbit)
     return {
         "switches": switches,
         "pivot_max_deg": float(np.degrees(np.abs(result.get("pivot")).max())),
@@ -461,6 +468,16 @@ def _gyro_metrics(result: SimulationResult, cause: str) -> dict:
             and (accel.max() if accel.size else 0.0) <= p.gamma_w_max * (1 + 1e-6)
         ),
         "orbit_amplitude_deg": amplitude,
+        "orbit_energy_error": energy_error,
+        "orbit_kappa_1": rates["kappa_1"],
+        "orbit_kappa_2": rates["kappa_2"],
+        "orbit_energy_rate_per_s": rates["energy_rate"],
+        "orbit_centering_rate_per_s": rates["centering_rate"],
+        "orbit_problems": (
+            orbit_design_problems(p, result.config.orbit, result.config.period)
+            if result.config.scenario in GYRO_SCENARIOS
+            else []
+        ),
     }
 
 
@@ -479,6 +496,9 @@ def simulate(config: SimulationConfig) -> SimulationResult:
     completed, sim_time_s, wall_time_s, real_time_factor.
     """
     diagram, h = build_diagram(config)
+    if config.scenario in GYRO_SCENARIOS:
+        for problem in h["gyro"].orbit_problems:
+            warnings.warn(f"stationary orbital balance: {problem}", stacklevel=2)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     plant = h["plant"]

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from bikebot_drake.controllers.gyro import limit_pivot_rate
+from bikebot_drake.controllers.gyro_laws import OrbitGains
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, TRANSITION, SwitchConfig, next_mode
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.simulation import SimulationConfig, simulate
@@ -87,9 +88,45 @@ def test_switching_goes_stationary_moving_stationary_within_limits(switching_fea
     assert np.abs(r.get("steer"))[r.get("mode").round() == STATIONARY][-100:].max() < math.radians(0.1)
 
 
+@pytest.mark.parametrize(
+    "params,amplitude_deg,roll0_deg",
+    [(P2, 2.0, -1.2), (P, 0.8, -0.6)],  # Fig. 10's orbit at 2x momentum; a smaller one with Table 1
+)
+def test_stationary_loop_reaches_a_feasible_orbit(params, amplitude_deg, roll0_deg):
+    # Settling time (docs/gyro.md): |E - E_d| / E_d below 10 % after 10 s, with the
+    # default energy rate 1 1/s and centering rate 0.3 1/s; measured over 10-25 s.
+    cfg = SimulationConfig(
+        scenario="stationary",
+        duration=25.0,
+        params=params,
+        roll0=math.radians(roll0_deg),
+        orbit=OrbitGains(amplitude=math.radians(amplitude_deg)),
+    )
+    r = simulate(cfg)
+    m = r.metrics
+    assert m["completed"] and m["pivot_limits_respected"] and m["orbit_problems"] == []
+    late = r.t >= 10.0
+    E, E_d = r.get("energy")[late], r.get("energy_target")[late]
+    assert np.max(np.abs(E - E_d) / E_d) < 0.10
+    roll = np.degrees(r.get("roll")[late])
+    assert 0.5 * (roll.max() - roll.min()) == pytest.approx(amplitude_deg, rel=0.10)
+
+
+def test_unit_gains_do_not_reach_the_orbit_and_the_run_says_why():
+    # kappa_1 = kappa_2 = 1: the centering is hundreds of 1/s, which holds v_g at zero.
+    cfg = SimulationConfig(
+        scenario="stationary", duration=20.0, params=P2, orbit=OrbitGains(kappa_1=1.0, kappa_2=1.0)
+    )
+    with pytest.warns(UserWarning, match="centering rate"):
+        r = simulate(cfg)
+    assert r.metrics["orbit_energy_error"] > 0.3
+    assert any("centering rate" in p for p in r.metrics["orbit_problems"])
+
+
 def test_table_1_flywheel_cannot_hold_the_release_at_minus_1_2_deg():
     # -1.2 deg is beyond the 1.06 deg orbit Table 1's flywheel can hold (docs/gyro.md).
-    r = simulate(SimulationConfig(scenario="stationary", duration=10.0))
+    with pytest.warns(UserWarning, match="beyond what this flywheel"):
+        r = simulate(SimulationConfig(scenario="stationary", duration=10.0))
     assert r.metrics["fell"] and r.metrics["sim_time_s"] < 5.0
     assert r.metrics["pivot_limits_respected"]
 

@@ -13,7 +13,11 @@ from bikebot_drake.controllers.gyro_laws import (
     max_orbit_amplitude,
     momentum_for_orbit,
     orbit_constants,
+    orbit_design_problems,
+    orbit_frequency,
     orbit_inertia,
+    orbit_kappas,
+    orbit_rates,
     orbit_requirements,
     orbital_energy,
     orbital_law,
@@ -189,3 +193,93 @@ def test_orbital_law_needs_a_spinning_flywheel():
 
 def test_momentum_for_the_upright_orbit_is_zero():
     assert momentum_for_orbit(P, G, 0.0) == 0.0
+
+
+# ---------------------------------------------------------------------------
+# Gains from time scales (orbit_kappas): the identities behind them, and the
+# energy rate they promise, on Eq. (29)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("inertia", ["paper", "plant"])
+def test_pivot_error_and_energy_obey_the_design_identities_on_eq_29(inertia):
+    # s = xi_3 + L xi_2: s' = -(g / b) K kappa_2 v_g, K = (g + b) m_b h_b / (I_z omega_s)
+    # (the sin xi_1 terms cancel), and E' = -(g + b) m_b h_b kappa_2 xi_2 v_g, by the
+    # chain rule on the simplified model with the law's inertia.
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        p = P.replace(omega_s=P.omega_s * rng.uniform(0.5, 4))
+        g = OrbitGains(
+            b=rng.uniform(0.3, 4),
+            amplitude=rng.uniform(0, 0.05),
+            kappa_1=rng.uniform(1e-4, 1),
+            kappa_2=rng.uniform(0.1, 30),
+            inertia=inertia,
+        )
+        roll, rate, pivot = rng.uniform(-0.1, 0.1), rng.uniform(-0.2, 0.2), rng.uniform(-1.2, 1.2)
+        _, u_g, v_g = orbital_law(p, g, roll, rate, pivot)
+        J = orbit_inertia(p, g)
+        L, _ = orbit_constants(p, g)
+        rate_dot = simplified_roll_dynamics(p, roll, u_g, J)
+        K = (p.g + g.b) * p.m_b * p.h_b / (p.I_z * p.omega_s)
+        assert u_g + L * rate_dot == pytest.approx(-(p.g / g.b) * K * g.kappa_2 * v_g, rel=1e-9, abs=1e-12)
+        h = 1e-6
+        E_dot = (
+            orbital_energy(p, g, roll + h * rate, rate + h * rate_dot)[0]
+            - orbital_energy(p, g, roll - h * rate, rate - h * rate_dot)[0]
+        ) / (2 * h)
+        assert E_dot == pytest.approx(
+            -(p.g + g.b) * p.m_b * p.h_b * g.kappa_2 * rate * v_g, rel=1e-5, abs=1e-10
+        )
+
+
+def test_orbit_kappas_give_the_requested_rates_and_respect_explicit_gains():
+    p = P.replace(omega_s=2 * P.omega_s)
+    g = OrbitGains(energy_rate=0.7, centering_rate=0.2)
+    k1, k2 = orbit_kappas(p, g)
+    # centering rate (g / b) K kappa_2 gamma kappa_1 from the printed structure of Eq. (31)
+    L, gamma = orbit_constants(p, g)
+    K = L * g.b * p.m_b * p.h_b / orbit_inertia(p, g)
+    assert (p.g / g.b) * K * k2 * gamma * k1 == pytest.approx(0.2, rel=1e-12)
+    E_d = orbital_energy(p, g, 0.0, 0.0)[1]
+    assert (p.g + g.b) * p.m_b * p.h_b * k2 * E_d / orbit_inertia(p, g) == pytest.approx(0.7, rel=1e-12)
+    assert orbit_kappas(p, OrbitGains(kappa_1=0.3, kappa_2=2.0)) == (0.3, 2.0)
+    r = orbit_rates(p, OrbitGains(kappa_1=1.0, kappa_2=1.0))
+    assert r["centering_rate"] > 100  # the "kappa = 1" law: hundreds of 1/s
+
+
+@pytest.mark.parametrize("energy_rate", [0.3, 0.5])
+def test_energy_error_decays_at_the_designed_rate_on_eq_29(energy_rate):
+    # Released near the orbit (1.9 of 2 deg) on Eq. (29): |Delta E| falls by e at
+    # about 1 / energy_rate when the rates sit well below the orbit's frequency.
+    p = P.replace(omega_s=2 * P.omega_s)
+    g = OrbitGains(energy_rate=energy_rate, centering_rate=0.2 * energy_rate)
+    assert energy_rate < 0.5 * orbit_frequency(p, g)
+    J = orbit_inertia(p, g)
+
+    def f(t, y):
+        _, u_g, _ = orbital_law(p, g, y[0], y[1], math.asin(np.clip(y[2], -1, 1)))
+        return [y[1], simplified_roll_dynamics(p, y[0], u_g, J), u_g]
+
+    T = 3 / energy_rate
+    t = np.linspace(0, T, 3001)
+    sol = solve_ivp(f, (0, T), [math.radians(-1.9), 0, 0], t_eval=t, rtol=1e-10, atol=1e-12)
+    E, E_d = orbital_energy(p, g, sol.y[0], sol.y[1])
+    dE = np.abs(E - E_d)
+    t_e = t[np.argmax(dE < dE[0] * math.exp(-1))]
+    assert t_e == pytest.approx(1 / energy_rate, rel=0.15)
+
+
+def test_orbit_design_problems_name_what_is_wrong():
+    p2 = P.replace(omega_s=2 * P.omega_s)
+    assert orbit_design_problems(p2, OrbitGains(), 0.01) == []
+    unit = orbit_design_problems(p2, OrbitGains(kappa_1=1.0, kappa_2=1.0), 0.01)
+    assert any("centering rate" in m and "half the orbit frequency" in m for m in unit)
+    assert any("too fast for a 0.01 s controller period" in m for m in unit)
+    assert any("beyond what this flywheel" in m for m in orbit_design_problems(P, OrbitGains(), 0.01))
+
+
+@pytest.mark.parametrize("name", ["energy_rate", "centering_rate", "kappa_2"])
+def test_bad_orbit_rates_raise(name):
+    with pytest.raises(ValueError, match=rf"OrbitGains\.{name} must be"):
+        OrbitGains(**{name: 0.0})

@@ -14,6 +14,7 @@ from bikebot_drake.controllers.gyro_laws import (
     OrbitGains,
     gyro_enhanced_tracking,
     gyro_yaw_accel_equivalent,
+    orbit_design_problems,
     orbital_energy,
     orbital_law,
     pivot_rate_bounds,
@@ -109,6 +110,9 @@ class GyroBalancerController(LeafSystem):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"GyroBalancerController.{name} must be > 0, got {v!r}")
         self.moving_law, self.period, self.k_center, self.k_steer = moving_law, period, k_center, k_steer
+        #: Why the orbital law may not reach its orbit (simulate() warns of them
+        #: in the stationary and switching scenarios).
+        self.orbit_problems = orbit_design_problems(self.params, self.orbit, period)
         self._x = self.DeclareVectorInputPort("state", len(STATE_NAMES))
         self._r = self.DeclareVectorInputPort("reference", len(REFERENCE_NAMES))
         self._ua = self.DeclareVectorInputPort("eic_actuation", len(ACTUATION_NAMES))

@@ -108,7 +108,18 @@ class OrbitGains:
             sqrt(b / h_b). The paper uses b = 1.
         amplitude: desired roll amplitude xi_1^* of the orbit, rad (>= 0;
             0 asks for the upright equilibrium, E_d = 0).
-        kappa_1, kappa_2: gains of Eq. (31), > 0.
+        energy_rate: 1/s (> 0), how fast Delta E decays near the orbit;
+            sets kappa_2 (see :func:`orbit_kappas`) unless kappa_2 is given.
+        centering_rate: 1/s (> 0), how fast the pivot error
+            xi_3 + L xi_2 decays; sets kappa_1 unless kappa_1 is given. It
+            must be slower than the orbit's own frequency, or the centering
+            chokes the energy pumping (docs/gyro.md).
+        kappa_1, kappa_2: the gains of Eq. (31), > 0, or None (the default)
+            to derive them from the two rates and the bikebot's parameters.
+            The paper gives no values. kappa_1 = kappa_2 = 1 make a
+            centering mode of about 270 1/s at twice Table 1's momentum:
+            unstable at 100 Hz and, in continuous time, so fast that it holds
+            v_g at zero and the energy barely moves.
         inertia: "plant" (default) or "paper". The paper derives Eq. (31) on
             Eq. (29), which takes the roll inertia as m_b h_b^2; the plant's is
             J_t = m_b h_b^2 + J_b + ... (12 % more for Table 1), so on the
@@ -123,13 +134,17 @@ class OrbitGains:
 
     b: float = 1.0
     amplitude: float = math.radians(2.0)
-    kappa_1: float = 1.0
-    kappa_2: float = 1.0
+    energy_rate: float = 1.0
+    centering_rate: float = 0.3
+    kappa_1: float | None = None
+    kappa_2: float | None = None
     inertia: str = "plant"
 
     def __post_init__(self):
-        for name in ("b", "kappa_1", "kappa_2"):
+        for name in ("b", "energy_rate", "centering_rate", "kappa_1", "kappa_2"):
             v = getattr(self, name)
+            if v is None and name.startswith("kappa"):
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"OrbitGains.{name} must be a finite number > 0, got {v!r}")
         a = self.amplitude
@@ -137,6 +152,12 @@ class OrbitGains:
             raise ValueError(f"OrbitGains.amplitude must lie in [0, pi/2) rad, got {a!r}")
         if self.inertia not in ("plant", "paper"):
             raise ValueError(f"OrbitGains.inertia must be 'plant' or 'paper', got {self.inertia!r}")
+
+
+#: Roll amplitude (rad) at which the energy rate of the upright regulation
+#: (amplitude 0, E_d = 0) is quoted: there Delta E = E and the damping
+#: -(g + b) m_b h_b kappa_2 xi_2^2 E fades with the motion itself.
+UPRIGHT_DESIGN_AMPLITUDE = math.radians(1.0)
 
 
 def orbit_inertia(p: BikebotParams, g: OrbitGains) -> float:
@@ -154,6 +175,94 @@ def orbit_constants(p: BikebotParams, g: OrbitGains):
         raise ValueError("the orbital law needs a spinning flywheel: BikebotParams.I_z * omega_s must be > 0")
     L = (p.g + g.b) * orbit_inertia(p, g) / (momentum * g.b)
     return L, p.g / (g.b * momentum)
+
+
+def orbit_frequency(p: BikebotParams, g: OrbitGains) -> float:
+    """Angular frequency sqrt(b m_b h_b / J) (rad/s) of small orbits on O_b."""
+    return math.sqrt(g.b * p.m_b * p.h_b / orbit_inertia(p, g))
+
+
+def _energy_rate_per_kappa_2(p: BikebotParams, g: OrbitGains) -> float:
+    A = g.amplitude if g.amplitude > 0 else UPRIGHT_DESIGN_AMPLITUDE
+    E_d = p.m_b * p.h_b * g.b * (1 - math.cos(A))
+    return (p.g + g.b) * p.m_b * p.h_b * E_d / orbit_inertia(p, g)
+
+
+def _centering_rate_per_kappa_12(p: BikebotParams, g: OrbitGains) -> float:
+    momentum = p.I_z * p.omega_s
+    if momentum <= 0:
+        raise ValueError("the orbital law needs a spinning flywheel: BikebotParams.I_z * omega_s must be > 0")
+    return p.g**2 * (p.g + g.b) * p.m_b * p.h_b / (g.b * momentum) ** 2
+
+
+def orbit_kappas(p: BikebotParams, g: OrbitGains) -> tuple[float, float]:
+    """(kappa_1, kappa_2) of Eq. (31): the given ones, or those that give the
+    requested energy and centering rates (1/s).
+
+    On the model J xi_2' = m_b g h_b sin xi_1 - I_z omega_s u_g that Eq. (31)
+    is built on, with s = xi_3 + L xi_2 and K = (g + b) m_b h_b / (I_z
+    omega_s):
+
+        s' = -(g / b) K kappa_2 v_g        (the sin xi_1 terms cancel)
+        E' = -(g + b) m_b h_b kappa_2 xi_2 v_g,
+        v_g = xi_2 Delta E + gamma kappa_1 s.
+
+    So the pivot error decays at the centering rate
+    lambda_s = (g / b) K kappa_2 gamma kappa_1
+             = g^2 (g + b) m_b h_b kappa_1 kappa_2 / (b I_z omega_s)^2,
+    and, with s small, Delta E decays at (g + b) m_b h_b kappa_2 <xi_2^2>,
+    where <xi_2^2> = E_d / J over a small orbit: the energy rate
+    lambda_E = (g + b) m_b h_b kappa_2 E_d / J (quoted at 1 deg for the
+    upright regulation, E_d = 0). The first equation is also why the
+    centering must be slow: it drives v_g to zero, and E moves only through
+    v_g. With lambda_s well below the orbit frequency, v_g keeps the pumping
+    term xi_2 Delta E.
+    """
+    k2 = g.kappa_2 if g.kappa_2 is not None else g.energy_rate / _energy_rate_per_kappa_2(p, g)
+    k1 = g.kappa_1 if g.kappa_1 is not None else g.centering_rate / (_centering_rate_per_kappa_12(p, g) * k2)
+    return float(k1), float(k2)
+
+
+def orbit_rates(p: BikebotParams, g: OrbitGains) -> dict:
+    """The time scales of the orbital loop (1/s): the energy and centering
+    rates that :func:`orbit_kappas` gives, and the orbit's frequency."""
+    k1, k2 = orbit_kappas(p, g)
+    return {
+        "energy_rate": k2 * _energy_rate_per_kappa_2(p, g),
+        "centering_rate": k1 * k2 * _centering_rate_per_kappa_12(p, g),
+        "orbit_frequency": orbit_frequency(p, g),
+        "kappa_1": k1,
+        "kappa_2": k2,
+    }
+
+
+def orbit_design_problems(p: BikebotParams, g: OrbitGains, period: float | None) -> list[str]:
+    """Why the orbital law with these gains may not reach its orbit, as
+    sentences (empty if none): a centering rate not below half the orbit
+    frequency (it chokes the energy pumping), or a rate too fast for the
+    sampling period (rate * period > 0.5)."""
+    r = orbit_rates(p, g)
+    problems = []
+    if not orbit_requirements(p, g).feasible:
+        problems.append(
+            f"the orbit of {math.degrees(g.amplitude):.3g} deg is beyond what this flywheel "
+            f"({p.I_z * p.omega_s:.3g} N m s) can hold within Eq. (21): at most "
+            f"{math.degrees(max_orbit_amplitude(p, g)):.3g} deg (bikebot orbit-feasibility)"
+        )
+    if r["centering_rate"] > 0.5 * r["orbit_frequency"]:
+        problems.append(
+            f"the pivot centering rate {r['centering_rate']:.3g} 1/s (kappa_1 = {r['kappa_1']:.3g}, "
+            f"kappa_2 = {r['kappa_2']:.3g}) is not below half the orbit frequency "
+            f"{r['orbit_frequency']:.3g} rad/s: it holds v_g at zero and the energy will hardly move"
+        )
+    if period is not None:
+        for name in ("energy_rate", "centering_rate"):
+            if r[name] * period > 0.5:
+                problems.append(
+                    f"the orbital law's {name.replace('_', ' ')} {r[name]:.3g} 1/s is too fast for a "
+                    f"{period:g} s controller period (rate x period = {r[name] * period:.2g} > 0.5)"
+                )
+    return problems
 
 
 def orbital_energy(p: BikebotParams, g: OrbitGains, roll, roll_rate):
@@ -187,8 +296,9 @@ def orbital_law(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot, *, gamm
     gamma = gamma_rn if gamma is None else gamma
     E, E_d = orbital_energy(p, g, roll, roll_rate)
     xi3 = np.sin(pivot)
-    v_g = roll_rate * (E - E_d) + gamma * g.kappa_1 * (xi3 + L * roll_rate)
-    u_g = L * g.b * p.m_b * p.h_b / orbit_inertia(p, g) * (np.sin(roll) + g.kappa_2 * v_g)
+    k1, k2 = orbit_kappas(p, g)
+    v_g = roll_rate * (E - E_d) + gamma * k1 * (xi3 + L * roll_rate)
+    u_g = L * g.b * p.m_b * p.h_b / orbit_inertia(p, g) * (np.sin(roll) + k2 * v_g)
     c = np.cos(pivot)
     c = where(np.abs(c) < 0.05, 0.05 + 0 * c, c)
     return u_g / c, u_g, v_g
@@ -198,7 +308,8 @@ def orbital_lyapunov(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot):
     """V1 of Appendix C: 0.5 Delta E^2 + 0.5 kappa_1 (xi_3 + L xi_2)^2."""
     L, _ = orbit_constants(p, g)
     E, E_d = orbital_energy(p, g, roll, roll_rate)
-    return 0.5 * (E - E_d) ** 2 + 0.5 * g.kappa_1 * (np.sin(pivot) + L * roll_rate) ** 2
+    k1, _ = orbit_kappas(p, g)
+    return 0.5 * (E - E_d) ** 2 + 0.5 * k1 * (np.sin(pivot) + L * roll_rate) ** 2
 
 
 def simplified_roll_dynamics(p: BikebotParams, roll, u_g, inertia: float | None = None):
