@@ -59,6 +59,9 @@ TRACKING_SCENARIOS = ("line", "circle", "figure8", "figure8-smooth")
 #: Gyro scenarios of Sec. 4.2: standstill balance (Fig. 10) and the
 #: stationary-moving-stationary switch along a line (Fig. 11).
 GYRO_SCENARIOS = ("stationary", "switching")
+#: s, the supervisor's sampling when the controllers run continuously
+#: (period=None): a mode switch is an event, not a flow.
+SUPERVISOR_PERIOD = 0.01
 SCENARIOS = TRACKING_SCENARIOS + GYRO_SCENARIOS
 CONTROLLERS = ("C", "Cbar")
 SENSOR_MODES = ("ideal", "paper")
@@ -137,10 +140,6 @@ class SimulationConfig:
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"SimulationConfig.seed must be an integer >= 0, got {self.seed!r}")
         self.trajectory()  # validates radius and speed against the bike
-        if self.uses_gyro and self.period is None:
-            raise ValueError(
-                "SimulationConfig.period: the gyrobalancer and the supervisor are sampled; give a period"
-            )
         if self.scenario == "switching" and self.speed <= max(self.switch.v1, self.switch.v2):
             raise ValueError(
                 f"SimulationConfig.speed = {self.speed:g} m/s: the switching scenario must cruise above "
@@ -286,7 +285,8 @@ def build_diagram(config: SimulationConfig):
         )
         if config.scenario in GYRO_SCENARIOS:
             supervisor = builder.AddNamedSystem(
-                "supervisor", SwitchSupervisor(config.switch, config.period, initial_mode=STATIONARY)
+                "supervisor",
+                SwitchSupervisor(config.switch, config.period or SUPERVISOR_PERIOD, initial_mode=STATIONARY),
             )
             builder.Connect(feedback, supervisor.GetInputPort("state"))
             mode_port = supervisor.GetOutputPort("mode")

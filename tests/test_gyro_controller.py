@@ -89,10 +89,14 @@ def test_switching_goes_stationary_moving_stationary_within_limits(switching_fea
 
 
 @pytest.mark.parametrize(
-    "params,amplitude_deg,roll0_deg",
-    [(P2, 2.0, -1.2), (P, 0.8, -0.6)],  # Fig. 10's orbit at 2x momentum; a smaller one with Table 1
+    "params,amplitude_deg,roll0_deg,period",
+    [
+        (P2, 2.0, -1.2, 0.01),  # Fig. 10's orbit at 2x momentum
+        (P2, 2.0, -1.2, None),  # the same, continuous, pivot rate through the servo
+        (P, 0.8, -0.6, 0.01),  # a smaller orbit that Table 1's flywheel can hold
+    ],
 )
-def test_stationary_loop_reaches_a_feasible_orbit(params, amplitude_deg, roll0_deg):
+def test_stationary_loop_reaches_a_feasible_orbit(params, amplitude_deg, roll0_deg, period):
     # Settling time (docs/gyro.md): |E - E_d| / E_d below 10 % after 10 s, with the
     # default energy rate 1 1/s and centering rate 0.3 1/s; measured over 10-25 s.
     cfg = SimulationConfig(
@@ -101,6 +105,7 @@ def test_stationary_loop_reaches_a_feasible_orbit(params, amplitude_deg, roll0_d
         params=params,
         roll0=math.radians(roll0_deg),
         orbit=OrbitGains(amplitude=math.radians(amplitude_deg)),
+        period=period,
     )
     r = simulate(cfg)
     m = r.metrics
@@ -110,6 +115,28 @@ def test_stationary_loop_reaches_a_feasible_orbit(params, amplitude_deg, roll0_d
     assert np.max(np.abs(E - E_d) / E_d) < 0.10
     roll = np.degrees(r.get("roll")[late])
     assert 0.5 * (roll.max() - roll.min()) == pytest.approx(amplitude_deg, rel=0.10)
+
+
+def test_predicting_the_hold_lag_removes_the_energy_offset(monkeypatch):
+    # A held (lagging) gyro torque pumps energy into the roll: evaluated at the sampled
+    # state, the orbit settles a few percent high; predicted half a period ahead, not.
+    import bikebot_drake.controllers.gyro as gyro_module
+
+    errors = {}
+    for predict in (False, True):
+        init = gyro_module.GyroBalancerController.__init__
+
+        def patched(self, *a, _predict=predict, _init=init, **k):
+            _init(self, *a, predict_lag=_predict, **k)
+
+        monkeypatch.setattr(gyro_module.GyroBalancerController, "__init__", patched)
+        r = simulate(SimulationConfig(scenario="stationary", duration=25.0, params=P2))
+        monkeypatch.undo()
+        late = r.t >= 10.0
+        E, E_d = r.get("energy")[late], r.get("energy_target")[late]
+        errors[predict] = float(np.mean((E - E_d) / E_d))  # signed: an excess is > 0
+    assert errors[False] > 0.02  # lag pumps energy in
+    assert abs(errors[True]) < 0.01
 
 
 def test_unit_gains_do_not_reach_the_orbit_and_the_run_says_why():

@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from bikebot_drake.controllers import eic_laws as laws
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains
@@ -83,7 +84,10 @@ class GyroBalancerController(LeafSystem):
 
     Sampled every ``period`` s, 1 microsecond after the EIC controller and
     the supervisor, so it sees their outputs of the same sample (Drake
-    computes simultaneous discrete updates from the same old state).
+    computes simultaneous discrete updates from the same old state). With
+    ``period=None`` the laws run continuously and the pivot rate is the state
+    of a servo with time constant ``pivot_time_constant`` (s) whose
+    acceleration is clipped at gamma_w^max.
     """
 
     def __init__(
@@ -93,9 +97,11 @@ class GyroBalancerController(LeafSystem):
         orbit: OrbitGains | None = None,
         switch: SwitchConfig | None = None,
         moving_law: str = "C",
-        period: float = 0.01,
+        period: float | None = 0.01,
         k_center: float = 1.0,
         k_steer: float = 2.0,
+        pivot_time_constant: float = 0.005,
+        predict_lag: bool = True,
     ):
         super().__init__()
         self.params = BikebotParams() if params is None else params
@@ -106,10 +112,15 @@ class GyroBalancerController(LeafSystem):
             raise ValueError(
                 f"GyroBalancerController.moving_law must be one of {MOVING_LAWS}, got {moving_law!r}"
             )
-        for name, v in (("period", period), ("k_center", k_center), ("k_steer", k_steer)):
-            if not (math.isfinite(v) and v > 0):
+        checks = [("k_center", k_center), ("k_steer", k_steer), ("pivot_time_constant", pivot_time_constant)]
+        if period is not None:
+            checks.append(("period", period))
+        for name, v in checks:
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"GyroBalancerController.{name} must be > 0, got {v!r}")
         self.moving_law, self.period, self.k_center, self.k_steer = moving_law, period, k_center, k_steer
+        self.pivot_time_constant = pivot_time_constant
+        self.predict_lag = bool(predict_lag)
         #: Why the orbital law may not reach its orbit (simulate() warns of them
         #: in the stationary and switching scenarios).
         self.orbit_problems = orbit_design_problems(self.params, self.orbit, period)
@@ -120,6 +131,9 @@ class GyroBalancerController(LeafSystem):
         self._mode = self.DeclareVectorInputPort("mode", 3)
         n_u, n_d = len(ACTUATION_NAMES), len(GYRO_DIAGNOSTIC_NAMES)
         self._n_u = n_u
+        if period is None:
+            self._declare_continuous(n_u, n_d)
+            return
         self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(n_u + n_d)))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 1e-6, self._update)
         # So the held outputs (and the logged mode) are the law's from t = 0 on.
@@ -137,8 +151,93 @@ class GyroBalancerController(LeafSystem):
             prerequisites_of_calc={self.discrete_state_ticket(self._xd)},
         )
 
+    def _declare_continuous(self, n_u, n_d):
+        """period=None: the laws evaluated continuously. The pivot rate is then
+        a state of a servo, u_w' = clip((f(u_w^cmd) - u_w) / tau, +-gamma_w^max)
+        with f the Eq. (21) bound, so the acceleration limit holds by
+        construction, as the sampled rate limiter makes it hold at 100 Hz."""
+        self.DeclareContinuousState(1)
+        self._cache = self.DeclareCacheEntry(
+            "law",
+            ValueProducer(
+                allocate=AbstractValue.Make(BasicVector(n_u + n_d)).Clone, calc=self._calc_continuous
+            ),
+            {self.all_input_ports_ticket(), self.all_state_ticket(), self.time_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "actuation",
+            n_u,
+            lambda c, o: o.SetFromVector(self._cache.Eval(c).CopyToVector()[:n_u]),
+            prerequisites_of_calc={self._cache.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "diagnostics",
+            n_d,
+            lambda c, o: o.SetFromVector(self._cache.Eval(c).CopyToVector()[n_u:]),
+            prerequisites_of_calc={self._cache.ticket()},
+        )
+
+    def _evaluate(self, context, u_w_prev):
+        mode, since, _ = self._mode.Eval(context)
+        u, diag = self.control(
+            self._x.Eval(context),
+            self._r.Eval(context),
+            self._ua.Eval(context),
+            self._ud.Eval(context),
+            int(mode),
+            float(since),
+            context.get_time(),
+            u_w_prev,
+        )
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(diag))):
+            raise laws.NonFiniteInputError(["gyro controller output"], context.get_time())
+        return u, diag
+
+    def _calc_continuous(self, context, value):
+        u_w = float(context.get_continuous_state_vector()[0])
+        u, diag = self._evaluate(context, u_w)
+        value.get_mutable_value().SetFromVector(np.concatenate([u, diag]))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        if self.period is not None:
+            return  # sampled: no continuous state
+        law = self._cache.Eval(context).CopyToVector()
+        u_w = float(context.get_continuous_state_vector()[0])
+        pivot = float(self._x.Eval(context)[8])
+        lo, hi = pivot_rate_bounds(self.params, pivot)
+        target = min(max(float(law[self._n_u]), lo), hi)  # diagnostics[0] is u_w_cmd
+        rate = (target - u_w) / self.pivot_time_constant
+        g = self.params.gamma_w_max
+        derivatives.get_mutable_vector().SetAtIndex(0, min(max(rate, -g), g))
+
+    def _applied(self, pivot, u_w_cmd, u_w_prev):
+        """The pivot rate the plant gets: sampled, the command through
+        :func:`limit_pivot_rate`; continuous, the servo's state u_w_prev."""
+        if self.period is None:
+            return u_w_prev
+        return limit_pivot_rate(self.params, pivot, u_w_cmd, u_w_prev, self.period)
+
+    def _orbit_state(self, x, u_w_prev):
+        """(roll, roll rate, pivot) the orbital law is evaluated at.
+
+        The state predicted ahead by the actuation's lag (with the plant's
+        own roll acceleration and the applied pivot rate): sampled, half a
+        period, to the middle of the interval over which the rate is held;
+        continuous, the pivot servo's time constant. A gyro torque that lags
+        the law pumps energy into the roll: without the prediction, 100 Hz
+        left the orbit's energy 4-6 % high (docs/gyro.md).
+        ``predict_lag=False`` evaluates the law at the state itself."""
+        roll, roll_rate, pivot = x[6], x[7], x[8]
+        if not self.predict_lag:
+            return roll, roll_rate, pivot
+        h = self.pivot_time_constant if self.period is None else 0.5 * self.period
+        accel = eq.roll_accel(self.params, x[3], x[4], x[5], 0.0, roll, roll_rate, pivot, u_w_prev)
+        return roll + h * roll_rate, roll_rate + h * accel, pivot + h * u_w_prev
+
     def control(self, x, ref, eic_u, eic_d, mode, since, t, u_w_prev):
-        """One sample of the law (pure in its arguments): (actuation, diagnostics)."""
+        """One evaluation of the law (pure in its arguments): (actuation,
+        diagnostics). ``u_w_prev`` is the previous sample's pivot rate, or the
+        servo's state when continuous."""
         p = self.params
         speed, accel, yaw, steer, roll, roll_rate, pivot = x[3], x[4], x[2], x[5], x[6], x[7], x[8]
         d = dict(zip(DIAGNOSTIC_NAMES, eic_d, strict=True))
@@ -150,7 +249,7 @@ class GyroBalancerController(LeafSystem):
                 u_w_cmd, _, _, _ = gyro_enhanced_tracking(p, x, d["u_psi_int"], d["u_psi_ext"])
             else:
                 u_w_cmd = -self.k_center * pivot
-            u_w = limit_pivot_rate(p, pivot, float(u_w_cmd), u_w_prev, self.period)
+            u_w = self._applied(pivot, float(u_w_cmd), u_w_prev)
             u_bar = d["u_psi_int"] - gyro_yaw_accel_equivalent(p, x, u_w)
             d_0, d_bar = d["u_psi_int"] - d["u_psi_ext"], u_bar - d["u_psi_ext"]
             steer_rate = eq.steer_rate_for_yaw_accel(p, speed, accel, steer, u_bar, roll, roll_rate)
@@ -159,10 +258,10 @@ class GyroBalancerController(LeafSystem):
             u_N = laws.external_jerk(self.gains, e, np.array(ref[6:8]))
             w = eq.yaw_rate(p, speed, steer, roll)
             jerk = float(laws.external_speed_input(speed, accel, yaw, w, u_N))
-            u_w_cmd = float(orbital_law(p, self.orbit, roll, roll_rate, pivot)[0])
-            u_w = limit_pivot_rate(p, pivot, u_w_cmd, u_w_prev, self.period)
+            u_w_cmd = float(orbital_law(p, self.orbit, *self._orbit_state(x, u_w_prev))[0])
+            u_w = self._applied(pivot, u_w_cmd, u_w_prev)
             if mode == TRANSITION:
-                remaining = max(self.switch.transition - (t - since), self.period)
+                remaining = max(self.switch.transition - (t - since), self.period or 0.01)
                 steer_rate = -steer / remaining
             else:
                 steer_rate = -self.k_steer * steer
@@ -172,19 +271,6 @@ class GyroBalancerController(LeafSystem):
         return np.array([jerk, steer_rate, u_w]), np.array(diag, float)
 
     def _update(self, context, discrete_state):
-        x = self._x.Eval(context)
         held = context.get_discrete_state(self._xd).value()
-        mode, since, _ = self._mode.Eval(context)
-        u, diag = self.control(
-            x,
-            self._r.Eval(context),
-            self._ua.Eval(context),
-            self._ud.Eval(context),
-            int(mode),
-            float(since),
-            context.get_time(),
-            float(held[2]),
-        )
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(diag))):
-            raise laws.NonFiniteInputError(["gyro controller output"], context.get_time())
+        u, diag = self._evaluate(context, float(held[2]))
         discrete_state.set_value(self._xd, np.concatenate([u, diag]))
