@@ -171,6 +171,42 @@ def test_cbar_tracks_like_c_and_keeps_lemma_1_where_the_pivot_follows_its_comman
     assert np.mean(np.abs(db) > np.abs(d0) + 1e-9) < 0.05
 
 
+def test_cbar_keeps_lemma_1_at_every_step_where_any_admissible_pivot_rate_can():
+    # Lemma 1 assumes u_w = u_w^0. The pivot's rate can change by at most
+    # gamma_w^max dt per step; where that stops it, the applied rate must still be
+    # the best one: if |d-bar_0| > |d_0|, then no rate in the admissible interval
+    # (Eq. 21 bounds and the acceleration limit) satisfies the lemma either.
+    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
+    from bikebot_drake.controllers.gyro import GyroBalancerController
+    from bikebot_drake.controllers.gyro_laws import gyro_yaw_accel_equivalent, pivot_rate_bounds
+
+    ctl = GyroBalancerController(P, moving_law="Cbar")
+    rng = np.random.default_rng(11)
+    step = P.gamma_w_max * ctl.period
+    violations = 0
+    for _ in range(3000):
+        x = np.zeros(9)
+        x[3], x[5] = rng.uniform(1.5, 4.0), rng.uniform(-0.4, 0.4)  # speed, steer
+        x[6], x[7], x[8] = rng.uniform(-0.3, 0.3), rng.uniform(-1, 1), rng.uniform(-1.5, 1.5)
+        d = dict.fromkeys(DIAGNOSTIC_NAMES, 0.0)
+        d["u_psi_ext"], d["u_psi_int"] = rng.normal(0, 3), rng.normal(0, 6)
+        u_prev = rng.uniform(-P.u_w_max, P.u_w_max)
+        _, diag = ctl.control(
+            x, np.zeros(10), np.zeros(3), [d[k] for k in DIAGNOSTIC_NAMES], MOVING, 0, 0, u_prev
+        )
+        _, u_w, d_0, d_bar = diag[:4]
+        if abs(d_bar) <= abs(d_0) + 1e-9:
+            continue
+        violations += 1
+        lo, hi = pivot_rate_bounds(P, x[8])
+        a, b = max(lo, u_prev - step), min(hi, u_prev + step)
+        G = gyro_yaw_accel_equivalent(P, x, 1.0)
+        # rates with |d_0 - G u| <= |d_0|: G u between 0 and 2 d_0
+        lemma_lo, lemma_hi = sorted((0.0, 2 * d_0 / G))
+        assert a > b or b < lemma_lo - 1e-9 or a > lemma_hi + 1e-9, (u_w, a, b, lemma_lo, lemma_hi)
+    assert violations > 0  # the case exists, so the check above ran
+
+
 def test_switching_config_must_cruise_above_both_thresholds():
     with pytest.raises(ValueError, match=r"switching scenario must cruise above v1\* = 1\.2 and v2\* = 1\.9"):
         SimulationConfig(scenario="switching", speed=1.6)
