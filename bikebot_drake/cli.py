@@ -312,13 +312,16 @@ def _cmd_diagram(args) -> int:
 def _cmd_compare(args) -> int:
     from bikebot_drake.scenarios.compare import compare_c_cbar, markdown_table
 
-    rows = compare_c_cbar(speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed)
     out = Path(args.out)
+    rows = compare_c_cbar(
+        speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed, figure_dir=out
+    )
     out.mkdir(parents=True, exist_ok=True)
     (out / "compare_c_cbar.json").write_text(json.dumps(rows, indent=2) + "\n")
     (out / "compare_c_cbar.md").write_text(markdown_table(rows))
     print(markdown_table(rows))
-    print(f"wrote {out / 'compare_c_cbar.md'}, {out / 'compare_c_cbar.json'}")
+    figures = ", ".join(Path(r["figure"]).name for r in rows)
+    print(f"wrote {out / 'compare_c_cbar.md'}, {out / 'compare_c_cbar.json'}, {figures} (also .pdf, .svg)")
     return 0
 
 

@@ -293,3 +293,41 @@ def plot_gyro_run(result, title: str | None = None):
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def plot_compare(c_result, cbar_result, title: str | None = None):
+    """Controller C against C-bar on the same start and seed (Figs. 8-9):
+    position error, roll against its BEM, steering and pivot over time."""
+    cfg = c_result.config
+    fig, axs = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    runs = (("C", c_result, "C0"), ("C-bar", cbar_result, "C3"))
+    for name, r, color in runs:
+        axs[0, 0].plot(r.t, r.position_error(), color=color, lw=1.1, label=name)
+        axs[0, 1].plot(
+            r.t, np.degrees(r.get("roll")), color=color, lw=1.1, label=rf"{name}: roll $\varphi_b$"
+        )
+        axs[1, 0].plot(r.t, np.degrees(r.get("steer")), color=color, lw=1.1, label=name)
+        axs[1, 1].plot(r.t, np.degrees(r.get("pivot")), color=color, lw=1.1, label=name)
+    axs[0, 1].plot(
+        c_result.t, np.degrees(c_result.get("roll_e")), "k--", lw=0.8, label=r"C: BEM $\varphi_b^e$"
+    )
+    for ax in axs.ravel():
+        ax.axvline(cfg.transient, color="k", lw=0.6, ls=":")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axs[0, 0].set_ylabel(r"position error $\|e_p\|$ (m)")
+    axs[0, 0].set_title("Tracking error")
+    axs[0, 1].set_ylabel("roll (deg)")
+    axs[0, 1].set_title("Roll and balance equilibrium")
+    axs[1, 0].set_ylabel(r"steering $\phi$ (deg)")
+    axs[1, 0].set_title("Steering")
+    axs[1, 1].set_ylabel(r"pivot $\varphi_w$ (deg)")
+    axs[1, 1].set_title("Gyro pivot (C keeps it at zero)")
+    for ax in axs[1]:
+        ax.set_xlabel("time t (s)")
+    if title is None:
+        shape = cfg.scenario if cfg.scenario == "line" else f"{cfg.scenario} R = {cfg.radius:g} m"
+        title = f"C against C-bar: {shape}, v = {cfg.speed:g} m/s, {cfg.sensors} sensors, seed {cfg.seed}"
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig

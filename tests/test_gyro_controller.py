@@ -246,3 +246,18 @@ def test_compare_marks_runs_that_did_not_finish_as_not_comparable():
         "cbar_smaller_peak": None,
     }
     assert "not comparable (C: duration reached; C-bar: fell)" in markdown_table([row])
+
+
+def test_compare_writes_side_by_side_figures_of_the_same_start(tmp_path):
+    from bikebot_drake.scenarios.compare import compare_c_cbar
+
+    base = SimulationConfig(transient=2.0)
+    rows = compare_c_cbar(
+        speed=2.6, duration=6.0, sensors="ideal", base=base, figure_dir=tmp_path, cases=(("circle", 4.0),)
+    )
+    (row,) = rows
+    assert row["C"]["pivot_max_deg"] == 0.0  # C keeps the pivot centred
+    assert row["Cbar"]["gyro_active_fraction"] > 0  # C-bar uses it
+    stem = tmp_path / "compare_circle_R4"
+    assert all(stem.with_suffix(ext).stat().st_size > 1000 for ext in (".png", ".pdf", ".svg"))
+    assert row["figure"] == str(stem.with_suffix(".png"))

@@ -7,6 +7,8 @@ reports, per scenario, whether the error itself is, with the integrated
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from bikebot_drake.simulation import SimulationConfig, simulate
@@ -21,11 +23,16 @@ def compare_c_cbar(
     sensors: str = "paper",
     seed: int = 0,
     base: SimulationConfig | None = None,
+    figure_dir=None,
+    cases=CASES,
 ) -> list[dict]:
-    """Run each case of CASES under C and C-bar; return one row per case."""
+    """Run each case of ``cases`` ((scenario, radius) pairs) under C and
+    C-bar; return one row per case. With ``figure_dir``, also save each
+    case's side-by-side figure (:func:`plot_compare`) there as
+    compare_<scenario>[_R<radius>].png/.pdf/.svg; the row's "figure" names it."""
     base = SimulationConfig() if base is None else base
     rows = []
-    for scenario, radius in CASES:
+    for scenario, radius in cases:
         cfg = base.replace(
             scenario=scenario, radius=radius, speed=speed, duration=duration, sensors=sensors, seed=seed
         )
@@ -36,8 +43,9 @@ def compare_c_cbar(
             "sensors": sensors,
             "seed": seed,
         }
+        results = {}
         for name in ("C", "Cbar"):
-            r = simulate(cfg.replace(controller=name))
+            r = results[name] = simulate(cfg.replace(controller=name))
             mask = r.t >= cfg.transient
             e = r.position_error()
             row[name] = {
@@ -55,6 +63,12 @@ def compare_c_cbar(
             cb["integrated_error_m_s"] < c["integrated_error_m_s"] if both else None
         )
         row["cbar_smaller_peak"] = cb["peak_error_m"] < c["peak_error_m"] if both else None
+        if figure_dir is not None:
+            from bikebot_drake.plotting import plot_compare, save_figure
+
+            stem = "compare_" + scenario + ("" if scenario == "line" else f"_R{radius:g}")
+            paths = save_figure(plot_compare(results["C"], results["Cbar"]), Path(figure_dir) / stem)
+            row["figure"] = str(paths[0])
         rows.append(row)
     return rows
 
