@@ -58,7 +58,7 @@ def compare_c_cbar(
             }
         c, cb = row["C"], row["Cbar"]
         # only runs that both went the full length compare (a fall shortens the integral)
-        both = c["end_cause"] == cb["end_cause"] == "duration reached"
+        both = c["end_cause"] == cb["end_cause"] == "duration reached" and c["peak_error_m"] is not None
         row["cbar_smaller_integrated"] = (
             cb["integrated_error_m_s"] < c["integrated_error_m_s"] if both else None
         )

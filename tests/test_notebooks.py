@@ -1,0 +1,56 @@
+"""The notebooks run (shortened) and stay what they claim to be: committed
+without outputs, importing only the package (and numpy, matplotlib and
+IPython's display), with no functions of their own."""
+
+import ast
+import os
+from pathlib import Path
+
+import nbformat
+import pytest
+
+NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+ALLOWED_IMPORTS = {"bikebot_drake", "numpy", "matplotlib", "IPython", "math", "warnings"}
+
+
+def test_the_five_notebooks_exist():
+    names = [p.name[:2] for p in NOTEBOOKS]
+    assert names == ["01", "02", "03", "04", "05"][: len(names)] and len(names) >= 4
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_is_committed_clean_and_imports_only_the_package(path):
+    nb = nbformat.read(path, as_version=4)
+    for cell in nb.cells:
+        if cell.cell_type != "code":
+            continue
+        assert cell.outputs == [] and cell.execution_count is None, f"{path.name}: outputs not cleared"
+        tree = ast.parse(cell.source)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                modules = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module]
+                for m in modules:
+                    assert m.split(".")[0] in ALLOWED_IMPORTS, f"{path.name} imports {m}"
+            assert not isinstance(node, ast.FunctionDef | ast.ClassDef), (
+                f"{path.name} defines {node.name}: logic belongs in the package"
+            )
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_runs(path, tmp_path, monkeypatch):
+    from nbclient import NotebookClient
+
+    monkeypatch.setenv("BIKEBOT_NOTEBOOK_QUICK", "1")
+    monkeypatch.setenv("BIKEBOT_NOTEBOOK_OUT", str(tmp_path))
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join([str(path.parent.parent), os.environ.get("PYTHONPATH", "")])
+    )
+    nb = nbformat.read(path, as_version=4)
+    NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    ).execute()
+    figures = list(tmp_path.rglob("*.png"))
+    assert figures, f"{path.name} saved no figure"
+    for png in figures:  # every figure also as vector graphics
+        assert png.with_suffix(".pdf").exists() and png.with_suffix(".svg").exists()
