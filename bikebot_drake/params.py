@@ -69,7 +69,7 @@ class BikebotParams:
     phi_w_max: float = _f(math.pi / 2, "rad", "pivot angle limit (90 deg)", "pivot_limit")
     u_w_max: float = _f(6.0, "rad/s", "pivot rate limit", "positive")
     gamma_w_max: float = _f(6.0, "rad/s^2", "pivot acceleration limit", "positive")
-    eps_d: float = _f(2.0, "rad/s^2", "dead band on d_0 of Eq. (22)", "positive")
+    eps_d: float = _f(2.0, "rad/s^2", "dead band on d_0 of Eq. (22) (0: the gyro always acts)", "nonnegative")
     # --- Actuators and operating envelope (the project's choices) ---------
     steer_max: float = _f(40.0 * _DEG, "rad", "steering angle limit (40 deg; mechanical stop)", "steer_limit")
     steer_rate_max: float = _f(6.0, "rad/s", "steering rate limit of the steering motor", "positive")

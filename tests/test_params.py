@@ -37,11 +37,10 @@ POSITIVE = [
     "l_s",
     "u_w_max",
     "gamma_w_max",
-    "eps_d",
     "steer_rate_max",
     "v_max",
 ]
-NONNEGATIVE = ["m_h", "I_z", "omega_s", "l_t"]
+NONNEGATIVE = ["m_h", "I_z", "omega_s", "l_t", "eps_d"]
 
 
 @pytest.mark.parametrize("name", POSITIVE)
