@@ -6,6 +6,9 @@ work itself lives in the package's functions.
                       [--duration T] [--set NAME=VALUE ...] [--params FILE]
                       [--out DIR] [--json FILE]
     bikebot params [--set NAME=VALUE ...] [--params FILE] [--json FILE]
+    bikebot linearize --speed V [--controller {open,C,Cbar,gyro}] [--gains a0=..,a1=..]
+                      [--period S|none] [--eps-d E] [--json FILE]
+    bikebot eigs [--speeds 0.2:4:0.1] [--period S] [--out DIR]
     bikebot simulate [--scenario {line,circle,figure8,figure8-smooth}]
                      [--radius R] [--speed V] [--duration T] [--controller C]
                      [--sensors {ideal,paper}] [--seed N] [--period S|none]
@@ -200,6 +203,76 @@ def _cmd_gains(args) -> int:
     return 0
 
 
+def _cmd_linearize_eigs(args) -> int:
+    """`bikebot linearize` (one equilibrium) and `bikebot eigs` (a sweep against speed)."""
+    import dataclasses
+
+    from bikebot_drake.analysis import eigs
+    from bikebot_drake.controllers import EicGains
+
+    params = _params(args)
+    gains = EicGains()
+    if args.gains:
+        names = {f.name for f in dataclasses.fields(EicGains)}
+        changes = _split_sets(args.gains.split(","))
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise CliError(f"--gains: unknown gain {unknown[0]!r}; gains are {sorted(names)}")
+        gains = gains.replace(**changes)
+    if args.eps_d is not None:
+        params = params.replace(eps_d=args.eps_d)
+    period = (
+        None if args.period.lower() == "none" else _positive(args.period, "--period", "seconds or 'none'")
+    )
+    if args.command == "linearize":
+        if args.speed < 0:
+            raise CliError(f"--speed must be >= 0 m/s, got {args.speed:g}")
+        rec = eigs.linearization_record(
+            params, gains, speed=args.speed, controller=args.controller, period=period, v_min=args.v_min
+        )
+        kind = "continuous" if period is None else f"sampled every {period:g} s"
+        print(f"{args.controller} at {args.speed:g} m/s ({kind}, {rec['method']}): stable={rec['stable']}")
+        print("eigenvalues (1/s): " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in rec["eigenvalues"]))
+        lr = rec["linear_range"]
+        if lr["binding"]:
+            roll = math.degrees(lr["roll_max_rad"][lr["binding"]])
+            print(f"linear range: the {lr['binding']} limit binds at {roll:.3g} deg of initial roll")
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(rec, indent=1) + "\n")
+            print(f"wrote {args.json}")
+        return 0
+    from tqdm import tqdm
+
+    from bikebot_drake.analysis.plots import plot_eig_sweep
+    from bikebot_drake.plotting import save_figure
+
+    speeds = eigs.parse_speed_range(args.speeds)
+    if period is None:
+        raise CliError("--period: eigs compares continuous and sampled loops; give a period in seconds")
+    with tqdm(total=2 * len(speeds) * len(eigs.SWEEP_LOOPS), desc="eigs", disable=args.quiet) as bar:
+        sweep = eigs.eig_sweep(speeds, params, gains, period=period, v_min=args.v_min, progress=bar.update)
+    paths = eigs.write_sweep(sweep, args.out)
+    fig_paths = save_figure(plot_eig_sweep(sweep), Path(args.out) / "eigs")
+    for name, kinds in sweep.boundaries.items():
+        print(
+            f"{name:10s} "
+            + "; ".join(f"{k} stable above {'-' if b is None else f'{b:.3f} m/s'}" for k, b in kinds.items())
+        )
+    print(f"wrote {fig_paths[0]} (also .pdf, .svg), {paths['json']}, {paths['csv']}")
+    return 0
+
+
+def _positive(text, option, what) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise CliError(f"{option}: {text!r} is not {what}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise CliError(f"{option} must be > 0, got {text!r}")
+    return value
+
+
 def _cmd_demo(args) -> int:
     """The most complete job the project has: the open-loop fall, then the
     paper's "8" (R = 6 m, 2.1 m/s, paper-like sensors, 60 s) under the EIC
@@ -376,6 +449,41 @@ def _parser() -> argparse.ArgumentParser:
     ga.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
     add_params_options(ga)
 
+    for name, help_ in (
+        (
+            "linearize",
+            "linearize an equilibrium (upright standstill or straight line) and print its eigenvalues",
+        ),
+        (
+            "eigs",
+            "eigenvalues against speed, open and closed loop, continuous and sampled (figures, JSON, CSV)",
+        ),
+    ):
+        li = sub.add_parser(name, help=help_)
+        if name == "linearize":
+            li.add_argument("--speed", type=float, required=True, help="m/s (0: the upright standstill)")
+            li.add_argument("--controller", default="C", choices=["open", "C", "Cbar", "gyro"])
+            li.add_argument("--json", help="write eigenvalues, A, B, K and names/units here")
+        else:
+            li.add_argument(
+                "--speeds", default="0.2:4:0.1", help="start:stop:step in m/s (default 0.2:4:0.1)"
+            )
+            li.add_argument("--out", default="out/eigs", help="output folder (default out/eigs)")
+            li.add_argument("--quiet", action="store_true", help="no progress bar")
+        li.add_argument("--gains", help="EIC gains, e.g. a0=180,a1=25,b0=3,b1=6,b2=10")
+        li.add_argument(
+            "--period",
+            default="0.01" if name == "eigs" else "none",
+            help="controller period in s, or 'none' (continuous)",
+        )
+        li.add_argument(
+            "--eps-d", type=float, help="C-bar's dead band eps_d, rad/s^2 (0: the gyro always acts)"
+        )
+        li.add_argument(
+            "--v-min", type=float, default=0.5, help="lowest speed C and C-bar run at, m/s (default 0.5)"
+        )
+        add_params_options(li)
+
     of = sub.add_parser("orbit-feasibility", help="which stationary roll orbits the gyro can hold (Eq. 21)")
     of.add_argument("--b", type=float, default=1.0, help="orbit parameter b of Eq. (30), m/s^2 (default 1)")
     of.add_argument(
@@ -416,6 +524,8 @@ def main(argv=None) -> int:
             return _cmd_study(args)
         if args.command == "gains":
             return _cmd_gains(args)
+        if args.command in ("linearize", "eigs"):
+            return _cmd_linearize_eigs(args)
         if args.command == "orbit-feasibility":
             return _cmd_orbit_feasibility(args)
         if args.command == "diagram":
