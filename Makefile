@@ -30,7 +30,7 @@ demo: setup
 	$(BIN)/bikebot demo --out out
 
 diagrams: setup
-	$(BIN)/bikebot diagram --config C --out diagrams --format svg,png
+	for c in C Cbar switching; do $(BIN)/bikebot diagram --config $$c --out diagrams --format svg,png || exit 1; done
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

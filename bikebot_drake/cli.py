@@ -385,7 +385,12 @@ def _parser() -> argparse.ArgumentParser:
     add_params_options(of)
 
     dg = sub.add_parser("diagram", help="render the closed-loop diagram with Graphviz")
-    dg.add_argument("--config", default="C", choices=["C"], help="C: EIC controller with paper-like sensors")
+    dg.add_argument(
+        "--config",
+        default="C",
+        choices=["C", "Cbar", "switching"],
+        help="C: EIC controller; Cbar: with the gyrobalancer; switching: with the supervisor (default C)",
+    )
     dg.add_argument("--out", default="diagrams", help="output folder (default diagrams/)")
     dg.add_argument("--format", default="svg,png", help="comma-separated: svg, png, pdf (default svg,png)")
     dg.add_argument("--depth", type=int, default=1, help="subsystem depth to expand (default 1)")
