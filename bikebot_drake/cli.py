@@ -6,6 +6,7 @@ work itself lives in the package's functions.
                       [--duration T] [--set NAME=VALUE ...] [--params FILE]
                       [--out DIR] [--json FILE]
     bikebot params [--set NAME=VALUE ...] [--params FILE] [--json FILE]
+    bikebot animate [simulate's options] [--result DIR] [--fps N] [--out FILE.html]
     bikebot simulate [--scenario {line,circle,figure8,figure8-smooth}]
                      [--radius R] [--speed V] [--duration T] [--controller C]
                      [--sensors {ideal,paper}] [--seed N] [--period S|none]
@@ -287,6 +288,27 @@ def _cmd_diagram(args) -> int:
     return 0
 
 
+def _cmd_animate(args) -> int:
+    from bikebot_drake.animation import network_references, write_html
+    from bikebot_drake.simulation import SimulationResult
+
+    code = 0
+    if args.result:
+        if not (Path(args.result) / "result.json").is_file():
+            raise CliError(f"--result: no saved run in {args.result!r} (expected result.json, series.npz)")
+        result = SimulationResult.load(args.result)
+    else:  # simulate exactly as `bikebot simulate` does, next to the HTML file
+        ns = argparse.Namespace(**{**vars(args), "out": str(Path(args.out).with_suffix("")) + "_data"})
+        code = _cmd_simulate(ns)
+        result = SimulationResult.load(ns.out)
+    path = write_html(result, args.out, fps=args.fps)
+    remote = network_references(path.read_text())
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {result.t[-1]:.1f} s of motion)")
+    if remote:
+        print("note: the page loads " + ", ".join(remote) + " from the network")
+    return code
+
+
 def _cmd_compare(args) -> int:
     from bikebot_drake.scenarios.compare import compare_c_cbar, markdown_table
 
@@ -395,6 +417,17 @@ def _parser() -> argparse.ArgumentParser:
     dg.add_argument("--format", default="svg,png", help="comma-separated: svg, png, pdf (default svg,png)")
     dg.add_argument("--depth", type=int, default=1, help="subsystem depth to expand (default 1)")
 
+    an = sub.add_parser(
+        "animate",
+        parents=[si],
+        add_help=False,
+        conflict_handler="resolve",
+        help="3D animation of a run (Meshcat), as one HTML file that plays offline",
+    )
+    an.add_argument("--out", default="out/run.html", help="HTML file (default out/run.html)")
+    an.add_argument("--result", help="animate a run saved by `bikebot simulate --out DIR` instead")
+    an.add_argument("--fps", type=float, default=30.0, help="animation frames per s (default 30)")
+
     co = sub.add_parser("compare", help="controller C against C-bar on the line and circles (Figs. 8-9)")
     co.add_argument("--speed", type=float, default=2.6, help="m/s (default 2.6)")
     co.add_argument("--duration", type=float, default=40.0, help="s (default 40)")
@@ -425,6 +458,8 @@ def main(argv=None) -> int:
             return _cmd_orbit_feasibility(args)
         if args.command == "diagram":
             return _cmd_diagram(args)
+        if args.command == "animate":
+            return _cmd_animate(args)
         if args.command == "compare":
             return _cmd_compare(args)
         return _cmd_params(args)

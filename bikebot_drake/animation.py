@@ -1,0 +1,280 @@
+"""3D animation of a run in Drake's Meshcat, exported as one offline HTML file.
+
+    result = simulate(SimulationConfig(scenario="figure8", duration=20.0))
+    write_html(result, "out/run.html")          # or: bikebot animate --out run.html
+    meshcat = animate(result)                   # or draw into a live Meshcat
+
+The bike is drawn in the plant's frames (README, "Conventions and frames"):
+frame N has X forward, Y right and Z down, so the whole scene hangs under
+one node rotated by pi about X into Meshcat's Z-up world. The body node is
+B itself: the rear contact C2 at (x, y), turned by the yaw about Z, then
+rolled about the body's x axis. Under it:
+- the rear wheel, rolling without slip (its angle is the distance travelled
+  over the display radius);
+- the fork, handlebar and front wheel, turned by the steering angle about
+  the steering axis, which leans back by the caster ``eps`` and meets the
+  ground ``l_t`` (the trail) ahead of the front contact at [l, 0, 0];
+- the flywheel at G = [l_b, 0, -h_b], on its gimbal turned by the pivot
+  angle about the body's y axis; its spin axis is body-vertical at pivot 0
+  (the convention of Eq. (11) and tests/test_lagrangian.py).
+The reference path (green) and the path of C2 (blue) are drawn on the
+ground. The flywheel's spin (1500 rpm) is not animated: at 30 frames/s it
+would only alias.
+
+The model has no wheel size, frame tubes or flywheel radius, so those are
+display choices (:class:`BikeGeometry`); the lengths that exist in
+BikebotParams (wheelbase, trail, caster, G) are taken from it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Box, Cylinder, Meshcat, Rgba
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import STATE_NAMES
+
+ROOT = "/bikebot"
+#: Nodes whose transform changes from frame to frame (relative to ROOT).
+ANIMATED = ("body", "body/rear_wheel", "body/fork", "body/fork/front_wheel", "body/gyro/gimbal")
+
+_FRAME = Rgba(0.10, 0.35, 0.85, 1.0)
+_FORK = Rgba(0.85, 0.15, 0.15, 1.0)
+_TYRE = Rgba(0.12, 0.12, 0.12, 1.0)
+_SPOKE = Rgba(0.75, 0.75, 0.75, 1.0)
+_FLYWHEEL = Rgba(0.95, 0.55, 0.05, 1.0)
+_GIMBAL = Rgba(0.45, 0.45, 0.50, 1.0)
+_REFERENCE = Rgba(0.10, 0.70, 0.20, 1.0)
+_PATH = Rgba(0.15, 0.35, 0.95, 1.0)
+
+
+@dataclass(frozen=True)
+class BikeGeometry:
+    """Display sizes in m (the model itself has none of them).
+
+    Args:
+        wheel_radius: m.
+        wheel_width: m.
+        tube: m, square section of the frame tubes.
+        head_height: m, height of the handlebar above the ground.
+        handlebar_width: m.
+        flywheel_radius: m.
+        flywheel_thickness: m.
+    """
+
+    wheel_radius: float = 0.30
+    wheel_width: float = 0.05
+    tube: float = 0.045
+    head_height: float = 0.95
+    handlebar_width: float = 0.60
+    flywheel_radius: float = 0.16
+    flywheel_thickness: float = 0.04
+
+    def __post_init__(self):
+        for name, v in vars(self).items():
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"BikeGeometry.{name} must be a finite number > 0 m, got {v!r}")
+
+
+def steering_axis(p: BikebotParams, geometry: BikeGeometry = BikeGeometry()):
+    """The steering axis in B: (head point A at ``head_height`` on the axis,
+    unit vector along the axis pointing down to the ground). Positive
+    steering turns about it to the right (+Y), like positive yaw about Z."""
+    down = np.array([math.sin(p.eps), 0.0, math.cos(p.eps)])
+    ground = np.array([p.l + p.l_t, 0.0, 0.0])
+    head = ground - down * (geometry.head_height / math.cos(p.eps))
+    return head, down
+
+
+def bike_transforms(p: BikebotParams, state, distance: float = 0.0, geometry: BikeGeometry = BikeGeometry()):
+    """Poses of the animated nodes (:data:`ANIMATED`), each relative to its
+    parent node, with the body relative to frame N.
+
+    Args:
+        p: BikebotParams (wheelbase, trail, caster and G are used).
+        state: the plant's state (STATE_NAMES order) or a mapping by name.
+        distance: m travelled by C2, for the wheels' rolling angle.
+        geometry: display sizes.
+
+    Returns:
+        dict node -> RigidTransform.
+    """
+    s = state if isinstance(state, dict) else dict(zip(STATE_NAMES, np.asarray(state, float), strict=True))
+    r = geometry.wheel_radius
+    head, down = steering_axis(p, geometry)
+    # rolling forward (+x) with z down turns a wheel about -y
+    spin = RotationMatrix.MakeYRotation(-distance / r)
+    X_NB = RigidTransform(
+        RotationMatrix.MakeZRotation(s["yaw"]) @ RotationMatrix.MakeXRotation(s["roll"]),
+        [s["x"], s["y"], 0.0],
+    )
+    return {
+        "body": X_NB,
+        "body/rear_wheel": RigidTransform(spin, [0.0, 0.0, -r]),
+        "body/fork": RigidTransform(RotationMatrix(_angle_axis(s["steer"], down)), head),
+        "body/fork/front_wheel": RigidTransform(spin, np.array([p.l, 0.0, -r]) - head),
+        "body/gyro/gimbal": RigidTransform(RotationMatrix.MakeYRotation(s["pivot"])),
+    }
+
+
+def animate(
+    result,
+    *,
+    meshcat: Meshcat | None = None,
+    fps: float = 30.0,
+    geometry: BikeGeometry = BikeGeometry(),
+) -> Meshcat:
+    """Draw the bike of ``result`` (a SimulationResult) into ``meshcat`` (a
+    new one when None) and record its motion as Meshcat's animation, one
+    frame each 1/fps s of simulated time (played back in real time).
+
+    Raises:
+        ValueError: fps not > 0, or a result with fewer than one sample or
+            with non-finite states.
+    """
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"animate: fps must be > 0 frames/s, got {fps!r}")
+    t = np.asarray(result.t, float)
+    states = np.asarray(result.series["state"], float)
+    if t.size < 1 or states.shape != (len(STATE_NAMES), t.size):
+        raise ValueError(f"animate: the result needs a state series of shape (9, len(t)), got {states.shape}")
+    if not np.all(np.isfinite(states)):
+        raise ValueError("animate: the result's state series holds non-finite values")
+    p = result.config.params
+    meshcat = Meshcat() if meshcat is None else meshcat
+    meshcat.Delete(ROOT)
+    # N (Z down) into Meshcat's world (Z up): a half turn about X.
+    meshcat.SetTransform(ROOT, RigidTransform(RotationMatrix.MakeXRotation(math.pi)))
+    _draw_bike(meshcat, p, geometry)
+    _draw_paths(meshcat, result.series["reference"][:2], states[:2])
+
+    distance = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(states[0]), np.diff(states[1])))])
+    frames = np.arange(int(math.floor((t[-1] - t[0]) * fps + 1e-9)) + 1)
+    times = t[0] + frames / fps
+    sampled = np.array([np.interp(times, t, row) for row in states])
+    along = np.interp(times, t, distance)
+    for node, X in bike_transforms(p, sampled[:, 0], along[0], geometry).items():
+        meshcat.SetTransform(f"{ROOT}/{node}", X)
+    meshcat.StartRecording(frames_per_second=fps, set_visualizations_while_recording=False)
+    recording = meshcat.get_mutable_recording()
+    for k in frames:
+        for node, X in bike_transforms(p, sampled[:, k], along[k], geometry).items():
+            recording.SetTransform(int(k), f"{ROOT}/{node}", X)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    _aim_camera(meshcat, states[:2])
+    return meshcat
+
+
+def write_html(result, path, *, fps: float = 30.0, geometry: BikeGeometry = BikeGeometry()) -> Path:
+    """Animate ``result`` and write Meshcat's StaticHtml to ``path``: one
+    file with the viewer's JavaScript inlined, which plays offline.
+
+    Returns:
+        The path written.
+    """
+    meshcat = animate(result, fps=fps, geometry=geometry)
+    html = meshcat.StaticHtml()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(html)
+    return path
+
+
+def network_references(html: str) -> list[str]:
+    """The ``src``/``href`` attributes of <script>, <link> and <img> tags that
+    point at the network (http, https or protocol-relative). The viewer's
+    inlined JavaScript mentions some URLs in its code (WebXR controller
+    profiles, loaded only in VR); those are not tags and are not listed."""
+    import re
+
+    tags = re.findall(r"<(?:script|link|img)\b[^>]*>", html, flags=re.IGNORECASE)
+    refs = []
+    for tag in tags:
+        for url in re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']+)["']""", tag, flags=re.IGNORECASE):
+            if re.match(r"(?:https?:)?//", url):
+                refs.append(url)
+    return refs
+
+
+# -- drawing -----------------------------------------------------------------
+def _angle_axis(angle: float, axis) -> np.ndarray:
+    """Rotation matrix of ``angle`` rad about the unit vector ``axis``."""
+    k = np.asarray(axis, float)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def _segment(meshcat, path, a, b, width, rgba):
+    """A box of square section ``width`` from point a to point b."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = b - a
+    length = float(np.linalg.norm(d))
+    pitch = math.atan2(-d[2], math.hypot(d[0], d[1]))
+    yaw = math.atan2(d[1], d[0])
+    meshcat.SetObject(path, Box(length, width, width), rgba)
+    meshcat.SetTransform(path, RigidTransform(RollPitchYaw(0.0, pitch, yaw), (a + b) / 2))
+
+
+def _wheel(meshcat, path, g: BikeGeometry):
+    # Meshcat's cylinder lies along its z axis; a wheel's axle is body y.
+    meshcat.SetObject(f"{path}/tyre", Cylinder(g.wheel_radius, g.wheel_width), _TYRE)
+    meshcat.SetTransform(f"{path}/tyre", RigidTransform(RotationMatrix.MakeXRotation(math.pi / 2)))
+    for i, angle in enumerate((0.0, math.pi / 2)):
+        spoke = f"{path}/spoke{i}"
+        meshcat.SetObject(spoke, Box(2 * g.wheel_radius * 0.96, g.wheel_width * 1.6, 0.02), _SPOKE)
+        meshcat.SetTransform(spoke, RigidTransform(RotationMatrix.MakeYRotation(angle)))
+
+
+def _draw_bike(meshcat, p: BikebotParams, g: BikeGeometry):
+    body = f"{ROOT}/body"
+    r = g.wheel_radius
+    head, down = steering_axis(p, g)
+    rear_hub = np.array([0.0, 0.0, -r])
+    crank = np.array([0.45 * p.l, 0.0, -0.9 * r])
+    seat = np.array([0.25 * p.l, 0.0, -(g.head_height - 0.05)])
+    head_low = head + down * 0.18
+    for name, a, b in (
+        ("chain_stay", rear_hub, crank),
+        ("seat_stay", rear_hub, seat),
+        ("seat_tube", crank, seat),
+        ("top_tube", seat, head),
+        ("down_tube", crank, head_low),
+    ):
+        _segment(meshcat, f"{body}/frame/{name}", a, b, g.tube, _FRAME)
+    _wheel(meshcat, f"{body}/rear_wheel", g)
+    fork = f"{body}/fork"
+    front_hub = np.array([p.l, 0.0, -r]) - head
+    _segment(meshcat, f"{fork}/stem", np.zeros(3), front_hub, g.tube, _FORK)
+    meshcat.SetObject(f"{fork}/handlebar", Box(g.tube, g.handlebar_width, g.tube), _FORK)
+    _wheel(meshcat, f"{fork}/front_wheel", g)
+    # The gyrobalancer at G: a fixed axle along body y, the gimbal and the
+    # flywheel turning on it.
+    gyro = f"{body}/gyro"
+    meshcat.SetTransform(gyro, RigidTransform([p.l_b, 0.0, -p.h_b]))
+    meshcat.SetObject(f"{gyro}/axle", Cylinder(0.015, 2.4 * g.flywheel_radius), _GIMBAL)
+    meshcat.SetTransform(f"{gyro}/axle", RigidTransform(RotationMatrix.MakeXRotation(math.pi / 2)))
+    meshcat.SetObject(f"{gyro}/gimbal/flywheel", Cylinder(g.flywheel_radius, g.flywheel_thickness), _FLYWHEEL)
+    meshcat.SetObject(f"{gyro}/gimbal/spin_axis", Cylinder(0.012, 2.2 * g.flywheel_thickness + 0.1), _GIMBAL)
+
+
+def _draw_paths(meshcat, reference_xy, actual_xy):
+    # a few mm above the ground (Z is down in N) so the grid does not hide them
+    for name, xy, rgba in (("reference", reference_xy, _REFERENCE), ("path", actual_xy, _PATH)):
+        xy = np.asarray(xy, float)
+        z = np.full(xy.shape[1], -0.005 if name == "reference" else -0.01)
+        meshcat.SetLine(f"{ROOT}/{name}", np.vstack([xy, z]), 3.0, rgba)
+
+
+def _aim_camera(meshcat, xy):
+    """Look at the middle of the path from behind-left and above, far enough
+    to see all of it (Meshcat's world: x forward, y left, z up)."""
+    lo, hi = xy.min(axis=1), xy.max(axis=1)
+    centre = np.array([(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, 0.3])
+    extent = max(float(np.max(hi - lo)), 3.0)
+    meshcat.SetCameraPose(centre + np.array([-0.6, 0.6, 0.45]) * extent, centre)

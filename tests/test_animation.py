@@ -1,0 +1,221 @@
+"""The 3D animation: the bike's poses follow the plant's conventions, and the
+exported HTML plays offline in headless Chromium (rendered pixels, no
+console errors)."""
+
+import math
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from bikebot_drake import animation as an
+from bikebot_drake.cli import main
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import STATE_NAMES
+from bikebot_drake.plant import equations as eq
+from bikebot_drake.simulation import SimulationConfig, SimulationResult, simulate
+
+P = BikebotParams()
+G = an.BikeGeometry()
+
+
+def _state(**values):
+    return {name: values.get(name, 0.0) for name in STATE_NAMES}
+
+
+def _world(poses, *nodes):
+    """X_N_node composed along the chain of parent nodes."""
+    X = RigidTransform()
+    for node in nodes:
+        X = X @ poses[node]
+    return X
+
+
+@pytest.fixture(scope="module")
+def run():
+    return simulate(SimulationConfig(scenario="circle", radius=4.0, duration=2.0, transient=0.0))
+
+
+@pytest.mark.parametrize("yaw, roll", [(0.0, 0.0), (0.7, 0.25), (-2.0, -0.4)])
+def test_rear_wheel_touches_the_ground_at_c2_and_g_sits_where_the_plant_puts_it(yaw, roll):
+    poses = an.bike_transforms(P, _state(x=1.5, y=-2.0, yaw=yaw, roll=roll), distance=0.37)
+    wheel = _world(poses, "body", "body/rear_wheel")
+    # the rim point below the hub in the wheel's plane, whatever the wheel's spin
+    # angle, is the one on the body's z axis: undo the spin to find it
+    spin = poses["body/rear_wheel"].rotation()
+    bottom = wheel @ (spin.inverse() @ np.array([0.0, 0.0, G.wheel_radius]))
+    np.testing.assert_allclose(bottom, [1.5, -2.0, 0.0], atol=1e-12)
+    # G at [l_b, 0, -h_b] in B: height h_b cos(roll), and positive roll leans
+    # right (+Y at yaw 0), written here without the body's rotation matrix
+    G_N = poses["body"] @ np.array([P.l_b, 0.0, -P.h_b])
+    ahead = np.array([math.cos(yaw), math.sin(yaw)])
+    right = np.array([-math.sin(yaw), math.cos(yaw)])
+    np.testing.assert_allclose(
+        G_N,
+        [*(np.array([1.5, -2.0]) + P.l_b * ahead + P.h_b * math.sin(roll) * right), -P.h_b * math.cos(roll)],
+    )
+
+
+@pytest.mark.parametrize("steer", [-0.5, -0.1, 0.2, 0.6])
+def test_front_wheel_points_where_eq1_steers(steer):
+    # Upright, the front wheel rolls along the horizontal line of its plane
+    # (axle x vertical), at heading theta; the kinematic bicycle then yaws at
+    # v tan(theta) / l, and Eq. (1) gives the same rate.
+    poses = an.bike_transforms(P, _state(steer=steer))
+    X = _world(poses, "body", "body/fork", "body/fork/front_wheel")  # held: rotation() is a view
+    rolling = np.cross(X.rotation().matrix()[:, 1], [0.0, 0.0, 1.0])
+    theta = math.atan2(rolling[1], rolling[0])
+    v = 2.0
+    assert v * math.tan(theta) / P.l == pytest.approx(float(eq.yaw_rate(P, v, steer, 0.0)), rel=1e-12)
+    assert np.sign(theta) == np.sign(steer)  # positive steering turns right (+Y)
+    # the fork turns about the steering axis: the head point does not move
+    head, _ = an.steering_axis(P, G)
+    np.testing.assert_allclose(_world(poses, "body", "body/fork").translation(), head, atol=1e-12)
+
+
+@pytest.mark.parametrize("pivot", [-1.2, 0.0, 0.5])
+def test_flywheel_spin_axis_turns_with_the_pivot_about_body_y(pivot):
+    poses = an.bike_transforms(P, _state(pivot=pivot, roll=0.3))
+    axis_B = poses["body/gyro/gimbal"].rotation().col(2)
+    # body-vertical (z) at pivot 0, tipped toward +x for a positive pivot
+    # (tests/test_lagrangian.py's gimbal, Ry(phi_w))
+    np.testing.assert_allclose(axis_B, [math.sin(pivot), 0.0, math.cos(pivot)], atol=1e-12)
+
+
+def test_html_is_self_contained_and_holds_every_animated_node(run, tmp_path):
+    path = an.write_html(run, tmp_path / "run.html", fps=20.0)
+    html = path.read_text()
+    assert an.network_references(html) == []
+    assert not re.search(r"<script[^>]*\bsrc=", html), "scripts must be inlined"
+    # the scene and its animation are embedded (msgpack) in the page: a longer
+    # run makes a larger file, by about the frames it adds
+    longer = an.write_html(run, tmp_path / "longer.html", fps=40.0).stat().st_size
+    extra_frames = (40.0 - 20.0) * run.t[-1]
+    assert longer - path.stat().st_size > extra_frames * len(an.ANIMATED) * 7 * 4  # 7 float32 a pose
+
+
+def test_network_references_finds_remote_tags():
+    html = '<script src="https://cdn.example/x.js"></script><link href="//cdn/y.css"><script src="local.js">'
+    assert an.network_references(html) == ["https://cdn.example/x.js", "//cdn/y.css"]
+
+
+def test_bad_animation_requests_raise(run):
+    with pytest.raises(ValueError, match="fps must be > 0"):
+        an.animate(run, fps=0.0)
+    bad = SimulationResult(run.config, run.t, {**run.series, "state": run.series["state"][:, :0]}, {})
+    with pytest.raises(ValueError, match="state series of shape"):
+        an.animate(bad)
+    nan = run.series["state"].copy()
+    nan[6, -1] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        an.animate(SimulationResult(run.config, run.t, {**run.series, "state": nan}, {}))
+    with pytest.raises(ValueError, match="BikeGeometry.wheel_radius must be a finite number > 0 m"):
+        an.BikeGeometry(wheel_radius=-0.3)
+
+
+def test_cli_animates_a_saved_run(run, tmp_path, capsys):
+    run.save(tmp_path / "saved")
+    assert main(["animate", "--result", str(tmp_path / "saved"), "--out", str(tmp_path / "a.html")]) == 0
+    assert (tmp_path / "a.html").stat().st_size > 100_000
+    assert "wrote" in capsys.readouterr().out
+    assert main(["animate", "--result", str(tmp_path / "missing"), "--out", str(tmp_path / "b.html")]) == 2
+
+
+# -- headless Chromium -------------------------------------------------------
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# Injected before the viewer's scripts: reports console.error calls, uncaught
+# errors and rejected promises, and whether a WebGL canvas exists.
+PROBE = """<script>
+(function () {
+  var say = function (kind, text) { console.log("BIKEBOT_" + kind + " " + text); };
+  var error = console.error;
+  console.error = function () {
+    say("ERROR", Array.prototype.map.call(arguments, String).join(" "));
+    error.apply(console, arguments);
+  };
+  window.addEventListener("error", function (e) { say("ERROR", "uncaught: " + e.message); });
+  window.addEventListener("unhandledrejection", function (e) { say("ERROR", "rejection: " + e.reason); });
+  window.addEventListener("load", function () {
+    setTimeout(function () {
+      var c = document.querySelector("canvas");
+      var gl = c && (c.getContext("webgl2") || c.getContext("webgl"));
+      say("READY", "canvas=" + !!c + " webgl=" + !!gl);
+    }, 500);
+  });
+})();
+</script>"""
+
+
+def _screenshot(html_path: Path, png: Path) -> str:
+    """Load the page offline in headless Chromium; return its log."""
+    with tempfile.TemporaryDirectory() as profile:
+        cmd = [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={profile}",
+            "--host-resolver-rules=MAP * ~NOTFOUND",  # no name resolves: offline
+            "--use-gl=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--enable-logging=stderr",
+            "--v=0",
+            f"--screenshot={png}",
+            "--window-size=800,600",
+            "--virtual-time-budget=4000",
+            html_path.as_uri(),
+        ]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stderr
+
+
+def _load(html: str, tmp_path: Path):
+    """(console lines, errors, screenshot RGB) of ``html`` with PROBE injected."""
+    head = html.index("<head>") + len("<head>")
+    probed = tmp_path / "probed.html"
+    probed.write_text(html[:head] + PROBE + html[head:])
+    log = _screenshot(probed, tmp_path / "shot.png")
+    console = [line for line in log.splitlines() if "CONSOLE" in line]
+    errors = [line for line in console if "BIKEBOT_ERROR" in line or "Uncaught" in line]
+    errors += [line for line in log.splitlines() if "net::ERR_" in line]  # tried the network
+    return console, errors, matplotlib.image.imread(tmp_path / "shot.png")[..., :3]
+
+
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None, reason="chromium not installed (apt-get install chromium, or `make setup` as root)"
+)
+
+
+@needs_chromium
+def test_html_renders_the_bike_offline_in_headless_chromium(run, tmp_path):
+    console, errors, rgb = _load(an.write_html(run, tmp_path / "run.html").read_text(), tmp_path)
+    assert any("BIKEBOT_READY canvas=true webgl=true" in line for line in console), console
+    assert errors == []
+    # The background and grid are grey; the bike, the fork, the flywheel and
+    # the paths are saturated colours.
+    saturated = (rgb.max(axis=-1) - rgb.min(axis=-1)) > 0.25
+    assert saturated.sum() > 300, f"only {saturated.sum()} coloured pixels: the scene did not render"
+    blue = (rgb[..., 2] - rgb[..., :2].max(axis=-1)) > 0.2  # frame and C2's path
+    red = (rgb[..., 0] - rgb[..., 1:].max(axis=-1)) > 0.2  # fork and flywheel
+    assert blue.sum() > 50 and red.sum() > 10
+
+
+@needs_chromium
+def test_the_chromium_check_sees_errors_and_blank_pages(tmp_path):
+    page = '<html><head></head><body><script>console.error("boom"); missing();</script></body></html>'
+    console, errors, rgb = _load(page, tmp_path)
+    assert any("boom" in e for e in errors) and any("missing is not defined" in e for e in errors)
+    assert any("canvas=false" in line for line in console)
+    assert ((rgb.max(axis=-1) - rgb.min(axis=-1)) > 0.25).sum() == 0
