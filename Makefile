@@ -1,14 +1,15 @@
 # Quick start: `make demo` and `make test`. Both create .venv when it is
-# missing, install the package into it (editable, with the dev extra) and
-# Graphviz when `dot` is missing and we are root, then run.
+# missing, install the package into it (editable, with the dev extra),
+# Graphviz when `dot` is missing and Chromium (for the animation's browser
+# test) when `chromium` is missing, the two only when we are root, then run.
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format graphviz setup clean diagrams
+.PHONY: demo test lint format graphviz chromium setup clean diagrams
 
-setup: $(STAMP) graphviz
+setup: $(STAMP) graphviz chromium
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,6 +25,16 @@ graphviz:
 	    || echo "warning: could not install graphviz; diagram rendering will write .dot files only"; \
 	else \
 	  echo "note: Graphviz 'dot' not found; install it with: sudo apt-get install graphviz"; \
+	fi
+
+chromium:
+	@if command -v chromium >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Chromium (Debian package chromium) for the animation's browser test"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+	    || echo "warning: could not install chromium; the browser test of the animation will be skipped"; \
+	else \
+	  echo "note: chromium not found (the animation's browser test is skipped); install it with: sudo apt-get install chromium"; \
 	fi
 
 demo: setup

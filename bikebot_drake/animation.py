@@ -72,8 +72,8 @@ class BikeGeometry:
     tube: float = 0.045
     head_height: float = 0.95
     handlebar_width: float = 0.60
-    flywheel_radius: float = 0.16
-    flywheel_thickness: float = 0.04
+    flywheel_radius: float = 0.20
+    flywheel_thickness: float = 0.05
 
     def __post_init__(self):
         for name, v in vars(self).items():
@@ -236,13 +236,13 @@ def _draw_bike(meshcat, p: BikebotParams, g: BikeGeometry):
     r = g.wheel_radius
     head, down = steering_axis(p, g)
     rear_hub = np.array([0.0, 0.0, -r])
-    crank = np.array([0.45 * p.l, 0.0, -0.9 * r])
-    seat = np.array([0.25 * p.l, 0.0, -(g.head_height - 0.05)])
+    # An open frame around G, so that no tube hides the flywheel there.
+    crank = np.array([0.55 * p.l, 0.0, -0.9 * r])
+    seat = np.array([0.0, 0.0, -(g.head_height - 0.05)])
     head_low = head + down * 0.18
     for name, a, b in (
         ("chain_stay", rear_hub, crank),
-        ("seat_stay", rear_hub, seat),
-        ("seat_tube", crank, seat),
+        ("seat_post", rear_hub, seat),
         ("top_tube", seat, head),
         ("down_tube", crank, head_low),
     ):

@@ -292,6 +292,8 @@ def _cmd_animate(args) -> int:
     from bikebot_drake.animation import network_references, write_html
     from bikebot_drake.simulation import SimulationResult
 
+    if not args.fps > 0:  # before a simulation that may take minutes
+        raise CliError(f"--fps must be > 0 frames/s, got {args.fps:g}")
     code = 0
     if args.result:
         if not (Path(args.result) / "result.json").is_file():

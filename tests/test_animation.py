@@ -219,3 +219,13 @@ def test_the_chromium_check_sees_errors_and_blank_pages(tmp_path):
     assert any("boom" in e for e in errors) and any("missing is not defined" in e for e in errors)
     assert any("canvas=false" in line for line in console)
     assert ((rgb.max(axis=-1) - rgb.min(axis=-1)) > 0.25).sum() == 0
+
+
+def test_cli_simulates_with_simulate_options_then_animates(tmp_path):
+    out = tmp_path / "clip.html"
+    argv = ["animate", "--scenario", "line", "--duration", "1.5", "--speed", "1.5", "--transient", "0"]
+    assert main([*argv, "--fps", "10", "--out", str(out)]) == 0
+    saved = SimulationResult.load(tmp_path / "clip_data")
+    assert (saved.config.scenario, saved.config.duration, saved.config.speed) == ("line", 1.5, 1.5)
+    assert out.stat().st_size > 100_000
+    assert main(["animate", "--scenario", "line", "--fps", "0", "--out", str(out)]) == 2
