@@ -29,6 +29,7 @@ BikebotParams (wheelbase, trail, caster, G) are taken from it.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -148,6 +149,7 @@ def animate(
     p = result.config.params
     meshcat = Meshcat() if meshcat is None else meshcat
     meshcat.Delete(ROOT)
+    meshcat.DeleteRecording()  # a recording would otherwise merge with an earlier one
     # N (Z down) into Meshcat's world (Z up): a half turn about X.
     meshcat.SetTransform(ROOT, RigidTransform(RotationMatrix.MakeXRotation(math.pi)))
     _draw_bike(meshcat, p, geometry)
@@ -191,8 +193,6 @@ def network_references(html: str) -> list[str]:
     point at the network (http, https or protocol-relative). The viewer's
     inlined JavaScript mentions some URLs in its code (WebXR controller
     profiles, loaded only in VR); those are not tags and are not listed."""
-    import re
-
     tags = re.findall(r"<(?:script|link|img)\b[^>]*>", html, flags=re.IGNORECASE)
     refs = []
     for tag in tags:
