@@ -170,11 +170,24 @@ def test_upright_regulation_modes_follow_from_lemma_2():
         assert _near(eig, -2.0)  # the steering returned to zero at k_steer = 2 1/s
 
 
-def test_upright_regulation_is_unstable_when_sampled_at_100_hz():
-    # The fast mode above, about -1059 1/s, is beyond what a 100 Hz ZOH loop
-    # realises (|1 - 1059 T| > 1 already for forward Euler): |z| > 1.
-    lin = linearize_line(P, speed=0.0, controller="gyro", period=0.01)
-    assert np.abs(lin.z_eigenvalues).max() > 1.0 and not lin.stable
+def test_upright_regulation_at_100_hz_unit_gains_unstable_hold_lag_pumps_prediction_cures():
+    # kappa_1 = kappa_2 = 1: a centering mode of hundreds of 1/s, beyond what a
+    # 100 Hz ZOH loop realises: |z| > 1.
+    unit = linearize_line(
+        P,
+        speed=0.0,
+        controller="gyro",
+        period=0.01,
+        orbit=OrbitGains(amplitude=0.0, kappa_1=1.0, kappa_2=1.0),
+    )
+    assert np.abs(unit.z_eigenvalues).max() > 1.0 and not unit.stable
+    # Designed gains: the held rate lags the law, and a lagging gyro torque feeds
+    # the roll oscillation (growth > 0); evaluated half a period ahead it does not.
+    lagging = linearize_line(P, speed=0.0, controller="gyro", period=0.01, predict_lag=False)
+    predicted = linearize_line(P, speed=0.0, controller="gyro", period=0.01)
+    assert lagging.max_growth > 1e-3
+    assert predicted.max_growth < 1e-6
+    assert predicted.A_d.shape == (10, 10)
     assert linearize_line(P, speed=0.0, controller="gyro", period=1e-4).max_growth < 1e-3
 
 
@@ -216,7 +229,10 @@ def test_sampled_eigenvalues_tend_to_continuous_as_the_period_shrinks(controller
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_loop_actuation_equals_gyro_balancer_controller(seed):
     rng = np.random.default_rng(seed)
-    ctl = GyroBalancerController(P, moving_law="Cbar")
+    # the continuous-time law: the controller evaluated at the state itself
+    from bikebot_drake.analysis.linearization import UPRIGHT
+
+    ctl = GyroBalancerController(P, orbit=UPRIGHT, moving_law="Cbar", predict_lag=False)
     for controller, mode, speed in (("gyro", STATIONARY, 0.0), ("Cbar", MOVING, 1.5)):
         p = P0 if controller == "Cbar" else P  # eps_d = 0, so the gyro acts
         ctl.params = p
@@ -329,7 +345,9 @@ def test_eigs_cli_writes_figure_json_csv_and_the_stability_boundary(tmp_path, ca
     assert linearize_line(P, speed=b, controller="C").stable
     assert not linearize_line(P, speed=b - 2e-3, controller="C").stable
     rows = (out / "eigs.csv").read_text().splitlines()
-    assert rows[0].startswith("loop,kind,speed_mps") and len(rows) == 1 + 9 * 3 * 2 * len(SWEEP_LOOPS)
+    # 9 eigenvalues per loop, speed and kind; the 100 Hz gyro loop carries the held
+    # pivot rate its lag prediction uses (1 more)
+    assert rows[0].startswith("loop,kind,speed_mps") and len(rows) == 1 + 9 * 3 * 2 * len(SWEEP_LOOPS) + 3
 
 
 def test_sweep_skips_steering_loops_below_v_min():

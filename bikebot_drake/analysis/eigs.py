@@ -157,11 +157,15 @@ def linear_range(
         accel = Z @ (lin.K[2] @ lin.A)
     else:
         steps = int(round(horizon / lin.period))
-        Z = np.empty((steps + 1, n))
-        Z[0] = z
+        m = len(lin.A_d)  # n, or n + 1 when the loop carries the held pivot rate
+        Z = np.zeros((steps + 1, m))
+        Z[0, :n] = z
         for k in range(steps):
             Z[k + 1] = lin.A_d @ Z[k]
-        U = Z @ lin.K.T
+        U = Z[:, :n] @ lin.K.T
+        if m > n:  # the pivot rate u_k is the loop's own last row, held in the next state
+            U[:, 2] = Z @ lin.A_d[n]
+        Z = Z[:, :n]
         accel = np.diff(np.concatenate([[0.0], U[:, 2]])) / lin.period
     peaks = {
         "steer": float(np.abs(Z[:, 5]).max()),

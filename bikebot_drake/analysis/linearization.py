@@ -71,6 +71,7 @@ from bikebot_drake.controllers.gyro_laws import (
     gyro_enhanced_tracking,
     orbital_law,
     pivot_rate_bounds,
+    predict_orbit_state,
 )
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import ACTUATION_NAMES, ACTUATION_UNITS, STATE_NAMES, STATE_UNITS
@@ -342,13 +343,18 @@ def linearize_line(
     orbit: OrbitGains | None = None,
     k_steer: float = K_STEER,
     v_min: float = V_MIN,
+    predict_lag: bool = True,
 ) -> LineLinearization:
     """Linearize straight-line motion at ``speed`` (m/s; 0: the upright
     standstill, for "open" and "gyro").
 
     ``period=None``: Drake's Linearize of the continuous-time loop.
     ``period=T``: the sampled-data loop of a controller sampled every T s
-    with zero-order hold (see module docstring).
+    with zero-order hold (see module docstring). For "gyro" with
+    ``predict_lag`` (GyroBalancerController's default), the orbital law is
+    evaluated half a period ahead, on a prediction that uses the previous
+    sample's pivot rate: the loop then carries that held rate as one more
+    state (A_d is 10 x 10).
 
     Raises:
         ValueError: unknown controller, speed outside [0, v_max] or below
@@ -386,11 +392,13 @@ def linearize_line(
     Ap, Bp = _loop_AB(LineErrorLoop(p, g, speed, "open", disturbance_input=True), speed, False)[:2]
     Phi, Gamma = zoh(Ap, Bp, period)
     A_d = Phi + Gamma @ K
+    if controller == "gyro" and predict_lag:
+        A_d = _predicted_gyro_loop(p, speed, K, Phi, Gamma, 0.5 * period)
     zeig, vecs = np.linalg.eig(A_d)
     neutral = np.abs(zeig - 1) < 1e-9
     keep = [i for i in range(len(zeig)) if not (neutral[i] and _is_pivot_mode(vecs[:, i]))]
     stable = bool(np.all(np.abs(zeig[keep]) < 1))
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # z = 0: a one-step (deadbeat) mode
         s_equiv = np.log(zeig.astype(complex)) / period
     return LineLinearization(
         speed,
@@ -407,6 +415,35 @@ def linearize_line(
         int(neutral.sum()),
         method,
     )
+
+
+def _predicted_gyro_loop(p, speed, K, Phi, Gamma, horizon):
+    """The 100 Hz gyro loop whose pivot law is evaluated on
+    predict_orbit_state(z_k, w_{k-1}, horizon), w_{k-1} the previous sample's
+    pivot rate. State (z_k, w_{k-1}):
+
+        u_k = K z_k + k_w (dP/dz z_k + dP/dw w_{k-1}) e_3,  z_{k+1} = Phi z_k + Gamma u_k,
+
+    with k_w the pivot row of K acting on the predicted roll, roll rate and
+    pivot, and P the prediction's increment."""
+    z0 = line_equilibrium(speed)
+    n = len(z0)
+
+    def increment(v):
+        z, w = v[:n], v[n]
+        roll, rate, pivot = predict_orbit_state(p, z, w, horizon)
+        return np.array([0 * w] * 6 + [roll - z[6], rate - z[7], pivot - z[8]])
+
+    J = _jacobian(increment, np.concatenate([z0, [0.0]]))
+    k_w = np.zeros(n)
+    k_w[6:9] = K[2, 6:9]  # the pivot law's dependence on roll, roll rate, pivot
+    Kz = K.copy()
+    Kz[2] += k_w @ J[:, :n]
+    ku = np.zeros(3)
+    ku[2] = k_w @ J[:, n]
+    top = np.hstack([Phi + Gamma @ Kz, (Gamma @ ku)[:, None]])
+    bottom = np.hstack([Kz[2], [ku[2]]])
+    return np.vstack([top, bottom])
 
 
 def _growth(s: np.ndarray, neutral: np.ndarray) -> float:

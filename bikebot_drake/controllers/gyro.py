@@ -19,6 +19,7 @@ from bikebot_drake.controllers.gyro_laws import (
     orbital_energy,
     orbital_law,
     pivot_rate_bounds,
+    predict_orbit_state,
 )
 from bikebot_drake.controllers.supervisor import MOVING, TRANSITION, SwitchConfig
 from bikebot_drake.params import BikebotParams
@@ -227,12 +228,17 @@ class GyroBalancerController(LeafSystem):
         the law pumps energy into the roll: without the prediction, 100 Hz
         left the orbit's energy 4-6 % high (docs/gyro.md).
         ``predict_lag=False`` evaluates the law at the state itself."""
-        roll, roll_rate, pivot = x[6], x[7], x[8]
         if not self.predict_lag:
-            return roll, roll_rate, pivot
-        h = self.pivot_time_constant if self.period is None else 0.5 * self.period
-        accel = eq.roll_accel(self.params, x[3], x[4], x[5], 0.0, roll, roll_rate, pivot, u_w_prev)
-        return roll + h * roll_rate, roll_rate + h * accel, pivot + h * u_w_prev
+            return x[6], x[7], x[8]
+        return predict_orbit_state(self.params, x, u_w_prev, self.lag_horizon)
+
+    @property
+    def lag_horizon(self) -> float:
+        """s the orbital law looks ahead: half a period, or the servo's time
+        constant when continuous (0 with ``predict_lag=False``)."""
+        if not self.predict_lag:
+            return 0.0
+        return self.pivot_time_constant if self.period is None else 0.5 * self.period
 
     def control(self, x, ref, eic_u, eic_d, mode, since, t, u_w_prev):
         """One evaluation of the law (pure in its arguments): (actuation,

@@ -304,6 +304,17 @@ def orbital_law(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot, *, gamm
     return u_g / c, u_g, v_g
 
 
+def predict_orbit_state(p: BikebotParams, state, pivot_rate, horizon):
+    """(roll, roll rate, pivot) predicted ``horizon`` s ahead (first order,
+    with the plant's roll acceleration at zero steering rate and the applied
+    ``pivot_rate``): where the sampled or servo-lagged orbital law is
+    evaluated, so that the gyro torque it asks for does not lag the roll
+    (docs/gyro.md)."""
+    speed, accel, steer, roll, roll_rate, pivot = state[3], state[4], state[5], state[6], state[7], state[8]
+    roll_accel = eq.roll_accel(p, speed, accel, steer, 0 * roll, roll, roll_rate, pivot, pivot_rate)
+    return roll + horizon * roll_rate, roll_rate + horizon * roll_accel, pivot + horizon * pivot_rate
+
+
 def orbital_lyapunov(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot):
     """V1 of Appendix C: 0.5 Delta E^2 + 0.5 kappa_1 (xi_3 + L xi_2)^2."""
     L, _ = orbit_constants(p, g)
