@@ -10,6 +10,7 @@ work itself lives in the package's functions.
                      [--radius R] [--speed V] [--duration T] [--controller C]
                      [--sensors {ideal,paper}] [--seed N] [--period S|none]
                      [--set NAME=VALUE ...] [--params FILE] [--out DIR] [--json FILE]
+                     [--model {bike,rider}] [--trunk {passive,eic,replay}] [--trunk-series CSV]
 
 A bad option value exits with status 2 and a one-line message.
 """
@@ -85,6 +86,51 @@ def _cmd_open_loop(args) -> int:
     return 0
 
 
+def _cmd_simulate_rider(args) -> int:
+    """``simulate --model rider``: the bikebot-rider "8" (and controller C riderless on it)."""
+    import dataclasses
+
+    from bikebot_drake.controllers import EicGains
+    from bikebot_drake.rider.scenarios import RiderConfig, run_rider_scenario
+
+    if args.scenario != "figure8":
+        raise CliError(
+            f"--model rider runs the '8' only (--scenario figure8), got --scenario {args.scenario}"
+        )
+    changes = _split_sets(args.set)
+    gain_names = {f.name for f in dataclasses.fields(EicGains)}
+    config = RiderConfig(
+        radius=args.radius,
+        speed=args.speed,
+        duration=args.duration,
+        trunk=args.trunk,
+        series_csv=args.trunk_series,
+        gains=EicGains().replace(**{k: v for k, v in changes.items() if k in gain_names}),
+        params=_params(args, {k: v for k, v in changes.items() if k not in gain_names}),
+        transient=args.transient,
+    )
+    out = run_rider_scenario(config, args.out, compare=not args.no_compare)
+    for name in ("rider", "riderless"):
+        m = out[name]
+        if m is None:
+            continue
+        line = f"{name}: {m['end_cause']} at t = {m['sim_time_s']:.2f} s"
+        if m["position_error_mean_m"] is not None:
+            line += (
+                f"; position error mean {m['position_error_mean_m']:.3f} m, "
+                f"max {m['position_error_max_m']:.3f} m"
+                f"; roll - BEM max {m['roll_error_max_deg']:.2f} deg, mean {m['roll_error_mean_deg']:.2f} deg"
+            )
+            if name == "rider":
+                line += (
+                    f"; trunk - BEM max {m['trunk_error_max_deg']:.2f} deg, "
+                    f"mean {m['trunk_error_mean_deg']:.2f} deg"
+                )
+        print(line)
+    print(f"wrote {out['paths'][0]} (also .pdf, .svg), {out['paths'][-1]}")
+    return 0 if out["rider"]["completed"] else 1
+
+
 def _cmd_simulate(args) -> int:
     import dataclasses
 
@@ -92,6 +138,8 @@ def _cmd_simulate(args) -> int:
     from bikebot_drake.plotting import plot_gyro_run, plot_tracking, save_figure
     from bikebot_drake.simulation import SimulationConfig, simulate
 
+    if getattr(args, "model", "bike") == "rider":
+        return _cmd_simulate_rider(args)
     changes = _split_sets(args.set)
     gain_names = {f.name for f in dataclasses.fields(EicGains)}
     gains = EicGains().replace(**{k: v for k, v in changes.items() if k in gain_names})
@@ -358,6 +406,19 @@ def _parser() -> argparse.ArgumentParser:
     si.add_argument("--transient", type=float, default=10.0, help="s excluded from the metrics (default 10)")
     si.add_argument("--out", default="out/simulate", help="output folder")
     si.add_argument("--json", help="also write the result JSON (config and metrics) here")
+    si.add_argument(
+        "--model", default="bike", choices=["bike", "rider"], help="bike, or bikebot-rider (Eqs. 3-4)"
+    )
+    si.add_argument(
+        "--trunk",
+        default="passive",
+        choices=["passive", "eic", "replay"],
+        help="rider's trunk torque: PD law, Eq. (10), or --trunk-series replayed (with the PD law)",
+    )
+    si.add_argument(
+        "--trunk-series", metavar="CSV", help="trunk torque to replay: t_s,tau_h_Nm with a header"
+    )
+    si.add_argument("--no-compare", action="store_true", help="rider model: skip the riderless run of C")
     add_params_options(si)
     si.set_defaults(set=None)
 

@@ -1,0 +1,357 @@
+"""EIC control of the bikebot-rider system (paper Sec. 2.2, Eqs. 9-10).
+
+The external law is the riderless one (Eqs. 6-8, reused from
+:mod:`bikebot_drake.controllers.eic_laws`); what changes is the internal
+subsystem, now two-dimensional in q = [phi_b, phi_h]:
+
+1. :func:`solve_bem`: the balance equilibrium q_e of Eq. (9),
+   F(q_e, u^ext, tau) = B(q_e) u^ext + tau - C(q_e, 0) - G(q_e) = 0, by
+   Newton's method on the 2x2 system (external state v, psi' held; the
+   steering is the one Eq. (1) needs for psi' at lean phi_b, as in the
+   riderless BEM).
+2. :func:`bem_derivatives`: q_e and its first two directional derivatives
+   along the nominal external vector field N_ext (Eq. 8).
+3. :func:`internal_law`: Eq. (10), u_bar^int = [u_psi, tau_h] =
+   B_tau(q)^-1 (C + G + M v^int), v^int = L^2 q_e - a1 (q' - L q_e)
+   - a0 (q - q_e): the controller steers and moves the trunk (the rider's
+   "neuro-controller" of the paper). When tau_h is instead a measured input
+   (a passive trunk held by its own law, or a replayed series), the steering
+   alone is chosen so that phi_b'' = v^int_1 exactly, and phi_h follows.
+
+Which tau enters the BEM: with the trunk torque from Eq. (10), the BEM uses
+tau_h = 0 (the relaxed trunk), which is consistent: at q = q_e, q' = 0 the
+law returns tau_h = 0 again. With a measured trunk torque the BEM uses the
+measured value, as the paper computes Fig. 5's BEM from measured torque.
+Along N_ext the trunk torque is held (its time derivative is not known).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from bikebot_drake._math import stack
+from bikebot_drake.controllers.eic_laws import (
+    V_MIN,
+    EicError,
+    EicGains,
+    LowSpeedError,
+    NonFiniteInputError,
+    _clip,
+    _error_flow_matrix,
+    _taylor_reference,
+    external_input,
+    external_jerk,
+    external_state,
+    tracking_errors,
+)
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import equations as eq
+from bikebot_drake.rider import equations as req
+from bikebot_drake.rider.equations import STATE_NAMES
+from bikebot_drake.trajectories.source import REFERENCE_NAMES
+
+#: Newton stops when both |F_i| are below this fraction of m_b g h_b (N m).
+BEM_RELATIVE_TOLERANCE = 1e-11
+#: The BEM is searched with |phi_b| and |phi_b + phi_h| below 90 deg (a trunk
+#: lying flat is no rider).
+_LIMIT = math.pi / 2 - 1e-6
+TRUNK_MODES = ("eic", "measured")
+
+
+class RiderBemInfeasibleError(EicError):
+    """Eq. (9) has no solution for the given external input and trunk torque.
+
+    Attributes: time (s), speed (m/s), yaw_rate (rad/s), yaw_accel (rad/s^2),
+    trunk_torque (N m), reason (str).
+    """
+
+    def __init__(self, speed, yaw_rate_, yaw_accel_, trunk_torque, reason, time=None):
+        self.speed, self.yaw_rate = float(speed), float(yaw_rate_)
+        self.yaw_accel, self.trunk_torque, self.reason = float(yaw_accel_), float(trunk_torque), reason
+        super().__init__(
+            f"no bikebot-rider balance equilibrium (Eq. 9) with |phi_b|, |phi_b + phi_h| < 90 deg for "
+            f"speed {self.speed:.3f} m/s, yaw rate {self.yaw_rate:.3f} rad/s, u_psi^ext "
+            f"{self.yaw_accel:.3f} rad/s^2, trunk torque {self.trunk_torque:.3f} N m: {reason}",
+            time,
+        )
+
+
+def bem_residual(p: BikebotParams, roll, trunk, speed, yaw_rate_, yaw_accel_, trunk_torque, pivot):
+    """F(q, u^ext, tau) of Eq. (9) (N m), shape (2, ...): B(q) u + tau - C(q, 0)
+    - G(q) with (v, psi') held and the steering from Eq. (1) at lean phi_b."""
+    steer = eq.steer_for_yaw_rate(p, speed, yaw_rate_, roll)
+    D = req.drift(p, speed, steer, roll, trunk, 0 * roll, 0 * roll, pivot)
+    B = req.input_matrix(p, roll, trunk)
+    return stack([D[0] + B[0, 1] * yaw_accel_, D[1] + B[1, 1] * yaw_accel_ + trunk_torque])
+
+
+def _newton(p, args, x, tol, h=1e-7, iterations=40):
+    for _ in range(iterations):
+        F = bem_residual(p, x[0], x[1], *args)
+        if np.all(np.abs(F) < tol):
+            return x, F
+        J = np.empty((2, 2))
+        for k in range(2):
+            dx = np.zeros(2)
+            dx[k] = h
+            J[:, k] = (bem_residual(p, *(x + dx), *args) - bem_residual(p, *(x - dx), *args)) / (2 * h)
+        det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+        if not np.isfinite(det) or det == 0:
+            return None, F
+        step = -np.array([J[1, 1] * F[0] - J[0, 1] * F[1], J[0, 0] * F[1] - J[1, 0] * F[0]]) / det
+        step *= min(1.0, 0.2 / np.max(np.abs(step)))  # at most 0.2 rad per step
+        x = x + step
+        if abs(x[0]) > _LIMIT or abs(x[0] + x[1]) > _LIMIT:
+            return None, F
+    F = bem_residual(p, x[0], x[1], *args)
+    return (x, F) if np.all(np.abs(F) < tol) else (None, F)
+
+
+def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivot, guess=None, time=None):
+    """q_e = (phi_b^e, phi_h^e) (rad) solving Eq. (9), for float inputs.
+
+    Newton's method on the 2x2 system (Jacobian by central differences,
+    steps limited to 0.2 rad) from ``guess`` (default: the lean
+    atan(v psi' / g) with the trunk in line with the bike), then from that
+    default and from a 5x5 grid of starts over +-60 deg, until both
+    |F_i| < BEM_RELATIVE_TOLERANCE m_b g h_b; the root closest to the first
+    start is returned.
+
+    Raises:
+        RiderBemInfeasibleError: no start converges inside |phi_b|,
+            |phi_b + phi_h| < 90 deg (the message names the inputs).
+        ValueError: a non-finite input.
+    """
+    vals = dict(speed=speed, yaw_rate=yaw_rate_, yaw_accel=yaw_accel_, trunk_torque=trunk_torque, pivot=pivot)
+    for name, v in vals.items():
+        if not np.isfinite(v):
+            raise ValueError(f"rider solve_bem: {name} must be finite, got {v!r}")
+    args = (float(speed), float(yaw_rate_), float(yaw_accel_), float(trunk_torque), float(pivot))
+    tol = BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b
+    default = np.array([math.atan(speed * yaw_rate_ / p.g), 0.0])
+    first = default if guess is None else np.asarray(guess, dtype=float)
+    grid = np.radians(np.linspace(-60, 60, 5))
+    starts = [first, default] + [np.array([b, h - b]) for b in grid for h in grid]
+    best_F = None
+    with np.errstate(all="ignore"):
+        for x0 in starts:
+            root, F = _newton(p, args, np.array(x0, dtype=float), tol)
+            if root is not None:
+                return root
+            best_F = F if best_F is None else best_F
+    raise RiderBemInfeasibleError(
+        *args[:4],
+        reason=f"Newton did not converge from {len(starts)} starts (|F| = {np.abs(best_F)} N m)",
+        time=time,
+    )
+
+
+#: Time step (s) of the central differences along the nominal flow.
+FLOW_STEP = 0.01
+
+
+def bem_derivatives(
+    p: BikebotParams, gains: EicGains, state, reference, trunk_torque, guess=None, time=None, step=FLOW_STEP
+):
+    """q_e and its first two directional derivatives along N_ext (Eq. 8).
+
+    As in the riderless :func:`~bikebot_drake.controllers.eic_laws.bem_derivatives`:
+    the tracking error follows e''' = -b2 e'' - b1 e' - b0 e exactly along
+    N_ext, q_e is solved at tau = -step, 0, +step (pivot and trunk torque
+    held) and differenced centrally.
+
+    Returns:
+        (q_e, L q_e, L^2 q_e, u_r^ext, u_psi^ext): three arrays of shape (2,)
+        in rad, rad/s, rad/s^2, then m/s^3 and rad/s^2 at tau = 0.
+    """
+    r = external_state(p, state)
+    e = tracking_errors(r, reference)
+    roots, ext = [], None
+    for tau in (0.0, -step, step):
+        M = _error_flow_matrix(gains, tau)
+        rd = _taylor_reference(reference, tau)
+        et = [M[k, 0] * e[0] + M[k, 1] * e[1] + M[k, 2] * e[2] for k in range(3)]
+        speed, accel, yaw, w = eq.kinematics_from_flat(rd[1] + et[1], rd[2] + et[2])
+        u_r, u_psi = external_input(speed, accel, yaw, w, external_jerk(gains, et, rd[3]))
+        if tau == 0.0:
+            ext = (float(u_r), float(u_psi))
+        start = guess if tau == 0.0 else roots[0]
+        roots.append(solve_bem(p, speed, w, u_psi, trunk_torque, state[8], guess=start, time=time))
+    q0, qm, qp = roots
+    return q0, (qp - qm) / (2 * step), (qp - 2 * q0 + qm) / step**2, ext[0], ext[1]
+
+
+def internal_law(p: BikebotParams, gains: EicGains, state, q_e, dq_e, ddq_e, trunk_torque=None):
+    """The internal law of Eq. (10).
+
+    v^int = L^2 q_e - a1 (q' - L q_e) - a0 (q - q_e) (rad/s^2, shape (2,)).
+    With ``trunk_torque`` None, [u_psi, tau_h] = B_tau^-1 (C + G + M v^int)
+    with B_tau = [[B_12, 0], [B_22, 1]], so that q'' = v^int exactly (u_w = 0).
+    With a measured ``trunk_torque`` (N m), u_psi makes phi_b'' = v^int_1
+    exactly given that torque (row 1 of M^-1), and tau_h is the measured one.
+
+    Returns:
+        (u_psi rad/s^2, tau_h N m, v^int rad/s^2 (2,)).
+    """
+    speed, steer, roll, roll_rate, pivot, trunk, trunk_rate = (state[i] for i in (3, 5, 6, 7, 8, 9, 10))
+    q, qd = np.array([roll, trunk]), np.array([roll_rate, trunk_rate])
+    v_int = ddq_e - gains.a1 * (qd - dq_e) - gains.a0 * (q - q_e)
+    D = req.drift(p, speed, steer, roll, trunk, roll_rate, trunk_rate, pivot)
+    M = req.mass_matrix(p, roll, trunk, pivot)
+    B = req.input_matrix(p, roll, trunk)
+    if trunk_torque is None:
+        rhs = M @ v_int - D  # C + G + M v^int
+        u_psi = rhs[0] / B[0, 1]
+        return u_psi, rhs[1] - B[1, 1] * u_psi, v_int
+    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    u_psi = (v_int[0] * det - M[1, 1] * D[0] + M[0, 1] * (D[1] + trunk_torque)) / (
+        M[1, 1] * B[0, 1] - M[0, 1] * B[1, 1]
+    )
+    return u_psi, trunk_torque, v_int
+
+
+#: Diagnostics of one rider-EIC evaluation, in order (units in the comments).
+DIAGNOSTIC_NAMES = (
+    "roll_e",  # phi_b^e, rad
+    "trunk_e",  # phi_h^e, rad
+    "roll_e_rate",  # rad/s
+    "trunk_e_rate",  # rad/s
+    "roll_e_accel",  # rad/s^2
+    "trunk_e_accel",  # rad/s^2
+    "u_r_ext",  # m/s^3
+    "u_psi_ext",  # rad/s^2
+    "u_psi_int",  # rad/s^2
+    "trunk_torque",  # tau_h applied (Eq. 10's or the measured one), N m
+    "e_p",  # |e_p|, m
+    "saturated",  # 1.0 when the steering command was limited
+)
+
+
+def rider_eic_control(
+    p: BikebotParams,
+    gains: EicGains,
+    state,
+    reference,
+    *,
+    trunk: str = "eic",
+    trunk_torque: float = 0.0,
+    guess=None,
+    time=None,
+    v_min: float = V_MIN,
+):
+    """One evaluation of the bikebot-rider EIC law: u_r = u_r^ext (Eq. 7),
+    u_psi = u_psi^int and tau_h of Eq. (10), u_w = 0; u_psi goes to the
+    steering rate as in the riderless controller (limits included).
+
+    Args:
+        trunk: "eic" (tau_h from Eq. 10; the BEM uses tau_h = 0) or
+            "measured" (tau_h = ``trunk_torque``, N m, used by the BEM too).
+
+    Returns:
+        (actuation (3,), tau_h N m, diagnostics dict keyed by DIAGNOSTIC_NAMES).
+
+    Raises:
+        NonFiniteInputError, LowSpeedError, RiderBemInfeasibleError.
+    """
+    if trunk not in TRUNK_MODES:
+        raise ValueError(f"rider_eic_control: trunk must be one of {TRUNK_MODES}, got {trunk!r}")
+    values = np.concatenate([np.ravel(state), np.ravel(reference), [trunk_torque]])
+    if not np.all(np.isfinite(values)):
+        names = STATE_NAMES + REFERENCE_NAMES + ("trunk_torque",)
+        raise NonFiniteInputError([n for n, v in zip(names, values, strict=True) if not np.isfinite(v)], time)
+    speed = state[3]
+    if speed < v_min:
+        raise LowSpeedError(speed, v_min, time)
+    measured = trunk == "measured"
+    tau_bem = trunk_torque if measured else 0.0
+    q_e, dq_e, ddq_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, tau_bem, guess, time)
+    u_psi, tau_h, _ = internal_law(p, gains, state, q_e, dq_e, ddq_e, trunk_torque if measured else None)
+    cmd = eq.steer_rate_for_yaw_accel(p, speed, state[4], state[5], u_psi, state[6], state[7])
+    steer_rate = eq.stopped_rate(state[5], _clip(cmd, p.steer_rate_max), p.steer_max)
+    e = tracking_errors(external_state(p, state), reference)
+    diagnostics = dict(
+        roll_e=q_e[0],
+        trunk_e=q_e[1],
+        roll_e_rate=dq_e[0],
+        trunk_e_rate=dq_e[1],
+        roll_e_accel=ddq_e[0],
+        trunk_e_accel=ddq_e[1],
+        u_r_ext=u_r,
+        u_psi_ext=u_psi_ext,
+        u_psi_int=u_psi,
+        trunk_torque=tau_h,
+        e_p=float(np.hypot(e[0][0], e[0][1])),
+        saturated=float(steer_rate != cmd),
+    )
+    return np.array([u_r, steer_rate, 0.0]), float(tau_h), diagnostics
+
+
+class RiderEicController(LeafSystem):
+    """The bikebot-rider EIC controller (Eqs. 7, 9, 10), sampled (float only).
+
+    Input ports:
+        "state": BikebotRiderPlant's state (11).
+        "reference": TrajectorySource's 10-vector.
+        "trunk_torque": the measured tau_h (N m); read only when trunk is
+            "measured" (connect a zero source otherwise).
+    Output ports (held between samples, no direct feedthrough):
+        "actuation": (jerk m/s^3, steer_rate rad/s, pivot_rate = 0 rad/s).
+        "trunk_torque": tau_h (N m): Eq. (10)'s, or the measured one echoed.
+        "diagnostics": :data:`DIAGNOSTIC_NAMES`.
+
+    Args:
+        params, gains: as for EicController.
+        trunk: "eic" or "measured" (see :func:`rider_eic_control`).
+        period: s, > 0 (the paper's 0.01).
+        v_min: m/s.
+    """
+
+    def __init__(self, params=None, gains=None, trunk="eic", period=0.01, v_min=V_MIN):
+        super().__init__()
+        self.params = BikebotParams() if params is None else params
+        req.check_rider(self.params)
+        self.gains = EicGains() if gains is None else gains
+        if trunk not in TRUNK_MODES:
+            raise ValueError(f"RiderEicController.trunk must be one of {TRUNK_MODES}, got {trunk!r}")
+        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+            raise ValueError(f"RiderEicController.period must be > 0 s, got {period!r}")
+        self.trunk, self.period, self.v_min = trunk, period, v_min
+        self._state = self.DeclareVectorInputPort("state", len(STATE_NAMES))
+        self._ref = self.DeclareVectorInputPort("reference", len(REFERENCE_NAMES))
+        self._tau = self.DeclareVectorInputPort("trunk_torque", 1)
+        self._n = 3 + 1 + len(DIAGNOSTIC_NAMES)
+        self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(self._n + 3)))  # + guess + valid flag
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        held = {self.discrete_state_ticket(self._xd)}
+        self.DeclareVectorOutputPort("actuation", 3, self._out(0, 3), prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort("trunk_torque", 1, self._out(3, 4), prerequisites_of_calc=held)
+        self.DeclareVectorOutputPort(
+            "diagnostics", len(DIAGNOSTIC_NAMES), self._out(4, self._n), prerequisites_of_calc=held
+        )
+
+    def _out(self, a, b):
+        def calc(context, output):
+            output.SetFromVector(context.get_discrete_state(self._xd).CopyToVector()[a:b])
+
+        return calc
+
+    def _update(self, context, discrete_state):
+        held = context.get_discrete_state(self._xd).CopyToVector()
+        guess = held[self._n : self._n + 2] if held[-1] else None
+        u, tau_h, diag = rider_eic_control(
+            self.params,
+            self.gains,
+            self._state.Eval(context),
+            self._ref.Eval(context),
+            trunk=self.trunk,
+            trunk_torque=float(self._tau.Eval(context)[0]),
+            guess=guess,
+            time=context.get_time(),
+            v_min=self.v_min,
+        )
+        d = [diag[k] for k in DIAGNOSTIC_NAMES]
+        discrete_state.set_value(self._xd, np.concatenate([u, [tau_h], d, [d[0], d[1], 1.0]]))
