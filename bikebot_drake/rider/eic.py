@@ -27,6 +27,7 @@ Along N_ext the trunk torque is held (its time derivative is not known).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -153,6 +154,13 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivo
 FLOW_STEP = 0.01
 
 
+@functools.lru_cache(maxsize=64)
+def _flow(gains: EicGains, tau: float) -> np.ndarray:
+    """exp(A tau) of the tracking-error ODE, cached: it depends on the gains
+    and the step only, and scipy's expm costs tens of ms on a loaded machine."""
+    return _error_flow_matrix(gains, tau)
+
+
 def bem_derivatives(
     p: BikebotParams, gains: EicGains, state, reference, trunk_torque, guess=None, time=None, step=FLOW_STEP
 ):
@@ -171,7 +179,7 @@ def bem_derivatives(
     e = tracking_errors(r, reference)
     roots, ext = [], None
     for tau in (0.0, -step, step):
-        M = _error_flow_matrix(gains, tau)
+        M = _flow(gains, tau)
         rd = _taylor_reference(reference, tau)
         et = [M[k, 0] * e[0] + M[k, 1] * e[1] + M[k, 2] * e[2] for k in range(3)]
         speed, accel, yaw, w = eq.kinematics_from_flat(rd[1] + et[1], rd[2] + et[2])
