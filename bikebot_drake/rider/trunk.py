@@ -87,7 +87,9 @@ class TrunkTorqueSeries:
             if bad.size:
                 i = int(bad[0])
                 when = f" (t = {t[i]:g} s)" if name == "tau" and np.isfinite(t[i]) else ""
-                raise ValueError(f"TrunkTorqueSeries: {name}[{i}] is {x[i]!r}{when}: NaN or infinite sample")
+                raise ValueError(
+                    f"TrunkTorqueSeries: {name}[{i}] is {float(x[i])}{when}: NaN or infinite sample"
+                )
         dt = np.diff(t)
         back = np.nonzero(dt <= 0)[0]
         if back.size:
