@@ -160,11 +160,11 @@ def test_controller_refuses_a_heavy_rider_and_a_bad_mode():
 @pytest.mark.parametrize("trunk", ["passive", "eic"])
 def test_closed_loop_on_the_eight_keeps_both_angles_near_their_bem(trunk):
     # The first 4 s of the R = 6 m "8" at 2.1 m/s from 0.1 m off the path: after 1.5 s
-    # both angles stay within 0.5 deg of their BEM (the paper's Fig. 5c-d claim).
+    # both angles stay within 0.2 deg of their BEM (the paper's Fig. 5c-d claim).
     c = RiderConfig(radius=6.0, speed=2.1, duration=4.0, trunk=trunk, start_offset=0.1, transient=1.5)
     r = simulate_rider(c)
     m = r.metrics
     assert m["completed"], m["end_cause"]
-    assert m["roll_error_max_deg"] < 0.5, m
-    assert m["trunk_error_max_deg"] < 0.5, m
+    assert m["roll_error_max_deg"] < 0.2, m
+    assert m["trunk_error_max_deg"] < 0.2, m
     assert m["roll_max_deg"] > 2.0  # it is leaning into the turn, not trivially upright
