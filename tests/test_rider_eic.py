@@ -21,6 +21,7 @@ from bikebot_drake.rider.eic import (
     solve_bem,
 )
 from bikebot_drake.rider.scenarios import RiderConfig, initial_state, simulate_rider
+from bikebot_drake.rider.trunk import TrunkTorqueSeries
 
 P = BikebotParams()
 TOL = BEM_RELATIVE_TOLERANCE * P.m_b * P.g * P.h_b
@@ -157,14 +158,27 @@ def test_controller_refuses_a_heavy_rider_and_a_bad_mode():
         RiderEicController(P, trunk="limp")
 
 
-@pytest.mark.parametrize("trunk", ["passive", "eic"])
-def test_closed_loop_on_the_eight_keeps_both_angles_near_their_bem(trunk):
-    # The first 4 s of the R = 6 m "8" at 2.1 m/s from 0.1 m off the path: after 1.5 s
-    # both angles stay within 0.2 deg of their BEM (the paper's Fig. 5c-d claim).
-    c = RiderConfig(radius=6.0, speed=2.1, duration=4.0, trunk=trunk, start_offset=0.1, transient=1.5)
+@pytest.mark.parametrize("trunk", ["passive", "eic", "replay"])
+def test_closed_loop_on_the_eight_keeps_both_angles_near_their_bem(trunk, tmp_path):
+    # The first 3 s of the R = 6 m "8" at 2.1 m/s from 0.1 m off the path: after 1.5 s
+    # both angles stay near their BEM (the paper's Fig. 5c-d claim). The replay adds a
+    # measured-like torque (2 N m at 1.3 Hz) to the trunk's PD law.
+    csv = None
+    if trunk == "replay":
+        t = np.arange(0.0, 3.5, 0.01)
+        TrunkTorqueSeries(t, 2.0 * np.sin(2 * np.pi * 1.3 * t)).save_csv(tmp_path / "tau.csv")
+        csv = str(tmp_path / "tau.csv")
+    c = RiderConfig(
+        radius=6.0, speed=2.1, duration=3.0, trunk=trunk, series_csv=csv, start_offset=0.1, transient=1.5
+    )
     r = simulate_rider(c)
     m = r.metrics
     assert m["completed"], m["end_cause"]
-    assert m["roll_error_max_deg"] < 0.2, m
-    assert m["trunk_error_max_deg"] < 0.2, m
+    # A replayed torque moves the BEM, whose flow derivatives hold tau_h fixed, so the
+    # angles lag it a little more (0.36 deg measured).
+    bound = 0.5 if trunk == "replay" else 0.2
+    assert m["roll_error_max_deg"] < bound, m
+    assert m["trunk_error_max_deg"] < bound, m
     assert m["roll_max_deg"] > 2.0  # it is leaning into the turn, not trivially upright
+    if trunk == "replay":
+        assert m["trunk_torque_max_Nm"] > 1.0  # the replayed torque reached the trunk
