@@ -357,18 +357,82 @@ def _positive(text, option, what) -> float:
 
 
 def _cmd_demo(args) -> int:
-    """The most complete job the project has: the open-loop fall, then the
-    paper's "8" (R = 6 m, 2.1 m/s, paper-like sensors, 60 s) under the EIC
-    controller C at 100 Hz (Fig. 6c, 6f)."""
+    """The headline job (README quick start), everything into --out:
+
+    1. the open-loop fall at standstill (the bike is an inverted pendulum);
+    2. the switching scenario (Fig. 11: at rest on the gyro, accelerate to
+       2 m/s, cruise on the steering, decelerate back to the gyro) at the
+       smallest flywheel momentum that holds Fig. 10's 2 deg orbit
+       (Table 1's flywheel falls: docs/gyro.md), with its 3D animation;
+    3. the paper's "8" (R = 6 m, 2.1 m/s, paper-like sensors, 100 Hz) under
+       controller C-bar (Fig. 6 in manner);
+    4. the closed-loop diagrams of C, C-bar and the switching robot.
+    It ends with a summary of the metrics and the files it wrote."""
+    from bikebot_drake.animation import write_html
+    from bikebot_drake.controllers.gyro_laws import OrbitGains, momentum_for_orbit
+    from bikebot_drake.diagrams import CONFIGS, render
+    from bikebot_drake.params import BikebotParams
+    from bikebot_drake.simulation import SimulationResult
+
     out = Path(args.out)
     parse = _parser().parse_args
+    p = BikebotParams()
+    omega_s = momentum_for_orbit(p, OrbitGains()) / p.I_z * 1.0001  # just enough for the 2 deg orbit
+    print("== 1. open-loop fall")
     _cmd_open_loop(parse(["open-loop", "--roll0-deg", "1", "--duration", "3", "--out", str(out)]))
-    return _cmd_simulate(
+    print(f"== 2. switching (Fig. 11), flywheel at {omega_s:.1f} rad/s ({p.I_z * omega_s:.2f} N m s)")
+    _cmd_simulate(
         parse(
-            ["simulate", "--scenario", "figure8", "--radius", "6", "--speed", "2.1", "--duration", "60"]
-            + ["--controller", "C", "--sensors", "paper", "--out", str(out / "figure8")]
+            ["simulate", "--scenario", "switching", "--speed", "2", "--set", f"omega_s={omega_s:.6g}"]
+            + ["--out", str(out / "switching")]
         )
     )
+    switching = SimulationResult.load(out / "switching")
+    html = write_html(switching, out / "switching" / "run.html")
+    print(f"wrote {html} (3D animation, opens offline)")
+    print('== 3. the "8" under C-bar (Fig. 6)')
+    duration = "15" if args.quick else "60"
+    _cmd_simulate(
+        parse(
+            ["simulate", "--scenario", "figure8", "--radius", "6", "--speed", "2.1", "--duration", duration]
+            + ["--controller", "Cbar", "--sensors", "paper", "--out", str(out / "figure8_cbar")]
+        )
+    )
+    eight = SimulationResult.load(out / "figure8_cbar")
+    print("== 4. diagrams")
+    diagram_paths = [path for name in CONFIGS for path in render(name, out / "diagrams")]
+    files = {
+        "open-loop fall": out / "open_loop_fall.png",
+        "switching figure (Fig. 11)": out / "switching" / "gyro.png",
+        "switching animation": html,
+        "switching series and metrics": out / "switching" / "result.json",
+        '"8" under C-bar (Fig. 6)': out / "figure8_cbar" / "tracking.png",
+        '"8" series and metrics': out / "figure8_cbar" / "result.json",
+        **{f"diagram {path.stem} ({path.suffix[1:]})": path for path in diagram_paths},
+    }
+    sm, em = switching.metrics, eight.metrics
+    moving = switching.get("mode").round() == 1
+    moving_error = float(switching.position_error()[moving].max()) if moving.any() else float("nan")
+    print("== summary")
+    print(
+        "switching: "
+        + ", ".join(
+            f"{s['from']}->{s['to']} at {s['time_s']:.2f} s ({s['speed_mps']:.2f} m/s)"
+            for s in sm["switches"]
+        )
+        + f"; fell: {sm['fell']}; moving-phase position error max {moving_error:.3f} m (paper: 0.4 m);"
+        + f" pivot max {sm['pivot_max_deg']:.1f} deg, limits respected: {sm['pivot_limits_respected']}"
+    )
+    print(
+        f'"8" under C-bar: {em["end_cause"]}; position error mean {em["position_error_mean_m"]:.3f} m, '
+        f"max {em['position_error_max_m']:.3f} m after {eight.config.transient:g} s (paper: below 0.8 m)"
+    )
+    missing = [str(path) for path in files.values() if not Path(path).is_file()]
+    for label, path in files.items():
+        print(f"  {label:32s} {path}")
+    if missing:
+        raise CliError("the demo did not write " + ", ".join(missing))
+    return 0
 
 
 def _cmd_orbit_feasibility(args) -> int:
@@ -499,6 +563,7 @@ def _parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser("demo", help="run the most complete job the project has")
     demo.add_argument("--out", default="out", help="output folder (default out/)")
+    demo.add_argument("--quick", action="store_true", help='a 15 s "8" instead of 60 s (for tests)')
 
     ol = sub.add_parser("open-loop", help="release the bike with no actuation")
     ol.add_argument("--roll0-deg", type=float, default=1.0, help="initial roll, deg (default 1)")

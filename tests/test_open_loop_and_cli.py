@@ -4,6 +4,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -50,14 +51,21 @@ def test_open_loop_config_errors(kwargs, match):
         OpenLoopConfig(**kwargs)
 
 
-def test_demo_writes_figure_series_and_metrics(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path)]) == 0
+def test_demo_writes_every_file_it_lists(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--quick"]) == 0
     for ext in ("png", "pdf", "svg", "npz", "json"):
         assert (tmp_path / f"open_loop_fall.{ext}").stat().st_size > 0
     data = json.loads((tmp_path / "open_loop_fall.json").read_text())
     assert data["metrics"]["fell"] is True
     assert data["config"]["params"]["m_b"] == 51.0
-    assert "fell at t =" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "fell at t =" in text
+    listed = text.split("== summary", 1)[1].splitlines()[3:]
+    paths = [line.split()[-1] for line in listed if line.startswith("  ")]
+    assert len(paths) >= 8 and all(Path(path).is_file() and Path(path).stat().st_size > 0 for path in paths)
+    switching = json.loads((tmp_path / "switching" / "result.json").read_text())["metrics"]
+    assert [s["to"] for s in switching["switches"]] == ["moving", "transition", "stationary"]
+    assert not switching["fell"]
 
 
 def test_set_and_params_file_reach_the_run(tmp_path):
