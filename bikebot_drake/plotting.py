@@ -81,7 +81,7 @@ def plot_tracking(result, title: str | None = None):
         )
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(r"position error $\|e_p\|$ (m)")
-    if np.nanmax(r.position_error()) > 0:
+    if r.position_error().size and np.nanmax(r.position_error()) > 0:
         ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.set_title("Tracking error")

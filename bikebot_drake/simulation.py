@@ -140,6 +140,17 @@ class SimulationConfig:
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"SimulationConfig.seed must be an integer >= 0, got {self.seed!r}")
         self.trajectory()  # validates radius and speed against the bike
+        if self.scenario not in GYRO_SCENARIOS and self.speed < V_MIN_EIC:
+            raise ValueError(
+                f"SimulationConfig.speed = {self.speed:g} m/s is below the EIC controller's minimum "
+                f"{V_MIN_EIC:g} m/s (its external law is singular at standstill); use the stationary or "
+                "switching scenario to balance at low speed"
+            )
+        if not (isinstance(self.roll0, (int, float)) and abs(self.roll0) < self.params.roll_fall):
+            raise ValueError(
+                f"SimulationConfig.roll0 = {math.degrees(self.roll0):.1f} deg must lie within the fall "
+                f"angle +-{math.degrees(self.params.roll_fall):.1f} deg"
+            )
         if self.scenario == "switching" and self.speed <= max(self.switch.v1, self.switch.v2):
             raise ValueError(
                 f"SimulationConfig.speed = {self.speed:g} m/s: the switching scenario must cruise above "

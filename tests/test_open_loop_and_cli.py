@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -164,3 +165,18 @@ def test_orbit_feasibility_cli(tmp_path, capsys):
     assert (tmp_path / "orbit_feasibility.png").stat().st_size > 0
     assert main(["orbit-feasibility", "--set", "omega_s=400", "--out", str(tmp_path)]) == 0
     assert "orbit of 2 deg: feasible" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["simulate", "--scenario", "line", "--speed", "0.3"], "below the EIC controller's minimum 0.5 m/s"),
+        (["simulate", "--scenario", "stationary", "--roll0-deg", "45"], "within the fall angle"),
+        (["simulate", "--scenario", "stationary", "--set", "energy_rate=-1"], r"OrbitGains\.energy_rate"),
+        (["simulate", "--scenario", "switching", "--set", "v2=0"], r"SwitchConfig\.v2"),
+    ],
+)
+def test_simulate_rejects_bad_input_with_one_line(argv, match, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(match, err[0])
