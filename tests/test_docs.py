@@ -24,3 +24,24 @@ def test_parameter_table_lists_every_field_with_its_default_and_unit():
 def test_quick_start_is_the_two_commands():
     block = README.split("## Quick start", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
     assert block.split("\n") == ["", "make demo", "make test", ""]
+
+
+def test_every_relative_link_and_figure_in_the_docs_exists():
+    root = Path(__file__).parent.parent
+    pages = [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+    missing = []
+    for page in pages:
+        text = page.read_text()
+        targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)  # [text](target) and ![alt](target)
+        targets += re.findall(r"`((?:notebooks|docs/figures)/[\w./-]+\.(?:ipynb|png|pdf|svg))`", text)
+        for target in targets:
+            if "://" in target or target.startswith("mailto:"):
+                continue
+            base = (
+                root
+                if target.startswith(("notebooks/", "docs/figures/")) and "`" not in target
+                else page.parent
+            )
+            if not ((page.parent / target).exists() or (root / target).exists()):
+                missing.append(f"{page.name}: {target}")
+    assert missing == []
