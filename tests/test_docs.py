@@ -37,11 +37,6 @@ def test_every_relative_link_and_figure_in_the_docs_exists():
         for target in targets:
             if "://" in target or target.startswith("mailto:"):
                 continue
-            base = (
-                root
-                if target.startswith(("notebooks/", "docs/figures/")) and "`" not in target
-                else page.parent
-            )
             if not ((page.parent / target).exists() or (root / target).exists()):
                 missing.append(f"{page.name}: {target}")
     assert missing == []
