@@ -69,9 +69,9 @@ from bikebot_drake.controllers.eic_laws import V_MIN, EicGains, eic_control
 from bikebot_drake.controllers.gyro_laws import (
     OrbitGains,
     gyro_enhanced_tracking,
-    orbital_law,
     pivot_rate_bounds,
     predict_orbit_state,
+    stationary_command,
 )
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import ACTUATION_NAMES, ACTUATION_UNITS, STATE_NAMES, STATE_UNITS
@@ -127,11 +127,8 @@ def loop_actuation(
     if controller == "open":
         return stack([zero, zero, zero])
     if controller == "gyro":
-        e = laws.tracking_errors(laws.external_state(p, z), ref)
-        u_N = laws.external_jerk(gains, e, np.array(ref[6:8]))
-        w = eq.yaw_rate(p, z[3], z[5], z[6])
-        jerk = laws.external_speed_input(z[3], z[4], z[2], w, u_N)
-        u_w = orbital_law(p, UPRIGHT if orbit is None else orbit, z[6], z[7], z[8])[0]
+        orbit = UPRIGHT if orbit is None else orbit
+        jerk, u_w = stationary_command(p, gains, orbit, z, ref, zero, 0.0)  # the law at the state itself
         lo, hi = pivot_rate_bounds(p, z[8])
         u_w = where(u_w > hi, hi + zero, where(u_w < lo, lo + zero, u_w))
         steer_rate = eq.stopped_rate(z[5], laws._clip(-k_steer * z[5], p.steer_rate_max), p.steer_max)

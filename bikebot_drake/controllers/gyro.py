@@ -17,9 +17,8 @@ from bikebot_drake.controllers.gyro_laws import (
     gyro_yaw_accel_equivalent,
     orbit_design_problems,
     orbital_energy,
-    orbital_law,
     pivot_rate_bounds,
-    predict_orbit_state,
+    stationary_command,
 )
 from bikebot_drake.controllers.supervisor import MOVING, TRANSITION, SwitchConfig
 from bikebot_drake.params import BikebotParams
@@ -218,24 +217,14 @@ class GyroBalancerController(LeafSystem):
             return u_w_prev
         return limit_pivot_rate(self.params, pivot, u_w_cmd, u_w_prev, self.period)
 
-    def _orbit_state(self, x, u_w_prev):
-        """(roll, roll rate, pivot) the orbital law is evaluated at.
-
-        The state predicted ahead by the actuation's lag (with the plant's
-        own roll acceleration and the applied pivot rate): sampled, half a
-        period, to the middle of the interval over which the rate is held;
-        continuous, the pivot servo's time constant. A gyro torque that lags
-        the law pumps energy into the roll: without the prediction, 100 Hz
-        left the orbit's energy 4-6 % high (docs/gyro.md).
-        ``predict_lag=False`` evaluates the law at the state itself."""
-        if not self.predict_lag:
-            return x[6], x[7], x[8]
-        return predict_orbit_state(self.params, x, u_w_prev, self.lag_horizon)
-
     @property
     def lag_horizon(self) -> float:
-        """s the orbital law looks ahead: half a period, or the servo's time
-        constant when continuous (0 with ``predict_lag=False``)."""
+        """s the orbital law looks ahead (:func:`predict_orbit_state`): half a
+        period, to the middle of the interval over which the pivot rate is
+        held; continuous, the pivot servo's time constant; 0 with
+        ``predict_lag=False``. A gyro torque that lags the law pumps energy
+        into the roll: without the prediction, 100 Hz left the orbit's energy
+        4-6 % high (docs/gyro.md)."""
         if not self.predict_lag:
             return 0.0
         return self.pivot_time_constant if self.period is None else 0.5 * self.period
@@ -245,7 +234,7 @@ class GyroBalancerController(LeafSystem):
         diagnostics). ``u_w_prev`` is the previous sample's pivot rate, or the
         servo's state when continuous."""
         p = self.params
-        speed, accel, yaw, steer, roll, roll_rate, pivot = x[3], x[4], x[2], x[5], x[6], x[7], x[8]
+        speed, accel, steer, roll, roll_rate, pivot = x[3], x[4], x[5], x[6], x[7], x[8]
         d = dict(zip(DIAGNOSTIC_NAMES, eic_d, strict=True))
         E, E_d = orbital_energy(p, self.orbit, roll, roll_rate)
         d_0 = d_bar = u_bar = 0.0
@@ -260,11 +249,8 @@ class GyroBalancerController(LeafSystem):
             d_0, d_bar = d["u_psi_int"] - d["u_psi_ext"], u_bar - d["u_psi_ext"]
             steer_rate = eq.steer_rate_for_yaw_accel(p, speed, accel, steer, u_bar, roll, roll_rate)
         else:
-            e = laws.tracking_errors(laws.external_state(p, x), ref)
-            u_N = laws.external_jerk(self.gains, e, np.array(ref[6:8]))
-            w = eq.yaw_rate(p, speed, steer, roll)
-            jerk = float(laws.external_speed_input(speed, accel, yaw, w, u_N))
-            u_w_cmd = float(orbital_law(p, self.orbit, *self._orbit_state(x, u_w_prev))[0])
+            jerk, u_w_cmd = stationary_command(p, self.gains, self.orbit, x, ref, u_w_prev, self.lag_horizon)
+            jerk, u_w_cmd = float(jerk), float(u_w_cmd)
             u_w = self._applied(pivot, u_w_cmd, u_w_prev)
             if mode == TRANSITION:
                 remaining = max(self.switch.transition - (t - since), self.period or 0.01)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bikebot_drake._math import where
+from bikebot_drake._math import stack, where
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 
@@ -313,6 +313,23 @@ def predict_orbit_state(p: BikebotParams, state, pivot_rate, horizon):
     speed, accel, steer, roll, roll_rate, pivot = state[3], state[4], state[5], state[6], state[7], state[8]
     roll_accel = eq.roll_accel(p, speed, accel, steer, 0 * roll, roll, roll_rate, pivot, pivot_rate)
     return roll + horizon * roll_rate, roll_rate + horizon * roll_accel, pivot + horizon * pivot_rate
+
+
+def stationary_command(p: BikebotParams, gains, orbit: OrbitGains, state, ref, pivot_rate_prev, horizon):
+    """(jerk, u_w_cmd) of the stationary and transition modes, batched like
+    everything here: the along-track part of the tracking law (u_r^ext of
+    Eq. 7, defined at standstill, so the speed follows the reference) and
+    the orbital law's pivot rate, evaluated on :func:`predict_orbit_state`
+    ``horizon`` s ahead (0: at the state). The pivot limits are applied
+    afterwards (GyroBalancerController: limit_pivot_rate)."""
+    from bikebot_drake.controllers import eic_laws as laws  # eic_laws does not import this module
+
+    e = laws.tracking_errors(laws.external_state(p, state), ref)
+    u_N = laws.external_jerk(gains, e, stack([ref[6], ref[7]]))
+    w = eq.yaw_rate(p, state[3], state[5], state[6])
+    jerk = laws.external_speed_input(state[3], state[4], state[2], w, u_N)
+    roll, rate, pivot = predict_orbit_state(p, state, pivot_rate_prev, horizon)
+    return jerk, orbital_law(p, orbit, roll, rate, pivot)[0]
 
 
 def orbital_lyapunov(p: BikebotParams, g: OrbitGains, roll, roll_rate, pivot):
