@@ -430,3 +430,18 @@ def test_controller_converts_to_autodiff_with_exact_derivatives(period):
 
     fd = np.column_stack([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(9)])
     np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-5)
+
+
+def test_external_input_fed_into_eq_2_gives_the_commanded_jerk():
+    # Eq. (7) inverts Eq. (2): r''' = R_psi u^ext - Psi psi' must equal u_N, on a
+    # batch of random states (speed away from the singular standstill).
+    from bikebot_drake.controllers.eic_laws import external_input
+    from bikebot_drake.plant.equations import rear_contact_jerk
+
+    rng = np.random.default_rng(7)
+    n = 500
+    speed, accel = rng.uniform(0.3, 5.0, n), rng.normal(0, 1, n)
+    yaw, yaw_rate_ = rng.uniform(-np.pi, np.pi, n), rng.normal(0, 1, n)
+    u_N = rng.normal(0, 3, (2, n))
+    u_r, u_psi = external_input(speed, accel, yaw, yaw_rate_, u_N)
+    np.testing.assert_allclose(rear_contact_jerk(speed, accel, yaw, yaw_rate_, u_r, u_psi), u_N, atol=1e-10)
