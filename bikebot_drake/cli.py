@@ -300,6 +300,34 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_roa(args) -> int:
+    import math
+
+    from bikebot_drake.analysis import roa_study
+    from bikebot_drake.analysis.switching_speeds import SwitchCriteria
+
+    speeds = roa_study.parse_speeds(args.speeds)
+    crit = SwitchCriteria(
+        margin_roll=math.radians(args.margin_deg),
+        margin_rate=math.radians(args.margin_rate_deg_s),
+        orbit_amplitude=math.radians(args.orbit_deg),
+        steer_limit=math.radians(args.steer_limit_deg),
+    )
+    s = roa_study.run_roa_study(
+        args.out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.jobs, check=args.check,
+        certify=not args.no_sos, criteria=crit, params=_params(args),
+    )  # fmt: skip
+    text = json.dumps(s, indent=2) + "\n"
+    Path(args.json or Path(args.out) / "roa.json").write_text(text)
+    fmt = lambda v: "none" if v is None else f"{v:.2f} m/s"  # noqa: E731
+    a = s["agreement"]
+    print(
+        f"v1* = {fmt(s['v1_star_mps'])} (paper 1.2), v2* = {fmt(s['v2_star_mps'])} (paper 1.9); "
+        f"batch vs Drake: {a['agree']}/{a['n']} alike; wrote {args.json or Path(args.out) / 'roa.json'}"
+    )
+    return 0
+
+
 def _cmd_params(args) -> int:
     p = _params(args)
     if args.json:
@@ -397,6 +425,21 @@ def _parser() -> argparse.ArgumentParser:
     co.add_argument("--seed", type=int, default=0)
     co.add_argument("--out", default="out/compare", help="output folder")
 
+    ro = sub.add_parser("roa", help="regions of attraction against speed and the switching speeds v1*, v2*")
+    ro.add_argument("--speeds", default="0.2:3.2:0.2", help="m/s, START:STOP:STEP or a comma list")
+    ro.add_argument("--grid", type=int, default=41, help="points per axis of each region (>= 3)")
+    ro.add_argument("--horizon", type=float, default=10.0, help="s, horizon of the recovery criterion")
+    ro.add_argument("--jobs", type=int, default=2, help="processes over the speeds")
+    ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
+    ro.add_argument("--no-sos", action="store_true", help="skip the SOS certificates")
+    ro.add_argument("--margin-deg", type=float, default=1.0, help="roll margin of v1*/v2* (deg)")
+    ro.add_argument("--margin-rate-deg-s", type=float, default=2.0, help="roll-rate margin of v2* (deg/s)")
+    ro.add_argument("--orbit-deg", type=float, default=1.0, help="stationary orbit amplitude (deg)")
+    ro.add_argument("--steer-limit-deg", type=float, default=20.0, help="steering limit of tau_s (deg)")
+    ro.add_argument("--out", default="out/roa", help="output folder (items are kept; rerun resumes)")
+    ro.add_argument("--json", help="summary JSON (default OUT/roa.json)")
+    add_params_options(ro)
+
     pa = sub.add_parser("params", help="print the parameter table or save it as JSON")
     pa.add_argument("--json", help="write the parameters to this JSON file")
     add_params_options(pa)
@@ -422,6 +465,8 @@ def main(argv=None) -> int:
             return _cmd_diagram(args)
         if args.command == "compare":
             return _cmd_compare(args)
+        if args.command == "roa":
+            return _cmd_roa(args)
         return _cmd_params(args)
     except (CliError, ValueError) as e:
         print(f"bikebot {args.command}: error: {e}", file=sys.stderr)

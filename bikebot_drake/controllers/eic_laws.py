@@ -20,6 +20,7 @@ The pieces, in the order the controller uses them:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -285,10 +286,16 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None,
 FLOW_STEP = 0.01
 
 
+@functools.lru_cache(maxsize=64)
 def _error_flow_matrix(gains: EicGains, tau: float) -> np.ndarray:
-    """exp(A tau) for e''' = -b2 e'' - b1 e' - b0 e, state (e, e', e'')."""
+    """exp(A tau) for e''' = -b2 e'' - b1 e' - b0 e, state (e, e', e'').
+
+    Cached (read-only): every controller sample asks for the same three
+    matrices, and expm costs more than the rest of a batched sample."""
     A = np.array([[0, 1, 0], [0, 0, 1], [-gains.b0, -gains.b1, -gains.b2]], float)
-    return expm(A * tau)
+    M = expm(A * tau)
+    M.setflags(write=False)
+    return M
 
 
 def _taylor_reference(reference, tau):

@@ -1,0 +1,256 @@
+"""The region-of-attraction study over speed (``bikebot roa``): resumable,
+parallel over speeds.
+
+Items are the EIC's region at every grid speed the EIC can run at
+(>= V_MIN) and the gyro's upright regulation at standstill. Each item is
+computed by a worker that receives its config as data (a dict) and builds
+its own systems, and is written atomically (temporary file, then
+os.replace) to ``<out>/items/<key>.json`` as soon as it finishes; a rerun
+skips every item whose file holds the same config, so an interrupted study
+resumes where it stopped and loses nothing it finished.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+from bikebot_drake.analysis.roa import RoaConfig, RoaResult, agreement, sampled_roa
+from bikebot_drake.analysis.switching_speeds import SwitchCriteria, choose_switch_speeds
+from bikebot_drake.controllers.eic_laws import V_MIN
+from bikebot_drake.params import BikebotParams
+
+#: The paper's switching speeds (Sec. 4.2), m/s.
+PAPER_V1, PAPER_V2 = 1.2, 1.9
+
+
+def parse_speeds(text: str) -> np.ndarray:
+    """ "START:STOP:STEP" (m/s, STOP included when on the grid) or a comma list.
+
+    Raises:
+        ValueError: malformed, empty or reversed range, or a speed <= 0.
+    """
+    try:
+        if ":" in text:
+            start, stop, step = (float(t) for t in text.split(":"))
+            if not (step > 0 and stop >= start):
+                raise ValueError(f"--speeds {text!r}: empty or reversed range (need STOP >= START, STEP > 0)")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            speeds = start + step * np.arange(n)
+        else:
+            speeds = np.array([float(t) for t in text.split(",") if t.strip()])
+    except ValueError as e:
+        if "--speeds" in str(e):
+            raise
+        raise ValueError(f"--speeds {text!r}: expected START:STOP:STEP or a comma list of m/s") from None
+    if speeds.size == 0:
+        raise ValueError(f"--speeds {text!r}: no speeds")
+    speeds = np.round(speeds, 9)
+    if not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
+        raise ValueError(f"--speeds {text!r}: speeds must be finite and > 0 m/s")
+    return speeds
+
+
+def item_key(cfg: RoaConfig) -> str:
+    return f"{cfg.controller}_v{cfg.speed:.3f}"
+
+
+def study_items(
+    speeds, *, grid: int, horizon: float, params: BikebotParams | None = None, **common
+) -> list[RoaConfig]:
+    """The RoaConfigs of the study, in order (raises ValueError for a speed
+    the bike cannot run at, e.g. above v_max)."""
+    p = BikebotParams() if params is None else params
+    items = []
+    for v in speeds:
+        if v > p.v_max:
+            raise ValueError(f"--speeds: {v:g} m/s is above the bike's v_max = {p.v_max:g} m/s")
+        if v >= V_MIN:
+            items.append(
+                RoaConfig(speed=float(v), controller="eic", grid=grid, horizon=horizon, params=p, **common)
+            )
+    items.append(RoaConfig(speed=0.0, controller="gyro", grid=grid, horizon=horizon, params=p, **common))
+    return items
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a reader sees the old file or the
+    whole new one, never a part (same-folder temporary file + os.replace)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def run_item(cfg_dict: dict, out_dir: str, check: int, certify: bool) -> dict:
+    """Compute one item (in a worker) and write it; returns the record."""
+    cfg = RoaConfig.from_dict(cfg_dict)
+    roa = sampled_roa(cfg)
+    rec = {"key": item_key(cfg), "config": cfg.to_dict(), "roa": roa.to_dict()}
+    rec["agreement"] = None
+    if check > 0:
+        a = agreement(cfg, check, seed=int(round(cfg.speed * 1000)))
+        rec["agreement"] = a
+    rec["certificate"] = None
+    if certify:
+        from bikebot_drake.analysis.sos import certify_item
+
+        rec["certificate"] = certify_item(cfg)
+    write_atomic(Path(out_dir) / "items" / f"{rec['key']}.json", json.dumps(rec, indent=1))
+    return rec
+
+
+def _load(path: Path, cfg: RoaConfig, check: int, certify: bool):
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    same = (
+        rec.get("config") == json.loads(json.dumps(cfg.to_dict()))
+        and (rec.get("agreement") is not None or check == 0)
+        and (rec.get("agreement") is None or rec["agreement"]["n"] == min(check, cfg.grid**2) or check == 0)
+        and (rec.get("certificate") is not None or not certify)
+    )
+    return rec if same else None
+
+
+def run_roa_study(
+    out_dir,
+    *,
+    speeds,
+    grid: int = 41,
+    horizon: float = 10.0,
+    jobs: int = 1,
+    check: int = 2,
+    certify: bool = True,
+    criteria: SwitchCriteria | None = None,
+    params: BikebotParams | None = None,
+    progress: bool = True,
+    figures: bool = True,
+) -> dict:
+    """Run (or resume) the study and return its summary (also what
+    ``--json`` writes).
+
+    Args:
+        out_dir: folder; items go to items/<key>.json, figures to figures/.
+        speeds: m/s, the grid of speeds.
+        grid: points per axis of each region (>= 3).
+        horizon: s, T of the recovery criterion (> 0).
+        jobs: worker processes (>= 1).
+        check: random initial conditions per item also run through the Drake
+            Simulator for the batch-versus-Drake agreement (0: none).
+        certify: compute the SOS certificate of each item.
+        criteria: SwitchCriteria of v1*/v2*.
+    """
+    from tqdm import tqdm
+
+    if not (isinstance(grid, int) and grid >= 3):
+        raise ValueError(f"--grid must be an integer >= 3, got {grid!r}")
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"--horizon must be > 0 s, got {horizon!r}")
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    if check < 0:
+        raise ValueError(f"--check must be >= 0, got {check!r}")
+    crit = SwitchCriteria() if criteria is None else criteria
+    p = BikebotParams() if params is None else params
+    items = study_items(speeds, grid=grid, horizon=horizon, params=p)
+    out = Path(out_dir)
+    (out / "items").mkdir(parents=True, exist_ok=True)
+    records = {}
+    for cfg in items:
+        rec = _load(out / "items" / f"{item_key(cfg)}.json", cfg, check, certify)
+        if rec is not None:
+            records[item_key(cfg)] = rec
+    todo = [c for c in items if item_key(c) not in records]
+    # Largest batches first, so the pool's last job is short.
+    todo.sort(key=lambda c: c.controller != "eic")
+    bar = tqdm(
+        total=len(items), initial=len(items) - len(todo), desc="roa", unit="item", disable=not progress
+    )
+    try:
+        if jobs <= 1 or len(todo) <= 1:
+            for c in todo:
+                rec = run_item(c.to_dict(), str(out), check, certify)
+                records[rec["key"]] = rec
+                bar.update()
+        else:
+            with ProcessPoolExecutor(min(jobs, len(todo))) as pool:
+                futs = [pool.submit(run_item, c.to_dict(), str(out), check, certify) for c in todo]
+                for fut in as_completed(futs):
+                    rec = fut.result()
+                    records[rec["key"]] = rec
+                    bar.update()
+    finally:
+        bar.close()
+    summary = summarize(speeds, items, records, crit, p)
+    if figures:
+        from bikebot_drake.analysis.roa_plots import save_study_figures
+
+        paths = save_study_figures(out / "figures", summary, records, p)
+        summary["figures"] = [str(Path(x).relative_to(out)) for x in paths]  # relative: same JSON anywhere
+    return summary
+
+
+def summarize(speeds, items, records: dict, crit: SwitchCriteria, p: BikebotParams) -> dict:
+    """The study's JSON: v1*, v2* beside the paper's, per speed the EIC
+    region's area, certified rho and agreement, the gyro region, and the
+    agreement over all checked initial conditions. Deterministic in its
+    inputs (no wall times), so a resumed study ends with the same JSON."""
+    regions = {}
+    per_speed = []
+    n_check = n_agree = 0
+    for v in speeds:
+        key = item_key(RoaConfig(speed=float(v), controller="eic", params=p)) if v >= V_MIN else None
+        rec = records.get(key) if key else None
+        row = {"speed_mps": float(v), "eic_runnable": rec is not None}
+        if rec is None:
+            row["reason"] = f"below the EIC minimum speed {V_MIN:g} m/s: the gyro balances here"
+            regions[float(v)] = None
+        else:
+            roa = RoaResult.from_dict(rec["roa"])
+            regions[float(v)] = roa
+            row.update(_item_row(rec))
+        per_speed.append(row)
+    gyro_rec = next(r for k, r in records.items() if k.startswith("gyro"))
+    gyro = RoaResult.from_dict(gyro_rec["roa"])
+    for rec in records.values():
+        if rec.get("agreement"):
+            n_check += rec["agreement"]["n"]
+            n_agree += rec["agreement"]["agree"]
+    choice = choose_switch_speeds(p, regions, gyro, crit)
+    return {
+        **choice,
+        "paper_v1_star_mps": PAPER_V1,
+        "paper_v2_star_mps": PAPER_V2,
+        "criteria": {
+            k: (math.degrees(v) if k != "orbit_b" else v) for k, v in dataclasses.asdict(crit).items()
+        },
+        "criteria_units": "deg, deg/s (margin_rate), m/s^2 (orbit_b)",
+        "grid": items[0].grid,
+        "horizon_s": items[0].horizon,
+        "speeds": per_speed,
+        "gyro_standstill": _item_row(gyro_rec),
+        "agreement": {
+            "n": n_check,
+            "agree": n_agree,
+            "fraction": (n_agree / n_check) if n_check else None,
+        },
+    }
+
+
+def _item_row(rec: dict) -> dict:
+    cert = rec.get("certificate") or {}
+    a = rec.get("agreement")
+    return {
+        "area_deg2_per_s": rec["roa"]["area_deg2_per_s"],
+        "fraction_of_grid": rec["roa"]["fraction"],
+        "certified_rho": cert.get("rho"),
+        "certificate": {k: v for k, v in cert.items() if k != "rho"} or None,
+        "agreement": None if a is None else {"n": a["n"], "agree": a["agree"], "fraction": a["fraction"]},
+    }
