@@ -315,7 +315,7 @@ def _cmd_roa(args) -> int:
     )
     s = roa_study.run_roa_study(
         args.out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.jobs, check=args.check,
-        certify=not args.no_sos, criteria=crit, params=_params(args),
+        certify=args.sos, criteria=crit, params=_params(args),
     )  # fmt: skip
     text = json.dumps(s, indent=2) + "\n"
     Path(args.json or Path(args.out) / "roa.json").write_text(text)
@@ -431,7 +431,7 @@ def _parser() -> argparse.ArgumentParser:
     ro.add_argument("--horizon", type=float, default=10.0, help="s, horizon of the recovery criterion")
     ro.add_argument("--jobs", type=int, default=2, help="processes over the speeds")
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
-    ro.add_argument("--no-sos", action="store_true", help="skip the SOS certificates")
+    ro.add_argument("--sos", action="store_true", help="also attempt SOS certificates (slow; docs/roa.md)")
     ro.add_argument("--margin-deg", type=float, default=1.0, help="roll margin of v1*/v2* (deg)")
     ro.add_argument("--margin-rate-deg-s", type=float, default=2.0, help="roll-rate margin of v2* (deg/s)")
     ro.add_argument("--orbit-deg", type=float, default=1.0, help="stationary orbit amplitude (deg)")

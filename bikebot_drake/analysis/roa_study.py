@@ -127,7 +127,7 @@ def run_roa_study(
     horizon: float = 10.0,
     jobs: int = 1,
     check: int = 2,
-    certify: bool = True,
+    certify: bool = False,
     criteria: SwitchCriteria | None = None,
     params: BikebotParams | None = None,
     progress: bool = True,
@@ -144,7 +144,8 @@ def run_roa_study(
         jobs: worker processes (>= 1).
         check: random initial conditions per item also run through the Drake
             Simulator for the batch-versus-Drake agreement (0: none).
-        certify: compute the SOS certificate of each item.
+        certify: attempt the SOS certificate of each item (slow for the
+            8-state EIC loop; docs/roa.md).
         criteria: SwitchCriteria of v1*/v2*.
     """
     from tqdm import tqdm
