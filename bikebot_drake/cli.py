@@ -309,7 +309,8 @@ def _cmd_roa(args) -> int:
     speeds = roa_study.parse_speeds(args.speeds)
     crit = SwitchCriteria(
         margin_roll=math.radians(args.margin_deg),
-        margin_rate=math.radians(args.margin_rate_deg_s),
+        switch_roll=math.radians(args.switch_roll_deg),
+        switch_rate=math.radians(args.switch_rate_deg_s),
         orbit_amplitude=math.radians(args.orbit_deg),
         steer_limit=math.radians(args.steer_limit_deg),
     )
@@ -432,8 +433,9 @@ def _parser() -> argparse.ArgumentParser:
     ro.add_argument("--jobs", type=int, default=2, help="processes over the speeds")
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
     ro.add_argument("--sos", action="store_true", help="also attempt SOS certificates (slow; docs/roa.md)")
-    ro.add_argument("--margin-deg", type=float, default=1.0, help="roll margin of v1*/v2* (deg)")
-    ro.add_argument("--margin-rate-deg-s", type=float, default=2.0, help="roll-rate margin of v2* (deg/s)")
+    ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
+    ro.add_argument("--switch-roll-deg", type=float, default=0.5, help="v2*: switch state's roll box (deg)")
+    ro.add_argument("--switch-rate-deg-s", type=float, default=1.0, help="v2*: its roll-rate box (deg/s)")
     ro.add_argument("--orbit-deg", type=float, default=1.0, help="stationary orbit amplitude (deg)")
     ro.add_argument("--steer-limit-deg", type=float, default=20.0, help="steering limit of tau_s (deg)")
     ro.add_argument("--out", default="out/roa", help="output folder (items are kept; rerun resumes)")

@@ -232,7 +232,7 @@ def summarize(speeds, items, records: dict, crit: SwitchCriteria, p: BikebotPara
         "criteria": {
             k: (math.degrees(v) if k != "orbit_b" else v) for k, v in dataclasses.asdict(crit).items()
         },
-        "criteria_units": "deg, deg/s (margin_rate), m/s^2 (orbit_b)",
+        "criteria_units": "deg, deg/s (switch_rate), m/s^2 (orbit_b)",
         "grid": items[0].grid,
         "horizon_s": items[0].horizon,
         "speeds": per_speed,

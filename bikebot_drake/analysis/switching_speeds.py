@@ -12,7 +12,7 @@ Criteria (docs/roa.md):
 - v2* (moving -> stationary): the speed at which the steering torque
   capacity, tau_s of Sec. 3.4 at the steering limit ``steer_limit``, has
   fallen to the gyro's capacity I_z omega_s u_w^max, provided the state at
-  the switch (roll and roll rate within +-margin_roll, +-margin_rate of
+  the switch (roll and roll rate within +-switch_roll, +-switch_rate of
   upright) lies inside the sampled region of the gyro's upright regulation.
   None when it does not: the hand-over is then not safe at any speed.
 """
@@ -35,9 +35,9 @@ class SwitchCriteria:
     Args:
         orbit_amplitude: rad, roll amplitude the stationary controller
             produces (the paper's Fig. 11: within +-1 deg).
-        margin_roll: rad, added to the orbit's amplitude (v1*) and the
-            half-width of the switch state's roll box (v2*).
-        margin_rate: rad/s, half-width of the switch state's roll-rate box (v2*).
+        margin_roll: rad, added to the orbit's amplitude (v1*).
+        switch_roll: rad, half-width of the switch state's roll box (v2*).
+        switch_rate: rad/s, half-width of the switch state's roll-rate box (v2*).
         steer_limit: rad, steering angle at which tau_s is the steering's
             capacity (v2*); the paper's Fig. 4 shows 5, 10 and 20 deg.
         orbit_b: m/s^2, the orbit parameter b of Eq. (30).
@@ -45,12 +45,13 @@ class SwitchCriteria:
 
     orbit_amplitude: float = math.radians(1.0)
     margin_roll: float = math.radians(1.0)
-    margin_rate: float = math.radians(2.0)
+    switch_roll: float = math.radians(0.5)
+    switch_rate: float = math.radians(1.0)
     steer_limit: float = math.radians(20.0)
     orbit_b: float = 1.0
 
     def __post_init__(self):
-        for name in ("orbit_amplitude", "margin_roll", "margin_rate", "orbit_b"):
+        for name in ("orbit_amplitude", "margin_roll", "switch_roll", "switch_rate", "orbit_b"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"SwitchCriteria.{name} must be a finite number >= 0, got {v!r}")
@@ -97,8 +98,8 @@ def stationary_states(p: BikebotParams, crit: SwitchCriteria, n: int = 24) -> np
 
 def switch_states(crit: SwitchCriteria, n: int = 9) -> np.ndarray:
     """(roll, roll_rate) samples (2, n^2) of the box at the moving -> stationary switch."""
-    r = np.linspace(-crit.margin_roll, crit.margin_roll, n)
-    w = np.linspace(-crit.margin_rate, crit.margin_rate, n)
+    r = np.linspace(-crit.switch_roll, crit.switch_roll, n)
+    w = np.linspace(-crit.switch_rate, crit.switch_rate, n)
     R, W = np.meshgrid(r, w)
     return np.array([R.ravel(), W.ravel()])
 
