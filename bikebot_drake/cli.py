@@ -319,12 +319,13 @@ def _cmd_roa(args) -> int:
         certify=args.sos, criteria=crit, params=_params(args),
     )  # fmt: skip
     text = json.dumps(s, indent=2) + "\n"
-    Path(args.json or Path(args.out) / "roa.json").write_text(text)
+    roa_study.write_atomic(Path(args.json or Path(args.out) / "roa.json"), text)
     fmt = lambda v: "none" if v is None else f"{v:.2f} m/s"  # noqa: E731
     a = s["agreement"]
+    alike = f"{a['agree']}/{a['n']} alike" if a["n"] else "not checked"
     print(
         f"v1* = {fmt(s['v1_star_mps'])} (paper 1.2), v2* = {fmt(s['v2_star_mps'])} (paper 1.9); "
-        f"batch vs Drake: {a['agree']}/{a['n']} alike; wrote {args.json or Path(args.out) / 'roa.json'}"
+        f"batch vs Drake: {alike}; wrote {args.json or Path(args.out) / 'roa.json'}"
     )
     return 0
 

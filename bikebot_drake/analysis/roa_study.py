@@ -110,11 +110,12 @@ def _load(path: Path, cfg: RoaConfig, check: int, certify: bool):
         rec = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None
+    have = rec.get("agreement")
+    checked = have is None if check == 0 else (have is not None and have["n"] == min(check, cfg.grid**2))
     same = (
         rec.get("config") == json.loads(json.dumps(cfg.to_dict()))
-        and (rec.get("agreement") is not None or check == 0)
-        and (rec.get("agreement") is None or rec["agreement"]["n"] == min(check, cfg.grid**2) or check == 0)
-        and (rec.get("certificate") is not None or not certify)
+        and checked
+        and (rec.get("certificate") is not None) == certify
     )
     return rec if same else None
 
