@@ -39,7 +39,7 @@ def plot_fig4(p: BikebotParams, speeds=None, steers_deg=FIG4_STEERS_DEG, v1=None
 def plot_region_vs_speed(summary: dict):
     """Sampled region's area (deg x deg/s) of the EIC against speed, with the
     gyro's at standstill and v1*, v2* (and the paper's) marked."""
-    rows = [r for r in summary["speeds"] if r["eic_runnable"]]
+    rows = [r for r in summary["speeds"] if r["eic_runnable"] and r["area_deg2_per_s"] > 0]
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     ax.plot(
         [r["speed_mps"] for r in rows], [r["area_deg2_per_s"] for r in rows], "o-", label="EIC (C), sampled"
@@ -55,7 +55,7 @@ def plot_region_vs_speed(summary: dict):
             ax.axvline(summary[key], color="gray", ls=ls, lw=1, label=f"{name} = {summary[key]:.2f} m/s")
     ax.set_xlabel("speed (m/s)")
     ax.set_ylabel("region area (deg x deg/s)")
-    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_yscale("log")  # an empty region (area 0) is left out
     ax.set_title(
         f"sampled regions of attraction ({summary['grid']}x{summary['grid']}, T = {summary['horizon_s']:g} s)"
     )
