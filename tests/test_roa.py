@@ -93,15 +93,23 @@ def test_certificate_of_reversed_van_der_pol_passes_sampling():
 # --- the batched sweep ------------------------------------------------------
 
 
-def test_batched_pivot_limiter_matches_the_controllers():
+def test_batched_pivot_limiter_matches_the_scalar_one():
+    # One function serves the controller (floats) and the sweep (batches).
     p = BikebotParams()
     rng = np.random.default_rng(0)
     pivot = rng.uniform(-1.7, 1.7, 500)
     cmd = rng.uniform(-10, 10, 500)
     prev = rng.uniform(-6, 6, 500)
-    batch = roa.limit_pivot_rate_batch(p, pivot, cmd, prev, 0.01)
-    scalar = [limit_pivot_rate(p, a, b, c, 0.01) for a, b, c in zip(pivot, cmd, prev, strict=True)]
+    batch = limit_pivot_rate(p, pivot, cmd, prev, 0.01)
+    scalar = [float(limit_pivot_rate(p, a, b, c, 0.01)) for a, b, c in zip(pivot, cmd, prev, strict=True)]
     np.testing.assert_allclose(batch, scalar, rtol=0, atol=1e-12)
+
+
+def test_sweep_uses_the_controllers_lag_horizon():
+    from bikebot_drake.controllers.gyro import GyroBalancerController
+
+    ctl = GyroBalancerController(BikebotParams(), period=0.01)
+    assert roa.LAG_HORIZON_FRACTION * ctl.period == ctl.lag_horizon
 
 
 def test_eic_region_is_mirror_symmetric_and_holds_the_origin():

@@ -41,7 +41,7 @@ import numpy as np
 
 from bikebot_drake.controllers import eic_laws as laws
 from bikebot_drake.controllers.eic_laws import EicGains
-from bikebot_drake.controllers.gyro_laws import OrbitGains, orbital_law, pivot_rate_bounds
+from bikebot_drake.controllers.gyro_laws import OrbitGains, limit_pivot_rate, stationary_command
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 
@@ -49,6 +49,8 @@ CONTROLLERS = ("eic", "gyro")
 #: Steering gain of the gyro controller's stationary mode (1/s), the default
 #: of GyroBalancerController.k_steer.
 K_STEER = 2.0
+#: The gyro's orbital law looks half a period ahead (GyroBalancerController.lag_horizon).
+LAG_HORIZON_FRACTION = 0.5
 #: Default half-widths of the grid axes (rad, rad/s): (EIC, gyro).
 _AXIS_DEFAULTS = {
     "roll_max": (math.radians(30.0), math.radians(3.0)),
@@ -171,17 +173,6 @@ def trajectory(cfg: RoaConfig):
     return Rest(duration=cfg.horizon + 1.0, params=cfg.params)
 
 
-def limit_pivot_rate_batch(p: BikebotParams, pivot, u_w_cmd, u_w_prev, dt):
-    """:func:`bikebot_drake.controllers.gyro.limit_pivot_rate` on batches:
-    the bounds come from the shared :func:`pivot_rate_bounds` (Eq. 21); the
-    clip and the gamma_w^max dt rate step are np.clip (a test checks it
-    against the scalar function elementwise)."""
-    lo, hi = pivot_rate_bounds(p, pivot)
-    u = np.clip(u_w_cmd, lo, hi)
-    step = p.gamma_w_max * dt
-    return np.clip(u, u_w_prev - step, u_w_prev + step)
-
-
 @dataclass
 class BatchOutcome:
     """Per initial condition: recovered (bool), fell (bool), failed (bool:
@@ -250,15 +241,13 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
                     roll_e[ok] = re
                     ok[np.nonzero(ok)[0][~ok_sub]] = False
             else:
-                e = laws.tracking_errors(laws.external_state(p, x), ref)
-                u_N = laws.external_jerk(cfg.gains, e, eq.stack([ref[6], ref[7]]))
-                w = eq.yaw_rate(p, x[3], x[5], x[6])
-                jerk = laws.external_speed_input(x[3], x[4], x[2], w, u_N)
                 # The Drake controller updates at initialisation and again
                 # 1 us later (its periodic offset): two rate-limit steps at t = 0.
                 for _ in range(2 if k == 0 else 1):
-                    u_w_cmd = orbital_law(p, cfg.orbit, x[6], x[7], x[8])[0]
-                    u_w_prev = limit_pivot_rate_batch(p, x[8], u_w_cmd, u_w_prev, cfg.period)
+                    jerk, u_w_cmd = stationary_command(
+                        p, cfg.gains, cfg.orbit, x, ref, u_w_prev, LAG_HORIZON_FRACTION * cfg.period
+                    )
+                    u_w_prev = limit_pivot_rate(p, x[8], u_w_cmd, u_w_prev, cfg.period)
                 steer_rate = np.clip(-K_STEER * x[5], -p.steer_rate_max, p.steer_rate_max)
                 steer_rate = eq.stopped_rate(x[5], steer_rate, p.steer_max)
                 u = eq.stack([jerk, steer_rate, u_w_prev])

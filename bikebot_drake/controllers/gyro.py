@@ -15,6 +15,7 @@ from bikebot_drake.controllers.gyro_laws import (
     OrbitGains,
     gyro_enhanced_tracking,
     gyro_yaw_accel_equivalent,
+    limit_pivot_rate,
     orbit_design_problems,
     orbital_energy,
     pivot_rate_bounds,
@@ -39,19 +40,6 @@ GYRO_DIAGNOSTIC_NAMES = (
     "energy_target",  # E_d, J
     "mode",  # supervisor mode used
 )
-
-
-def limit_pivot_rate(p: BikebotParams, pivot, u_w_cmd, u_w_prev, dt):
-    """The pivot rate actually applied: the command clipped to f_wc^-(phi_w)
-    <= u_w <= f_wc^+(phi_w) of Eq. (21), then changed by at most
-    gamma_w^max dt from the previous sample. The acceleration limit has the
-    last word: if the previous rate is above the bound (a sampled pivot
-    braking along the continuous bound lags it slightly), the rate comes down
-    at gamma_w^max rather than jumping; the plant's stop catches the rest."""
-    lo, hi = pivot_rate_bounds(p, pivot)
-    u = min(max(u_w_cmd, lo), hi)
-    step = p.gamma_w_max * dt
-    return min(max(u, u_w_prev - step), u_w_prev + step)
 
 
 class GyroBalancerController(LeafSystem):
@@ -215,7 +203,7 @@ class GyroBalancerController(LeafSystem):
         :func:`limit_pivot_rate`; continuous, the servo's state u_w_prev."""
         if self.period is None:
             return u_w_prev
-        return limit_pivot_rate(self.params, pivot, u_w_cmd, u_w_prev, self.period)
+        return float(limit_pivot_rate(self.params, pivot, u_w_cmd, u_w_prev, self.period))
 
     @property
     def lag_horizon(self) -> float:

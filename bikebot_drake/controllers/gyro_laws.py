@@ -52,6 +52,20 @@ def pivot_rate_bounds(p: BikebotParams, pivot):
 # ---------------------------------------------------------------------------
 
 
+def limit_pivot_rate(p: BikebotParams, pivot, u_w_cmd, u_w_prev, dt):
+    """The pivot rate actually applied by a controller sampled every ``dt``
+    s: the command clipped to f_wc^-(phi_w) <= u_w <= f_wc^+(phi_w) of
+    Eq. (21), then changed by at most gamma_w^max dt from the previous sample.
+    The acceleration limit has the last word: if the previous rate is above
+    the bound (a sampled pivot braking along the continuous bound lags it
+    slightly), the rate comes down at gamma_w^max rather than jumping; the
+    plant's stop catches the rest. Floats or batches."""
+    lo, hi = pivot_rate_bounds(p, pivot)
+    u = np.minimum(np.maximum(u_w_cmd, lo), hi)
+    step = p.gamma_w_max * dt
+    return np.minimum(np.maximum(u, u_w_prev - step), u_w_prev + step)
+
+
 def gyro_yaw_accel_equivalent(p: BikebotParams, state, pivot_rate):
     """g_w u_w / g_psi (rad/s^2): the yaw acceleration whose roll torque a
     pivot rate u_w replaces (Eq. 16), so u-bar_psi = u_psi - this keeps the
