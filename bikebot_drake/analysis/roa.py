@@ -173,6 +173,37 @@ def trajectory(cfg: RoaConfig):
     return Rest(duration=cfg.horizon + 1.0, params=cfg.params)
 
 
+#: Step refinement for the samples in which an element reaches a stop.
+REFINE = 32
+
+
+def _hold_sample(p: BikebotParams, x, u, period: float, substeps: int):
+    """One controller period of the plant with the actuation ``u`` held: RK4
+    in ``substeps`` steps, the angles kept within their stops. Returns the
+    state and whether the roll passed the fall angle on the way."""
+    h = period / substeps
+    down = np.zeros(x.shape[1], bool)
+    for _ in range(substeps):
+        k1 = eq.plant_dynamics(p, x, u)
+        k2 = eq.plant_dynamics(p, x + 0.5 * h * k1, u)
+        k3 = eq.plant_dynamics(p, x + 0.5 * h * k2, u)
+        k4 = eq.plant_dynamics(p, x + h * k3, u)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # The plant's stopped_rate holds an angle at its stop; a step that
+        # crosses it is brought back onto it.
+        x[5] = np.clip(x[5], -p.steer_max, p.steer_max)
+        x[8] = np.clip(x[8], -p.phi_w_max, p.phi_w_max)
+        down |= np.abs(x[6]) > p.roll_fall
+    return x, down
+
+
+def _reached_a_stop(p: BikebotParams, before, after):
+    """Elements whose steering or pivot arrived at a stop during the sample."""
+    steer_in = np.abs(before[5]) < p.steer_max
+    pivot_in = np.abs(before[8]) < p.phi_w_max
+    return (steer_in & (np.abs(after[5]) >= p.steer_max)) | (pivot_in & (np.abs(after[8]) >= p.phi_w_max))
+
+
 @dataclass
 class BatchOutcome:
     """Per initial condition: recovered (bool), fell (bool), failed (bool:
@@ -216,7 +247,6 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
     n = x0.shape[1]
     traj = trajectory(cfg)
     steps = int(round(cfg.horizon / cfg.period))
-    h = cfg.period / cfg.substeps
     x = x0.astype(float).copy()
     alive = np.arange(n)
     fell = np.zeros(n, bool)
@@ -252,14 +282,17 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
                 steer_rate = eq.stopped_rate(x[5], steer_rate, p.steer_max)
                 u = eq.stack([jerk, steer_rate, u_w_prev])
                 ok = np.isfinite(u).all(axis=0)
-            down = np.zeros(alive.size, bool)
-            for _ in range(cfg.substeps):
-                k1 = eq.plant_dynamics(p, x, u)
-                k2 = eq.plant_dynamics(p, x + 0.5 * h * k1, u)
-                k3 = eq.plant_dynamics(p, x + 0.5 * h * k2, u)
-                k4 = eq.plant_dynamics(p, x + h * k3, u)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-                down |= np.abs(x[6]) > p.roll_fall
+            x_start = x
+            x, down = _hold_sample(p, x, u, cfg.period, cfg.substeps)
+            # Where a stop was reached within the sample, the fixed step lands
+            # up to a step's travel late (first order in h); Drake's
+            # error-controlled integrator resolves the impact. Redo those
+            # elements with steps REFINE times smaller.
+            hit = _reached_a_stop(p, x_start, x)
+            if hit.any():
+                x[:, hit], down[hit] = _hold_sample(
+                    p, x_start[:, hit], u[:, hit], cfg.period, cfg.substeps * REFINE
+                )
             bad = ~np.isfinite(x).all(axis=0) | ~ok
             fell[alive[down & ~bad]] = True
             failed[alive[bad]] = True

@@ -125,9 +125,14 @@ class OrbitGains:
         energy_rate: 1/s (> 0), how fast Delta E decays near the orbit;
             sets kappa_2 (see :func:`orbit_kappas`) unless kappa_2 is given.
         centering_rate: 1/s (> 0), how fast the pivot error
-            xi_3 + L xi_2 decays; sets kappa_1 unless kappa_1 is given. It
-            must be slower than the orbit's own frequency, or the centering
-            chokes the energy pumping (docs/gyro.md).
+            xi_3 + L xi_2 decays; sets kappa_1 unless kappa_1 is given. For
+            an orbit it must be slower than the orbit's own frequency, or the
+            centering chokes the energy pumping (docs/gyro.md). None (the
+            default) takes ORBIT_CENTERING_RATE = 0.3 1/s for an orbit and
+            UPRIGHT_CENTERING_RATE = 3 1/s for the upright regulation
+            (amplitude 0), where holding the pivot on its invariant set
+            matters more than moving the energy: the sampled region of
+            attraction at standstill is 1.5 times larger (docs/roa.md).
         kappa_1, kappa_2: the gains of Eq. (31), > 0, or None (the default)
             to derive them from the two rates and the bikebot's parameters.
             The paper gives no values. kappa_1 = kappa_2 = 1 make a
@@ -149,7 +154,7 @@ class OrbitGains:
     b: float = 1.0
     amplitude: float = math.radians(2.0)
     energy_rate: float = 1.0
-    centering_rate: float = 0.3
+    centering_rate: float | None = None
     kappa_1: float | None = None
     kappa_2: float | None = None
     inertia: str = "plant"
@@ -157,7 +162,7 @@ class OrbitGains:
     def __post_init__(self):
         for name in ("b", "energy_rate", "centering_rate", "kappa_1", "kappa_2"):
             v = getattr(self, name)
-            if v is None and name.startswith("kappa"):
+            if v is None and name != "b" and name != "energy_rate":
                 continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"OrbitGains.{name} must be a finite number > 0, got {v!r}")
@@ -166,6 +171,19 @@ class OrbitGains:
             raise ValueError(f"OrbitGains.amplitude must lie in [0, pi/2) rad, got {a!r}")
         if self.inertia not in ("plant", "paper"):
             raise ValueError(f"OrbitGains.inertia must be 'plant' or 'paper', got {self.inertia!r}")
+
+
+#: Default centering rates (1/s) of OrbitGains: slow for an orbit, so that
+#: the energy can move; faster for the upright regulation.
+ORBIT_CENTERING_RATE = 0.3
+UPRIGHT_CENTERING_RATE = 3.0
+
+
+def centering_rate(g: OrbitGains) -> float:
+    """The centering rate g asks for (its own, or the default for its kind)."""
+    if g.centering_rate is not None:
+        return g.centering_rate
+    return ORBIT_CENTERING_RATE if g.amplitude > 0 else UPRIGHT_CENTERING_RATE
 
 
 #: Roll amplitude (rad) at which the energy rate of the upright regulation
@@ -233,7 +251,7 @@ def orbit_kappas(p: BikebotParams, g: OrbitGains) -> tuple[float, float]:
     term xi_2 Delta E.
     """
     k2 = g.kappa_2 if g.kappa_2 is not None else g.energy_rate / _energy_rate_per_kappa_2(p, g)
-    k1 = g.kappa_1 if g.kappa_1 is not None else g.centering_rate / (_centering_rate_per_kappa_12(p, g) * k2)
+    k1 = g.kappa_1 if g.kappa_1 is not None else centering_rate(g) / (_centering_rate_per_kappa_12(p, g) * k2)
     return float(k1), float(k2)
 
 
@@ -263,7 +281,7 @@ def orbit_design_problems(p: BikebotParams, g: OrbitGains, period: float | None)
             f"({p.I_z * p.omega_s:.3g} N m s) can hold within Eq. (21): at most "
             f"{math.degrees(max_orbit_amplitude(p, g)):.3g} deg (bikebot orbit-feasibility)"
         )
-    if r["centering_rate"] > 0.5 * r["orbit_frequency"]:
+    if g.amplitude > 0 and r["centering_rate"] > 0.5 * r["orbit_frequency"]:
         problems.append(
             f"the pivot centering rate {r['centering_rate']:.3g} 1/s (kappa_1 = {r['kappa_1']:.3g}, "
             f"kappa_2 = {r['kappa_2']:.3g}) is not below half the orbit frequency "
