@@ -261,3 +261,22 @@ def test_compare_writes_side_by_side_figures_of_the_same_start(tmp_path):
     stem = tmp_path / "compare_circle_R4"
     assert all(stem.with_suffix(ext).stat().st_size > 1000 for ext in (".png", ".pdf", ".svg"))
     assert row["figure"] == str(stem.with_suffix(".png"))
+
+
+def test_the_pivot_takes_one_acceleration_limited_step_at_the_start():
+    # Initialisation and the first periodic update (1 us later) both run the law;
+    # within the first period the applied rate may still differ from the pivot at
+    # rest by at most gamma_w^max * period.
+    from pydrake.systems.analysis import Simulator
+
+    from bikebot_drake.simulation import build_diagram, initial_state
+
+    cfg = SimulationConfig(scenario="stationary", duration=1.0, params=P2)
+    diagram, h = build_diagram(cfg)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    h["plant"].GetMyMutableContextFromRoot(ctx).SetContinuousState(initial_state(cfg))
+    sim.AdvanceTo(0.005)
+    gyro = h["gyro"]
+    u_w = gyro.GetOutputPort("actuation").Eval(gyro.GetMyContextFromRoot(ctx))[2]
+    assert 0 < abs(u_w) <= P2.gamma_w_max * cfg.period + 1e-12

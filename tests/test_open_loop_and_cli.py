@@ -156,6 +156,15 @@ def test_study_resumes_without_rerunning_finished_runs(tmp_path):
     rows = ts.summarize(both)
     assert rows[0]["runs"] == 2 and rows[0]["position_error_mean_m"] > 0
     assert "| line | - | 2.1 |" in ts.markdown_table(rows)
+    # a run file left half-written (killed mid-write by an older version) is redone
+    marker.write_text(marker.read_text()[:40])
+    again = ts.run_study(tmp_path, configs=configs, workers=1, progress=False)
+
+    def timeless(rec):
+        return {k: v for k, v in rec["metrics"].items() if k not in ("wall_time_s", "real_time_factor")}
+
+    assert marker.stat().st_mtime_ns != stamp and timeless(again[0]) == timeless(first[0])
+    assert not list((tmp_path / "runs").glob(".*.tmp"))  # no temporary file left behind
 
 
 def test_orbit_feasibility_cli(tmp_path, capsys):

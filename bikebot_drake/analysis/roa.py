@@ -271,13 +271,10 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
                     roll_e[ok] = re
                     ok[np.nonzero(ok)[0][~ok_sub]] = False
             else:
-                # The Drake controller updates at initialisation and again
-                # 1 us later (its periodic offset): two rate-limit steps at t = 0.
-                for _ in range(2 if k == 0 else 1):
-                    jerk, u_w_cmd = stationary_command(
-                        p, cfg.gains, cfg.orbit, x, ref, u_w_prev, LAG_HORIZON_FRACTION * cfg.period
-                    )
-                    u_w_prev = limit_pivot_rate(p, x[8], u_w_cmd, u_w_prev, cfg.period)
+                jerk, u_w_cmd = stationary_command(
+                    p, cfg.gains, cfg.orbit, x, ref, u_w_prev, LAG_HORIZON_FRACTION * cfg.period
+                )
+                u_w_prev = limit_pivot_rate(p, x[8], u_w_cmd, u_w_prev, cfg.period)
                 steer_rate = np.clip(-K_STEER * x[5], -p.steer_rate_max, p.steer_rate_max)
                 steer_rate = eq.stopped_rate(x[5], steer_rate, p.steer_max)
                 u = eq.stack([jerk, steer_rate, u_w_prev])

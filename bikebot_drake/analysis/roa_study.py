@@ -15,12 +15,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
+from bikebot_drake._io import write_atomic
 from bikebot_drake.analysis.roa import RoaConfig, RoaResult, agreement, sampled_roa
 from bikebot_drake.analysis.switching_speeds import SwitchCriteria, choose_switch_speeds
 from bikebot_drake.controllers.eic_laws import V_MIN
@@ -77,14 +77,6 @@ def study_items(
             )
     items.append(RoaConfig(speed=0.0, controller="gyro", grid=grid, horizon=horizon, params=p, **common))
     return items
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that a reader sees the old file or the
-    whole new one, never a part (same-folder temporary file + os.replace)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def run_item(cfg_dict: dict, out_dir: str, check: int, certify: bool) -> dict:

@@ -252,5 +252,10 @@ class GyroBalancerController(LeafSystem):
 
     def _update(self, context, discrete_state):
         held = context.get_discrete_state(self._xd).value()
-        u, diag = self._evaluate(context, float(held[2]))
+        # The first periodic update (1 us in) replaces the initialisation's,
+        # which saw the other controllers before their own initialisation: it
+        # starts from the pivot at rest again, so the pivot gets one
+        # acceleration-limited step at t = 0, not two.
+        first = context.get_time() < 0.5 * self.period
+        u, diag = self._evaluate(context, 0.0 if first else float(held[2]))
         discrete_state.set_value(self._xd, np.concatenate([u, diag]))

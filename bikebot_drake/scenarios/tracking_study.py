@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bikebot_drake._io import read_json_or_none, write_atomic
 from bikebot_drake.simulation import SimulationConfig, simulate
 
 SHAPES = (("line", None), ("circle", 4.0), ("circle", 6.0), ("figure8", 4.0), ("figure8", 6.0))
@@ -83,7 +84,7 @@ def run_study(out_dir, *, configs=None, workers: int = 2, progress: bool = True)
     runs_dir = Path(out_dir) / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     configs = study_configs() if configs is None else configs
-    todo = [c for c in configs if not (runs_dir / f"{run_key(c)}.json").exists()]
+    todo = [c for c in configs if read_json_or_none(runs_dir / f"{run_key(c)}.json") is None]
     bar = tqdm(
         total=len(configs),
         initial=len(configs) - len(todo),
@@ -95,14 +96,14 @@ def run_study(out_dir, *, configs=None, workers: int = 2, progress: bool = True)
         if workers <= 1:
             for c in todo:
                 rec = _run_one(c.to_dict())
-                (runs_dir / f"{rec['key']}.json").write_text(json.dumps(rec, indent=1))
+                write_atomic(runs_dir / f"{rec['key']}.json", json.dumps(rec, indent=1))
                 bar.update()
         else:
             with ProcessPoolExecutor(workers) as pool:
                 futures = [pool.submit(_run_one, c.to_dict()) for c in todo]
                 for fut in as_completed(futures):
                     rec = fut.result()
-                    (runs_dir / f"{rec['key']}.json").write_text(json.dumps(rec, indent=1))
+                    write_atomic(runs_dir / f"{rec['key']}.json", json.dumps(rec, indent=1))
                     bar.update()
     finally:
         bar.close()
