@@ -361,15 +361,16 @@ def _cmd_demo(args) -> int:
 
     1. the open-loop fall at standstill (the bike is an inverted pendulum);
     2. the switching scenario (Fig. 11: at rest on the gyro, accelerate to
-       2 m/s, cruise on the steering, decelerate back to the gyro) at the
-       smallest flywheel momentum that holds Fig. 10's 2 deg orbit
-       (Table 1's flywheel falls: docs/gyro.md), with its 3D animation;
+       2 m/s, cruise on the steering, decelerate back to the gyro) with the
+       flywheel at twice Table 1's speed (3000 rpm, 11.3 N m s): Table 1's
+       falls, and the 10.7 N m s that just hold Fig. 10's 2 deg orbit leave
+       no margin for the release (docs/gyro.md). With its 3D animation;
     3. the paper's "8" (R = 6 m, 2.1 m/s, paper-like sensors, 100 Hz) under
        controller C-bar (Fig. 6 in manner);
     4. the closed-loop diagrams of C, C-bar and the switching robot.
     It ends with a summary of the metrics and the files it wrote."""
     from bikebot_drake.animation import write_html
-    from bikebot_drake.controllers.gyro_laws import OrbitGains, momentum_for_orbit
+    from bikebot_drake.controllers.gyro_laws import OrbitGains, momentum_for_orbit, orbit_requirements
     from bikebot_drake.diagrams import CONFIGS, render
     from bikebot_drake.params import BikebotParams
     from bikebot_drake.simulation import SimulationResult
@@ -377,10 +378,15 @@ def _cmd_demo(args) -> int:
     out = Path(args.out)
     parse = _parser().parse_args
     p = BikebotParams()
-    omega_s = momentum_for_orbit(p, OrbitGains()) / p.I_z * 1.0001  # just enough for the 2 deg orbit
+    omega_s = 2 * p.omega_s
+    need = momentum_for_orbit(p, OrbitGains())
+    assert orbit_requirements(p.replace(omega_s=omega_s), OrbitGains()).feasible
     print("== 1. open-loop fall")
     _cmd_open_loop(parse(["open-loop", "--roll0-deg", "1", "--duration", "3", "--out", str(out)]))
-    print(f"== 2. switching (Fig. 11), flywheel at {omega_s:.1f} rad/s ({p.I_z * omega_s:.2f} N m s)")
+    print(
+        f"== 2. switching (Fig. 11), flywheel at {omega_s:.1f} rad/s ({p.I_z * omega_s:.2f} N m s; "
+        f"Table 1: {p.I_z * p.omega_s:.2f}; the 2 deg orbit needs {need:.2f})"
+    )
     _cmd_simulate(
         parse(
             ["simulate", "--scenario", "switching", "--speed", "2", "--set", f"omega_s={omega_s:.6g}"]
