@@ -49,6 +49,11 @@ def _arc_length(x, y):
     return np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
 
 
+#: Position errors the paper reports (m): Sec. 4.1 (Fig. 6: below 0.15 m on the
+#: line, below 0.8 m on the circle and the "8") and Sec. 4.2 (Fig. 11: within 0.4 m).
+PAPER_ERROR_BOUNDS_M = {"line": 0.15, "circle": 0.8, "figure8": 0.8, "switching": 0.4}
+
+
 def plot_tracking(result, title: str | None = None):
     """A closed-loop run in the manner of Fig. 6: XY path against the
     reference, position error over time, roll and phi_b^e over arc length, and
@@ -79,6 +84,9 @@ def plot_tracking(result, title: str | None = None):
             lw=0.8,
             label=f"mean after transient {m['position_error_mean_m']:.3f} m",
         )
+    bound = PAPER_ERROR_BOUNDS_M.get(cfg.scenario)
+    if bound is not None:
+        ax.axhline(bound, color="k", lw=0.8, ls="--", label=f"paper: below {bound:g} m")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(r"position error $\|e_p\|$ (m)")
     if r.position_error().size and np.nanmax(r.position_error()) > 0:
