@@ -56,3 +56,9 @@ def errstate_for(T):
     flag means nothing, so it is ignored. Floats and AutoDiffXd keep numpy's
     defaults, so a genuine NaN still warns."""
     return np.errstate(invalid="ignore") if T is Expression else contextlib.nullcontext()
+
+
+def clip_symmetric(x, limit):
+    """x within +-limit, as ``where`` so it also runs on AutoDiffXd and
+    symbolic Expression."""
+    return where(x > limit, limit + 0 * x, where(x < -limit, -limit + 0 * x, x))

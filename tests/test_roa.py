@@ -109,7 +109,7 @@ def test_sweep_uses_the_controllers_lag_horizon():
     from bikebot_drake.controllers.gyro import GyroBalancerController
 
     ctl = GyroBalancerController(BikebotParams(), period=0.01)
-    assert roa.LAG_HORIZON_FRACTION * ctl.period == ctl.lag_horizon
+    assert roa.HOLD_LAG_FRACTION * ctl.period == ctl.lag_horizon
 
 
 def test_eic_region_is_mirror_symmetric_and_holds_the_origin():

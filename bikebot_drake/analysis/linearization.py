@@ -67,11 +67,13 @@ from bikebot_drake._math import stack, where
 from bikebot_drake.controllers import eic_laws as laws
 from bikebot_drake.controllers.eic_laws import V_MIN, EicGains, eic_control
 from bikebot_drake.controllers.gyro_laws import (
+    STEER_RETURN_RATE,
     OrbitGains,
     gyro_enhanced_tracking,
     pivot_rate_bounds,
     predict_orbit_state,
     stationary_command,
+    steer_return_rate,
 )
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import ACTUATION_NAMES, ACTUATION_UNITS, STATE_NAMES, STATE_UNITS
@@ -83,7 +85,7 @@ LOOP_CONTROLLERS = ("open", "C", "Cbar", "gyro")
 #: Controllers that run on the steering (the EIC laws, singular at standstill).
 STEERING_CONTROLLERS = ("C", "Cbar")
 #: GyroBalancerController's default steering-return gain (1/s) in its stationary mode.
-K_STEER = 2.0
+K_STEER = STEER_RETURN_RATE
 #: Upright regulation: the orbital law with E_d = 0.
 UPRIGHT = OrbitGains(amplitude=0.0)
 _ROLL = ERROR_STATE_NAMES.index("roll")
@@ -131,7 +133,7 @@ def loop_actuation(
         jerk, u_w = stationary_command(p, gains, orbit, z, ref, zero, 0.0)  # the law at the state itself
         lo, hi = pivot_rate_bounds(p, z[8])
         u_w = where(u_w > hi, hi + zero, where(u_w < lo, lo + zero, u_w))
-        steer_rate = eq.stopped_rate(z[5], laws._clip(-k_steer * z[5], p.steer_rate_max), p.steer_max)
+        steer_rate = steer_return_rate(p, z[5], k_steer)
         return stack([jerk, steer_rate, u_w])
     u, d = eic_control(p, gains, z, ref, v_min=v_min)
     if controller == "C":

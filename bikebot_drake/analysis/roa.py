@@ -41,16 +41,17 @@ import numpy as np
 
 from bikebot_drake.controllers import eic_laws as laws
 from bikebot_drake.controllers.eic_laws import EicGains
-from bikebot_drake.controllers.gyro_laws import OrbitGains, limit_pivot_rate, stationary_command
+from bikebot_drake.controllers.gyro_laws import (
+    HOLD_LAG_FRACTION,
+    OrbitGains,
+    limit_pivot_rate,
+    stationary_command,
+    steer_return_rate,
+)
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 
 CONTROLLERS = ("eic", "gyro")
-#: Steering gain of the gyro controller's stationary mode (1/s), the default
-#: of GyroBalancerController.k_steer.
-K_STEER = 2.0
-#: The gyro's orbital law looks half a period ahead (GyroBalancerController.lag_horizon).
-LAG_HORIZON_FRACTION = 0.5
 #: Default half-widths of the grid axes (rad, rad/s): (EIC, gyro).
 _AXIS_DEFAULTS = {
     "roll_max": (math.radians(30.0), math.radians(3.0)),
@@ -272,11 +273,10 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
                     ok[np.nonzero(ok)[0][~ok_sub]] = False
             else:
                 jerk, u_w_cmd = stationary_command(
-                    p, cfg.gains, cfg.orbit, x, ref, u_w_prev, LAG_HORIZON_FRACTION * cfg.period
+                    p, cfg.gains, cfg.orbit, x, ref, u_w_prev, HOLD_LAG_FRACTION * cfg.period
                 )
                 u_w_prev = limit_pivot_rate(p, x[8], u_w_cmd, u_w_prev, cfg.period)
-                steer_rate = np.clip(-K_STEER * x[5], -p.steer_rate_max, p.steer_rate_max)
-                steer_rate = eq.stopped_rate(x[5], steer_rate, p.steer_max)
+                steer_rate = steer_return_rate(p, x[5])
                 u = eq.stack([jerk, steer_rate, u_w_prev])
                 ok = np.isfinite(u).all(axis=0)
             x_start = x

@@ -28,6 +28,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
+from bikebot_drake._math import clip_symmetric
 from bikebot_drake.params import BikebotParams, replace_checked
 from bikebot_drake.plant import equations as eq
 
@@ -409,7 +410,7 @@ V_MIN = 0.5
 
 
 def _clip(x, limit):
-    return eq.where(x > limit, limit + 0 * x, eq.where(x < -limit, -limit + 0 * x, x))
+    return clip_symmetric(x, limit)
 
 
 def eic_control(

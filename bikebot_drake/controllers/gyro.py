@@ -12,6 +12,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from bikebot_drake.controllers import eic_laws as laws
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains
 from bikebot_drake.controllers.gyro_laws import (
+    HOLD_LAG_FRACTION,
+    STEER_RETURN_RATE,
     OrbitGains,
     gyro_enhanced_tracking,
     gyro_yaw_accel_equivalent,
@@ -20,6 +22,7 @@ from bikebot_drake.controllers.gyro_laws import (
     orbital_energy,
     pivot_rate_bounds,
     stationary_command,
+    steer_return_rate,
 )
 from bikebot_drake.controllers.supervisor import MOVING, TRANSITION, SwitchConfig
 from bikebot_drake.params import BikebotParams
@@ -87,7 +90,7 @@ class GyroBalancerController(LeafSystem):
         moving_law: str = "C",
         period: float | None = 0.01,
         k_center: float = 1.0,
-        k_steer: float = 2.0,
+        k_steer: float = STEER_RETURN_RATE,
         pivot_time_constant: float = 0.005,
         predict_lag: bool = True,
     ):
@@ -215,7 +218,7 @@ class GyroBalancerController(LeafSystem):
         4-6 % high (docs/gyro.md)."""
         if not self.predict_lag:
             return 0.0
-        return self.pivot_time_constant if self.period is None else 0.5 * self.period
+        return self.pivot_time_constant if self.period is None else HOLD_LAG_FRACTION * self.period
 
     def control(self, x, ref, eic_u, eic_d, mode, since, t, u_w_prev):
         """One evaluation of the law (pure in its arguments): (actuation,
@@ -244,7 +247,7 @@ class GyroBalancerController(LeafSystem):
                 remaining = max(self.switch.transition - (t - since), self.period or 0.01)
                 steer_rate = -steer / remaining
             else:
-                steer_rate = -self.k_steer * steer
+                steer_rate = float(steer_return_rate(p, steer, self.k_steer))
         steer_rate = float(np.clip(steer_rate, -p.steer_rate_max, p.steer_rate_max))
         steer_rate = float(eq.stopped_rate(steer, steer_rate, p.steer_max))
         diag = [u_w_cmd, u_w, d_0, d_bar, u_bar, E, E_d, float(mode)]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bikebot_drake._math import stack, where
+from bikebot_drake._math import clip_symmetric, stack, where
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 
@@ -345,6 +345,20 @@ def predict_orbit_state(p: BikebotParams, state, pivot_rate, horizon):
     speed, accel, steer, roll, roll_rate, pivot = state[3], state[4], state[5], state[6], state[7], state[8]
     roll_accel = eq.roll_accel(p, speed, accel, steer, 0 * roll, roll, roll_rate, pivot, pivot_rate)
     return roll + horizon * roll_rate, roll_rate + horizon * roll_accel, pivot + horizon * pivot_rate
+
+
+#: 1/s, how fast the stationary and transition modes return the steering to
+#: zero (GyroBalancerController.k_steer's default).
+STEER_RETURN_RATE = 2.0
+#: A sampled orbital law looks this fraction of its period ahead: to the
+#: middle of the interval over which the pivot rate is held.
+HOLD_LAG_FRACTION = 0.5
+
+
+def steer_return_rate(p: BikebotParams, steer, k_steer: float = STEER_RETURN_RATE):
+    """Steering rate of the stationary mode (rad/s): -k_steer phi, within
+    +-steer_rate_max and the steering stops. Floats or batches."""
+    return eq.stopped_rate(steer, clip_symmetric(-k_steer * steer, p.steer_rate_max), p.steer_max)
 
 
 def stationary_command(p: BikebotParams, gains, orbit: OrbitGains, state, ref, pivot_rate_prev, horizon):
