@@ -508,7 +508,7 @@ def simulate(config: SimulationConfig) -> SimulationResult:
     """
     diagram, h = build_diagram(config)
     if config.scenario in GYRO_SCENARIOS:
-        for problem in h["gyro"].orbit_problems:
+        for problem in h["gyro"].law.orbit_problems:
             warnings.warn(f"stationary orbital balance: {problem}", stacklevel=2)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()

@@ -124,12 +124,12 @@ def test_predicting_the_hold_lag_removes_the_energy_offset(monkeypatch):
 
     errors = {}
     for predict in (False, True):
-        init = gyro_module.GyroBalancerController.__init__
+        init = gyro_module.GyroLaw.__init__
 
         def patched(self, *a, _predict=predict, _init=init, **k):
             _init(self, *a, predict_lag=_predict, **k)
 
-        monkeypatch.setattr(gyro_module.GyroBalancerController, "__init__", patched)
+        monkeypatch.setattr(gyro_module.GyroLaw, "__init__", patched)
         r = simulate(SimulationConfig(scenario="stationary", duration=25.0, params=P2))
         monkeypatch.undo()
         late = r.t >= 10.0
@@ -177,10 +177,10 @@ def test_cbar_keeps_lemma_1_at_every_step_where_any_admissible_pivot_rate_can():
     # the best one: if |d-bar_0| > |d_0|, then no rate in the admissible interval
     # (Eq. 21 bounds and the acceleration limit) satisfies the lemma either.
     from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
-    from bikebot_drake.controllers.gyro import GyroBalancerController
+    from bikebot_drake.controllers.gyro import GyroLaw
     from bikebot_drake.controllers.gyro_laws import gyro_yaw_accel_equivalent, pivot_rate_bounds
 
-    ctl = GyroBalancerController(P, moving_law="Cbar")
+    ctl = GyroLaw(P, moving_law="Cbar")
     rng = np.random.default_rng(11)
     step = P.gamma_w_max * ctl.period
     violations = 0
@@ -222,7 +222,7 @@ def test_cbar_tracking_logs_no_phantom_switch_and_keeps_low_speed_an_error():
     from bikebot_drake.simulation import build_diagram
 
     _, h = build_diagram(SimulationConfig(scenario="line", controller="Cbar"))
-    assert h["controller"].on_low_speed == "raise"
+    assert h["controller"].law.on_low_speed == "raise"
 
 
 def test_compare_marks_runs_that_did_not_finish_as_not_comparable():

@@ -28,7 +28,7 @@ from bikebot_drake.analysis.linearization import (
 from bikebot_drake.cli import main
 from bikebot_drake.controllers import DIAGNOSTIC_NAMES, EicGains
 from bikebot_drake.controllers.eic_laws import eic_control
-from bikebot_drake.controllers.gyro import GyroBalancerController
+from bikebot_drake.controllers.gyro import GyroLaw
 from bikebot_drake.controllers.gyro_laws import OrbitGains
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY
 from bikebot_drake.params import BikebotParams
@@ -232,7 +232,7 @@ def test_loop_actuation_equals_gyro_balancer_controller(seed):
     # the continuous-time law: the controller evaluated at the state itself
     from bikebot_drake.analysis.linearization import UPRIGHT
 
-    ctl = GyroBalancerController(P, orbit=UPRIGHT, moving_law="Cbar", predict_lag=False)
+    ctl = GyroLaw(P, orbit=UPRIGHT, moving_law="Cbar", predict_lag=False)
     for controller, mode, speed in (("gyro", STATIONARY, 0.0), ("Cbar", MOVING, 1.5)):
         p = P0 if controller == "Cbar" else P  # eps_d = 0, so the gyro acts
         ctl.params = p

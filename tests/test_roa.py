@@ -106,9 +106,9 @@ def test_batched_pivot_limiter_matches_the_scalar_one():
 
 
 def test_sweep_uses_the_controllers_lag_horizon():
-    from bikebot_drake.controllers.gyro import GyroBalancerController
+    from bikebot_drake.controllers.gyro import GyroLaw
 
-    ctl = GyroBalancerController(BikebotParams(), period=0.01)
+    ctl = GyroLaw(BikebotParams(), period=0.01)
     assert roa.HOLD_LAG_FRACTION * ctl.period == ctl.lag_horizon
 
 

@@ -1,7 +1,15 @@
-"""Controllers: the EIC tracking-and-balance controller C (and, later, the
-gyrobalancer controllers and the switch supervisor)."""
+"""Controllers: each a pure law (:class:`~bikebot_drake.controllers.law.Law`)
+and its Drake system, one :class:`SampledLaw` shell for all:
 
-from bikebot_drake.controllers.eic import PAPER_PERIOD, EicController, EicController_, EicDiagnostics
+    eic.py         EicLaw / EicController: controller C (Eqs. 6-15)
+    gyro.py        GyroLaw / GyroBalancerController: C-bar's moving mode and
+                   the stationary orbital mode (Eqs. 21-31)
+    supervisor.py  SupervisorLaw / SwitchSupervisor: the switch (Sec. 3.4)
+    law.py         Law, SampledLaw
+    eic_laws.py, gyro_laws.py: the equations the laws are made of
+"""
+
+from bikebot_drake.controllers.eic import PAPER_PERIOD, EicController, EicDiagnostics, EicLaw
 from bikebot_drake.controllers.eic_laws import (
     DIAGNOSTIC_NAMES,
     DIAGNOSTIC_UNITS,
@@ -12,6 +20,9 @@ from bikebot_drake.controllers.eic_laws import (
     LowSpeedError,
     NonFiniteInputError,
 )
+from bikebot_drake.controllers.gyro import GyroBalancerController, GyroLaw
+from bikebot_drake.controllers.law import Law, SampledLaw, SampledLaw_
+from bikebot_drake.controllers.supervisor import SupervisorLaw, SwitchConfig, SwitchSupervisor
 
 __all__ = [
     "DIAGNOSTIC_NAMES",
@@ -20,8 +31,16 @@ __all__ = [
     "V_MIN",
     "BemInfeasibleError",
     "EicController",
-    "EicController_",
     "EicDiagnostics",
+    "EicLaw",
+    "GyroBalancerController",
+    "GyroLaw",
+    "Law",
+    "SampledLaw",
+    "SampledLaw_",
+    "SupervisorLaw",
+    "SwitchConfig",
+    "SwitchSupervisor",
     "EicError",
     "EicGains",
     "LowSpeedError",

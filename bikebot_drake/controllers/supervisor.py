@@ -6,13 +6,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
+from bikebot_drake.controllers.law import Law, SampledLaw, check_period
 from bikebot_drake.plant.bikebot import STATE_NAMES
 
 #: Modes, as the values of the "mode" output.
 STATIONARY, MOVING, TRANSITION = 0, 1, 2
 MODE_NAMES = {STATIONARY: "stationary", MOVING: "moving", TRANSITION: "transition"}
+#: The supervisor's "mode" vector.
+MODE_VECTOR_NAMES = ("mode", "since", "armed")
 
 
 @dataclass(frozen=True)
@@ -40,10 +42,9 @@ class SwitchConfig:
             raise ValueError(f"SwitchConfig.transition must be a finite number >= 0 s, got {t!r}")
 
 
-def next_mode(
-    mode: int, speed: float, time_in_mode: float, armed: bool, cfg: SwitchConfig
-) -> tuple[int, bool]:
-    """The switching rule, as a pure function: returns (mode, armed).
+def next_mode(mode, speed, time_in_mode, armed, cfg: SwitchConfig):
+    """The switching rule, as a pure, branch-free function: returns (mode, armed),
+    elementwise over batches.
 
     stationary -> moving when speed > v1*. moving -> transition when the
     speed falls below v2*, once the switch back is armed: it arms when the
@@ -55,75 +56,65 @@ def next_mode(
     Whatever the arming, moving -> transition when the speed falls below
     v1*.
     """
-    if mode == STATIONARY:
-        return (MOVING, speed > cfg.v2) if speed > cfg.v1 else (STATIONARY, False)
-    if mode == MOVING:
-        armed = armed or speed > cfg.v2
-        # below v1* the steering balance is not trusted, armed or not
-        if (armed and speed < cfg.v2) or speed < cfg.v1:
-            return TRANSITION, False
-        return MOVING, armed
-    if speed > max(cfg.v1, cfg.v2):
-        return MOVING, True
-    return (STATIONARY, False) if time_in_mode >= cfg.transition else (TRANSITION, False)
+    mode = np.round(np.asarray(mode)).astype(int)
+    speed, armed = np.asarray(speed, float), np.asarray(armed, bool)
+    # stationary
+    start = speed > cfg.v1
+    st_mode, st_armed = np.where(start, MOVING, STATIONARY), start & (speed > cfg.v2)
+    # moving: below v1* the steering balance is not trusted, armed or not
+    mv_armed = armed | (speed > cfg.v2)
+    back = (mv_armed & (speed < cfg.v2)) | (speed < cfg.v1)
+    mv_mode, mv_armed = np.where(back, TRANSITION, MOVING), mv_armed & ~back
+    # transition
+    resume = speed > max(cfg.v1, cfg.v2)
+    tr_mode = np.where(resume, MOVING, np.where(time_in_mode >= cfg.transition, STATIONARY, TRANSITION))
+    new_mode = np.where(mode == STATIONARY, st_mode, np.where(mode == MOVING, mv_mode, tr_mode))
+    new_armed = np.where(mode == STATIONARY, st_armed, np.where(mode == MOVING, mv_armed, resume))
+    return new_mode[()], new_armed[()]
 
 
-class SwitchSupervisor(LeafSystem):
-    """Chooses between the gyro's stationary balance and the EIC's steering
-    balance by speed, with hysteresis (float only: the mode logic is not
-    differentiable).
+class SupervisorLaw(Law):
+    """The switch of Sec. 3.4 as a pure law (float only: the mode logic is
+    not differentiable).
 
-    Input port "state": BikebotPlant's state (or its measurement).
-    Output port "mode": [mode, time the mode was entered (s), armed], mode
-        one of STATIONARY (0), MOVING (1), TRANSITION (2); armed is 1.0 once
-        the switch back may fire (see :func:`next_mode`).
-
-    Sampled every ``period`` s. Each switch is recorded in :attr:`switches`
-    (dicts with time_s, from, to, speed_mps and the state at that instant)
-    during a simulation; :meth:`reset_log` clears it.
-
-    Args:
-        config: SwitchConfig (v1*, v2*, transition time).
-        period: s.
-        initial_mode: mode at t = 0.
+    Input "state" (the plant's state or its measurement). Output "mode":
+    :data:`MODE_VECTOR_NAMES` = (mode, since, armed): the mode, one of
+    STATIONARY (0), MOVING (1), TRANSITION (2); the time it was entered (s);
+    1.0 once the switch back may fire (see :func:`next_mode`). Memory: the
+    same three values. The switches of a run are read from its logged mode
+    (``Result.metrics["switches"]``), not kept in the system.
     """
 
-    def __init__(
-        self, config: SwitchConfig | None = None, period: float = 0.01, initial_mode: int = STATIONARY
-    ):
-        super().__init__()
+    name = "supervisor"
+    inputs = {"state": STATE_NAMES}
+    outputs = {"mode": MODE_VECTOR_NAMES}
+    memory_names = MODE_VECTOR_NAMES
+    scalar_types = (float,)
+
+    def __init__(self, config: SwitchConfig | None = None, initial_mode: int = STATIONARY):
         self.config = SwitchConfig() if config is None else config
-        if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"SwitchSupervisor.period must be > 0 s, got {period!r}")
         if initial_mode not in MODE_NAMES:
             raise ValueError(
                 f"SwitchSupervisor.initial_mode must be one of {sorted(MODE_NAMES)}, got {initial_mode!r}"
             )
-        self.period = period
-        self._in = self.DeclareVectorInputPort("state", len(STATE_NAMES))
-        self._xd = self.DeclareDiscreteState(BasicVector(np.array([float(initial_mode), 0.0, 0.0])))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareStateOutputPort("mode", self._xd)
-        self.switches: list[dict] = []
+        self.initial_mode = initial_mode
 
-    def reset_log(self):
-        self.switches = []
+    def initial_memory(self) -> np.ndarray:
+        return np.array([float(self.initial_mode), 0.0, 0.0])
 
-    def _update(self, context, discrete_state):
-        mode, since, armed = context.get_discrete_state(self._xd).value()
-        x = self._in.Eval(context)
-        t = context.get_time()
-        new, armed = next_mode(int(mode), float(x[3]), t - since, bool(armed), self.config)
-        if new != int(mode):
-            self.switches.append(
-                {
-                    "time_s": t,
-                    "from": MODE_NAMES[int(mode)],
-                    "to": MODE_NAMES[new],
-                    "speed_mps": float(x[3]),
-                    "state": dict(zip(STATE_NAMES, map(float, x), strict=True)),
-                }
-            )
-            discrete_state.set_value(self._xd, [float(new), t, float(armed)])
-        else:
-            discrete_state.set_value(self._xd, [mode, since, float(armed)])
+    def __call__(self, time, inputs, memory):
+        mode, since, armed = memory[0], memory[1], memory[2]
+        speed = inputs["state"][3]
+        new, armed = next_mode(mode, speed, time - since, armed > 0.5, self.config)
+        since = np.where(new != np.round(mode), time, since)
+        memory = np.array([np.asarray(new, float), since + 0 * speed, np.asarray(armed, float)])
+        return {"mode": memory}, memory
+
+
+def SwitchSupervisor(
+    config: SwitchConfig | None = None, period: float = 0.01, initial_mode: int = STATIONARY
+):
+    """The supervisor as a Drake system: a :class:`SampledLaw` of
+    :class:`SupervisorLaw`, sampled every ``period`` s (float only)."""
+    check_period("SwitchSupervisor", period, allow_none=False)
+    return SampledLaw(SupervisorLaw(config, initial_mode), period)

@@ -1,0 +1,201 @@
+"""One sampled-law Drake system for every controller.
+
+A controller is a pure law (STYLE.md, "The closed loop, written once"):
+
+    outputs, new_memory = law(time, inputs, memory)
+
+with ``inputs`` and ``outputs`` dicts of named vectors (first axis the
+names, any trailing batch axes) and ``memory`` a vector with
+:attr:`Law.memory_names`. The law holds its parameters and gains; it keeps
+no state of its own between calls, so the same object serves a Drake
+Simulator run, a batched sweep (one column per sample), the linearization
+(AutoDiffXd) and, where the law is polynomial-friendly, symbolic analysis.
+
+:class:`SampledLaw` is the thin Drake shell around any law: sampled every
+``period`` s (zero-order hold), it keeps ``[memory, outputs]`` in one
+discrete state, so warm starts, held outputs and modes live in the Context
+and a Simulator can be reset, cloned and re-run. With ``period=None`` the
+law is evaluated continuously (direct feedthrough); a law whose memory is a
+continuous state there (the gyro's pivot servo) gives its rate through
+:meth:`Law.memory_rate`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common.containers import namedview
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+
+class Law:
+    """Interface of a pure control law.
+
+    Subclasses set :attr:`name`, :attr:`inputs` and :attr:`outputs` (dicts
+    mapping a port name to the names of its vector's entries, in order) and
+    :attr:`memory_names`, and implement :meth:`__call__`. A law must not
+    branch in Python on the values of its inputs: modes are chosen with
+    :func:`bikebot_drake._math.where`, so it runs on batches.
+    """
+
+    name: str = "law"
+    inputs: dict[str, tuple[str, ...]] = {}
+    outputs: dict[str, tuple[str, ...]] = {}
+    memory_names: tuple[str, ...] = ()
+    #: True when period=None keeps the memory as a continuous state whose
+    #: rate is :meth:`memory_rate`; otherwise the memory stays at its
+    #: initial value in continuous time.
+    continuous_memory: bool = False
+
+    def initial_memory(self) -> np.ndarray:
+        return np.zeros(len(self.memory_names))
+
+    def __call__(self, time, inputs: dict, memory) -> tuple[dict, np.ndarray]:
+        raise NotImplementedError
+
+    def memory_rate(self, time, inputs: dict, memory, outputs: dict):
+        raise NotImplementedError(f"{type(self).__name__} has no continuous memory")
+
+    def views(self) -> dict:
+        """namedview classes of the law's ports and memory, by name."""
+        out = {
+            port: namedview(_camel(port), names) for port, names in {**self.inputs, **self.outputs}.items()
+        }
+        if self.memory_names:
+            out["memory"] = namedview("Memory", self.memory_names)
+        return out
+
+
+def _camel(name: str) -> str:
+    return "".join(part.capitalize() for part in name.split("_"))
+
+
+def check_period(owner: str, period, allow_none: bool = True) -> None:
+    """A period is None (continuous, where allowed) or a finite number > 0 s."""
+    if period is None and allow_none:
+        return
+    ok = isinstance(period, (int, float)) and not isinstance(period, bool) and math.isfinite(period)
+    if not (ok and period > 0):
+        allowed = "None or > 0 s" if allow_none else "> 0 s"
+        raise ValueError(f"{owner}.period must be {allowed}, got {period!r}")
+
+
+@TemplateSystem.define("SampledLaw_", T_list=(float, AutoDiffXd))
+def SampledLaw_(T):
+    class Impl(LeafSystem_[T]):
+        """A pure :class:`Law` as a Drake LeafSystem.
+
+        Input ports: one per ``law.inputs`` entry, sized by its names.
+        Output ports: one per ``law.outputs`` entry.
+        Discrete state (sampled): ``[memory, outputs...]``, updated every
+        ``period`` s at ``offset`` and once at initialization, so the held
+        outputs are the law's from t = 0 on.
+        Continuous state (``period=None`` and ``law.continuous_memory``):
+        the memory, with rate :meth:`Law.memory_rate`.
+
+        Args:
+            law: the Law instance (pure, so shared across scalar types).
+            period: s, or None for the continuous-time law.
+            offset: s, time of the first periodic sample; a law that reads
+                another law's output of the same sample is offset after it
+                (Drake computes simultaneous updates from the old state).
+        """
+
+        def _construct(self, law: Law, period=0.01, offset=0.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(law, Law):
+                raise TypeError(f"SampledLaw(law) needs a Law, got {type(law).__name__}")
+            check_period(type(law).__name__, period)
+            if T not in getattr(law, "scalar_types", (float, AutoDiffXd)):
+                raise TypeError(f"{type(law).__name__} does not support scalar type {T.__name__}")
+            self.law, self.period, self.offset = law, period, offset
+            self._in = {name: self.DeclareVectorInputPort(name, len(n)) for name, n in law.inputs.items()}
+            self._sizes = {name: len(n) for name, n in law.outputs.items()}
+            n_m, n_out = len(law.memory_names), sum(self._sizes.values())
+            self._n_m = n_m
+            slices, start = {}, n_m
+            for name, size in self._sizes.items():
+                slices[name] = (start, start + size)
+                start += size
+            self._slices = slices
+            if period is None:
+                self._declare_continuous(n_m, n_out)
+                return
+            x0 = np.concatenate([law.initial_memory(), np.zeros(n_out)])
+            self._xd = self.DeclareDiscreteState(BasicVector_[T](x0))
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+            self.DeclareInitializationDiscreteUpdateEvent(self._update)
+            held = {self.discrete_state_ticket(self._xd)}
+            for name, (a, b) in slices.items():
+                self.DeclareVectorOutputPort(
+                    name,
+                    b - a,
+                    lambda c, o, a=a, b=b: o.SetFromVector(
+                        c.get_discrete_state(self._xd).CopyToVector()[a:b]
+                    ),
+                    prerequisites_of_calc=held,
+                )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.law, other.period, other.offset, converter=converter)
+
+        # -- evaluation ------------------------------------------------------
+        def _inputs(self, context) -> dict:
+            return {name: port.Eval(context) for name, port in self._in.items()}
+
+        def _call(self, context, memory):
+            outputs, new_memory = self.law(context.get_time(), self._inputs(context), memory)
+            flat = [np.asarray(outputs[name]).reshape(-1) for name in self._sizes]
+            return outputs, np.asarray(new_memory).reshape(-1), np.concatenate(flat)
+
+        def _update(self, context, discrete_state):
+            held = context.get_discrete_state(self._xd).CopyToVector()
+            _, memory, flat = self._call(context, held[: self._n_m])
+            discrete_state.set_value(self._xd, np.concatenate([memory, flat]))
+
+        def _declare_continuous(self, n_m, n_out):
+            self._continuous = self.law.continuous_memory and n_m > 0
+            if self._continuous:
+                self.DeclareContinuousState(BasicVector_[T](self.law.initial_memory()))
+            self._cache = self.DeclareCacheEntry(
+                "law",
+                ValueProducer(
+                    allocate=AbstractValue.Make(BasicVector_[T](n_m + n_out)).Clone, calc=self._calc_cache
+                ),
+                {self.all_input_ports_ticket(), self.all_state_ticket(), self.time_ticket()},
+            )
+            deps = {self._cache.ticket()}
+            for name, (a, b) in self._slices.items():
+                self.DeclareVectorOutputPort(
+                    name,
+                    b - a,
+                    lambda c, o, a=a, b=b: o.SetFromVector(self._cache.Eval(c).CopyToVector()[a:b]),
+                    prerequisites_of_calc=deps,
+                )
+
+        def _memory(self, context):
+            if self._continuous:
+                return context.get_continuous_state_vector().CopyToVector()
+            return self.law.initial_memory().astype(float) + 0 * context.get_time()
+
+        def _calc_cache(self, context, value):
+            _, memory, flat = self._call(context, self._memory(context))
+            value.get_mutable_value().SetFromVector(np.concatenate([memory, flat]))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            if self.period is not None or not self._continuous:
+                return
+            memory = self._memory(context)
+            held = self._cache.Eval(context).CopyToVector()
+            outputs = {name: held[a:b] for name, (a, b) in self._slices.items()}
+            rate = self.law.memory_rate(context.get_time(), self._inputs(context), memory, outputs)
+            derivatives.get_mutable_vector().SetFromVector(np.asarray(rate).reshape(-1))
+
+    return Impl
+
+
+SampledLaw = SampledLaw_[None]
