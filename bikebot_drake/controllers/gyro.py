@@ -203,10 +203,6 @@ class GyroLaw(Law):
             inputs["state"], inputs["reference"], inputs["eic_actuation"], inputs["eic_diagnostics"],
             mode, since, t, prev,
         )  # fmt: skip
-        if not (np.all(np.isfinite(_value(u))) and np.all(np.isfinite(_value(d)))):
-            from bikebot_drake.controllers.eic_laws import NonFiniteInputError
-
-            raise NonFiniteInputError(["gyro controller output"], t)
         new_memory = np.array([u[2]]) if self.period is not None else np.asarray(memory)
         return {"actuation": u, "diagnostics": d}, new_memory
 

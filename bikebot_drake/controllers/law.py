@@ -32,6 +32,16 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 
+class NonFiniteOutputError(RuntimeError):
+    """A law produced NaN or infinity: the run stops there instead of
+    feeding it to the plant. Attributes: law (its name), names, time (s)."""
+
+    def __init__(self, law: str, names, time: float):
+        self.law, self.names, self.time = law, list(names), time
+        shown = ", ".join(self.names[:4]) + (" ..." if len(self.names) > 4 else "")
+        super().__init__(f"t = {time:.3f} s: non-finite output of {law}: {shown}")
+
+
 class Law:
     """Interface of a pure control law.
 
@@ -149,8 +159,13 @@ def SampledLaw_(T):
 
         def _call(self, context, memory):
             outputs, new_memory = self.law(context.get_time(), self._inputs(context), memory)
-            flat = [np.asarray(outputs[name]).reshape(-1) for name in self._sizes]
-            return outputs, np.asarray(new_memory).reshape(-1), np.concatenate(flat)
+            flat = np.concatenate([np.asarray(outputs[name]).reshape(-1) for name in self._sizes])
+            new_memory = np.asarray(new_memory).reshape(-1)
+            if T is float and not (np.all(np.isfinite(flat)) and np.all(np.isfinite(new_memory))):
+                names = [f"{port}.{n}" for port, ns in self.law.outputs.items() for n in ns]
+                bad = [n for n, v in zip(names, flat, strict=True) if not np.isfinite(v)] or ["memory"]
+                raise NonFiniteOutputError(self.law.name, bad, context.get_time())
+            return outputs, new_memory, flat
 
         def _update(self, context, discrete_state):
             held = context.get_discrete_state(self._xd).CopyToVector()
