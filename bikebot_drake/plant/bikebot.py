@@ -10,17 +10,14 @@ Drake.
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
-
-try:
-    from pydrake.common.containers import namedview
-except ImportError:  # pragma: no cover - older pydrake layout
-    from pydrake.systems.framework import namedview
 
 from bikebot_drake._math import errstate_for, stack
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
+from bikebot_drake.plant.model import Model, NonFiniteError, PlantSystem_  # noqa: F401 (NonFiniteError re-exported)
 
 #: Continuous state of BikebotPlant, in order, with units.
 STATE_NAMES = ("x", "y", "yaw", "speed", "accel", "steer", "roll", "roll_rate", "pivot")
@@ -33,17 +30,6 @@ DERIVED_NAMES = ("yaw_rate", "steering_torque", "gravity_torque", "steer_at_stop
 DERIVED_UNITS = ("rad/s", "N m (righting: > 0 pushes toward -roll)", "N m", "1", "1")
 
 BikebotState = namedview("BikebotState", STATE_NAMES)
-
-
-class NonFiniteError(FloatingPointError):
-    """A float BikebotPlant was asked for derivatives at a non-finite state or
-    actuation. Raised instead of letting NaN reach the integrator, whose
-    error control can otherwise loop without end. Attributes: time (s),
-    names (the offending state or actuation components)."""
-
-    def __init__(self, time, names):
-        self.time, self.names = time, names
-        super().__init__(f"t = {time:.3f} s: non-finite BikebotPlant input or state: {', '.join(names)}")
 
 
 BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
@@ -65,81 +51,61 @@ def derived_outputs(p: BikebotParams, state):
     )
 
 
+class RiderlessModel(Model):
+    """The riderless bikebot with gyroscopic balancer (paper Sec. 3.1).
+
+    Continuous state (in order, :data:`BikebotState`): x, y (m; rear contact
+    C2 in frame N), yaw (rad), speed v_r (m/s), accel v_r' (m/s^2), steer
+    phi (rad), roll phi_b (rad), roll_rate (rad/s), pivot phi_w (rad).
+
+    Input "actuation": jerk u_r = v_r'' (m/s^3), steer_rate (rad/s),
+    pivot_rate u_w (rad/s).
+
+    Derived (functions of the state alone): yaw_rate (Eq. 1, rad/s),
+    steering_torque (tau_s of Sec. 3.4, N m; a righting torque, > 0 pushes
+    toward -roll), gravity_torque (N m, > 0 pushes toward +roll),
+    steer_at_stop and pivot_at_stop (1.0 while the angle is at its stop,
+    where a rate pushing further is cut). Signals that also depend on the
+    actuation (yaw acceleration, gyro torque of Eq. 11, roll acceleration)
+    are computed by :func:`bikebot_drake.plant.equations.signals` from logged
+    state and actuation, or live by :class:`BikebotSignals`.
+
+    Dynamics (:func:`~bikebot_drake.plant.equations.plant_dynamics`): x' = v
+    cos(yaw), y' = v sin(yaw), yaw' from Eq. (1), speed' = accel, accel' =
+    jerk, steer' = steer_rate, roll' = roll_rate, roll_rate' from Eq. (12)
+    with the gyro torque of Eq. (11) and u_psi = d/dt Eq. (1), pivot' =
+    pivot_rate. Steer and pivot stop at +-steer_max and +-phi_w_max: a rate
+    beyond a stop is cut before it enters Eq. (12).
+    """
+
+    system_name = "BikebotPlant"
+    state_names, state_units = STATE_NAMES, STATE_UNITS
+    inputs = {"actuation": ACTUATION_NAMES}
+    input_units = {"actuation": ACTUATION_UNITS}
+    derived_names, derived_units = DERIVED_NAMES, DERIVED_UNITS
+
+    def dynamics(self, x, inputs):
+        return eq.plant_dynamics(self.params, x, inputs["actuation"])
+
+    def derived(self, x):
+        return derived_outputs(self.params, x)
+
+
 @TemplateSystem.define("BikebotPlant_")
 def BikebotPlant_(T):
-    class Impl(LeafSystem_[T]):
-        """The riderless bikebot with gyroscopic balancer (paper Sec. 3.1).
-
-        Continuous state (in order): x, y (m; rear contact C2 in frame N),
-        yaw (rad), speed v_r (m/s), accel v_r' (m/s^2), steer phi (rad),
-        roll phi_b (rad), roll_rate (rad/s), pivot phi_w (rad). Use
-        :data:`BikebotState` to name it.
-
-        Input port "actuation": jerk u_r = v_r'' (m/s^3), steer_rate (rad/s),
-        pivot_rate u_w (rad/s).
-
-        Output ports:
-            "state": the continuous state (no direct feedthrough).
-            "derived": yaw_rate (Eq. 1, rad/s), steering_torque (tau_s of
-                Sec. 3.4, N m; a righting torque, > 0 pushes toward -roll),
-                gravity_torque (N m, > 0 pushes toward +roll), steer_at_stop and
-                pivot_at_stop (1.0 while the angle is at its stop, where a
-                rate pushing further is cut). All are functions of the state
-                alone, so the plant has no direct feedthrough. Signals that
-                also depend on the actuation (yaw acceleration, gyro torque
-                of Eq. 11, roll acceleration) are computed by
-                :func:`bikebot_drake.plant.equations.signals` from logged
-                state and actuation, or live by :class:`BikebotSignals`.
-
-        Dynamics: x' = v cos(yaw), y' = v sin(yaw), yaw' from Eq. (1),
-        speed' = accel, accel' = jerk, steer' = steer_rate, roll' =
-        roll_rate, roll_rate' from Eq. (12) with the gyro torque of Eq. (11)
-        and u_psi = d/dt Eq. (1), pivot' = pivot_rate. Steer and pivot stop
-        at +-steer_max and +-phi_w_max: a rate beyond a stop is cut before it
-        enters Eq. (12). Nothing else is added to the paper's roll equation.
+    class Impl(PlantSystem_[T]):
+        """:class:`RiderlessModel` as a Drake system (:class:`PlantSystem_`):
+        input port "actuation", output ports "state" and "derived".
 
         Args:
             params: :class:`BikebotParams` (Table 1 by default).
         """
 
         def _construct(self, params: BikebotParams | None = None, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            if params is None:
-                params = BikebotParams()
-            if not isinstance(params, BikebotParams):
-                raise TypeError(f"BikebotPlant(params) needs a BikebotParams, got {type(params).__name__}")
-            self.params = params
-            state_index = self.DeclareContinuousState(len(STATE_NAMES))
-            self.DeclareVectorInputPort("actuation", len(ACTUATION_NAMES))
-            self.DeclareStateOutputPort("state", state_index)
-            self.DeclareVectorOutputPort(
-                "derived",
-                len(DERIVED_NAMES),
-                self._calc_derived,
-                prerequisites_of_calc={self.all_state_ticket()},
-            )
+            PlantSystem_[T]._construct(self, RiderlessModel(params), converter=converter)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)
-
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            x = context.get_continuous_state_vector().CopyToVector()
-            u = self.get_input_port(0).Eval(context)
-            if T is float and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
-                bad = [
-                    n
-                    for n, v in zip(STATE_NAMES + ACTUATION_NAMES, np.concatenate([x, u]), strict=True)
-                    if not np.isfinite(v)
-                ]
-                raise NonFiniteError(context.get_time(), bad)
-            with errstate_for(T):
-                xdot = eq.plant_dynamics(self.params, x, u)
-            derivatives.get_mutable_vector().SetFromVector(xdot)
-
-        def _calc_derived(self, context, output):
-            x = context.get_continuous_state_vector().CopyToVector()
-            with errstate_for(T):
-                output.SetFromVector(derived_outputs(self.params, x))
 
     return Impl
 

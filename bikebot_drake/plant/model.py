@@ -1,0 +1,155 @@
+"""One model interface for every plant, and the one Drake system that wraps it.
+
+A :class:`Model` declares what a plant is, in the manner of
+BicycleParameters' ``_Model`` and python-control's ``NonlinearIOSystem``:
+its state and input names and units, its parameters, its dynamics (a pure
+function over floats, batches, AutoDiffXd and Expression), the functions of
+the state it outputs, and what a controller measures. :class:`PlantSystem_`
+turns any model into a Drake LeafSystem with no direct feedthrough; the
+closed loop (:mod:`bikebot_drake.simulation`), the batched sweeps and the
+linearization take the model, never a copy of its equations.
+
+A new plant is one module: a Model subclass, and a one-line thin
+``PlantSystem_`` subclass if it wants a class name of its own.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from bikebot_drake._math import errstate_for
+from bikebot_drake.params import BikebotParams
+
+
+class NonFiniteError(FloatingPointError):
+    """A float plant was asked for derivatives at a non-finite state or
+    input. Raised instead of letting NaN reach the integrator, whose error
+    control can otherwise loop without end. Attributes: time (s), names (the
+    offending state or input components)."""
+
+    def __init__(self, time, names, plant: str = "BikebotPlant"):
+        self.time, self.names = time, names
+        super().__init__(f"t = {time:.3f} s: non-finite {plant} input or state: {', '.join(names)}")
+
+
+class Model:
+    """Interface of a plant model.
+
+    Class attributes:
+        name: the system's name in a diagram ("plant").
+        state_names, state_units: the continuous state, in order.
+        inputs: dict input port name -> entry names; input_units likewise.
+        derived_names, derived_units: the "derived" output (functions of
+            the state alone); empty for none.
+        roll_index: the state entry a fall is judged on.
+
+    Args:
+        params: the model's parameter set (:class:`BikebotParams`);
+            :meth:`check` validates it.
+    """
+
+    name = "plant"
+    state_names: tuple[str, ...] = ()
+    state_units: tuple[str, ...] = ()
+    inputs: dict[str, tuple[str, ...]] = {}
+    input_units: dict[str, tuple[str, ...]] = {}
+    derived_names: tuple[str, ...] = ()
+    derived_units: tuple[str, ...] = ()
+    roll_name = "roll"
+    #: Name used in messages (the Drake class that wraps the model).
+    system_name = "plant"
+
+    def __init__(self, params: BikebotParams | None = None):
+        params = BikebotParams() if params is None else params
+        if not isinstance(params, BikebotParams):
+            raise TypeError(f"{self.system_name}(params) needs a BikebotParams, got {type(params).__name__}")
+        self.check(params)
+        self.params = params
+
+    def check(self, params: BikebotParams) -> None:
+        """Raise ValueError if ``params`` do not suit the model."""
+
+    def dynamics(self, x, inputs: dict):
+        """x' for state ``x`` (first axis the state names) and ``inputs`` (a
+        dict of input vectors, first axes their names)."""
+        raise NotImplementedError
+
+    def derived(self, x):
+        """The "derived" output, first axis :attr:`derived_names`."""
+        raise NotImplementedError
+
+    def measured(self, x):
+        """What a full-state controller measures (the state itself)."""
+        return x
+
+    def fallen(self, x) -> bool:
+        """True where the bike has fallen: |roll| beyond ``params.roll_fall``."""
+        return np.abs(x[self.state_names.index(self.roll_name)]) > self.params.roll_fall
+
+    def describe(self) -> str:
+        rows = [f"{self.system_name}: state"]
+        rows += [f"  {n} [{u}]" for n, u in zip(self.state_names, self.state_units, strict=True)]
+        for port, names in self.inputs.items():
+            units = self.input_units.get(port, ("",) * len(names))
+            rows.append(
+                f"input {port}: " + ", ".join(f"{n} [{u}]" for n, u in zip(names, units, strict=True))
+            )
+        return "\n".join(rows)
+
+
+@TemplateSystem.define("PlantSystem_")
+def PlantSystem_(T):
+    class Impl(LeafSystem_[T]):
+        """Any :class:`Model` as a Drake system.
+
+        Continuous state: ``model.state_names``. Input ports: one per
+        ``model.inputs`` entry. Output ports: "state" (no direct
+        feedthrough) and, when the model has any, "derived" (functions of
+        the state alone). In float, a non-finite state or input raises
+        :class:`NonFiniteError` naming the entries.
+        """
+
+        def _construct(self, model: Model, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(model, Model):
+                raise TypeError(f"PlantSystem(model) needs a Model, got {type(model).__name__}")
+            self.model = model
+            self.params = model.params
+            index = self.DeclareContinuousState(len(model.state_names))
+            self._in = [self.DeclareVectorInputPort(n, len(v)) for n, v in model.inputs.items()]
+            self.DeclareStateOutputPort("state", index)
+            if model.derived_names:
+                self.DeclareVectorOutputPort(
+                    "derived",
+                    len(model.derived_names),
+                    self._calc_derived,
+                    prerequisites_of_calc={self.all_state_ticket()},
+                )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.model, converter=converter)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            inputs = {port.get_name(): port.Eval(context) for port in self._in}
+            if T is float:
+                values = np.concatenate([x, *inputs.values()])
+                if not np.all(np.isfinite(values)):
+                    names = list(self.model.state_names) + [n for v in self.model.inputs.values() for n in v]
+                    bad = [n for n, v in zip(names, values, strict=True) if not np.isfinite(v)]
+                    raise NonFiniteError(context.get_time(), bad, self.model.system_name)
+            with errstate_for(T):
+                xdot = self.model.dynamics(x, inputs)
+            derivatives.get_mutable_vector().SetFromVector(xdot)
+
+        def _calc_derived(self, context, output):
+            x = context.get_continuous_state_vector().CopyToVector()
+            with errstate_for(T):
+                output.SetFromVector(self.model.derived(x))
+
+    return Impl
+
+
+PlantSystem = PlantSystem_[None]
