@@ -31,7 +31,6 @@ import functools
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 from bikebot_drake._math import stack
 from bikebot_drake.controllers.eic_laws import (
@@ -48,6 +47,7 @@ from bikebot_drake.controllers.eic_laws import (
     external_state,
     tracking_errors,
 )
+from bikebot_drake.controllers.law import Law, SampledLaw, check_period
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.rider import equations as req
@@ -297,69 +297,62 @@ def rider_eic_control(
     return np.array([u_r, steer_rate, 0.0]), float(tau_h), diagnostics
 
 
-class RiderEicController(LeafSystem):
-    """The bikebot-rider EIC controller (Eqs. 7, 9, 10), sampled (float only).
+class RiderEicLaw(Law):
+    """The bikebot-rider EIC law (Eqs. 7, 9, 10) as a pure law (float only).
 
-    Input ports:
-        "state": BikebotRiderPlant's state (11).
-        "reference": TrajectorySource's 10-vector.
-        "trunk_torque": the measured tau_h (N m); read only when trunk is
-            "measured" (connect a zero source otherwise).
-    Output ports (held between samples, no direct feedthrough):
-        "actuation": (jerk m/s^3, steer_rate rad/s, pivot_rate = 0 rad/s).
-        "trunk_torque": tau_h (N m): Eq. (10)'s, or the measured one echoed.
-        "diagnostics": :data:`DIAGNOSTIC_NAMES`.
+    Inputs: "state" (BikebotRiderPlant's 11), "reference" (TrajectorySource's
+    10-vector), "trunk_torque" (the measured tau_h, N m; read only when
+    trunk is "measured"). Outputs: "actuation" (jerk m/s^3, steer_rate
+    rad/s, pivot_rate = 0 rad/s), "trunk_torque" (tau_h, N m: Eq. (10)'s, or
+    the measured one echoed), "diagnostics" (:data:`DIAGNOSTIC_NAMES`).
+    Memory: the last q_e = (roll_e_guess, trunk_e_guess) in rad, Newton's
+    warm start for Eq. (9), and ``warm`` (1 once set).
 
     Args:
-        params, gains: as for EicController.
+        params, gains: as for EicLaw.
         trunk: "eic" or "measured" (see :func:`rider_eic_control`).
-        period: s, > 0 (the paper's 0.01).
         v_min: m/s.
     """
 
-    def __init__(self, params=None, gains=None, trunk="eic", period=0.01, v_min=V_MIN):
-        super().__init__()
+    name = "rider_eic_controller"
+    inputs = {"state": STATE_NAMES, "reference": REFERENCE_NAMES, "trunk_torque": ("trunk_torque",)}
+    outputs = {
+        "actuation": ("jerk", "steer_rate", "pivot_rate"),
+        "trunk_torque": ("trunk_torque",),
+        "diagnostics": DIAGNOSTIC_NAMES,
+    }
+    memory_names = ("roll_e_guess", "trunk_e_guess", "warm")
+    scalar_types = (float,)
+
+    def __init__(self, params=None, gains=None, trunk="eic", v_min=V_MIN):
         self.params = BikebotParams() if params is None else params
         req.check_rider(self.params)
         self.gains = EicGains() if gains is None else gains
         if trunk not in TRUNK_MODES:
             raise ValueError(f"RiderEicController.trunk must be one of {TRUNK_MODES}, got {trunk!r}")
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise ValueError(f"RiderEicController.period must be > 0 s, got {period!r}")
-        self.trunk, self.period, self.v_min = trunk, period, v_min
-        self._state = self.DeclareVectorInputPort("state", len(STATE_NAMES))
-        self._ref = self.DeclareVectorInputPort("reference", len(REFERENCE_NAMES))
-        self._tau = self.DeclareVectorInputPort("trunk_torque", 1)
-        self._n = 3 + 1 + len(DIAGNOSTIC_NAMES)
-        self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(self._n + 3)))  # + guess + valid flag
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        held = {self.discrete_state_ticket(self._xd)}
-        self.DeclareVectorOutputPort("actuation", 3, self._out(0, 3), prerequisites_of_calc=held)
-        self.DeclareVectorOutputPort("trunk_torque", 1, self._out(3, 4), prerequisites_of_calc=held)
-        self.DeclareVectorOutputPort(
-            "diagnostics", len(DIAGNOSTIC_NAMES), self._out(4, self._n), prerequisites_of_calc=held
-        )
+        self.trunk, self.v_min = trunk, v_min
 
-    def _out(self, a, b):
-        def calc(context, output):
-            output.SetFromVector(context.get_discrete_state(self._xd).CopyToVector()[a:b])
-
-        return calc
-
-    def _update(self, context, discrete_state):
-        held = context.get_discrete_state(self._xd).CopyToVector()
-        guess = held[self._n : self._n + 2] if held[-1] else None
+    def __call__(self, time, inputs, memory):
+        guess = memory[:2] if memory[2] > 0.5 else None
         u, tau_h, diag = rider_eic_control(
             self.params,
             self.gains,
-            self._state.Eval(context),
-            self._ref.Eval(context),
+            inputs["state"],
+            inputs["reference"],
             trunk=self.trunk,
-            trunk_torque=float(self._tau.Eval(context)[0]),
+            trunk_torque=float(inputs["trunk_torque"][0]),
             guess=guess,
-            time=context.get_time(),
+            time=time,
             v_min=self.v_min,
         )
-        d = [diag[k] for k in DIAGNOSTIC_NAMES]
-        discrete_state.set_value(self._xd, np.concatenate([u, [tau_h], d, [d[0], d[1], 1.0]]))
+        d = np.array([diag[k] for k in DIAGNOSTIC_NAMES], float)
+        outputs = {"actuation": u, "trunk_torque": np.array([tau_h]), "diagnostics": d}
+        return outputs, np.array([d[0], d[1], 1.0])
+
+
+def RiderEicController(params=None, gains=None, trunk="eic", period=0.01, v_min=V_MIN):
+    """The rider EIC law as a Drake system: a :class:`SampledLaw` of
+    :class:`RiderEicLaw`, sampled every ``period`` s (> 0; the paper's 0.01)
+    and held, so its outputs have no direct feedthrough."""
+    check_period("RiderEicController", period, allow_none=False)
+    return SampledLaw(RiderEicLaw(params, gains, trunk, v_min), period)
