@@ -15,8 +15,9 @@ import time
 import numpy as np
 
 from bikebot_drake.controllers.eic_laws import EicGains, eic_control
+from bikebot_drake.loop.run import run
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.simulation import SimulationConfig, initial_state, simulate
+from bikebot_drake.simulation import SimulationConfig
 
 
 def main(argv=None):
@@ -29,7 +30,7 @@ def main(argv=None):
         cfg = SimulationConfig(
             scenario="figure8", radius=6.0, speed=2.1, duration=args.duration, sensors=sensors
         )
-        r = simulate(cfg)
+        r = run(config=cfg)
         m = r.metrics
         print(
             f'"8" R = 6 m, v = 2.1 m/s, {args.duration:g} s, 100 Hz, {sensors} sensors: '
@@ -38,7 +39,7 @@ def main(argv=None):
 
     p, g = BikebotParams(), EicGains()
     cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1)
-    x = initial_state(cfg)
+    x = cfg.initial_state()
     ref = cfg.trajectory().reference_vector(0.0)
     guess = float(x[6])
     times = []

@@ -1,6 +1,6 @@
 """3D animation of a run in Drake's Meshcat, exported as one offline HTML file.
 
-    result = simulate(SimulationConfig(scenario="figure8", duration=20.0))
+    result = run(config=SimulationConfig(scenario="figure8", duration=20.0))
     write_html(result, "out/run.html")          # or: bikebot animate --out run.html
     meshcat = animate(result)                   # or draw into a live Meshcat
 
@@ -130,7 +130,7 @@ def animate(
     fps: float = 30.0,
     geometry: BikeGeometry = BikeGeometry(),
 ) -> Meshcat:
-    """Draw the bike of ``result`` (a SimulationResult) into ``meshcat`` (a
+    """Draw the bike of ``result`` (a Result) into ``meshcat`` (a
     new one when None) and record its motion as Meshcat's animation, one
     frame each 1/fps s of simulated time (played back in real time).
 

@@ -90,7 +90,8 @@ def _orbit_and_switch(changes: dict):
 
 
 def _cmd_open_loop(args) -> int:
-    from bikebot_drake.scenarios.open_loop import OpenLoopConfig, save_open_loop, simulate_open_loop
+    from bikebot_drake.loop.run import run
+    from bikebot_drake.scenarios.open_loop import OpenLoopConfig, save_open_loop
 
     config = OpenLoopConfig(
         roll0=math.radians(args.roll0_deg),
@@ -99,7 +100,7 @@ def _cmd_open_loop(args) -> int:
         duration=args.duration,
         params=_params(args),
     )
-    result = simulate_open_loop(config)
+    result = run(config=config)
     paths = save_open_loop(result, args.out)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -166,8 +167,9 @@ def _cmd_simulate(args) -> int:
     import math
 
     from bikebot_drake.controllers import EicGains
+    from bikebot_drake.loop.run import run
     from bikebot_drake.plotting import plot_gyro_run, plot_tracking, save_figure
-    from bikebot_drake.simulation import SimulationConfig, simulate
+    from bikebot_drake.simulation import SimulationConfig
 
     if getattr(args, "model", "bike") == "rider":
         return _cmd_simulate_rider(args)
@@ -199,7 +201,7 @@ def _cmd_simulate(args) -> int:
         switch=switch,
         roll0=math.radians(args.roll0_deg),
     )
-    result = simulate(config)
+    result = run(config=config)
     paths = result.save(args.out)
     fig_paths = save_figure(plot_tracking(result), Path(args.out) / "tracking")
     if config.uses_gyro:
@@ -372,8 +374,8 @@ def _cmd_demo(args) -> int:
     from bikebot_drake.animation import write_html
     from bikebot_drake.controllers.gyro_laws import OrbitGains, momentum_for_orbit, orbit_requirements
     from bikebot_drake.diagrams import CONFIGS, render
+    from bikebot_drake.loop.run import Result
     from bikebot_drake.params import BikebotParams
-    from bikebot_drake.simulation import SimulationResult
 
     out = Path(args.out)
     parse = _parser().parse_args
@@ -393,7 +395,7 @@ def _cmd_demo(args) -> int:
             + ["--out", str(out / "switching")]
         )
     )
-    switching = SimulationResult.load(out / "switching")
+    switching = Result.load(out / "switching")
     html = write_html(switching, out / "switching" / "run.html")
     print(f"wrote {html} (3D animation, opens offline)")
     print('== 3. the "8" under C-bar (Fig. 6)')
@@ -404,7 +406,7 @@ def _cmd_demo(args) -> int:
             + ["--controller", "Cbar", "--sensors", "paper", "--out", str(out / "figure8_cbar")]
         )
     )
-    eight = SimulationResult.load(out / "figure8_cbar")
+    eight = Result.load(out / "figure8_cbar")
     print("== 4. diagrams")
     diagram_paths = [path for name in CONFIGS for path in render(name, out / "diagrams")]
     files = {
@@ -503,7 +505,7 @@ def _cmd_diagram(args) -> int:
 
 def _cmd_animate(args) -> int:
     from bikebot_drake.animation import network_references, write_html
-    from bikebot_drake.simulation import SimulationResult
+    from bikebot_drake.loop.run import Result
 
     if not args.fps > 0:  # before a simulation that may take minutes
         raise CliError(f"--fps must be > 0 frames/s, got {args.fps:g}")
@@ -511,11 +513,11 @@ def _cmd_animate(args) -> int:
     if args.result:
         if not (Path(args.result) / "result.json").is_file():
             raise CliError(f"--result: no saved run in {args.result!r} (expected result.json, series.npz)")
-        result = SimulationResult.load(args.result)
+        result = Result.load(args.result)
     else:  # simulate exactly as `bikebot simulate` does, next to the HTML file
         ns = argparse.Namespace(**{**vars(args), "out": str(Path(args.out).with_suffix("")) + "_data"})
         code = _cmd_simulate(ns)
-        result = SimulationResult.load(ns.out)
+        result = Result.load(ns.out)
     path = write_html(result, args.out, fps=args.fps)
     remote = network_references(path.read_text())
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, {result.t[-1]:.1f} s of motion)")

@@ -21,7 +21,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from bikebot_drake.simulation import SimulationConfig, build_diagram
+from bikebot_drake.loop.build import build_diagram
+from bikebot_drake.simulation import SimulationConfig
 
 #: Named default configurations, all with the paper-like sensors: "C" the EIC
 #: controller alone (Eq. 15), "Cbar" with the gyrobalancer always moving

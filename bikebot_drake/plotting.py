@@ -19,7 +19,7 @@ def plot_open_loop(result):
     cfg, m = result.config, result.metrics
     p = cfg.params
     t = result.t
-    roll = np.degrees(result.series("roll"))
+    roll = np.degrees(result.get("roll"))
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
     ax.plot(t, roll, lw=2, label="BikebotPlant (Drake Simulator)")
     if cfg.speed0 == 0 and not any(cfg.actuation):
@@ -36,7 +36,7 @@ def plot_open_loop(result):
     ax.set_title(f"Open-loop release at {math.degrees(cfg.roll0):.1f} deg, v = {cfg.speed0:g} m/s")
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
-    ax2.plot(roll, np.degrees(result.series("roll_rate")), lw=2)
+    ax2.plot(roll, np.degrees(result.get("roll_rate")), lw=2)
     ax2.set_xlabel(r"roll $\varphi_b$ (deg)")
     ax2.set_ylabel(r"roll rate $\dot\varphi_b$ (deg/s)")
     ax2.set_title("Phase portrait")

@@ -87,9 +87,12 @@ class Sensors(LeafSystem):
     Args:
         config: SensorConfig.
         seed: non-negative integer.
+        initial_state: the true state at t = 0; the default context then
+            holds its measurement (sample k = 0), so a controller's first
+            sample sees the initial state, not zeros.
     """
 
-    def __init__(self, config: SensorConfig, seed: int = 0):
+    def __init__(self, config: SensorConfig, seed: int = 0, initial_state=None):
         super().__init__()
         if not (isinstance(seed, (int, np.integer)) and seed >= 0):
             raise ValueError(f"Sensors.seed must be an integer >= 0, got {seed!r}")
@@ -98,19 +101,14 @@ class Sensors(LeafSystem):
         self._sigmas = config.sigmas()
         n = len(STATE_NAMES)
         self._in = self.DeclareVectorInputPort("state", n)
-        self._xd = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
+        x0 = np.zeros(n) if initial_state is None else np.asarray(initial_state, float) + self.noise(0)
+        self._xd = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
         self.DeclareStateOutputPort("measured_state", self._xd)
 
     def noise(self, k: int) -> np.ndarray:
         """The noise vector of sample k (deterministic in seed and k)."""
         return np.random.default_rng((self.seed, k)).standard_normal(len(STATE_NAMES)) * self._sigmas
-
-    def set_initial_measurement(self, context, true_state) -> None:
-        """Set the held measurement before the run starts (sample k = 0), so
-        a controller's first sample sees the initial state, not zeros. Call
-        with this system's context, before Simulator.Initialize."""
-        context.SetDiscreteState(np.asarray(true_state, float) + self.noise(0))
 
     def _update(self, context, discrete_state):
         k = int(round(context.get_time() / self.config.period))

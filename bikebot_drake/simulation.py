@@ -1,10 +1,12 @@
-"""Closed-loop simulation: a config (data), the diagram it builds, and the
-result of running it.
+"""The riderless closed-loop scenarios: a config (data), its initial state
+and the metrics of its run. The diagram is built by
+:func:`bikebot_drake.loop.build.build_diagram` and run by
+:func:`bikebot_drake.loop.run.run`:
 
     config = SimulationConfig(scenario="circle", radius=6.0, speed=2.1)
-    diagram, handles = build_diagram(config)
-    result = simulate(config)             # SimulationResult
-    result.save("out/run"); SimulationResult.load("out/run")
+    diagram, handles = build_diagram(config)   # default context = initial state
+    result = run(config=config)                # Result
+    result.save("out/run"); Result.load("out/run")
 
 A config is plain data (frozen dataclasses), so it can be saved as JSON,
 compared, and sent to a worker process; pydrake systems cannot be pickled.
@@ -15,33 +17,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import time
-import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from bikebot_drake.controllers import DIAGNOSTIC_NAMES, EicController, EicError, EicGains
+from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, solve_bem
 from bikebot_drake.controllers.eic_laws import V_MIN as V_MIN_EIC
-from bikebot_drake.controllers.eic_laws import solve_bem
-from bikebot_drake.controllers.gyro import GYRO_DIAGNOSTIC_NAMES, GyroBalancerController
+from bikebot_drake.controllers.gyro import GYRO_DIAGNOSTIC_NAMES
 from bikebot_drake.controllers.gyro_laws import OrbitGains, orbit_design_problems, orbit_rates
-from bikebot_drake.controllers.supervisor import (
-    MODE_NAMES,
-    MOVING,
-    STATIONARY,
-    SwitchConfig,
-    SwitchSupervisor,
-)
+from bikebot_drake.controllers.supervisor import MODE_NAMES, STATIONARY, SwitchConfig
+from bikebot_drake.loop.integrator import IntegratorConfig
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES, BikebotPlant
+from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.plant.bikebot import NonFiniteError
-from bikebot_drake.sensors import SensorConfig, Sensors
+from bikebot_drake.sensors import SensorConfig
 from bikebot_drake.trajectories import (
     REFERENCE_NAMES,
     Circle,
@@ -51,7 +40,6 @@ from bikebot_drake.trajectories import (
     SmoothFigureEight,
     SpeedProfileLine,
     Trajectory,
-    TrajectorySource,
 )
 
 #: Tracking scenarios of Sec. 4.2 (Figs. 6-7) and a smooth variant.
@@ -95,6 +83,7 @@ class SimulationConfig:
         orbit: OrbitGains of the stationary orbital law.
         switch: SwitchConfig (v1*, v2*, transition time).
         roll0: rad, initial roll of "stationary" and "switching".
+        integrator: IntegratorConfig (Drake's SimulatorConfig as data).
     """
 
     scenario: str = "circle"
@@ -115,6 +104,7 @@ class SimulationConfig:
     orbit: OrbitGains = field(default_factory=OrbitGains)
     switch: SwitchConfig = field(default_factory=SwitchConfig)
     roll0: float = math.radians(-1.2)
+    integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
 
     def __post_init__(self):
         if self.scenario not in SCENARIOS:
@@ -188,6 +178,60 @@ class SimulationConfig:
     def run_duration(self) -> float:
         return self.trajectory().duration if self.scenario == "switching" else self.duration
 
+    def initial_state(self) -> np.ndarray:
+        """The plant's initial state: on the reference at t = 0 (position, yaw,
+        speed), moved sideways by start_offset plus the seeded perturbation,
+        upright-equilibrium roll for the reference's curvature at the start
+        (Eq. 13 with u_psi = 0) plus the perturbation, and the steering Eq. (1)
+        needs for the reference's yaw rate."""
+        p = self.params
+        s = self.trajectory().initial_state()
+        if self.scenario in GYRO_SCENARIOS:
+            x = np.zeros(len(STATE_NAMES))
+            x[0], x[1], x[2] = s["x"], s["y"], s["yaw"]
+            x[6] = self.roll0
+            return x
+        rng = np.random.default_rng((self.seed, 7919))
+        k = self.perturbation
+        lateral = self.start_offset + k * 0.1 * rng.standard_normal()
+        dyaw = k * math.radians(2.0) * rng.standard_normal()
+        droll = k * math.radians(1.0) * rng.standard_normal()
+        yaw = s["yaw"]
+        w = s["yaw_rate"]
+        roll_e = float(solve_bem(p, s["speed"], w, 0.0, 0.0))
+        x = np.zeros(len(STATE_NAMES))
+        x[0] = s["x"] - lateral * math.sin(yaw)
+        x[1] = s["y"] + lateral * math.cos(yaw)
+        x[2] = yaw + dyaw
+        x[3] = s["speed"]
+        x[4] = s["accel"]
+        x[6] = roll_e + droll
+        x[5] = float(eq.steer_for_yaw_rate(p, s["speed"], w, x[6]))
+        return x
+
+    @property
+    def uses_supervisor(self) -> bool:
+        return self.scenario in GYRO_SCENARIOS
+
+    def warnings(self) -> list[str]:
+        """Why the run may not show what it is meant to (the orbital law's
+        design problems in the gyro scenarios)."""
+        if not self.uses_supervisor:
+            return []
+        return [
+            f"stationary orbital balance: {p}"
+            for p in orbit_design_problems(self.params, self.orbit, self.period)
+        ]
+
+    def series_names(self) -> dict:
+        names = dict(SERIES_NAMES)
+        if not self.uses_gyro:
+            names.pop("gyro_diagnostics")
+        return names
+
+    def metrics(self, result, cause: str, end_time: float, wall: float) -> dict:
+        return _metrics(result, cause, end_time, wall)
+
     # -- records ------------------------------------------------------------
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -211,6 +255,8 @@ class SimulationConfig:
             d["orbit"] = OrbitGains(**d["orbit"])
         if "switch" in d:
             d["switch"] = SwitchConfig(**d["switch"])
+        if "integrator" in d:
+            d["integrator"] = IntegratorConfig(**d["integrator"])
         return cls(**d)
 
     def to_json(self) -> str:
@@ -219,125 +265,6 @@ class SimulationConfig:
     @classmethod
     def from_json(cls, text: str) -> SimulationConfig:
         return cls.from_dict(json.loads(text))
-
-
-def initial_state(config: SimulationConfig) -> np.ndarray:
-    """The plant's initial state: on the reference at t = 0 (position, yaw,
-    speed), moved sideways by start_offset plus the seeded perturbation,
-    upright-equilibrium roll for the reference's curvature at the start
-    (Eq. 13 with u_psi = 0) plus the perturbation, and the steering Eq. (1)
-    needs for the reference's yaw rate."""
-    p = config.params
-    s = config.trajectory().initial_state()
-    if config.scenario in GYRO_SCENARIOS:
-        x = np.zeros(len(STATE_NAMES))
-        x[0], x[1], x[2] = s["x"], s["y"], s["yaw"]
-        x[6] = config.roll0
-        return x
-    rng = np.random.default_rng((config.seed, 7919))
-    k = config.perturbation
-    lateral = config.start_offset + k * 0.1 * rng.standard_normal()
-    dyaw = k * math.radians(2.0) * rng.standard_normal()
-    droll = k * math.radians(1.0) * rng.standard_normal()
-    yaw = s["yaw"]
-    w = s["yaw_rate"]
-    roll_e = float(solve_bem(p, s["speed"], w, 0.0, 0.0))
-    x = np.zeros(len(STATE_NAMES))
-    x[0] = s["x"] - lateral * math.sin(yaw)
-    x[1] = s["y"] + lateral * math.cos(yaw)
-    x[2] = yaw + dyaw
-    x[3] = s["speed"]
-    x[4] = s["accel"]
-    x[6] = roll_e + droll
-    x[5] = float(eq.steer_for_yaw_rate(p, s["speed"], w, x[6]))
-    return x
-
-
-def build_diagram(config: SimulationConfig):
-    """The closed loop: trajectory -> controller -> plant, with sensors
-    between plant and controller when ``config.sensors == "paper"``, and
-    loggers on state, reference, actuation and diagnostics.
-
-    Returns:
-        (diagram, handles): handles maps "trajectory", "sensors" (or None),
-        "controller", "plant" and "loggers" (a dict with keys "state",
-        "reference", "actuation", "diagnostics") to the systems.
-    """
-    builder = DiagramBuilder()
-    p = config.params
-    traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
-    plant = builder.AddNamedSystem("plant", BikebotPlant(p))
-    gyro = supervisor = None
-    # Only a supervisor hands low speeds to the gyro; elsewhere a slow bike is
-    # an error of the run, as under controller C.
-    low_speed = "idle" if config.scenario in GYRO_SCENARIOS else "raise"
-    ctl = builder.AddNamedSystem(
-        "eic_controller", EicController(p, config.gains, config.period, on_low_speed=low_speed)
-    )
-    sensors = None
-    feedback = plant.GetOutputPort("state")
-    if config.sensors == "paper":
-        sensor_cfg = config.sensor_config
-        if config.period is not None:
-            sensor_cfg = dataclasses.replace(
-                sensor_cfg, period=config.period, gps_period=max(sensor_cfg.gps_period, config.period)
-            )
-        sensors = builder.AddNamedSystem("sensors", Sensors(sensor_cfg, config.seed))
-        builder.Connect(plant.GetOutputPort("state"), sensors.GetInputPort("state"))
-        feedback = sensors.GetOutputPort("measured_state")
-    builder.Connect(feedback, ctl.GetInputPort("state"))
-    builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
-    if config.uses_gyro:
-        gyro = builder.AddNamedSystem(
-            "gyro_controller",
-            GyroBalancerController(
-                p, config.gains, config.orbit, config.switch, config.controller, config.period
-            ),
-        )
-        if config.scenario in GYRO_SCENARIOS:
-            supervisor = builder.AddNamedSystem(
-                "supervisor",
-                SwitchSupervisor(config.switch, config.period or SUPERVISOR_PERIOD, initial_mode=STATIONARY),
-            )
-            builder.Connect(feedback, supervisor.GetInputPort("state"))
-            mode_port = supervisor.GetOutputPort("mode")
-        else:
-            mode_port = builder.AddNamedSystem(
-                "mode_moving", ConstantVectorSource(np.array([float(MOVING), 0.0, 1.0]))
-            ).get_output_port()
-        builder.Connect(feedback, gyro.GetInputPort("state"))
-        builder.Connect(traj.GetOutputPort("reference"), gyro.GetInputPort("reference"))
-        builder.Connect(ctl.GetOutputPort("actuation"), gyro.GetInputPort("eic_actuation"))
-        builder.Connect(ctl.GetOutputPort("diagnostics"), gyro.GetInputPort("eic_diagnostics"))
-        builder.Connect(mode_port, gyro.GetInputPort("mode"))
-        actuation = gyro.GetOutputPort("actuation")
-    else:
-        actuation = ctl.GetOutputPort("actuation")
-    builder.Connect(actuation, plant.GetInputPort("actuation"))
-    loggers = {}
-    ports = [
-        ("state", plant.GetOutputPort("state")),
-        ("reference", traj.GetOutputPort("reference")),
-        ("actuation", actuation),
-        ("diagnostics", ctl.GetOutputPort("diagnostics")),
-    ]
-    if gyro is not None:
-        ports.append(("gyro_diagnostics", gyro.GetOutputPort("diagnostics")))
-    for name, port in ports:
-        loggers[name] = builder.AddNamedSystem(f"{name}_log", VectorLogSink(port.size(), config.log_period))
-        builder.Connect(port, loggers[name].get_input_port())
-    diagram = builder.Build()
-    diagram.set_name("bikebot_closed_loop")
-    handles = {
-        "trajectory": traj,
-        "sensors": sensors,
-        "controller": ctl,
-        "plant": plant,
-        "loggers": loggers,
-        "gyro": gyro,
-        "supervisor": supervisor,
-    }
-    return diagram, handles
 
 
 SERIES_NAMES = {
@@ -349,53 +276,7 @@ SERIES_NAMES = {
 }
 
 
-@dataclass
-class SimulationResult:
-    """Named time series and metrics of one run.
-
-    ``series[group]`` is an array (len(names), len(t)) for group in "state",
-    "reference", "actuation", "diagnostics"; :meth:`get` fetches one signal
-    by name, e.g. ``result.get("roll")`` or ``result.get("roll_e")``.
-    """
-
-    config: SimulationConfig
-    t: np.ndarray
-    series: dict
-    metrics: dict
-
-    def get(self, name: str) -> np.ndarray:
-        for group, names in SERIES_NAMES.items():
-            if name in names and group in self.series:
-                return self.series[group][names.index(name)]
-        raise KeyError(f"no series {name!r}; names are {sum(map(list, SERIES_NAMES.values()), [])}")
-
-    def position_error(self) -> np.ndarray:
-        """|r_C2 - r_d| of the true state (m)."""
-        return np.hypot(
-            self.get("x") - self.series["reference"][0], self.get("y") - self.series["reference"][1]
-        )
-
-    def save(self, out_dir) -> dict:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        paths = {"series": out / "series.npz", "json": out / "result.json"}
-        np.savez(paths["series"], t=self.t, **self.series)
-        paths["json"].write_text(
-            json.dumps({"config": self.config.to_dict(), "metrics": self.metrics}, indent=2) + "\n"
-        )
-        return paths
-
-    @classmethod
-    def load(cls, out_dir) -> SimulationResult:
-        out = Path(out_dir)
-        data = json.loads((out / "result.json").read_text())
-        with np.load(out / "series.npz") as z:
-            series = {k: z[k] for k in SERIES_NAMES if k in z}
-            t = z["t"]
-        return cls(SimulationConfig.from_dict(data["config"]), t, series, data["metrics"])
-
-
-def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float) -> dict:
+def _metrics(result, cause: str, end_time: float, wall: float) -> dict:
     cfg = result.config
     t = result.t
     mask = t >= cfg.transient
@@ -427,7 +308,7 @@ def _metrics(result: SimulationResult, cause: str, end_time: float, wall: float)
     }
 
 
-def _gyro_metrics(result: SimulationResult, cause: str) -> dict:
+def _gyro_metrics(result, cause: str) -> dict:
     """Switches (from the logged mode), pivot extremes, and the roll
     amplitude and the mean |E - E_d| / E_d over the last 10 s of the last
     stationary phase (None when that phase is shorter or ends in a fall), and
@@ -490,70 +371,3 @@ def _gyro_metrics(result: SimulationResult, cause: str) -> dict:
             else []
         ),
     }
-
-
-def simulate(config: SimulationConfig) -> SimulationResult:
-    """Run the closed loop of ``config`` for ``config.duration``.
-
-    The run ends early, with the time and the cause in the metrics
-    (``end_cause``), when the state becomes non-finite, when |roll| passes
-    ``params.roll_fall`` ("fell"), when the controller raises an EicError
-    (speed below its minimum, no balance equilibrium), or when the integrator
-    gives up. The same config (and seed) gives bit-identical results.
-
-    Metrics (after ``config.transient``): position_error_mean_m, _std_m,
-    _max_m (true |r_C2 - r_d|), roll_error_max_deg and _mean_deg (roll
-    against phi_b^e), steer_max_deg, saturated_fraction, fell, end_cause,
-    completed, sim_time_s, wall_time_s, real_time_factor.
-    """
-    diagram, h = build_diagram(config)
-    if config.scenario in GYRO_SCENARIOS:
-        for problem in h["gyro"].law.orbit_problems:
-            warnings.warn(f"stationary orbital balance: {problem}", stacklevel=2)
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    plant = h["plant"]
-    x0 = initial_state(config)
-    plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
-    if h["sensors"] is not None:
-        h["sensors"].set_initial_measurement(h["sensors"].GetMyMutableContextFromRoot(context), x0)
-    integrator = simulator.get_mutable_integrator()
-    integrator.set_target_accuracy(1e-6)
-    if config.period is not None:
-        integrator.set_maximum_step_size(config.period)
-    roll_i, p = STATE_NAMES.index("roll"), config.params
-    outcome = {"cause": "duration reached"}
-
-    def monitor(root_context):
-        x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
-        if not np.all(np.isfinite(x)):
-            outcome["cause"] = "non-finite state"
-        elif abs(x[roll_i]) > p.roll_fall:
-            outcome["cause"] = "fell"
-        else:
-            return EventStatus.Succeeded()
-        return EventStatus.ReachedTermination(diagram, outcome["cause"])
-
-    simulator.set_monitor(monitor)
-    wall = time.perf_counter()
-    try:
-        simulator.Initialize()
-        simulator.AdvanceTo(config.run_duration)
-    except EicError as err:
-        outcome["cause"] = f"controller: {err}"
-    except NonFiniteError as err:
-        outcome["cause"] = f"non-finite state: {err}"
-    except RuntimeError as err:
-        outcome["cause"] = f"integrator: {str(err).splitlines()[0]}"
-    wall = time.perf_counter() - wall
-    series = {}
-    t = None
-    for name, logger in h["loggers"].items():
-        log = logger.FindLog(context)
-        series[name] = log.data().copy()
-        t = log.sample_times().copy() if t is None else t
-    n = min(len(t), *(s.shape[1] for s in series.values()))
-    series = {k: v[:, :n] for k, v in series.items()}
-    result = SimulationResult(config, t[:n], series, {})
-    result.metrics = _metrics(result, outcome["cause"], float(context.get_time()), wall)
-    return result

@@ -16,10 +16,12 @@ from pydrake.math import RigidTransform
 
 from bikebot_drake import animation as an
 from bikebot_drake.cli import main
+from bikebot_drake.loop import run as loop
+from bikebot_drake.loop.run import Result
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import STATE_NAMES
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.simulation import SimulationConfig, SimulationResult, simulate
+from bikebot_drake.simulation import SimulationConfig
 
 P = BikebotParams()
 G = an.BikeGeometry()
@@ -39,7 +41,7 @@ def _world(poses, *nodes):
 
 @pytest.fixture(scope="module")
 def run():
-    return simulate(SimulationConfig(scenario="circle", radius=4.0, duration=2.0, transient=0.0))
+    return loop.run(config=SimulationConfig(scenario="circle", radius=4.0, duration=2.0, transient=0.0))
 
 
 @pytest.mark.parametrize("yaw, roll", [(0.0, 0.0), (0.7, 0.25), (-2.0, -0.4)])
@@ -108,13 +110,13 @@ def test_network_references_finds_remote_tags():
 def test_bad_animation_requests_raise(run):
     with pytest.raises(ValueError, match="fps must be > 0"):
         an.animate(run, fps=0.0)
-    bad = SimulationResult(run.config, run.t, {**run.series, "state": run.series["state"][:, :0]}, {})
+    bad = Result(run.config, run.t, {**run.series, "state": run.series["state"][:, :0]}, run.names, {})
     with pytest.raises(ValueError, match="state series of shape"):
         an.animate(bad)
     nan = run.series["state"].copy()
     nan[6, -1] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
-        an.animate(SimulationResult(run.config, run.t, {**run.series, "state": nan}, {}))
+        an.animate(Result(run.config, run.t, {**run.series, "state": nan}, run.names, {}))
     with pytest.raises(ValueError, match="BikeGeometry.wheel_radius must be a finite number > 0 m"):
         an.BikeGeometry(wheel_radius=-0.3)
 
@@ -225,7 +227,7 @@ def test_cli_simulates_with_simulate_options_then_animates(tmp_path):
     out = tmp_path / "clip.html"
     argv = ["animate", "--scenario", "line", "--duration", "1.5", "--speed", "1.5", "--transient", "0"]
     assert main([*argv, "--fps", "10", "--out", str(out)]) == 0
-    saved = SimulationResult.load(tmp_path / "clip_data")
+    saved = Result.load(tmp_path / "clip_data")
     assert (saved.config.scenario, saved.config.duration, saved.config.speed) == ("line", 1.5, 1.5)
     assert out.stat().st_size > 100_000
     assert main(["animate", "--scenario", "line", "--fps", "0", "--out", str(out)]) == 2

@@ -32,9 +32,11 @@ from bikebot_drake.controllers.eic_laws import (
     eic_control,
     solve_bem,
 )
+from bikebot_drake.loop.run import run
 from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import BikebotPlant
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.simulation import SimulationConfig, simulate
+from bikebot_drake.simulation import SimulationConfig
 
 P = BikebotParams()
 TOL = BEM_RELATIVE_TOLERANCE * P.m_b * P.g * P.h_b
@@ -244,7 +246,7 @@ def test_bad_controller_arguments_raise():
 
 @pytest.fixture(scope="module")
 def circle_continuous():
-    return simulate(SimulationConfig(scenario="circle", radius=6.0, speed=2.1, duration=30.0, period=None))
+    return run(config=SimulationConfig(scenario="circle", radius=6.0, speed=2.1, duration=30.0, period=None))
 
 
 def test_circle_roll_settles_on_the_bem_and_error_below_1_cm(circle_continuous):
@@ -279,7 +281,6 @@ def test_directional_derivatives_are_derivatives_along_the_nominal_flow():
     from pydrake.systems.framework import LeafSystem
     from pydrake.systems.primitives import VectorLogSink
 
-    from bikebot_drake.simulation import initial_state
     from bikebot_drake.trajectories import TrajectorySource
 
     cfg = SimulationConfig(
@@ -312,7 +313,7 @@ def test_directional_derivatives_are_derivatives_along_the_nominal_flow():
     d = b.Build()
     sim = Simulator(d)
     sim.get_mutable_integrator().set_target_accuracy(1e-10)
-    x0 = initial_state(cfg)
+    x0 = cfg.initial_state()
     x0[7] = 0.0
     plant.GetMyMutableContextFromRoot(sim.get_mutable_context()).SetContinuousState(x0)
     sim.AdvanceTo(1.0)  # the roll is unbalanced, but the planar motion is nominal
@@ -330,34 +331,39 @@ def test_directional_derivatives_are_derivatives_along_the_nominal_flow():
 
 def test_same_seed_same_result_bit_for_bit_and_seeds_differ():
     cfg = SimulationConfig(scenario="line", duration=3.0, sensors="paper", seed=3)
-    a, b = simulate(cfg), simulate(cfg)
+    a, b = run(config=cfg), run(config=cfg)
     for k in a.series:
         np.testing.assert_array_equal(a.series[k], b.series[k])
-    c = simulate(cfg.replace(seed=4))
+    c = run(config=cfg.replace(seed=4))
     assert not np.array_equal(a.series["state"], c.series["state"])
 
 
 def test_fall_and_nan_end_the_run_in_bounded_time(monkeypatch):
-    r = simulate(SimulationConfig(scenario="line", duration=20.0, gains=EicGains.paper()))
+    r = run(config=SimulationConfig(scenario="line", duration=20.0, gains=EicGains.paper()))
     assert r.metrics["fell"] and r.metrics["sim_time_s"] < 5.0
-    import bikebot_drake.simulation as sim
+    # A NaN start is refused where it is given, naming the field.
+    x0 = SimulationConfig(scenario="line").initial_state()
+    x0[7] = math.nan
+    with pytest.raises(ValueError, match=r"BikebotPlant\.initial_state must be 9 finite numbers"):
+        BikebotPlant(P, x0)
+    # A NaN that appears in the dynamics mid-run ends the run at once.
+    import bikebot_drake.plant.equations as eq_module
 
-    real = sim.initial_state
+    real = eq_module.plant_dynamics
 
-    def nan_start(cfg):
-        x = real(cfg)
-        x[7] = math.nan
-        return x
+    def nan_after_a_metre(p, x, u):
+        xdot = real(p, x, u)
+        return np.where(x[0] > 1.0, np.nan, xdot) if np.ndim(x[0]) == 0 else xdot
 
-    monkeypatch.setattr(sim, "initial_state", nan_start)
-    r = simulate(SimulationConfig(scenario="line", duration=20.0))
-    assert not r.metrics["completed"] and r.metrics["sim_time_s"] < 0.1
+    monkeypatch.setattr(eq_module, "plant_dynamics", nan_after_a_metre)
+    r = run(config=SimulationConfig(scenario="line", duration=20.0, start_offset=0.0, perturbation=0.0))
+    assert not r.metrics["completed"] and r.metrics["sim_time_s"] < 1.5
     assert r.metrics["end_cause"].startswith(("non-finite state", "controller:"))
 
 
 def test_saturation_is_reported():
-    r = simulate(
-        SimulationConfig(
+    r = run(
+        config=SimulationConfig(
             scenario="line",
             duration=3.0,
             start_offset=1.0,
@@ -370,7 +376,7 @@ def test_saturation_is_reported():
 
 
 def test_config_and_result_round_trip(tmp_path):
-    from bikebot_drake.simulation import SimulationResult
+    from bikebot_drake.loop.run import Result
 
     cfg = SimulationConfig(
         scenario="line",
@@ -383,9 +389,9 @@ def test_config_and_result_round_trip(tmp_path):
     assert SimulationConfig.from_json(cfg.to_json()) == cfg
     with pytest.raises(ValueError, match="SimulationConfig has no field 'colour'"):
         SimulationConfig.from_dict({"colour": "red"})
-    r = simulate(cfg)
+    r = run(config=cfg)
     r.save(tmp_path)
-    back = SimulationResult.load(tmp_path)
+    back = Result.load(tmp_path)
     assert back.config == cfg and back.metrics == r.metrics
     np.testing.assert_array_equal(back.get("roll"), r.get("roll"))
     with pytest.raises(KeyError, match="no series 'rol'"):

@@ -10,8 +10,9 @@ import pytest
 from bikebot_drake.controllers.gyro import limit_pivot_rate
 from bikebot_drake.controllers.gyro_laws import OrbitGains
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, TRANSITION, SwitchConfig, next_mode
+from bikebot_drake.loop.run import run
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.simulation import SimulationConfig, simulate
+from bikebot_drake.simulation import SimulationConfig
 from bikebot_drake.trajectories import SpeedProfileLine
 
 P = BikebotParams()
@@ -68,7 +69,7 @@ def test_limit_pivot_rate():
 
 @pytest.fixture(scope="module")
 def switching_feasible():
-    return simulate(SimulationConfig(scenario="switching", speed=2.0, params=P2))
+    return run(config=SimulationConfig(scenario="switching", speed=2.0, params=P2))
 
 
 def test_switching_goes_stationary_moving_stationary_within_limits(switching_feasible):
@@ -107,7 +108,7 @@ def test_stationary_loop_reaches_a_feasible_orbit(params, amplitude_deg, roll0_d
         orbit=OrbitGains(amplitude=math.radians(amplitude_deg)),
         period=period,
     )
-    r = simulate(cfg)
+    r = run(config=cfg)
     m = r.metrics
     assert m["completed"] and m["pivot_limits_respected"] and m["orbit_problems"] == []
     late = r.t >= 10.0
@@ -130,7 +131,7 @@ def test_predicting_the_hold_lag_removes_the_energy_offset(monkeypatch):
             _init(self, *a, predict_lag=_predict, **k)
 
         monkeypatch.setattr(gyro_module.GyroLaw, "__init__", patched)
-        r = simulate(SimulationConfig(scenario="stationary", duration=25.0, params=P2))
+        r = run(config=SimulationConfig(scenario="stationary", duration=25.0, params=P2))
         monkeypatch.undo()
         late = r.t >= 10.0
         E, E_d = r.get("energy")[late], r.get("energy_target")[late]
@@ -145,7 +146,7 @@ def test_unit_gains_do_not_reach_the_orbit_and_the_run_says_why():
         scenario="stationary", duration=20.0, params=P2, orbit=OrbitGains(kappa_1=1.0, kappa_2=1.0)
     )
     with pytest.warns(UserWarning, match="centering rate"):
-        r = simulate(cfg)
+        r = run(config=cfg)
     assert r.metrics["orbit_energy_error"] > 0.3
     assert any("centering rate" in p for p in r.metrics["orbit_problems"])
 
@@ -153,14 +154,14 @@ def test_unit_gains_do_not_reach_the_orbit_and_the_run_says_why():
 def test_table_1_flywheel_cannot_hold_the_release_at_minus_1_2_deg():
     # -1.2 deg is beyond the 1.06 deg orbit Table 1's flywheel can hold (docs/gyro.md).
     with pytest.warns(UserWarning, match="beyond what this flywheel"):
-        r = simulate(SimulationConfig(scenario="stationary", duration=10.0))
+        r = run(config=SimulationConfig(scenario="stationary", duration=10.0))
     assert r.metrics["fell"] and r.metrics["sim_time_s"] < 5.0
     assert r.metrics["pivot_limits_respected"]
 
 
 def test_cbar_tracks_like_c_and_keeps_lemma_1_where_the_pivot_follows_its_command():
     base = SimulationConfig(scenario="circle", radius=4.0, speed=2.6, duration=20.0)
-    c, cbar = simulate(base), simulate(base.replace(controller="Cbar"))
+    c, cbar = run(config=base), run(config=base.replace(controller="Cbar"))
     assert c.metrics["completed"] and cbar.metrics["completed"]
     assert cbar.metrics["pivot_limits_respected"] and np.abs(cbar.get("pivot")).max() > 0  # the gyro acts
     d0, db = cbar.get("d_0"), cbar.get("d_bar_0")
@@ -217,9 +218,9 @@ def test_below_v1_the_moving_mode_hands_back_even_unarmed():
 
 
 def test_cbar_tracking_logs_no_phantom_switch_and_keeps_low_speed_an_error():
-    r = simulate(SimulationConfig(scenario="line", controller="Cbar", duration=2.0, transient=0.5))
+    r = run(config=SimulationConfig(scenario="line", controller="Cbar", duration=2.0, transient=0.5))
     assert r.metrics["switches"] == [] and np.all(r.get("mode") == MOVING)
-    from bikebot_drake.simulation import build_diagram
+    from bikebot_drake.loop.build import build_diagram
 
     _, h = build_diagram(SimulationConfig(scenario="line", controller="Cbar"))
     assert h["controller"].law.on_low_speed == "raise"
@@ -269,13 +270,13 @@ def test_the_pivot_takes_one_acceleration_limited_step_at_the_start():
     # rest by at most gamma_w^max * period.
     from pydrake.systems.analysis import Simulator
 
-    from bikebot_drake.simulation import build_diagram, initial_state
+    from bikebot_drake.loop.build import build_diagram
 
     cfg = SimulationConfig(scenario="stationary", duration=1.0, params=P2)
     diagram, h = build_diagram(cfg)
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
-    h["plant"].GetMyMutableContextFromRoot(ctx).SetContinuousState(initial_state(cfg))
+    h["plant"].GetMyMutableContextFromRoot(ctx).SetContinuousState(cfg.initial_state())
     sim.AdvanceTo(0.005)
     gyro = h["gyro"]
     u_w = gyro.GetOutputPort("actuation").Eval(gyro.GetMyContextFromRoot(ctx))[2]

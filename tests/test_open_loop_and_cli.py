@@ -10,26 +10,27 @@ from pathlib import Path
 import pytest
 
 from bikebot_drake.cli import main
+from bikebot_drake.loop.run import run
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.scenarios.open_loop import OpenLoopConfig, roll_eigenvalue, simulate_open_loop
+from bikebot_drake.scenarios.open_loop import OpenLoopConfig, roll_eigenvalue
 
 
 @pytest.mark.parametrize("roll0_deg", [1.0, -2.0, 0.5])
 def test_released_bike_falls_like_an_inverted_pendulum(roll0_deg):
-    r = simulate_open_loop(OpenLoopConfig(roll0=math.radians(roll0_deg)))
+    r = run(config=OpenLoopConfig(roll0=math.radians(roll0_deg)))
     m = r.metrics
     assert m["fell"]
     # sin(phi) < phi: the nonlinear bike falls a little later than its linearization,
     # within a few percent for a 30 deg fall angle.
     assert m["predicted_fall_time_s"] <= m["fall_time_s"] <= 1.03 * m["predicted_fall_time_s"]
-    assert math.copysign(1, r.series("roll")[-1]) == math.copysign(1, roll0_deg)
-    assert abs(r.series("roll")).max() < BikebotParams().roll_fall + 0.01
+    assert math.copysign(1, r.get("roll")[-1]) == math.copysign(1, roll0_deg)
+    assert abs(r.get("roll")).max() < BikebotParams().roll_fall + 0.01
 
 
 def test_upright_release_does_not_fall():
-    r = simulate_open_loop(OpenLoopConfig(roll0=0.0, duration=2.0))
+    r = run(config=OpenLoopConfig(roll0=0.0, duration=2.0))
     assert not r.metrics["fell"] and r.metrics["sim_time_s"] == pytest.approx(2.0)
-    assert abs(r.series("roll")).max() == 0.0
+    assert abs(r.get("roll")).max() == 0.0
 
 
 def test_roll_eigenvalue_follows_parameters():

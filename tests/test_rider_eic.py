@@ -7,6 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bikebot_drake.controllers.eic_laws import EicGains
+from bikebot_drake.loop.run import run
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.rider import equations as req
@@ -20,7 +21,7 @@ from bikebot_drake.rider.eic import (
     rider_eic_control,
     solve_bem,
 )
-from bikebot_drake.rider.scenarios import RiderConfig, initial_state, simulate_rider
+from bikebot_drake.rider.scenarios import RiderConfig
 from bikebot_drake.rider.trunk import TrunkTorqueSeries
 
 P = BikebotParams()
@@ -122,7 +123,7 @@ def test_directional_derivatives_vanish_on_a_steady_turn_and_converge_with_the_s
     c = RiderConfig(radius=6.0, speed=2.1, start_offset=0.0)
     ref = c.trajectory().reference_vector(1.0)
     traj = c.trajectory()
-    x = initial_state(c)
+    x = c.initial_state()
     # on the reference at t = 1 s, in the steady turn: q_e constant along N_ext
     s = traj.initial_state(1.0)
     x[0], x[1], x[2] = s["x"], s["y"], s["yaw"]
@@ -148,7 +149,7 @@ def test_directional_derivatives_vanish_on_a_steady_turn_and_converge_with_the_s
 def test_controller_law_bad_input(kwargs, match):
     c = RiderConfig(radius=6.0, speed=2.1)
     with pytest.raises(ValueError if "one of" in match else Exception, match=match):
-        rider_eic_control(P, EicGains(), initial_state(c), c.trajectory().reference_vector(0.0), **kwargs)
+        rider_eic_control(P, EicGains(), c.initial_state(), c.trajectory().reference_vector(0.0), **kwargs)
 
 
 def test_controller_refuses_a_heavy_rider_and_a_bad_mode():
@@ -171,7 +172,7 @@ def test_closed_loop_on_the_eight_keeps_both_angles_near_their_bem(trunk, tmp_pa
     c = RiderConfig(
         radius=6.0, speed=2.1, duration=3.0, trunk=trunk, series_csv=csv, start_offset=0.1, transient=1.5
     )
-    r = simulate_rider(c)
+    r = run(config=c)
     m = r.metrics
     assert m["completed"], m["end_cause"]
     # A replayed torque moves the BEM, whose flow derivatives hold tau_h fixed, so the

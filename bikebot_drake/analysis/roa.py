@@ -405,8 +405,8 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
     from pydrake.systems.framework import EventStatus
 
     from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicError
+    from bikebot_drake.loop.build import build_diagram
     from bikebot_drake.plant.bikebot import NonFiniteError
-    from bikebot_drake.simulation import build_diagram
 
     p = cfg.params
     sim_cfg = drake_config(cfg)

@@ -101,11 +101,11 @@ def BikebotPlant_(T):
             params: :class:`BikebotParams` (Table 1 by default).
         """
 
-        def _construct(self, params: BikebotParams | None = None, converter=None):
-            PlantSystem_[T]._construct(self, RiderlessModel(params), converter=converter)
+        def _construct(self, params: BikebotParams | None = None, initial_state=None, converter=None):
+            PlantSystem_[T]._construct(self, RiderlessModel(params), initial_state, converter=converter)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
+            Impl._construct(self, other.params, other.initial_state, converter=converter)
 
     return Impl
 

@@ -16,7 +16,7 @@ A new plant is one module: a Model subclass, and a one-line thin
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake._math import errstate_for
@@ -109,15 +109,23 @@ def PlantSystem_(T):
         feedthrough) and, when the model has any, "derived" (functions of
         the state alone). In float, a non-finite state or input raises
         :class:`NonFiniteError` naming the entries.
+
+        Args:
+            model: the Model.
+            initial_state: the default state (zeros if None), so a default
+                context starts the scenario without further setup.
         """
 
-        def _construct(self, model: Model, converter=None):
+        def _construct(self, model: Model, initial_state=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(model, Model):
                 raise TypeError(f"PlantSystem(model) needs a Model, got {type(model).__name__}")
-            self.model = model
-            self.params = model.params
-            index = self.DeclareContinuousState(len(model.state_names))
+            n = len(model.state_names)
+            x0 = np.zeros(n) if initial_state is None else np.asarray(initial_state, float).reshape(-1)
+            if x0.shape != (n,) or not np.all(np.isfinite(x0)):
+                raise ValueError(f"{model.system_name}.initial_state must be {n} finite numbers, got {x0!r}")
+            self.model, self.params, self.initial_state = model, model.params, x0
+            index = self.DeclareContinuousState(BasicVector_[T](x0))
             self._in = [self.DeclareVectorInputPort(n, len(v)) for n, v in model.inputs.items()]
             self.DeclareStateOutputPort("state", index)
             if model.derived_names:
@@ -129,7 +137,7 @@ def PlantSystem_(T):
                 )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.model, converter=converter)
+            Impl._construct(self, other.model, other.initial_state, converter=converter)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()

@@ -62,11 +62,11 @@ def BikebotRiderPlant_(T):
         """:class:`RiderModel` as a Drake system (:class:`PlantSystem_`):
         input ports "actuation" and "trunk_torque", output port "state"."""
 
-        def _construct(self, params: BikebotParams | None = None, converter=None):
-            PlantSystem_[T]._construct(self, RiderModel(params), converter=converter)
+        def _construct(self, params: BikebotParams | None = None, initial_state=None, converter=None):
+            PlantSystem_[T]._construct(self, RiderModel(params), initial_state, converter=converter)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, converter=converter)
+            Impl._construct(self, other.params, other.initial_state, converter=converter)
 
     return Impl
 

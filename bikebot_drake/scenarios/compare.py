@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bikebot_drake.simulation import SimulationConfig, simulate
+from bikebot_drake.loop.run import run
+from bikebot_drake.simulation import SimulationConfig
 
 CASES = (("line", 6.0), ("circle", 6.0), ("circle", 4.0))
 
@@ -45,7 +46,7 @@ def compare_c_cbar(
         }
         results = {}
         for name in ("C", "Cbar"):
-            r = results[name] = simulate(cfg.replace(controller=name))
+            r = results[name] = run(config=cfg.replace(controller=name))
             mask = r.t >= cfg.transient
             e = r.position_error()
             row[name] = {

@@ -13,17 +13,14 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
+from bikebot_drake.loop.integrator import IntegratorConfig
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.plant import STATE_NAMES, BikebotPlant
+from bikebot_drake.plant import STATE_NAMES
 from bikebot_drake.plant import equations as eq
 
 
@@ -38,6 +35,9 @@ class OpenLoopConfig:
         actuation: constant (jerk m/s^3, steer_rate rad/s, pivot_rate rad/s).
         duration: s, > 0; the run also ends when |roll| passes params.roll_fall.
         params: physical parameters.
+        log_period: s, sampling of the logged state.
+        integrator: IntegratorConfig (tighter than the closed loops' by
+            default: the fall time is compared with its prediction).
     """
 
     roll0: float = math.radians(1.0)
@@ -46,6 +46,11 @@ class OpenLoopConfig:
     actuation: tuple = (0.0, 0.0, 0.0)
     duration: float = 3.0
     params: BikebotParams = field(default_factory=BikebotParams)
+    log_period: float = 0.005
+    integrator: IntegratorConfig = field(default_factory=lambda: IntegratorConfig(accuracy=1e-8))
+
+    #: No controller: nothing is sampled.
+    period = None
 
     def __post_init__(self):
         for name in ("roll0", "speed0", "steer0", "duration"):
@@ -63,19 +68,43 @@ class OpenLoopConfig:
             )
         if len(self.actuation) != 3 or not all(math.isfinite(a) for a in self.actuation):
             raise ValueError(f"OpenLoopConfig.actuation must be 3 finite numbers, got {self.actuation!r}")
+        if not (math.isfinite(self.log_period) and self.log_period > 0):
+            raise ValueError(f"OpenLoopConfig.log_period must be > 0 s, got {self.log_period!r}")
 
+    @property
+    def run_duration(self) -> float:
+        return self.duration
 
-@dataclass
-class OpenLoopResult:
-    """Time series (t in s; state rows named by STATE_NAMES) and metrics."""
+    def initial_state(self) -> np.ndarray:
+        x0 = np.zeros(len(STATE_NAMES))
+        x0[STATE_NAMES.index("roll")] = self.roll0
+        x0[STATE_NAMES.index("speed")] = self.speed0
+        x0[STATE_NAMES.index("steer")] = self.steer0
+        return x0
 
-    config: OpenLoopConfig
-    t: np.ndarray
-    state: np.ndarray
-    metrics: dict
+    def warnings(self) -> list[str]:
+        return []
 
-    def series(self, name: str) -> np.ndarray:
-        return self.state[STATE_NAMES.index(name)]
+    def series_names(self) -> dict:
+        return {"state": STATE_NAMES}
+
+    def metrics(self, result, cause: str, end_time: float, wall: float) -> dict:
+        return _metrics(result, cause, end_time, wall)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["params"] = self.params.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> OpenLoopConfig:
+        d = dict(d)
+        if "params" in d:
+            d["params"] = BikebotParams.from_dict(d["params"])
+        if "integrator" in d:
+            d["integrator"] = IntegratorConfig(**d["integrator"])
+        d["actuation"] = tuple(d.get("actuation", (0.0, 0.0, 0.0)))
+        return cls(**d)
 
 
 def roll_eigenvalue(p: BikebotParams) -> float:
@@ -84,74 +113,29 @@ def roll_eigenvalue(p: BikebotParams) -> float:
     return math.sqrt(p.m_b * p.g * p.h_b / eq.roll_inertia(p, 0.0))
 
 
-def simulate_open_loop(
-    config: OpenLoopConfig = OpenLoopConfig(), *, sample_period: float = 0.005
-) -> OpenLoopResult:
-    """Release the bike and let it fall.
-
-    Returns:
-        OpenLoopResult with metrics: fell (bool), fall_time_s (time |roll|
-        reached roll_fall, or None), predicted_fall_time_s (linearised:
-        acosh(roll_fall / roll0) / lambda, for a release from rest at
-        standstill), roll_eigenvalue_per_s, sim_time_s, wall_time_s.
-    """
+def _metrics(result, cause: str, end_time: float, wall: float) -> dict:
+    """fell (bool), fall_time_s (time |roll| passed roll_fall, or None),
+    predicted_fall_time_s (linearised: acosh(roll_fall / roll0) / lambda, for
+    a release from rest at standstill), roll_eigenvalue_per_s, sim_time_s,
+    wall_time_s."""
+    config = result.config
     p = config.params
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("plant", BikebotPlant(p))
-    source = builder.AddNamedSystem("actuation", ConstantVectorSource(np.array(config.actuation, float)))
-    builder.Connect(source.get_output_port(), plant.get_input_port(0))
-    logger = builder.AddNamedSystem("state_log", VectorLogSink(len(STATE_NAMES), sample_period))
-    builder.Connect(plant.get_output_port(0), logger.get_input_port())
-    diagram = builder.Build()
-
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    x0 = np.zeros(len(STATE_NAMES))
-    x0[STATE_NAMES.index("roll")] = config.roll0
-    x0[STATE_NAMES.index("speed")] = config.speed0
-    x0[STATE_NAMES.index("steer")] = config.steer0
-    plant.GetMyMutableContextFromRoot(context).SetContinuousState(x0)
-    integrator = simulator.get_mutable_integrator()
-    integrator.set_target_accuracy(1e-8)
-
-    roll_i = STATE_NAMES.index("roll")
-    outcome = {"fall_time_s": None, "cause": None}
-
-    def monitor(root_context):
-        x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
-        if not np.all(np.isfinite(x)):
-            outcome["cause"] = "non-finite state"
-        elif abs(x[roll_i]) >= p.roll_fall:
-            outcome["cause"] = "fell"
-        else:
-            return EventStatus.Succeeded()
-        outcome["fall_time_s"] = root_context.get_time()
-        return EventStatus.ReachedTermination(diagram, outcome["cause"])
-
-    simulator.set_monitor(monitor)
-    wall = time.perf_counter()
-    simulator.AdvanceTo(config.duration)
-    wall = time.perf_counter() - wall
-    log = logger.FindLog(context)
     lam = roll_eigenvalue(p)
     predicted = None
     if config.speed0 == 0 and config.roll0 != 0 and not any(config.actuation):
         predicted = math.acosh(p.roll_fall / abs(config.roll0)) / lam
-    metrics = {
-        "fell": outcome["cause"] == "fell",
-        "end_cause": outcome["cause"] or "duration reached",
-        "fall_time_s": outcome["fall_time_s"],
+    return {
+        "fell": cause == "fell",
+        "end_cause": cause,
+        "fall_time_s": end_time if cause == "fell" else None,
         "predicted_fall_time_s": predicted,
         "roll_eigenvalue_per_s": lam,
-        "sim_time_s": float(context.get_time()),
+        "sim_time_s": end_time,
         "wall_time_s": wall,
     }
-    return OpenLoopResult(
-        config=config, t=log.sample_times().copy(), state=log.data().copy(), metrics=metrics
-    )
 
 
-def save_open_loop(result: OpenLoopResult, out_dir) -> dict:
+def save_open_loop(result, out_dir) -> dict:
     """Write series (npz), metrics and config (JSON) and the figure (PNG,
     PDF, SVG) to ``out_dir``; return the paths written."""
     from bikebot_drake.plotting import plot_open_loop
@@ -159,9 +143,8 @@ def save_open_loop(result: OpenLoopResult, out_dir) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"series": out / "open_loop_fall.npz", "json": out / "open_loop_fall.json"}
-    np.savez(paths["series"], t=result.t, state=result.state, state_names=np.array(STATE_NAMES))
-    cfg = asdict(result.config)
-    cfg["params"] = result.config.params.to_dict()
+    np.savez(paths["series"], t=result.t, state=result.series["state"], state_names=np.array(STATE_NAMES))
+    cfg = result.config.to_dict()
     paths["json"].write_text(json.dumps({"config": cfg, "metrics": result.metrics}, indent=2) + "\n")
     fig = plot_open_loop(result)
     for ext in ("png", "pdf", "svg"):

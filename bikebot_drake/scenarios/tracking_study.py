@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from bikebot_drake._io import read_json_or_none, write_atomic
-from bikebot_drake.simulation import SimulationConfig, simulate
+from bikebot_drake.loop.run import run
+from bikebot_drake.simulation import SimulationConfig
 
 SHAPES = (("line", None), ("circle", 4.0), ("circle", 6.0), ("figure8", 4.0), ("figure8", 6.0))
 SPEEDS = (1.7, 2.1, 2.6)
@@ -65,7 +66,7 @@ def study_configs(
 
 def _run_one(cfg_dict: dict) -> dict:
     cfg = SimulationConfig.from_dict(cfg_dict)
-    result = simulate(cfg)
+    result = run(config=cfg)
     return {"key": run_key(cfg), "config": cfg.to_dict(), "metrics": result.metrics}
 
 

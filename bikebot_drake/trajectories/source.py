@@ -14,8 +14,8 @@ from bikebot_drake.trajectories.library import Trajectory
 #: Output "reference" of TrajectorySource: X_d, Y_d (m) and their first four
 #: time derivatives (m/s, m/s^2, m/s^3, m/s^4), order-major.
 REFERENCE_NAMES = (
-    "x",
-    "y",
+    "x_d",
+    "y_d",
     "x_d1",
     "y_d1",
     "x_d2",

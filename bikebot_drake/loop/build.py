@@ -1,0 +1,180 @@
+"""build_diagram(config): the Diagram of any scenario config, composed once.
+
+Closed loops (riderless and rider): TrajectorySource -> [Sensors] ->
+controllers -> plant, the plant's state fed back; open loop: a constant
+actuation -> plant. Loggers on every named signal. The plant is built with
+the scenario's initial state (and the sensors with its measurement), so
+``Simulator(diagram).AdvanceTo(t)`` runs the scenario as configured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+
+from bikebot_drake.controllers.eic import EicController
+from bikebot_drake.controllers.gyro import GyroBalancerController
+from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, SwitchSupervisor
+from bikebot_drake.plant import BikebotPlant
+from bikebot_drake.rider.eic import RiderEicController
+from bikebot_drake.rider.plant import BikebotRiderPlant
+from bikebot_drake.rider.scenarios import RiderConfig
+from bikebot_drake.rider.trunk import TrunkTorqueDriver, TrunkTorqueSeries
+from bikebot_drake.scenarios.open_loop import OpenLoopConfig
+from bikebot_drake.sensors import Sensors
+from bikebot_drake.simulation import GYRO_SCENARIOS, SUPERVISOR_PERIOD, SimulationConfig
+from bikebot_drake.trajectories import TrajectorySource
+
+
+def _log(builder, ports: dict, period: float) -> dict:
+    loggers = {}
+    for name, port in ports.items():
+        loggers[name] = builder.AddNamedSystem(f"{name}_log", VectorLogSink(port.size(), period))
+        builder.Connect(port, loggers[name].get_input_port())
+    return loggers
+
+
+def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
+    p = config.params
+    x0 = config.initial_state()
+    traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
+    plant = builder.AddNamedSystem("plant", BikebotPlant(p, x0))
+    gyro = supervisor = sensors = None
+    # Only a supervisor hands low speeds to the gyro; elsewhere a slow bike is
+    # an error of the run, as under controller C.
+    low_speed = "idle" if config.scenario in GYRO_SCENARIOS else "raise"
+    ctl = builder.AddNamedSystem(
+        "eic_controller", EicController(p, config.gains, config.period, on_low_speed=low_speed)
+    )
+    feedback = plant.GetOutputPort("state")
+    if config.sensors == "paper":
+        sensor_cfg = config.sensor_config
+        if config.period is not None:
+            sensor_cfg = dataclasses.replace(
+                sensor_cfg, period=config.period, gps_period=max(sensor_cfg.gps_period, config.period)
+            )
+        sensors = builder.AddNamedSystem("sensors", Sensors(sensor_cfg, config.seed, x0))
+        builder.Connect(plant.GetOutputPort("state"), sensors.GetInputPort("state"))
+        feedback = sensors.GetOutputPort("measured_state")
+    builder.Connect(feedback, ctl.GetInputPort("state"))
+    builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
+    actuation = ctl.GetOutputPort("actuation")
+    if config.uses_gyro:
+        gyro = builder.AddNamedSystem(
+            "gyro_controller",
+            GyroBalancerController(
+                p, config.gains, config.orbit, config.switch, config.controller, config.period
+            ),
+        )
+        if config.scenario in GYRO_SCENARIOS:
+            supervisor = builder.AddNamedSystem(
+                "supervisor",
+                SwitchSupervisor(config.switch, config.period or SUPERVISOR_PERIOD, initial_mode=STATIONARY),
+            )
+            builder.Connect(feedback, supervisor.GetInputPort("state"))
+            mode_port = supervisor.GetOutputPort("mode")
+        else:
+            mode_port = builder.AddNamedSystem(
+                "mode_moving", ConstantVectorSource(np.array([float(MOVING), 0.0, 1.0]))
+            ).get_output_port()
+        builder.Connect(feedback, gyro.GetInputPort("state"))
+        builder.Connect(traj.GetOutputPort("reference"), gyro.GetInputPort("reference"))
+        builder.Connect(ctl.GetOutputPort("actuation"), gyro.GetInputPort("eic_actuation"))
+        builder.Connect(ctl.GetOutputPort("diagnostics"), gyro.GetInputPort("eic_diagnostics"))
+        builder.Connect(mode_port, gyro.GetInputPort("mode"))
+        actuation = gyro.GetOutputPort("actuation")
+    builder.Connect(actuation, plant.GetInputPort("actuation"))
+    ports = {
+        "state": plant.GetOutputPort("state"),
+        "reference": traj.GetOutputPort("reference"),
+        "actuation": actuation,
+        "diagnostics": ctl.GetOutputPort("diagnostics"),
+    }
+    if gyro is not None:
+        ports["gyro_diagnostics"] = gyro.GetOutputPort("diagnostics")
+    handles = {
+        "trajectory": traj,
+        "sensors": sensors,
+        "controller": ctl,
+        "plant": plant,
+        "gyro": gyro,
+        "supervisor": supervisor,
+    }
+    return handles, ports
+
+
+def _rider(builder, config: RiderConfig) -> tuple[dict, dict]:
+    p = config.params
+    traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
+    plant = builder.AddNamedSystem("plant", BikebotRiderPlant(p, config.initial_state()))
+    trunk = "eic" if config.trunk == "eic" else "measured"
+    ctl = builder.AddNamedSystem(
+        "rider_eic_controller", RiderEicController(p, config.gains, trunk, config.period)
+    )
+    builder.Connect(plant.GetOutputPort("state"), ctl.GetInputPort("state"))
+    builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
+    builder.Connect(ctl.GetOutputPort("actuation"), plant.GetInputPort("actuation"))
+    driver = None
+    if config.trunk == "eic":
+        zero = builder.AddNamedSystem("no_measured_torque", ConstantVectorSource(np.zeros(1)))
+        builder.Connect(zero.get_output_port(), ctl.GetInputPort("trunk_torque"))
+        tau_port = ctl.GetOutputPort("trunk_torque")
+    else:
+        series = TrunkTorqueSeries.load_csv(config.series_csv) if config.trunk == "replay" else None
+        driver = builder.AddNamedSystem("trunk_driver", TrunkTorqueDriver(p, config.trunk_law(), series))
+        builder.Connect(plant.GetOutputPort("state"), driver.GetInputPort("state"))
+        tau_port = driver.GetOutputPort("trunk_torque")
+        builder.Connect(tau_port, ctl.GetInputPort("trunk_torque"))
+    builder.Connect(tau_port, plant.GetInputPort("trunk_torque"))
+    ports = {
+        "state": plant.GetOutputPort("state"),
+        "reference": traj.GetOutputPort("reference"),
+        "actuation": ctl.GetOutputPort("actuation"),
+        "trunk_torque": tau_port,
+        "diagnostics": ctl.GetOutputPort("diagnostics"),
+    }
+    return {"trajectory": traj, "controller": ctl, "plant": plant, "trunk_driver": driver}, ports
+
+
+def _open_loop(builder, config: OpenLoopConfig) -> tuple[dict, dict]:
+    plant = builder.AddNamedSystem("plant", BikebotPlant(config.params, config.initial_state()))
+    source = builder.AddNamedSystem("actuation", ConstantVectorSource(np.array(config.actuation, float)))
+    builder.Connect(source.get_output_port(), plant.GetInputPort("actuation"))
+    return {"plant": plant, "actuation": source}, {"state": plant.GetOutputPort("state")}
+
+
+_BUILDERS = {SimulationConfig: _riderless, RiderConfig: _rider, OpenLoopConfig: _open_loop}
+#: Diagram names by config type.
+DIAGRAM_NAMES = {
+    SimulationConfig: "bikebot_closed_loop",
+    RiderConfig: "bikebot_rider_closed_loop",
+    OpenLoopConfig: "bikebot_open_loop",
+}
+
+
+def build_diagram(config):
+    """The Diagram of ``config`` (SimulationConfig, RiderConfig or
+    OpenLoopConfig) with loggers, its default context holding the initial
+    state.
+
+    Returns:
+        (diagram, handles): handles maps "plant", "trajectory",
+        "controller", "gyro", "supervisor", "sensors" (those the scenario
+        has) to the systems, and "loggers" to {signal group: VectorLogSink}.
+
+    Raises:
+        TypeError: ``config`` is not a scenario config.
+    """
+    kind = type(config)
+    if kind not in _BUILDERS:
+        names = ", ".join(k.__name__ for k in _BUILDERS)
+        raise TypeError(f"build_diagram(config) needs one of {names}, got {kind.__name__}")
+    builder = DiagramBuilder()
+    handles, ports = _BUILDERS[kind](builder, config)
+    handles["loggers"] = _log(builder, ports, config.log_period)
+    diagram = builder.Build()
+    diagram.set_name(DIAGRAM_NAMES[kind])
+    return diagram, handles
