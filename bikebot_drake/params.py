@@ -20,6 +20,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+from pydrake.common.yaml import yaml_load
+
+from bikebot_drake import config as config_io
+
 _DEG = math.pi / 180.0
 _RPM = 2.0 * math.pi / 60.0
 
@@ -92,27 +97,37 @@ class BikebotParams:
         return replace_checked(self, changes)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return config_io.to_data(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> BikebotParams:
         """Build from a mapping of field names to SI values; missing fields keep
         their defaults, unknown ones raise ValueError."""
-        return cls().replace(**{k: float(v) if _is_number(v) else v for k, v in data.items()})
+        return config_io.from_data(cls, data)
 
     def to_json(self) -> str:
         return json.dumps({"units": units(), "values": self.to_dict()}, indent=2, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> BikebotParams:
-        """Inverse of :meth:`to_json`; also accepts a bare {field: value} object."""
-        data = json.loads(text)
+        """Inverse of :meth:`to_json`; also accepts a bare {field: value}
+        object, and YAML (a superset of JSON)."""
+        try:
+            data = yaml_load(data=text)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            line = f", line {mark.line + 1}" if mark is not None else ""
+            raise ValueError(f"BikebotParams: not valid JSON or YAML{line}") from None
         if not isinstance(data, dict):
             raise ValueError("BikebotParams JSON must be an object")
-        return cls.from_dict(data.get("values", data))
+        return cls.from_dict(data["values"] if isinstance(data.get("values"), dict) else data)
 
     def save(self, path) -> None:
-        Path(path).write_text(self.to_json() + "\n")
+        """JSON with units (``path`` ending in .json), else YAML."""
+        if Path(path).suffix == ".json":
+            Path(path).write_text(self.to_json() + "\n")
+        else:
+            config_io.save(self, path)
 
     @classmethod
     def load(cls, path) -> BikebotParams:

@@ -25,6 +25,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
+from bikebot_drake import config as config_io
 from bikebot_drake.controllers import DIAGNOSTIC_NAMES, EicController, EicError, EicGains
 from bikebot_drake.controllers.eic_laws import V_MIN as V_MIN_EIC
 from bikebot_drake.controllers.eic_laws import solve_bem
@@ -188,37 +189,22 @@ class SimulationConfig:
     def run_duration(self) -> float:
         return self.trajectory().duration if self.scenario == "switching" else self.duration
 
-    # -- records ------------------------------------------------------------
+    # -- records (bikebot_drake.config: the YAML/JSON schema is the dataclass) --
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["params"] = self.params.to_dict()
-        return d
+        return config_io.to_data(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> SimulationConfig:
-        d = dict(d)
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"SimulationConfig has no field {unknown[0]!r}")
-        if "gains" in d:
-            d["gains"] = EicGains(**d["gains"])
-        if "sensor_config" in d:
-            d["sensor_config"] = SensorConfig(**d["sensor_config"])
-        if "params" in d:
-            d["params"] = BikebotParams.from_dict(d["params"])
-        if "orbit" in d:
-            d["orbit"] = OrbitGains(**d["orbit"])
-        if "switch" in d:
-            d["switch"] = SwitchConfig(**d["switch"])
-        return cls(**d)
+        """Inverse of :meth:`to_dict`; missing keys keep their defaults,
+        unknown ones raise ValueError naming the key."""
+        return config_io.from_data(cls, d)
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+        return config_io.dumps(self, fmt="json")
 
     @classmethod
     def from_json(cls, text: str) -> SimulationConfig:
-        return cls.from_dict(json.loads(text))
+        return config_io.loads(cls, text)
 
 
 def initial_state(config: SimulationConfig) -> np.ndarray:

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bikebot_drake import config as config_io
 from bikebot_drake.controllers import eic_laws as laws
 from bikebot_drake.controllers.eic_laws import EicGains
 from bikebot_drake.controllers.gyro_laws import (
@@ -126,17 +127,11 @@ class RoaConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["params"] = self.params.to_dict()
-        return d
+        return config_io.to_data(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> RoaConfig:
-        d = dict(d)
-        d["params"] = BikebotParams.from_dict(d["params"])
-        d["gains"] = EicGains(**d["gains"])
-        d["orbit"] = OrbitGains(**d["orbit"])
-        return cls(**d)
+        return config_io.from_data(cls, d)
 
     def axes(self) -> tuple[np.ndarray, np.ndarray]:
         """(rolls rad, roll rates rad/s) of the grid."""

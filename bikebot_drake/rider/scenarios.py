@@ -8,7 +8,6 @@ trajectory (Figs. 5, 12 and 13 in spirit).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -20,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
+from bikebot_drake import config as config_io
 from bikebot_drake.controllers.eic_laws import EicError, EicGains
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
@@ -83,9 +83,10 @@ class RiderConfig:
         return TrunkLaw.for_params(self.params) if self.law is None else self.law
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["params"] = self.params.to_dict()
-        d["law"] = dataclasses.asdict(self.trunk_law())
+        """The config as plain data, with the trunk law it runs (the default
+        law filled in); :func:`bikebot_drake.config.save` keeps ``law: null``."""
+        d = config_io.to_data(self)
+        d["law"] = config_io.to_data(self.trunk_law())
         return d
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
+from bikebot_drake import config as config_io
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import STATE_NAMES, BikebotPlant
 from bikebot_drake.plant import equations as eq
@@ -160,8 +161,7 @@ def save_open_loop(result: OpenLoopResult, out_dir) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     paths = {"series": out / "open_loop_fall.npz", "json": out / "open_loop_fall.json"}
     np.savez(paths["series"], t=result.t, state=result.state, state_names=np.array(STATE_NAMES))
-    cfg = asdict(result.config)
-    cfg["params"] = result.config.params.to_dict()
+    cfg = config_io.to_data(result.config)
     paths["json"].write_text(json.dumps({"config": cfg, "metrics": result.metrics}, indent=2) + "\n")
     fig = plot_open_loop(result)
     for ext in ("png", "pdf", "svg"):
