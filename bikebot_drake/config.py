@@ -330,6 +330,18 @@ def aliases(cls) -> dict:
     return {k: v for k, v in out.items() if k not in types_}  # a top-level field wins
 
 
+def _short_names(cls) -> str:
+    types_ = field_types(cls)
+    groups = [f"{g} ({types_[g].__name__})" for g in ("params", "gains") if g in types_]
+    extra = [name for name, (path, _) in EXTRA_ALIASES.items() if path.split(".", 1)[0] in types_]
+    text = f"{cls.__name__}'s fields are {list(types_)}"
+    if groups:
+        text += "; short names are the fields of " + " and ".join(groups)
+    if extra:
+        text += ", and " + ", ".join(extra)
+    return text
+
+
 def _leaf_type(cls, path: str, key: str):
     tp = cls
     for part in path.split("."):
@@ -407,6 +419,8 @@ def overrides_data(cls, items, *, prefix: str | None = None) -> dict:
             path = path[len(prefix) + 1 :]
         elif "." not in path and path in table:
             path, conv = table[path]
+        elif "." not in path and path not in field_types(cls):
+            raise ConfigError(f"--set {key}: unknown key {key!r}: {_short_names(cls)}")
         tp = _leaf_type(cls, path, key)
         value = _parse_value(text, tp, key)
         if conv is not None and value is not None:

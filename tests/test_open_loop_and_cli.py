@@ -85,7 +85,7 @@ def test_set_and_params_file_reach_the_run(tmp_path):
     "argv,message",
     [
         (["open-loop", "--set", "m_b=-3"], "BikebotParams.m_b must be > 0, got -3.0"),
-        (["open-loop", "--set", "mass=3"], "BikebotParams has no field 'mass'"),
+        (["open-loop", "--set", "mass=3"], "--set mass: unknown key 'mass'"),
         (["open-loop", "--set", "m_b"], "--set expects NAME=VALUE"),
         (["open-loop", "--set", "m_b=heavy"], "--set m_b: 'heavy' is not a number"),
         (["open-loop", "--duration", "-1"], "OpenLoopConfig.duration must be > 0 s"),

@@ -15,12 +15,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
 
-from bikebot_drake._io import write_atomic
+from bikebot_drake._io import pool_map_unordered, write_atomic
 from bikebot_drake.analysis.roa import RoaConfig, RoaResult, agreement, sampled_roa
 from bikebot_drake.analysis.switching_speeds import SwitchCriteria, choose_switch_speeds
 from bikebot_drake.controllers.eic_laws import V_MIN
@@ -174,10 +174,9 @@ def run_roa_study(
                 records[rec["key"]] = rec
                 bar.update()
         else:
-            with ProcessPoolExecutor(min(jobs, len(todo))) as pool:
-                futs = [pool.submit(run_item, c.to_dict(), str(out), check, certify) for c in todo]
-                for fut in as_completed(futs):
-                    rec = fut.result()
+            jobs_args = [(c.to_dict(), str(out), check, certify) for c in todo]
+            with closing(pool_map_unordered(run_item, jobs_args, min(jobs, len(todo)))) as results:
+                for rec in results:
                     records[rec["key"]] = rec
                     bar.update()
     finally:

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import math
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
 
-from bikebot_drake._io import read_json_or_none, write_atomic
+from bikebot_drake._io import pool_map_unordered, read_json_or_none, write_atomic
 from bikebot_drake.simulation import SimulationConfig, simulate
 
 SHAPES = (("line", None), ("circle", 4.0), ("circle", 6.0), ("figure8", 4.0), ("figure8", 6.0))
@@ -99,10 +99,8 @@ def run_study(out_dir, *, configs=None, workers: int = 2, progress: bool = True)
                 write_atomic(runs_dir / f"{rec['key']}.json", json.dumps(rec, indent=1))
                 bar.update()
         else:
-            with ProcessPoolExecutor(workers) as pool:
-                futures = [pool.submit(_run_one, c.to_dict()) for c in todo]
-                for fut in as_completed(futures):
-                    rec = fut.result()
+            with closing(pool_map_unordered(_run_one, [(c.to_dict(),) for c in todo], workers)) as results:
+                for rec in results:
                     write_atomic(runs_dir / f"{rec['key']}.json", json.dumps(rec, indent=1))
                     bar.update()
     finally:

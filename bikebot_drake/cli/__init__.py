@@ -1,0 +1,75 @@
+"""The ``bikebot`` command: it parses arguments and calls the package; the
+work itself lives in the package's functions. One module per command group:
+
+    simulate.py  simulate, open-loop, animate
+    analysis.py  params, gains, linearize, eigs, orbit-feasibility, roa, study, compare
+    render.py    diagram
+    demo.py      demo
+
+    bikebot simulate [--config FILE.yaml] [--scenario ...] [--set KEY=VALUE ...] [--out DIR] [--json FILE]
+    bikebot --version
+
+Every run writes its full config (config.yaml, or STEM.config.yaml beside a
+figure STEM.png) with its results; ``--set`` takes dotted keys
+(``gains.a0=180``) or their short names (``a0=180``), see
+:mod:`bikebot_drake.config`. A bad option value exits with status 2 and a
+one-line message; Ctrl-C exits with status 130 and one line, keeping what
+the command had finished.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bikebot_drake import __version__
+from bikebot_drake.cli import analysis, demo, render, simulate
+from bikebot_drake.cli._common import CliError
+
+#: command -> (function adding its parser to the subparsers, function running it)
+COMMANDS = {
+    "demo": (demo.add_demo, demo.demo),
+    "open-loop": (simulate.add_open_loop, simulate.open_loop),
+    "simulate": (simulate.add_simulate, simulate.simulate),
+    "animate": (simulate.add_animate, simulate.animate),
+    "study": (analysis.add_study, analysis.study),
+    "compare": (analysis.add_compare, analysis.compare),
+    "gains": (analysis.add_gains, analysis.gains),
+    "linearize": (analysis.add_linearize, analysis.linearize),
+    "eigs": (analysis.add_eigs, analysis.eigs),
+    "orbit-feasibility": (analysis.add_orbit_feasibility, analysis.orbit_feasibility),
+    "roa": (analysis.add_roa, analysis.roa),
+    "params": (analysis.add_params, analysis.params),
+    "diagram": (render.add_diagram, render.diagram),
+}
+
+#: Exit status of a command ended by Ctrl-C (128 + SIGINT), as a shell reports it.
+EXIT_INTERRUPTED = 130
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="bikebot", description="Gyro-balanced bikebot in Drake")
+    ap.add_argument("--version", action="version", version=f"bikebot {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+    for add, _ in COMMANDS.values():
+        add(sub)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    _, run = COMMANDS[args.command]
+    try:
+        return run(args)
+    except KeyboardInterrupt:
+        print(f"bikebot {args.command}: interrupted; finished results are kept", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (CliError, ValueError) as e:
+        print(f"bikebot {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"bikebot {args.command}: error: {e.strerror}: {e.filename}", file=sys.stderr)
+        return 2
+
+
+__all__ = ["COMMANDS", "CliError", "main", "parser"]

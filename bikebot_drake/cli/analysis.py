@@ -1,0 +1,374 @@
+"""The analysis commands: ``params``, ``gains``, ``linearize``, ``eigs``,
+``orbit-feasibility``, ``roa``, ``study`` and ``compare``."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from bikebot_drake import config
+from bikebot_drake.cli._common import (
+    CliError,
+    add_params_options,
+    params_from,
+    positive,
+    save_run_config,
+    write_json,
+)
+from bikebot_drake.params import describe
+
+# -- params ---------------------------------------------------------------------
+
+
+def add_params(sub):
+    pa = sub.add_parser("params", help="print the parameter table or save it (JSON with units, or YAML)")
+    pa.add_argument("--json", help="write the parameters here (.json: JSON with units; else YAML)")
+    add_params_options(pa)
+    return pa
+
+
+def params(args) -> int:
+    p = params_from(args)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        p.save(args.json)
+        print(f"wrote {args.json}")
+        return 0
+    values = p.to_dict()
+    for name, unit, doc, _ in describe():
+        print(f"{name:15s} {values[name]:12.6g}  {unit:8s} {doc}")
+    return 0
+
+
+# -- gains ----------------------------------------------------------------------
+
+
+def add_gains(sub):
+    ga = sub.add_parser("gains", help="map of roll gains (a0, a1) that stabilise straight-line motion")
+    ga.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
+    ga.add_argument("--period", type=float, default=0.01, help="controller period for the sampled map, s")
+    ga.add_argument("--n", type=int, default=25, help="grid points per axis (default 25)")
+    ga.add_argument(
+        "--out", default="out/figures", help="output folder (default out/figures; the docs use docs/figures)"
+    )
+    add_params_options(ga)
+    return ga
+
+
+def gains(args) -> int:
+    import numpy as np
+
+    from bikebot_drake.analysis.linearization import gain_stability_map, linearize_line
+    from bikebot_drake.controllers import EicGains
+    from bikebot_drake.plotting import plot_gain_map, save_figure
+
+    p = params_from(args)
+    out = Path(args.out)
+    save_run_config(out / "gain_map.config.yaml", speed=args.speed, period=args.period, n=args.n, params=p)
+    a0s = np.logspace(0, 3.3, args.n)
+    a1s = np.logspace(0, 2.6, args.n)
+    cont = gain_stability_map(a0s, a1s, speed=args.speed, period=None, params=p)
+    samp = gain_stability_map(a0s, a1s, speed=args.speed, period=args.period, params=p)
+    marks = [("defaults (a0=180, a1=25)", (180, 25), "o"), ("printed (a0=25, a1=180)", (25, 180), "X")]
+    fig = plot_gain_map(a0s, a1s, cont, samp, speed=args.speed, period=args.period, marks=marks)
+    paths = save_figure(fig, out / "gain_map")
+    for name, g in (("defaults", EicGains()), ("printed", EicGains.paper())):
+        for period in (None, args.period):
+            lin = linearize_line(p, g, speed=args.speed, period=period)
+            eigs = ", ".join(
+                f"{e.real:.3g}{e.imag:+.3g}j" for e in sorted(lin.eigenvalues, key=lambda e: e.real)
+            )
+            kind = "continuous" if period is None else f"{1 / period:g} Hz"
+            print(f"{name:9s} {kind:10s} stable={lin.stable}: {eigs}")
+    print(f"wrote {paths[0]} (also .pdf, .svg)")
+    return 0
+
+
+# -- linearize and eigs ---------------------------------------------------------
+
+
+def _add_linear_options(li, *, period_default: str) -> None:
+    li.add_argument("--gains", help="EIC gains, e.g. a0=180,a1=25,b0=3,b1=6,b2=10")
+    li.add_argument("--period", default=period_default, help="controller period in s, or 'none' (continuous)")
+    li.add_argument("--eps-d", type=float, help="C-bar's dead band eps_d, rad/s^2 (0: the gyro always acts)")
+    li.add_argument(
+        "--v-min", type=float, default=0.5, help="lowest speed C and C-bar run at, m/s (default 0.5)"
+    )
+    add_params_options(li)
+
+
+def add_linearize(sub):
+    li = sub.add_parser(
+        "linearize",
+        help="linearize an equilibrium (upright standstill or straight line) and print its eigenvalues",
+    )
+    li.add_argument("--speed", type=float, required=True, help="m/s (0: the upright standstill)")
+    li.add_argument("--controller", default="C", choices=["open", "C", "Cbar", "gyro"])
+    li.add_argument("--json", help="write eigenvalues, A, B, K and names/units here")
+    _add_linear_options(li, period_default="none")
+    return li
+
+
+def add_eigs(sub):
+    ei = sub.add_parser(
+        "eigs",
+        help="eigenvalues against speed, open and closed loop, continuous and sampled (figures, JSON, CSV)",
+    )
+    ei.add_argument("--speeds", default="0.2:4:0.1", help="start:stop:step in m/s (default 0.2:4:0.1)")
+    ei.add_argument("--out", default="out/eigs", help="output folder (default out/eigs)")
+    ei.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_linear_options(ei, period_default="0.01")
+    return ei
+
+
+def _linear_inputs(args):
+    from bikebot_drake.controllers import EicGains
+
+    p = params_from(args)
+    g = EicGains()
+    if args.gains:
+        items = [item for item in args.gains.split(",") if item.strip()]
+        names = list(config.field_types(EicGains))
+        for name, _ in config.split_sets(items):
+            if name not in names:
+                raise CliError(f"--gains: unknown gain {name!r}; gains are {names}")
+        g = config.apply_overrides(g, items)
+    if args.eps_d is not None:
+        p = p.replace(eps_d=args.eps_d)
+    period = None if args.period.lower() == "none" else positive(args.period, "--period", "seconds or 'none'")
+    return p, g, period
+
+
+def linearize(args) -> int:
+    from bikebot_drake.analysis import eigs
+
+    p, g, period = _linear_inputs(args)
+    if args.speed < 0:
+        raise CliError(f"--speed must be >= 0 m/s, got {args.speed:g}")
+    rec = eigs.linearization_record(
+        p, g, speed=args.speed, controller=args.controller, period=period, v_min=args.v_min
+    )
+    kind = "continuous" if period is None else f"sampled every {period:g} s"
+    print(f"{args.controller} at {args.speed:g} m/s ({kind}, {rec['method']}): stable={rec['stable']}")
+    print("eigenvalues (1/s): " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in rec["eigenvalues"]))
+    lr = rec["linear_range"]
+    if lr["binding"]:
+        roll = math.degrees(lr["roll_max_rad"][lr["binding"]])
+        print(f"linear range: the {lr['binding']} limit binds at {roll:.3g} deg of initial roll")
+    if args.json:
+        write_json(args.json, json.dumps(rec, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def eigs(args) -> int:
+    from tqdm import tqdm
+
+    from bikebot_drake.analysis import eigs as eigs_
+    from bikebot_drake.analysis.plots import plot_eig_sweep
+    from bikebot_drake.plotting import save_figure
+
+    p, g, period = _linear_inputs(args)
+    speeds = eigs_.parse_speed_range(args.speeds)
+    if period is None:
+        raise CliError("--period: eigs compares continuous and sampled loops; give a period in seconds")
+    out = Path(args.out)
+    speed_list = [float(v) for v in speeds]
+    save_run_config(
+        out / "config.yaml", speeds=speed_list, period=period, v_min=args.v_min, gains=g, params=p
+    )
+    with tqdm(total=2 * len(speeds) * len(eigs_.SWEEP_LOOPS), desc="eigs", disable=args.quiet) as bar:
+        sweep = eigs_.eig_sweep(speeds, p, g, period=period, v_min=args.v_min, progress=bar.update)
+    paths = eigs_.write_sweep(sweep, out)
+    fig_paths = save_figure(plot_eig_sweep(sweep), out / "eigs")
+    for name, kinds in sweep.boundaries.items():
+        print(
+            f"{name:10s} "
+            + "; ".join(f"{k} stable above {'-' if b is None else f'{b:.3f} m/s'}" for k, b in kinds.items())
+        )
+    print(f"wrote {fig_paths[0]} (also .pdf, .svg), {paths['json']}, {paths['csv']}")
+    return 0
+
+
+# -- orbit-feasibility ----------------------------------------------------------
+
+
+def add_orbit_feasibility(sub):
+    of = sub.add_parser("orbit-feasibility", help="which stationary roll orbits the gyro can hold (Eq. 21)")
+    of.add_argument("--b", type=float, default=1.0, help="orbit parameter b of Eq. (30), m/s^2 (default 1)")
+    of.add_argument(
+        "--amplitude-deg", type=float, default=2.0, help="orbit to check, deg (default 2, Fig. 10)"
+    )
+    of.add_argument(
+        "--out", default="out/figures", help="output folder (default out/figures; the docs use docs/figures)"
+    )
+    add_params_options(of)
+    return of
+
+
+def orbit_feasibility(args) -> int:
+    from bikebot_drake.controllers.gyro_laws import (
+        OrbitGains,
+        max_orbit_amplitude,
+        momentum_for_orbit,
+        orbit_requirements,
+    )
+    from bikebot_drake.plotting import plot_orbit_feasibility, save_figure
+
+    p = params_from(args)
+    g = OrbitGains(b=args.b, amplitude=math.radians(args.amplitude_deg))
+    out = Path(args.out)
+    save_run_config(out / "orbit_feasibility.config.yaml", orbit=g, params=p)
+    H = p.I_z * p.omega_s
+    A = max_orbit_amplitude(p, g)
+    req = orbit_requirements(p, g)
+    need = momentum_for_orbit(p, g)
+    print(f"flywheel momentum I_z omega_s = {H:.3f} N m s, orbit b = {g.b:g} m/s^2")
+    print(f"largest holdable roll amplitude: {math.degrees(A):.3f} deg")
+    if req.feasible:
+        print(
+            f"orbit of {args.amplitude_deg:g} deg: feasible; "
+            f"pivot up to {math.degrees(req.pivot_max):.1f} deg, "
+            f"rate {req.pivot_rate_max:.2f} rad/s, acceleration {req.pivot_accel_max:.2f} rad/s^2"
+        )
+    else:
+        print(
+            f"orbit of {args.amplitude_deg:g} deg: NOT feasible (needs |sin phi_w| up to "
+            f"{req.sin_pivot_max:.2f}, pivot rate {req.pivot_rate_max:.3g} rad/s)"
+        )
+    print(
+        f"momentum needed for {args.amplitude_deg:g} deg within Eq. (21): {need:.2f} N m s "
+        f"({need / H:.2f} x this flywheel; omega_s = {need / p.I_z * 60 / (2 * math.pi):.0f} rpm at this I_z)"
+    )
+    s50 = math.sin(math.radians(50.0))
+    H50 = req.sin_pivot_max * H / s50 if math.isfinite(req.sin_pivot_max) else float("nan")
+    print(f"momentum for the pivot swing of +-50 deg that Sec. 4.2 reports at this orbit: {H50:.2f} N m s")
+    paths = save_figure(plot_orbit_feasibility(p, paper_amplitude=g.amplitude), out / "orbit_feasibility")
+    print(f"wrote {paths[0]} (also .pdf, .svg)")
+    return 0
+
+
+# -- roa ------------------------------------------------------------------------
+
+
+def add_roa(sub):
+    ro = sub.add_parser("roa", help="regions of attraction against speed and the switching speeds v1*, v2*")
+    ro.add_argument("--speeds", default="0.2:3.2:0.2", help="m/s, START:STOP:STEP or a comma list")
+    ro.add_argument("--grid", type=int, default=41, help="points per axis of each region (>= 3)")
+    ro.add_argument("--horizon", type=float, default=10.0, help="s, horizon of the recovery criterion")
+    ro.add_argument("--jobs", type=int, default=2, help="processes over the speeds")
+    ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
+    ro.add_argument("--sos", action="store_true", help="also attempt SOS certificates (slow; docs/roa.md)")
+    ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
+    ro.add_argument("--switch-roll-deg", type=float, default=0.5, help="v2*: switch state's roll box (deg)")
+    ro.add_argument("--switch-rate-deg-s", type=float, default=1.0, help="v2*: its roll-rate box (deg/s)")
+    ro.add_argument("--orbit-deg", type=float, default=1.0, help="stationary orbit amplitude (deg)")
+    ro.add_argument("--steer-limit-deg", type=float, default=20.0, help="steering limit of tau_s (deg)")
+    ro.add_argument("--out", default="out/roa", help="output folder (items are kept; rerun resumes)")
+    ro.add_argument("--json", help="summary JSON (default OUT/roa.json)")
+    add_params_options(ro)
+    return ro
+
+
+def roa(args) -> int:
+    from bikebot_drake._io import write_atomic
+    from bikebot_drake.analysis import roa_study
+    from bikebot_drake.analysis.switching_speeds import SwitchCriteria
+
+    speeds = roa_study.parse_speeds(args.speeds)
+    crit = SwitchCriteria(
+        margin_roll=math.radians(args.margin_deg),
+        switch_roll=math.radians(args.switch_roll_deg),
+        switch_rate=math.radians(args.switch_rate_deg_s),
+        orbit_amplitude=math.radians(args.orbit_deg),
+        steer_limit=math.radians(args.steer_limit_deg),
+    )
+    p = params_from(args)
+    out = Path(args.out)
+    save_run_config(
+        out / "config.yaml", speeds=[float(v) for v in speeds], grid=args.grid, horizon=args.horizon,
+        check=args.check, sos=args.sos, criteria=crit, params=p,
+    )  # fmt: skip
+    s = roa_study.run_roa_study(
+        out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.jobs, check=args.check,
+        certify=args.sos, criteria=crit, params=p, progress=sys.stderr.isatty(),
+    )  # fmt: skip
+    json_path = Path(args.json or out / "roa.json")
+    write_atomic(json_path, json.dumps(s, indent=2) + "\n")
+    fmt = lambda v: "none" if v is None else f"{v:.2f} m/s"  # noqa: E731
+    a = s["agreement"]
+    alike = f"{a['agree']}/{a['n']} alike" if a["n"] else "not checked"
+    print(
+        f"v1* = {fmt(s['v1_star_mps'])} (paper 1.2), v2* = {fmt(s['v2_star_mps'])} (paper 1.9); "
+        f"batch vs Drake: {alike}; wrote {json_path}"
+    )
+    return 0
+
+
+# -- study and compare ----------------------------------------------------------
+
+
+def add_study(sub):
+    st = sub.add_parser("study", help="the paper's tracking study (Figs. 6-7); resumable")
+    st.add_argument(
+        "--out", default="out/tracking_study", help="output folder (runs are kept; rerun resumes)"
+    )
+    st.add_argument("--duration", type=float, default=60.0, help="s per run (default 60)")
+    st.add_argument("--seeds", type=int, default=4, help="seeded runs per condition (default 4)")
+    st.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    return st
+
+
+def study(args) -> int:
+    from bikebot_drake.plotting import save_figure
+    from bikebot_drake.scenarios import tracking_study as ts
+    from bikebot_drake.simulation import SimulationConfig
+
+    if args.seeds < 1 or args.workers < 1:
+        raise CliError("--seeds and --workers must be >= 1")
+    out = Path(args.out)
+    configs = ts.study_configs(duration=args.duration, seeds=args.seeds)
+    save_run_config(
+        out / "config.yaml", duration=args.duration, seeds=args.seeds, shapes=ts.SHAPES, speeds=ts.SPEEDS,
+        sensor_modes=("ideal", "paper"), base=SimulationConfig(),
+    )  # fmt: skip
+    records = ts.run_study(out, configs=configs, workers=args.workers, progress=sys.stderr.isatty())
+    rows = ts.summarize(records)
+    (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "summary.md").write_text(ts.markdown_table(rows))
+    for sensors in ("ideal", "paper"):
+        save_figure(ts.plot_study(rows, sensors), out / f"fig7_{sensors}")
+    print(ts.markdown_table(rows))
+    print(f"wrote {out / 'summary.md'}, {out / 'summary.json'}, {out}/fig7_ideal.png, {out}/fig7_paper.png")
+    return 0
+
+
+def add_compare(sub):
+    co = sub.add_parser("compare", help="controller C against C-bar on the line and circles (Figs. 8-9)")
+    co.add_argument("--speed", type=float, default=2.6, help="m/s (default 2.6)")
+    co.add_argument("--duration", type=float, default=40.0, help="s (default 40)")
+    co.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
+    co.add_argument("--seed", type=int, default=0)
+    co.add_argument("--out", default="out/compare", help="output folder")
+    return co
+
+
+def compare(args) -> int:
+    from bikebot_drake.scenarios.compare import compare_c_cbar, markdown_table
+
+    out = Path(args.out)
+    save_run_config(
+        out / "config.yaml", speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed
+    )
+    rows = compare_c_cbar(
+        speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed, figure_dir=out
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "compare_c_cbar.json").write_text(json.dumps(rows, indent=2) + "\n")
+    (out / "compare_c_cbar.md").write_text(markdown_table(rows))
+    print(markdown_table(rows))
+    figures = ", ".join(Path(r["figure"]).name for r in rows)
+    print(f"wrote {out / 'compare_c_cbar.md'}, {out / 'compare_c_cbar.json'}, {figures} (also .pdf, .svg)")
+    return 0
