@@ -15,12 +15,12 @@ compared, and sent to a worker process; pydrake systems cannot be pickled.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from bikebot_drake import config as config_io
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, solve_bem
 from bikebot_drake.controllers.eic_laws import V_MIN as V_MIN_EIC
 from bikebot_drake.controllers.gyro import GYRO_DIAGNOSTIC_NAMES
@@ -232,39 +232,22 @@ class SimulationConfig:
     def metrics(self, result, cause: str, end_time: float, wall: float) -> dict:
         return _metrics(result, cause, end_time, wall)
 
-    # -- records ------------------------------------------------------------
+    # -- records (bikebot_drake.config: the YAML/JSON schema is the dataclass) --
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["params"] = self.params.to_dict()
-        return d
+        return config_io.to_data(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> SimulationConfig:
-        d = dict(d)
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"SimulationConfig has no field {unknown[0]!r}")
-        if "gains" in d:
-            d["gains"] = EicGains(**d["gains"])
-        if "sensor_config" in d:
-            d["sensor_config"] = SensorConfig(**d["sensor_config"])
-        if "params" in d:
-            d["params"] = BikebotParams.from_dict(d["params"])
-        if "orbit" in d:
-            d["orbit"] = OrbitGains(**d["orbit"])
-        if "switch" in d:
-            d["switch"] = SwitchConfig(**d["switch"])
-        if "integrator" in d:
-            d["integrator"] = IntegratorConfig(**d["integrator"])
-        return cls(**d)
+        """Inverse of :meth:`to_dict`; missing keys keep their defaults,
+        unknown ones raise ValueError naming the key."""
+        return config_io.from_data(cls, d)
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+        return config_io.dumps(self, fmt="json")
 
     @classmethod
     def from_json(cls, text: str) -> SimulationConfig:
-        return cls.from_dict(json.loads(text))
+        return config_io.loads(cls, text)
 
 
 SERIES_NAMES = {

@@ -8,7 +8,6 @@ trajectory (Figs. 5, 12 and 13 in spirit).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bikebot_drake import config as config_io
 from bikebot_drake.controllers.eic_laws import EicGains
 from bikebot_drake.loop.integrator import IntegratorConfig
 from bikebot_drake.params import BikebotParams
@@ -107,22 +107,15 @@ class RiderConfig:
         return _metrics(result, cause, end_time, wall)
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["params"] = self.params.to_dict()
-        d["law"] = dataclasses.asdict(self.trunk_law())
+        """The config as plain data, with the trunk law it runs (the default
+        law filled in); :func:`bikebot_drake.config.save` keeps ``law: null``."""
+        d = config_io.to_data(self)
+        d["law"] = config_io.to_data(self.trunk_law())
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> RiderConfig:
-        d = dict(d)
-        d["gains"] = EicGains(**d["gains"]) if "gains" in d else EicGains()
-        if "params" in d:
-            d["params"] = BikebotParams.from_dict(d["params"])
-        if d.get("law") is not None:
-            d["law"] = TrunkLaw(**d["law"])
-        if "integrator" in d:
-            d["integrator"] = IntegratorConfig(**d["integrator"])
-        return cls(**d)
+        return config_io.from_data(cls, d)
 
 
 SERIES = {

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from bikebot_drake import config as config_io
 from bikebot_drake.loop.integrator import IntegratorConfig
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import STATE_NAMES
@@ -92,19 +93,11 @@ class OpenLoopConfig:
         return _metrics(result, cause, end_time, wall)
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["params"] = self.params.to_dict()
-        return d
+        return config_io.to_data(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> OpenLoopConfig:
-        d = dict(d)
-        if "params" in d:
-            d["params"] = BikebotParams.from_dict(d["params"])
-        if "integrator" in d:
-            d["integrator"] = IntegratorConfig(**d["integrator"])
-        d["actuation"] = tuple(d.get("actuation", (0.0, 0.0, 0.0)))
-        return cls(**d)
+        return config_io.from_data(cls, d)
 
 
 def roll_eigenvalue(p: BikebotParams) -> float:
@@ -144,7 +137,7 @@ def save_open_loop(result, out_dir) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     paths = {"series": out / "open_loop_fall.npz", "json": out / "open_loop_fall.json"}
     np.savez(paths["series"], t=result.t, state=result.series["state"], state_names=np.array(STATE_NAMES))
-    cfg = result.config.to_dict()
+    cfg = config_io.to_data(result.config)
     paths["json"].write_text(json.dumps({"config": cfg, "metrics": result.metrics}, indent=2) + "\n")
     fig = plot_open_loop(result)
     for ext in ("png", "pdf", "svg"):
