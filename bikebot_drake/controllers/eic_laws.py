@@ -20,14 +20,13 @@ The pieces, in the order the controller uses them:
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.optimize import brentq
 
+from bikebot_drake._jets import Jet, constant, taylor_root, value_and_derivative
 from bikebot_drake._math import clip_symmetric
 from bikebot_drake.params import BikebotParams, replace_checked
 from bikebot_drake.plant import equations as eq
@@ -229,13 +228,15 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None,
     """phi_b^e (rad) solving Eq. (13), elementwise over batches.
 
     Newton's method from ``guess`` (default: the first-order lean
-    atan(v psi' / g)), with the derivative by central differences and steps
-    limited to 0.2 rad, until |F| < BEM_RELATIVE_TOLERANCE * m_b g h_b. An
-    element that does not converge in 30 steps is solved by bracketing on a
-    0.25 deg grid over (-90, 90) deg and Brent's method, taking the root
-    nearest the guess. With AutoDiffXd inputs the float root is refined by one
-    Newton step in AutoDiffXd, which carries the exact derivatives
-    d phi_b^e / d(inputs) of the implicit function theorem.
+    atan(v psi' / g)), with the derivative by central differences (it only
+    steers the iteration) and steps limited to 0.2 rad, until
+    |F| < BEM_RELATIVE_TOLERANCE * m_b g h_b. An element that does not
+    converge in 30 steps is solved by bracketing on a 0.25 deg grid over
+    (-90, 90) deg and Brent's method, taking the root nearest the guess. With
+    AutoDiffXd inputs the float root is refined by one Newton step in
+    AutoDiffXd, which carries the exact derivatives d phi_b^e / d(inputs) of
+    the implicit function theorem, -F_theta / F_phi, with F_phi exact too
+    (an order-1 jet of :func:`bem_residual`).
 
     Raises:
         BemInfeasibleError: no root in (-pi/2, pi/2) for some element.
@@ -245,7 +246,7 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None,
     tol = BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b
     x = np.arctan(v * w / p.g) if guess is None else np.broadcast_to(_value(guess), v.shape).astype(float)
     x = np.clip(x, -_ROLL_LIMIT, _ROLL_LIMIT)
-    h = 1e-7
+    h = 1e-7  # the slope only steers Newton; the root's accuracy is |F| < tol
     with np.errstate(all="ignore"):
         for _ in range(30):
             F = bem_residual(p, x, v, w, u, pw)
@@ -270,12 +271,8 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None,
     if any(np.asarray(a).dtype == object for a in (speed, yaw_rate_, yaw_accel_, pivot)):
         # One Newton step in AutoDiffXd from the float root: value unchanged to
         # tolerance, derivatives -F_theta / F_phi (implicit function theorem).
-        F = bem_residual(p, x, speed, yaw_rate_, yaw_accel_, pivot)
-        dF = (
-            _value(bem_residual(p, x + h, speed, yaw_rate_, yaw_accel_, pivot))
-            - _value(bem_residual(p, x - h, speed, yaw_rate_, yaw_accel_, pivot))
-        ) / (2 * h)
-        return x - F / dF
+        F, dF = value_and_derivative(lambda r: bem_residual(p, r, speed, yaw_rate_, yaw_accel_, pivot), x)
+        return x - F / _value(dF)
     return x
 
 
@@ -283,77 +280,83 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None,
 # Directional derivatives along N_ext: Eq. (8)
 # ---------------------------------------------------------------------------
 
-#: Time step (s) of the central differences along the nominal flow.
-FLOW_STEP = 0.01
+#: Order of the jets in tau: phi_b^e and its first two derivatives.
+_FLOW_ORDER = 2
+#: The reference port carries r_d and its derivatives up to the 4th.
+_REFERENCE_ORDER = 4
 
 
-@functools.lru_cache(maxsize=64)
-def _error_flow_matrix(gains: EicGains, tau: float) -> np.ndarray:
-    """exp(A tau) for e''' = -b2 e'' - b1 e' - b0 e, state (e, e', e'').
-
-    Cached (read-only): every controller sample asks for the same three
-    matrices, and expm costs more than the rest of a batched sample."""
-    A = np.array([[0, 1, 0], [0, 0, 1], [-gains.b0, -gains.b1, -gains.b2]], float)
-    M = expm(A * tau)
-    M.setflags(write=False)
-    return M
-
-
-def _taylor_reference(reference, tau):
-    """r_d^(k)(t + tau), k = 0..3, from the derivatives at t up to the 4th
-    (the reference port carries no more; r_d^(5) is taken as zero)."""
-    d = [eq.stack([reference[2 * k], reference[2 * k + 1]]) for k in range(5)]
-    out = []
-    for k in range(4):
-        acc = 0 * d[k]
-        for j in range(k, 5):
-            acc = acc + d[j] * tau ** (j - k) / math.factorial(j - k)
-        out.append(acc)
-    return out
-
-
-def bem_derivatives(
-    p: BikebotParams, gains: EicGains, state, reference, guess=None, time=None, step: float = FLOW_STEP
-):
-    """phi_b^e and its first two directional derivatives along N_ext (Eq. 8).
+def external_flow_jets(gains: EicGains, state_r, reference, order: int = _FLOW_ORDER):
+    """The external state and input along N_ext (Eq. 8) as jets in tau.
 
     Along the nominal external vector field the tracking error obeys the
-    linear ODE e''' = -b2 e'' - b1 e' - b0 e exactly (READING-NOTES), so the
-    external state at t + tau is r_d(t + tau) + e(tau) with e(tau) =
-    exp(A tau) e(0), and u_N = r_d''' - sum b_i e^(i) along it. The
-    equilibrium phi_b^e is solved at tau = -step, 0, +step (pivot held) and
-    differenced centrally: L phi = (phi_+ - phi_-) / (2 step), L^2 phi =
-    (phi_+ - 2 phi_0 + phi_-) / step^2, errors O(step^2). The reference at
-    t + tau is its Taylor polynomial to 4th order, so the second derivative
-    neglects r_d^(5) (zero on lines; v^5 / R^4 on circles).
+    linear ODE e''' = -b2 e'' - b1 e' - b0 e exactly (READING-NOTES), so at
+    t + tau the rear contact's r^(k) = r_d^(k)(t + tau) + e^(k)(tau), with
+    the derivatives of e at tau = 0 from the ODE (A e0, A^2 e0, ...: no
+    matrix exponential) and r_d(t + tau) the Taylor polynomial of the
+    reference to 4th order (r_d^(5) is taken as zero: on lines it is; on
+    circles it is v^5 / R^4). The same functions as at tau = 0
+    (:func:`~bikebot_drake.plant.equations.kinematics_from_flat`,
+    :func:`external_jerk`, :func:`external_input`) then run on the jets.
+
+    Args:
+        gains: the b_i of the tracking-error ODE.
+        state_r: the external state (r, r', r''), shape (3, 2, ...), from
+            :func:`external_state`.
+        reference: the reference 10-vector (order-major).
+        order: highest power of tau kept.
+
+    Returns:
+        (speed, accel, yaw, yaw_rate, u_r^ext, u_psi^ext) as
+        :class:`~bikebot_drake._jets.Jet` of that order (m/s, m/s^2, rad,
+        rad/s, m/s^3, rad/s^2); c[0] is the value at tau = 0.
+    """
+    e = tracking_errors(state_r, reference)
+    d = [eq.stack([reference[2 * k], reference[2 * k + 1]]) for k in range(_REFERENCE_ORDER + 1)]
+    de = list(e)  # e, e', e'', then e^(m) = -b2 e^(m-1) - b1 e^(m-2) - b0 e^(m-3)
+    while len(de) < 3 + order:
+        de.append(-gains.b2 * de[-1] - gains.b1 * de[-2] - gains.b0 * de[-3])
+
+    def jet(seq, k, axis):
+        return Jet(
+            seq[k + j][axis] / math.factorial(j) if k + j < len(seq) else 0 * seq[0][axis]
+            for j in range(order + 1)
+        )
+
+    et = [eq.stack([jet(de, k, a) for a in range(2)]) for k in range(3)]
+    rd = [eq.stack([jet(d, k, a) for a in range(2)]) for k in range(4)]
+    speed, accel, yaw, w = eq.kinematics_from_flat(rd[1] + et[1], rd[2] + et[2])
+    u_r, u_psi = external_input(speed, accel, yaw, w, external_jerk(gains, et, rd[3]))
+    return speed, accel, yaw, w, u_r, u_psi
+
+
+def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, guess=None, time=None):
+    """phi_b^e and its first two directional derivatives along N_ext (Eq. 8),
+    exactly.
+
+    The curve is the nominal flow of :func:`external_flow_jets`, with the
+    pivot held: phi_b^e(tau) solves F(phi, v(tau), psi'(tau),
+    u_psi^ext(tau)) = 0 of Eq. (13). phi_b^e(0) comes from :func:`solve_bem`;
+    its Taylor coefficients follow order by order from the implicit function
+    theorem (:func:`~bikebot_drake._jets.taylor_root`) on jets of
+    :func:`bem_residual` itself, so L phi_e = d/dtau and L^2 phi_e =
+    d^2/dtau^2 at tau = 0 hold to rounding, for floats, batches and
+    AutoDiffXd alike.
 
     Returns:
         (phi_e, L phi_e, L^2 phi_e, u_r_ext, u_psi_ext) in (rad, rad/s,
         rad/s^2, m/s^3, rad/s^2), the last two at tau = 0.
     """
-    r = external_state(p, state)
-    e = tracking_errors(r, reference)
+    speed, _, _, w, u_r, u_psi = external_flow_jets(gains, external_state(p, state), reference)
     pivot = state[8]
-    rolls, ext = [], None
-    for tau in (-step, 0.0, step):
-        M = _error_flow_matrix(gains, tau)
-        rd = _taylor_reference(reference, tau)
-        et = [M[k, 0] * e[0] + M[k, 1] * e[1] + M[k, 2] * e[2] for k in range(3)]
-        r1, r2 = rd[1] + et[1], rd[2] + et[2]
-        u_N = external_jerk(gains, et, rd[3])
-        speed, accel, yaw, w = eq.kinematics_from_flat(r1, r2)
-        u_r, u_psi = external_input(speed, accel, yaw, w, u_N)
-        if tau == 0.0:
-            ext = (u_r, u_psi)
-        rolls.append(solve_bem(p, speed, w, u_psi, pivot, guess=guess, time=time))
-    phi_m, phi_0, phi_p = rolls
-    return (
-        phi_0,
-        (phi_p - phi_m) / (2 * step),
-        (phi_p - 2 * phi_0 + phi_m) / step**2,
-        ext[0],
-        ext[1],
+    phi_0 = solve_bem(p, constant(speed), constant(w), constant(u_psi), pivot, guess=guess, time=time)
+    (phi,) = taylor_root(
+        lambda x, th: (bem_residual(p, x[0], th[0], th[1], th[2], pivot),),
+        (phi_0,),
+        (speed, w, u_psi),
+        _FLOW_ORDER,
     )
+    return phi[0], phi[1], 2 * phi[2], constant(u_r), constant(u_psi)
 
 
 # ---------------------------------------------------------------------------

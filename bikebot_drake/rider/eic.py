@@ -27,12 +27,12 @@ Along N_ext the trunk torque is held (its time derivative is not known).
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from bikebot_drake._jets import constant, taylor_root
 from bikebot_drake._math import stack
 from bikebot_drake.controllers.eic_laws import (
     V_MIN,
@@ -41,10 +41,7 @@ from bikebot_drake.controllers.eic_laws import (
     LowSpeedError,
     NonFiniteInputError,
     _clip,
-    _error_flow_matrix,
-    _taylor_reference,
-    external_input,
-    external_jerk,
+    external_flow_jets,
     external_state,
     tracking_errors,
 )
@@ -150,46 +147,34 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivo
     )
 
 
-#: Time step (s) of the central differences along the nominal flow.
-FLOW_STEP = 0.01
-
-
-@functools.lru_cache(maxsize=64)
-def _flow(gains: EicGains, tau: float) -> np.ndarray:
-    """exp(A tau) of the tracking-error ODE, cached: it depends on the gains
-    and the step only, and scipy's expm costs tens of ms on a loaded machine."""
-    return _error_flow_matrix(gains, tau)
-
-
-def bem_derivatives(
-    p: BikebotParams, gains: EicGains, state, reference, trunk_torque, guess=None, time=None, step=FLOW_STEP
-):
-    """q_e and its first two directional derivatives along N_ext (Eq. 8).
+def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, trunk_torque, guess=None, time=None):
+    """q_e and its first two directional derivatives along N_ext (Eq. 8),
+    exactly.
 
     As in the riderless :func:`~bikebot_drake.controllers.eic_laws.bem_derivatives`:
-    the tracking error follows e''' = -b2 e'' - b1 e' - b0 e exactly along
-    N_ext, q_e is solved at tau = -step, 0, +step (pivot and trunk torque
-    held) and differenced centrally.
+    the external state and input along N_ext are the jets of
+    :func:`~bikebot_drake.controllers.eic_laws.external_flow_jets` (pivot
+    and trunk torque held), q_e(0) comes from :func:`solve_bem`, and its
+    Taylor coefficients from the implicit function theorem on jets of
+    :func:`bem_residual` (:func:`~bikebot_drake._jets.taylor_root`, with the
+    2x2 Jacobian dF/dq exact too).
 
     Returns:
         (q_e, L q_e, L^2 q_e, u_r^ext, u_psi^ext): three arrays of shape (2,)
         in rad, rad/s, rad/s^2, then m/s^3 and rad/s^2 at tau = 0.
     """
-    r = external_state(p, state)
-    e = tracking_errors(r, reference)
-    roots, ext = [], None
-    for tau in (0.0, -step, step):
-        M = _flow(gains, tau)
-        rd = _taylor_reference(reference, tau)
-        et = [M[k, 0] * e[0] + M[k, 1] * e[1] + M[k, 2] * e[2] for k in range(3)]
-        speed, accel, yaw, w = eq.kinematics_from_flat(rd[1] + et[1], rd[2] + et[2])
-        u_r, u_psi = external_input(speed, accel, yaw, w, external_jerk(gains, et, rd[3]))
-        if tau == 0.0:
-            ext = (float(u_r), float(u_psi))
-        start = guess if tau == 0.0 else roots[0]
-        roots.append(solve_bem(p, speed, w, u_psi, trunk_torque, state[8], guess=start, time=time))
-    q0, qm, qp = roots
-    return q0, (qp - qm) / (2 * step), (qp - 2 * q0 + qm) / step**2, ext[0], ext[1]
+    speed, _, _, w, u_r, u_psi = external_flow_jets(gains, external_state(p, state), reference)
+    pivot = state[8]
+    ext = (constant(speed), constant(w), constant(u_psi))
+    q0 = solve_bem(p, *ext, trunk_torque, pivot, guess=guess, time=time)
+    roll, trunk = taylor_root(
+        lambda q, th: bem_residual(p, q[0], q[1], th[0], th[1], th[2], trunk_torque, pivot),
+        tuple(q0),
+        (speed, w, u_psi),
+        2,
+    )
+    coeffs = np.array([roll, trunk], dtype=float)  # (2 unknowns, orders 0..2)
+    return coeffs[:, 0], coeffs[:, 1], 2 * coeffs[:, 2], float(constant(u_r)), float(constant(u_psi))
 
 
 def internal_law(p: BikebotParams, gains: EicGains, state, q_e, dq_e, ddq_e, trunk_torque=None):
