@@ -118,7 +118,7 @@ def test_internal_law_makes_q_accel_equal_v_int(seed):
     assert req.roll_accels(P, x, np.array([0, rate, 0]), tau)[0] == pytest.approx(v[0], abs=1e-10)
 
 
-def test_directional_derivatives_vanish_on_a_steady_turn_and_converge_with_the_step():
+def test_directional_derivatives_vanish_on_a_steady_turn_and_not_off_it():
     c = RiderConfig(radius=6.0, speed=2.1, start_offset=0.0)
     ref = c.trajectory().reference_vector(1.0)
     traj = c.trajectory()
@@ -127,15 +127,13 @@ def test_directional_derivatives_vanish_on_a_steady_turn_and_converge_with_the_s
     s = traj.initial_state(1.0)
     x[0], x[1], x[2] = s["x"], s["y"], s["yaw"]
     q, dq, ddq, _, _ = bem_derivatives(P, EicGains(), x, ref, 0.0)
-    assert np.all(np.abs(dq) < 1e-6) and np.all(np.abs(ddq) < 1e-4)
-    # off the reference, q_e moves: halving the step changes the result by O(step^2)
+    assert np.all(np.abs(dq) < 1e-9) and np.all(np.abs(ddq) < 1e-8)
+    # off the reference, q_e moves (tests/test_bem_derivatives.py checks the
+    # values against extrapolated central differences along the flow)
     x[1] += 0.3
     x[2] += 0.05
-    a = bem_derivatives(P, EicGains(), x, ref, 0.0, step=0.01)
-    b = bem_derivatives(P, EicGains(), x, ref, 0.0, step=0.005)
-    assert np.max(np.abs(a[1])) > 1e-3
-    np.testing.assert_allclose(a[1], b[1], rtol=1e-3, atol=1e-6)
-    np.testing.assert_allclose(a[2], b[2], rtol=1e-2, atol=1e-4)
+    _, dq, ddq, _, _ = bem_derivatives(P, EicGains(), x, ref, 0.0)
+    assert np.max(np.abs(dq)) > 1e-3 and np.max(np.abs(ddq)) > 1e-3
 
 
 @pytest.mark.parametrize(
