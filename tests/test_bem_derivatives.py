@@ -24,8 +24,6 @@ from bikebot_drake.controllers.eic_laws import EicGains, bem_derivatives, solve_
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.rider import eic as rider_eic
-from bikebot_drake.rider.scenarios import RiderConfig
-from bikebot_drake.rider.scenarios import initial_state as rider_initial_state
 from bikebot_drake.trajectories import Circle, Line, SmoothFigureEight
 
 P = BikebotParams()
@@ -233,11 +231,12 @@ def test_autodiff_solve_bem_slope_is_exact():
     [(2.1, (0.3, 0.05), 0.0), (1.5, (-0.2, -0.08), 4.0), (3.0, (0.1, 0.1), -6.0)],
 )
 def test_rider_exact_derivatives_equal_extrapolated_central_differences(speed, offset, tau):
-    c = RiderConfig(radius=6.0, speed=speed, start_offset=0.0)
-    ref = c.trajectory().reference_vector(1.0)
-    s = c.trajectory().initial_state(1.0)
-    x = rider_initial_state(c)
-    x[0], x[1], x[2] = s["x"], s["y"] + offset[0], s["yaw"] + offset[1]
+    traj = Circle(radius=6.0, speed=speed)
+    ref, s = traj.reference_vector(1.0), traj.initial_state(1.0)
+    x = np.zeros(11)  # rider state: off the circle, leaning at its steady-turn q_e
+    x[6], x[9] = rider_eic.solve_bem(P, s["speed"], s["yaw_rate"], 0.0, 0.0, 0.0)
+    x[0], x[1], x[2], x[3], x[4] = s["x"], s["y"] + offset[0], s["yaw"] + offset[1], s["speed"], s["accel"]
+    x[5] = eq.steer_for_yaw_rate(P, s["speed"], s["yaw_rate"], x[6])
     q, dq, ddq, _, _ = rider_eic.bem_derivatives(P, GAINS, x, ref, tau)
 
     def qe(t):
