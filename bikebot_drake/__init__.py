@@ -5,8 +5,14 @@ Where things live:
     params        BikebotParams (Table 1, SI units)
     plant/        the equations (written once) and BikebotPlant
     trajectories/ reference trajectories and their Drake source
-    scenarios/    runnable studies (open-loop fall, ...)
+    controllers/  controllers C, C-bar, the gyro's stationary law and the supervisor
+    simulation    the closed loop: SimulationConfig, build_diagram, simulate
+    analysis/     linearization, eigenvalues, regions of attraction, switching speeds
+    scenarios/    runnable studies (open-loop fall, tracking study, C against C-bar)
+    rider/        the bikebot-rider model and its scenario
+    viz/          figures, diagram graphs and the Meshcat animation (top layer)
     cli           the ``bikebot`` command
+See docs/architecture.md for who imports whom.
 """
 
 from bikebot_drake.params import BikebotParams

@@ -166,8 +166,10 @@ def _cmd_simulate(args) -> int:
     import math
 
     from bikebot_drake.controllers import EicGains
-    from bikebot_drake.plotting import plot_gyro_run, plot_tracking, save_figure
     from bikebot_drake.simulation import SimulationConfig, simulate
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.gyro import plot_gyro_run
+    from bikebot_drake.viz.tracking import plot_tracking
 
     if getattr(args, "model", "bike") == "rider":
         return _cmd_simulate_rider(args)
@@ -241,8 +243,9 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from bikebot_drake.plotting import save_figure
     from bikebot_drake.scenarios import tracking_study as ts
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.tracking import plot_study
 
     if args.seeds < 1 or args.workers < 1:
         raise CliError("--seeds and --workers must be >= 1")
@@ -253,7 +256,7 @@ def _cmd_study(args) -> int:
     (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
     (out / "summary.md").write_text(ts.markdown_table(rows))
     for sensors in ("ideal", "paper"):
-        save_figure(ts.plot_study(rows, sensors), out / f"fig7_{sensors}")
+        save_figure(plot_study(rows, sensors), out / f"fig7_{sensors}")
     print(ts.markdown_table(rows))
     print(f"wrote {out / 'summary.md'}, {out / 'summary.json'}, {out}/fig7_ideal.png, {out}/fig7_paper.png")
     return 0
@@ -264,7 +267,8 @@ def _cmd_gains(args) -> int:
 
     from bikebot_drake.analysis.linearization import gain_stability_map, linearize_line
     from bikebot_drake.controllers import EicGains
-    from bikebot_drake.plotting import plot_gain_map, save_figure
+    from bikebot_drake.viz.analysis import plot_gain_map
+    from bikebot_drake.viz.common import save_figure
 
     params = _params(args)
     a0s = np.logspace(0, 3.3, args.n)
@@ -327,8 +331,8 @@ def _cmd_linearize_eigs(args) -> int:
         return 0
     from tqdm import tqdm
 
-    from bikebot_drake.analysis.plots import plot_eig_sweep
-    from bikebot_drake.plotting import save_figure
+    from bikebot_drake.viz.analysis import plot_eig_sweep
+    from bikebot_drake.viz.common import save_figure
 
     speeds = eigs.parse_speed_range(args.speeds)
     if period is None:
@@ -369,11 +373,11 @@ def _cmd_demo(args) -> int:
        controller C-bar (Fig. 6 in manner);
     4. the closed-loop diagrams of C, C-bar and the switching robot.
     It ends with a summary of the metrics and the files it wrote."""
-    from bikebot_drake.animation import write_html
     from bikebot_drake.controllers.gyro_laws import OrbitGains, momentum_for_orbit, orbit_requirements
-    from bikebot_drake.diagrams import CONFIGS, render
     from bikebot_drake.params import BikebotParams
     from bikebot_drake.simulation import SimulationResult
+    from bikebot_drake.viz.animation import write_html
+    from bikebot_drake.viz.diagrams import CONFIGS, render
 
     out = Path(args.out)
     parse = _parser().parse_args
@@ -450,7 +454,8 @@ def _cmd_orbit_feasibility(args) -> int:
         momentum_for_orbit,
         orbit_requirements,
     )
-    from bikebot_drake.plotting import plot_orbit_feasibility, save_figure
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.gyro import plot_orbit_feasibility
 
     p = _params(args)
     g = OrbitGains(b=args.b, amplitude=math.radians(args.amplitude_deg))
@@ -488,7 +493,7 @@ def _cmd_orbit_feasibility(args) -> int:
 def _cmd_diagram(args) -> int:
     import shutil
 
-    from bikebot_drake.diagrams import render
+    from bikebot_drake.viz.diagrams import render
 
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     paths = render(args.config, args.out, formats, args.depth)
@@ -502,8 +507,8 @@ def _cmd_diagram(args) -> int:
 
 
 def _cmd_animate(args) -> int:
-    from bikebot_drake.animation import network_references, write_html
     from bikebot_drake.simulation import SimulationResult
+    from bikebot_drake.viz.animation import network_references, write_html
 
     if not args.fps > 0:  # before a simulation that may take minutes
         raise CliError(f"--fps must be > 0 frames/s, got {args.fps:g}")

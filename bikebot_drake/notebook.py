@@ -4,7 +4,7 @@ The notebooks in notebooks/ import only from the package. Under test they run
 shortened: the test sets ``BIKEBOT_NOTEBOOK_QUICK=1``, and each notebook asks
 :func:`quick` how long to run. Figures go to ``out/notebooks/`` (or
 ``BIKEBOT_NOTEBOOK_OUT``) as PNG, PDF and SVG through
-:func:`bikebot_drake.plotting.save_figure`.
+:func:`bikebot_drake.viz.common.save_figure`.
 """
 
 from __future__ import annotations

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from bikebot_drake import animation as an
 from bikebot_drake.cli import main
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import STATE_NAMES
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.simulation import SimulationConfig, SimulationResult, simulate
+from bikebot_drake.viz import animation as an
 
 P = BikebotParams()
 G = an.BikeGeometry()

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from pydrake.systems.framework import LeafSystem_
 
-from bikebot_drake import diagrams
 from bikebot_drake.cli import main
+from bikebot_drake.viz import diagrams
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -184,7 +184,8 @@ def run_roa_study(
         bar.close()
     summary = summarize(speeds, items, records, crit, p)
     if figures:
-        from bikebot_drake.analysis.roa_plots import save_study_figures
+        # viz sits above analysis: imported only when figures are asked for
+        from bikebot_drake.viz.roa import save_study_figures
 
         paths = save_study_figures(out / "figures", summary, records, p)
         summary["figures"] = [str(Path(x).relative_to(out)) for x in paths]  # relative: same JSON anywhere

@@ -28,7 +28,7 @@ def compare_c_cbar(
 ) -> list[dict]:
     """Run each case of ``cases`` ((scenario, radius) pairs) under C and
     C-bar; return one row per case. With ``figure_dir``, also save each
-    case's side-by-side figure (:func:`plot_compare`) there as
+    case's side-by-side figure (:func:`bikebot_drake.viz.tracking.plot_compare`) there as
     compare_<scenario>[_R<radius>].png/.pdf/.svg; the row's "figure" names it."""
     base = SimulationConfig() if base is None else base
     rows = []
@@ -64,7 +64,8 @@ def compare_c_cbar(
         )
         row["cbar_smaller_peak"] = cb["peak_error_m"] < c["peak_error_m"] if both else None
         if figure_dir is not None:
-            from bikebot_drake.plotting import plot_compare, save_figure
+            from bikebot_drake.viz.common import save_figure
+            from bikebot_drake.viz.tracking import plot_compare
 
             stem = "compare_" + scenario + ("" if scenario == "line" else f"_R{radius:g}")
             paths = save_figure(plot_compare(results["C"], results["Cbar"]), Path(figure_dir) / stem)

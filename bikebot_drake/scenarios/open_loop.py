@@ -154,7 +154,8 @@ def simulate_open_loop(
 def save_open_loop(result: OpenLoopResult, out_dir) -> dict:
     """Write series (npz), metrics and config (JSON) and the figure (PNG,
     PDF, SVG) to ``out_dir``; return the paths written."""
-    from bikebot_drake.plotting import plot_open_loop
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.open_loop import plot_open_loop
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -163,8 +164,6 @@ def save_open_loop(result: OpenLoopResult, out_dir) -> dict:
     cfg = asdict(result.config)
     cfg["params"] = result.config.params.to_dict()
     paths["json"].write_text(json.dumps({"config": cfg, "metrics": result.metrics}, indent=2) + "\n")
-    fig = plot_open_loop(result)
-    for ext in ("png", "pdf", "svg"):
-        paths[ext] = out / f"open_loop_fall.{ext}"
-        fig.savefig(paths[ext], dpi=150, bbox_inches="tight")
+    for path in save_figure(plot_open_loop(result), out / "open_loop_fall"):
+        paths[path.suffix[1:]] = path
     return paths

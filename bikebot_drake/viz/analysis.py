@@ -1,11 +1,11 @@
-"""Figures of the analyses: eigenvalues against speed and root loci. Every
-axis has a label with units; saved with :func:`bikebot_drake.plotting.save_figure`."""
+"""Figures of the linear analyses: eigenvalues against speed, root loci and
+the roll-gain stability map. Every axis has a label with units; saved with
+:func:`bikebot_drake.viz.common.save_figure`."""
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
 import numpy as np
-
-from bikebot_drake.plotting import plt
 
 #: Display names of the swept loops.
 LOOP_LABELS = {
@@ -134,3 +134,27 @@ def _plot_z_plane(fig, ax, sweep):
     ax.set_title(f"z-plane of the {1 / T:g} Hz loops (ZOH)", fontsize=10)
     ax.legend(fontsize=7, loc="lower left")
     ax.grid(alpha=0.3)
+
+
+def plot_gain_map(a0s, a1s, stable_continuous, stable_sampled, *, speed: float, period: float, marks=None):
+    """Which roll gains (a0, a1) give a stable straight-line loop at ``speed``,
+    continuous-time and sampled every ``period`` (zero-order hold)."""
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
+    for ax, stable, title in zip(
+        axs,
+        (stable_continuous, stable_sampled),
+        ("continuous-time controller", f"sampled at {1 / period:g} Hz (ZOH)"),
+        strict=True,
+    ):
+        ax.pcolormesh(a0s, a1s, stable.astype(float), cmap="RdYlGn", vmin=0, vmax=1, shading="nearest")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$a_0$ (1/s$^2$)")
+        ax.set_title(f"{title}, v = {speed:g} m/s\n(green: stable, red: unstable)")
+        for label, (a0, a1), style in marks or []:
+            ax.plot(a0, a1, style, ms=9, mec="k", label=label)
+        if marks:
+            ax.legend(fontsize=8, loc="lower right")
+    axs[0].set_ylabel(r"$a_1$ (1/s)")
+    fig.tight_layout()
+    return fig

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from bikebot_drake.analysis.roa import RoaResult
 from bikebot_drake.analysis.switching_speeds import steering_torque_curve
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.plotting import plt, save_figure
+from bikebot_drake.viz.common import save_figure
 
 FIG4_STEERS_DEG = (5.0, 10.0, 20.0)
 

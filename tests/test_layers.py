@@ -1,0 +1,67 @@
+"""The package's layers (docs/architecture.md): every module imports on its
+own in a fresh interpreter, no module below viz loads matplotlib or viz when
+imported, and viz leaves the choice of matplotlib's backend to the user."""
+
+import os
+import pkgutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import bikebot_drake
+
+ROOT = Path(__file__).resolve().parents[1]
+MODULES = ["bikebot_drake"] + sorted(
+    m.name for m in pkgutil.walk_packages(bikebot_drake.__path__, "bikebot_drake.")
+)
+#: The layers on top: they may import viz (and so matplotlib).
+TOP = ("bikebot_drake.viz", "bikebot_drake.cli")
+BELOW_VIZ = [m for m in MODULES if not any(m == t or m.startswith(t + ".") for t in TOP)]
+VIZ = [m for m in MODULES if m.startswith("bikebot_drake.viz.")]
+
+
+def _run(code: str, backend: str | None = None) -> str:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    if backend is not None:
+        env["MPLBACKEND"] = backend
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_the_layers_are_all_found():
+    for layer in ("plant", "controllers", "analysis", "scenarios"):
+        assert any(m.startswith(f"bikebot_drake.{layer}.") for m in BELOW_VIZ), layer
+    assert {"bikebot_drake.viz.common", "bikebot_drake.viz.diagrams", "bikebot_drake.viz.animation"} <= set(
+        VIZ
+    )
+    for gone in ("bikebot_drake.plotting", "bikebot_drake.diagrams", "bikebot_drake.animation"):
+        assert gone not in MODULES
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_every_module_imports_alone_in_a_fresh_interpreter(module):
+    """A cycle between modules shows as an ImportError when the cycle is
+    entered from the wrong end; each module alone enters it from its own."""
+    _run(f"import {module}")
+
+
+@pytest.mark.parametrize("module", BELOW_VIZ)
+def test_modules_below_viz_load_neither_matplotlib_nor_viz(module):
+    loaded = _run(
+        f"import sys, {module}\n"
+        "print(sorted({'matplotlib' if m.startswith('matplotlib') else m for m in sys.modules "
+        "if m.split('.')[0] == 'matplotlib' or m.startswith('bikebot_drake.viz')}))"
+    )
+    assert loaded == "[]", f"importing {module} loads {loaded}"
+
+
+def test_viz_does_not_choose_the_backend():
+    """The user's backend stays: "ps" is one no figure module would pick."""
+    imports = "; ".join(f"import {m}" for m in VIZ)
+    backend = _run(f"{imports}; import matplotlib; print(matplotlib.get_backend())", backend="ps")
+    assert backend.lower() == "ps"
