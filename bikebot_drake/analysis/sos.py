@@ -172,10 +172,7 @@ def _gyro_model(cfg):
         dx, u_w = field(X)
         # du_w/dt along the flow, by a central difference of the law
         h = 1e-6
-        up, _ = field(X + h * dx)
-        dn, _ = field(X - h * dx)
         du = (field(X + h * dx)[1] - field(X - h * dx)[1]) / (2 * h)
-        del up, dn
         return np.vstack([dx / scale[:, None], u_w, du])
 
     p_lim = float(np.sqrt(2 * p.gamma_w_max * (p.phi_w_max - scale[2])))  # f_wc at |pivot| = scale

@@ -4,14 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
-
-try:
-    from pydrake.common.containers import namedview
-except ImportError:  # pragma: no cover
-    from pydrake.systems.framework import namedview
 
 from bikebot_drake.controllers.eic_laws import (
     DIAGNOSTIC_NAMES,

@@ -10,13 +10,9 @@ Drake.
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
-
-try:
-    from pydrake.common.containers import namedview
-except ImportError:  # pragma: no cover - older pydrake layout
-    from pydrake.systems.framework import namedview
 
 from bikebot_drake._math import errstate_for, stack
 from bikebot_drake.params import BikebotParams
@@ -30,7 +26,6 @@ ACTUATION_NAMES = ("jerk", "steer_rate", "pivot_rate")
 ACTUATION_UNITS = ("m/s^3", "rad/s", "rad/s")
 #: Output "derived" of BikebotPlant (functions of the state only).
 DERIVED_NAMES = ("yaw_rate", "steering_torque", "gravity_torque", "steer_at_stop", "pivot_at_stop")
-DERIVED_UNITS = ("rad/s", "N m (righting: > 0 pushes toward -roll)", "N m", "1", "1")
 
 BikebotState = namedview("BikebotState", STATE_NAMES)
 
@@ -44,11 +39,6 @@ class NonFiniteError(FloatingPointError):
     def __init__(self, time, names):
         self.time, self.names = time, names
         super().__init__(f"t = {time:.3f} s: non-finite BikebotPlant input or state: {', '.join(names)}")
-
-
-BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
-BikebotDerived = namedview("BikebotDerived", DERIVED_NAMES)
-BikebotSignalsVector = namedview("BikebotSignalsVector", eq.SIGNAL_NAMES)
 
 
 def derived_outputs(p: BikebotParams, state):

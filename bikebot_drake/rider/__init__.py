@@ -10,14 +10,13 @@ The package never imports sympy at runtime.
 
 from bikebot_drake.rider import equations
 from bikebot_drake.rider.equations import STATE_NAMES, STATE_UNITS, check_rider
-from bikebot_drake.rider.plant import BikebotRiderPlant, BikebotRiderPlant_, RiderState
+from bikebot_drake.rider.plant import BikebotRiderPlant, BikebotRiderPlant_
 
 __all__ = [
     "STATE_NAMES",
     "STATE_UNITS",
     "BikebotRiderPlant",
     "BikebotRiderPlant_",
-    "RiderState",
     "check_rider",
     "equations",
 ]

@@ -10,18 +10,11 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-try:
-    from pydrake.common.containers import namedview
-except ImportError:  # pragma: no cover - older pydrake layout
-    from pydrake.systems.framework import namedview
-
 from bikebot_drake._math import errstate_for
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, NonFiniteError
 from bikebot_drake.rider import equations as req
 from bikebot_drake.rider.equations import STATE_NAMES
-
-RiderState = namedview("RiderState", STATE_NAMES)
 
 
 @TemplateSystem.define("BikebotRiderPlant_")
@@ -29,10 +22,11 @@ def BikebotRiderPlant_(T):
     class Impl(LeafSystem_[T]):
         """The bikebot with gyrobalancer carrying a rider's trunk (Sec. 2.1).
 
-        Continuous state (in order, :data:`RiderState`): BikebotPlant's x, y
-        (m), yaw (rad), speed (m/s), accel (m/s^2), steer (rad), roll phi_b
-        (rad), roll_rate (rad/s), pivot phi_w (rad), then trunk phi_h (rad,
-        relative to the bike) and trunk_rate (rad/s).
+        Continuous state (in order,
+        :data:`~bikebot_drake.rider.equations.STATE_NAMES`): BikebotPlant's
+        x, y (m), yaw (rad), speed (m/s), accel (m/s^2), steer (rad), roll
+        phi_b (rad), roll_rate (rad/s), pivot phi_w (rad), then trunk phi_h
+        (rad, relative to the bike) and trunk_rate (rad/s).
 
         Input ports:
             "actuation": jerk u_r (m/s^3), steer_rate (rad/s), pivot_rate u_w

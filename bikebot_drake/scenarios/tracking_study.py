@@ -22,14 +22,6 @@ from bikebot_drake.simulation import SimulationConfig, simulate
 SHAPES = (("line", None), ("circle", 4.0), ("circle", 6.0), ("figure8", 4.0), ("figure8", 6.0))
 SPEEDS = (1.7, 2.1, 2.6)
 
-#: What the paper reports (Sec. 4.2), for the comparison.
-PAPER_REPORTED = {
-    "line": "position errors below 0.15 m",
-    "circle": "position errors below 0.8 m at 2.1 m/s",
-    "figure8": "position errors below 0.8 m at 2.1 m/s",
-    "trends": "errors grow with speed and shrink with radius; line < circle < 8",
-}
-
 
 def run_key(cfg: SimulationConfig) -> str:
     radius = "" if cfg.scenario == "line" else f"_R{cfg.radius:g}"

@@ -9,7 +9,7 @@ from bikebot_drake.trajectories.library import (
     SpeedProfileLine,
     Trajectory,
 )
-from bikebot_drake.trajectories.source import REFERENCE_NAMES, Reference, TrajectorySource
+from bikebot_drake.trajectories.source import REFERENCE_NAMES, TrajectorySource
 
 __all__ = [
     "Circle",
@@ -17,7 +17,6 @@ __all__ = [
     "Line",
     "Rest",
     "REFERENCE_NAMES",
-    "Reference",
     "SmoothFigureEight",
     "SpeedProfileLine",
     "Trajectory",

@@ -4,11 +4,6 @@ from __future__ import annotations
 
 from pydrake.systems.framework import LeafSystem
 
-try:
-    from pydrake.common.containers import namedview
-except ImportError:  # pragma: no cover
-    from pydrake.systems.framework import namedview
-
 from bikebot_drake.trajectories.library import Trajectory
 
 #: Output "reference" of TrajectorySource: X_d, Y_d (m) and their first four
@@ -25,7 +20,6 @@ REFERENCE_NAMES = (
     "x_d4",
     "y_d4",
 )
-Reference = namedview("Reference", REFERENCE_NAMES)
 
 
 class TrajectorySource(LeafSystem):
