@@ -13,7 +13,9 @@ Where things live (docs/architecture.md has the map):
     trajectories/ reference trajectories and their Drake source
     analysis/     linearization, eigenvalues, regions of attraction, SOS
     scenarios/    studies built on run (open-loop fall, C vs C-bar, tracking study)
+    viz/          figures, diagram graphs and the Meshcat animation (top layer)
     cli           the ``bikebot`` command
+See docs/architecture.md for who imports whom.
 """
 
 from bikebot_drake.controllers import (

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from bikebot_drake import animation as an
 from bikebot_drake.cli import main
 from bikebot_drake.loop import run as loop
 from bikebot_drake.loop.run import Result
@@ -22,6 +21,7 @@ from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import STATE_NAMES
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.simulation import SimulationConfig
+from bikebot_drake.viz import animation as an
 
 P = BikebotParams()
 G = an.BikeGeometry()

@@ -62,7 +62,8 @@ def gains(args) -> int:
 
     from bikebot_drake.analysis.linearization import gain_stability_map, linearize_line
     from bikebot_drake.controllers import EicGains
-    from bikebot_drake.plotting import plot_gain_map, save_figure
+    from bikebot_drake.viz.analysis import plot_gain_map
+    from bikebot_drake.viz.common import save_figure
 
     p = params_from(args)
     out = Path(args.out)
@@ -167,8 +168,8 @@ def eigs(args) -> int:
     from tqdm import tqdm
 
     from bikebot_drake.analysis import eigs as eigs_
-    from bikebot_drake.analysis.plots import plot_eig_sweep
-    from bikebot_drake.plotting import save_figure
+    from bikebot_drake.viz.analysis import plot_eig_sweep
+    from bikebot_drake.viz.common import save_figure
 
     p, g, period = _linear_inputs(args)
     speeds = eigs_.parse_speed_range(args.speeds)
@@ -215,7 +216,8 @@ def orbit_feasibility(args) -> int:
         momentum_for_orbit,
         orbit_requirements,
     )
-    from bikebot_drake.plotting import plot_orbit_feasibility, save_figure
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.gyro import plot_orbit_feasibility
 
     p = params_from(args)
     g = OrbitGains(b=args.b, amplitude=math.radians(args.amplitude_deg))
@@ -322,9 +324,10 @@ def add_study(sub):
 
 
 def study(args) -> int:
-    from bikebot_drake.plotting import save_figure
     from bikebot_drake.scenarios import tracking_study as ts
     from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.tracking import plot_study
 
     if args.seeds < 1 or args.workers < 1:
         raise CliError("--seeds and --workers must be >= 1")
@@ -339,7 +342,7 @@ def study(args) -> int:
     (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
     (out / "summary.md").write_text(ts.markdown_table(rows))
     for sensors in ("ideal", "paper"):
-        save_figure(ts.plot_study(rows, sensors), out / f"fig7_{sensors}")
+        save_figure(plot_study(rows, sensors), out / f"fig7_{sensors}")
     print(ts.markdown_table(rows))
     print(f"wrote {out / 'summary.md'}, {out / 'summary.json'}, {out}/fig7_ideal.png, {out}/fig7_paper.png")
     return 0

@@ -29,13 +29,13 @@ def demo(args) -> int:
        controller C-bar (Fig. 6 in manner);
     4. the closed-loop diagrams of C, C-bar and the switching robot.
     It ends with a summary of the metrics and the files it wrote."""
-    from bikebot_drake.animation import write_html
     from bikebot_drake.controllers.gyro_laws import OrbitGains, momentum_for_orbit, orbit_requirements
-    from bikebot_drake.diagrams import CONFIGS, render
     from bikebot_drake.loop.run import Result
     from bikebot_drake.params import BikebotParams
     from bikebot_drake.scenarios.open_loop import OpenLoopConfig
     from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.viz.animation import write_html
+    from bikebot_drake.viz.diagrams import CONFIGS, render
 
     out = Path(args.out)
     p = BikebotParams()

@@ -20,7 +20,7 @@ def add_diagram(sub):
 def diagram(args) -> int:
     import shutil
 
-    from bikebot_drake.diagrams import render
+    from bikebot_drake.viz.diagrams import render
 
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     paths = render(args.config, args.out, formats, args.depth)

@@ -183,7 +183,9 @@ def run_simulation(config, out, json_path=None) -> int:
     """Simulate ``config``, write config.yaml, the series, the metrics and
     the figures to ``out``, print the summary; 0 if the run completed."""
     from bikebot_drake.loop.run import run
-    from bikebot_drake.plotting import plot_gyro_run, plot_tracking, save_figure
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.gyro import plot_gyro_run
+    from bikebot_drake.viz.tracking import plot_tracking
 
     out = Path(out)
     save_run_config(out / "config.yaml", config)
@@ -281,8 +283,8 @@ def add_animate(sub):
 
 
 def animate(args) -> int:
-    from bikebot_drake.animation import network_references, write_html
     from bikebot_drake.loop.run import Result
+    from bikebot_drake.viz.animation import network_references, write_html
 
     if not args.fps > 0:  # before a simulation that may take minutes
         raise CliError(f"--fps must be > 0 frames/s, got {args.fps:g}")

@@ -32,11 +32,6 @@ DERIVED_UNITS = ("rad/s", "N m (righting: > 0 pushes toward -roll)", "N m", "1",
 BikebotState = namedview("BikebotState", STATE_NAMES)
 
 
-BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
-BikebotDerived = namedview("BikebotDerived", DERIVED_NAMES)
-BikebotSignalsVector = namedview("BikebotSignalsVector", eq.SIGNAL_NAMES)
-
-
 def derived_outputs(p: BikebotParams, state):
     """The plant's "derived" output as an array (first axis DERIVED_NAMES)."""
     _, _, _, speed, _, steer, roll, _, pivot = (state[i] for i in range(9))

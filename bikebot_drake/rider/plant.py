@@ -6,7 +6,6 @@ wires them into Drake, mirroring :class:`~bikebot_drake.plant.BikebotPlant`.
 
 from __future__ import annotations
 
-from pydrake.common.containers import namedview
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake.params import BikebotParams
@@ -14,8 +13,6 @@ from bikebot_drake.plant.bikebot import ACTUATION_NAMES, ACTUATION_UNITS
 from bikebot_drake.plant.model import Model, PlantSystem_
 from bikebot_drake.rider import equations as req
 from bikebot_drake.rider.equations import STATE_NAMES, STATE_UNITS
-
-RiderState = namedview("RiderState", STATE_NAMES)
 
 
 class RiderModel(Model):

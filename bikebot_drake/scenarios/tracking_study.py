@@ -23,14 +23,6 @@ from bikebot_drake.simulation import SimulationConfig
 SHAPES = (("line", None), ("circle", 4.0), ("circle", 6.0), ("figure8", 4.0), ("figure8", 6.0))
 SPEEDS = (1.7, 2.1, 2.6)
 
-#: What the paper reports (Sec. 4.2), for the comparison.
-PAPER_REPORTED = {
-    "line": "position errors below 0.15 m",
-    "circle": "position errors below 0.8 m at 2.1 m/s",
-    "figure8": "position errors below 0.8 m at 2.1 m/s",
-    "trends": "errors grow with speed and shrink with radius; line < circle < 8",
-}
-
 
 def run_key(cfg: SimulationConfig) -> str:
     radius = "" if cfg.scenario == "line" else f"_R{cfg.radius:g}"
@@ -175,60 +167,3 @@ def markdown_table(rows: list[dict]) -> str:
             f"{r['completed']}/{r['runs']} ok, {r['fell']} fell | {e} | {emax} | {roll} | {steer} |"
         )
     return head + "\n".join(lines) + "\n"
-
-
-def plot_study(rows: list[dict], sensors: str = "paper"):
-    """Fig. 7 in manner: for each trajectory type, one ellipse per (radius,
-    speed), centred at the mean (||e_p||, |e_phi_b|), with one standard
-    deviation as its axes. Runs that fell are marked in the title."""
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Ellipse
-
-    fig, axs = plt.subplots(1, 3, figsize=(13, 4.2))
-    colors = {1.7: "C0", 2.1: "C1", 2.6: "C3"}
-    markers = {None: "s", 4.0: "o", 6.0: "^"}
-    for ax, scenario, title in zip(
-        axs, ("line", "circle", "figure8"), ("straight line", "circle", '"8"'), strict=True
-    ):
-        fell = 0
-        for r in rows:
-            if r["scenario"] != scenario or r["sensors"] != sensors:
-                continue
-            fell += r["fell"]
-            if "position_error_mean_m" not in r:
-                continue
-            c = colors[r["speed_mps"]]
-            xy = (r["position_error_mean_m"], r["roll_error_mean_deg"])
-            ax.add_patch(
-                Ellipse(
-                    xy,
-                    2 * r["position_error_std_m"],
-                    2 * r["roll_error_std_deg"],
-                    facecolor=c,
-                    alpha=0.25,
-                    edgecolor=c,
-                )
-            )
-            label = f"v = {r['speed_mps']:g} m/s" + (
-                "" if r["radius_m"] is None else f", R = {r['radius_m']:g} m"
-            )
-            ax.plot(*xy, markers[r["radius_m"]], color=c, label=label)
-        ax.set_xlabel(r"position error $\|e_p\|$ (m)")
-        ax.set_ylabel(r"roll error $|\varphi_b - \varphi_b^e|$ (deg)")
-        ax.set_title(f"{title} ({sensors} sensors)" + (f", {fell} runs fell" if fell else ""))
-        ax.autoscale_view()
-        ax.set_xlim(left=0)
-        ax.set_ylim(bottom=0)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    for ax, mark, label in zip(
-        axs,
-        (0.15, 0.8, 0.8),
-        ("paper: < 0.15 m", "paper: < 0.8 m at 2.1 m/s", "paper: < 0.8 m at 2.1 m/s"),
-        strict=True,
-    ):
-        ax.axvline(mark, color="k", ls=":", lw=0.8, label=label)
-        ax.set_xlim(0, max(ax.get_xlim()[1], 1.1 * mark))
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    return fig
