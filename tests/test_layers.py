@@ -14,7 +14,9 @@ import bikebot_drake
 
 ROOT = Path(__file__).resolve().parents[1]
 MODULES = ["bikebot_drake"] + sorted(
-    m.name for m in pkgutil.walk_packages(bikebot_drake.__path__, "bikebot_drake.")
+    m.name
+    for m in pkgutil.walk_packages(bikebot_drake.__path__, "bikebot_drake.")
+    if not m.name.endswith(".__main__")  # runs the command when imported
 )
 #: The layers on top: they may import viz (and so matplotlib).
 TOP = ("bikebot_drake.viz", "bikebot_drake.cli")
