@@ -9,7 +9,7 @@ and its Drake system, one :class:`SampledLaw` shell for all:
     eic_laws.py, gyro_laws.py: the equations the laws are made of
 """
 
-from bikebot_drake.controllers.eic import PAPER_PERIOD, EicController, EicDiagnostics, EicLaw
+from bikebot_drake.controllers.eic import PAPER_PERIOD, EicController, EicController_, EicDiagnostics, EicLaw
 from bikebot_drake.controllers.eic_laws import (
     DIAGNOSTIC_NAMES,
     DIAGNOSTIC_UNITS,
@@ -20,9 +20,14 @@ from bikebot_drake.controllers.eic_laws import (
     LowSpeedError,
     NonFiniteInputError,
 )
-from bikebot_drake.controllers.gyro import GyroBalancerController, GyroLaw
+from bikebot_drake.controllers.gyro import GyroBalancerController, GyroBalancerController_, GyroLaw
 from bikebot_drake.controllers.law import Law, SampledLaw, SampledLaw_
-from bikebot_drake.controllers.supervisor import SupervisorLaw, SwitchConfig, SwitchSupervisor
+from bikebot_drake.controllers.supervisor import (
+    SupervisorLaw,
+    SwitchConfig,
+    SwitchSupervisor,
+    SwitchSupervisor_,
+)
 
 __all__ = [
     "DIAGNOSTIC_NAMES",
@@ -31,9 +36,11 @@ __all__ = [
     "V_MIN",
     "BemInfeasibleError",
     "EicController",
+    "EicController_",
     "EicDiagnostics",
     "EicLaw",
     "GyroBalancerController",
+    "GyroBalancerController_",
     "GyroLaw",
     "Law",
     "SampledLaw",
@@ -41,6 +48,7 @@ __all__ = [
     "SupervisorLaw",
     "SwitchConfig",
     "SwitchSupervisor",
+    "SwitchSupervisor_",
     "EicError",
     "EicGains",
     "LowSpeedError",

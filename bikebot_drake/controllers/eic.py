@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.containers import namedview
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake._math import where
 from bikebot_drake.controllers.eic_laws import (
@@ -13,12 +15,13 @@ from bikebot_drake.controllers.eic_laws import (
     _value,
     eic_control,
 )
-from bikebot_drake.controllers.law import Law, SampledLaw, check_period
+from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES
+from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES, BikebotState
 from bikebot_drake.trajectories.source import REFERENCE_NAMES
 
 EicDiagnostics = namedview("EicDiagnostics", DIAGNOSTIC_NAMES)
+EicMemory = namedview("EicMemory", ("roll_e_guess", "warm"))
 
 #: Control period of the paper's experiments (Sec. 4.1), s.
 PAPER_PERIOD = 0.01
@@ -52,7 +55,7 @@ class EicLaw(Law):
     name = "eic_controller"
     inputs = {"state": STATE_NAMES, "reference": REFERENCE_NAMES}
     outputs = {"actuation": ACTUATION_NAMES, "diagnostics": DIAGNOSTIC_NAMES}
-    memory_names = ("roll_e_guess", "warm")
+    memory_names = EicMemory.get_fields()
 
     def __init__(self, params=None, gains=None, v_min=V_MIN, on_low_speed="raise"):
         self.params = BikebotParams() if params is None else params
@@ -65,10 +68,11 @@ class EicLaw(Law):
 
     def __call__(self, time, inputs, memory):
         x, ref = inputs["state"], inputs["reference"]
+        m = EicMemory(memory)
         t = float(_value(time))
-        speed = x[3]
-        warm = _value(memory[1]) > 0.5
-        guess = memory[0] if np.all(warm) else None  # the first sample has no warm start
+        speed = BikebotState(x).speed
+        warm = _value(m.warm) > 0.5
+        guess = m.roll_e_guess if np.all(warm) else None  # the first sample has no warm start
         zero = 0 * speed
         if self.on_low_speed == "idle":
             slow = _value(speed) < self.v_min
@@ -77,32 +81,57 @@ class EicLaw(Law):
                 d = np.array([zero] * len(DIAGNOSTIC_NAMES))
                 return {"actuation": u, "diagnostics": d}, np.asarray(memory)
             # The idle elements are evaluated at v_min (finite) and masked out.
-            x = np.array([where(slow, self.v_min + zero, s) if i == 3 else s for i, s in enumerate(x)])
+            x = np.array(x, copy=True)
+            BikebotState(x).speed = where(slow, self.v_min + zero, speed)
         else:
             slow = np.zeros(np.shape(_value(speed)), bool)
         u, diag = eic_control(self.params, self.gains, x, ref, guess=guess, time=t, v_min=self.v_min)
         d = np.array([diag[k] for k in DIAGNOSTIC_NAMES])
         u = np.array([where(slow, zero, ui) for ui in u])
         d = np.array([where(slow, zero, di) for di in d])
-        roll_e = diag["roll_e"]
-        new_memory = np.array(
-            [where(slow, memory[0] + zero, roll_e), where(slow, memory[1] + zero, 1.0 + zero)]
+        new = np.array(
+            [where(slow, m.roll_e_guess + zero, diag["roll_e"]), where(slow, m.warm + zero, 1.0 + zero)]
         )
-        return {"actuation": u, "diagnostics": d}, new_memory
+        return {"actuation": u, "diagnostics": d}, new
 
 
-def EicController(params=None, gains=None, period=PAPER_PERIOD, v_min=V_MIN, on_low_speed="raise"):
-    """Controller C as a Drake system: a :class:`SampledLaw` of :class:`EicLaw`.
+@TemplateSystem.define("EicController_", T_list=(float, AutoDiffXd))
+def EicController_(T):
+    class Impl(SampledLaw_[T]):
+        """Controller C as a Drake system: :class:`EicLaw` in a
+        :class:`SampledLaw_`.
 
-    Input ports "state" and "reference"; output ports "actuation" and
-    "diagnostics" (see :class:`EicLaw`). ``period`` in s (default 0.01, the
-    paper's 100 Hz: sampled and held); ``None`` gives the continuous-time
-    controller (direct feedthrough), used for linearization. Converts to
-    AutoDiffXd.
+        Input ports "state" and "reference"; output ports "actuation" and
+        "diagnostics" (see :class:`EicLaw`). Converts to AutoDiffXd.
 
-    Raises (during simulation):
-        LowSpeedError, BemInfeasibleError, NonFiniteInputError (see
-        eic_laws), with the time.
-    """
-    check_period("EicController", period)
-    return SampledLaw(EicLaw(params, gains, v_min, on_low_speed), period)
+        Args:
+            params, gains, v_min, on_low_speed: as for :class:`EicLaw`.
+            period: s (default 0.01, the paper's 100 Hz: sampled and held);
+                ``None`` gives the continuous-time controller (direct
+                feedthrough), used for linearization.
+
+        Raises (during simulation):
+            LowSpeedError, BemInfeasibleError, NonFiniteInputError (see
+            eic_laws), with the time.
+        """
+
+        def _construct(
+            self,
+            params=None,
+            gains=None,
+            period=PAPER_PERIOD,
+            v_min=V_MIN,
+            on_low_speed="raise",
+            converter=None,
+        ):
+            check_period("EicController", period)
+            law = EicLaw(params, gains, v_min, on_low_speed)
+            SampledLaw_[T].__init__(self, law, period, converter=converter)
+
+        def _construct_copy(self, other, converter=None):
+            SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
+
+    return Impl
+
+
+EicController = EicController_[None]

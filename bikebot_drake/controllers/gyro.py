@@ -7,9 +7,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.containers import namedview
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake._math import clip_symmetric, where
+from bikebot_drake.controllers.eic import EicDiagnostics
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, _value
 from bikebot_drake.controllers.gyro_laws import (
     HOLD_LAG_FRACTION,
@@ -24,11 +27,17 @@ from bikebot_drake.controllers.gyro_laws import (
     stationary_command,
     steer_return_rate,
 )
-from bikebot_drake.controllers.law import Law, SampledLaw, check_period
-from bikebot_drake.controllers.supervisor import MODE_VECTOR_NAMES, MOVING, TRANSITION, SwitchConfig
+from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
+from bikebot_drake.controllers.supervisor import (
+    MODE_VECTOR_NAMES,
+    MOVING,
+    TRANSITION,
+    ModeVector,
+    SwitchConfig,
+)
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES
+from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES, BikebotActuation, BikebotState
 from bikebot_drake.trajectories.source import REFERENCE_NAMES
 
 MOVING_LAWS = ("C", "Cbar")
@@ -45,6 +54,7 @@ GYRO_DIAGNOSTIC_NAMES = (
     "mode",  # supervisor mode used
 )
 GyroDiagnostics = namedview("GyroDiagnostics", GYRO_DIAGNOSTIC_NAMES)
+GyroMemory = namedview("GyroMemory", ("pivot_rate",))
 
 
 class GyroLaw(Law):
@@ -92,7 +102,7 @@ class GyroLaw(Law):
         "mode": MODE_VECTOR_NAMES,
     }
     outputs = {"actuation": ACTUATION_NAMES, "diagnostics": GYRO_DIAGNOSTIC_NAMES}
-    memory_names = ("pivot_rate",)
+    memory_names = GyroMemory.get_fields()
     continuous_memory = True
 
     def __init__(
@@ -145,10 +155,12 @@ class GyroLaw(Law):
         """(actuation, diagnostics) at one evaluation; ``u_w_prev`` is the
         previous sample's applied pivot rate (or the servo's state)."""
         p = self.params
-        speed, accel, steer, roll, roll_rate, pivot = x[3], x[4], x[5], x[6], x[7], x[8]
+        s = BikebotState(x)
+        speed, accel, steer, roll, roll_rate, pivot = s.speed, s.accel, s.steer, s.roll, s.roll_rate, s.pivot
+        d_eic = EicDiagnostics(eic_d)
         u_psi_int, u_psi_ext = (
-            eic_d[DIAGNOSTIC_NAMES.index("u_psi_int")],
-            eic_d[DIAGNOSTIC_NAMES.index("u_psi_ext")],
+            d_eic.u_psi_int,
+            d_eic.u_psi_ext,
         )
         mode_v = np.round(_value(mode))
         moving, transition = mode_v == MOVING, mode_v == TRANSITION
@@ -176,7 +188,7 @@ class GyroLaw(Law):
             rate_stationary = steer_return_rate(p, steer, self.k_steer)
             steer_rate = where(moving, rate_moving, where(transition, rate_transition, rate_stationary))
         steer_rate = eq.stopped_rate(steer, clip_symmetric(steer_rate, p.steer_rate_max), p.steer_max)
-        jerk = where(moving, eic_u[0], jerk_st)
+        jerk = where(moving, BikebotActuation(eic_u).jerk, jerk_st)
         diag = [
             u_w_cmd,
             u_w,
@@ -191,17 +203,17 @@ class GyroLaw(Law):
 
     def __call__(self, time, inputs, memory):
         t = float(_value(time))
-        prev = memory[0]
+        prev = GyroMemory(memory).pivot_rate
         if self.period is not None and t < 0.5 * self.period:
             # The first periodic update (1 us in) replaces the initialisation's,
             # which saw the other controllers before their own initialisation: it
             # starts from the pivot at rest again, so the pivot gets one
             # acceleration-limited step at t = 0, not two.
             prev = 0 * prev
-        mode, since, _ = inputs["mode"]
+        mode = ModeVector(inputs["mode"])
         u, d = self.control(
             inputs["state"], inputs["reference"], inputs["eic_actuation"], inputs["eic_diagnostics"],
-            mode, since, t, prev,
+            mode.mode, mode.since, t, prev,
         )  # fmt: skip
         new_memory = np.array([u[2]]) if self.period is not None else np.asarray(memory)
         return {"actuation": u, "diagnostics": d}, new_memory
@@ -211,10 +223,10 @@ class GyroLaw(Law):
         +-gamma_w^max), f the Eq. (21) bound, so the acceleration limit holds
         by construction, as the sampled limiter makes it hold at 100 Hz."""
         p = self.params
-        lo, hi = pivot_rate_bounds(p, inputs["state"][8])
-        cmd = outputs["diagnostics"][0]
+        lo, hi = pivot_rate_bounds(p, BikebotState(inputs["state"]).pivot)
+        cmd = GyroDiagnostics(outputs["diagnostics"]).u_w_cmd
         target = np.minimum(np.maximum(cmd, lo), hi)
-        rate = (target - memory[0]) / self.pivot_time_constant
+        rate = (target - GyroMemory(memory).pivot_rate) / self.pivot_time_constant
         return np.array([np.minimum(np.maximum(rate, -p.gamma_w_max), p.gamma_w_max)])
 
 
@@ -223,9 +235,24 @@ class GyroLaw(Law):
 GYRO_OFFSET = 1e-6
 
 
-def GyroBalancerController(*args, **kwargs):
-    """The gyro law as a Drake system: a :class:`SampledLaw` of
-    :class:`GyroLaw` (same arguments), sampled :data:`GYRO_OFFSET` s after
-    the EIC controller and the supervisor. Float and AutoDiffXd."""
-    law = GyroLaw(*args, **kwargs)
-    return SampledLaw(law, law.period, GYRO_OFFSET if law.period is not None else 0.0)
+@TemplateSystem.define("GyroBalancerController_", T_list=(float, AutoDiffXd))
+def GyroBalancerController_(T):
+    class Impl(SampledLaw_[T]):
+        """The gyro law as a Drake system: :class:`GyroLaw` (same arguments)
+        in a :class:`SampledLaw_`, sampled :data:`GYRO_OFFSET` s after the
+        EIC controller and the supervisor. Input ports "state", "reference",
+        "eic_actuation", "eic_diagnostics", "mode"; output ports
+        "actuation" and "diagnostics". Float and AutoDiffXd."""
+
+        def _construct(self, *args, converter=None, **kwargs):
+            law = GyroLaw(*args, **kwargs)
+            offset = GYRO_OFFSET if law.period is not None else 0.0
+            SampledLaw_[T].__init__(self, law, law.period, offset, converter=converter)
+
+        def _construct_copy(self, other, converter=None):
+            SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
+
+    return Impl
+
+
+GyroBalancerController = GyroBalancerController_[None]

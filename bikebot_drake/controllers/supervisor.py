@@ -6,15 +6,18 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.scalar_conversion import TemplateSystem
 
-from bikebot_drake.controllers.law import Law, SampledLaw, check_period
-from bikebot_drake.plant.bikebot import STATE_NAMES
+from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
+from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
 
 #: Modes, as the values of the "mode" output.
 STATIONARY, MOVING, TRANSITION = 0, 1, 2
 MODE_NAMES = {STATIONARY: "stationary", MOVING: "moving", TRANSITION: "transition"}
 #: The supervisor's "mode" vector.
 MODE_VECTOR_NAMES = ("mode", "since", "armed")
+ModeVector = namedview("ModeVector", MODE_VECTOR_NAMES)
 
 
 @dataclass(frozen=True)
@@ -103,18 +106,35 @@ class SupervisorLaw(Law):
         return np.array([float(self.initial_mode), 0.0, 0.0])
 
     def __call__(self, time, inputs, memory):
-        mode, since, armed = memory[0], memory[1], memory[2]
-        speed = inputs["state"][3]
+        m = ModeVector(memory)
+        mode, since, armed = m.mode, m.since, m.armed
+        speed = BikebotState(inputs["state"]).speed
         new, armed = next_mode(mode, speed, time - since, armed > 0.5, self.config)
         since = np.where(new != np.round(mode), time, since)
         memory = np.array([np.asarray(new, float), since + 0 * speed, np.asarray(armed, float)])
         return {"mode": memory}, memory
 
 
-def SwitchSupervisor(
-    config: SwitchConfig | None = None, period: float = 0.01, initial_mode: int = STATIONARY
-):
-    """The supervisor as a Drake system: a :class:`SampledLaw` of
-    :class:`SupervisorLaw`, sampled every ``period`` s (float only)."""
-    check_period("SwitchSupervisor", period, allow_none=False)
-    return SampledLaw(SupervisorLaw(config, initial_mode), period)
+@TemplateSystem.define("SwitchSupervisor_", T_list=(float,))
+def SwitchSupervisor_(T):
+    class Impl(SampledLaw_[T]):
+        """The supervisor as a Drake system: :class:`SupervisorLaw` in a
+        :class:`SampledLaw_`, sampled every ``period`` s (float only: the
+        mode logic is not differentiable). Input port "state"; output port
+        "mode" (:data:`MODE_VECTOR_NAMES`).
+
+        Args:
+            config: SwitchConfig. period: s (> 0). initial_mode: at t = 0.
+        """
+
+        def _construct(self, config=None, period=0.01, initial_mode=STATIONARY, converter=None):
+            check_period("SwitchSupervisor", period, allow_none=False)
+            SampledLaw_[T].__init__(self, SupervisorLaw(config, initial_mode), period, converter=converter)
+
+        def _construct_copy(self, other, converter=None):
+            SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
+
+    return Impl
+
+
+SwitchSupervisor = SwitchSupervisor_[None]

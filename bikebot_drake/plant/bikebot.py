@@ -30,6 +30,7 @@ DERIVED_NAMES = ("yaw_rate", "steering_torque", "gravity_torque", "steer_at_stop
 DERIVED_UNITS = ("rad/s", "N m (righting: > 0 pushes toward -roll)", "N m", "1", "1")
 
 BikebotState = namedview("BikebotState", STATE_NAMES)
+BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
 
 
 def derived_outputs(p: BikebotParams, state):
