@@ -416,8 +416,42 @@ def _clip(x, limit):
     return clip_symmetric(x, limit)
 
 
+class RiderlessInternal:
+    """The riderless internal subsystem of the EIC law: the BEM phi_b^e of
+    Eq. (13) with its exact derivatives along N_ext (:func:`bem_derivatives`)
+    and the internal law of Eq. (14) (:func:`internal_yaw_accel`).
+
+    An internal subsystem is what the one :func:`eic_control` plugs in: the
+    external law (Eqs. 6-7), the input checks and the conversion to the
+    steering actuator are shared; the rider's 2-D equilibrium and Eq. (10)
+    are the other subsystem (:class:`bikebot_drake.rider.eic.RiderInternal`).
+    """
+
+    #: Extra inputs (names, values) checked for finiteness with the state.
+    def extra_inputs(self) -> dict:
+        return {}
+
+    def law(self, p: BikebotParams, gains: EicGains, state, reference, guess, time):
+        """(u_r^ext, u_psi^ext, u_psi^int, diagnostics) for the subsystem."""
+        phi_e, dphi_e, ddphi_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, guess, time)
+        u_psi, v_int = internal_yaw_accel(p, gains, state, phi_e, dphi_e, ddphi_e)
+        diag = {"roll_e": phi_e, "roll_e_rate": dphi_e, "roll_e_accel": ddphi_e, "v_int": v_int}
+        return u_r, u_psi_ext, u_psi, diag
+
+
+RIDERLESS = RiderlessInternal()
+
+
 def eic_control(
-    p: BikebotParams, gains: EicGains, state, reference, *, guess=None, time=None, v_min: float = V_MIN
+    p: BikebotParams,
+    gains: EicGains,
+    state,
+    reference,
+    *,
+    guess=None,
+    time=None,
+    v_min: float = V_MIN,
+    internal=RIDERLESS,
 ):
     """One evaluation of controller C (Eq. 15): u_r = u_r^ext, u_psi = u_psi^int.
 
@@ -426,27 +460,40 @@ def eic_control(
     differentiated), limited to +-steer_rate_max and to zero against the
     steering stop; ``saturated`` says when either bit.
 
+    Args:
+        internal: the internal subsystem balanced: :data:`RIDERLESS` (Eqs.
+            13-14) or the rider's (:class:`bikebot_drake.rider.eic.RiderInternal`,
+            Eqs. 9-10). The state's first nine entries are BikebotPlant's.
+
     Returns:
         (actuation, diagnostics): actuation (jerk, steer_rate, pivot_rate =
-        0) and a dict keyed by :data:`DIAGNOSTIC_NAMES`.
+        0) and a dict keyed by :data:`DIAGNOSTIC_NAMES` (plus the rider's
+        entries with the rider subsystem).
 
     Raises:
-        NonFiniteInputError: NaN or infinity in state or reference.
+        NonFiniteInputError: NaN or infinity in state, reference or the
+            subsystem's extra inputs.
         LowSpeedError: the speed is below ``v_min``.
-        BemInfeasibleError: Eq. (13) has no solution.
+        BemInfeasibleError: the balance equilibrium has no solution.
     """
     speed = state[3]
-    values = np.concatenate([_value(state).ravel(), _value(reference).ravel()])
+    extra = internal.extra_inputs()
+    values = np.concatenate(
+        [_value(state).ravel(), _value(reference).ravel(), np.ravel(list(extra.values())).astype(float)]
+    )
     if not np.all(np.isfinite(values)):
-        from bikebot_drake.plant.bikebot import STATE_NAMES
         from bikebot_drake.trajectories.source import REFERENCE_NAMES
 
-        names = [n for n, v in zip(STATE_NAMES + REFERENCE_NAMES, values, strict=False) if not np.isfinite(v)]
-        raise NonFiniteInputError(names or ["(batch)"], time)
+        state_names = [f"state[{i}]" for i in range(len(state))]
+        from bikebot_drake.plant.bikebot import STATE_NAMES
+
+        state_names[: len(STATE_NAMES)] = STATE_NAMES
+        names = [*state_names, *REFERENCE_NAMES, *extra]
+        bad = [n for n, v in zip(names, values, strict=False) if not np.isfinite(v)]
+        raise NonFiniteInputError(bad or ["(batch)"], time)
     if np.any(_value(speed) < v_min):
         raise LowSpeedError(np.min(_value(speed)), v_min, time)
-    phi_e, dphi_e, ddphi_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, guess, time)
-    u_psi, v_int = internal_yaw_accel(p, gains, state, phi_e, dphi_e, ddphi_e)
+    u_r, u_psi_ext, u_psi, diag = internal.law(p, gains, state, reference, guess, time)
     steer_rate_cmd = eq.steer_rate_for_yaw_accel(p, speed, state[4], state[5], u_psi, state[6], state[7])
     steer_rate = eq.stopped_rate(state[5], _clip(steer_rate_cmd, p.steer_rate_max), p.steer_max)
     saturated = eq.where(
@@ -455,13 +502,10 @@ def eic_control(
     r = external_state(p, state)
     e = tracking_errors(r, reference)
     diagnostics = {
-        "roll_e": phi_e,
-        "roll_e_rate": dphi_e,
-        "roll_e_accel": ddphi_e,
+        **diag,
         "u_r_ext": u_r,
         "u_psi_ext": u_psi_ext,
         "u_psi_int": u_psi,
-        "v_int": v_int,
         "d_0": u_psi - u_psi_ext,
         "e_x": e[0][0],
         "e_y": e[0][1],

@@ -38,12 +38,9 @@ from bikebot_drake.controllers.eic_laws import (
     V_MIN,
     EicError,
     EicGains,
-    LowSpeedError,
-    NonFiniteInputError,
-    _clip,
+    eic_control,
     external_flow_jets,
     external_state,
-    tracking_errors,
 )
 from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
 from bikebot_drake.params import BikebotParams
@@ -224,6 +221,46 @@ DIAGNOSTIC_NAMES = (
 )
 
 
+class RiderInternal:
+    """The rider's internal subsystem of the one EIC law
+    (:func:`~bikebot_drake.controllers.eic_laws.eic_control`): the 2-D
+    equilibrium q_e of Eq. (9) with its exact derivatives along N_ext
+    (:func:`bem_derivatives`) and the internal law of Eq. (10)
+    (:func:`internal_law`).
+
+    Args:
+        trunk: "eic" (tau_h from Eq. 10; the BEM uses tau_h = 0) or
+            "measured" (tau_h = ``trunk_torque``, N m, used by the BEM too).
+        trunk_torque: the measured tau_h (N m).
+    """
+
+    def __init__(self, trunk: str = "eic", trunk_torque: float = 0.0):
+        if trunk not in TRUNK_MODES:
+            raise ValueError(f"rider_eic_control: trunk must be one of {TRUNK_MODES}, got {trunk!r}")
+        self.trunk, self.trunk_torque = trunk, trunk_torque
+
+    def extra_inputs(self) -> dict:
+        return {"trunk_torque": self.trunk_torque}
+
+    def law(self, p, gains, state, reference, guess, time):
+        measured = self.trunk == "measured"
+        tau_bem = self.trunk_torque if measured else 0.0
+        q_e, dq_e, ddq_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, tau_bem, guess, time)
+        u_psi, tau_h, v_int = internal_law(
+            p, gains, state, q_e, dq_e, ddq_e, self.trunk_torque if measured else None
+        )
+        diag = {
+            "roll_e": q_e[0],
+            "trunk_e": q_e[1],
+            "roll_e_rate": dq_e[0],
+            "trunk_e_rate": dq_e[1],
+            "roll_e_accel": ddq_e[0],
+            "trunk_e_accel": ddq_e[1],
+            "trunk_torque": tau_h,
+        }
+        return u_r, u_psi_ext, u_psi, diag
+
+
 def rider_eic_control(
     p: BikebotParams,
     gains: EicGains,
@@ -236,51 +273,21 @@ def rider_eic_control(
     time=None,
     v_min: float = V_MIN,
 ):
-    """One evaluation of the bikebot-rider EIC law: u_r = u_r^ext (Eq. 7),
-    u_psi = u_psi^int and tau_h of Eq. (10), u_w = 0; u_psi goes to the
-    steering rate as in the riderless controller (limits included).
-
-    Args:
-        trunk: "eic" (tau_h from Eq. 10; the BEM uses tau_h = 0) or
-            "measured" (tau_h = ``trunk_torque``, N m, used by the BEM too).
+    """One evaluation of the bikebot-rider EIC law: the one
+    :func:`~bikebot_drake.controllers.eic_laws.eic_control` with the rider's
+    :class:`RiderInternal`: u_r = u_r^ext (Eq. 7), u_psi = u_psi^int and tau_h
+    of Eq. (10), u_w = 0; u_psi goes to the steering rate as in the riderless
+    controller (limits included).
 
     Returns:
-        (actuation (3,), tau_h N m, diagnostics dict keyed by DIAGNOSTIC_NAMES).
+        (actuation (3,), tau_h N m, diagnostics dict with DIAGNOSTIC_NAMES).
 
     Raises:
         NonFiniteInputError, LowSpeedError, RiderBemInfeasibleError.
     """
-    if trunk not in TRUNK_MODES:
-        raise ValueError(f"rider_eic_control: trunk must be one of {TRUNK_MODES}, got {trunk!r}")
-    values = np.concatenate([np.ravel(state), np.ravel(reference), [trunk_torque]])
-    if not np.all(np.isfinite(values)):
-        names = STATE_NAMES + REFERENCE_NAMES + ("trunk_torque",)
-        raise NonFiniteInputError([n for n, v in zip(names, values, strict=True) if not np.isfinite(v)], time)
-    speed = state[3]
-    if speed < v_min:
-        raise LowSpeedError(speed, v_min, time)
-    measured = trunk == "measured"
-    tau_bem = trunk_torque if measured else 0.0
-    q_e, dq_e, ddq_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, tau_bem, guess, time)
-    u_psi, tau_h, _ = internal_law(p, gains, state, q_e, dq_e, ddq_e, trunk_torque if measured else None)
-    cmd = eq.steer_rate_for_yaw_accel(p, speed, state[4], state[5], u_psi, state[6], state[7])
-    steer_rate = eq.stopped_rate(state[5], _clip(cmd, p.steer_rate_max), p.steer_max)
-    e = tracking_errors(external_state(p, state), reference)
-    diagnostics = dict(
-        roll_e=q_e[0],
-        trunk_e=q_e[1],
-        roll_e_rate=dq_e[0],
-        trunk_e_rate=dq_e[1],
-        roll_e_accel=ddq_e[0],
-        trunk_e_accel=ddq_e[1],
-        u_r_ext=u_r,
-        u_psi_ext=u_psi_ext,
-        u_psi_int=u_psi,
-        trunk_torque=tau_h,
-        e_p=float(np.hypot(e[0][0], e[0][1])),
-        saturated=float(steer_rate != cmd),
-    )
-    return np.array([u_r, steer_rate, 0.0]), float(tau_h), diagnostics
+    internal = RiderInternal(trunk, trunk_torque)
+    u, d = eic_control(p, gains, state, reference, guess=guess, time=time, v_min=v_min, internal=internal)
+    return u, float(d["trunk_torque"]), d
 
 
 class RiderEicLaw(Law):
