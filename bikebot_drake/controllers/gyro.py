@@ -70,7 +70,10 @@ class GyroLaw(Law):
     The pivot rate always passes :func:`limit_pivot_rate` (Eq. 21 and
     gamma_w^max) when sampled; continuous, it is the state of a servo with
     time constant ``pivot_time_constant`` (s) whose acceleration is clipped
-    at gamma_w^max. The steering rate is limited to +-steer_rate_max.
+    at gamma_w^max, or, with ``pivot_servo=False``, the command within the
+    Eq. (21) bounds itself (the ideal pivot of the continuous-time
+    linearization, docs/linearization.md). The steering rate is limited to
+    +-steer_rate_max.
 
     Args:
         params, gains, orbit, switch: BikebotParams, EicGains, OrbitGains,
@@ -81,6 +84,10 @@ class GyroLaw(Law):
         k_steer: 1/s, steering return in the stationary mode.
         pivot_time_constant: s, of the continuous pivot servo.
         predict_lag: evaluate the orbital law :attr:`lag_horizon` ahead.
+        pivot_servo: with ``period=None`` only: True runs the pivot through
+            the servo (a continuous state); False applies the command within
+            Eq. (21) at once, with no lag and no acceleration limit, and no
+            memory.
     """
 
     name = "gyro_controller"
@@ -107,6 +114,7 @@ class GyroLaw(Law):
         k_steer: float = STEER_RETURN_RATE,
         pivot_time_constant: float = 0.005,
         predict_lag: bool = True,
+        pivot_servo: bool = True,
     ):
         self.params = BikebotParams() if params is None else params
         self.gains = EicGains() if gains is None else gains
@@ -127,6 +135,9 @@ class GyroLaw(Law):
         self.moving_law, self.period, self.k_center, self.k_steer = moving_law, period, k_center, k_steer
         self.pivot_time_constant = pivot_time_constant
         self.predict_lag = bool(predict_lag)
+        self.pivot_servo = bool(pivot_servo)
+        if period is None and not self.pivot_servo:
+            self.continuous_memory = False  # the memory stays at its initial 0
         #: Why the orbital law may not reach its orbit (run() warns of them).
         self.orbit_problems = orbit_design_problems(self.params, self.orbit, period)
 
@@ -135,9 +146,9 @@ class GyroLaw(Law):
         """s the orbital law looks ahead (:func:`predict_orbit_state`): half a
         period, to the middle of the interval over which the pivot rate is
         held; continuous, the pivot servo's time constant; 0 with
-        ``predict_lag=False``. A gyro torque that lags the law pumps energy
-        into the roll (docs/gyro.md)."""
-        if not self.predict_lag:
+        ``predict_lag=False`` or without the servo (nothing lags). A gyro
+        torque that lags the law pumps energy into the roll (docs/gyro.md)."""
+        if not self.predict_lag or (self.period is None and not self.pivot_servo):
             return 0.0
         return self.pivot_time_constant if self.period is None else HOLD_LAG_FRACTION * self.period
 
@@ -163,7 +174,10 @@ class GyroLaw(Law):
                 p, self.gains, self.orbit, x, ref, u_w_prev, self.lag_horizon
             )
             u_w_cmd = where(moving, cmd_moving, cmd_st)
-            if self.period is None:
+            if self.period is None and not self.pivot_servo:
+                lo, hi = pivot_rate_bounds(p, pivot)
+                u_w = where(u_w_cmd > hi, hi + zero, where(u_w_cmd < lo, lo + zero, u_w_cmd))
+            elif self.period is None:
                 u_w = u_w_prev + zero  # the servo's state
             else:
                 u_w = limit_pivot_rate(p, pivot, u_w_cmd, u_w_prev, self.period)
@@ -184,7 +198,7 @@ class GyroLaw(Law):
             where(moving, u_bar - u_psi_ext, zero),
             where(moving, u_bar, zero),
             E,
-            E_d,
+            E_d + zero,  # a float: broadcast, so a batch stacks
             mode_v + zero,
         ]
         return np.array([jerk, steer_rate, u_w]), np.array(diag)
