@@ -27,8 +27,9 @@ from bikebot_drake.analysis.linearization import (
     line_equilibrium,
     line_reference,
     linearize_line,
+    loop_laws,
 )
-from bikebot_drake.controllers.eic_laws import V_MIN, EicGains, eic_control
+from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, V_MIN, EicGains
 from bikebot_drake.controllers.gyro_laws import OrbitGains, pivot_rate_bounds
 from bikebot_drake.params import BikebotParams
 
@@ -134,10 +135,13 @@ def linear_range(
     if lin.controller == "Cbar" and p.eps_d > 0:
         limits["d_0"] = p.eps_d
         ref = line_reference(lin.speed)
-        d0_row = _jacobian(
-            lambda z: np.array([eic_control(p, g, z, ref, v_min=v_min)[1]["d_0"]]),
-            line_equilibrium(lin.speed),
-        )[0]
+        eic = loop_laws(p, g, "C", v_min=v_min)[0]  # d_0 is the EIC law's diagnostic
+
+        def d_0(z):
+            out, _ = eic(0.0, {"state": z, "reference": ref}, eic.initial_memory())
+            return np.array([out["diagnostics"][DIAGNOSTIC_NAMES.index("d_0")]])
+
+        d0_row = _jacobian(d_0, line_equilibrium(lin.speed))[0]
     if not lin.stable and lin.max_growth > 1e-9:
         return LinearRange(horizon, None, limits, None, None)
     n = len(ERROR_STATE_NAMES)

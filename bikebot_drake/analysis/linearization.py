@@ -6,30 +6,38 @@ Straight-line motion at speed v along X is not an equilibrium of the plant
 coordinates z = (e_x, e_y, yaw, speed, accel, steer, roll, roll_rate, pivot)
 with e_x = x - v t and e_y = y, the motion is the equilibrium
 z* = (0, 0, 0, v, 0, 0, 0, 0, 0). At v = 0 the same z* is the upright
-standstill (e_x = x). :class:`LineErrorLoop` evaluates the same
-single-source plant and controller functions there: the controller is
-evaluated with the reference of the line at t = 0 and the plant state with
+standstill (e_x = x). :class:`LineErrorLoop` evaluates the same plant
+function and the same control-law objects as the Drake diagram there
+(:func:`loop_laws`: :class:`~bikebot_drake.controllers.eic.EicLaw` and
+:class:`~bikebot_drake.controllers.gyro.GyroLaw`, continuous-time): the laws
+are called with the reference of the line at t = 0 and the plant state with
 x = e_x, which by translation invariance is the law at any t.
 
 The loops (``controller``):
 
 - "open": no actuation; steering, pivot and speed held (the open loop with
   fixed steering; at v = 0 the upright standstill).
-- "C": the EIC controller of Eq. (15) (pivot idle, u_w = 0).
+- "C": the EIC controller of Eq. (15) (pivot idle, u_w = 0): EicLaw.
 - "Cbar": the gyro-enhanced controller of Eqs. (22)-(24): C's jerk, the
   pivot rate u_w^0 of Eq. (22) and the steering realising u-bar_psi of
-  Eq. (23), as GyroBalancerController's moving mode composes them. The gyro
+  Eq. (23): GyroLaw (moving_law="Cbar") in its moving mode, fed with the
+  EicLaw's actuation and diagnostics as in the diagram. The gyro
   acts only where |d_0| > eps_d; d_0 = 0 at the equilibrium, so for
   eps_d > 0 its linearization is C's exactly. With eps_d = 0 the law is
   u_w^0 = k d_0 on both sides of d_0 = 0 (differentiable, but the code's
   branch sits on the equilibrium), and its Jacobian is taken from Drake's
   FirstOrderTaylorApproximation just off the kink on both sides (they must
   agree) instead of Linearize.
-- "gyro": the gyrobalancer's stationary law as GyroBalancerController's
-  stationary mode runs it: the orbital law of Eq. (31) for the pivot (with
-  OrbitGains.amplitude = 0 by default, E_d = 0: upright regulation), the
-  steering brought to zero at rate -k_steer phi, and the jerk u_r^ext of
+- "gyro": GyroLaw in its stationary mode (the EIC inputs zero, as the idle
+  EIC gives them at standstill): the orbital law of Eq. (31) for the pivot
+  (with OrbitGains.amplitude = 0 by default, E_d = 0: upright regulation),
+  the steering brought to zero at rate -k_steer phi, and the jerk u_r^ext of
   Eq. (7) (the along-track tracking law).
+
+The gyro law runs continuous-time with an ideal pivot
+(``GyroLaw(period=None, pivot_servo=False)``): the applied pivot rate is the
+command within the Eq. (21) bounds, with no servo lag, so the orbital law is
+evaluated at the state itself and C-bar's pivot rate is u_w^0 itself.
 
 Continuous-time: Drake's ``Linearize`` of LineErrorLoop (scalar-converted to
 AutoDiffXd; the BEM solve carries exact derivatives through the implicit
@@ -53,6 +61,7 @@ stay within them.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -63,18 +72,12 @@ from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.linalg import expm
 
-from bikebot_drake._math import stack, where
-from bikebot_drake.controllers import eic_laws as laws
-from bikebot_drake.controllers.eic_laws import V_MIN, EicGains, eic_control
-from bikebot_drake.controllers.gyro_laws import (
-    STEER_RETURN_RATE,
-    OrbitGains,
-    gyro_enhanced_tracking,
-    pivot_rate_bounds,
-    predict_orbit_state,
-    stationary_command,
-    steer_return_rate,
-)
+from bikebot_drake._math import stack
+from bikebot_drake.controllers.eic import EicLaw
+from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, V_MIN, EicGains
+from bikebot_drake.controllers.gyro import GyroLaw
+from bikebot_drake.controllers.gyro_laws import STEER_RETURN_RATE, OrbitGains, predict_orbit_state
+from bikebot_drake.controllers.supervisor import MOVING, STATIONARY
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import ACTUATION_NAMES, ACTUATION_UNITS, STATE_NAMES, STATE_UNITS
 from bikebot_drake.plant import equations as eq
@@ -111,6 +114,32 @@ def error_dynamics(p: BikebotParams, z, actuation, speed: float):
     return stack([xdot[0] - speed] + [xdot[i] for i in range(1, len(ERROR_STATE_NAMES))])
 
 
+@functools.lru_cache(maxsize=32)
+def loop_laws(
+    p: BikebotParams,
+    gains: EicGains,
+    controller: str,
+    orbit: OrbitGains | None = None,
+    k_steer: float = K_STEER,
+    v_min: float = V_MIN,
+) -> tuple[EicLaw | None, GyroLaw | None]:
+    """(EIC law, gyro law) that the loop ``controller`` calls, None where it
+    has none: the diagram's laws, continuous-time, the gyro's with the ideal
+    pivot (module docstring). Laws are pure, so they are built once."""
+    eic = EicLaw(p, gains, v_min) if controller in STEERING_CONTROLLERS else None
+    gyro = None
+    if controller == "Cbar":
+        gyro = GyroLaw(p, gains, moving_law="Cbar", period=None, k_steer=k_steer, pivot_servo=False)
+    elif controller == "gyro":
+        orbit = UPRIGHT if orbit is None else orbit
+        gyro = GyroLaw(p, gains, orbit, period=None, k_steer=k_steer, pivot_servo=False)
+    return eic, gyro
+
+
+#: The "mode" inputs of the gyro law (mode, since, armed).
+_MODES = {"Cbar": np.array([float(MOVING), 0.0, 1.0]), "gyro": np.array([float(STATIONARY), 0.0, 0.0])}
+
+
 def loop_actuation(
     p: BikebotParams,
     gains: EicGains,
@@ -122,26 +151,29 @@ def loop_actuation(
     k_steer: float = K_STEER,
     v_min: float = V_MIN,
 ):
-    """The actuation (jerk, steer_rate, pivot_rate) of ``controller`` at z
+    """The actuation (jerk, steer_rate, pivot_rate) of ``controller`` at z:
+    the laws of :func:`loop_laws` called at t = 0 with their initial memory
     (see the module docstring for the four loops)."""
     zero = 0 * z[3]
-    ref = line_reference(speed)
     if controller == "open":
         return stack([zero, zero, zero])
-    if controller == "gyro":
-        orbit = UPRIGHT if orbit is None else orbit
-        jerk, u_w = stationary_command(p, gains, orbit, z, ref, zero, 0.0)  # the law at the state itself
-        lo, hi = pivot_rate_bounds(p, z[8])
-        u_w = where(u_w > hi, hi + zero, where(u_w < lo, lo + zero, u_w))
-        steer_rate = steer_return_rate(p, z[5], k_steer)
-        return stack([jerk, steer_rate, u_w])
-    u, d = eic_control(p, gains, z, ref, v_min=v_min)
-    if controller == "C":
-        return u
-    u_w0, u_bar, _, _ = gyro_enhanced_tracking(p, z, d["u_psi_int"], d["u_psi_ext"])
-    rate = eq.steer_rate_for_yaw_accel(p, z[3], z[4], z[5], u_bar, z[6], z[7])
-    steer_rate = eq.stopped_rate(z[5], laws._clip(rate, p.steer_rate_max), p.steer_max)
-    return stack([u[0], steer_rate, u_w0])
+    ref = line_reference(speed)
+    eic, gyro = loop_laws(p, gains, controller, orbit, k_steer, v_min)
+    if eic is not None:
+        out, _ = eic(0.0, {"state": z, "reference": ref}, eic.initial_memory())
+        if gyro is None:
+            return out["actuation"]
+        eic_u, eic_d = out["actuation"], out["diagnostics"]
+    else:  # the idle EIC law's outputs at standstill
+        eic_u, eic_d = np.zeros(3), np.zeros(len(DIAGNOSTIC_NAMES))
+    inputs = {
+        "state": z,
+        "reference": ref,
+        "eic_actuation": eic_u,
+        "eic_diagnostics": eic_d,
+        "mode": _MODES[controller],
+    }
+    return gyro(0.0, inputs, gyro.initial_memory())[0]["actuation"]
 
 
 def _check_loop(p: BikebotParams, speed, controller: str, v_min: float) -> None:
