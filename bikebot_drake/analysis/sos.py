@@ -14,8 +14,11 @@ the continuous loop never saturates, so the polynomial model is the loop.
 
 The models are polynomial in scaled states z = (x - x*) / scale: each
 component of the continuous closed-loop vector field, and each limit, is
-fitted in least squares (total degree 3, no constant term) to the shared
-equations evaluated on a batch of points in the box |z_i| <= 1. (Drake's
+fitted in least squares (total degree 3, no constant term) to the
+closed loop evaluated on a batch of points in the box |z_i| <= 1: the
+diagram's control law (EicLaw, or GyroLaw continuous with the ideal pivot),
+with the limited rate replaced by the law's own command, through the
+plant's plant_dynamics. (Drake's
 TaylorExpand cannot expand the laws: their guards are symbolic
 if_then_else, whose derivatives substitute to NaN; a fit over the box is
 also the better model for a region, while the Taylor polynomial is exact
@@ -151,31 +154,58 @@ def quadratic_lyapunov(A: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 
-def _gyro_model(cfg):
-    """State (roll, roll_rate, pivot) at standstill with the steering at
-    zero; u_w = the orbital law at amplitude 0 (continuous)."""
-    from bikebot_drake.controllers.gyro_laws import orbital_law
+def _loop_field(cfg, law, X, ref, fixed, command: str):
+    """The continuous closed-loop vector field at the states X (9, m): the
+    law's actuation with the limited rate ``command`` replaced by the law's
+    own unlimited command (the S-procedure keeps it within its limit, so
+    inside the certificate the two agree), through plant_dynamics.
+
+    Returns:
+        (x' (9, m), the command (m,)).
+    """
     from bikebot_drake.plant import equations as eq
 
-    p = cfg.params
-    scale = np.array([math.radians(1.0), math.radians(2.0), math.radians(5.0)])
+    outputs, _ = law(0.0, {"state": X, "reference": ref, **fixed}, law.initial_memory())
+    u = np.array(outputs["actuation"], float)
+    names = {"steer_rate": ("steer_rate_cmd", 1), "pivot_rate": ("u_w_cmd", 2)}[command]
+    diag_names = law.outputs["diagnostics"]
+    cmd = np.asarray(outputs["diagnostics"], float)[diag_names.index(names[0])]
+    u[names[1]] = cmd
+    return eq.plant_dynamics(cfg.params, X, u), cmd
 
-    def field(X):
-        roll, rate, pivot = X
-        u_w = orbital_law(p, cfg.orbit, roll, rate, pivot)[0]
-        z0 = 0 * roll
-        acc = eq.roll_accel(p, z0, z0, z0, z0, roll, rate, pivot, u_w)
-        return np.array([rate, acc, u_w]), u_w
+
+def _gyro_model(cfg):
+    """State (roll, roll_rate, pivot) at standstill with the steering at
+    zero, under the continuous GyroLaw in its stationary mode (ideal pivot:
+    u_w = the orbital law at the state, amplitude 0)."""
+    from bikebot_drake.analysis.roa import trajectory
+    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
+    from bikebot_drake.controllers.gyro import GyroLaw
+    from bikebot_drake.controllers.supervisor import STATIONARY
+
+    p = cfg.params
+    law = GyroLaw(p, cfg.gains, cfg.orbit, period=None, pivot_servo=False)
+    ref = trajectory(cfg).reference_vector(0.0)[:, None]
+    fixed = {  # what the idle EIC law and the supervisor give at standstill
+        "eic_actuation": np.zeros((3, 1)),
+        "eic_diagnostics": np.zeros((len(DIAGNOSTIC_NAMES), 1)),
+        "mode": np.array([[float(STATIONARY)], [0.0], [0.0]]),
+    }
+    scale = np.array([math.radians(1.0), math.radians(2.0), math.radians(5.0)])
+    rows = [6, 7, 8]  # roll, roll_rate, pivot of the plant's state
+
+    def field(R):
+        X = np.zeros((9, R.shape[1]))
+        X[rows] = R
+        dx, u_w = _loop_field(cfg, law, X, ref, fixed, "pivot_rate")
+        return dx[rows], u_w
 
     def fun(Z):
-        X = scale[:, None] * Z
-        dx, u_w = field(X)
+        R = scale[:, None] * Z
+        dx, u_w = field(R)
         # du_w/dt along the flow, by a central difference of the law
         h = 1e-6
-        up, _ = field(X + h * dx)
-        dn, _ = field(X - h * dx)
-        du = (field(X + h * dx)[1] - field(X - h * dx)[1]) / (2 * h)
-        del up, dn
+        du = (field(R + h * dx)[1] - field(R - h * dx)[1]) / (2 * h)
         return np.vstack([dx / scale[:, None], u_w, du])
 
     p_lim = float(np.sqrt(2 * p.gamma_w_max * (p.phi_w_max - scale[2])))  # f_wc at |pivot| = scale
@@ -189,12 +219,12 @@ def _gyro_model(cfg):
 def _eic_model(cfg):
     """State error (x - v t, y, yaw, speed - v, accel, steer, roll,
     roll_rate) from the straight line at ``cfg.speed`` under the continuous
-    controller C (pivot 0); limit: |steering rate command| <= steer_rate_max."""
+    EicLaw (pivot 0); limit: |steering rate command| <= steer_rate_max."""
     from bikebot_drake.analysis.roa import trajectory
-    from bikebot_drake.controllers import eic_laws as laws
-    from bikebot_drake.plant import equations as eq
+    from bikebot_drake.controllers.eic import EicLaw
 
     p, v = cfg.params, cfg.speed
+    law = EicLaw(p, cfg.gains)
     ref = trajectory(cfg).reference_vector(0.0)[:, None]
     scale = np.array(
         [0.3, 0.3, math.radians(10), 0.3 * v, 0.5, math.radians(10), math.radians(5), math.radians(20)]
@@ -205,10 +235,8 @@ def _eic_model(cfg):
         X = np.zeros((9, E.shape[1]))
         X[[0, 1, 2, 3, 4, 5, 6, 7]] = E
         X[3] += v
-        u, d = laws.eic_control(p, cfg.gains, X, ref)
-        cmd = d["steer_rate_cmd"]
-        u = np.array([u[0], cmd, 0 * cmd])  # unsaturated: the constraint keeps it so
-        dx = eq.plant_dynamics(p, X, u)[:8]
+        dx, cmd = _loop_field(cfg, law, X, ref, {}, "steer_rate")
+        dx = dx[:8]
         dx[0] -= v  # the reference moves at v along X
         return np.vstack([dx / scale[:, None], cmd])
 
