@@ -2,19 +2,22 @@
 
 For one speed the sweep releases the bike from every (roll, roll rate) of a
 grid at once and runs the same sampled-data loop the Drake diagram of
-:func:`bikebot_drake.simulation.build_diagram` runs:
+:func:`bikebot_drake.simulation.build_diagram` runs, with the same objects:
 
+- the controller is the diagram's law (:func:`loop_laws`), called on the
+  whole batch every ``period`` s and held (zero-order hold), its memory
+  carried per element: "eic" is :class:`~bikebot_drake.controllers.eic.EicLaw`
+  (controller C on a straight line at the speed; the warm start of Eq. 13),
+  "gyro" :class:`~bikebot_drake.controllers.gyro.GyroLaw` in its stationary
+  mode with the orbital law at amplitude 0 (upright regulation, E_d = 0;
+  the held pivot rate);
 - the plant is :func:`bikebot_drake.plant.equations.plant_dynamics`, batched
   over the initial conditions (one column each), integrated with RK4 between
-  samples (``substeps`` steps per period);
-- the controller is sampled every ``period`` s and held (zero-order hold):
-  "eic" calls :func:`bikebot_drake.controllers.eic_laws.eic_control` on the
-  whole batch (controller C on a straight line at the speed), "gyro" the
-  stationary orbital law of :func:`bikebot_drake.controllers.gyro_laws.orbital_law`
-  with amplitude 0 (upright regulation, E_d = 0), limited by Eq. (21) and
-  gamma_w^max as :func:`bikebot_drake.controllers.gyro.limit_pivot_rate`
-  does, with the steering brought to zero at -k_steer phi as the gyro
-  controller's stationary mode does.
+  samples (``substeps`` steps per period). Under the held actuation the
+  steering and the pivot move linearly, so the time at which one reaches
+  its stop is exact: the step is split there, the angle set onto the stop,
+  and the rest integrated with the rate the plant cuts
+  (:func:`~bikebot_drake.plant.equations.stopped_rate`).
 
 Recovery criterion (docs/roa.md): an initial condition *recovers* when, over
 the horizon T,
@@ -40,16 +43,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bikebot_drake.controllers import eic_laws as laws
-from bikebot_drake.controllers.eic_laws import EicGains
-from bikebot_drake.controllers.gyro_laws import (
-    HOLD_LAG_FRACTION,
-    OrbitGains,
-    limit_pivot_rate,
-    stationary_command,
-    steer_return_rate,
-)
+from bikebot_drake.controllers.eic import EicLaw
+from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicError, EicGains
+from bikebot_drake.controllers.gyro import GyroLaw
+from bikebot_drake.controllers.gyro_laws import OrbitGains
+from bikebot_drake.controllers.law import Law
+from bikebot_drake.controllers.supervisor import STATIONARY
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
+from bikebot_drake.plant.bikebot import ACTUATION_NAMES
 
 CONTROLLERS = ("eic", "gyro")
 #: Default half-widths of the grid axes (rad, rad/s): (EIC, gyro).
@@ -174,72 +176,141 @@ def trajectory(cfg: RoaConfig):
     return Rest(duration=cfg.horizon + 1.0, params=cfg.params)
 
 
-#: Step refinement for the samples in which an element reaches a stop.
-REFINE = 32
+def loop_laws(cfg: RoaConfig) -> Law:
+    """The control law of :func:`drake_config`'s diagram, built from ``cfg``:
+    :class:`EicLaw` for "eic" (the line scenario under C), or
+    :class:`GyroLaw` sampled every ``cfg.period`` for "gyro" (the stationary
+    scenario; at standstill its supervisor holds the stationary mode and
+    its idle EIC law gives zeros, which :func:`simulate_batch` feeds)."""
+    if cfg.controller == "eic":
+        return EicLaw(cfg.params, cfg.gains)
+    return GyroLaw(cfg.params, cfg.gains, cfg.orbit, period=cfg.period)
+
+
+def call_law(law: Law, time: float, inputs: dict, memory: np.ndarray, errors=(EicError,)):
+    """``law(time, inputs, memory)`` on a batch (samples along the last
+    axis), element by element where the whole batch raises one of
+    ``errors``: an element whose law raises is marked not ok (its outputs
+    zero, its memory kept), as the Drake run ends there.
+
+    Returns:
+        (outputs, new_memory, ok): the law's outputs and memory, and a bool
+        per element.
+    """
+    n = memory.shape[-1]
+    try:
+        outputs, new_memory = law(time, inputs, memory)
+        return outputs, np.asarray(new_memory, float), np.ones(n, bool)
+    except errors:
+        pass
+    outputs = {port: np.zeros((len(names), n)) for port, names in law.outputs.items()}
+    new_memory = np.array(memory, float)
+    ok = np.zeros(n, bool)
+    for j in range(n):
+        one = {k: v[..., j : j + 1] if np.shape(v)[-1] == n else v for k, v in inputs.items()}
+        try:
+            out, mem = law(time, one, memory[..., j : j + 1])
+        except errors:
+            continue
+        for port in outputs:
+            outputs[port][:, j] = np.asarray(out[port], float)[:, 0]
+        new_memory[:, j] = np.asarray(mem, float)[:, 0]
+        ok[j] = True
+    return outputs, new_memory, ok
+
+
+#: The angles the plant stops: (state index, actuation index of their rate,
+#: name of the limit in BikebotParams).
+_STOPS = ((5, 1, "steer_max"), (8, 2, "phi_w_max"))
+#: A step that ends on a stop is shortened by this fraction, so that its last
+#: RK4 stage still sees the angle inside and the rate before the stop.
+_STOP_MARGIN = 1e-9
+
+
+def _rk4(p: BikebotParams, x, u, h):
+    k1 = eq.plant_dynamics(p, x, u)
+    k2 = eq.plant_dynamics(p, x + 0.5 * h * k1, u)
+    k3 = eq.plant_dynamics(p, x + 0.5 * h * k2, u)
+    k4 = eq.plant_dynamics(p, x + h * k3, u)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _time_to_stops(p: BikebotParams, x, u):
+    """Per element and stop, the time (s) at which the held rate brings the
+    angle onto the stop it moves toward (inf if none): the rate the plant
+    applies (:func:`~bikebot_drake.plant.equations.stopped_rate`) is
+    constant between samples, so the angle moves linearly and the hit time
+    is exact."""
+    out = []
+    for i, j, name in _STOPS:
+        limit = getattr(p, name)
+        rate = eq.stopped_rate(x[i], u[j], limit)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (np.sign(rate) * limit - x[i]) / rate
+        out.append(np.where((rate != 0) & (np.abs(x[i]) < limit), t, np.inf))
+    return out
+
+
+def _step(p: BikebotParams, x, u, h: float):
+    """Advance every element by h s under the held actuation ``u`` as the
+    plant moves: a step in which an angle reaches its stop is split there
+    (RK4 to the hit, the angle set onto the stop, then on with the rate the
+    plant cuts). Returns the state and whether a stop was reached."""
+    x = x.copy()
+    left = np.full(x.shape[1], float(h))
+    todo = np.arange(x.shape[1])
+    reached = np.zeros(x.shape[1], bool)
+    while todo.size:  # at most once per stop and once more: each stop is hit once
+        xs, us, rest = x[:, todo], u[:, todo], left[todo]
+        hits = _time_to_stops(p, xs, us)
+        first = np.minimum(rest, np.minimum(*hits))
+        stops = first < rest
+        dt = np.where(stops, first * (1 - _STOP_MARGIN), rest)
+        xs = _rk4(p, xs, us, dt)
+        for (i, _, name), t_hit in zip(_STOPS, hits, strict=True):
+            on = stops & (t_hit <= first)
+            xs[i] = np.where(on, np.sign(xs[i]) * getattr(p, name), xs[i])
+        x[:, todo] = xs
+        left[todo] = rest - dt
+        reached[todo[stops]] = True
+        todo = todo[stops]
+    return x, reached
 
 
 def _hold_sample(p: BikebotParams, x, u, period: float, substeps: int):
-    """One controller period of the plant with the actuation ``u`` held: RK4
-    in ``substeps`` steps, the angles kept within their stops. Returns the
-    state and whether the roll passed the fall angle on the way."""
+    """One controller period of the plant with the actuation ``u`` held:
+    ``substeps`` RK4 steps, each split at the stops (:func:`_step`). Returns
+    the state, whether the roll passed the fall angle on the way and
+    whether a stop was reached."""
     h = period / substeps
     down = np.zeros(x.shape[1], bool)
+    reached = np.zeros(x.shape[1], bool)
     for _ in range(substeps):
-        k1 = eq.plant_dynamics(p, x, u)
-        k2 = eq.plant_dynamics(p, x + 0.5 * h * k1, u)
-        k3 = eq.plant_dynamics(p, x + 0.5 * h * k2, u)
-        k4 = eq.plant_dynamics(p, x + h * k3, u)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        # The plant's stopped_rate holds an angle at its stop; a step that
-        # crosses it is brought back onto it.
-        x[5] = np.clip(x[5], -p.steer_max, p.steer_max)
-        x[8] = np.clip(x[8], -p.phi_w_max, p.phi_w_max)
+        x, hit = _step(p, x, u, h)
+        reached |= hit
         down |= np.abs(x[6]) > p.roll_fall
-    return x, down
-
-
-def _reached_a_stop(p: BikebotParams, before, after):
-    """Elements whose steering or pivot arrived at a stop during the sample."""
-    steer_in = np.abs(before[5]) < p.steer_max
-    pivot_in = np.abs(before[8]) < p.phi_w_max
-    return (steer_in & (np.abs(after[5]) >= p.steer_max)) | (pivot_in & (np.abs(after[8]) >= p.phi_w_max))
+    return x, down, reached
 
 
 @dataclass
 class BatchOutcome:
     """Per initial condition: recovered (bool), fell (bool), failed (bool:
-    controller or non-finite), final state (9, N), final target roll (rad)."""
+    controller or non-finite), saturated (bool: the steering or the pivot
+    reached a stop), final state (9, N), final target roll (rad)."""
 
     recovered: np.ndarray
     fell: np.ndarray
     failed: np.ndarray
     final_state: np.ndarray
     target: np.ndarray
-
-
-def _eic_sample(cfg: RoaConfig, x, ref, guess):
-    """(actuation, roll_e, ok) of controller C on the batch ``x``; elements
-    where the laws raise are marked not ok (the Drake run ends there)."""
-    p = cfg.params
-    try:
-        u, d = laws.eic_control(p, cfg.gains, x, ref, guess=guess)
-        return u, d["roll_e"], np.ones(x.shape[1], bool)
-    except laws.EicError:
-        pass
-    n = x.shape[1]
-    u, roll_e, ok = np.zeros((3, n)), np.zeros(n), np.zeros(n, bool)
-    for j in range(n):
-        try:
-            g = None if guess is None else guess[j : j + 1]
-            uj, dj = laws.eic_control(p, cfg.gains, x[:, j : j + 1], ref, guess=g)
-        except laws.EicError:
-            continue
-        u[:, j], roll_e[j], ok[j] = uj[:, 0], dj["roll_e"][0], True
-    return u, roll_e, ok
+    saturated: np.ndarray
 
 
 def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
-    """Run the sampled closed loop of ``cfg`` from the states ``x0`` (9, N).
+    """Run the sampled closed loop of ``cfg`` from the states ``x0`` (9, N):
+    the law of :func:`loop_laws`, sampled every ``cfg.period`` s with its
+    memory carried per element, and the plant held in between
+    (:func:`_hold_sample`).
 
     Elements that fall or fail are dropped from the batch as they do, so
     the cost falls with the region.
@@ -247,64 +318,50 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
     p = cfg.params
     n = x0.shape[1]
     traj = trajectory(cfg)
+    law = loop_laws(cfg)
     steps = int(round(cfg.horizon / cfg.period))
     x = x0.astype(float).copy()
     alive = np.arange(n)
     fell = np.zeros(n, bool)
     failed = np.zeros(n, bool)
+    saturated = np.zeros(n, bool)
     final = x0.astype(float).copy()
     target = np.zeros(n)
-    roll_e = np.zeros(n)  # the EIC's warm start; zeros = none
-    u_w_prev = np.zeros(n)
+    memory = np.repeat(law.initial_memory().astype(float)[:, None], n, axis=1)
+    if cfg.controller == "gyro":
+        # What the diagram's idle EIC law and its supervisor give at standstill.
+        fixed = {
+            "eic_actuation": np.zeros((len(ACTUATION_NAMES), 1)),
+            "eic_diagnostics": np.zeros((len(DIAGNOSTIC_NAMES), 1)),
+            "mode": np.array([[float(STATIONARY)], [0.0], [0.0]]),
+        }
+    else:
+        fixed = {}
     with np.errstate(all="ignore"):
         for k in range(steps):
             if alive.size == 0:
                 break
-            ref = traj.reference_vector(k * cfg.period)[:, None]  # broadcasts over the batch
-            if cfg.controller == "eic":
-                slow = x[3] < laws.V_MIN
-                u = np.zeros((3, alive.size))
-                ok = ~slow
-                if ok.any():
-                    # As EicController: no warm start at the first sample, then phi_b^e held.
-                    guess = None if k == 0 else roll_e[ok]
-                    u[:, ok], re, ok_sub = _eic_sample(cfg, x[:, ok], ref, guess)
-                    roll_e[ok] = re
-                    ok[np.nonzero(ok)[0][~ok_sub]] = False
-            else:
-                jerk, u_w_cmd = stationary_command(
-                    p, cfg.gains, cfg.orbit, x, ref, u_w_prev, HOLD_LAG_FRACTION * cfg.period
-                )
-                u_w_prev = limit_pivot_rate(p, x[8], u_w_cmd, u_w_prev, cfg.period)
-                steer_rate = steer_return_rate(p, x[5])
-                u = eq.stack([jerk, steer_rate, u_w_prev])
-                ok = np.isfinite(u).all(axis=0)
-            x_start = x
-            x, down = _hold_sample(p, x, u, cfg.period, cfg.substeps)
-            # Where a stop was reached within the sample, the fixed step lands
-            # up to a step's travel late (first order in h); Drake's
-            # error-controlled integrator resolves the impact. Redo those
-            # elements with steps REFINE times smaller.
-            hit = _reached_a_stop(p, x_start, x)
-            if hit.any():
-                x[:, hit], down[hit] = _hold_sample(
-                    p, x_start[:, hit], u[:, hit], cfg.period, cfg.substeps * REFINE
-                )
+            t = k * cfg.period
+            ref = traj.reference_vector(t)[:, None]  # broadcasts over the batch
+            inputs = {"state": x, "reference": ref, **fixed}
+            outputs, memory, ok = call_law(law, t, inputs, memory)
+            u = np.asarray(outputs["actuation"], float)
+            ok &= np.isfinite(u).all(axis=0)
+            x, down, hit = _hold_sample(p, x, u, cfg.period, cfg.substeps)
+            saturated[alive[hit]] = True
             bad = ~np.isfinite(x).all(axis=0) | ~ok
             fell[alive[down & ~bad]] = True
             failed[alive[bad]] = True
             keep = ~(down | bad)
             final[:, alive[~keep]] = x[:, ~keep]
-            alive, x = alive[keep], x[:, keep]
-            roll_e = roll_e[keep]
-            u_w_prev = u_w_prev[keep]
+            alive, x, memory = alive[keep], x[:, keep], memory[:, keep]
     final[:, alive] = x
     if cfg.controller == "eic" and alive.size:
-        # The target at T: phi_b^e of the controller's last sample.
-        target[alive] = roll_e
+        # The target at T: phi_b^e of the controller's last sample (its memory).
+        target[alive] = memory[0]
     done = ~(fell | failed)
     recovered = done & (np.abs(final[6] - target) < cfg.roll_tol) & (np.abs(final[7]) < cfg.rate_tol)
-    return BatchOutcome(recovered, fell, failed, final, target)
+    return BatchOutcome(recovered, fell, failed, final, target, saturated)
 
 
 @dataclass
@@ -447,27 +504,49 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
     return {**outcome, "recovered": recovered, "final_state": x, "target": target}
 
 
-def agreement(cfg: RoaConfig, n: int, seed: int = 0) -> dict:
-    """Classify ``n`` random grid points of ``cfg`` by the batch and by the
-    Drake Simulator; return {"n", "agree", "fraction", "disagreements":
-    [(roll rad, roll_rate rad/s, batch, drake)], "batch_s_per_ic",
-    "drake_s_per_ic"}."""
+def _drake_recovered(item) -> bool:
+    cfg, x0 = item
+    return bool(simulate_drake(cfg, x0)["recovered"])
+
+
+def agreement(cfg: RoaConfig, n: int, seed: int = 0, jobs: int = 1) -> dict:
+    """Classify ``n`` random grid points of ``cfg`` (all of them when ``n``
+    is at least the grid's size) by the batch and by the Drake Simulator,
+    the Drake runs in ``jobs`` worker processes; return {"n", "agree",
+    "fraction", "recovered" (by the batch), "saturated" (how many of the points drive the steering or
+    the pivot onto a stop in the batch), "disagreements": [(roll rad,
+    roll_rate rad/s, batch, drake)], "batch_s_per_ic", "drake_s_per_ic"
+    (wall)}."""
     import time
 
     roll, rate = cfg.grid_states()
-    rng = np.random.default_rng(seed)
-    pick = rng.choice(roll.size, size=min(n, roll.size), replace=False)
+    if n >= roll.size:
+        pick = np.arange(roll.size)
+    else:
+        pick = np.random.default_rng(seed).choice(roll.size, size=n, replace=False)
     x0 = initial_states(cfg, roll[pick], rate[pick])
     t0 = time.perf_counter()
-    batch = simulate_batch(cfg, x0).recovered
+    out = simulate_batch(cfg, x0)
+    batch = out.recovered
     t1 = time.perf_counter()
-    drake = np.array([simulate_drake(cfg, x0[:, j])["recovered"] for j in range(x0.shape[1])])
+    items = [(cfg, x0[:, j]) for j in range(x0.shape[1])]
+    if jobs > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn: a fresh interpreter per worker rather than a fork of one holding Drake
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            drake = np.array(list(pool.map(_drake_recovered, items, chunksize=8)), bool)
+    else:
+        drake = np.array([_drake_recovered(item) for item in items], bool)
     t2 = time.perf_counter()
     same = batch == drake
     return {
         "n": int(same.size),
         "agree": int(same.sum()),
         "fraction": float(same.mean()) if same.size else 1.0,
+        "saturated": int(out.saturated.sum()),
+        "recovered": int(batch.sum()),
         "disagreements": [
             (float(roll[pick][j]), float(rate[pick][j]), bool(batch[j]), bool(drake[j]))
             for j in np.nonzero(~same)[0]
