@@ -105,11 +105,57 @@ def test_batched_pivot_limiter_matches_the_scalar_one():
     np.testing.assert_allclose(batch, scalar, rtol=0, atol=1e-12)
 
 
-def test_sweep_uses_the_controllers_lag_horizon():
-    from bikebot_drake.controllers.gyro import GyroLaw
+@pytest.mark.parametrize("cfg", [roa.RoaConfig(speed=1.2), roa.RoaConfig(speed=0.0, controller="gyro")])
+def test_sweep_calls_the_diagrams_law(cfg):
+    """The batch runs the very law the Drake diagram of the same run holds:
+    same class, same settings (gains, orbit, period, lag horizon, ...)."""
+    from bikebot_drake.simulation import build_diagram
 
-    ctl = GyroLaw(BikebotParams(), period=0.01)
-    assert roa.HOLD_LAG_FRACTION * ctl.period == ctl.lag_horizon
+    _, h = build_diagram(roa.drake_config(cfg))
+    ours = roa.loop_laws(cfg)
+    theirs = (h["controller"] if cfg.controller == "eic" else h["gyro"]).law
+    assert type(ours) is type(theirs) and vars(ours) == vars(theirs)
+
+
+@pytest.mark.parametrize(
+    ("angle", "rate", "stop"),
+    [(5, 1, "steer_max"), (5, 0, "steer_max"), (8, 2, "phi_w_max")],
+    ids=["steer", "steer-negative", "pivot"],
+)
+def test_batch_step_splits_at_the_stop_as_the_plant_moves(angle, rate, stop):
+    """A held rate that drives an angle onto its stop within a sample: the
+    batch lands on the stop exactly and matches an event-located reference
+    (solve_ivp to the hit, then on with the plant's stopped rate)."""
+    from scipy.integrate import solve_ivp
+
+    from bikebot_drake.plant import equations as eq
+
+    p = BikebotParams()
+    limit = getattr(p, stop)
+    sign = -1.0 if rate == 0 else 1.0
+    x0 = np.zeros(9)
+    x0[3], x0[6], x0[7] = 2.0, math.radians(5), math.radians(-10)
+    x0[angle] = sign * (limit - 0.004)
+    u = np.array([0.3, 0.0, 0.0])
+    u[1 if angle == 5 else 2] = sign * 1.0  # reaches the stop 4 ms into the 10 ms sample
+    if angle == 5:
+        u[2] = 0.5
+    x, down, reached = roa._hold_sample(p, x0[:, None].copy(), u[:, None], 0.01, 2)
+    assert reached[0] and not down[0]
+    assert x[angle, 0] == sign * limit  # on the stop, not past it
+
+    def f(t, y):
+        return eq.plant_dynamics(p, y, u)
+
+    def hit(t, y):
+        return abs(y[angle]) - limit
+
+    hit.terminal = True
+    a = solve_ivp(f, (0, 0.01), x0, events=hit, rtol=1e-12, atol=1e-13)
+    y = a.y[:, -1].copy()
+    y[angle] = sign * limit
+    b = solve_ivp(f, (a.t[-1], 0.01), y, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(x[:, 0], b.y[:, -1], rtol=0, atol=1e-9)
 
 
 def test_eic_region_is_mirror_symmetric_and_holds_the_origin():
@@ -121,25 +167,35 @@ def test_eic_region_is_mirror_symmetric_and_holds_the_origin():
     assert 0 < res.fraction < 1  # the grid reaches past the region
 
 
+#: Grid and horizon (s) of the batch-against-Drake test (see its docstring).
+AGREEMENT_GRID, AGREEMENT_HORIZON = 15, 2.0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("cfg", "n"),
+    "cfg",
     [
-        (roa.RoaConfig(speed=2.0, grid=41, horizon=3.0), 8),
-        (roa.RoaConfig(speed=0.0, controller="gyro", grid=41, horizon=3.0), 20),
+        roa.RoaConfig(speed=0.6, grid=AGREEMENT_GRID, horizon=AGREEMENT_HORIZON),
+        roa.RoaConfig(speed=1.2, grid=AGREEMENT_GRID, horizon=AGREEMENT_HORIZON),
+        roa.RoaConfig(speed=2.4, grid=AGREEMENT_GRID, horizon=AGREEMENT_HORIZON),
+        roa.RoaConfig(speed=0.0, controller="gyro", grid=AGREEMENT_GRID, horizon=AGREEMENT_HORIZON),
     ],
-    ids=["eic-2mps", "gyro-standstill"],
+    ids=["eic-0.6mps", "eic-1.2mps", "eic-2.4mps", "gyro-standstill"],
 )
-def test_batch_and_drake_classify_alike(cfg, n):
-    """Random grid points through the Drake Simulator on the real diagram
-    (simulation.build_diagram): at least 99 % classified alike (here: all)."""
-    a = roa.agreement(cfg, n, seed=1)
-    assert a["fraction"] >= 0.99, a["disagreements"]
-    # the sample must hold both outcomes, or it tests nothing
-    roll, rate = cfg.grid_states()
-    pick = np.random.default_rng(1).choice(roll.size, size=n, replace=False)
-    out = roa.simulate_batch(cfg, roa.initial_states(cfg, roll[pick], rate[pick]))
-    assert 0 < out.recovered.sum() < n or cfg.controller == "gyro"
+def test_batch_and_drake_classify_alike(cfg):
+    """Every point of the grid through the batch and through the Drake
+    Simulator on the real diagram (simulation.build_diagram, Drake's
+    error-controlled RK3), two worker processes: all classified alike,
+    saturating points (steering or pivot onto a stop) included.
+
+    The full 21 x 21 grids with a 3 s horizon were measured once (docs/roa.md:
+    1764/1764 alike, 1291 of them saturating), but their Drake runs take about
+    10 min on this shared 2-core machine. To stay within about 3 min the test
+    keeps the largest grid that fits, 15 x 15, with a 2 s horizon."""
+    a = roa.agreement(cfg, cfg.grid**2, jobs=2)
+    assert a["fraction"] == 1.0, a["disagreements"]
+    assert a["saturated"] > 0  # the stops are part of what is compared
+    assert 0 < a["recovered"] < a["n"]  # both outcomes, or it tests little
 
 
 # --- v1*, v2* and Fig. 4 ------------------------------------------------------
