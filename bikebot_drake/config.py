@@ -138,6 +138,20 @@ def _freeze(cls, mirror):
 # ---------------------------------------------------------------------------
 
 
+class Record:
+    """Mixin of the frozen config dataclasses: ``to_dict`` and ``from_dict``
+    through this module, so the YAML/JSON schema is the dataclass itself.
+    ``from_dict`` keeps the defaults for missing keys and raises ValueError
+    naming an unknown key or a value of the wrong type."""
+
+    def to_dict(self) -> dict:
+        return to_data(self)
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        return from_data(cls, data)
+
+
 def to_data(obj) -> dict:
     """The config as nested dicts of plain values (tuples as lists), every
     field included; ``json.dumps`` and YAML take it as is."""

@@ -35,7 +35,7 @@ def _f(default: float, unit: str, doc: str, rule: str):
 
 
 @dataclass(frozen=True)
-class BikebotParams:
+class BikebotParams(config_io.Record):
     """Parameters of the riderless bikebot with gyrobalancer (and the rider's
     trunk, used by the rider model).
 
@@ -95,15 +95,6 @@ class BikebotParams:
             ValueError: a name is not a field, or a value is not physical.
         """
         return replace_checked(self, changes)
-
-    def to_dict(self) -> dict:
-        return config_io.to_data(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> BikebotParams:
-        """Build from a mapping of field names to SI values; missing fields keep
-        their defaults, unknown ones raise ValueError."""
-        return config_io.from_data(cls, data)
 
     def to_json(self) -> str:
         return json.dumps({"units": units(), "values": self.to_dict()}, indent=2, sort_keys=True)

@@ -56,7 +56,7 @@ SENSOR_MODES = ("ideal", "paper")
 
 
 @dataclass(frozen=True)
-class SimulationConfig:
+class SimulationConfig(config_io.Record):
     """Everything a closed-loop run depends on.
 
     Args:
@@ -233,14 +233,6 @@ class SimulationConfig:
         return _metrics(result, cause, end_time, wall)
 
     # -- records (bikebot_drake.config: the YAML/JSON schema is the dataclass) --
-    def to_dict(self) -> dict:
-        return config_io.to_data(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> SimulationConfig:
-        """Inverse of :meth:`to_dict`; missing keys keep their defaults,
-        unknown ones raise ValueError naming the key."""
-        return config_io.from_data(cls, d)
 
     def to_json(self) -> str:
         return config_io.dumps(self, fmt="json")

@@ -63,7 +63,7 @@ _AXIS_DEFAULTS = {
 
 
 @dataclass(frozen=True)
-class RoaConfig:
+class RoaConfig(config_io.Record):
     """One sampled region of attraction.
 
     Args:
@@ -127,13 +127,6 @@ class RoaConfig:
 
     def replace(self, **changes) -> RoaConfig:
         return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict:
-        return config_io.to_data(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> RoaConfig:
-        return config_io.from_data(cls, d)
 
     def axes(self) -> tuple[np.ndarray, np.ndarray]:
         """(rolls rad, roll rates rad/s) of the grid."""
@@ -458,7 +451,7 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
 
     from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicError
     from bikebot_drake.loop.build import build_diagram
-    from bikebot_drake.plant.bikebot import NonFiniteError
+    from bikebot_drake.plant.model import NonFiniteError
 
     p = cfg.params
     sim_cfg = drake_config(cfg)

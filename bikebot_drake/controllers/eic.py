@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.containers import namedview
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake._math import where
 from bikebot_drake.controllers.eic_laws import (
@@ -15,7 +13,7 @@ from bikebot_drake.controllers.eic_laws import (
     _value,
     eic_control,
 )
-from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
+from bikebot_drake.controllers.law import Law, check_period, law_system
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES, BikebotState
 from bikebot_drake.trajectories.source import REFERENCE_NAMES
@@ -95,43 +93,25 @@ class EicLaw(Law):
         return {"actuation": u, "diagnostics": d}, new
 
 
-@TemplateSystem.define("EicController_", T_list=(float, AutoDiffXd))
-def EicController_(T):
-    class Impl(SampledLaw_[T]):
-        """Controller C as a Drake system: :class:`EicLaw` in a
-        :class:`SampledLaw_`.
+def _eic_controller(params=None, gains=None, period=PAPER_PERIOD, v_min=V_MIN, on_low_speed="raise"):
+    """Controller C as a Drake system: :class:`EicLaw` in a :class:`SampledLaw_`.
 
-        Input ports "state" and "reference"; output ports "actuation" and
-        "diagnostics" (see :class:`EicLaw`). Converts to AutoDiffXd.
+    Input ports "state" and "reference"; output ports "actuation" and
+    "diagnostics" (see :class:`EicLaw`). Converts to AutoDiffXd.
 
-        Args:
-            params, gains, v_min, on_low_speed: as for :class:`EicLaw`.
-            period: s (default 0.01, the paper's 100 Hz: sampled and held);
-                ``None`` gives the continuous-time controller (direct
-                feedthrough), used for linearization.
+    Args:
+        params, gains, v_min, on_low_speed: as for :class:`EicLaw`.
+        period: s (default 0.01, the paper's 100 Hz: sampled and held);
+            ``None`` gives the continuous-time controller (direct
+            feedthrough), used for linearization.
 
-        Raises (during simulation):
-            LowSpeedError, BemInfeasibleError, NonFiniteInputError (see
-            eic_laws), with the time.
-        """
-
-        def _construct(
-            self,
-            params=None,
-            gains=None,
-            period=PAPER_PERIOD,
-            v_min=V_MIN,
-            on_low_speed="raise",
-            converter=None,
-        ):
-            check_period("EicController", period)
-            law = EicLaw(params, gains, v_min, on_low_speed)
-            SampledLaw_[T].__init__(self, law, period, converter=converter)
-
-        def _construct_copy(self, other, converter=None):
-            SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
-
-    return Impl
+    Raises (during simulation):
+        LowSpeedError, BemInfeasibleError, NonFiniteInputError (see
+        eic_laws), with the time.
+    """
+    check_period("EicController", period)
+    return EicLaw(params, gains, v_min, on_low_speed), period, 0.0
 
 
+EicController_ = law_system("EicController_", _eic_controller)
 EicController = EicController_[None]

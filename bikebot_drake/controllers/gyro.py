@@ -7,9 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.containers import namedview
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake._math import clip_symmetric, where
 from bikebot_drake.controllers.eic import EicDiagnostics
@@ -27,7 +25,7 @@ from bikebot_drake.controllers.gyro_laws import (
     stationary_command,
     steer_return_rate,
 )
-from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
+from bikebot_drake.controllers.law import Law, check_period, law_system
 from bikebot_drake.controllers.supervisor import (
     MODE_VECTOR_NAMES,
     MOVING,
@@ -249,24 +247,15 @@ class GyroLaw(Law):
 GYRO_OFFSET = 1e-6
 
 
-@TemplateSystem.define("GyroBalancerController_", T_list=(float, AutoDiffXd))
-def GyroBalancerController_(T):
-    class Impl(SampledLaw_[T]):
-        """The gyro law as a Drake system: :class:`GyroLaw` (same arguments)
-        in a :class:`SampledLaw_`, sampled :data:`GYRO_OFFSET` s after the
-        EIC controller and the supervisor. Input ports "state", "reference",
-        "eic_actuation", "eic_diagnostics", "mode"; output ports
-        "actuation" and "diagnostics". Float and AutoDiffXd."""
-
-        def _construct(self, *args, converter=None, **kwargs):
-            law = GyroLaw(*args, **kwargs)
-            offset = GYRO_OFFSET if law.period is not None else 0.0
-            SampledLaw_[T].__init__(self, law, law.period, offset, converter=converter)
-
-        def _construct_copy(self, other, converter=None):
-            SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
-
-    return Impl
+def _gyro_controller(*args, **kwargs):
+    """The gyro law as a Drake system: :class:`GyroLaw` (same arguments) in
+    a :class:`SampledLaw_`, sampled :data:`GYRO_OFFSET` s after the EIC
+    controller and the supervisor. Input ports "state", "reference",
+    "eic_actuation", "eic_diagnostics", "mode"; output ports "actuation" and
+    "diagnostics". Float and AutoDiffXd."""
+    law = GyroLaw(*args, **kwargs)
+    return law, law.period, GYRO_OFFSET if law.period is not None else 0.0
 
 
+GyroBalancerController_ = law_system("GyroBalancerController_", _gyro_controller)
 GyroBalancerController = GyroBalancerController_[None]

@@ -23,6 +23,7 @@ continuous state there (the gyro's pivot servo) gives its rate through
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -214,3 +215,31 @@ def SampledLaw_(T):
 
 
 SampledLaw = SampledLaw_[None]
+
+
+def law_system(name: str, make, T_list=(float, AutoDiffXd)):
+    """A named scalar-convertible Drake system template for one law: a thin
+    :class:`SampledLaw_` subclass whose constructor is ``make``.
+
+    ``make(*args, **kwargs)`` validates its arguments and returns ``(law,
+    period, offset)``; its docstring is the system's. The instances are
+    SampledLaw_ in every respect (ports, Context, scalar conversion); the
+    class only names the block (``EicController_`` in a diagram, not
+    ``SampledLaw_``). The template belongs to ``make``'s module.
+    """
+
+    @TemplateSystem.define(name, T_list=T_list, scope=sys.modules[make.__module__])
+    def template(T):
+        class Impl(SampledLaw_[T]):
+            __doc__ = make.__doc__
+
+            def _construct(self, *args, converter=None, **kwargs):
+                law, period, offset = make(*args, **kwargs)
+                SampledLaw_[T].__init__(self, law, period, offset, converter=converter)
+
+            def _construct_copy(self, other, converter=None):
+                SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
+
+        return Impl
+
+    return template

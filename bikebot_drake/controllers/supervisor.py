@@ -7,9 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.scalar_conversion import TemplateSystem
 
-from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
+from bikebot_drake.controllers.law import Law, check_period, law_system
 from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
 
 #: Modes, as the values of the "mode" output.
@@ -115,26 +114,20 @@ class SupervisorLaw(Law):
         return {"mode": memory}, memory
 
 
-@TemplateSystem.define("SwitchSupervisor_", T_list=(float,))
-def SwitchSupervisor_(T):
-    class Impl(SampledLaw_[T]):
-        """The supervisor as a Drake system: :class:`SupervisorLaw` in a
-        :class:`SampledLaw_`, sampled every ``period`` s (float only: the
-        mode logic is not differentiable). Input port "state"; output port
-        "mode" (:data:`MODE_VECTOR_NAMES`).
+def _switch_supervisor(
+    config: SwitchConfig | None = None, period: float = 0.01, initial_mode: int = STATIONARY
+):
+    """The supervisor as a Drake system: :class:`SupervisorLaw` in a
+    :class:`SampledLaw_`, sampled every ``period`` s (float only: the mode
+    logic is not differentiable). Input port "state"; output port "mode"
+    (:data:`MODE_VECTOR_NAMES`).
 
-        Args:
-            config: SwitchConfig. period: s (> 0). initial_mode: at t = 0.
-        """
-
-        def _construct(self, config=None, period=0.01, initial_mode=STATIONARY, converter=None):
-            check_period("SwitchSupervisor", period, allow_none=False)
-            SampledLaw_[T].__init__(self, SupervisorLaw(config, initial_mode), period, converter=converter)
-
-        def _construct_copy(self, other, converter=None):
-            SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
-
-    return Impl
+    Args:
+        config: SwitchConfig. period: s (> 0). initial_mode: at t = 0.
+    """
+    check_period("SwitchSupervisor", period, allow_none=False)
+    return SupervisorLaw(config, initial_mode), period, 0.0
 
 
+SwitchSupervisor_ = law_system("SwitchSupervisor_", _switch_supervisor, T_list=(float,))
 SwitchSupervisor = SwitchSupervisor_[None]

@@ -17,7 +17,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from bikebot_drake._math import errstate_for, stack
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.plant.model import Model, NonFiniteError, PlantSystem_  # noqa: F401 (NonFiniteError re-exported)
+from bikebot_drake.plant.model import Model, model_system
 
 #: Continuous state of BikebotPlant, in order, with units.
 STATE_NAMES = ("x", "y", "yaw", "speed", "accel", "steer", "roll", "roll_rate", "pivot")
@@ -87,25 +87,17 @@ class RiderlessModel(Model):
         return derived_outputs(self.params, x)
 
 
-@TemplateSystem.define("BikebotPlant_")
-def BikebotPlant_(T):
-    class Impl(PlantSystem_[T]):
-        """:class:`RiderlessModel` as a Drake system (:class:`PlantSystem_`):
-        input port "actuation", output ports "state" and "derived".
+BikebotPlant_ = model_system(
+    "BikebotPlant_",
+    RiderlessModel,
+    """:class:`RiderlessModel` as a Drake system (:class:`PlantSystem_`):
+    input port "actuation", output ports "state" and "derived".
 
-        Args:
-            params: :class:`BikebotParams` (Table 1 by default).
-        """
-
-        def _construct(self, params: BikebotParams | None = None, initial_state=None, converter=None):
-            PlantSystem_[T]._construct(self, RiderlessModel(params), initial_state, converter=converter)
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.initial_state, converter=converter)
-
-    return Impl
-
-
+    Args:
+        params: :class:`BikebotParams` (Table 1 by default).
+        initial_state: the default state (zeros if None).
+    """,
+)
 BikebotPlant = BikebotPlant_[None]
 
 

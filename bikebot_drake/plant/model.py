@@ -15,6 +15,8 @@ A new plant is one module: a Model subclass, and a one-line thin
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -161,3 +163,26 @@ def PlantSystem_(T):
 
 
 PlantSystem = PlantSystem_[None]
+
+
+def model_system(name: str, model_type: type, doc: str | None = None):
+    """A named scalar-convertible Drake system template for one Model: a
+    thin :class:`PlantSystem_` subclass constructed as ``(params=None,
+    initial_state=None)``, so a diagram names the block by the plant
+    (``BikebotPlant_``) and ``.params`` is the model's. The template belongs
+    to ``model_type``'s module."""
+
+    @TemplateSystem.define(name, scope=sys.modules[model_type.__module__])
+    def template(T):
+        class Impl(PlantSystem_[T]):
+            __doc__ = doc or model_type.__doc__
+
+            def _construct(self, params=None, initial_state=None, converter=None):
+                PlantSystem_[T].__init__(self, model_type(params), initial_state, converter=converter)
+
+            def _construct_copy(self, other, converter=None):
+                PlantSystem_[T].__init__(self, other.model, other.initial_state, converter=converter)
+
+        return Impl
+
+    return template

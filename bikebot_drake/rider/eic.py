@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake._jets import constant, taylor_root
 from bikebot_drake._math import stack
@@ -42,7 +41,7 @@ from bikebot_drake.controllers.eic_laws import (
     external_flow_jets,
     external_state,
 )
-from bikebot_drake.controllers.law import Law, SampledLaw_, check_period
+from bikebot_drake.controllers.law import Law, check_period, law_system
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.rider import equations as req
@@ -343,23 +342,13 @@ class RiderEicLaw(Law):
         return outputs, np.array([d[0], d[1], 1.0])
 
 
-@TemplateSystem.define("RiderEicController_", T_list=(float,))
-def RiderEicController_(T):
-    class Impl(SampledLaw_[T]):
-        """The rider EIC law as a Drake system: :class:`RiderEicLaw` in a
-        :class:`SampledLaw_`, sampled every ``period`` s (> 0; the paper's
-        0.01) and held, so its outputs have no direct feedthrough (float
-        only)."""
-
-        def _construct(self, params=None, gains=None, trunk="eic", period=0.01, v_min=V_MIN, converter=None):
-            check_period("RiderEicController", period, allow_none=False)
-            law = RiderEicLaw(params, gains, trunk, v_min)
-            SampledLaw_[T].__init__(self, law, period, converter=converter)
-
-        def _construct_copy(self, other, converter=None):
-            SampledLaw_[T].__init__(self, other.law, other.period, other.offset, converter=converter)
-
-    return Impl
+def _rider_eic_controller(params=None, gains=None, trunk="eic", period=0.01, v_min=V_MIN):
+    """The rider EIC law as a Drake system: :class:`RiderEicLaw` in a
+    :class:`SampledLaw_`, sampled every ``period`` s (> 0; the paper's 0.01)
+    and held, so its outputs have no direct feedthrough (float only)."""
+    check_period("RiderEicController", period, allow_none=False)
+    return RiderEicLaw(params, gains, trunk, v_min), period, 0.0
 
 
+RiderEicController_ = law_system("RiderEicController_", _rider_eic_controller, T_list=(float,))
 RiderEicController = RiderEicController_[None]

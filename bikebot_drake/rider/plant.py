@@ -6,11 +6,8 @@ wires them into Drake, mirroring :class:`~bikebot_drake.plant.BikebotPlant`.
 
 from __future__ import annotations
 
-from pydrake.systems.scalar_conversion import TemplateSystem
-
-from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, ACTUATION_UNITS
-from bikebot_drake.plant.model import Model, PlantSystem_
+from bikebot_drake.plant.model import Model, model_system
 from bikebot_drake.rider import equations as req
 from bikebot_drake.rider.equations import STATE_NAMES, STATE_UNITS
 
@@ -53,19 +50,15 @@ class RiderModel(Model):
         return req.plant_dynamics(self.params, x, inputs["actuation"], inputs["trunk_torque"][0])
 
 
-@TemplateSystem.define("BikebotRiderPlant_")
-def BikebotRiderPlant_(T):
-    class Impl(PlantSystem_[T]):
-        """:class:`RiderModel` as a Drake system (:class:`PlantSystem_`):
-        input ports "actuation" and "trunk_torque", output port "state"."""
+BikebotRiderPlant_ = model_system(
+    "BikebotRiderPlant_",
+    RiderModel,
+    """:class:`RiderModel` as a Drake system (:class:`PlantSystem_`): input
+    ports "actuation" and "trunk_torque", output port "state".
 
-        def _construct(self, params: BikebotParams | None = None, initial_state=None, converter=None):
-            PlantSystem_[T]._construct(self, RiderModel(params), initial_state, converter=converter)
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.initial_state, converter=converter)
-
-    return Impl
-
-
+    Args:
+        params: :class:`BikebotParams` with a physical rider.
+        initial_state: the default state (zeros if None).
+    """,
+)
 BikebotRiderPlant = BikebotRiderPlant_[None]

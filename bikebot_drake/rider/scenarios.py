@@ -31,7 +31,7 @@ TRUNK_DRIVES = ("passive", "eic", "replay")
 
 
 @dataclass(frozen=True)
-class RiderConfig:
+class RiderConfig(config_io.Record):
     """A closed-loop run of the bikebot-rider model on the "8".
 
     Args:
@@ -112,10 +112,6 @@ class RiderConfig:
         d = config_io.to_data(self)
         d["law"] = config_io.to_data(self.trunk_law())
         return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> RiderConfig:
-        return config_io.from_data(cls, d)
 
 
 SERIES = {

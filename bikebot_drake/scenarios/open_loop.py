@@ -26,7 +26,7 @@ from bikebot_drake.plant import equations as eq
 
 
 @dataclass(frozen=True)
-class OpenLoopConfig:
+class OpenLoopConfig(config_io.Record):
     """An open-loop run.
 
     Args:
@@ -91,13 +91,6 @@ class OpenLoopConfig:
 
     def metrics(self, result, cause: str, end_time: float, wall: float) -> dict:
         return _metrics(result, cause, end_time, wall)
-
-    def to_dict(self) -> dict:
-        return config_io.to_data(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> OpenLoopConfig:
-        return config_io.from_data(cls, d)
 
 
 def roll_eigenvalue(p: BikebotParams) -> float:
