@@ -109,7 +109,7 @@ def test_batched_pivot_limiter_matches_the_scalar_one():
 def test_sweep_calls_the_diagrams_law(cfg):
     """The batch runs the very law the Drake diagram of the same run holds:
     same class, same settings (gains, orbit, period, lag horizon, ...)."""
-    from bikebot_drake.simulation import build_diagram
+    from bikebot_drake.loop.build import build_diagram
 
     _, h = build_diagram(roa.drake_config(cfg))
     ours = roa.loop_laws(cfg)
@@ -184,7 +184,7 @@ AGREEMENT_GRID, AGREEMENT_HORIZON = 15, 2.0
 )
 def test_batch_and_drake_classify_alike(cfg):
     """Every point of the grid through the batch and through the Drake
-    Simulator on the real diagram (simulation.build_diagram, Drake's
+    Simulator on the real diagram (loop.build.build_diagram, Drake's
     error-controlled RK3), two worker processes: all classified alike,
     saturating points (steering or pivot onto a stop) included.
 

@@ -2,7 +2,7 @@
 
 For one speed the sweep releases the bike from every (roll, roll rate) of a
 grid at once and runs the same sampled-data loop the Drake diagram of
-:func:`bikebot_drake.simulation.build_diagram` runs, with the same objects:
+:func:`bikebot_drake.loop.build.build_diagram` runs, with the same objects:
 
 - the controller is the diagram's law (:func:`loop_laws`), called on the
   whole batch every ``period`` s and held (zero-order hold), its memory
@@ -430,7 +430,7 @@ def sampled_roa(cfg: RoaConfig) -> RoaResult:
 
 
 def drake_config(cfg: RoaConfig):
-    """The SimulationConfig whose diagram (simulation.build_diagram) runs the
+    """The SimulationConfig whose diagram (loop.build.build_diagram) runs the
     loop of ``cfg``: the line scenario under C, or the stationary scenario
     with the orbital law at amplitude 0."""
     from bikebot_drake.simulation import SimulationConfig
