@@ -263,9 +263,11 @@ def gen_speed_names():
     return ("roll_rate", "wheel_rate", "steer_rate", "yaw_rate", "pitch_rate", "front_wheel_rate")
 
 
-def accelerations(k: dict, q: dict, u: dict, inputs: dict):
-    """(roll_rate', wheel_rate', steer_rate') from M u' = F by block
-    elimination of the dependent speeds (Cramer's rule twice): branch-free."""
+def reduced_mass_forcing(k: dict, q: dict, u: dict, inputs: dict):
+    """S (3 x 3) and r (3) of S u_ind' = r, Kane's equations for the
+    independent speeds (roll_rate, wheel_rate, steer_rate) with the
+    dependent accelerations eliminated through the differentiated velocity
+    constraints (block elimination, Cramer's rule: branch-free)."""
     M, F = gen.mass_forcing(k, q, u, inputs)
     A22 = [[M[3 + i, 3 + j] for j in range(3)] for i in range(3)]
     # Columns of A22^-1 A21 and A22^-1 F2.
@@ -273,13 +275,18 @@ def accelerations(k: dict, q: dict, u: dict, inputs: dict):
     y = _solve3(A22, [F[3 + i, 0] for i in range(3)])
     S = [[M[i, j] - sum(M[i, 3 + m] * X[j][m] for m in range(3)) for j in range(3)] for i in range(3)]
     r = [F[i, 0] - sum(M[i, 3 + m] * y[m] for m in range(3)) for i in range(3)]
-    return _solve3(S, r)
+    return S, r
+
+
+def accelerations(k: dict, q: dict, u: dict, inputs: dict):
+    """(roll_rate', wheel_rate', steer_rate') from M u' = F."""
+    return _solve3(*reduced_mass_forcing(k, q, u, inputs))
 
 
 def pitch_for(p: WhippleParams, roll, steer, iterations: int = 8):
     """Rear frame pitch (rad) that keeps the front wheel on the ground at
     ``roll`` and ``steer``: Newton on the holonomic constraint from pitch 0,
-    a fixed number of steps (exact upright; |error| < 1e-12 rad within 45 deg
+    a fixed number of steps (0 upright to roundoff; |error| < 1e-12 rad within 45 deg
     of lean and steer). Floats or batches."""
     k = geometric_parameters(p)
     pitch = 0.0 * np.asarray(roll, float)
