@@ -233,3 +233,19 @@ def test_generated_module_is_up_to_date():
     from bikebot_drake.plant import whipple_derivation
 
     assert whipple_derivation.generate() == whipple_derivation.GENERATED.read_text()
+
+
+def test_cli_eigs_whipple_json(tmp_path):
+    import json
+
+    from bikebot_drake.cli import main
+
+    out = tmp_path / "eigs.json"
+    argv = ["eigs", "--model", "whipple", "--bicycle", "benchmark", "--speeds", "0:10:1"]
+    assert main([*argv, "--json", str(out), "--out", str(tmp_path)]) == 0
+    d = json.loads(out.read_text())
+    assert d["speeds_mps"] == [float(v) for v in range(11)]
+    assert d["eigenvalues"][5][0] == pytest.approx([REAL[5][1], 0.0], abs=1e-12)
+    assert d["weave_speed_mps"] == pytest.approx(WEAVE_SPEED, abs=1e-12)
+    assert d["capsize_speed_mps"] == pytest.approx(CAPSIZE_SPEED, abs=1e-12)
+    assert (tmp_path / "whipple_eigs.png").exists()

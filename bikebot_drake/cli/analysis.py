@@ -120,8 +120,48 @@ def add_eigs(sub):
     ei.add_argument("--speeds", default="0.2:4:0.1", help="start:stop:step in m/s (default 0.2:4:0.1)")
     ei.add_argument("--out", default="out/eigs", help="output folder (default out/eigs)")
     ei.add_argument("--quiet", action="store_true", help="no progress bar")
+    ei.add_argument(
+        "--model",
+        default="bikebot",
+        choices=["bikebot", "whipple"],
+        help="bikebot: the riderless plant's loops (default); whipple: the uncontrolled Whipple bicycle",
+    )
+    ei.add_argument(
+        "--bicycle",
+        default="benchmark",
+        choices=["benchmark", "bikebot"],
+        help="with --model whipple: Meijaard 2007's benchmark (default) or the bikebot of Table 1",
+    )
+    ei.add_argument(
+        "--json", help="with --model whipple: write speeds, eigenvalues, weave/capsize speeds here"
+    )
     _add_linear_options(ei, period_default="0.01")
     return ei
+
+
+def _whipple_eigs(args) -> int:
+    from bikebot_drake.analysis import eigs as eigs_
+    from bikebot_drake.analysis import whipple_eigs
+    from bikebot_drake.plant.whipple import BICYCLES
+    from bikebot_drake.viz.analysis import plot_whipple_eigs
+    from bikebot_drake.viz.common import save_figure
+
+    speeds = eigs_.parse_speed_range(args.speeds)
+    wp = BICYCLES[args.bicycle]() if args.bicycle == "benchmark" else BICYCLES["bikebot"](params_from(args))
+    sweep = whipple_eigs.eigen_sweep(params=wp, speeds=speeds)
+    out = Path(args.out)
+    fig_paths = save_figure(
+        plot_whipple_eigs(sweep, title=f"Whipple bicycle: {args.bicycle}"), out / "whipple_eigs"
+    )
+    if args.json:
+        write_json(args.json, json.dumps(sweep.to_json(), indent=1) + "\n")
+    weave, capsize = (
+        "-" if not math.isfinite(v) else f"{v:.6f} m/s"
+        for v in (sweep.weave_speed_mps, sweep.capsize_speed_mps)
+    )
+    print(f"{args.bicycle}: weave speed {weave}, capsize speed {capsize}")
+    print(f"wrote {fig_paths[0]} (also .pdf, .svg)" + (f", {args.json}" if args.json else ""))
+    return 0
 
 
 def _linear_inputs(args):
@@ -165,6 +205,10 @@ def linearize(args) -> int:
 
 
 def eigs(args) -> int:
+    if args.model == "whipple":
+        return _whipple_eigs(args)
+    if args.json:
+        raise CliError("--json is for --model whipple; the riderless sweep writes its JSON into --out")
     from tqdm import tqdm
 
     from bikebot_drake.analysis import eigs as eigs_

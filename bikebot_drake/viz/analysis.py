@@ -158,3 +158,37 @@ def plot_gain_map(a0s, a1s, stable_continuous, stable_sampled, *, speed: float, 
     axs[0].set_ylabel(r"$a_1$ (1/s)")
     fig.tight_layout()
     return fig
+
+
+def plot_whipple_eigs(sweep, *, title: str = "Whipple bicycle", published=None):
+    """The benchmark's eigenvalues against speed (Meijaard 2007, Fig. 3):
+    real parts (solid dots) and imaginary parts (grey) of the lean-steer
+    eigenvalues, the self-stable band between the weave and capsize speeds
+    shaded. ``sweep``: an :class:`~bikebot_drake.analysis.whipple_eigs.EigenSweep`;
+    ``published``: optional {speed: [eigenvalues]} drawn as open circles."""
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    v = np.repeat(sweep.speeds_mps, sweep.eigenvalues.shape[1])
+    e = sweep.eigenvalues.reshape(-1)
+    ax.scatter(v, e.real, s=3, color="C0", label="real part")
+    cplx = e.imag > 1e-9
+    ax.scatter(v[cplx], e.imag[cplx], s=3, color="0.55", label="imaginary part (weave)")
+    lo, hi = sweep.weave_speed_mps, sweep.capsize_speed_mps
+    if np.isfinite(lo) and np.isfinite(hi):
+        ax.axvspan(lo, hi, color="C2", alpha=0.15, label=f"self-stable: {lo:.4f} to {hi:.4f} m/s")
+        for s, name in ((lo, "weave"), (hi, "capsize")):
+            ax.axvline(s, color="C2", lw=0.8)
+            ax.annotate(f"{name}\n{s:.4f} m/s", (s, 0), xytext=(4, 6), textcoords="offset points", fontsize=8)
+    if published:
+        pv, pe = zip(*[(s, x) for s, xs in published.items() for x in xs], strict=True)
+        pe = np.array(pe)
+        ax.scatter(pv, pe.real, s=40, facecolors="none", edgecolors="k", label="Meijaard 2007, Table 2")
+        ax.scatter(np.array(pv)[pe.imag > 0], pe.imag[pe.imag > 0], s=40, facecolors="none", edgecolors="k")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_ylim(-10, 10)
+    ax.set_xlim(sweep.speeds_mps.min(), sweep.speeds_mps.max())
+    ax.set_xlabel("forward speed v (m/s)")
+    ax.set_ylabel("eigenvalue (1/s)")
+    ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
