@@ -13,6 +13,7 @@ from bikebot_drake.plant.bikebot import (
     BikebotSignals_,
     BikebotState,
 )
+from bikebot_drake.plant.whipple import WhippleModel, WhippleParams, WhipplePlant, WhipplePlant_
 
 __all__ = [
     "ACTUATION_NAMES",
@@ -25,5 +26,9 @@ __all__ = [
     "BikebotSignals",
     "BikebotSignals_",
     "BikebotState",
+    "WhippleModel",
+    "WhippleParams",
+    "WhipplePlant",
+    "WhipplePlant_",
     "equations",
 ]
