@@ -67,9 +67,20 @@ def test_limit_pivot_rate():
     assert limit_pivot_rate(P, P.phi_w_max, 1.0, 0.0, 0.01) == 0.0
 
 
+#: s, the transition time of the switching fixture: 250.5 supervisor periods,
+#: so that a timer one period early or late shows as a 10 ms shift instead of
+#: hiding in the rounding of t - since >= T at a multiple of the period.
+TRANSITION_S = 2.505
+SUPERVISOR_PERIOD = 0.01
+
+
 @pytest.fixture(scope="module")
 def switching_feasible():
-    return run(config=SimulationConfig(scenario="switching", speed=2.0, params=P2))
+    return run(
+        config=SimulationConfig(
+            scenario="switching", speed=2.0, params=P2, switch=SwitchConfig(transition=TRANSITION_S)
+        )
+    )
 
 
 def test_switching_goes_stationary_moving_stationary_within_limits(switching_feasible):
@@ -87,6 +98,34 @@ def test_switching_goes_stationary_moving_stationary_within_limits(switching_fea
     assert r.position_error()[moving].max() < 0.4  # Fig. 11's figure
     assert m["pivot_limits_respected"]
     assert np.abs(r.get("steer"))[r.get("mode").round() == STATIONARY][-100:].max() < math.radians(0.1)
+
+
+def test_transition_lasts_its_configured_time_in_closed_loop(switching_feasible):
+    # SwitchConfig: transition -> stationary once t - since >= transition, with
+    # since the sample the transition was entered; sampled every 10 ms that is
+    # the first sample at or after since + 2.505 s, i.e. 2.51 s later.
+    sw = switching_feasible.metrics["switches"]
+    assert [s["to"] for s in sw[1:]] == ["transition", "stationary"]
+    dwell = sw[2]["time_s"] - sw[1]["time_s"]
+    expected = math.ceil(TRANSITION_S / SUPERVISOR_PERIOD - 1e-9) * SUPERVISOR_PERIOD
+    assert dwell == pytest.approx(expected, abs=0.25 * SUPERVISOR_PERIOD)
+
+
+def test_transition_steering_ramps_linearly_to_zero_in_closed_loop(switching_feasible):
+    # GyroLaw, transition: steer rate = -steer / (time remaining), i.e. the
+    # steering goes to zero along a straight line in the transition time.
+    r = switching_feasible
+    sw = r.metrics["switches"]
+    t0, t1 = sw[1]["time_s"], sw[2]["time_s"]
+    inside = (r.t >= t0) & (r.t < t1)
+    steer0 = r.get("steer")[np.argmax(r.t >= t0) - 1]
+    assert abs(steer0) > 1e-6  # a ramp to follow: the bike leaves the moving mode steering
+    frac = r.get("steer")[inside] / steer0
+    line = 1.0 - (r.t[inside] - t0) / TRANSITION_S
+    # within one sample's travel of the line (the law's first sample may lie
+    # one log period before the logged switch)
+    assert np.abs(frac - line).max() < 2 * SUPERVISOR_PERIOD / TRANSITION_S
+    assert abs(r.get("steer")[np.argmax(r.t >= t1)]) < 1e-3 * abs(steer0)
 
 
 @pytest.mark.parametrize(
