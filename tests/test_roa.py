@@ -139,7 +139,7 @@ def test_batch_and_drake_classify_alike(cfg, n):
     roll, rate = cfg.grid_states()
     pick = np.random.default_rng(1).choice(roll.size, size=n, replace=False)
     out = roa.simulate_batch(cfg, roa.initial_states(cfg, roll[pick], rate[pick]))
-    assert 0 < out.recovered.sum() < n or cfg.controller == "gyro"
+    assert 0 < out.recovered.sum() < n  # for the gyro too (3 of 20 recovered with seed 1)
 
 
 # --- v1*, v2* and Fig. 4 ------------------------------------------------------
