@@ -14,8 +14,13 @@ ALLOWED_IMPORTS = {"bikebot_drake", "numpy", "matplotlib", "IPython", "math", "w
 
 
 def test_the_five_notebooks_exist():
-    names = [p.name[:2] for p in NOTEBOOKS]
-    assert names == ["01", "02", "03", "04", "05"][: len(names)] and len(names) >= 4
+    assert [p.name for p in NOTEBOOKS] == [
+        "01_model.ipynb",
+        "02_tracking.ipynb",
+        "03_c_vs_cbar.ipynb",
+        "04_gyro.ipynb",
+        "05_analysis.ipynb",
+    ]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)

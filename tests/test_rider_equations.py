@@ -163,7 +163,9 @@ def test_rider_plant_converts_and_has_no_feedthrough(T):
     expected = req.plant_dynamics(P, x, np.zeros(3), 2.0)
     got = np.array([v.Evaluate() if T is Expression else v.value() for v in xdot])
     np.testing.assert_allclose(got, expected, rtol=1e-12)
-    assert BikebotRiderPlant_[float] is not None
+    # the converted system is an instance of the template at T, with the same ports
+    assert isinstance(other, BikebotRiderPlant_[T])
+    assert other.num_input_ports() == 2 and other.num_continuous_states() == len(req.STATE_NAMES)
 
 
 def test_batched_dynamics_match_single_samples():
