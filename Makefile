@@ -7,7 +7,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format graphviz chromium setup clean diagrams
+.PHONY: demo test lint format graphviz chromium setup clean diagrams mutation coverage
 
 setup: $(STAMP) graphviz chromium
 
@@ -53,6 +53,21 @@ format: $(STAMP)
 
 test: setup lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+# Mutation testing, not in CI (slow): every core module of [tool.mutmut], or
+# one: make mutation MODULE=bikebot_drake/controllers/supervisor.py
+# Results stay in out/mutants/ (rerunning resumes); `mutmut results` lists survivors.
+mutation: $(STAMP)
+	$(BIN)/mutmut run $(if $(MODULE),"$(subst /,.,$(basename $(MODULE)))*")
+	$(BIN)/mutmut results
+
+# Line coverage of the package with subprocesses (CLI, notebooks) counted; prints the total.
+coverage: $(STAMP)
+	rm -rf out/coverage && mkdir -p out/coverage
+	MPLBACKEND=Agg $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider
+	$(BIN)/python -m coverage combine -q
+	$(BIN)/python -m coverage report
+	@echo "total coverage: $$($(BIN)/python -m coverage report --format=total)%"
 
 clean:
 	rm -rf out .pytest_cache
