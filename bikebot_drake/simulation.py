@@ -28,7 +28,7 @@ from bikebot_drake.controllers.gyro_laws import OrbitGains, orbit_design_problem
 from bikebot_drake.controllers.supervisor import MODE_NAMES, STATIONARY, SwitchConfig
 from bikebot_drake.loop.integrator import IntegratorConfig
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES
+from bikebot_drake.plant import ACTUATION_NAMES, STATE_NAMES, BikebotState
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.sensors import SensorConfig
 from bikebot_drake.trajectories import (
@@ -188,8 +188,8 @@ class SimulationConfig(config_io.Record):
         s = self.trajectory().initial_state()
         if self.scenario in GYRO_SCENARIOS:
             x = np.zeros(len(STATE_NAMES))
-            x[0], x[1], x[2] = s["x"], s["y"], s["yaw"]
-            x[6] = self.roll0
+            v = BikebotState(x)
+            v.x, v.y, v.yaw, v.roll = s["x"], s["y"], s["yaw"], self.roll0
             return x
         rng = np.random.default_rng((self.seed, 7919))
         k = self.perturbation
@@ -200,13 +200,13 @@ class SimulationConfig(config_io.Record):
         w = s["yaw_rate"]
         roll_e = float(solve_bem(p, s["speed"], w, 0.0, 0.0))
         x = np.zeros(len(STATE_NAMES))
-        x[0] = s["x"] - lateral * math.sin(yaw)
-        x[1] = s["y"] + lateral * math.cos(yaw)
-        x[2] = yaw + dyaw
-        x[3] = s["speed"]
-        x[4] = s["accel"]
-        x[6] = roll_e + droll
-        x[5] = float(eq.steer_for_yaw_rate(p, s["speed"], w, x[6]))
+        v = BikebotState(x)
+        v.x = s["x"] - lateral * math.sin(yaw)
+        v.y = s["y"] + lateral * math.cos(yaw)
+        v.yaw = yaw + dyaw
+        v.speed, v.accel = s["speed"], s["accel"]
+        v.roll = roll_e + droll
+        v.steer = float(eq.steer_for_yaw_rate(p, s["speed"], w, v.roll))
         return x
 
     @property

@@ -52,7 +52,7 @@ from bikebot_drake.controllers.law import Law
 from bikebot_drake.controllers.supervisor import STATIONARY
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.plant.bikebot import ACTUATION_NAMES
+from bikebot_drake.plant.bikebot import ACTUATION_NAMES, BikebotState
 
 CONTROLLERS = ("eic", "gyro")
 #: Default half-widths of the grid axes (rad, rad/s): (EIC, gyro).
@@ -148,9 +148,9 @@ def initial_states(cfg: RoaConfig, roll, roll_rate) -> np.ndarray:
     heading +X at ``cfg.speed``, steering and pivot at zero."""
     roll = np.asarray(roll, float)
     x = np.zeros((9, roll.size))
-    x[3] = cfg.speed
-    x[6] = roll
-    x[7] = np.broadcast_to(np.asarray(roll_rate, float), roll.shape)
+    s = BikebotState(x)
+    s.speed, s.roll = cfg.speed, roll
+    s.roll_rate = np.broadcast_to(np.asarray(roll_rate, float), roll.shape)
     return x
 
 
@@ -276,7 +276,7 @@ def _hold_sample(p: BikebotParams, x, u, period: float, substeps: int):
     for _ in range(substeps):
         x, hit = _step(p, x, u, h)
         reached |= hit
-        down |= np.abs(x[6]) > p.roll_fall
+        down |= np.abs(BikebotState(x).roll) > p.roll_fall
     return x, down, reached
 
 
@@ -469,7 +469,7 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
         x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
         if not np.all(np.isfinite(x)):
             outcome["failed"] = True
-        elif abs(x[6]) > p.roll_fall:
+        elif abs(BikebotState(x).roll) > p.roll_fall:
             outcome["fell"] = True
         else:
             return EventStatus.Succeeded()
@@ -488,7 +488,8 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
         diag = ctl.GetOutputPort("diagnostics").Eval(ctl.GetMyContextFromRoot(context))
         target = float(diag[DIAGNOSTIC_NAMES.index("roll_e")])
     done = not (outcome["fell"] or outcome["failed"])
-    recovered = bool(done and abs(x[6] - target) < cfg.roll_tol and abs(x[7]) < cfg.rate_tol)
+    s = BikebotState(x)
+    recovered = bool(done and abs(s.roll - target) < cfg.roll_tol and abs(s.roll_rate) < cfg.rate_tol)
     return {**outcome, "recovered": recovered, "final_state": x, "target": target}
 
 

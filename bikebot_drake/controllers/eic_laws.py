@@ -30,6 +30,7 @@ from bikebot_drake._jets import Jet, constant, taylor_root, value_and_derivative
 from bikebot_drake._math import clip_symmetric
 from bikebot_drake.params import BikebotParams, replace_checked
 from bikebot_drake.plant import equations as eq
+from bikebot_drake.plant.bikebot import BikebotState
 
 # ---------------------------------------------------------------------------
 # Gains
@@ -96,12 +97,14 @@ class EicGains:
 
 
 def external_state(p: BikebotParams, state):
-    """(r, r', r'') of the rear contact from a plant state, shape (3, 2, ...)."""
-    yaw, speed, accel, steer, roll = state[2], state[3], state[4], state[5], state[6]
+    """(r, r', r'') of the rear contact from a plant state, shape (3, 2, ...)
+    (a rider's state extends BikebotPlant's nine; the first nine are read)."""
+    s = BikebotState(state[:9])
+    yaw, speed, accel, steer, roll = s.yaw, s.speed, s.accel, s.steer, s.roll
     w = eq.yaw_rate(p, speed, steer, roll)
     return eq.stack(
         [
-            eq.stack([state[0], state[1]]),
+            eq.stack([s.x, s.y]),
             eq.rear_contact_velocity(speed, yaw),
             eq.rear_contact_acceleration(speed, accel, yaw, w),
         ]
@@ -348,7 +351,7 @@ def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, guess=N
         rad/s^2, m/s^3, rad/s^2), the last two at tau = 0.
     """
     speed, _, _, w, u_r, u_psi = external_flow_jets(gains, external_state(p, state), reference)
-    pivot = state[8]
+    pivot = BikebotState(state).pivot
     phi_0 = solve_bem(p, constant(speed), constant(w), constant(u_psi), pivot, guess=guess, time=time)
     (phi,) = taylor_root(
         lambda x, th: (bem_residual(p, x[0], th[0], th[1], th[2], pivot),),
@@ -373,7 +376,8 @@ def internal_yaw_accel(p: BikebotParams, gains: EicGains, state, phi_e, dphi_e, 
     with f of Eq. (12) at the actual state (steer, roll, roll rate, pivot).
     With u_w = 0 this makes phi_b'' = v^int exactly.
     """
-    speed, steer, roll, roll_rate, pivot = state[3], state[5], state[6], state[7], state[8]
+    s = BikebotState(state)
+    speed, steer, roll, roll_rate, pivot = s.speed, s.steer, s.roll, s.roll_rate, s.pivot
     v_int = ddphi_e - gains.a1 * (roll_rate - dphi_e) - gains.a0 * (roll - phi_e)
     f = eq.roll_drift(p, speed, steer, roll, roll_rate, pivot)
     u_int = (-f + eq.roll_inertia(p, pivot) * v_int) / eq.yaw_accel_gain(p, roll)
@@ -476,7 +480,8 @@ def eic_control(
         LowSpeedError: the speed is below ``v_min``.
         BemInfeasibleError: the balance equilibrium has no solution.
     """
-    speed = state[3]
+    s = BikebotState(state[:9])  # a rider's state extends BikebotPlant's nine
+    speed = s.speed
     extra = internal.extra_inputs()
     values = np.concatenate(
         [_value(state).ravel(), _value(reference).ravel(), np.ravel(list(extra.values())).astype(float)]
@@ -494,8 +499,8 @@ def eic_control(
     if np.any(_value(speed) < v_min):
         raise LowSpeedError(np.min(_value(speed)), v_min, time)
     u_r, u_psi_ext, u_psi, diag = internal.law(p, gains, state, reference, guess, time)
-    steer_rate_cmd = eq.steer_rate_for_yaw_accel(p, speed, state[4], state[5], u_psi, state[6], state[7])
-    steer_rate = eq.stopped_rate(state[5], _clip(steer_rate_cmd, p.steer_rate_max), p.steer_max)
+    steer_rate_cmd = eq.steer_rate_for_yaw_accel(p, speed, s.accel, s.steer, u_psi, s.roll, s.roll_rate)
+    steer_rate = eq.stopped_rate(s.steer, _clip(steer_rate_cmd, p.steer_rate_max), p.steer_max)
     saturated = eq.where(
         _value(steer_rate) != _value(steer_rate_cmd), 1.0 + 0 * _value(speed), 0.0 * _value(speed)
     )

@@ -27,6 +27,7 @@ import numpy as np
 from bikebot_drake._math import clip_symmetric, stack, where
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
+from bikebot_drake.plant.bikebot import BikebotState
 
 # ---------------------------------------------------------------------------
 # Pivot limits: Eq. (21)
@@ -70,7 +71,8 @@ def gyro_yaw_accel_equivalent(p: BikebotParams, state, pivot_rate):
     """g_w u_w / g_psi (rad/s^2): the yaw acceleration whose roll torque a
     pivot rate u_w replaces (Eq. 16), so u-bar_psi = u_psi - this keeps the
     balancing torque of Eq. (14) unchanged."""
-    speed, steer, roll, roll_rate, pivot = state[3], state[5], state[6], state[7], state[8]
+    s = BikebotState(state)
+    speed, steer, roll, roll_rate, pivot = s.speed, s.steer, s.roll, s.roll_rate, s.pivot
     w = eq.yaw_rate(p, speed, steer, roll)
     return eq.gyro_gain(p, roll, roll_rate, w, pivot) * pivot_rate / eq.yaw_accel_gain(p, roll)
 
@@ -91,7 +93,8 @@ def gyro_enhanced_tracking(p: BikebotParams, state, u_psi_int, u_psi_ext):
     Returns:
         (u_w0, u_psi_bar, d_0, d_bar_0) in (rad/s, rad/s^2, rad/s^2, rad/s^2).
     """
-    speed, steer, roll, roll_rate, pivot = state[3], state[5], state[6], state[7], state[8]
+    s = BikebotState(state)
+    speed, steer, roll, roll_rate, pivot = s.speed, s.steer, s.roll, s.roll_rate, s.pivot
     w = eq.yaw_rate(p, speed, steer, roll)
     g_w = eq.gyro_gain(p, roll, roll_rate, w, pivot)
     g_psi = eq.yaw_accel_gain(p, roll)
@@ -342,7 +345,8 @@ def predict_orbit_state(p: BikebotParams, state, pivot_rate, horizon):
     ``pivot_rate``): where the sampled or servo-lagged orbital law is
     evaluated, so that the gyro torque it asks for does not lag the roll
     (docs/gyro.md)."""
-    speed, accel, steer, roll, roll_rate, pivot = state[3], state[4], state[5], state[6], state[7], state[8]
+    s = BikebotState(state)
+    speed, accel, steer, roll, roll_rate, pivot = s.speed, s.accel, s.steer, s.roll, s.roll_rate, s.pivot
     roll_accel = eq.roll_accel(p, speed, accel, steer, 0 * roll, roll, roll_rate, pivot, pivot_rate)
     return roll + horizon * roll_rate, roll_rate + horizon * roll_accel, pivot + horizon * pivot_rate
 
@@ -372,8 +376,9 @@ def stationary_command(p: BikebotParams, gains, orbit: OrbitGains, state, ref, p
 
     e = laws.tracking_errors(laws.external_state(p, state), ref)
     u_N = laws.external_jerk(gains, e, stack([ref[6], ref[7]]))
-    w = eq.yaw_rate(p, state[3], state[5], state[6])
-    jerk = laws.external_speed_input(state[3], state[4], state[2], w, u_N)
+    s = BikebotState(state)
+    w = eq.yaw_rate(p, s.speed, s.steer, s.roll)
+    jerk = laws.external_speed_input(s.speed, s.accel, s.yaw, w, u_N)
     roll, rate, pivot = predict_orbit_state(p, state, pivot_rate_prev, horizon)
     return jerk, orbital_law(p, orbit, roll, rate, pivot)[0]
 

@@ -35,7 +35,8 @@ BikebotActuation = namedview("BikebotActuation", ACTUATION_NAMES)
 
 def derived_outputs(p: BikebotParams, state):
     """The plant's "derived" output as an array (first axis DERIVED_NAMES)."""
-    _, _, _, speed, _, steer, roll, _, pivot = (state[i] for i in range(9))
+    s = BikebotState(state)
+    speed, steer, roll, pivot = s.speed, s.steer, s.roll, s.pivot
     return stack(
         [
             eq.yaw_rate(p, speed, steer, roll),

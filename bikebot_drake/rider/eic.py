@@ -45,7 +45,7 @@ from bikebot_drake.controllers.law import Law, check_period, law_system
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.rider import equations as req
-from bikebot_drake.rider.equations import STATE_NAMES
+from bikebot_drake.rider.equations import STATE_NAMES, RiderState
 from bikebot_drake.trajectories.source import REFERENCE_NAMES
 
 #: Newton stops when both |F_i| are below this fraction of m_b g h_b (N m).
@@ -161,7 +161,7 @@ def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, trunk_t
         in rad, rad/s, rad/s^2, then m/s^3 and rad/s^2 at tau = 0.
     """
     speed, _, _, w, u_r, u_psi = external_flow_jets(gains, external_state(p, state), reference)
-    pivot = state[8]
+    pivot = RiderState(state).pivot
     ext = (constant(speed), constant(w), constant(u_psi))
     q0 = solve_bem(p, *ext, trunk_torque, pivot, guess=guess, time=time)
     roll, trunk = taylor_root(

@@ -44,6 +44,7 @@ rad/s, m/s, N m, kg m^2.
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.containers import namedview
 
 from bikebot_drake._math import stack
 from bikebot_drake.params import BikebotParams
@@ -64,6 +65,7 @@ STATE_NAMES = (
     "trunk_rate",
 )
 STATE_UNITS = ("m", "m", "rad", "m/s", "m/s^2", "rad", "rad", "rad/s", "rad", "rad", "rad/s")
+RiderState = namedview("RiderState", STATE_NAMES)
 #: Heaviest trunk (kg) the model accepts: half the mass of a 300 kg person,
 #: beyond any rider the bikebot (51 kg, Table 1) could carry.
 M_H_MAX = 150.0
@@ -143,7 +145,7 @@ def generalized_torque(p: BikebotParams, state, actuation, trunk_torque):
     torque of Eq. (11) at the applied pivot rate, and steer and pivot rates
     cut at their stops as in BikebotPlant."""
     speed, accel, steer, roll, roll_rate, pivot = (state[i] for i in (3, 4, 5, 6, 7, 8))
-    trunk, trunk_rate = state[9], state[10]
+    trunk, trunk_rate = RiderState(state).trunk, RiderState(state).trunk_rate
     steer_rate = eq.stopped_rate(steer, actuation[1], p.steer_max)
     pivot_rate = eq.stopped_rate(pivot, actuation[2], p.phi_w_max)
     u_psi = eq.yaw_accel(p, speed, accel, steer, steer_rate, roll, roll_rate)
@@ -161,7 +163,8 @@ def solve2(M, rhs):
 
 def roll_accels(p: BikebotParams, state, actuation, trunk_torque):
     """q'' = [phi_b'', phi_h''] (rad/s^2) of Eq. (3), shape (2, ...)."""
-    M = mass_matrix(p, state[6], state[9], state[8])
+    s = RiderState(state)
+    M = mass_matrix(p, s.roll, s.trunk, s.pivot)
     return solve2(M, generalized_torque(p, state, actuation, trunk_torque))
 
 

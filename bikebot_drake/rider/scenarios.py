@@ -22,6 +22,7 @@ from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.rider import equations as req
 from bikebot_drake.rider.eic import DIAGNOSTIC_NAMES, solve_bem
+from bikebot_drake.rider.equations import RiderState
 from bikebot_drake.rider.trunk import TrunkLaw
 from bikebot_drake.trajectories import REFERENCE_NAMES, FigureEight
 
@@ -90,11 +91,12 @@ class RiderConfig(config_io.Record):
         s = self.trajectory().initial_state()
         q_e = solve_bem(p, s["speed"], s["yaw_rate"], 0.0, 0.0, 0.0)
         x = np.zeros(len(req.STATE_NAMES))
-        x[0] = s["x"] - self.start_offset * math.sin(s["yaw"])
-        x[1] = s["y"] + self.start_offset * math.cos(s["yaw"])
-        x[2], x[3], x[4] = s["yaw"], s["speed"], s["accel"]
-        x[6], x[9] = q_e
-        x[5] = float(eq.steer_for_yaw_rate(p, s["speed"], s["yaw_rate"], x[6]))
+        v = RiderState(x)
+        v.x = s["x"] - self.start_offset * math.sin(s["yaw"])
+        v.y = s["y"] + self.start_offset * math.cos(s["yaw"])
+        v.yaw, v.speed, v.accel = s["yaw"], s["speed"], s["accel"]
+        v.roll, v.trunk = q_e
+        v.steer = float(eq.steer_for_yaw_rate(p, s["speed"], s["yaw_rate"], v.roll))
         return x
 
     def warnings(self) -> list[str]:

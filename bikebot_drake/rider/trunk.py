@@ -28,7 +28,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from bikebot_drake.params import BikebotParams
-from bikebot_drake.rider.equations import STATE_NAMES
+from bikebot_drake.rider.equations import STATE_NAMES, RiderState
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,8 @@ class TrunkTorqueDriver(LeafSystem):
         x = self.get_input_port(0).Eval(context)
         tau = 0.0
         if self.law is not None:
-            tau += self.law.torque(x[9], x[10])
+            s = RiderState(x)
+            tau += self.law.torque(s.trunk, s.trunk_rate)
         if self.series is not None:
             tau += self.series(context.get_time())
         output.SetFromVector([tau])
