@@ -51,6 +51,25 @@ def params_from(args) -> BikebotParams:
     return config.apply_overrides(p, getattr(args, "set", None), prefix="params")
 
 
+def add_engine_options(parser, *, workers_flag: str = "--workers", default: int = 2) -> None:
+    """The sweep engine's options (bikebot_drake.sweeps): the local cluster's
+    size, a running cluster's address, and --fresh."""
+    parser.add_argument(
+        workers_flag,
+        dest="workers",
+        type=int,
+        default=default,
+        help=f"worker processes of the local Dask cluster (default {default})",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a running Dask scheduler (tcp://host:8786, tls://...; docs/distributed.md) instead of a "
+        "local cluster, or 'in-process' (no Dask: one item after another in this process)",
+    )
+    parser.add_argument("--fresh", action="store_true", help="ignore the stored items and recompute all")
+
+
 #: A command-line value that sets a field to None (e.g. ``--period none``).
 NULL = object()
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from bikebot_drake import config
 from bikebot_drake.cli._common import (
     CliError,
+    add_engine_options,
     add_params_options,
     params_from,
     positive,
@@ -319,7 +320,7 @@ def add_study(sub):
     )
     st.add_argument("--duration", type=float, default=60.0, help="s per run (default 60)")
     st.add_argument("--seeds", type=int, default=4, help="seeded runs per condition (default 4)")
-    st.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    add_engine_options(st)
     return st
 
 
@@ -337,7 +338,10 @@ def study(args) -> int:
         out / "config.yaml", duration=args.duration, seeds=args.seeds, shapes=ts.SHAPES, speeds=ts.SPEEDS,
         sensor_modes=("ideal", "paper"), base=SimulationConfig(),
     )  # fmt: skip
-    records = ts.run_study(out, configs=configs, workers=args.workers, progress=sys.stderr.isatty())
+    records = ts.run_study(
+        out, configs=configs, workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
+        progress=sys.stderr.isatty(),
+    )  # fmt: skip
     rows = ts.summarize(records)
     (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
     (out / "summary.md").write_text(ts.markdown_table(rows))

@@ -2,31 +2,41 @@
 
 Line, circle and "8" with radii 4 and 6 m at 1.7, 2.1 and 2.6 m/s, four
 seeded runs each from a perturbed start, with ideal and paper-like sensors.
-Each run's metrics are written to its own JSON file as soon as it finishes,
-so an interrupted study loses nothing it finished and resumes where it
-stopped.
+The runs are Dask tasks (:mod:`bikebot_drake.sweeps.engine`); each run's
+metrics are stored, keyed by its full config, as soon as it finishes
+(:mod:`bikebot_drake.sweeps.store`), so an interrupted study loses nothing
+it finished and resumes where it stopped, and a changed config (a longer
+duration, say) is run again instead of read back.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from contextlib import closing
 from pathlib import Path
 
 import numpy as np
 
-from bikebot_drake._io import pool_map_unordered, read_json_or_none, write_atomic
+from bikebot_drake._io import write_atomic
 from bikebot_drake.loop.run import run
 from bikebot_drake.simulation import SimulationConfig
+from bikebot_drake.sweeps.engine import run_tasks
+from bikebot_drake.sweeps.store import ResultStore, config_data, config_hash
 
 SHAPES = (("line", None), ("circle", 4.0), ("circle", 6.0), ("figure8", 4.0), ("figure8", 6.0))
 SPEEDS = (1.7, 2.1, 2.6)
 
 
-def run_key(cfg: SimulationConfig) -> str:
+def run_label(cfg: SimulationConfig) -> str:
+    """The readable part of a run's key: scenario, radius, speed, sensors, seed."""
     radius = "" if cfg.scenario == "line" else f"_R{cfg.radius:g}"
     return f"{cfg.scenario}{radius}_v{cfg.speed:g}_{cfg.sensors}_seed{cfg.seed}"
+
+
+def run_key(cfg: SimulationConfig) -> str:
+    """The run's key in the store: its label and the hash of its full config
+    (duration, parameters, gains, sensors...), so a changed config is a new run."""
+    return f"{run_label(cfg)}-{config_hash(config_data(cfg))}"
 
 
 def study_configs(
@@ -56,49 +66,80 @@ def study_configs(
     return out
 
 
-def _run_one(cfg_dict: dict) -> dict:
-    cfg = SimulationConfig.from_dict(cfg_dict)
-    result = run(config=cfg)
-    return {"key": run_key(cfg), "config": cfg.to_dict(), "metrics": result.metrics}
+#: The metrics a stored run must have to be reused.
+_METRICS = ("samples", "completed", "fell")
 
 
-def run_study(out_dir, *, configs=None, workers: int = 2, progress: bool = True) -> list[dict]:
-    """Run (or resume) the study; return one record per run.
+def _check_metrics(metrics) -> None:
+    for name in _METRICS:
+        metrics[name]  # noqa: B018 -- KeyError/TypeError: a misshapen record
+
+
+def run_one(cfg_dict: dict) -> dict:
+    """One run's metrics (a task: the config arrives as data and the run
+    builds its own diagram)."""
+    return run(config=SimulationConfig.from_dict(cfg_dict)).metrics
+
+
+def run_study(
+    out_dir,
+    *,
+    configs=None,
+    workers: int = 2,
+    scheduler: str | None = None,
+    fresh: bool = False,
+    progress: bool = True,
+    announce=print,
+) -> list[dict]:
+    """Run (or resume) the study; return one record per run, in the order of
+    ``configs``.
 
     Args:
-        out_dir: folder; each run is stored as runs/<key>.json.
+        out_dir: folder; each run is stored as runs/<label>-<hash>.json
+            (:class:`bikebot_drake.sweeps.store.ResultStore`).
         configs: list of SimulationConfig (default :func:`study_configs`()).
-        workers: processes (each run is one Drake simulation; the configs are
-            data, so they travel to the workers as dicts).
+        workers: processes of the local Dask cluster.
+        scheduler: a running Dask scheduler's address, or "in-process"
+            (:mod:`bikebot_drake.sweeps.engine`).
+        fresh: ignore the stored runs.
         progress: show a progress bar (tqdm).
-    """
-    from tqdm import tqdm
+        announce: gets the line naming the cluster and its dashboard.
 
-    runs_dir = Path(out_dir) / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    Returns:
+        dicts with "key", "config" (the run's full config as data) and
+        "metrics".
+
+    Raises:
+        KeyboardInterrupt: Ctrl-C, after storing every finished run and
+            writing summary.partial.json of them.
+    """
     configs = study_configs() if configs is None else configs
-    todo = [c for c in configs if read_json_or_none(runs_dir / f"{run_key(c)}.json") is None]
-    bar = tqdm(
-        total=len(configs),
-        initial=len(configs) - len(todo),
-        desc="tracking study",
-        unit="run",
-        disable=not progress,
-    )
+    store = ResultStore(Path(out_dir) / "runs", fresh=fresh)
+    records = {}
+    for c in configs:
+        rec = store.get(run_key(c), c, check=_check_metrics)
+        if rec is not None:
+            records[rec["key"]] = rec
+    todo = {run_key(c): c for c in configs if run_key(c) not in records}
+
+    def keep(key, metrics):
+        records[key] = store.put(key, todo[key], metrics)
+
     try:
-        if workers <= 1:
-            for c in todo:
-                rec = _run_one(c.to_dict())
-                write_atomic(runs_dir / f"{rec['key']}.json", json.dumps(rec, indent=1))
-                bar.update()
-        else:
-            with closing(pool_map_unordered(_run_one, [(c.to_dict(),) for c in todo], workers)) as results:
-                for rec in results:
-                    write_atomic(runs_dir / f"{rec['key']}.json", json.dumps(rec, indent=1))
-                    bar.update()
-    finally:
-        bar.close()
-    return [json.loads((runs_dir / f"{run_key(c)}.json").read_text()) for c in configs]
+        run_tasks(
+            run_one, [(k, c.to_dict()) for k, c in todo.items()], on_result=keep, workers=workers,
+            scheduler=scheduler, total=len(configs), desc="tracking study", unit="run", progress=progress,
+            announce=announce,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        done = [_record(records[run_key(c)]) for c in configs if run_key(c) in records]
+        write_atomic(Path(out_dir) / "summary.partial.json", json.dumps(summarize(done), indent=2) + "\n")
+        raise
+    return [_record(records[run_key(c)]) for c in configs]
+
+
+def _record(rec: dict) -> dict:
+    return {"key": rec["key"], "config": rec["config"], "metrics": rec["result"]}
 
 
 def _pooled(means, stds, ns):

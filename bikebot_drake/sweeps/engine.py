@@ -1,0 +1,150 @@
+"""The one engine of every sweep: Dask distributed.
+
+By default a sweep starts a :class:`distributed.LocalCluster` of worker
+processes on this machine (one thread each: a Drake simulation holds the
+GIL), listening on 127.0.0.1 only, dashboard included; ``scheduler`` names
+a running cluster instead (``tcp://host:8786``, or ``tls://...`` with the
+security settings of Dask's config, docs/distributed.md). Tasks receive
+their config as data and build their own diagram (pydrake systems do not
+pickle); the results come back here and are stored as each finishes, so a
+stopped sweep keeps everything finished, and a worker that dies has its
+task rescheduled by the scheduler.
+
+``scheduler="in-process"`` runs the items one after another in this
+process without Dask: for a debugger, a profiler, and as the one-process
+reference of the throughput figures.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import signal
+from collections.abc import Callable, Iterable
+
+#: The ``scheduler`` value that runs the items in this process, without Dask.
+IN_PROCESS = "in-process"
+
+
+def check_engine(workers: int, scheduler: str | None) -> None:
+    """Raises ValueError for a worker count < 1 or an empty scheduler address."""
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"--jobs/--workers must be an integer >= 1, got {workers!r}")
+    if scheduler is not None and not scheduler.strip():
+        raise ValueError("--scheduler: empty address (e.g. tcp://host:8786, or 'in-process')")
+
+
+@contextlib.contextmanager
+def dask_client(*, workers: int = 2, scheduler: str | None = None, announce: Callable[[str], None] = print):
+    """A Dask Client: of a new LocalCluster (``workers`` processes, one
+    thread each, scheduler and dashboard on 127.0.0.1) or of the running
+    cluster at ``scheduler``. ``announce`` gets one line with the dashboard
+    address. Closed on exit; on an exception (Ctrl-C) it is closed at once,
+    without waiting for the running tasks."""
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",  # a free port: several sweeps may run at once
+            silence_logs=logging.ERROR,
+        )
+        client = Client(cluster)
+        where = f"local cluster of {workers} worker process{'es' * (workers != 1)}"
+    else:
+        client = Client(scheduler, timeout="10s")
+        where = f"cluster at {scheduler}"
+    announce(f"dask: {where}, dashboard {client.dashboard_link}")
+    try:
+        yield client
+    except BaseException:
+        # Quiet and quick: the workers are killed, not drained (their tasks'
+        # results are not needed; what finished is stored already).
+        for name in ("distributed", "tornado", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+        if cluster is not None:
+            _kill_workers(cluster)
+        with contextlib.suppress(Exception):
+            client.close(timeout=1)
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=1)
+        raise
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+def _kill_workers(cluster) -> None:
+    """Kill the local cluster's worker processes now: a graceful close would
+    wait for the running task (a Drake simulation cannot be interrupted), and
+    their nannies are told first not to start new ones."""
+    for nanny in list(cluster.workers.values()):
+        with contextlib.suppress(Exception):
+            nanny.close_gracefully(reason="sweep interrupted")
+            if nanny.pid:
+                os.kill(nanny.pid, signal.SIGKILL)
+
+
+def run_tasks(
+    task: Callable,
+    todo: Iterable[tuple[str, object]],
+    *,
+    on_result: Callable[[str, object], None],
+    workers: int = 2,
+    scheduler: str | None = None,
+    total: int | None = None,
+    desc: str = "sweep",
+    unit: str = "item",
+    progress: bool = False,
+    announce: Callable[[str], None] = print,
+) -> None:
+    """Run ``task(payload)`` for each ``(key, payload)`` of ``todo`` on the
+    engine and call ``on_result(key, value)`` here as each finishes (any
+    order).
+
+    Args:
+        task: a module-level function (workers import it by name), taking
+            plain data and returning plain data.
+        todo: (key, payload) pairs; the payload travels to the worker.
+        on_result: stores a finished item (runs in this process).
+        workers: processes of the local cluster (ignored with ``scheduler``).
+        scheduler: address of a running Dask scheduler, :data:`IN_PROCESS`,
+            or None for a local cluster.
+        total: items of the whole sweep, for the progress bar (default:
+            len(todo)); the ones not in ``todo`` count as done.
+        progress: show a tqdm bar on stderr that follows the futures.
+        announce: gets the one line naming the cluster and its dashboard.
+
+    Raises:
+        KeyboardInterrupt: Ctrl-C; the cluster is shut down at once and the
+            finished items have been passed to ``on_result``.
+    """
+    from tqdm import tqdm
+
+    check_engine(workers, scheduler)
+    todo = list(todo)
+    total = len(todo) if total is None else total
+    bar = tqdm(total=total, initial=total - len(todo), desc=desc, unit=unit, disable=not progress)
+    try:
+        if not todo:
+            return
+        if scheduler == IN_PROCESS:
+            for key, payload in todo:
+                on_result(key, task(payload))
+                bar.update()
+            return
+        from distributed import as_completed
+
+        with dask_client(workers=workers, scheduler=scheduler, announce=announce) as client:
+            futures = {client.submit(task, payload, pure=False): key for key, payload in todo}
+            for fut in as_completed(futures):
+                on_result(futures[fut], fut.result())
+                bar.update()
+    finally:
+        bar.close()
