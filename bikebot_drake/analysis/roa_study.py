@@ -2,12 +2,13 @@
 parallel over speeds.
 
 Items are the EIC's region at every grid speed the EIC can run at
-(>= V_MIN) and the gyro's upright regulation at standstill. Each item is
-computed by a worker that receives its config as data (a dict) and builds
-its own systems, and is written atomically (temporary file, then
-os.replace) to ``<out>/items/<key>.json`` as soon as it finishes; a rerun
-skips every item whose file holds the same config, so an interrupted study
-resumes where it stopped and loses nothing it finished.
+(>= V_MIN) and the gyro's upright regulation at standstill. Each item is a
+Dask task (:mod:`bikebot_drake.sweeps.engine`) that receives its config as
+data and builds its own systems; its result is stored atomically, keyed by
+its full config, as soon as it finishes (:mod:`bikebot_drake.sweeps.store`,
+``<out>/items/<label>-<hash>.json``). A rerun reuses every item whose file
+holds the same config, so an interrupted study resumes where it stopped and
+loses nothing it finished, and a changed horizon or grid is recomputed.
 """
 
 from __future__ import annotations
@@ -15,16 +16,17 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from contextlib import closing
 from pathlib import Path
 
 import numpy as np
 
-from bikebot_drake._io import pool_map_unordered, write_atomic
+from bikebot_drake._io import write_atomic
 from bikebot_drake.analysis.roa import RoaConfig, RoaResult, agreement, sampled_roa
 from bikebot_drake.analysis.switching_speeds import SwitchCriteria, choose_switch_speeds
 from bikebot_drake.controllers.eic_laws import V_MIN
 from bikebot_drake.params import BikebotParams
+from bikebot_drake.sweeps.engine import run_tasks
+from bikebot_drake.sweeps.store import ResultStore
 
 #: The paper's switching speeds (Sec. 4.2), m/s.
 PAPER_V1, PAPER_V2 = 1.2, 1.9
@@ -79,37 +81,40 @@ def study_items(
     return items
 
 
-def run_item(cfg_dict: dict, out_dir: str, check: int, certify: bool) -> dict:
-    """Compute one item (in a worker) and write it; returns the record."""
-    cfg = RoaConfig.from_dict(cfg_dict)
-    roa = sampled_roa(cfg)
-    rec = {"key": item_key(cfg), "config": cfg.to_dict(), "roa": roa.to_dict()}
-    rec["agreement"] = None
+def run_item(payload: dict) -> dict:
+    """Compute one item (a task: its config arrives as data, ``{"config":
+    RoaConfig data, "check": n, "certify": bool}``); returns its result."""
+    cfg = RoaConfig.from_dict(payload["config"])
+    check, certify = payload["check"], payload["certify"]
+    out = {"roa": sampled_roa(cfg).to_dict(), "agreement": None, "certificate": None}
     if check > 0:
-        a = agreement(cfg, check, seed=int(round(cfg.speed * 1000)))
-        rec["agreement"] = a
-    rec["certificate"] = None
+        out["agreement"] = agreement(cfg, check, seed=int(round(cfg.speed * 1000)))
     if certify:
         from bikebot_drake.analysis.sos import certify_item
 
-        rec["certificate"] = certify_item(cfg)
-    write_atomic(Path(out_dir) / "items" / f"{rec['key']}.json", json.dumps(rec, indent=1))
-    return rec
+        out["certificate"] = certify_item(cfg)
+    return out
 
 
-def _load(path: Path, cfg: RoaConfig, check: int, certify: bool):
-    try:
-        rec = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    have = rec.get("agreement")
-    checked = have is None if check == 0 else (have is not None and have["n"] == min(check, cfg.grid**2))
-    same = (
-        rec.get("config") == json.loads(json.dumps(cfg.to_dict()))
-        and checked
-        and (rec.get("certificate") is not None) == certify
-    )
-    return rec if same else None
+def _item_config(cfg: RoaConfig, check: int, certify: bool) -> dict:
+    """What an item's result depends on: the region's config, the number of
+    agreement checks and whether it is certified."""
+    return {"roa": cfg.to_dict(), "check": check, "certify": certify}
+
+
+def _check_result(grid: int):
+    def check(result: dict) -> None:
+        roa = RoaResult.from_dict(result["roa"])
+        if roa.recovered.shape != (grid, grid):
+            raise ValueError(f"a {grid}x{grid} map expected, got shape {roa.recovered.shape}")
+        float(roa.area_deg2_per_s)
+        a = result["agreement"]
+        if a is not None:
+            int(a["n"]), int(a["agree"]), a["fraction"]
+        if result["certificate"] is not None and not isinstance(result["certificate"], dict):
+            raise TypeError("the certificate is not a mapping")
+
+    return check
 
 
 def run_roa_study(
@@ -118,31 +123,41 @@ def run_roa_study(
     speeds,
     grid: int = 41,
     horizon: float = 10.0,
-    jobs: int = 1,
+    jobs: int = 2,
+    scheduler: str | None = None,
+    fresh: bool = False,
     check: int = 2,
     certify: bool = False,
     criteria: SwitchCriteria | None = None,
     params: BikebotParams | None = None,
     progress: bool = True,
     figures: bool = True,
+    announce=print,
 ) -> dict:
     """Run (or resume) the study and return its summary (also what
     ``--json`` writes).
 
     Args:
-        out_dir: folder; items go to items/<key>.json, figures to figures/.
+        out_dir: folder; items go to items/<label>-<hash>.json
+            (:class:`bikebot_drake.sweeps.store.ResultStore`), figures to figures/.
         speeds: m/s, the grid of speeds.
         grid: points per axis of each region (>= 3).
         horizon: s, T of the recovery criterion (> 0).
-        jobs: worker processes (>= 1).
+        jobs: worker processes of the local Dask cluster (>= 1).
+        scheduler: a running Dask scheduler's address, or "in-process"
+            (:mod:`bikebot_drake.sweeps.engine`).
+        fresh: ignore the stored items.
         check: random initial conditions per item also run through the Drake
             Simulator for the batch-versus-Drake agreement (0: none).
         certify: attempt the SOS certificate of each item (slow for the
             8-state EIC loop; docs/roa.md).
         criteria: SwitchCriteria of v1*/v2*.
-    """
-    from tqdm import tqdm
+        announce: gets the line naming the cluster and its dashboard.
 
+    Raises:
+        KeyboardInterrupt: Ctrl-C, after storing every finished item and
+            writing roa.partial.json of them (roa.json is not written).
+    """
     if not (isinstance(grid, int) and grid >= 3):
         raise ValueError(f"--grid must be an integer >= 3, got {grid!r}")
     if not (math.isfinite(horizon) and horizon > 0):
@@ -155,32 +170,39 @@ def run_roa_study(
     p = BikebotParams() if params is None else params
     items = study_items(speeds, grid=grid, horizon=horizon, params=p)
     out = Path(out_dir)
-    (out / "items").mkdir(parents=True, exist_ok=True)
+    store = ResultStore(out / "items", fresh=fresh)
+    by_key = {store.key(item_key(c), _item_config(c, check, certify)): c for c in items}
     records = {}
-    for cfg in items:
-        rec = _load(out / "items" / f"{item_key(cfg)}.json", cfg, check, certify)
+
+    def keep(key, result):
+        cfg = by_key[key]
+        store.put(key, _item_config(cfg, check, certify), result)
+        records[item_key(cfg)] = {"key": item_key(cfg), "config": cfg.to_dict(), **result}
+
+    for key, cfg in by_key.items():
+        rec = store.get(key, _item_config(cfg, check, certify), check=_check_result(grid))
         if rec is not None:
-            records[item_key(cfg)] = rec
-    todo = [c for c in items if item_key(c) not in records]
-    # Largest batches first, so the pool's last job is short.
-    todo.sort(key=lambda c: c.controller != "eic")
-    bar = tqdm(
-        total=len(items), initial=len(items) - len(todo), desc="roa", unit="item", disable=not progress
-    )
+            records[item_key(cfg)] = {"key": item_key(cfg), "config": cfg.to_dict(), **rec["result"]}
+    todo = [(k, c) for k, c in by_key.items() if item_key(c) not in records]
+    # Largest batches first, so the last task is short.
+    todo.sort(key=lambda kc: kc[1].controller != "eic")
+    payloads = [(k, {"config": c.to_dict(), "check": check, "certify": certify}) for k, c in todo]
     try:
-        if jobs <= 1 or len(todo) <= 1:
-            for c in todo:
-                rec = run_item(c.to_dict(), str(out), check, certify)
-                records[rec["key"]] = rec
-                bar.update()
-        else:
-            jobs_args = [(c.to_dict(), str(out), check, certify) for c in todo]
-            with closing(pool_map_unordered(run_item, jobs_args, min(jobs, len(todo)))) as results:
-                for rec in results:
-                    records[rec["key"]] = rec
-                    bar.update()
-    finally:
-        bar.close()
+        run_tasks(
+            run_item, payloads, on_result=keep, workers=jobs, scheduler=scheduler, total=len(items),
+            desc="roa", unit="item", progress=progress, announce=announce,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        partial = {
+            "finished": len(records),
+            "items": len(items),
+            "done": [
+                {"item": k, "speed_mps": r["config"]["speed"], **_item_row(r)}
+                for k, r in sorted(records.items())
+            ],
+        }
+        write_atomic(out / "roa.partial.json", json.dumps(partial, indent=2) + "\n")
+        raise
     summary = summarize(speeds, items, records, crit, p)
     if figures:
         # viz sits above analysis: imported only when figures are asked for

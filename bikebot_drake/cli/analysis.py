@@ -261,7 +261,7 @@ def add_roa(sub):
     ro.add_argument("--speeds", default="0.2:3.2:0.2", help="m/s, START:STOP:STEP or a comma list")
     ro.add_argument("--grid", type=int, default=41, help="points per axis of each region (>= 3)")
     ro.add_argument("--horizon", type=float, default=10.0, help="s, horizon of the recovery criterion")
-    ro.add_argument("--jobs", type=int, default=2, help="processes over the speeds")
+    add_engine_options(ro, workers_flag="--jobs")
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
     ro.add_argument("--sos", action="store_true", help="also attempt SOS certificates (slow; docs/roa.md)")
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
@@ -295,8 +295,9 @@ def roa(args) -> int:
         check=args.check, sos=args.sos, criteria=crit, params=p,
     )  # fmt: skip
     s = roa_study.run_roa_study(
-        out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.jobs, check=args.check,
-        certify=args.sos, criteria=crit, params=p, progress=sys.stderr.isatty(),
+        out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.workers,
+        scheduler=args.scheduler, fresh=args.fresh, check=args.check, certify=args.sos, criteria=crit,
+        params=p, progress=sys.stderr.isatty(),
     )  # fmt: skip
     json_path = Path(args.json or out / "roa.json")
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")
