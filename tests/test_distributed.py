@@ -1,0 +1,174 @@
+"""The sweep engine on a real Dask LocalCluster of 2 workers and the result
+store (bikebot_drake.sweeps): a killed worker loses no item, a changed config
+recomputes its items, misshapen item files are recomputed with a note,
+Ctrl-C ends a sweep within 2 s, and the local cluster listens on 127.0.0.1."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from bikebot_drake.scenarios import tracking_study as ts
+from bikebot_drake.simulation import SimulationConfig
+from bikebot_drake.sweeps.engine import dask_client
+from bikebot_drake.sweeps.store import MODEL_VERSION, ResultStore
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _line_runs(n, duration):
+    return [
+        SimulationConfig(scenario="line", speed=2.1, duration=duration, transient=0.5, seed=s)
+        for s in range(n)
+    ]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """The engine's own local cluster (2 workers), shared by the tests here;
+    yields (client, scheduler address, the dashboard line)."""
+    lines = []
+    with dask_client(workers=2, announce=lines.append) as client:
+        yield client, client.scheduler.address, lines[0]
+
+
+def test_the_local_cluster_listens_on_localhost_only(cluster):
+    client, address, line = cluster
+    assert address.startswith("tcp://127.0.0.1:")
+    assert "dashboard http://127.0.0.1:" in line
+    me = psutil.Process()
+    listening = [
+        c.laddr.ip
+        for p in (me, *me.children(recursive=True))
+        for c in p.net_connections(kind="inet")
+        if c.status == psutil.CONN_LISTEN
+    ]
+    assert listening and set(listening) == {"127.0.0.1"}, listening
+
+
+def test_a_killed_worker_loses_no_item(cluster, tmp_path):
+    client, address, _ = cluster
+    configs = _line_runs(6, duration=3.0)
+    runs = tmp_path / "runs"
+    killed = []
+
+    def kill_one_worker_after_the_first_run():
+        deadline = time.time() + 60
+        while time.time() < deadline and not list(runs.glob("*.json")):
+            time.sleep(0.02)
+        pid = next(iter(client.run(os.getpid).values()))
+        os.kill(pid, signal.SIGKILL)
+        killed.append(pid)
+
+    killer = threading.Thread(target=kill_one_worker_after_the_first_run, daemon=True)
+    killer.start()
+    records = ts.run_study(tmp_path, configs=configs, scheduler=address, progress=False)
+    killer.join(timeout=5)
+    assert killed, "the worker was not killed during the sweep"
+    assert not psutil.pid_exists(killed[0]) or psutil.Process(killed[0]).status() == psutil.STATUS_ZOMBIE
+    assert len(records) == 6 and len(list(runs.glob("*.json"))) == 6
+    assert [r["config"]["seed"] for r in records] == list(range(6))
+    assert all(r["metrics"]["completed"] and r["metrics"]["sim_time_s"] == 3.0 for r in records)
+
+
+def test_a_changed_duration_recomputes_the_stale_runs(cluster, tmp_path):
+    """The issue's bug: --duration 12 then --duration 20 reported the 12 s runs."""
+    _, address, _ = cluster
+    short = ts.run_study(tmp_path, configs=_line_runs(2, 1.0), scheduler=address, progress=False)
+    assert [r["metrics"]["sim_time_s"] for r in short] == [1.0, 1.0]
+    longer = ts.run_study(tmp_path, configs=_line_runs(2, 1.5), scheduler=address, progress=False)
+    assert [r["config"]["duration"] for r in longer] == [1.5, 1.5]
+    assert [r["metrics"]["sim_time_s"] for r in longer] == [1.5, 1.5]
+    # the same config again is read back, not rerun
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")}
+    assert ts.run_study(tmp_path, configs=_line_runs(2, 1.5), scheduler=address, progress=False) == longer
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    # --fresh recomputes even a matching run
+    first = tmp_path / "runs" / f"{ts.run_key(_line_runs(1, 1.5)[0])}.json"
+    ts.run_study(tmp_path, configs=_line_runs(1, 1.5), scheduler=address, fresh=True, progress=False)
+    assert first.stat().st_mtime_ns != stamps[first]
+
+
+@pytest.mark.parametrize(
+    ("content", "why"),
+    [
+        (b"[1,2]", "not an item record"),
+        (b'{"agreement": 5}', "not an item record"),
+        (b"{}", "not an item record"),
+        (b'{"config": {', "not valid JSON"),
+        (b"\xff\xfe{}", "not UTF-8"),
+        ("RESULT", "misshapen result"),
+    ],
+)
+def test_a_misshapen_item_is_recomputed_with_a_note(tmp_path, content, why):
+    notes = []
+    store = ResultStore(tmp_path, note=notes.append)
+    cfg = _line_runs(1, 1.0)[0]
+    key = store.key("run", cfg)
+    store.put(key, cfg, {"samples": 1, "completed": True, "fell": False})
+    assert store.get(key, cfg, check=ts._check_metrics)["result"]["samples"] == 1
+    if content == "RESULT":  # valid JSON, a valid record, but the wrong result inside
+        rec = json.loads(store.path(key).read_text())
+        store.path(key).write_text(json.dumps({**rec, "result": [1, 2]}))
+    else:
+        store.path(key).write_bytes(content)
+    assert store.get(key, cfg, check=ts._check_metrics) is None
+    assert len(notes) == 1 and str(store.path(key)) in notes[0] and why in notes[0], notes
+
+
+def test_the_store_keys_on_the_whole_config_and_the_model_version(tmp_path):
+    cfg = _line_runs(1, 1.0)[0]
+    store = ResultStore(tmp_path, note=pytest.fail)
+    assert store.key("run", cfg) != store.key("run", cfg.replace(duration=2.0))
+    assert store.key("run", cfg) != store.key("run", cfg.replace(params=cfg.params.replace(m_b=30.0)))
+    other = ResultStore(tmp_path, note=pytest.fail, model_version=MODEL_VERSION + "+1")
+    assert other.key("run", cfg) != store.key("run", cfg)
+    key = store.key("run", cfg)
+    store.put(key, cfg, {"x": 1})
+    # a file under the right name holding another config is stale, not reused
+    assert store.get(key, cfg.replace(duration=2.0)) is None
+    assert ResultStore(tmp_path, fresh=True).get(key, cfg) is None
+    assert store.get(key, cfg)["result"] == {"x": 1}
+    assert not list(Path(tmp_path).glob(".*.tmp"))
+
+
+def test_sigint_ends_a_study_within_2_s_with_130_keeping_the_finished_runs(tmp_path):
+    out = tmp_path / "study"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    argv = ["study", "--duration", "3", "--seeds", "1", "--workers", "2", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bikebot_drake.cli", *argv],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    runs = out / "runs"
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list(runs.glob("*.json"))) < 2 and proc.poll() is None:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the study must still be running when interrupted"
+    proc.send_signal(signal.SIGINT)
+    start = time.time()
+    try:
+        rc = proc.wait(timeout=2.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    assert time.time() - start < 2.0 and rc == 130
+    err = proc.stderr.read()
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "interrupted" in lines[0], err
+    assert "dashboard http://127.0.0.1:" in proc.stdout.read()
+    done = list(runs.glob("*.json"))
+    assert 2 <= len(done) < 30 and not list(runs.glob(".*.tmp"))
+    partial = json.loads((out / "summary.partial.json").read_text())
+    assert sum(row["runs"] for row in partial) == len(done)
+    assert not (out / "summary.json").exists()  # it did not pretend to finish
+    for path in done:
+        assert json.loads(path.read_text())["result"]["completed"] is True
