@@ -13,11 +13,12 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+from pydrake.systems.primitives import ConstantVectorSource, DiscreteTimeDelay, VectorLogSink
 
 from bikebot_drake.controllers.eic import EicController
 from bikebot_drake.controllers.gyro import GyroBalancerController
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, SwitchSupervisor
+from bikebot_drake.loop.faults import Faults
 from bikebot_drake.plant import BikebotPlant
 from bikebot_drake.rider.eic import RiderEicController
 from bikebot_drake.rider.plant import BikebotRiderPlant
@@ -37,8 +38,9 @@ def _log(builder, ports: dict, period: float) -> dict:
     return loggers
 
 
-def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
+def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict, dict]:
     p = config.params
+    pc = faults.controller_params(p)  # model mismatch: the controllers' view of the bike
     x0 = config.initial_state()
     traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
     plant = builder.AddNamedSystem("plant", BikebotPlant(p, x0))
@@ -47,7 +49,7 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
     # an error of the run, as under controller C.
     low_speed = "idle" if config.scenario in GYRO_SCENARIOS else "raise"
     ctl = builder.AddNamedSystem(
-        "eic_controller", EicController(p, config.gains, config.period, on_low_speed=low_speed)
+        "eic_controller", EicController(pc, config.gains, config.period, on_low_speed=low_speed)
     )
     feedback = plant.GetOutputPort("state")
     if config.sensors == "paper":
@@ -66,7 +68,7 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
         gyro = builder.AddNamedSystem(
             "gyro_controller",
             GyroBalancerController(
-                p, config.gains, config.orbit, config.switch, config.controller, config.period
+                pc, config.gains, config.orbit, config.switch, config.controller, config.period
             ),
         )
         if config.scenario in GYRO_SCENARIOS:
@@ -86,6 +88,13 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
         builder.Connect(ctl.GetOutputPort("diagnostics"), gyro.GetInputPort("eic_diagnostics"))
         builder.Connect(mode_port, gyro.GetInputPort("mode"))
         actuation = gyro.GetOutputPort("actuation")
+    steps = faults.delay_steps(config.period)
+    if steps:
+        delay = builder.AddNamedSystem(
+            "actuation_delay", DiscreteTimeDelay(config.period, steps, actuation.size())
+        )
+        builder.Connect(actuation, delay.get_input_port())
+        actuation = delay.get_output_port()
     builder.Connect(actuation, plant.GetInputPort("actuation"))
     ports = {
         "state": plant.GetOutputPort("state"),
@@ -106,7 +115,7 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
     return handles, ports
 
 
-def _rider(builder, config: RiderConfig) -> tuple[dict, dict]:
+def _rider(builder, config: RiderConfig, faults: Faults) -> tuple[dict, dict]:
     p = config.params
     traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
     plant = builder.AddNamedSystem("plant", BikebotRiderPlant(p, config.initial_state()))
@@ -139,7 +148,7 @@ def _rider(builder, config: RiderConfig) -> tuple[dict, dict]:
     return {"trajectory": traj, "controller": ctl, "plant": plant, "trunk_driver": driver}, ports
 
 
-def _open_loop(builder, config: OpenLoopConfig) -> tuple[dict, dict]:
+def _open_loop(builder, config: OpenLoopConfig, faults: Faults) -> tuple[dict, dict]:
     plant = builder.AddNamedSystem("plant", BikebotPlant(config.params, config.initial_state()))
     source = builder.AddNamedSystem("actuation", ConstantVectorSource(np.array(config.actuation, float)))
     builder.Connect(source.get_output_port(), plant.GetInputPort("actuation"))
@@ -155,10 +164,11 @@ DIAGRAM_NAMES = {
 }
 
 
-def build_diagram(config):
+def build_diagram(config, faults: Faults | None = None):
     """The Diagram of ``config`` (SimulationConfig, RiderConfig or
     OpenLoopConfig) with loggers, its default context holding the initial
-    state.
+    state; ``faults`` (:class:`bikebot_drake.loop.faults.Faults`, riderless
+    closed loops only) adds an actuation delay or a model mismatch.
 
     Returns:
         (diagram, handles): handles maps "plant", "trajectory",
@@ -172,8 +182,11 @@ def build_diagram(config):
     if kind not in _BUILDERS:
         names = ", ".join(k.__name__ for k in _BUILDERS)
         raise TypeError(f"build_diagram(config) needs one of {names}, got {kind.__name__}")
+    faults = Faults() if faults is None else faults
+    if faults != Faults() and kind is not SimulationConfig:
+        raise TypeError(f"faults apply to the riderless closed loop (SimulationConfig), not {kind.__name__}")
     builder = DiagramBuilder()
-    handles, ports = _BUILDERS[kind](builder, config)
+    handles, ports = _BUILDERS[kind](builder, config, faults)
     handles["loggers"] = _log(builder, ports, config.log_period)
     diagram = builder.Build()
     diagram.set_name(DIAGRAM_NAMES[kind])

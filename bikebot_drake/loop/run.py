@@ -86,16 +86,17 @@ class Result:
         return cls(config, t, series, names, data["metrics"])
 
 
-def run(*, config) -> Result:
+def run(*, config, faults=None) -> Result:
     """Run the scenario of ``config`` (SimulationConfig, RiderConfig or
-    OpenLoopConfig) for its duration and return the :class:`Result`.
+    OpenLoopConfig) for its duration and return the :class:`Result`;
+    ``faults``: :class:`bikebot_drake.loop.faults.Faults` of the diagram.
 
     Integrator: ``config.integrator`` (an IntegratorConfig) through Drake's
     ApplySimulatorConfig, its maximum step the controller period.
     """
     from bikebot_drake.loop.build import build_diagram
 
-    diagram, h = build_diagram(config)
+    diagram, h = build_diagram(config, faults)
     for problem in config.warnings():
         warnings.warn(problem, stacklevel=2)
     simulator = Simulator(diagram)
