@@ -172,3 +172,51 @@ def test_sigint_ends_a_study_within_2_s_with_130_keeping_the_finished_runs(tmp_p
     assert not (out / "summary.json").exists()  # it did not pretend to finish
     for path in done:
         assert json.loads(path.read_text())["result"]["completed"] is True
+
+
+# --- robustness campaigns ------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("k", "n", "low", "high"),
+    [(0, 4, 0.0, 0.4899), (4, 4, 0.5101, 1.0), (2, 4, 0.1500, 0.8500), (9, 10, 0.5958, 0.9821)],
+)
+def test_wilson_interval(k, n, low, high):
+    from bikebot_drake.scenarios.campaign import wilson_interval
+
+    assert wilson_interval(k, n) == pytest.approx((low, high), abs=1e-4)
+
+
+def test_faults_are_systems_of_the_diagram_not_patches():
+    from bikebot_drake.loop.build import build_diagram
+    from bikebot_drake.loop.faults import Faults
+
+    cfg = _line_runs(1, 1.0)[0]
+    names = lambda d: {s.get_name() for s in d.GetSystems()}  # noqa: E731
+    assert "actuation_delay" not in names(build_diagram(cfg)[0])
+    diagram, h = build_diagram(cfg, Faults(delay=0.03))
+    delay = next(s for s in diagram.GetSystems() if s.get_name() == "actuation_delay")
+    assert type(delay).__name__ == "DiscreteTimeDelay"
+    assert Faults(mismatch_param="J_b", mismatch_scale=1.2).controller_params(
+        cfg.params
+    ).J_b == pytest.approx(1.2 * cfg.params.J_b)
+    with pytest.raises(ValueError, match="not a multiple of the period"):
+        build_diagram(cfg, Faults(delay=0.015))
+
+
+def test_a_campaign_on_the_cluster_reports_success_rates_and_resumes(cluster, tmp_path):
+    from bikebot_drake.scenarios.campaign import run_campaign
+
+    _, address, _ = cluster
+    base = SimulationConfig(scenario="line", speed=2.1, duration=1.0, transient=0.5, sensors="ideal")
+    kw = dict(fault="delay", values=[0.0, 0.02], runs=2, base=base, scheduler=address)
+    s = run_campaign(tmp_path, **kw)
+    assert [r["value"] for r in s["results"]] == [0.0, 0.02]
+    for r in s["results"]:
+        assert r["runs"] == 2 and 0 <= r["success_rate"] <= 1
+        assert r["ci95"][0] <= r["success_rate"] <= r["ci95"][1]
+    assert s["results"][0]["success_rate"] == 1.0 and s["survives_up_to"] is not None
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")}
+    assert len(stamps) == 4
+    assert run_campaign(tmp_path, **kw) == s
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps

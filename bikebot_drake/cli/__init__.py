@@ -2,7 +2,7 @@
 work itself lives in the package's functions. One module per command group:
 
     simulate.py  simulate, open-loop, animate
-    analysis.py  params, gains, linearize, eigs, orbit-feasibility, roa, study, compare
+    analysis.py  params, gains, linearize, eigs, orbit-feasibility, roa, study, compare, campaign
     render.py    diagram
     demo.py      demo
 
@@ -39,6 +39,7 @@ COMMANDS = {
     "eigs": (analysis.add_eigs, analysis.eigs),
     "orbit-feasibility": (analysis.add_orbit_feasibility, analysis.orbit_feasibility),
     "roa": (analysis.add_roa, analysis.roa),
+    "campaign": (analysis.add_campaign, analysis.campaign),
     "params": (analysis.add_params, analysis.params),
     "diagram": (render.add_diagram, render.diagram),
 }

@@ -1,5 +1,5 @@
 """The analysis commands: ``params``, ``gains``, ``linearize``, ``eigs``,
-``orbit-feasibility``, ``roa``, ``study`` and ``compare``."""
+``orbit-feasibility``, ``roa``, ``study``, ``compare`` and ``campaign``."""
 
 from __future__ import annotations
 
@@ -379,4 +379,58 @@ def compare(args) -> int:
     print(markdown_table(rows))
     figures = ", ".join(Path(r["figure"]).name for r in rows)
     print(f"wrote {out / 'compare_c_cbar.md'}, {out / 'compare_c_cbar.json'}, {figures} (also .pdf, .svg)")
+    return 0
+
+
+# -- campaign -------------------------------------------------------------------
+
+
+def add_campaign(sub):
+    from bikebot_drake.scenarios.campaign import FAULTS
+    from bikebot_drake.simulation import SCENARIOS
+
+    ca = sub.add_parser("campaign", help="robustness campaign: success rate against one fault's values")
+    ca.add_argument("--fault", required=True, choices=FAULTS, help="delay (s) or mismatch:PARAM (scale)")
+    ca.add_argument("--values", required=True, help="comma list, e.g. 0,0.02,0.04 (delay, s) or 0.8,1,1.2")
+    ca.add_argument("--runs", type=int, default=4, help="seeded runs per value (default 4)")
+    ca.add_argument("--scenario", default="figure8", choices=SCENARIOS)
+    ca.add_argument("--radius", type=float, help="m (circle, figure8)")
+    ca.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
+    ca.add_argument("--duration", type=float, default=30.0, help="s per run (default 30)")
+    ca.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
+    ca.add_argument("--controller", default="C", choices=["C", "Cbar"])
+    ca.add_argument("--out", default="out/campaign", help="output folder (runs are kept; rerun resumes)")
+    ca.add_argument("--json", help="summary JSON (default OUT/campaign_<fault>.json)")
+    add_engine_options(ca)
+    add_params_options(ca, what="a config field")
+    return ca
+
+
+def campaign(args) -> int:
+    from bikebot_drake._io import write_atomic
+    from bikebot_drake.cli._common import build_config
+    from bikebot_drake.scenarios import campaign as cp
+    from bikebot_drake.simulation import SimulationConfig
+
+    try:
+        values = [float(t) for t in args.values.split(",") if t.strip()]
+    except ValueError:
+        raise CliError(f"--values {args.values!r}: expected a comma list of numbers") from None
+    fields = dict(scenario=args.scenario, radius=args.radius, speed=args.speed, duration=args.duration,
+                  sensors=args.sensors, controller=args.controller)  # fmt: skip
+    base = build_config(SimulationConfig, args, fields=fields)
+    out = Path(args.out)
+    save_run_config(out / "config.yaml", fault=args.fault, values=values, runs=args.runs, base=base)
+    s = cp.run_campaign(
+        out, fault=args.fault, values=values, runs=args.runs, base=base, workers=args.workers,
+        scheduler=args.scheduler, fresh=args.fresh, progress=sys.stderr.isatty(),
+    )  # fmt: skip
+    json_path = Path(args.json or out / f"campaign_{args.fault.replace(':', '_')}.json")
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(json_path, json.dumps(s, indent=2) + "\n")
+    for r in s["results"]:
+        lo, hi = r["ci95"]
+        print(f"{r['fault']} = {r['value']:g}: {r['successes']}/{r['runs']} ok, "
+              f"success rate {r['success_rate']:.2f} (95 % CI {lo:.2f}-{hi:.2f})")  # fmt: skip
+    print(f"survives up to {s['survives_up_to']}; wrote {json_path}")
     return 0
