@@ -359,7 +359,8 @@ def add_compare(sub):
     co.add_argument("--duration", type=float, default=40.0, help="s (default 40)")
     co.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
     co.add_argument("--seed", type=int, default=0)
-    co.add_argument("--out", default="out/compare", help="output folder")
+    co.add_argument("--out", default="out/compare", help="output folder (runs are kept; rerun resumes)")
+    add_engine_options(co)
     return co
 
 
@@ -371,8 +372,10 @@ def compare(args) -> int:
         out / "config.yaml", speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed
     )
     rows = compare_c_cbar(
-        speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed, figure_dir=out
-    )
+        speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed, figure_dir=out,
+        store_dir=out / "runs", workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
+        progress=sys.stderr.isatty(),
+    )  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     (out / "compare_c_cbar.json").write_text(json.dumps(rows, indent=2) + "\n")
     (out / "compare_c_cbar.md").write_text(markdown_table(rows))
