@@ -12,10 +12,12 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 
 from bikebot_drake.scenarios import tracking_study as ts
+from bikebot_drake.sensors import SensorConfig
 from bikebot_drake.simulation import SimulationConfig
 from bikebot_drake.sweeps.engine import dask_client
 from bikebot_drake.sweeps.store import MODEL_VERSION, ResultStore
@@ -202,6 +204,34 @@ def test_faults_are_systems_of_the_diagram_not_patches():
     ).J_b == pytest.approx(1.2 * cfg.params.J_b)
     with pytest.raises(ValueError, match="not a multiple of the period"):
         build_diagram(cfg, Faults(delay=0.015))
+    # every family is a system of the diagram (or a parameter of one)
+    every = Faults(roll_bias=0.01, gps_dropout=1.0, steer_rate_scale=0.5, pivot_stuck_at=2.0, noise_scale=3)
+    diagram, h = build_diagram(cfg.replace(sensors="paper", controller="Cbar"), every)
+    assert {"roll_bias", "biased_measurement", "gps_dropout", "steer_rate_limit", "stuck_pivot"} <= names(
+        diagram
+    )
+    assert h["sensors"].config.roll_sigma == pytest.approx(3 * SensorConfig().roll_sigma)
+    with pytest.raises(ValueError, match="ideal sensors"):
+        build_diagram(cfg, Faults(noise_scale=3))
+
+
+def test_the_fault_systems_act_as_named():
+    from bikebot_drake.loop.faults import GpsDropout, StuckPivot
+
+    lost = GpsDropout(start=1.0, duration=0.5, period=0.01)
+    ctx = lost.CreateDefaultContext()
+    x = np.arange(9.0)
+    lost.get_input_port().FixValue(ctx, x)
+    ctx.SetDiscreteState(np.array([-1.0, -2.0]))
+    for t, xy in ((0.5, [0.0, 1.0]), (1.2, [-1.0, -2.0]), (1.5, [0.0, 1.0])):
+        ctx.SetTime(t)
+        np.testing.assert_array_equal(lost.get_output_port().Eval(ctx)[:2], xy)
+    stuck = StuckPivot(at=2.0)
+    ctx = stuck.CreateDefaultContext()
+    stuck.get_input_port().FixValue(ctx, np.array([1.0, 2.0, 3.0]))
+    np.testing.assert_array_equal(stuck.get_output_port().Eval(ctx), [1.0, 2.0, 3.0])
+    ctx.SetTime(2.0)
+    np.testing.assert_array_equal(stuck.get_output_port().Eval(ctx), [1.0, 2.0, 0.0])
 
 
 def test_a_campaign_on_the_cluster_reports_success_rates_and_resumes(cluster, tmp_path):

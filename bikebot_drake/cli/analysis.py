@@ -389,11 +389,19 @@ def compare(args) -> int:
 
 
 def add_campaign(sub):
-    from bikebot_drake.scenarios.campaign import FAULTS
+    from bikebot_drake.scenarios.campaign import FAULT_VALUES, FAULTS
     from bikebot_drake.simulation import SCENARIOS
 
     ca = sub.add_parser("campaign", help="robustness campaign: success rate against one fault's values")
-    ca.add_argument("--fault", required=True, choices=FAULTS, help="delay (s) or mismatch:PARAM (scale)")
+    ca.add_argument(
+        "--fault",
+        required=True,
+        choices=FAULTS,
+        metavar="NAME",
+        help="; ".join(f"{k}: {v}" for k, v in FAULT_VALUES.items() if not k.startswith("mismatch:"))
+        + "; mismatch:PARAM (PARAM one of m_b, h_b, J_b, l, l_t, I_z, omega_s): the controllers' value "
+        "over the plant's",
+    )
     ca.add_argument("--values", required=True, help="comma list, e.g. 0,0.02,0.04 (delay, s) or 0.8,1,1.2")
     ca.add_argument("--runs", type=int, default=4, help="seeded runs per value (default 4)")
     ca.add_argument("--scenario", default="figure8", choices=SCENARIOS)
@@ -414,6 +422,8 @@ def campaign(args) -> int:
     from bikebot_drake.cli._common import build_config
     from bikebot_drake.scenarios import campaign as cp
     from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.robustness import plot_campaign
 
     try:
         values = [float(t) for t in args.values.split(",") if t.strip()]
@@ -428,12 +438,14 @@ def campaign(args) -> int:
         out, fault=args.fault, values=values, runs=args.runs, base=base, workers=args.workers,
         scheduler=args.scheduler, fresh=args.fresh, progress=sys.stderr.isatty(),
     )  # fmt: skip
-    json_path = Path(args.json or out / f"campaign_{args.fault.replace(':', '_')}.json")
+    stem = f"campaign_{args.fault.replace(':', '_')}"
+    s["figure"] = str(save_figure(plot_campaign(s), out / stem)[0])
+    json_path = Path(args.json or out / f"{stem}.json")
     json_path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")
     for r in s["results"]:
         lo, hi = r["ci95"]
         print(f"{r['fault']} = {r['value']:g}: {r['successes']}/{r['runs']} ok, "
               f"success rate {r['success_rate']:.2f} (95 % CI {lo:.2f}-{hi:.2f})")  # fmt: skip
-    print(f"survives up to {s['survives_up_to']}; wrote {json_path}")
+    print(f"survives up to {s['survives_up_to']}; wrote {json_path}, {s['figure']} (also .pdf, .svg)")
     return 0

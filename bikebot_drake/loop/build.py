@@ -13,13 +13,20 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, DiscreteTimeDelay, VectorLogSink
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    DiscreteTimeDelay,
+    Saturation,
+    VectorLogSink,
+)
 
 from bikebot_drake.controllers.eic import EicController
 from bikebot_drake.controllers.gyro import GyroBalancerController
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, SwitchSupervisor
-from bikebot_drake.loop.faults import Faults
+from bikebot_drake.loop.faults import Faults, GpsDropout, StuckPivot
 from bikebot_drake.plant import BikebotPlant
+from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES
 from bikebot_drake.rider.eic import RiderEicController
 from bikebot_drake.rider.plant import BikebotRiderPlant
 from bikebot_drake.rider.scenarios import RiderConfig
@@ -36,6 +43,40 @@ def _log(builder, ports: dict, period: float) -> dict:
         loggers[name] = builder.AddNamedSystem(f"{name}_log", VectorLogSink(port.size(), period))
         builder.Connect(port, loggers[name].get_input_port())
     return loggers
+
+
+def _measurement_faults(builder, feedback, faults: Faults, period: float, x0):
+    """The measured state after a roll bias and a GPS dropout (systems in the diagram)."""
+    if faults.roll_bias:
+        bias = np.zeros(feedback.size())
+        bias[STATE_NAMES.index("roll")] = faults.roll_bias
+        source = builder.AddNamedSystem("roll_bias", ConstantVectorSource(bias))
+        adder = builder.AddNamedSystem("biased_measurement", Adder(2, feedback.size()))
+        builder.Connect(feedback, adder.get_input_port(0))
+        builder.Connect(source.get_output_port(), adder.get_input_port(1))
+        feedback = adder.get_output_port()
+    if faults.gps_dropout:
+        lost = builder.AddNamedSystem(
+            "gps_dropout", GpsDropout(faults.gps_dropout_start, faults.gps_dropout, period, x0)
+        )
+        builder.Connect(feedback, lost.GetInputPort("measured_state"))
+        feedback = lost.GetOutputPort("measured_state")
+    return feedback
+
+
+def _actuator_faults(builder, actuation, faults: Faults, p):
+    """The actuation after a lower steering-rate limit and a stuck pivot motor."""
+    if faults.steer_rate_scale != 1.0:
+        limit = np.full(actuation.size(), np.inf)
+        limit[ACTUATION_NAMES.index("steer_rate")] = faults.steer_rate_scale * p.steer_rate_max
+        sat = builder.AddNamedSystem("steer_rate_limit", Saturation(-limit, limit))
+        builder.Connect(actuation, sat.get_input_port())
+        actuation = sat.get_output_port()
+    if faults.pivot_stuck_at is not None:
+        stuck = builder.AddNamedSystem("stuck_pivot", StuckPivot(faults.pivot_stuck_at))
+        builder.Connect(actuation, stuck.GetInputPort("actuation"))
+        actuation = stuck.GetOutputPort("actuation")
+    return actuation
 
 
 def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict, dict]:
@@ -58,9 +99,21 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
             sensor_cfg = dataclasses.replace(
                 sensor_cfg, period=config.period, gps_period=max(sensor_cfg.gps_period, config.period)
             )
+        if faults.noise_scale != 1.0:
+            sensor_cfg = dataclasses.replace(
+                sensor_cfg,
+                **{
+                    f.name: getattr(sensor_cfg, f.name) * faults.noise_scale
+                    for f in dataclasses.fields(sensor_cfg)
+                    if f.name.endswith("_sigma")
+                },
+            )
         sensors = builder.AddNamedSystem("sensors", Sensors(sensor_cfg, config.seed, x0))
         builder.Connect(plant.GetOutputPort("state"), sensors.GetInputPort("state"))
         feedback = sensors.GetOutputPort("measured_state")
+    elif faults.noise_scale != 1.0:
+        raise ValueError("Faults.noise_scale scales the paper sensors' noise; the run has ideal sensors")
+    feedback = _measurement_faults(builder, feedback, faults, config.period or SUPERVISOR_PERIOD, x0)
     builder.Connect(feedback, ctl.GetInputPort("state"))
     builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
     actuation = ctl.GetOutputPort("actuation")
@@ -95,6 +148,7 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
         )
         builder.Connect(actuation, delay.get_input_port())
         actuation = delay.get_output_port()
+    actuation = _actuator_faults(builder, actuation, faults, p)
     builder.Connect(actuation, plant.GetInputPort("actuation"))
     ports = {
         "state": plant.GetOutputPort("state"),

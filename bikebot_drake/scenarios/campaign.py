@@ -13,6 +13,7 @@ import json
 import math
 from pathlib import Path
 
+from bikebot_drake import config
 from bikebot_drake._io import write_atomic
 from bikebot_drake.loop.faults import MISMATCH_PARAMS, Faults
 from bikebot_drake.loop.run import run
@@ -20,19 +21,35 @@ from bikebot_drake.simulation import SimulationConfig
 from bikebot_drake.sweeps.engine import run_tasks
 from bikebot_drake.sweeps.store import ResultStore
 
-#: Fault names: "delay" (values in s) and "mismatch:<param>" (values: the
-#: controllers' scale of the parameter, 1 = the truth).
-FAULTS = ("delay", *(f"mismatch:{name}" for name in MISMATCH_PARAMS))
+#: Fault axes and what their values are (:class:`bikebot_drake.loop.faults.Faults`).
+FAULT_VALUES = {
+    "delay": "actuation delay, s (a multiple of the controller period)",
+    **{f"mismatch:{n}": f"the controllers' {n} over the plant's (1: no mismatch)" for n in MISMATCH_PARAMS},
+    "noise": "factor on every sensor noise sigma (paper sensors)",
+    "roll_bias": "IMU roll bias, deg",
+    "gps_dropout": "GPS fix lost for this long from t = 5 s, s",
+    "steer_rate_limit": "steering motor's rate limit over steer_rate_max",
+    "pivot_stuck": "time the pivot motor sticks, s",
+}
+FAULTS = tuple(FAULT_VALUES)
 
 
 def faults_of(fault: str, value: float) -> Faults:
     """The :class:`Faults` of one value of a fault axis (raises ValueError
-    for an unknown fault)."""
-    if fault == "delay":
-        return Faults(delay=value)
+    for an unknown fault or a value out of its range)."""
     if fault.startswith("mismatch:") and fault in FAULTS:
         return Faults(mismatch_param=fault.split(":", 1)[1], mismatch_scale=value)
-    raise ValueError(f"--fault {fault!r}: expected one of {', '.join(FAULTS)}")
+    make = {
+        "delay": lambda v: Faults(delay=v),
+        "noise": lambda v: Faults(noise_scale=v),
+        "roll_bias": lambda v: Faults(roll_bias=math.radians(v)),
+        "gps_dropout": lambda v: Faults(gps_dropout=v),
+        "steer_rate_limit": lambda v: Faults(steer_rate_scale=v),
+        "pivot_stuck": lambda v: Faults(pivot_stuck_at=v),
+    }
+    if fault not in make:
+        raise ValueError(f"--fault {fault!r}: expected one of {', '.join(FAULTS)}")
+    return make[fault](value)
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -48,7 +65,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
 def run_fault(payload: dict) -> dict:
     """One run of a campaign (a task): its metrics."""
     cfg = SimulationConfig.from_dict(payload["config"])
-    faults = Faults(**payload["faults"])
+    faults = config.from_data(Faults, payload["faults"])
     return run(config=cfg, faults=faults).metrics
 
 
@@ -87,6 +104,8 @@ def run_campaign(
     values = [float(v) for v in values]
     if not values:
         raise ValueError("--values: no values")
+    if fault == "noise" and base.sensors != "paper":
+        raise ValueError("--fault noise scales the paper sensors' noise: use --sensors paper")
     items = {}
     store = ResultStore(Path(out_dir) / "runs", fresh=fresh)
     for v in values:
@@ -112,7 +131,7 @@ def run_campaign(
         metrics[key] = store.put(key, items[key][4], result)["result"]
 
     todo = [
-        (k, {"config": cfg.to_dict(), "faults": _faults_data(f)})
+        (k, {"config": cfg.to_dict(), "faults": config.to_data(f)})
         for k, (_, _, cfg, f, _) in items.items()
         if k not in metrics
     ]
@@ -126,10 +145,6 @@ def run_campaign(
         write_atomic(Path(out_dir) / "campaign.partial.json", json.dumps(partial, indent=2) + "\n")
         raise
     return summarize(fault, values, items, metrics, base)
-
-
-def _faults_data(f: Faults) -> dict:
-    return {"delay": f.delay, "mismatch_param": f.mismatch_param, "mismatch_scale": f.mismatch_scale}
 
 
 def summarize(fault, values, items, metrics, base: SimulationConfig) -> dict:
