@@ -250,3 +250,22 @@ def test_a_campaign_on_the_cluster_reports_success_rates_and_resumes(cluster, tm
     assert len(stamps) == 4
     assert run_campaign(tmp_path, **kw) == s
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--fault", "delay", "--values", "fast"], "comma list of numbers"),
+        (["--fault", "delay", "--values", "0.015"], "not a multiple of the period"),
+        (["--fault", "delay", "--values", "0", "--runs", "0"], "--runs"),
+        (["--fault", "noise", "--values", "3", "--sensors", "ideal"], "--sensors paper"),
+        (["--fault", "steer_rate_limit", "--values", "1.5"], "steer_rate_scale"),
+        (["--fault", "delay", "--values", "0", "--workers", "0"], "--workers must be"),
+    ],
+)
+def test_campaign_bad_input_exits_2_with_one_line(args, match, tmp_path, capsys):
+    from bikebot_drake.cli import main
+
+    assert main(["campaign", *args, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and match in err, err
