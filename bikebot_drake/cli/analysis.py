@@ -411,7 +411,9 @@ def add_campaign(sub):
     ca.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
     ca.add_argument("--controller", default="C", choices=["C", "Cbar"])
     ca.add_argument("--out", default="out/campaign", help="output folder (runs are kept; rerun resumes)")
-    ca.add_argument("--json", help="summary JSON (default OUT/campaign_<fault>.json)")
+    ca.add_argument(
+        "--json", help="summary JSON, its figure beside it (default OUT/campaign_<fault>.json and .png)"
+    )
     add_engine_options(ca)
     add_params_options(ca, what="a config field")
     return ca
@@ -438,9 +440,8 @@ def campaign(args) -> int:
         out, fault=args.fault, values=values, runs=args.runs, base=base, workers=args.workers,
         scheduler=args.scheduler, fresh=args.fresh, progress=sys.stderr.isatty(),
     )  # fmt: skip
-    stem = f"campaign_{args.fault.replace(':', '_')}"
-    s["figure"] = str(save_figure(plot_campaign(s), out / stem)[0])
-    json_path = Path(args.json or out / f"{stem}.json")
+    json_path = Path(args.json or out / f"campaign_{args.fault.replace(':', '_')}.json")
+    s["figure"] = str(save_figure(plot_campaign(s), json_path.with_suffix(""))[0])  # beside the JSON
     json_path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")
     for r in s["results"]:
