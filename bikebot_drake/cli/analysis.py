@@ -1,5 +1,5 @@
 """The analysis commands: ``params``, ``gains``, ``linearize``, ``eigs``,
-``orbit-feasibility``, ``roa``, ``study`` and ``compare``."""
+``orbit-feasibility``, ``roa``, ``study``, ``compare`` and ``campaign``."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from pathlib import Path
 from bikebot_drake import config
 from bikebot_drake.cli._common import (
     CliError,
+    add_engine_options,
     add_params_options,
     params_from,
     positive,
@@ -304,7 +305,7 @@ def add_roa(sub):
     ro.add_argument("--speeds", default="0.2:3.2:0.2", help="m/s, START:STOP:STEP or a comma list")
     ro.add_argument("--grid", type=int, default=41, help="points per axis of each region (>= 3)")
     ro.add_argument("--horizon", type=float, default=10.0, help="s, horizon of the recovery criterion")
-    ro.add_argument("--jobs", type=int, default=2, help="processes over the speeds")
+    add_engine_options(ro, workers_flag="--jobs")
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
     ro.add_argument("--sos", action="store_true", help="also attempt SOS certificates (slow; docs/roa.md)")
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
@@ -338,8 +339,9 @@ def roa(args) -> int:
         check=args.check, sos=args.sos, criteria=crit, params=p,
     )  # fmt: skip
     s = roa_study.run_roa_study(
-        out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.jobs, check=args.check,
-        certify=args.sos, criteria=crit, params=p, progress=sys.stderr.isatty(),
+        out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.workers,
+        scheduler=args.scheduler, fresh=args.fresh, check=args.check, certify=args.sos, criteria=crit,
+        params=p, progress=sys.stderr.isatty(),
     )  # fmt: skip
     json_path = Path(args.json or out / "roa.json")
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")
@@ -363,7 +365,7 @@ def add_study(sub):
     )
     st.add_argument("--duration", type=float, default=60.0, help="s per run (default 60)")
     st.add_argument("--seeds", type=int, default=4, help="seeded runs per condition (default 4)")
-    st.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    add_engine_options(st)
     return st
 
 
@@ -381,7 +383,10 @@ def study(args) -> int:
         out / "config.yaml", duration=args.duration, seeds=args.seeds, shapes=ts.SHAPES, speeds=ts.SPEEDS,
         sensor_modes=("ideal", "paper"), base=SimulationConfig(),
     )  # fmt: skip
-    records = ts.run_study(out, configs=configs, workers=args.workers, progress=sys.stderr.isatty())
+    records = ts.run_study(
+        out, configs=configs, workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
+        progress=sys.stderr.isatty(),
+    )  # fmt: skip
     rows = ts.summarize(records)
     (out / "summary.json").write_text(json.dumps(rows, indent=2) + "\n")
     (out / "summary.md").write_text(ts.markdown_table(rows))
@@ -398,7 +403,8 @@ def add_compare(sub):
     co.add_argument("--duration", type=float, default=40.0, help="s (default 40)")
     co.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
     co.add_argument("--seed", type=int, default=0)
-    co.add_argument("--out", default="out/compare", help="output folder")
+    co.add_argument("--out", default="out/compare", help="output folder (runs are kept; rerun resumes)")
+    add_engine_options(co)
     return co
 
 
@@ -410,12 +416,81 @@ def compare(args) -> int:
         out / "config.yaml", speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed
     )
     rows = compare_c_cbar(
-        speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed, figure_dir=out
-    )
+        speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed, figure_dir=out,
+        store_dir=out / "runs", workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
+        progress=sys.stderr.isatty(),
+    )  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     (out / "compare_c_cbar.json").write_text(json.dumps(rows, indent=2) + "\n")
     (out / "compare_c_cbar.md").write_text(markdown_table(rows))
     print(markdown_table(rows))
     figures = ", ".join(Path(r["figure"]).name for r in rows)
     print(f"wrote {out / 'compare_c_cbar.md'}, {out / 'compare_c_cbar.json'}, {figures} (also .pdf, .svg)")
+    return 0
+
+
+# -- campaign -------------------------------------------------------------------
+
+
+def add_campaign(sub):
+    from bikebot_drake.scenarios.campaign import FAULT_VALUES, FAULTS
+    from bikebot_drake.simulation import SCENARIOS
+
+    ca = sub.add_parser("campaign", help="robustness campaign: success rate against one fault's values")
+    ca.add_argument(
+        "--fault",
+        required=True,
+        choices=FAULTS,
+        metavar="NAME",
+        help="; ".join(f"{k}: {v}" for k, v in FAULT_VALUES.items() if not k.startswith("mismatch:"))
+        + "; mismatch:PARAM (PARAM one of m_b, h_b, J_b, l, l_t, I_z, omega_s): the controllers' value "
+        "over the plant's",
+    )
+    ca.add_argument("--values", required=True, help="comma list, e.g. 0,0.02,0.04 (delay, s) or 0.8,1,1.2")
+    ca.add_argument("--runs", type=int, default=4, help="seeded runs per value (default 4)")
+    ca.add_argument("--scenario", default="figure8", choices=SCENARIOS)
+    ca.add_argument("--radius", type=float, help="m (circle, figure8)")
+    ca.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
+    ca.add_argument("--duration", type=float, default=30.0, help="s per run (default 30)")
+    ca.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
+    ca.add_argument("--controller", default="C", choices=["C", "Cbar"])
+    ca.add_argument("--out", default="out/campaign", help="output folder (runs are kept; rerun resumes)")
+    ca.add_argument(
+        "--json", help="summary JSON, its figure beside it (default OUT/campaign_<fault>.json and .png)"
+    )
+    add_engine_options(ca)
+    add_params_options(ca, what="a config field")
+    return ca
+
+
+def campaign(args) -> int:
+    from bikebot_drake._io import write_atomic
+    from bikebot_drake.cli._common import build_config
+    from bikebot_drake.scenarios import campaign as cp
+    from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.robustness import plot_campaign
+
+    try:
+        values = [float(t) for t in args.values.split(",") if t.strip()]
+    except ValueError:
+        raise CliError(f"--values {args.values!r}: expected a comma list of numbers") from None
+    fields = dict(scenario=args.scenario, radius=args.radius, speed=args.speed, duration=args.duration,
+                  sensors=args.sensors, controller=args.controller)  # fmt: skip
+    base = build_config(SimulationConfig, args, fields=fields)
+    out = Path(args.out)
+    save_run_config(out / "config.yaml", fault=args.fault, values=values, runs=args.runs, base=base)
+    s = cp.run_campaign(
+        out, fault=args.fault, values=values, runs=args.runs, base=base, workers=args.workers,
+        scheduler=args.scheduler, fresh=args.fresh, progress=sys.stderr.isatty(),
+    )  # fmt: skip
+    json_path = Path(args.json or out / f"campaign_{args.fault.replace(':', '_')}.json")
+    s["figure"] = str(save_figure(plot_campaign(s), json_path.with_suffix(""))[0])  # beside the JSON
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(json_path, json.dumps(s, indent=2) + "\n")
+    for r in s["results"]:
+        lo, hi = r["ci95"]
+        print(f"{r['fault']} = {r['value']:g}: {r['successes']}/{r['runs']} ok, "
+              f"success rate {r['success_rate']:.2f} (95 % CI {lo:.2f}-{hi:.2f})")  # fmt: skip
+    print(f"survives up to {s['survives_up_to']}; wrote {json_path}, {s['figure']} (also .pdf, .svg)")
     return 0

@@ -13,12 +13,20 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    DiscreteTimeDelay,
+    Saturation,
+    VectorLogSink,
+)
 
 from bikebot_drake.controllers.eic import EicController
 from bikebot_drake.controllers.gyro import GyroBalancerController
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, SwitchSupervisor
+from bikebot_drake.loop.faults import Faults, GpsDropout, StuckPivot
 from bikebot_drake.plant import BikebotPlant
+from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES
 from bikebot_drake.rider.eic import RiderEicController
 from bikebot_drake.rider.plant import BikebotRiderPlant
 from bikebot_drake.rider.scenarios import RiderConfig
@@ -37,8 +45,43 @@ def _log(builder, ports: dict, period: float) -> dict:
     return loggers
 
 
-def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
+def _measurement_faults(builder, feedback, faults: Faults, period: float, x0):
+    """The measured state after a roll bias and a GPS dropout (systems in the diagram)."""
+    if faults.roll_bias:
+        bias = np.zeros(feedback.size())
+        bias[STATE_NAMES.index("roll")] = faults.roll_bias
+        source = builder.AddNamedSystem("roll_bias", ConstantVectorSource(bias))
+        adder = builder.AddNamedSystem("biased_measurement", Adder(2, feedback.size()))
+        builder.Connect(feedback, adder.get_input_port(0))
+        builder.Connect(source.get_output_port(), adder.get_input_port(1))
+        feedback = adder.get_output_port()
+    if faults.gps_dropout:
+        lost = builder.AddNamedSystem(
+            "gps_dropout", GpsDropout(faults.gps_dropout_start, faults.gps_dropout, period, x0)
+        )
+        builder.Connect(feedback, lost.GetInputPort("measured_state"))
+        feedback = lost.GetOutputPort("measured_state")
+    return feedback
+
+
+def _actuator_faults(builder, actuation, faults: Faults, p):
+    """The actuation after a lower steering-rate limit and a stuck pivot motor."""
+    if faults.steer_rate_scale != 1.0:
+        limit = np.full(actuation.size(), np.inf)
+        limit[ACTUATION_NAMES.index("steer_rate")] = faults.steer_rate_scale * p.steer_rate_max
+        sat = builder.AddNamedSystem("steer_rate_limit", Saturation(-limit, limit))
+        builder.Connect(actuation, sat.get_input_port())
+        actuation = sat.get_output_port()
+    if faults.pivot_stuck_at is not None:
+        stuck = builder.AddNamedSystem("stuck_pivot", StuckPivot(faults.pivot_stuck_at))
+        builder.Connect(actuation, stuck.GetInputPort("actuation"))
+        actuation = stuck.GetOutputPort("actuation")
+    return actuation
+
+
+def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict, dict]:
     p = config.params
+    pc = faults.controller_params(p)  # model mismatch: the controllers' view of the bike
     x0 = config.initial_state()
     traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
     plant = builder.AddNamedSystem("plant", BikebotPlant(p, x0))
@@ -47,7 +90,7 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
     # an error of the run, as under controller C.
     low_speed = "idle" if config.scenario in GYRO_SCENARIOS else "raise"
     ctl = builder.AddNamedSystem(
-        "eic_controller", EicController(p, config.gains, config.period, on_low_speed=low_speed)
+        "eic_controller", EicController(pc, config.gains, config.period, on_low_speed=low_speed)
     )
     feedback = plant.GetOutputPort("state")
     if config.sensors == "paper":
@@ -56,9 +99,21 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
             sensor_cfg = dataclasses.replace(
                 sensor_cfg, period=config.period, gps_period=max(sensor_cfg.gps_period, config.period)
             )
+        if faults.noise_scale != 1.0:
+            sensor_cfg = dataclasses.replace(
+                sensor_cfg,
+                **{
+                    f.name: getattr(sensor_cfg, f.name) * faults.noise_scale
+                    for f in dataclasses.fields(sensor_cfg)
+                    if f.name.endswith("_sigma")
+                },
+            )
         sensors = builder.AddNamedSystem("sensors", Sensors(sensor_cfg, config.seed, x0))
         builder.Connect(plant.GetOutputPort("state"), sensors.GetInputPort("state"))
         feedback = sensors.GetOutputPort("measured_state")
+    elif faults.noise_scale != 1.0:
+        raise ValueError("Faults.noise_scale scales the paper sensors' noise; the run has ideal sensors")
+    feedback = _measurement_faults(builder, feedback, faults, config.period or SUPERVISOR_PERIOD, x0)
     builder.Connect(feedback, ctl.GetInputPort("state"))
     builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
     actuation = ctl.GetOutputPort("actuation")
@@ -66,7 +121,7 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
         gyro = builder.AddNamedSystem(
             "gyro_controller",
             GyroBalancerController(
-                p, config.gains, config.orbit, config.switch, config.controller, config.period
+                pc, config.gains, config.orbit, config.switch, config.controller, config.period
             ),
         )
         if config.scenario in GYRO_SCENARIOS:
@@ -86,6 +141,14 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
         builder.Connect(ctl.GetOutputPort("diagnostics"), gyro.GetInputPort("eic_diagnostics"))
         builder.Connect(mode_port, gyro.GetInputPort("mode"))
         actuation = gyro.GetOutputPort("actuation")
+    steps = faults.delay_steps(config.period)
+    if steps:
+        delay = builder.AddNamedSystem(
+            "actuation_delay", DiscreteTimeDelay(config.period, steps, actuation.size())
+        )
+        builder.Connect(actuation, delay.get_input_port())
+        actuation = delay.get_output_port()
+    actuation = _actuator_faults(builder, actuation, faults, p)
     builder.Connect(actuation, plant.GetInputPort("actuation"))
     ports = {
         "state": plant.GetOutputPort("state"),
@@ -106,7 +169,7 @@ def _riderless(builder, config: SimulationConfig) -> tuple[dict, dict]:
     return handles, ports
 
 
-def _rider(builder, config: RiderConfig) -> tuple[dict, dict]:
+def _rider(builder, config: RiderConfig, faults: Faults) -> tuple[dict, dict]:
     p = config.params
     traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
     plant = builder.AddNamedSystem("plant", BikebotRiderPlant(p, config.initial_state()))
@@ -139,7 +202,7 @@ def _rider(builder, config: RiderConfig) -> tuple[dict, dict]:
     return {"trajectory": traj, "controller": ctl, "plant": plant, "trunk_driver": driver}, ports
 
 
-def _open_loop(builder, config: OpenLoopConfig) -> tuple[dict, dict]:
+def _open_loop(builder, config: OpenLoopConfig, faults: Faults) -> tuple[dict, dict]:
     plant = builder.AddNamedSystem("plant", BikebotPlant(config.params, config.initial_state()))
     source = builder.AddNamedSystem("actuation", ConstantVectorSource(np.array(config.actuation, float)))
     builder.Connect(source.get_output_port(), plant.GetInputPort("actuation"))
@@ -155,10 +218,11 @@ DIAGRAM_NAMES = {
 }
 
 
-def build_diagram(config):
+def build_diagram(config, faults: Faults | None = None):
     """The Diagram of ``config`` (SimulationConfig, RiderConfig or
     OpenLoopConfig) with loggers, its default context holding the initial
-    state.
+    state; ``faults`` (:class:`bikebot_drake.loop.faults.Faults`, riderless
+    closed loops only) adds an actuation delay or a model mismatch.
 
     Returns:
         (diagram, handles): handles maps "plant", "trajectory",
@@ -172,8 +236,11 @@ def build_diagram(config):
     if kind not in _BUILDERS:
         names = ", ".join(k.__name__ for k in _BUILDERS)
         raise TypeError(f"build_diagram(config) needs one of {names}, got {kind.__name__}")
+    faults = Faults() if faults is None else faults
+    if faults != Faults() and kind is not SimulationConfig:
+        raise TypeError(f"faults apply to the riderless closed loop (SimulationConfig), not {kind.__name__}")
     builder = DiagramBuilder()
-    handles, ports = _BUILDERS[kind](builder, config)
+    handles, ports = _BUILDERS[kind](builder, config, faults)
     handles["loggers"] = _log(builder, ports, config.log_period)
     diagram = builder.Build()
     diagram.set_name(DIAGRAM_NAMES[kind])
