@@ -28,8 +28,9 @@ COMPLETED = {
     "animate": ["animate", "--duration", "1", "--out", "o/anim"],
 }  # fmt: skip
 # Completed elsewhere, and slow: demo --quick (a 15 s "8" and every figure,
-# test_open_loop_and_cli.py) and eigs (test_linearize.py).
-ELSEWHERE = {"demo", "eigs"}
+# test_open_loop_and_cli.py), eigs (test_linearize.py) and campaign (on a
+# real LocalCluster, test_distributed.py).
+ELSEWHERE = {"demo", "eigs", "campaign"}
 
 # A roll gain a0 = 5 1/s^2 cannot hold the bike up: it falls within 3 s.
 FALLS = {
@@ -59,6 +60,7 @@ BAD = {
     "open-loop": (["open-loop", "--duration", "-1"], r"OpenLoopConfig\.duration must be > 0 s"),
     "animate": (["animate", "--fps", "0"], r"--fps must be > 0 frames/s, got 0"),
     "demo": (["demo", "--quick", "--out", "/proc/no-such-dir"], r"No such file or directory: /proc/no-such"),
+    "campaign": (["campaign", "--fault", "delay", "--values", "fast"], r"comma list of numbers"),
 }  # fmt: skip
 
 
@@ -99,7 +101,8 @@ def test_ctrl_c_in_any_command_exits_130_with_one_line(command, monkeypatch, cap
 
     add, _ = COMMANDS[command]
     monkeypatch.setitem(cli.COMMANDS, command, (add, interrupted))
-    argv = [command] + {"linearize": ["--speed", "2"]}.get(command, [])
+    required = {"linearize": ["--speed", "2"], "campaign": ["--fault", "delay", "--values", "0"]}
+    argv = [command] + required.get(command, [])
     assert main(argv) == EXIT_INTERRUPTED == 130
     err = capsys.readouterr().err.strip()
     assert err == f"bikebot {command}: interrupted; finished results are kept"
