@@ -162,7 +162,10 @@ def plot_study(rows: list[dict], sensors: str = "paper"):
         ax.set_xlim(left=0)
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+        else:  # a study without this scenario: say so rather than draw an empty legend
+            ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center", color="0.4")
     for ax, scenario, label in zip(
         axs,
         ("line", "circle", "figure8"),
