@@ -275,14 +275,20 @@ def dumps(obj, *, fmt: str = "yaml") -> str:
     return f"# {type(obj).__name__}\n" + yaml.safe_dump(data, sort_keys=False)
 
 
-def loads(cls, text: str, *, base=None, where: str = "config"):
-    """Parse YAML or JSON text into a cls config (see :func:`from_data`)."""
+def parse_text(text: str, where: str):
+    """YAML or JSON text (JSON is YAML) as plain data; a syntax error is one
+    ConfigError naming ``where`` and the line."""
     try:
-        data = yaml_load(data=text)
+        return yaml_load(data=text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{where}: not valid YAML or JSON{line}") from None
+        raise ConfigError(f"{where}: not valid JSON or YAML{line}") from None
+
+
+def loads(cls, text: str, *, base=None, where: str = "config"):
+    """Parse YAML or JSON text into a cls config (see :func:`from_data`)."""
+    data = parse_text(text, where)
     if data is None:
         data = {}
     if not isinstance(data, dict):

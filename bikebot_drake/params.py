@@ -20,9 +20,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-from pydrake.common.yaml import yaml_load
-
 from bikebot_drake import config as config_io
 
 _DEG = math.pi / 180.0
@@ -103,12 +100,7 @@ class BikebotParams(config_io.Record):
     def from_json(cls, text: str) -> BikebotParams:
         """Inverse of :meth:`to_json`; also accepts a bare {field: value}
         object, and YAML (a superset of JSON)."""
-        try:
-            data = yaml_load(data=text)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None)
-            line = f", line {mark.line + 1}" if mark is not None else ""
-            raise ValueError(f"BikebotParams: not valid JSON or YAML{line}") from None
+        data = config_io.parse_text(text, "BikebotParams")
         if not isinstance(data, dict):
             raise ValueError("BikebotParams JSON must be an object")
         return cls.from_dict(data["values"] if isinstance(data.get("values"), dict) else data)

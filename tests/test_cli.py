@@ -3,13 +3,10 @@ behaviour as a program: --version, help, default outputs, --json, Ctrl-C."""
 
 import json
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
+import _interrupt as interrupting
 import pytest
 
 from bikebot_drake import __version__, config
@@ -224,7 +221,6 @@ def test_open_loop_writes_its_config(tmp_path):
 
 def test_sigint_ends_roa_with_130_and_one_line(tmp_path):
     out = tmp_path / "roa"
-    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     argv = [
         "roa",
         "--speeds",
@@ -238,26 +234,9 @@ def test_sigint_ends_roa_with_130_and_one_line(tmp_path):
         "--check",
         "0",
     ]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "bikebot_drake.cli", *argv, "--out", str(out)],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    deadline = time.time() + 120
-    while time.time() < deadline and not (out / "config.yaml").exists() and proc.poll() is None:
-        time.sleep(0.05)
+    proc = interrupting.start([*argv, "--out", str(out)])
+    interrupting.wait_until(proc, (out / "config.yaml").exists, timeout=120)
     time.sleep(3.0)
-    assert proc.poll() is None, "the study must still be running when interrupted"
-    proc.send_signal(signal.SIGINT)
-    start = time.time()
-    try:
-        rc = proc.wait(timeout=2.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        raise
-    assert time.time() - start < 2.0 and rc == 130
-    err = proc.stderr.read()
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "interrupted" in lines[0], err
+    interrupting.interrupt(proc)
     assert not (out / "roa.json").exists()  # it did not pretend to finish
     assert not list((out / "items").glob(".*.tmp"))

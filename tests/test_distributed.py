@@ -6,12 +6,11 @@ Ctrl-C ends a sweep within 2 s, and the local cluster listens on 127.0.0.1."""
 import json
 import os
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
+import _interrupt as interrupting
 import numpy as np
 import psutil
 import pytest
@@ -143,30 +142,12 @@ def test_the_store_keys_on_the_whole_config_and_the_model_version(tmp_path):
 
 def test_sigint_ends_a_study_within_2_s_with_130_keeping_the_finished_runs(tmp_path):
     out = tmp_path / "study"
-    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-    argv = ["study", "--duration", "3", "--seeds", "1", "--workers", "2", "--out", str(out)]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "bikebot_drake.cli", *argv],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    proc = interrupting.start(
+        ["study", "--duration", "3", "--seeds", "1", "--workers", "2", "--out", str(out)]
+    )
     runs = out / "runs"
-    deadline = time.time() + 60
-    while time.time() < deadline and len(list(runs.glob("*.json"))) < 2 and proc.poll() is None:
-        time.sleep(0.05)
-    assert proc.poll() is None, "the study must still be running when interrupted"
-    proc.send_signal(signal.SIGINT)
-    start = time.time()
-    try:
-        rc = proc.wait(timeout=2.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        raise
-    assert time.time() - start < 2.0 and rc == 130
-    err = proc.stderr.read()
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "interrupted" in lines[0], err
-    assert "dashboard http://127.0.0.1:" in proc.stdout.read()
+    interrupting.wait_until(proc, lambda: len(list(runs.glob("*.json"))) >= 2, timeout=60)
+    assert "dashboard http://127.0.0.1:" in interrupting.interrupt(proc)
     done = list(runs.glob("*.json"))
     assert 2 <= len(done) < 30 and not list(runs.glob(".*.tmp"))
     partial = json.loads((out / "summary.partial.json").read_text())

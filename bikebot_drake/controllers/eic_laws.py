@@ -30,7 +30,8 @@ from bikebot_drake._jets import Jet, constant, taylor_root, value_and_derivative
 from bikebot_drake._math import clip_symmetric
 from bikebot_drake.params import BikebotParams, replace_checked
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.plant.bikebot import BikebotState
+from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
+from bikebot_drake.trajectories.source import REFERENCE_NAMES
 
 # ---------------------------------------------------------------------------
 # Gains
@@ -487,12 +488,8 @@ def eic_control(
         [_value(state).ravel(), _value(reference).ravel(), np.ravel(list(extra.values())).astype(float)]
     )
     if not np.all(np.isfinite(values)):
-        from bikebot_drake.trajectories.source import REFERENCE_NAMES
-
-        state_names = [f"state[{i}]" for i in range(len(state))]
-        from bikebot_drake.plant.bikebot import STATE_NAMES
-
-        state_names[: len(STATE_NAMES)] = STATE_NAMES
+        # a rider's state extends the bike's nine: its extra entries by index
+        state_names = [*STATE_NAMES, *(f"state[{i}]" for i in range(len(STATE_NAMES), len(state)))]
         names = [*state_names, *REFERENCE_NAMES, *extra]
         bad = [n for n, v in zip(names, values, strict=False) if not np.isfinite(v)]
         raise NonFiniteInputError(bad or ["(batch)"], time)
