@@ -21,7 +21,7 @@ def plot_campaign(summary: dict):
     err = np.array(
         [np.nan if r["position_error_mean_m"] is None else r["position_error_mean_m"] for r in rows]
     )
-    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(10, 3.8), sharex=True)
     ax.errorbar(v, rate, yerr=[rate - lo, hi - rate], fmt="o-", capsize=4, color="C0")
     ax.set_ylim(-0.05, 1.05)
     label = FAULT_VALUES.get(summary["fault"], summary["fault"])
@@ -31,6 +31,11 @@ def plot_campaign(summary: dict):
     ax_e.plot(v, err, "s-", color="C3")
     ax_e.set_xlabel(label, fontsize=8)
     ax_e.set_ylabel("mean position error of the survivors (m)")
+    ax_e.set_ylim(bottom=0)  # an error axis from zero: a 1 cm spread is not drawn as a cliff
+    none = np.isnan(err)
+    if none.any():  # the values where no run survived, marked on the axis
+        ax_e.plot(v[none], np.zeros(none.sum()), "x", color="0.4", clip_on=False, label="no survivor")
+        ax_e.legend(fontsize=8, loc="best")
     ax_e.grid(alpha=0.3)
     sc = summary["scenario"]
     shape = sc["scenario"] if sc["radius_m"] is None else f"{sc['scenario']} R = {sc['radius_m']:g} m"
