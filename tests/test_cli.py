@@ -219,7 +219,11 @@ def test_open_loop_writes_its_config(tmp_path):
     assert cfg.roll0 == pytest.approx(math.radians(2)) and cfg.params.J_b == 3.0
 
 
-def test_sigint_ends_roa_with_130_and_one_line(tmp_path):
+@pytest.mark.parametrize("delay_s", [0.3, 3.0], ids=["while-the-cluster-starts", "while-it-runs"])
+def test_sigint_ends_roa_with_130_and_one_line(tmp_path, delay_s):
+    """Ctrl-C early (the local cluster's nannies are typically still
+    spawning their workers: once a traceback from distributed's exit hook)
+    and during the sweep."""
     out = tmp_path / "roa"
     argv = [
         "roa",
@@ -236,7 +240,7 @@ def test_sigint_ends_roa_with_130_and_one_line(tmp_path):
     ]
     proc = interrupting.start([*argv, "--out", str(out)])
     interrupting.wait_until(proc, (out / "config.yaml").exists, timeout=120)
-    time.sleep(3.0)
+    time.sleep(delay_s)
     interrupting.interrupt(proc)
     assert not (out / "roa.json").exists()  # it did not pretend to finish
     assert not list((out / "items").glob(".*.tmp"))

@@ -20,6 +20,7 @@ the command had finished.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from bikebot_drake import __version__
@@ -73,4 +74,23 @@ def main(argv=None) -> int:
         return 2
 
 
-__all__ = ["COMMANDS", "CliError", "main", "parser"]
+def entry() -> None:
+    """The ``bikebot`` console script: :func:`main`, and its status as the
+    process's. After Ctrl-C the process ends at once (``os._exit``, output
+    flushed): everything finished is on disk already (the result store
+    writes each item atomically as it arrives, and a sweep's workers are
+    killed), and the interpreter's own shutdown (distributed's, Drake's and
+    multiprocessing's exit hooks) can take more than a second on a loaded
+    machine, past the 2 s a Ctrl-C is allowed."""
+    status = main()
+    if status == EXIT_INTERRUPTED:
+        import multiprocessing.util
+
+        multiprocessing.util._exit_function()  # children reaped, semaphores released
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)
+
+
+__all__ = ["COMMANDS", "CliError", "entry", "main", "parser"]

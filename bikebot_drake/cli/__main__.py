@@ -1,7 +1,5 @@
 """``python -m bikebot_drake.cli``: the ``bikebot`` command."""
 
-import sys
+from bikebot_drake.cli import entry
 
-from bikebot_drake.cli import main
-
-sys.exit(main())
+entry()

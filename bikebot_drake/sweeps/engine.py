@@ -43,41 +43,65 @@ def dask_client(*, workers: int = 2, scheduler: str | None = None, announce: Cal
     address. Closed on exit; on an exception (Ctrl-C) it is closed at once,
     without waiting for the running tasks."""
     from distributed import Client, LocalCluster
+    from distributed.deploy.spec import SpecCluster
 
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",  # a free port: several sweeps may run at once
-            silence_logs=logging.ERROR,
-        )
-        client = Client(cluster)
-        where = f"local cluster of {workers} worker process{'es' * (workers != 1)}"
-    else:
-        client = Client(scheduler, timeout="10s")
-        where = f"cluster at {scheduler}"
-    announce(f"dask: {where}, dashboard {client.dashboard_link}")
+    cluster = client = None
+    before = set(SpecCluster._instances)
     try:
+        # Ctrl-C can land while the cluster starts (its nannies spawn worker
+        # processes for a second or more on a loaded machine): the start-up
+        # is inside the try, so that case is cleaned up like a running sweep.
+        if scheduler is None:
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",  # a free port: several sweeps may run at once
+                silence_logs=logging.ERROR,
+            )
+            client = Client(cluster)
+            where = f"local cluster of {workers} worker process{'es' * (workers != 1)}"
+        else:
+            client = Client(scheduler, timeout="10s")
+            where = f"cluster at {scheduler}"
+        announce(f"dask: {where}, dashboard {client.dashboard_link}")
         yield client
     except BaseException:
-        # Quiet and quick: the workers are killed, not drained (their tasks'
-        # results are not needed; what finished is stored already).
-        for name in ("distributed", "tornado", "asyncio"):
-            logging.getLogger(name).setLevel(logging.CRITICAL)
-        if cluster is not None:
-            _kill_workers(cluster)
-        with contextlib.suppress(Exception):
-            client.close(timeout=1)
-        if cluster is not None:
-            with contextlib.suppress(Exception):
-                cluster.close(timeout=1)
+        _abort(client, set(SpecCluster._instances) - before, local=scheduler is None)
         raise
     client.close()
     if cluster is not None:
         cluster.close()
+
+
+def _abort(client, clusters, *, local: bool) -> None:
+    """Quiet and quick, on an exception (Ctrl-C): the local workers are
+    killed, not drained (their tasks' results are not needed; what finished
+    is stored already), then the client and the clusters this sweep started
+    are closed with short timeouts. Those clusters are also taken off
+    distributed's exit hook, which would otherwise retry the close of a
+    half-started cluster at exit and print its traceback."""
+    import multiprocessing
+
+    from distributed.deploy.spec import SpecCluster
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    if local:
+        for cluster in clusters:
+            _kill_workers(cluster)
+        # worker processes a nanny was still starting are not in its list yet
+        for child in multiprocessing.active_children():
+            with contextlib.suppress(Exception):
+                os.kill(child.pid, signal.SIGKILL)
+    if client is not None:
+        with contextlib.suppress(Exception):
+            client.close(timeout=0.5)
+    for cluster in clusters:
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=0.5)
+        SpecCluster._instances.discard(cluster)
 
 
 def _kill_workers(cluster) -> None:
