@@ -41,7 +41,12 @@ demo: setup
 	$(BIN)/bikebot demo --out out
 
 diagrams: setup
-	for c in C Cbar switching; do $(BIN)/bikebot diagram --config $$c --out diagrams --format svg,png || exit 1; done
+	for c in C Cbar switching; do \
+	  $(BIN)/bikebot diagram --config $$c --out diagrams --format svg,png || exit 1; \
+	  for w in single double; do \
+	    $(BIN)/bikebot diagram --style paper --width $$w --config $$c --out diagrams --format svg,pdf || exit 1; \
+	  done; \
+	done
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

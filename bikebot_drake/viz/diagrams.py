@@ -11,7 +11,18 @@ internal law). Here they are one LeafSystem, ``eic_controller``, on purpose:
 one discrete update computes all three from the same sample, so they cannot
 disagree in time. The graph is not split to look like Fig. 2; instead each
 graph carries a legend that maps every Drake system in it to the Fig. 2
-blocks and equations it implements (:data:`FIG2_BLOCKS`).
+blocks and equations it implements (:data:`FIG2_BLOCKS`). The loggers are
+left out (``--loggers`` shows them).
+
+``--style paper`` draws the loop in the manner of Fig. 2 instead: the blocks
+under their paper names, each signal labelled with its symbols, the loggers
+hidden and the sensors optional, sized for a single (3.5 in) or double (7 in)
+journal column at 8 pt. It is read from the built Diagram's connections
+(:func:`paper_graph`), with :data:`PAPER_BLOCKS` and :data:`PAPER_SIGNALS`
+naming the systems and signals; a system or signal without a paper name is an
+error, so the drawing cannot fall behind loop/build.py.
+
+    bikebot diagram --style paper --width single --config switching --format svg,pdf
 """
 
 from __future__ import annotations
@@ -46,16 +57,46 @@ FIG2_BLOCKS = {
 }
 
 
-def dot_source(name: str, depth: int = 1) -> str:
-    """The DOT source of configuration ``name``, with Drake's system ids
-    renumbered in order of appearance so it is the same in every process."""
+def dot_source(name: str, depth: int = 1, loggers: bool = False) -> str:
+    """The DOT source of configuration ``name`` in Drake's style, with Drake's
+    system ids renumbered in order of appearance so it is the same in every
+    process; the loggers (VectorLogSink) are left out unless ``loggers``."""
     if name not in CONFIGS:
         raise ValueError(f"unknown diagram config {name!r}; available: {sorted(CONFIGS)}")
     if depth < 0:
         raise ValueError(f"diagram depth must be >= 0, got {depth}")
     diagram, _ = build_diagram(CONFIGS[name])
     names = [n for n in FIG2_BLOCKS if diagram.HasSubsystemNamed(n)]
-    return add_legend(normalize_dot(diagram.GetGraphvizString(max_depth=depth)), name, names)
+    dot = diagram.GetGraphvizString(max_depth=depth)
+    if not loggers:
+        dot = drop_loggers(dot)
+    return add_legend(unbox(normalize_dot(dot)), name, names)
+
+
+def drop_loggers(dot: str) -> str:
+    """Drake's DOT without the VectorLogSink nodes and the edges into them."""
+    node = re.compile(r"^(s\d+) \[shape=none.*?^>\];\n", re.DOTALL | re.MULTILINE)
+    sinks = [m for m in node.finditer(dot) if "<B>VectorLogSink</B>" in m.group(0)]
+    for m in reversed(sinks):
+        dot = dot[: m.start()] + dot[m.end() :]
+    ids = {m.group(1) for m in sinks}
+    return "\n".join(
+        line
+        for line in dot.split("\n")
+        if not ("->" in line and line.split("->")[1].strip().split(":")[0] in ids)
+    )
+
+
+def unbox(dot: str) -> str:
+    """Draw the top Diagram's cluster without its box and label: Graphviz
+    routes feedback edges through the label and out of the box, and the
+    graph's title names the Diagram anyway."""
+    m = re.search(r"subgraph (cluster\w*) \{\ncolor=black\n(.*?)label=<<TABLE.*?</TABLE>>;\n", dot, re.DOTALL)
+    if m is None:
+        return dot
+    return (
+        dot[: m.start()] + f'subgraph {m.group(1)} {{\ncolor=none\n{m.group(2)}label="";\n' + dot[m.end() :]
+    )
 
 
 def add_legend(dot: str, name: str, systems) -> str:
@@ -65,7 +106,8 @@ def add_legend(dot: str, name: str, systems) -> str:
         for s in systems
     )
     legend = (
-        f'labelloc="t"\nlabel="bikebot closed loop, config {name} (legend: the paper\'s Fig. 2 blocks)"\n'
+        'labelloc="t"\n'
+        f'label="Diagram bikebot_closed_loop, config {name} (legend: the paper\'s Fig. 2 blocks)"\n'
         'legend [shape=none, margin=0, label=<\n<TABLE BORDER="1" CELLBORDER="0" CELLSPACING="2">\n'
         '<TR><TD ALIGN="LEFT"><B>system</B></TD><TD ALIGN="LEFT"><B>Fig. 2 block</B></TD></TR>\n'
         f"{rows}</TABLE>\n>];\n"
@@ -79,14 +121,24 @@ def _html(text: str) -> str:
 
 
 def stale(directory) -> list[str]:
-    """Names of the default configs whose committed DOT in ``directory``
-    differs from (or is missing against) the diagram built now."""
+    """File stems of the committed DOT in ``directory`` (the Drake style per
+    config, and the paper style per config and width) that differ from, or
+    are missing against, the diagrams built now."""
     out = []
     for name in CONFIGS:
-        path = Path(directory) / f"{name}.dot"
-        if not path.is_file() or path.read_text() != dot_source(name):
-            out.append(name)
+        wanted = {name: lambda name=name: dot_source(name)}
+        for width in WIDTHS:
+            wanted[paper_stem(name, width)] = lambda name=name, width=width: paper_dot_source(name, width)
+        for stem, source in wanted.items():
+            path = Path(directory) / f"{stem}.dot"
+            if not path.is_file() or path.read_text() != source():
+                out.append(stem)
     return out
+
+
+def paper_stem(name: str, width: str) -> str:
+    """File name (no suffix) of a paper-style diagram: ``<config>_paper_<width>``."""
+    return f"{name}_paper_{width}"
 
 
 def normalize_dot(dot: str) -> str:
@@ -110,22 +162,195 @@ def normalize_dot(dot: str) -> str:
     return "\n".join(lines)
 
 
-def render(name: str, out_dir, formats=("svg", "png"), depth: int = 1) -> list[Path]:
-    """Write <name>.dot and, when Graphviz's ``dot`` is on the PATH, the
-    requested formats. Returns the paths written."""
+def render(
+    name: str,
+    out_dir,
+    formats=("svg", "png"),
+    depth: int = 1,
+    *,
+    style: str = "drake",
+    width: str = "single",
+    sensors: bool = True,
+    loggers: bool = False,
+) -> list[Path]:
+    """Write the DOT of config ``name`` and, when Graphviz's ``dot`` is on the
+    PATH, the requested formats. Returns the paths written.
+
+    Args:
+        style: "drake" (Drake's graph of the Diagram, files ``<name>.*``; it
+            honours ``depth`` and ``loggers``) or "paper" (the Fig. 2-style
+            block diagram, files ``<name>_paper_<width>.*``; it honours
+            ``width`` and ``sensors``).
+    """
     bad = [f for f in formats if f not in FORMATS]
     if bad:
         raise ValueError(f"unknown diagram format {bad[0]!r}; choose from {FORMATS}")
+    if style == "drake":
+        stem, source = name, dot_source(name, depth, loggers)
+    elif style == "paper":
+        stem = paper_stem(name, width) + ("" if sensors else "_nosensors")
+        source = paper_dot_source(name, width, sensors)
+    else:
+        raise ValueError(f"unknown diagram style {style!r}; choose from ['drake', 'paper']")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    dot_path = out / f"{name}.dot"
-    dot_path.write_text(dot_source(name, depth))
+    dot_path = out / f"{stem}.dot"
+    dot_path.write_text(source)
     paths = [dot_path]
     exe = shutil.which("dot")
     if exe is None:
         return paths
     for fmt in formats:
-        target = out / f"{name}.{fmt}"
+        target = out / f"{stem}.{fmt}"
         subprocess.run([exe, f"-T{fmt}", str(dot_path), "-o", str(target)], check=True, timeout=120)
         paths.append(target)
     return paths
+
+
+# ---------------------------------------------------------------------------
+# The paper-style block diagram (Fig. 2's manner), derived from the Diagram.
+
+#: Drake system name -> (block title, the equations it implements) in the
+#: paper's words. A system of the built Diagram missing here is an error, so
+#: the paper-style graph cannot silently fall behind loop/build.py.
+PAPER_BLOCKS = {
+    "trajectory": (
+        "Trajectory generator",
+        "𝒯: <I>X</I><SUB>d</SUB>(<I>t</I>), <I>Y</I><SUB>d</SUB>(<I>t</I>)",
+    ),
+    "sensors": ("Sensors", "RTK GPS, IMU, encoders"),
+    "eic_controller": ("EIC controller {law}", "Eqs. (6)–(7), (13)–(14)"),
+    "gyro_controller": ("Gyro balancer", "Eqs. (21)–(23), (28)–(31)"),
+    "supervisor": (
+        "Supervisor",
+        "switch at <I>v</I><SUB>1</SUB><SUP>*</SUP>, <I>v</I><SUB>2</SUB><SUP>*</SUP> (Sec. 3.4)",
+    ),
+    "mode_moving": ("Mode", "σ = moving"),
+    "plant": ("Bikebot", "Eqs. (1)–(2), (11)–(12)"),
+}
+
+#: (system, output port) -> the signal's symbols (Graphviz HTML), in the
+#: paper's grouping: x the external state (r and its derivatives, here X, Y,
+#: psi, v_r, dv_r/dt, steering phi), alpha = (phi_b, dphi_b/dt) the roll,
+#: phi_w the pivot; a hat marks a measurement. An edge of the Diagram whose
+#: source is missing here is an error.
+PAPER_SIGNALS = {
+    ("trajectory", "reference"): "<I>r</I><SUB>d</SUB>, …, <I>r</I><SUB>d</SUB><SUP>(4)</SUP>",
+    ("plant", "state"): "<I>x</I>, <I>α</I>, <I>φ</I><SUB>w</SUB>",
+    ("sensors", "measured_state"): "<I>x̂</I>, <I>α̂</I>, <I>φ̂</I><SUB>w</SUB>",
+    ("eic_controller", "actuation"): "<I>u</I><SUB>r</SUB>, <I>ϕ̇</I>",
+    (
+        "eic_controller",
+        "diagnostics",
+    ): (
+        "<I>φ</I><SUB>b</SUB><SUP>e</SUP>, <I>u</I><SUB>ψ</SUB><SUP>ext</SUP>, "
+        "<I>u</I><SUB>ψ</SUB><SUP>int</SUP>"
+    ),
+    ("gyro_controller", "actuation"): "<I>u</I><SUB>r</SUB>, <I>ϕ̇</I>, <I>u</I><SUB>w</SUB>",
+    ("supervisor", "mode"): "<I>σ</I>",
+    ("mode_moving", "y0"): "<I>σ</I>",
+}
+#: Which controller of the paper each config is (C-bar: C with the gyro balancer).
+PAPER_LAW = {"C": "C", "Cbar": "C̄", "switching": "C̄"}
+#: Column widths (in) of a journal page and the graph's font size (pt) there.
+WIDTHS = {"single": 3.5, "double": 7.0}
+PAPER_FONT_PT = 8.0
+
+
+def paper_graph(name: str, sensors: bool = True) -> tuple[list[str], list[tuple[str, str, str]]]:
+    """The blocks and the labelled signals of config ``name``, read from the
+    Diagram's connections, loggers left out.
+
+    Args:
+        name: a key of :data:`CONFIGS`.
+        sensors: draw the sensors block; without it the bikebot's state goes
+            straight to the blocks the sensors feed.
+
+    Returns:
+        (blocks, edges): the Drake system names in the Diagram's order, and
+        (source system, destination system, signal symbols) per connection.
+
+    Raises:
+        ValueError: unknown config, or a system or signal of the Diagram with
+            no paper name (add it to :data:`PAPER_BLOCKS` / :data:`PAPER_SIGNALS`).
+    """
+    from pydrake.systems.primitives import VectorLogSink
+
+    if name not in CONFIGS:
+        raise ValueError(f"unknown diagram config {name!r}; available: {sorted(CONFIGS)}")
+    diagram, _ = build_diagram(CONFIGS[name])
+    hidden = {s.get_name() for s in diagram.GetSystems() if isinstance(s, VectorLogSink)}
+    if not sensors:
+        hidden.add("sensors")
+    blocks = [s.get_name() for s in diagram.GetSystems() if s.get_name() not in hidden]
+    unnamed = [b for b in blocks if b not in PAPER_BLOCKS]
+    if unnamed:
+        raise ValueError(f"system {unnamed[0]!r} of config {name} has no paper name in PAPER_BLOCKS")
+    feeds = []  # (source system, source port, destination system)
+    for (dst, _), (src, port) in diagram.connection_map().items():
+        feeds.append((src.get_name(), src.get_output_port(port).get_name(), dst.get_name()))
+    if not sensors:  # the sensors' outputs now come from what feeds the sensors
+        into = [(s, p) for s, p, d in feeds if d == "sensors"]
+        feeds = [(*(into[0] if s == "sensors" else (s, p)), d) for s, p, d in feeds if d != "sensors"]
+    edges = []
+    for src, port, dst in feeds:
+        if dst in hidden or src in hidden:
+            continue
+        if (src, port) not in PAPER_SIGNALS:
+            raise ValueError(f"signal {src}.{port} of config {name} has no symbol in PAPER_SIGNALS")
+        edge = (src, dst, PAPER_SIGNALS[src, port])
+        if edge not in edges:
+            edges.append(edge)
+    return blocks, sorted(edges, key=lambda e: (blocks.index(e[0]), blocks.index(e[1])))
+
+
+def paper_dot_source(name: str, width: str = "single", sensors: bool = True) -> str:
+    """DOT of the paper-style block diagram of config ``name`` for a
+    ``width`` ("single": 3.5 in, "double": 7 in) column at 8 pt.
+
+    A single column stacks the blocks top to bottom, a double one left to
+    right; ``size`` caps the drawing at the column width (Graphviz scales a
+    larger one down, which the tests rule out by checking the font stays at
+    8 pt)."""
+    if width not in WIDTHS:
+        raise ValueError(f"unknown diagram width {width!r}; choose from {sorted(WIDTHS)}")
+    blocks, edges = paper_graph(name, sensors)
+    law = PAPER_LAW[name]
+    font = f'fontname="DejaVu Sans", fontsize={PAPER_FONT_PT:g}'
+    lines = [
+        f"digraph {name}_paper {{",
+        f'rankdir={"TB" if width == "single" else "LR"}; size="{WIDTHS[width]:g},9";',
+        "nodesep=0.15; ranksep=0.25; margin=0; newrank=true;",
+        f'node [shape=box, style=rounded, margin="0.06,0.03", {font}];',
+        f"edge [{font}, arrowsize=0.6];",
+        f"graph [{font}];",
+        f'labelloc="t"; label=<closed loop {law} (config {name})>;',
+    ]
+    for b in blocks:
+        title, eqs = PAPER_BLOCKS[b]
+        lines.append(f'"{b}" [label=<<B>{title.format(law=law)}</B><BR/>{eqs}>];')
+    fanout: dict[tuple[str, str], list[str]] = {}
+    for src, dst, label in edges:
+        fanout.setdefault((src, label), []).append(dst)
+    nodes = list(blocks)
+    for (src, label), dsts in fanout.items():
+        if len(dsts) == 1:
+            lines.append(f'"{src}" -> "{dsts[0]}" [label=<{label}>];')
+            continue
+        # One signal to several blocks: one labelled line to a branch point.
+        point = f"{src}_branch"
+        nodes.append(point)
+        lines.append(f'"{point}" [shape=point, width=0.04, label=""];')
+        lines.append(f'"{src}" -> "{point}" [label=<{label}>, arrowhead=none];')
+        lines.extend(f'"{point}" -> "{d}";' for d in dsts)
+    if width == "double":  # columns of two: a page-wide graph only three blocks deep
+        for column in (
+            ("trajectory", "trajectory_branch", "eic_controller"),
+            ("gyro_controller", "supervisor", "mode_moving"),
+            ("plant", "sensors", "sensors_branch", "plant_branch"),
+        ):
+            present = [n for n in column if n in nodes]
+            if len(present) >= 2:
+                lines.append("{rank=same; " + "; ".join(f'"{n}"' for n in present) + ";}")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
