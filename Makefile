@@ -7,7 +7,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format graphviz chromium setup clean diagrams mutation coverage
+.PHONY: demo test lint format graphviz chromium setup clean diagrams notebooks mutation coverage
 
 setup: $(STAMP) graphviz chromium
 
@@ -47,6 +47,12 @@ diagrams: setup
 	    $(BIN)/bikebot diagram --style paper --width $$w --config $$c --out diagrams --format svg,pdf || exit 1; \
 	  done; \
 	done
+
+# Every notebook executed in full into out/notebooks/ (their figures go to
+# out/notebooks/<notebook>/ too); `$(BIN)/jupyter lab` opens them interactively.
+notebooks: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/jupyter nbconvert --to notebook --execute --ExecutePreprocessor.timeout=3600 \
+	  --output-dir out/notebooks notebooks/*.ipynb
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -2,9 +2,13 @@
 
 The notebooks in notebooks/ import only from the package. Under test they run
 shortened: the test sets ``BIKEBOT_NOTEBOOK_QUICK=1``, and each notebook asks
-:func:`quick` how long to run. Figures go to ``out/notebooks/`` (or
-``BIKEBOT_NOTEBOOK_OUT``) as PNG, PDF and SVG through
-:func:`bikebot_drake.viz.common.save_figure`.
+:func:`quick` how long to run. Figures go to ``out/notebooks/`` of the
+project (the checkout holding this package; the working directory when the
+package is installed elsewhere), or to ``BIKEBOT_NOTEBOOK_OUT``, as PNG, PDF
+and SVG through :func:`bikebot_drake.viz.common.save_figure`. So
+``jupyter execute notebooks/01_model.ipynb``, JupyterLab (which runs a
+notebook in its own folder) and ``make notebooks`` all write to the same
+place.
 """
 
 from __future__ import annotations
@@ -26,9 +30,23 @@ def pick(full, shortened):
     return shortened if quick() else full
 
 
+def project_root() -> Path:
+    """The checkout this package was imported from (the folder whose
+    pyproject.toml names bikebot-drake), or the working directory when the
+    package is installed outside a checkout."""
+    here = Path(__file__).resolve().parent.parent
+    pyproject = here / "pyproject.toml"
+    if pyproject.is_file() and 'name = "bikebot-drake"' in pyproject.read_text():
+        return here
+    return Path.cwd()
+
+
 def figure_dir(name: str) -> Path:
-    """Folder for a notebook's figures: <out>/<name>/, created."""
-    out = Path(os.environ.get(OUT_ENV, "out/notebooks")) / name
+    """Folder for a notebook's figures, created: ``$BIKEBOT_NOTEBOOK_OUT/<name>``
+    when set (a relative one from the working directory), else
+    ``<project root>/out/notebooks/<name>`` whatever the working directory."""
+    base = os.environ.get(OUT_ENV, "").strip()
+    out = (Path(base) if base else project_root() / "out" / "notebooks") / name
     out.mkdir(parents=True, exist_ok=True)
     return out
 

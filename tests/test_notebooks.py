@@ -59,3 +59,29 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     assert figures, f"{path.name} saved no figure"
     for png in figures:  # every figure also as vector graphics
         assert png.with_suffix(".pdf").exists() and png.with_suffix(".svg").exists()
+
+
+def test_figures_go_to_the_project_out_folder_whatever_the_working_directory(tmp_path, monkeypatch):
+    from bikebot_drake import notebook
+
+    root = Path(__file__).resolve().parent.parent
+    monkeypatch.delenv(notebook.OUT_ENV, raising=False)
+    monkeypatch.chdir(tmp_path)  # as `jupyter execute notebooks/x.ipynb` or JupyterLab in notebooks/
+    probe = notebook.figure_dir("test_probe")
+    try:
+        assert probe == root / "out" / "notebooks" / "test_probe" and probe.is_dir()
+        assert not (tmp_path / "out").exists()
+    finally:
+        probe.rmdir()
+    monkeypatch.setenv(notebook.OUT_ENV, "figs")  # an explicit folder, relative to the working directory
+    assert notebook.figure_dir("n").resolve() == (tmp_path / "figs" / "n").resolve()
+
+
+def test_installed_outside_a_checkout_the_figures_go_under_the_working_directory(tmp_path, monkeypatch):
+    from bikebot_drake import notebook
+
+    site = tmp_path / "site-packages" / "bikebot_drake"
+    site.mkdir(parents=True)
+    monkeypatch.setattr(notebook, "__file__", str(site / "notebook.py"))
+    monkeypatch.chdir(tmp_path)
+    assert notebook.project_root() == tmp_path
