@@ -108,8 +108,9 @@ def test_network_references_finds_remote_tags():
 
 
 def test_bad_animation_requests_raise(run):
-    with pytest.raises(ValueError, match="fps must be > 0"):
-        an.animate(run, fps=0.0)
+    for fps in (0.0, 0.5, 241.0, 1e6, math.nan):
+        with pytest.raises(ValueError, match="fps must be between 1 and 240 frames/s"):
+            an.animate(run, fps=fps)
     bad = Result(run.config, run.t, {**run.series, "state": run.series["state"][:, :0]}, run.names, {})
     with pytest.raises(ValueError, match="state series of shape"):
         an.animate(bad)
@@ -154,7 +155,7 @@ PROBE = """<script>
 </script>"""
 
 
-def _screenshot(html_path: Path, png: Path) -> str:
+def _screenshot(html_path: Path, png: Path, size=(800, 600)) -> str:
     """Load the page offline in headless Chromium; return its log."""
     with tempfile.TemporaryDirectory() as profile:
         cmd = [
@@ -174,7 +175,7 @@ def _screenshot(html_path: Path, png: Path) -> str:
             "--enable-logging=stderr",
             "--v=0",
             f"--screenshot={png}",
-            "--window-size=800,600",
+            f"--window-size={size[0]},{size[1]}",
             "--virtual-time-budget=4000",
             html_path.as_uri(),
         ]
@@ -183,12 +184,12 @@ def _screenshot(html_path: Path, png: Path) -> str:
     return done.stderr
 
 
-def _load(html: str, tmp_path: Path):
+def _load(html: str, tmp_path: Path, size=(800, 600)):
     """(console lines, errors, screenshot RGB) of ``html`` with PROBE injected."""
     head = html.index("<head>") + len("<head>")
     probed = tmp_path / "probed.html"
     probed.write_text(html[:head] + PROBE + html[head:])
-    log = _screenshot(probed, tmp_path / "shot.png")
+    log = _screenshot(probed, tmp_path / "shot.png", size)
     console = [line for line in log.splitlines() if "CONSOLE" in line]
     errors = [line for line in console if "BIKEBOT_ERROR" in line or "Uncaught" in line]
     errors += [line for line in log.splitlines() if "net::ERR_" in line]  # tried the network
@@ -223,6 +224,74 @@ def test_the_chromium_check_sees_errors_and_blank_pages(tmp_path):
     assert ((rgb.max(axis=-1) - rgb.min(axis=-1)) > 0.25).sum() == 0
 
 
+def _bike_pixel_height(rgb) -> int:
+    """Rows from the handlebar (red) to the bottom of the tyres (near black)
+    in a screenshot, below Meshcat's "Open Controls" bar."""
+    rgb = rgb[30:]
+    black = rgb.max(axis=-1) < 0.2
+    red = (rgb[..., 0] - rgb[..., 1:].max(axis=-1)) > 0.2
+    ys, xs = np.nonzero(black)
+    assert ys.size > 50, "no tyres in view"
+    half = (xs.max() - xs.min()) // 2
+    red_ys = np.nonzero(red[:, max(0, xs.min() - half) : xs.max() + half])[0]
+    return int(ys.max() - min(ys.min(), red_ys.min()) + 1)
+
+
+@needs_chromium
+def test_the_camera_frames_the_bike_at_the_end_of_a_long_run(run, tmp_path):
+    # A 30 m straight run (the states written down, no simulation), over
+    # when the screenshot is taken (4 s of the page's virtual time): the
+    # camera still frames the bike. Before, it stood back by the path's
+    # extent and the bike was 12 px tall here (about 30 px in 1280x800 on
+    # the demo's runs); the bike's share of the view's height does not
+    # depend on the window size.
+    t = np.linspace(0.0, 3.0, 31)
+    states = np.zeros((len(STATE_NAMES), t.size))
+    states[STATE_NAMES.index("x")] = 10.0 * t
+    states[STATE_NAMES.index("speed")] = 10.0
+    reference = np.zeros_like(run.series["reference"][:, :1]).repeat(t.size, axis=1)
+    reference[0] = states[0]
+    long_run = Result(run.config, t, {**run.series, "state": states, "reference": reference}, run.names, {})
+    _, errors, rgb = _load(an.write_html(long_run, tmp_path / "run.html").read_text(), tmp_path)
+    assert errors == []
+    assert _bike_pixel_height(rgb) > 0.15 * rgb.shape[0]
+
+
+@pytest.mark.parametrize("heading", [0.0, 2.0, -1.0])
+def test_camera_distance_is_set_by_the_bike_size_and_looks_along_the_path(heading):
+    xy = np.array([[3.0, 3.0 + 20.0 * math.cos(heading)], [-1.0, -1.0 + 20.0 * math.sin(heading)]])
+    camera, target = an.camera_view(xy, heading=0.5, geometry=G)  # the path wins over the heading
+    np.testing.assert_allclose(target, [3.0, 1.0, G.head_height / 2])  # the bike's start, Meshcat's y = -Y
+    distance = np.linalg.norm(camera - target)
+    # the bike's height fills BIKE_VIEW_SHARE of the vertical field of view
+    view_height = 2 * distance * math.tan(math.radians(an.CAMERA_FOV_DEG) / 2)
+    assert G.head_height / view_height == pytest.approx(an.BIKE_VIEW_SHARE)
+    # behind the bike, 35 deg off the path's direction, 20 deg up
+    look = (target - camera) / distance
+    along = np.array([math.cos(heading), -math.sin(heading)])
+    assert math.degrees(math.acos(look[:2] @ along / np.hypot(*look[:2]))) == pytest.approx(35.0)
+    assert math.degrees(math.asin(-look[2])) == pytest.approx(20.0)
+    # a taller bike puts the camera farther
+    tall = an.BikeGeometry(head_height=2 * G.head_height)
+    assert np.linalg.norm(np.subtract(*an.camera_view(xy, 0.5, tall))) == pytest.approx(2 * distance)
+
+
+def test_grid_covers_the_whole_path():
+    xy = np.array([[-5.0, 25.0], [2.0, 12.0]])  # a 30 m x 10 m path
+    X = an.grid_transform(xy, margin=2.0)
+    half = X[0, 0] * an.GRID_SIZE_M / 2
+    centre = X[:2, 3]
+    np.testing.assert_allclose(centre, [10.0, -7.0])
+    assert half >= 15.0 + 2.0 - 1e-9
+    assert an.grid_transform(np.zeros((2, 3)))[0, 0] == 1.0  # never smaller than Meshcat's own
+
+
+def test_the_scene_moves_back_with_the_bike_so_the_camera_keeps_it():
+    xy = np.array([[1.0, 4.0], [2.0, -1.0]])
+    np.testing.assert_allclose(an.camera_shift(xy, 1).translation(), [3.0, 3.0, 0.0])
+    np.testing.assert_allclose(an.camera_shift(xy, 0).translation(), 0.0)
+
+
 def test_cli_simulates_with_simulate_options_then_animates(tmp_path):
     out = tmp_path / "clip.html"
     argv = ["animate", "--scenario", "line", "--duration", "1.5", "--speed", "1.5", "--transient", "0"]
@@ -230,4 +299,5 @@ def test_cli_simulates_with_simulate_options_then_animates(tmp_path):
     saved = Result.load(tmp_path / "clip_data")
     assert (saved.config.scenario, saved.config.duration, saved.config.speed) == ("line", 1.5, 1.5)
     assert out.stat().st_size > 100_000
-    assert main(["animate", "--scenario", "line", "--fps", "0", "--out", str(out)]) == 2
+    for fps in ("0", "1e6", "nan"):  # rejected before the simulation
+        assert main(["animate", "--scenario", "line", "--fps", fps, "--out", str(out)]) == 2

@@ -58,7 +58,7 @@ BAD = {
     "simulate --model rider": (["simulate", "--model", "rider", "--set", "m_h=-1"],
                                r"BikebotParams\.m_h must be >= 0, got -1"),
     "open-loop": (["open-loop", "--duration", "-1"], r"OpenLoopConfig\.duration must be > 0 s"),
-    "animate": (["animate", "--fps", "0"], r"--fps must be > 0 frames/s, got 0"),
+    "animate": (["animate", "--fps", "1e6"], r"--fps must be between 1 and 240 frames/s, got 1e\+06"),
     "demo": (["demo", "--quick", "--out", "/proc/no-such-dir"], r"No such file or directory: /proc/no-such"),
     "campaign": (["campaign", "--fault", "delay", "--values", "fast"], r"comma list of numbers"),
 }  # fmt: skip

@@ -278,16 +278,18 @@ def add_animate(sub):
         "--out", default="out/run.html", help="HTML file (default out/run.html); the run goes to OUT_data/"
     )
     an.add_argument("--result", help="animate a run saved by `bikebot simulate --out DIR` instead")
-    an.add_argument("--fps", type=float, default=30.0, help="animation frames per s (default 30)")
+    an.add_argument("--fps", type=float, default=30.0, help="animation frames per s, 1 to 240 (default 30)")
     return an
 
 
 def animate(args) -> int:
     from bikebot_drake.loop.run import Result
-    from bikebot_drake.viz.animation import network_references, write_html
+    from bikebot_drake.viz.animation import check_fps, network_references, write_html
 
-    if not args.fps > 0:  # before a simulation that may take minutes
-        raise CliError(f"--fps must be > 0 frames/s, got {args.fps:g}")
+    try:  # before a simulation that may take minutes
+        check_fps(args.fps)
+    except ValueError as e:
+        raise CliError(f"--{e}") from None
     if args.model != "bike":
         raise CliError("animate shows the riderless bike only (--model bike)")
     code = 0

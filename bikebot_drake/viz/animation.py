@@ -41,6 +41,8 @@ from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import STATE_NAMES
 
 ROOT = "/bikebot"
+#: Frame N (Z down) in Meshcat's world (Z up): a half turn about X.
+_N_IN_WORLD = RigidTransform(RotationMatrix.MakeXRotation(math.pi))
 #: Nodes whose transform changes from frame to frame (relative to ROOT).
 ANIMATED = ("body", "body/rear_wheel", "body/fork", "body/fork/front_wheel", "body/gyro/gimbal")
 
@@ -129,17 +131,24 @@ def animate(
     meshcat: Meshcat | None = None,
     fps: float = 30.0,
     geometry: BikeGeometry = BikeGeometry(),
+    follow: bool = True,
 ) -> Meshcat:
     """Draw the bike of ``result`` (a Result) into ``meshcat`` (a
     new one when None) and record its motion as Meshcat's animation, one
     frame each 1/fps s of simulated time (played back in real time).
 
+    The camera frames the bike at its start (:func:`camera_view`); with
+    ``follow`` the scene (bike, paths and grid) moves back by the bike's
+    displacement in each frame, so the bike stays framed however far the
+    path goes, as a camera riding along would see it, and Meshcat's orbit
+    controls still turn about the bike. The grid is laid under the whole
+    path (:func:`grid_transform`).
+
     Raises:
-        ValueError: fps not > 0, or a result with fewer than one sample or
-            with non-finite states.
+        ValueError: fps outside :data:`FPS_RANGE`, or a result with fewer
+            than one sample or with non-finite states.
     """
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"animate: fps must be > 0 frames/s, got {fps!r}")
+    check_fps(fps)
     t = np.asarray(result.t, float)
     states = np.asarray(result.series["state"], float)
     if t.size < 1 or states.shape != (len(STATE_NAMES), t.size):
@@ -151,7 +160,7 @@ def animate(
     meshcat.Delete(ROOT)
     meshcat.DeleteRecording()  # a recording would otherwise merge with an earlier one
     # N (Z down) into Meshcat's world (Z up): a half turn about X.
-    meshcat.SetTransform(ROOT, RigidTransform(RotationMatrix.MakeXRotation(math.pi)))
+    meshcat.SetTransform(ROOT, _N_IN_WORLD)
     _draw_bike(meshcat, p, geometry)
     _draw_paths(meshcat, result.series["reference"][:2], states[:2])
 
@@ -164,13 +173,35 @@ def animate(
         meshcat.SetTransform(f"{ROOT}/{node}", X)
     meshcat.StartRecording(frames_per_second=fps, set_visualizations_while_recording=False)
     recording = meshcat.get_mutable_recording()
+    grid = grid_transform(states[:2])
     for k in frames:
         for node, X in bike_transforms(p, sampled[:, k], along[k], geometry).items():
             recording.SetTransform(int(k), f"{ROOT}/{node}", X)
+        if follow:  # the scene moves back by the bike's displacement (see camera_shift)
+            shift = camera_shift(sampled[:2], k)
+            recording.SetTransform(int(k), ROOT, shift.inverse() @ _N_IN_WORLD)
+            recording.SetTransform(int(k), "/Grid", RigidTransform(grid[:3, 3] - shift.translation()))
     meshcat.StopRecording()
     meshcat.PublishRecording()
-    _aim_camera(meshcat, states[:2])
+    _aim_camera(meshcat, states[:2], float(states[STATE_NAMES.index("yaw"), 0]), geometry)
     return meshcat
+
+
+def camera_shift(xy, k: int) -> RigidTransform:
+    """The bike's displacement from its start at frame ``k``, in Meshcat's
+    world (N's Y right is its -y), as a translation. (Meshcat's orbit
+    controls keep their target when the camera node moves, so the scene
+    moves instead.)"""
+    xy = np.asarray(xy, float)
+    return RigidTransform([xy[0, k] - xy[0, 0], -(xy[1, k] - xy[1, 0]), 0.0])
+
+
+def check_fps(fps: float) -> None:
+    """Raise ValueError unless ``fps`` lies in :data:`FPS_RANGE` (a frame
+    rate of 1e6 would write a page of gigabytes, slowly)."""
+    lo, hi = FPS_RANGE
+    if not (math.isfinite(fps) and lo <= fps <= hi):
+        raise ValueError(f"fps must be between {lo:g} and {hi:g} frames/s, got {fps:g}")
 
 
 def write_html(result, path, *, fps: float = 30.0, geometry: BikeGeometry = BikeGeometry()) -> Path:
@@ -271,10 +302,75 @@ def _draw_paths(meshcat, reference_xy, actual_xy):
         meshcat.SetLine(f"{ROOT}/{name}", np.vstack([xy, z]), 3.0, rgba)
 
 
-def _aim_camera(meshcat, xy):
-    """Look at the middle of the path from behind-left and above, far enough
-    to see all of it (Meshcat's world: x forward, y left, z up)."""
+#: Meshcat's default perspective camera: vertical field of view, deg.
+CAMERA_FOV_DEG = 75.0
+#: The bike's height (handlebar over the ground) as a share of the view's height.
+BIKE_VIEW_SHARE = 0.2
+#: The camera looks down at the bike from this elevation, deg, and from this
+#: angle off straight behind it (to its left), deg: a three-quarter view.
+CAMERA_ELEVATION_DEG = 20.0
+CAMERA_AZIMUTH_DEG = 35.0
+#: Meshcat's ground grid is a 20 m square about the origin.
+GRID_SIZE_M = 20.0
+#: Accepted animation rates, frames per s (at 240 a 60 s run is already a 30 MB page).
+FPS_RANGE = (1.0, 240.0)
+
+
+def camera_view(xy, heading: float, geometry: BikeGeometry = BikeGeometry()):
+    """Camera position and target, in Meshcat's world (x forward, y left,
+    z up, m), that frame the bike at its start.
+
+    The target is the middle of the bike at the first point of ``xy``; the
+    camera sits at the distance where the bike's height is
+    :data:`BIKE_VIEW_SHARE` of the view's height (Meshcat's
+    :data:`CAMERA_FOV_DEG`), behind and to the left of the bike, looking
+    toward the middle of the path (along ``heading`` when the path is no
+    longer than the bike), so the path lies ahead of the bike in the view.
+
+    Args:
+        xy: (2, n) path of C2 in frame N (X forward, Y right), m.
+        heading: rad, the bike's yaw at the start (in N).
+        geometry: display sizes (``head_height`` is the bike's height).
+
+    Returns:
+        (camera, target): two 3-vectors, m.
+    """
+    xy = np.asarray(xy, float)
+    start = np.array([xy[0, 0], -xy[1, 0]])  # N's Y right is Meshcat's -y
+    middle = (xy.min(axis=1) + xy.max(axis=1)) / 2
+    ahead = np.array([middle[0], -middle[1]]) - start
+    if np.hypot(*ahead) < geometry.head_height:
+        ahead = np.array([math.cos(heading), -math.sin(heading)])
+    ahead = ahead / np.hypot(*ahead)
+    az = math.radians(CAMERA_AZIMUTH_DEG)  # turn "behind" toward the bike's left (+y)
+    back = -np.array(
+        [
+            ahead[0] * math.cos(az) + ahead[1] * math.sin(az),
+            -ahead[0] * math.sin(az) + ahead[1] * math.cos(az),
+        ]
+    )
+    height = geometry.head_height
+    distance = height / (2.0 * math.tan(math.radians(CAMERA_FOV_DEG) / 2) * BIKE_VIEW_SHARE)
+    el = math.radians(CAMERA_ELEVATION_DEG)
+    target = np.array([*start, height / 2])
+    camera = target + distance * np.array([*(math.cos(el) * back), math.sin(el)])
+    return camera, target
+
+
+def grid_transform(xy, margin: float = 2.0) -> np.ndarray:
+    """4x4 transform of Meshcat's /Grid that centres it on the path and
+    scales it (never below its own 20 m) to cover the path with ``margin`` m
+    to spare on each side."""
+    xy = np.asarray(xy, float)
     lo, hi = xy.min(axis=1), xy.max(axis=1)
-    centre = np.array([(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, 0.3])
-    extent = max(float(np.max(hi - lo)), 3.0)
-    meshcat.SetCameraPose(centre + np.array([-0.6, 0.6, 0.45]) * extent, centre)
+    scale = max(1.0, (float(np.max(hi - lo)) + 2 * margin) / GRID_SIZE_M)
+    X = np.diag([scale, scale, 1.0, 1.0])
+    X[:2, 3] = [(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2]
+    return X
+
+
+def _aim_camera(meshcat, xy, heading: float, geometry: BikeGeometry):
+    """Frame the bike (:func:`camera_view`) and lay the grid under the whole path."""
+    meshcat.SetTransform("/Grid", grid_transform(xy))
+    meshcat.SetProperty("/Axes", "visible", False)  # the world triad at the origin: clutter here
+    meshcat.SetCameraPose(*camera_view(xy, heading, geometry))
