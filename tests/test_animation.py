@@ -292,6 +292,66 @@ def test_the_scene_moves_back_with_the_bike_so_the_camera_keeps_it():
     np.testing.assert_allclose(an.camera_shift(xy, 0).translation(), 0.0)
 
 
+class _Clock:
+    """A wall clock that only sleeping advances (and a jump, to be late)."""
+
+    def __init__(self):
+        self.now, self.slept = 100.0, 0.0
+
+    def __call__(self):
+        return self.now
+
+    def sleep(self, s):
+        assert s > 0
+        self.now += s
+        self.slept += s
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    from pydrake.geometry import Meshcat
+
+    return Meshcat()
+
+
+@pytest.mark.parametrize("rate", [1.0, 2.0])
+def test_live_playback_sends_each_frame_when_it_is_due(run, meshcat, rate):
+    clock = _Clock()
+    sent = an.play_live(run, meshcat, fps=10.0, rate=rate, clock=clock, sleep=clock.sleep)
+    assert sent == int(run.t[-1] * 10.0 + 1e-9) + 1
+    assert clock.slept == pytest.approx((sent - 1) / 10.0 / rate)  # the run's length on the wall clock
+    # the bike was drawn for the browsers to see
+    assert meshcat.HasPath(f"{an.ROOT}/body/fork/front_wheel")
+
+
+def test_live_playback_skips_frames_it_is_late_for(run, meshcat):
+    clock = _Clock()
+
+    def slow(s):  # every wait overruns by a whole second
+        clock.sleep(s + 1.0)
+
+    sent = an.play_live(run, meshcat, fps=10.0, clock=clock, sleep=slow)
+    frames = int(run.t[-1] * 10.0 + 1e-9) + 1
+    assert 1 < sent < frames / 2  # late frames dropped, the last one still shown
+    with pytest.raises(ValueError, match="rate must be > 0"):
+        an.play_live(run, meshcat, rate=0.0)
+
+
+def test_cli_simulate_meshcat_records_the_run_into_the_out_folder(tmp_path, capsys):
+    argv = ["simulate", "--scenario", "line", "--duration", "1.0", "--speed", "1.5", "--transient", "0"]
+    assert main([*argv, "--meshcat", "--out", str(tmp_path)]) == 0
+    page = tmp_path / "meshcat.html"
+    html = page.read_text()
+    assert an.network_references(html) == [] and page.stat().st_size > 100_000
+    out = capsys.readouterr().out
+    assert "Meshcat at http://" in out and f"wrote {page}" in out
+    # the recording is in the page: a run twice as long adds its frames
+    assert main([*argv[:4], "2.0", *argv[5:], "--meshcat", "--out", str(tmp_path / "longer")]) == 0
+    added = (tmp_path / "longer" / "meshcat.html").stat().st_size - page.stat().st_size
+    assert added > 1.0 * 30 * len(an.ANIMATED) * 7 * 4  # 1 s more at 30 frames/s, 7 float32 a pose
+    assert main(["simulate", "--model", "rider", "--meshcat", "--out", str(tmp_path / "r")]) == 2
+
+
 def test_cli_simulates_with_simulate_options_then_animates(tmp_path):
     out = tmp_path / "clip.html"
     argv = ["animate", "--scenario", "line", "--duration", "1.5", "--speed", "1.5", "--transient", "0"]

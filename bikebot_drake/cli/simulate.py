@@ -125,6 +125,12 @@ def add_simulate(sub):
     si = sub.add_parser("simulate", help="run a closed-loop tracking scenario")
     add_run_options(si)
     si.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
+    si.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="bike model: show the run in the browser through Meshcat (in real time once a browser "
+        "is connected), record it and write OUT/meshcat.html",
+    )
     return si
 
 
@@ -262,8 +268,44 @@ def run_rider(config, out, json_path=None, *, compare: bool = True) -> int:
 
 def simulate(args) -> int:
     if args.model == "rider":
+        if args.meshcat:
+            raise CliError("--meshcat shows the riderless bike only (--model bike)")
         return run_rider(rider_config(args), args.out, args.json, compare=not args.no_compare)
-    return run_simulation(simulation_config(args), args.out, args.json)
+    code = run_simulation(simulation_config(args), args.out, args.json)
+    if args.meshcat:
+        show_in_meshcat(Path(args.out))
+    return code
+
+
+def show_in_meshcat(out: Path, wait_s: float = 30.0) -> Path:
+    """The run saved in ``out`` in a Meshcat server: replayed in real time
+    when a browser connects (waiting ``wait_s`` for one when the terminal
+    is interactive), recorded for the viewer's Animations control, and saved
+    as ``out/meshcat.html``; interactively, the server stays until Enter."""
+    import sys
+    import time
+
+    from pydrake.geometry import Meshcat
+
+    from bikebot_drake.loop.run import Result
+    from bikebot_drake.viz.animation import animate, play_live
+
+    result = Result.load(out)
+    meshcat = Meshcat()
+    interactive = sys.stdin.isatty()
+    print(f"Meshcat at {meshcat.web_url()}: open it to watch the run")
+    deadline = time.monotonic() + (wait_s if interactive else 0.0)
+    while meshcat.GetNumActiveConnections() == 0 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if meshcat.GetNumActiveConnections():
+        play_live(result, meshcat)
+    animate(result, meshcat=meshcat)  # the recording: the viewer's Animations control replays it
+    path = out / "meshcat.html"
+    path.write_text(meshcat.StaticHtml())
+    print(f"wrote {path} (the recorded run, plays offline)")
+    if interactive:
+        input("Meshcat server running; press Enter to stop it ")
+    return path
 
 
 # -- animate --------------------------------------------------------------------

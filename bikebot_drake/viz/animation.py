@@ -3,6 +3,7 @@
     result = run(config=SimulationConfig(scenario="figure8", duration=20.0))
     write_html(result, "out/run.html")          # or: bikebot animate --out run.html
     meshcat = animate(result)                   # or draw into a live Meshcat
+    play_live(result, meshcat)                  # the run in real time (bikebot simulate --meshcat)
 
 The bike is drawn in the plant's frames (README, "Conventions and frames"):
 frame N has X forward, Y right and Z down, so the whole scene hangs under
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -202,6 +204,61 @@ def check_fps(fps: float) -> None:
     lo, hi = FPS_RANGE
     if not (math.isfinite(fps) and lo <= fps <= hi):
         raise ValueError(f"fps must be between {lo:g} and {hi:g} frames/s, got {fps:g}")
+
+
+def play_live(
+    result,
+    meshcat: Meshcat,
+    *,
+    fps: float = 30.0,
+    rate: float = 1.0,
+    geometry: BikeGeometry = BikeGeometry(),
+    clock=time.monotonic,
+    sleep=time.sleep,
+) -> int:
+    """Show ``result`` in ``meshcat``'s open browsers as it happened: the
+    bike and paths drawn, then each frame sent when it is due on the wall
+    clock (``rate`` s of motion per s; 1 is real time), with the camera and
+    scene framing of :func:`animate`. Frames that are already late are
+    skipped, so a slow browser does not stretch the show. Call
+    :func:`animate` afterwards to leave the recording for replay.
+
+    Returns:
+        The number of frames sent.
+
+    Raises:
+        ValueError: fps outside :data:`FPS_RANGE`, or rate not > 0.
+    """
+    check_fps(fps)
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"play_live: rate must be > 0 (s of motion per s), got {rate!r}")
+    t = np.asarray(result.t, float)
+    states = np.asarray(result.series["state"], float)
+    p = result.config.params
+    meshcat.Delete(ROOT)
+    meshcat.SetTransform(ROOT, _N_IN_WORLD)
+    _draw_bike(meshcat, p, geometry)
+    _draw_paths(meshcat, result.series["reference"][:2], states[:2])
+    _aim_camera(meshcat, states[:2], float(states[STATE_NAMES.index("yaw"), 0]), geometry)
+    grid = grid_transform(states[:2])
+    distance = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(states[0]), np.diff(states[1])))])
+    times = t[0] + np.arange(int(math.floor((t[-1] - t[0]) * fps + 1e-9)) + 1) / fps
+    start, sent = clock(), 0
+    for k, time_k in enumerate(times):
+        due = start + (time_k - t[0]) / rate
+        now = clock()
+        if now > due + 1.0 / fps and k < len(times) - 1:
+            continue  # late: the next frame is already due
+        if due > now:
+            sleep(due - now)
+        x = np.array([np.interp(time_k, t, row) for row in states])
+        for node, X in bike_transforms(p, x, float(np.interp(time_k, t, distance)), geometry).items():
+            meshcat.SetTransform(f"{ROOT}/{node}", X)
+        shift = RigidTransform([x[0] - states[0, 0], -(x[1] - states[1, 0]), 0.0])
+        meshcat.SetTransform(ROOT, shift.inverse() @ _N_IN_WORLD)
+        meshcat.SetTransform("/Grid", RigidTransform(grid[:3, 3] - shift.translation()))
+        sent += 1
+    return sent
 
 
 def write_html(result, path, *, fps: float = 30.0, geometry: BikeGeometry = BikeGeometry()) -> Path:
