@@ -200,7 +200,11 @@ def test_paper_diagram_fits_its_column_at_a_readable_font(tmp_path, name, width,
         main(["diagram", "--style", "paper", "--width", width, "--config", name, "--out", str(tmp_path)]) == 0
     )
     stem = diagrams.paper_stem(name, width)
-    assert (tmp_path / f"{stem}.pdf").read_bytes().startswith(b"%PDF")
+    pdf = (tmp_path / f"{stem}.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF")
+    # cairo's creation date is fixed, so `make diagrams` leaves the PDF of an
+    # unchanged graph unchanged
+    assert b"/CreationDate (D:19700101000000" in pdf
     points, scale = _svg_size(tmp_path / f"{stem}.svg")
     assert points <= inches * 72
     # Not shrunk to fit: the 8 pt font is printed at 8 pt.

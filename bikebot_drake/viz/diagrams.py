@@ -203,8 +203,20 @@ def render(
     for fmt in formats:
         target = out / f"{stem}.{fmt}"
         subprocess.run([exe, f"-T{fmt}", str(dot_path), "-o", str(target)], check=True, timeout=120)
+        if fmt == "pdf":
+            _fix_pdf_date(target)
         paths.append(target)
     return paths
+
+
+def _fix_pdf_date(path: Path) -> None:
+    """Give a PDF from Graphviz (cairo) a fixed creation date, so that
+    regenerating diagrams/ changes no file whose graph did not change (the
+    date keeps its length: the PDF's byte offsets stay right)."""
+    data = path.read_bytes()
+    fixed = re.sub(rb"/CreationDate \(D:\d{14}", b"/CreationDate (D:19700101000000", data)
+    if fixed != data:
+        path.write_bytes(fixed)
 
 
 # ---------------------------------------------------------------------------
