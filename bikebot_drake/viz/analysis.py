@@ -7,6 +7,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
+from bikebot_drake.viz.common import legend_below
+
 #: Display names of the swept loops.
 LOOP_LABELS = {
     "open": "open loop (steering, pivot held)",
@@ -68,7 +70,7 @@ def plot_eig_sweep(sweep):
         ax.set_xlabel("speed v (m/s)")
         ax.set_ylabel(r"Re $\lambda$ (1/s, symlog)")
         ax.set_title(f"{title}: real parts (neutral modes omitted)", fontsize=10)
-        ax.legend(fontsize=7, loc="lower left")
+        legend_below(ax, ncol=1, fontsize=7)
         ax.grid(alpha=0.3)
     loci = [
         (axs[1, 0], "C", "continuous", "C, continuous"),
@@ -132,7 +134,7 @@ def _plot_z_plane(fig, ax, sweep):
     ax.set_xlabel("Re z")
     ax.set_ylabel("Im z")
     ax.set_title(f"z-plane of the {1 / T:g} Hz loops (ZOH)", fontsize=10)
-    ax.legend(fontsize=7, loc="lower left")
+    legend_below(ax, ncol=1, fontsize=7)
     ax.grid(alpha=0.3)
 
 
@@ -154,7 +156,7 @@ def plot_gain_map(a0s, a1s, stable_continuous, stable_sampled, *, speed: float, 
         for label, (a0, a1), style in marks or []:
             ax.plot(a0, a1, style, ms=9, mec="k", label=label)
         if marks:
-            ax.legend(fontsize=8, loc="lower right")
+            legend_below(ax, ncol=1)
     axs[0].set_ylabel(r"$a_1$ (1/s)")
     fig.tight_layout()
     return fig
@@ -189,6 +191,6 @@ def plot_whipple_eigs(sweep, *, title: str = "Whipple bicycle", published=None):
     ax.set_xlabel("forward speed v (m/s)")
     ax.set_ylabel("eigenvalue (1/s)")
     ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=8)
+    legend_below(ax, ncol=2)
     ax.grid(alpha=0.3)
     return fig

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.transforms import offset_copy
 
 #: The formats :func:`save_figure` writes, in order.
 FIGURE_FORMATS = ("png", "pdf", "svg")
@@ -39,17 +40,60 @@ def arc_length(x, y) -> np.ndarray:
 
 def path_axes(ax) -> None:
     """Label ``ax`` as the XY plane of frame N seen from above: Z is down, so
-    Y (to the right of X) is drawn downwards."""
+    Y (to the right of X) is drawn downwards; one metre is as long on both
+    axes (a circle stays round)."""
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m), positive to the right")
-    ax.invert_yaxis()
+    if not ax.yaxis_inverted():
+        ax.invert_yaxis()
+    ax.set_aspect("equal", adjustable="datalim")
 
 
-def twin_legend(ax, ax2, **kwargs) -> None:
-    """One legend on ``ax`` for the curves of ``ax`` and its twin ``ax2``."""
-    h1, l1 = ax.get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, **kwargs)
+#: Points between the bottom of an axes and the top of its legend: below the
+#: tick labels and the x label, so that a legend never covers the data.
+LEGEND_GAP_PT = 34
+
+
+def legend_below(ax, *twins, ncol: int | None = None, fontsize: float = 8, gap_pt: float = LEGEND_GAP_PT):
+    """One legend for the curves of ``ax`` (and its twin axes ``twins``),
+    outside the axes, centred under its x label; none when nothing is
+    labelled. ``gap_pt``: the space left for the tick labels and the x label
+    (points; 12 for an axes whose x axis is unlabelled)."""
+    handles, labels = [], []
+    for a in (ax, *twins):
+        h, lab = a.get_legend_handles_labels()
+        handles += h
+        labels += lab
+    if not handles:
+        return None
+    anchor = offset_copy(ax.transAxes, fig=ax.figure, y=-gap_pt, units="points")
+    return ax.legend(
+        handles,
+        labels,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        bbox_transform=anchor,
+        ncol=ncol or min(len(handles), 2),
+        fontsize=fontsize,
+        frameon=False,
+    )
+
+
+def break_where(mask, *series):
+    """``series`` with NaN where ``mask`` is false, so that a line drawn
+    through them stops there instead of joining the two sides with a straight
+    segment (matplotlib breaks a line at NaN)."""
+    mask = np.asarray(mask, dtype=bool)
+    return tuple(np.where(mask, np.asarray(s, dtype=float), np.nan) for s in series)
+
+
+def break_at_jumps(x, y, max_step):
+    """``(x, y)`` with NaN inserted between consecutive samples whose ``y``
+    differs by more than ``max_step`` (a wrap or a switch), so that no
+    straight segment joins them."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    cut = np.flatnonzero(np.abs(np.diff(y)) > max_step) + 1
+    return np.insert(x, cut, np.nan), np.insert(y, cut, np.nan)
 
 
 def finish_grid(fig, axs, title: str):

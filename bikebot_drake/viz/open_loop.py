@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bikebot_drake.scenarios.open_loop import roll_eigenvalue
+from bikebot_drake.viz.common import legend_below
 
 
 def plot_open_loop(result):
@@ -31,7 +32,7 @@ def plot_open_loop(result):
     ax.set_ylabel(r"roll $\varphi_b$ (deg)")
     ax.set_ylim(min(0, roll.min()) - 1, fall * 1.15)
     ax.set_title(f"Open-loop release at {math.degrees(cfg.roll0):.1f} deg, v = {cfg.speed0:g} m/s")
-    ax.legend(fontsize=8, loc="upper left")
+    legend_below(ax)
     ax.grid(alpha=0.3)
     ax2.plot(roll, np.degrees(result.get("roll_rate")), lw=2)
     ax2.set_xlabel(r"roll $\varphi_b$ (deg)")

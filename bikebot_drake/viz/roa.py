@@ -11,7 +11,7 @@ from bikebot_drake.analysis.roa import RoaResult
 from bikebot_drake.analysis.switching_speeds import steering_torque_curve
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.viz.common import save_figure
+from bikebot_drake.viz.common import legend_below, save_figure
 
 FIG4_STEERS_DEG = (5.0, 10.0, 20.0)
 
@@ -33,7 +33,7 @@ def plot_fig4(p: BikebotParams, speeds=None, steers_deg=FIG4_STEERS_DEG, v1=None
     ax.set_ylabel(r"steering balance torque $\tau_s$ (N m)")
     ax.set_title(r"Fig. 4: $\tau_s$ of Sec. 3.4 (zero roll)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    legend_below(ax, ncol=2)
     return fig
 
 
@@ -61,7 +61,7 @@ def plot_region_vs_speed(summary: dict):
         f"sampled regions of attraction ({summary['grid']}x{summary['grid']}, T = {summary['horizon_s']:g} s)"
     )
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    legend_below(ax, ncol=2, fontsize=7)
     return fig
 
 
@@ -85,7 +85,7 @@ def plot_maps(roas: list[RoaResult], certificates: list | None = None):
         if cert and cert.get("rho") is not None and cert.get("boundary_deg") is not None:
             b = np.array(cert["boundary_deg"])
             ax.plot(b[0], b[1], "k-", lw=1.2, label="SOS {V <= rho}")
-            ax.legend(fontsize=6, loc="upper right")
+            legend_below(ax, ncol=1, fontsize=6, gap_pt=26)
         what = "EIC" if r.config.controller == "eic" else "gyro"
         ax.set_title(f"{what}, v = {r.config.speed:g} m/s", fontsize=9)
         ax.set_xlabel("roll (deg)", fontsize=8)

@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bikebot_drake.scenarios.campaign import FAULT_VALUES
+from bikebot_drake.viz.common import legend_below
 
 
 def plot_campaign(summary: dict):
@@ -35,7 +36,7 @@ def plot_campaign(summary: dict):
     none = np.isnan(err)
     if none.any():  # the values where no run survived, marked on the axis
         ax_e.plot(v[none], np.zeros(none.sum()), "x", color="0.4", clip_on=False, label="no survivor")
-        ax_e.legend(fontsize=8, loc="best")
+        legend_below(ax_e, ncol=1)
     ax_e.grid(alpha=0.3)
     sc = summary["scenario"]
     shape = sc["scenario"] if sc["radius_m"] is None else f"{sc['scenario']} R = {sc['radius_m']:g} m"

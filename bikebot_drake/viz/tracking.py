@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Ellipse
 
-from bikebot_drake.viz.common import arc_length, finish_grid, path_axes, twin_legend
+from bikebot_drake.viz.common import LEGEND_GAP_PT, arc_length, finish_grid, legend_below, path_axes
 
 #: Position errors the paper reports (m): Sec. 4.1 (Fig. 6: below 0.15 m on the
 #: line, below 0.8 m on the circle and the "8") and Sec. 4.2 (Fig. 11: within 0.4 m).
@@ -17,25 +17,37 @@ PAPER_ERROR_BOUNDS_M = {"line": 0.15, "circle": 0.8, "figure8": 0.8, "switching"
 
 def plot_tracking(result, title: str | None = None):
     """A closed-loop run in the manner of Fig. 6: XY path against the
-    reference, position error over time, roll and phi_b^e over arc length, and
-    the control inputs (steering angle, speed, steering rate)."""
+    reference, position error over time, roll and phi_b^e over arc length,
+    and the control inputs (speed, steering angle, steering rate), each on
+    its own axis and in its own unit. A run that never moves (the stationary
+    scenario) has no path, error or inputs to show: its figure is the roll."""
     r, cfg = result, result.config
     x, y = r.get("x"), r.get("y")
     xd, yd = r.series["reference"][0], r.series["reference"][1]
     t = r.t
-    fig, axs = plt.subplots(2, 2, figsize=(11, 8))
+    m = r.metrics
+    moves = float(np.max(np.abs(r.get("speed")))) > 1e-3
+    if not moves:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        ax.plot(t, np.degrees(r.get("roll")), lw=1.2, label=r"roll $\varphi_b$")
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel(r"roll $\varphi_b$ (deg)")
+        ax.set_title("Roll at standstill (the bike does not move)")
+        legend_below(ax)
+        title = title or f"{cfg.scenario}, {cfg.sensors} sensors — {m.get('end_cause')}"
+        return finish_grid(fig, [ax], title)
+    fig, axs = plt.subplots(3, 2, figsize=(11, 11))
     ax = axs[0, 0]
     ax.plot(xd, yd, "k--", lw=1, label="reference $r_d$")
     ax.plot(x, y, lw=1.5, label="bikebot $r_{C_2}$")
     ax.plot(x[:1], y[:1], "o", color="C0", label="start")
     path_axes(ax)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=8)
+    legend_below(ax, ncol=3)
     ax.set_title("Path (seen from above)")
     ax = axs[0, 1]
-    ax.plot(t, r.position_error(), lw=1.2)
+    err = r.position_error()
+    ax.plot(t, err, lw=1.2, label=r"$\|e_p\|$")
     ax.axvline(cfg.transient, color="k", lw=0.8, ls=":", label=f"transient ({cfg.transient:g} s)")
-    m = r.metrics
     if m.get("position_error_mean_m") is not None:
         ax.axhline(
             m["position_error_mean_m"],
@@ -48,9 +60,9 @@ def plot_tracking(result, title: str | None = None):
         ax.axhline(bound, color="k", lw=0.8, ls="--", label=f"paper: below {bound:g} m")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(r"position error $\|e_p\|$ (m)")
-    if r.position_error().size and np.nanmax(r.position_error()) > 0:
+    if err.size and np.nanmin(err) > 0:
         ax.set_yscale("log")
-    ax.legend(fontsize=8)
+    legend_below(ax, ncol=2)
     ax.set_title("Tracking error")
     ax = axs[1, 0]
     s = arc_length(x, y)
@@ -58,24 +70,27 @@ def plot_tracking(result, title: str | None = None):
     ax.plot(s, np.degrees(r.get("roll_e")), "--", lw=1.2, label=r"BEM $\varphi_b^e$ (Eq. 13)")
     ax.set_xlabel("arc length (m)")
     ax.set_ylabel("angle (deg)")
-    ax.legend(fontsize=8)
+    legend_below(ax)
     ax.set_title("Roll and balance equilibrium")
     ax = axs[1, 1]
-    ax.plot(t, np.degrees(r.get("steer")), lw=1.2, label=r"steering $\phi$ (deg)")
-    ax.plot(
-        t,
-        np.degrees(r.get("steer_rate")) / 10,
-        lw=0.8,
-        alpha=0.7,
-        label=r"steering rate $\dot\phi$ (10 deg/s)",
-    )
+    ax.plot(t, r.get("speed"), color="C2", lw=1.2, label="speed $v_r$")
     ax.set_xlabel("time t (s)")
-    ax.set_ylabel("steering (deg), steering rate (10 deg/s)")
-    ax2 = ax.twinx()
-    ax2.plot(t, r.get("speed"), color="C2", lw=1.2, label="speed $v_r$ (m/s)")
-    ax2.set_ylabel("speed $v_r$ (m/s)", color="C2")
-    twin_legend(ax, ax2, fontsize=8, loc="upper right")
-    ax.set_title("Control inputs")
+    ax.set_ylabel("speed $v_r$ (m/s)")
+    ax.set_title("Speed")
+    ax = axs[2, 0]
+    ax.plot(t, np.degrees(r.get("steer")), lw=1.2, label=r"steering $\phi$")
+    steer_max = np.degrees(cfg.params.steer_max)
+    ax.axhline(steer_max, color="k", lw=0.6, ls=":", label=f"limit +-{steer_max:g} deg")
+    ax.axhline(-steer_max, color="k", lw=0.6, ls=":")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(r"steering $\phi$ (deg)")
+    legend_below(ax)
+    ax.set_title("Steering angle")
+    ax = axs[2, 1]
+    ax.plot(t, np.degrees(r.get("steer_rate")), lw=0.6, color="C1", label=r"steering rate $\dot\phi$")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(r"steering rate $\dot\phi$ (deg/s)")
+    ax.set_title("Steering rate")
     if title is None:
         title = (
             f"{cfg.scenario}, R = {cfg.radius:g} m, v = {cfg.speed:g} m/s, controller {cfg.controller}, "
@@ -88,7 +103,7 @@ def plot_compare(c_result, cbar_result, title: str | None = None):
     """Controller C against C-bar on the same start and seed (Figs. 8-9):
     position error, roll against its BEM, steering and pivot over time."""
     cfg = c_result.config
-    fig, axs = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    fig, axs = plt.subplots(2, 2, figsize=(11, 8), sharex=True)
     runs = (("C", c_result, "C0"), ("C-bar", cbar_result, "C3"))
     for name, r, color in runs:
         axs[0, 0].plot(r.t, r.position_error(), color=color, lw=1.1, label=name)
@@ -101,9 +116,8 @@ def plot_compare(c_result, cbar_result, title: str | None = None):
         c_result.t, np.degrees(c_result.get("roll_e")), "k--", lw=0.8, label=r"C: BEM $\varphi_b^e$"
     )
     for ax in axs.ravel():
-        ax.axvline(cfg.transient, color="k", lw=0.6, ls=":")
+        ax.axvline(cfg.transient, color="k", lw=0.6, ls=":", label=f"transient ({cfg.transient:g} s)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
     axs[0, 0].set_ylabel(r"position error $\|e_p\|$ (m)")
     axs[0, 0].set_title("Tracking error")
     axs[0, 1].set_ylabel("roll (deg)")
@@ -114,6 +128,8 @@ def plot_compare(c_result, cbar_result, title: str | None = None):
     axs[1, 1].set_title("Gyro pivot (C keeps it at zero)")
     for ax in axs[1]:
         ax.set_xlabel("time t (s)")
+    for ax in axs.ravel():
+        legend_below(ax, ncol=3, gap_pt=LEGEND_GAP_PT if ax in axs[1] else 14)
     if title is None:
         shape = cfg.scenario if cfg.scenario == "line" else f"{cfg.scenario} R = {cfg.radius:g} m"
         title = f"C against C-bar: {shape}, v = {cfg.speed:g} m/s, {cfg.sensors} sensors, seed {cfg.seed}"
@@ -162,9 +178,8 @@ def plot_study(rows: list[dict], sensors: str = "paper"):
         ax.set_xlim(left=0)
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
-        else:  # a study without this scenario: say so rather than draw an empty legend
+        # a study without this scenario: say so rather than draw an empty legend
+        if not ax.get_legend_handles_labels()[0]:
             ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center", color="0.4")
     for ax, scenario, label in zip(
         axs,
@@ -175,6 +190,6 @@ def plot_study(rows: list[dict], sensors: str = "paper"):
         mark = PAPER_ERROR_BOUNDS_M[scenario]
         ax.axvline(mark, color="k", ls=":", lw=0.8, label=label)
         ax.set_xlim(0, max(ax.get_xlim()[1], 1.1 * mark))
-        ax.legend(fontsize=7)
+        legend_below(ax, ncol=2, fontsize=7)
     fig.tight_layout()
     return fig
