@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from matplotlib.collections import Collection
 from matplotlib.image import AxesImage
-from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from bikebot_drake.cli import main
