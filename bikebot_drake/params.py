@@ -103,6 +103,11 @@ class BikebotParams(config_io.Record):
         data = config_io.parse_text(text, "BikebotParams")
         if not isinstance(data, dict):
             raise ValueError("BikebotParams JSON must be an object")
+        if "units" in data and not isinstance(data.get("values"), dict):
+            raise ValueError(
+                "BikebotParams: a 'units' table but no 'values' mapping (the file of "
+                "`bikebot params --json` has both; a bare {name: value} mapping also works)"
+            )
         return cls.from_dict(data["values"] if isinstance(data.get("values"), dict) else data)
 
     def save(self, path) -> None:

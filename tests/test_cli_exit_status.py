@@ -25,7 +25,7 @@ COMPLETED = {
     "simulate --model rider": ["simulate", "--model", "rider", "--duration", "2", "--transient", "0",
                                "--out", "o/rider"],
     "open-loop": ["open-loop", "--duration", "0.5", "--out", "o/ol"],
-    "animate": ["animate", "--duration", "1", "--out", "o/anim"],
+    "animate": ["animate", "--duration", "1", "--transient", "0", "--out", "o/anim"],
 }  # fmt: skip
 # Completed elsewhere, and slow: demo --quick (a 15 s "8" and every figure,
 # test_open_loop_and_cli.py), eigs (test_linearize.py) and campaign (on a
@@ -45,13 +45,14 @@ FALLS = {
 # Bad input of each command -> exit 2 and this on stderr.
 BAD = {
     # an OSError: the folder cannot be made
-    "params": (["params", "--json", "/proc/no-such-dir/p.json"], r"No such file or directory: /proc/no-such"),
+    "params": (["params", "--json", "/proc/no-such-dir/p.json"],
+               r"--json: cannot write '/proc/no-such-dir/p\.json': No such file or directory"),
     "gains": (["gains", "--speed", "-1"], r"speed must lie in \[0, v_max = 5\] m/s, got -1"),
     "linearize": (["linearize", "--speed", "2", "--period", "abc"], r"--period: 'abc' is not seconds"),
     "eigs": (["eigs", "--speeds", "abc", "--quiet"], r"speed range 'abc' is not start:stop:step"),
     "orbit-feasibility": (["orbit-feasibility", "--b", "-1"], r"OrbitGains\.b must be a finite number > 0"),
     "roa": (["roa", "--grid", "2"], r"--grid must be an integer >= 3, got 2"),
-    "study": (["study", "--seeds", "0"], r"--seeds and --workers must be >= 1"),
+    "study": (["study", "--seeds", "0"], r"argument --seeds: must be >= 1, got '0'"),
     "compare": (["compare", "--speed", "-1"], r"SimulationConfig\.speed must be a finite number > 0"),
     "diagram": (["diagram", "--format", "bmp"], r"unknown diagram format 'bmp'"),
     "simulate": (["simulate", "--params", "bad.json"], r"--params: bad\.json: BikebotParams: not valid JSON"),

@@ -329,6 +329,8 @@ def eig_sweep(
                     eig.append(None)
                     st.append(None)
                     gr.append(None)
+                    if progress is not None:  # done, as far as the progress bar counts
+                        progress()
                     continue
                 lin = _lin(p, g, v, controller, eps_d, T, v_min)
                 eig.append(lin.eigenvalues)

@@ -36,7 +36,8 @@ def parse_speeds(text: str) -> np.ndarray:
     """ "START:STOP:STEP" (m/s, STOP included when on the grid) or a comma list.
 
     Raises:
-        ValueError: malformed, empty or reversed range, or a speed <= 0.
+        ValueError: malformed, empty or reversed range, a speed <= 0, or a
+            speed given twice.
     """
     try:
         if ":" in text:
@@ -56,6 +57,9 @@ def parse_speeds(text: str) -> np.ndarray:
     speeds = np.round(speeds, 9)
     if not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
         raise ValueError(f"--speeds {text!r}: speeds must be finite and > 0 m/s")
+    values, counts = np.unique(speeds, return_counts=True)
+    if np.any(counts > 1):
+        raise ValueError(f"--speeds {text!r}: {values[counts > 1][0]:g} m/s is given more than once")
     return speeds
 
 

@@ -48,8 +48,23 @@ COMMANDS = {
 EXIT_INTERRUPTED = 130
 
 
+class UsageError(Exception):
+    """A malformed command line (argparse's error), reported in one line."""
+
+    def __init__(self, prog: str, message: str):
+        super().__init__(message)
+        self.prog = prog
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, its errors one line (no usage block) for main."""
+
+    def error(self, message):
+        raise UsageError(self.prog, f"{message} (see {self.prog} --help)")
+
+
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="bikebot", description="Gyro-balanced bikebot in Drake")
+    ap = _Parser(prog="bikebot", description="Gyro-balanced bikebot in Drake")
     ap.add_argument("--version", action="version", version=f"bikebot {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     for add, _ in COMMANDS.values():
@@ -58,7 +73,11 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = parser().parse_args(argv)
+    try:
+        args = parser().parse_args(argv)
+    except UsageError as e:
+        print(f"{e.prog}: error: {e}", file=sys.stderr)
+        return 2
     _, run = COMMANDS[args.command]
     try:
         return run(args)

@@ -4,9 +4,12 @@ run writes beside its results."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import math
+import os
+import sys
 from pathlib import Path
 
 import yaml
@@ -34,12 +37,30 @@ def add_params_options(parser, *, what: str = "a parameter (SI units)") -> None:
     )
 
 
-def load_params(path) -> BikebotParams:
+def input_file(path, option: str) -> Path:
+    """``path`` as an existing, readable regular file, else a CliError
+    naming ``option`` and the path."""
     path = Path(path)
+    if path.is_dir():
+        raise CliError(f"{option}: {str(path)!r} is a directory, not a file")
     if not path.is_file():
-        raise CliError(f"--params: no such file {str(path)!r}")
+        raise CliError(f"{option}: no such file {str(path)!r}")
+    if not os.access(path, os.R_OK):
+        raise CliError(f"{option}: {str(path)!r} is not readable")
+    return path
+
+
+def not_utf8(e: UnicodeDecodeError) -> str:
+    """The one-line reason of a file that is not text."""
+    return f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset {e.start}): is it the right file?"
+
+
+def load_params(path) -> BikebotParams:
+    path = input_file(path, "--params")
     try:
         return BikebotParams.load(path)
+    except UnicodeDecodeError as e:
+        raise CliError(f"--params: {path}: {not_utf8(e)}") from None
     except ValueError as e:
         raise CliError(f"--params: {path}: {e}") from None
 
@@ -51,13 +72,70 @@ def params_from(args) -> BikebotParams:
     return config.apply_overrides(p, getattr(args, "set", None), prefix="params")
 
 
+def workers_type(flag: str):
+    """An argparse type for a local cluster's size: an integer >= 1, capped
+    (with a note on stderr) at the CPUs of this machine, above which the
+    workers only compete for them."""
+
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number of worker processes") from None
+        if n < 1:
+            raise argparse.ArgumentTypeError(f"must be >= 1 worker process, got {text!r}")
+        cpus = os.cpu_count() or 1
+        if n > cpus:
+            print(f"note: {flag} {n} capped at {cpus}, the CPUs of this machine", file=sys.stderr)
+            n = cpus
+        return n
+
+    return parse
+
+
+def positive_int_type(flag: str, minimum: int = 1):
+    """An argparse type: an integer >= ``minimum`` (argparse names ``flag``
+    and the value when it is not)."""
+
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if n < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {text!r}")
+        return n
+
+    return parse
+
+
+def check_writable(path, option: str = "--json") -> None:
+    """Fail now, before a run that may take minutes, if ``path`` cannot be
+    written: its folder is made and the file opened for appending (and
+    removed again if it did not exist)."""
+    if path is None:
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise CliError(f"{option}: {str(path)!r} is a directory, not a file")
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a"):
+            pass
+    except OSError as e:
+        raise CliError(f"{option}: cannot write {str(path)!r}: {e.strerror}") from None
+    if not existed:
+        path.unlink()
+
+
 def add_engine_options(parser, *, workers_flag: str = "--workers", default: int = 2) -> None:
     """The sweep engine's options (bikebot_drake.sweeps): the local cluster's
     size, a running cluster's address, and --fresh."""
     parser.add_argument(
         workers_flag,
         dest="workers",
-        type=int,
+        type=workers_type(workers_flag),
         default=default,
         help=f"worker processes of the local Dask cluster (default {default})",
     )
@@ -79,8 +157,16 @@ def build_config(cls, args, *, base=None, fields: dict | None = None):
     command-line ``fields`` given (None: not given), then --params FILE,
     then --set; all of it validated at once, so that the order of the
     options does not matter."""
+    if base is None and getattr(args, "config", None):
+        path = Path(args.config)
+        if path.is_dir():
+            raise CliError(f"--config: {args.config!r} is a directory, not a file")
+        try:
+            base = config.load(cls, path)
+        except UnicodeDecodeError as e:
+            raise CliError(f"--config: {path}: {not_utf8(e)}") from None
     if base is None:
-        base = config.load(cls, args.config) if getattr(args, "config", None) else cls()
+        base = cls()
     data = {k: None if v is NULL else v for k, v in (fields or {}).items() if v is not None}
     if getattr(args, "params", None):
         data["params"] = config.to_data(load_params(args.params))
@@ -114,6 +200,17 @@ def positive(text, option, what) -> float:
     if not (math.isfinite(value) and value > 0):
         raise CliError(f"{option} must be > 0, got {text!r}")
     return value
+
+
+def check_transient(cfg, given: bool = True) -> None:
+    """Reject a run whose metrics window (after ``transient``) is empty;
+    ``given``: whether --transient was on the command line."""
+    if cfg.transient >= cfg.duration:
+        default = "" if given else " (the default; set it with --transient)"
+        raise CliError(
+            f"--transient {cfg.transient:g} s{default} must be shorter than --duration {cfg.duration:g} s: "
+            "the metrics are taken after the transient"
+        )
 
 
 def write_json(path, text: str) -> None:

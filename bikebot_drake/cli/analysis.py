@@ -13,8 +13,10 @@ from bikebot_drake.cli._common import (
     CliError,
     add_engine_options,
     add_params_options,
+    check_writable,
     params_from,
     positive,
+    positive_int_type,
     save_run_config,
     write_json,
 )
@@ -31,6 +33,7 @@ def add_params(sub):
 
 
 def params(args) -> int:
+    check_writable(args.json)
     p = params_from(args)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -50,7 +53,9 @@ def add_gains(sub):
     ga = sub.add_parser("gains", help="map of roll gains (a0, a1) that stabilise straight-line motion")
     ga.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
     ga.add_argument("--period", type=float, default=0.01, help="controller period for the sampled map, s")
-    ga.add_argument("--n", type=int, default=25, help="grid points per axis (default 25)")
+    ga.add_argument(
+        "--n", type=positive_int_type("--n", 2), default=25, help="grid points per axis, >= 2 (default 25)"
+    )
     ga.add_argument(
         "--out", default="out/figures", help="output folder (default out/figures; the docs use docs/figures)"
     )
@@ -66,6 +71,7 @@ def gains(args) -> int:
     from bikebot_drake.viz.analysis import plot_gain_map
     from bikebot_drake.viz.common import save_figure
 
+    positive(args.period, "--period", "seconds")
     p = params_from(args)
     out = Path(args.out)
     save_run_config(out / "gain_map.config.yaml", speed=args.speed, period=args.period, n=args.n, params=p)
@@ -173,10 +179,18 @@ def _linear_inputs(args):
     if args.gains:
         items = [item for item in args.gains.split(",") if item.strip()]
         names = list(config.field_types(EicGains))
-        for name, _ in config.split_sets(items):
-            if name not in names:
-                raise CliError(f"--gains: unknown gain {name!r}; gains are {names}")
-        g = config.apply_overrides(g, items)
+        for item in items:
+            name, sep, _ = item.partition("=")
+            if not sep or not name.strip():
+                raise CliError(
+                    f"--gains {args.gains!r}: expected NAME=VALUE items (a0=180,a1=25), got {item!r}"
+                )
+            if name.strip() not in names:
+                raise CliError(f"--gains: unknown gain {name.strip()!r}; gains are {names}")
+        try:
+            g = config.apply_overrides(g, items)
+        except ValueError as e:
+            raise CliError(f"--gains {args.gains!r}: {str(e).replace('--set ', '')}") from None
     if args.eps_d is not None:
         p = p.replace(eps_d=args.eps_d)
     period = None if args.period.lower() == "none" else positive(args.period, "--period", "seconds or 'none'")
@@ -186,6 +200,7 @@ def _linear_inputs(args):
 def linearize(args) -> int:
     from bikebot_drake.analysis import eigs
 
+    check_writable(args.json)
     p, g, period = _linear_inputs(args)
     if args.speed < 0:
         raise CliError(f"--speed must be >= 0 m/s, got {args.speed:g}")
@@ -203,6 +218,28 @@ def linearize(args) -> int:
         write_json(args.json, json.dumps(rec, indent=1) + "\n")
         print(f"wrote {args.json}")
     return 0
+
+
+def _stability_words(sweep, name: str, kind: str) -> str:
+    """How the loop ``name`` fares over the sweep, in words: stable above a
+    speed, at every speed it runs, neutral (a mode on the imaginary axis, so
+    never asymptotically stable), or unstable throughout."""
+    b = sweep.boundaries[name][kind]
+    if b is not None:
+        return f"{kind} stable above {b:.3f} m/s"
+    runs = [
+        (v, st, gr)
+        for v, st, gr in zip(sweep.speeds, sweep.stable[name][kind], sweep.growth[name][kind], strict=True)
+        if st is not None
+    ]  # noqa: E501
+    if not runs:
+        return f"{kind}: does not run at these speeds"
+    if all(st for _, st, _ in runs):
+        return f"{kind} stable at every swept speed from {runs[0][0]:g} m/s"
+    growth = max(gr for _, st, gr in runs if not st)
+    if growth < 1e-3:
+        return f"{kind} neutral (a mode with Re = 0, max Re {growth:.1e} 1/s): never asymptotically stable"
+    return f"{kind} unstable at every swept speed (max Re {growth:.3g} 1/s)"
 
 
 def eigs(args) -> int:
@@ -230,10 +267,7 @@ def eigs(args) -> int:
     paths = eigs_.write_sweep(sweep, out)
     fig_paths = save_figure(plot_eig_sweep(sweep), out / "eigs")
     for name, kinds in sweep.boundaries.items():
-        print(
-            f"{name:10s} "
-            + "; ".join(f"{k} stable above {'-' if b is None else f'{b:.3f} m/s'}" for k, b in kinds.items())
-        )
+        print(f"{name:10s} " + "; ".join(_stability_words(sweep, name, k) for k in kinds))
     print(f"wrote {fig_paths[0]} (also .pdf, .svg), {paths['json']}, {paths['csv']}")
     return 0
 
@@ -324,6 +358,7 @@ def roa(args) -> int:
     from bikebot_drake.analysis import roa_study
     from bikebot_drake.analysis.switching_speeds import SwitchCriteria
 
+    check_writable(args.json)
     speeds = roa_study.parse_speeds(args.speeds)
     crit = SwitchCriteria(
         margin_roll=math.radians(args.margin_deg),
@@ -364,7 +399,9 @@ def add_study(sub):
         "--out", default="out/tracking_study", help="output folder (runs are kept; rerun resumes)"
     )
     st.add_argument("--duration", type=float, default=60.0, help="s per run (default 60)")
-    st.add_argument("--seeds", type=int, default=4, help="seeded runs per condition (default 4)")
+    st.add_argument(
+        "--seeds", type=positive_int_type("--seeds"), default=4, help="seeded runs per condition (default 4)"
+    )
     add_engine_options(st)
     return st
 
@@ -447,7 +484,9 @@ def add_campaign(sub):
         "over the plant's",
     )
     ca.add_argument("--values", required=True, help="comma list, e.g. 0,0.02,0.04 (delay, s) or 0.8,1,1.2")
-    ca.add_argument("--runs", type=int, default=4, help="seeded runs per value (default 4)")
+    ca.add_argument(
+        "--runs", type=positive_int_type("--runs"), default=4, help="seeded runs per value (default 4)"
+    )
     ca.add_argument("--scenario", default="figure8", choices=SCENARIOS)
     ca.add_argument("--radius", type=float, help="m (circle, figure8)")
     ca.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
@@ -475,6 +514,12 @@ def campaign(args) -> int:
         values = [float(t) for t in args.values.split(",") if t.strip()]
     except ValueError:
         raise CliError(f"--values {args.values!r}: expected a comma list of numbers") from None
+    if not values:
+        raise CliError(f"--values {args.values!r}: no values")
+    repeated = sorted({v for v in values if values.count(v) > 1})
+    if repeated:
+        raise CliError(f"--values {args.values!r}: {repeated[0]:g} is given more than once")
+    check_writable(args.json)
     fields = dict(scenario=args.scenario, radius=args.radius, speed=args.speed, duration=args.duration,
                   sensors=args.sensors, controller=args.controller)  # fmt: skip
     base = build_config(SimulationConfig, args, fields=fields)

@@ -130,9 +130,28 @@ class TrunkTorqueSeries:
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"TrunkTorqueSeries: no such file {str(path)!r}")
-        data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
-        if data.shape[1] != 2:
-            raise ValueError(f"TrunkTorqueSeries: {path} must have 2 columns (t, tau_h), got {data.shape[1]}")
+        rows = []
+        # line 1 is the header; a cell that is not a number is named, not read as NaN
+        for line_no, line in enumerate(path.read_text().splitlines()[1:], start=2):
+            if not line.strip():
+                continue
+            cells = line.split(",")
+            if len(cells) != 2:
+                raise ValueError(
+                    f"TrunkTorqueSeries: {path} line {line_no}: expected 2 columns (t, tau_h), "
+                    f"got {len(cells)}"
+                )
+            row = []
+            for col, (name, cell) in enumerate(zip(("t_s", "tau_h_Nm"), cells, strict=True), start=1):
+                try:
+                    row.append(float(cell))
+                except ValueError:
+                    raise ValueError(
+                        f"TrunkTorqueSeries: {path} line {line_no}, column {col} ({name}): "
+                        f"{cell.strip()!r} is not a number"
+                    ) from None
+            rows.append(row)
+        data = np.array(rows, dtype=float).reshape(-1, 2)
         return cls(data[:, 0], data[:, 1], max_gap)
 
     def save_csv(self, path) -> None:
