@@ -63,6 +63,8 @@ BAD = [
     (["campaign", "--fault", "delay", "--values", "0", "--runs", "0"], r"argument --runs: must be >= 1"),
     (["campaign", "--fault", "delay", "--values", "0", "--json", "/proc/x.json"], r"--json: cannot write"),
     (["params", "--params", "DIR"], r"--params: '.*' is a directory"),
+    (["campaign", "--fault", "delay", "--values", "0", "--duration", "5"],
+     r"--transient 10 s \(the default; set it with --set transient=S\) must be shorter than --duration 5 s"),
 ]  # fmt: skip
 
 

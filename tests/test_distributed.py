@@ -241,7 +241,7 @@ def test_a_campaign_on_the_cluster_reports_success_rates_and_resumes(cluster, tm
         (["--fault", "delay", "--values", "0", "--runs", "0"], "--runs"),
         (["--fault", "noise", "--values", "3", "--sensors", "ideal"], "--sensors paper"),
         (["--fault", "steer_rate_limit", "--values", "1.5"], "steer_rate_scale"),
-        (["--fault", "delay", "--values", "0", "--workers", "0"], "--workers must be"),
+        (["--fault", "delay", "--values", "0", "--workers", "0"], "--workers: must be >= 1"),
     ],
 )
 def test_campaign_bad_input_exits_2_with_one_line(args, match, tmp_path, capsys):

@@ -29,7 +29,8 @@ COMMANDS = {
     "roa": ["roa", "--speeds", "2.0", "--grid", "3", "--horizon", "0.5", "--check", "0",
             "--scheduler", "in-process"],
     "compare": ["compare", "--duration", "1", "--scheduler", "in-process"],
-    "campaign": ["campaign", "--fault", "delay", "--values", "0,0.02", "--runs", "1", "--duration", "1",
+    "campaign": ["campaign", "--fault", "delay", "--values", "0,0.02", "--runs", "1", "--duration", "1.5",
+                 "--set", "transient=0.5",
                  "--scenario", "line", "--scheduler", "in-process"],
 }  # fmt: skip
 

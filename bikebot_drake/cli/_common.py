@@ -202,11 +202,11 @@ def positive(text, option, what) -> float:
     return value
 
 
-def check_transient(cfg, given: bool = True) -> None:
+def check_transient(cfg, given: bool = True, option: str = "--transient") -> None:
     """Reject a run whose metrics window (after ``transient``) is empty;
-    ``given``: whether --transient was on the command line."""
+    ``given``: whether ``option`` was on the command line."""
     if cfg.transient >= cfg.duration:
-        default = "" if given else " (the default; set it with --transient)"
+        default = "" if given else f" (the default; set it with {option})"
         raise CliError(
             f"--transient {cfg.transient:g} s{default} must be shorter than --duration {cfg.duration:g} s: "
             "the metrics are taken after the transient"

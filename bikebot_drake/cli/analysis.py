@@ -13,6 +13,7 @@ from bikebot_drake.cli._common import (
     CliError,
     add_engine_options,
     add_params_options,
+    check_transient,
     check_writable,
     params_from,
     positive,
@@ -523,6 +524,8 @@ def campaign(args) -> int:
     fields = dict(scenario=args.scenario, radius=args.radius, speed=args.speed, duration=args.duration,
                   sensors=args.sensors, controller=args.controller)  # fmt: skip
     base = build_config(SimulationConfig, args, fields=fields)
+    set_keys = {item.partition("=")[0].strip() for item in args.set or []}
+    check_transient(base, given=bool(set_keys & {"transient"}), option="--set transient=S")
     out = Path(args.out)
     save_run_config(out / "config.yaml", fault=args.fault, values=values, runs=args.runs, base=base)
     s = cp.run_campaign(

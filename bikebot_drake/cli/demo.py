@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
@@ -51,9 +52,16 @@ def demo(args) -> int:
         f"Table 1: {p.I_z * p.omega_s:.2f}; the 2 deg orbit needs {need:.2f})"
     )
     switching_cfg = SimulationConfig(scenario="switching", speed=2.0, params=p.replace(omega_s=omega_s))
-    run_simulation(switching_cfg, out / "switching")
+    run_simulation(switching_cfg, out / "switching", progress="switching")
     switching = Result.load(out / "switching")
-    html = write_html(switching, out / "switching" / "run.html")
+    # Meshcat logs the address of its server, which stops when the demo ends: not worth a line
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)
+    try:
+        html = write_html(switching, out / "switching" / "run.html")
+    finally:
+        drake_log.setLevel(level)
     print(f"wrote {html} (3D animation, opens offline)")
     print('== 3. the "8" under C-bar (Fig. 6)')
     eight_cfg = SimulationConfig(
@@ -64,18 +72,22 @@ def demo(args) -> int:
         controller="Cbar",
         sensors="paper",
     )
-    run_simulation(eight_cfg, out / "figure8_cbar")
+    run_simulation(eight_cfg, out / "figure8_cbar", progress='"8"')
     eight = Result.load(out / "figure8_cbar")
     print("== 4. diagrams")
     diagram_paths = [path for name in CONFIGS for path in render(name, out / "diagrams")]
     files = {
         "open-loop fall": out / "open_loop_fall.png",
         "switching figure (Fig. 11)": out / "switching" / "gyro.png",
+        "switching tracking figure": out / "switching" / "tracking.png",
         "switching animation": html,
         "switching series and metrics": out / "switching" / "result.json",
         "switching config": out / "switching" / "config.yaml",
         '"8" under C-bar (Fig. 6)': out / "figure8_cbar" / "tracking.png",
+        '"8" gyro figure (C-bar)': out / "figure8_cbar" / "gyro.png",
         '"8" series and metrics': out / "figure8_cbar" / "result.json",
+        '"8" config': out / "figure8_cbar" / "config.yaml",
+        "open-loop series, metrics, config": out / "open_loop_fall.json",
         **{f"diagram {path.stem} ({path.suffix[1:]})": path for path in diagram_paths},
     }
     sm, em = switching.metrics, eight.metrics

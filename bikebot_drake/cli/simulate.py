@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 from bikebot_drake.cli._common import (
     CliError,
     add_params_options,
     build_config,
+    check_transient,
+    check_writable,
+    input_file,
+    not_utf8,
     period_arg,
     save_run_config,
     write_json,
@@ -67,6 +72,7 @@ def run_open_loop(config, out, json_path=None) -> int:
 def open_loop(args) -> int:
     from bikebot_drake.scenarios.open_loop import OpenLoopConfig
 
+    check_writable(args.json)
     fields = {
         "roll0": _deg(args.roll0_deg),
         "speed0": args.speed,
@@ -147,7 +153,9 @@ def simulation_config(args):
         "transient": args.transient,
         "roll0": _deg(args.roll0_deg),
     }
-    return build_config(SimulationConfig, args, fields=fields)
+    cfg = build_config(SimulationConfig, args, fields=fields)
+    check_transient(cfg, given=args.transient is not None)
+    return cfg
 
 
 def rider_config(args):
@@ -176,20 +184,62 @@ def rider_config(args):
         "period": period_arg(args.period),
         "transient": args.transient,
     }
-    return build_config(RiderConfig, args, base=base, fields=fields)
+    cfg = build_config(RiderConfig, args, base=base, fields=fields)
+    check_transient(cfg, given=args.transient is not None)
+    if cfg.trunk == "replay" and cfg.series_csv:
+        trunk_series(cfg.series_csv)  # a bad file is named now, before the riderless run
+    return cfg
 
 
-def run_simulation(config, out, json_path=None) -> int:
+def trunk_series(path):
+    """The trunk torque series of --trunk-series, a bad file a CliError naming it."""
+    from bikebot_drake.rider.trunk import TrunkTorqueSeries
+
+    path = input_file(path, "--trunk-series")
+    try:
+        return TrunkTorqueSeries.load_csv(path)
+    except UnicodeDecodeError as e:
+        raise CliError(f"--trunk-series: {path}: {not_utf8(e)}") from None
+    except ValueError as e:
+        why = str(e).removeprefix("TrunkTorqueSeries: ")
+        raise CliError(f"--trunk-series: {why if str(path) in why else f'{path}: {why}'}") from None
+
+
+def _progress_bar(config, desc: str):
+    """A tqdm bar over the simulated seconds of ``config``'s run, and the
+    callback that moves it (run's ``progress``)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(config.run_duration, 3), desc=desc, unit="sim s", leave=False,
+               bar_format="{desc}: {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]")  # fmt: skip
+
+    def update(t):
+        if t - bar.n >= 1.0 or t >= bar.total:
+            bar.update(t - bar.n)
+
+    return bar, update
+
+
+def run_simulation(config, out, json_path=None, *, progress: str | None = None) -> int:
     """Simulate ``config``, write config.yaml, the series, the metrics and
-    the figures to ``out``, print the summary; 0 if the run completed."""
+    the figures to ``out``, print the summary; 0 if the run completed.
+    ``progress``: a label, to show a progress bar on stderr during the run."""
     from bikebot_drake.loop.run import run
     from bikebot_drake.viz.common import save_figure
     from bikebot_drake.viz.gyro import plot_gyro_run
     from bikebot_drake.viz.tracking import plot_tracking
 
     out = Path(out)
+    check_writable(json_path)
     save_run_config(out / "config.yaml", config)
-    result = run(config=config)
+    with warnings.catch_warnings(record=True) as caught:  # the config's own warnings, printed below
+        warnings.simplefilter("always")
+        if progress is None:
+            result = run(config=config)
+        else:
+            bar, update = _progress_bar(config, progress)
+            with bar:
+                result = run(config=config, progress=update)
     paths = result.save(out)
     fig_paths = save_figure(plot_tracking(result), out / "tracking")
     if config.uses_gyro:
@@ -199,11 +249,12 @@ def run_simulation(config, out, json_path=None) -> int:
     m = result.metrics
     curved = config.scenario in ("circle", "figure8", "figure8-smooth")
     shape = f"{config.scenario} R={config.radius:g} m" if curved else config.scenario
+    standstill = config.scenario == "stationary"  # no speed, no path: the bike stays where it is
     print(
-        f"{shape} v={config.speed:g} m/s: {m['end_cause']} "
+        f"{shape}{'' if standstill else f' v={config.speed:g} m/s'}: {m['end_cause']} "
         f"at t = {m['sim_time_s']:.2f} s (real-time factor {m['real_time_factor']:.1f})"
     )
-    if m["position_error_mean_m"] is not None:
+    if m["position_error_mean_m"] is not None and not standstill:
         print(
             f"after {config.transient:g} s: position error mean {m['position_error_mean_m']:.4f} m, "
             f"std {m['position_error_std_m']:.4f} m, max {m['position_error_max_m']:.4f} m; "
@@ -225,6 +276,10 @@ def run_simulation(config, out, json_path=None) -> int:
         )
         for problem in m["orbit_problems"]:
             print(f"note: {problem}")
+    for w in caught:  # once each, and not those already printed as notes
+        text = str(w.message)
+        if not any(problem in text for problem in m.get("orbit_problems") or []):
+            print(f"note: {text}")
     print(f"wrote {fig_paths[0]} (also .pdf, .svg), {paths['series']}, {paths['json']}")
     return 0 if m["completed"] else 1
 
@@ -235,6 +290,7 @@ def run_rider(config, out, json_path=None, *, compare: bool = True) -> int:
     from bikebot_drake.rider.scenarios import run_rider_scenario
 
     out = Path(out)
+    check_writable(json_path)
     save_run_config(out / "config.yaml", config)
     res = run_rider_scenario(config, out, compare=compare)
     if json_path:

@@ -86,10 +86,11 @@ class Result:
         return cls(config, t, series, names, data["metrics"])
 
 
-def run(*, config, faults=None) -> Result:
+def run(*, config, faults=None, progress=None) -> Result:
     """Run the scenario of ``config`` (SimulationConfig, RiderConfig or
     OpenLoopConfig) for its duration and return the :class:`Result`;
-    ``faults``: :class:`bikebot_drake.loop.faults.Faults` of the diagram.
+    ``faults``: :class:`bikebot_drake.loop.faults.Faults` of the diagram;
+    ``progress``: called with the simulated time (s) after every step.
 
     Integrator: ``config.integrator`` (an IntegratorConfig) through Drake's
     ApplySimulatorConfig, its maximum step the controller period.
@@ -107,6 +108,8 @@ def run(*, config, faults=None) -> Result:
     outcome = {"cause": "duration reached"}
 
     def monitor(root_context):
+        if progress is not None:
+            progress(root_context.get_time())
         x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
         if not np.all(np.isfinite(x)):
             outcome["cause"] = "non-finite state"

@@ -38,6 +38,9 @@ def plot_campaign(summary: dict):
         ax_e.plot(v[none], np.zeros(none.sum()), "x", color="0.4", clip_on=False, label="no survivor")
         legend_below(ax_e, ncol=1)
     ax_e.grid(alpha=0.3)
+    if len(v) <= 8:  # the values themselves as ticks, short (0.02, not 0.0200), so they cannot collide
+        for a in (ax, ax_e):
+            a.set_xticks(v, [f"{x:g}" for x in v])
     sc = summary["scenario"]
     shape = sc["scenario"] if sc["radius_m"] is None else f"{sc['scenario']} R = {sc['radius_m']:g} m"
     n = max(r["runs"] for r in rows)

@@ -116,7 +116,8 @@ def plot_compare(c_result, cbar_result, title: str | None = None):
         c_result.t, np.degrees(c_result.get("roll_e")), "k--", lw=0.8, label=r"C: BEM $\varphi_b^e$"
     )
     for ax in axs.ravel():
-        ax.axvline(cfg.transient, color="k", lw=0.6, ls=":", label=f"transient ({cfg.transient:g} s)")
+        if cfg.transient < c_result.t[-1]:  # a mark past the run's end would only stretch the axis
+            ax.axvline(cfg.transient, color="k", lw=0.6, ls=":", label=f"transient ({cfg.transient:g} s)")
         ax.grid(alpha=0.3)
     axs[0, 0].set_ylabel(r"position error $\|e_p\|$ (m)")
     axs[0, 0].set_title("Tracking error")
