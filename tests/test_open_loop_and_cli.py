@@ -65,6 +65,8 @@ def test_demo_writes_every_file_it_lists(tmp_path, capsys):
     listed = text.split("== summary", 1)[1].splitlines()[3:]
     paths = [line.split()[-1] for line in listed if line.startswith("  ")]
     assert len(paths) >= 8 and all(Path(path).is_file() and Path(path).stat().st_size > 0 for path in paths)
+    unlisted = {str(p) for p in tmp_path.rglob("*.png")} - set(paths)
+    assert not unlisted, f"the demo wrote figures it does not list: {sorted(unlisted)}"
     switching = json.loads((tmp_path / "switching" / "result.json").read_text())["metrics"]
     assert [s["to"] for s in switching["switches"]] == ["moving", "transition", "stationary"]
     assert not switching["fell"]

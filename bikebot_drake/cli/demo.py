@@ -87,7 +87,7 @@ def demo(args) -> int:
         '"8" gyro figure (C-bar)': out / "figure8_cbar" / "gyro.png",
         '"8" series and metrics': out / "figure8_cbar" / "result.json",
         '"8" config': out / "figure8_cbar" / "config.yaml",
-        "open-loop series, metrics, config": out / "open_loop_fall.json",
+        "open-loop series and metrics": out / "open_loop_fall.json",
         **{f"diagram {path.stem} ({path.suffix[1:]})": path for path in diagram_paths},
     }
     sm, em = switching.metrics, eight.metrics

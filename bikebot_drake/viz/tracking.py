@@ -92,8 +92,10 @@ def plot_tracking(result, title: str | None = None):
     ax.set_ylabel(r"steering rate $\dot\phi$ (deg/s)")
     ax.set_title("Steering rate")
     if title is None:
+        curved = cfg.scenario in ("circle", "figure8", "figure8-smooth")  # the others have no radius
+        shape = f"{cfg.scenario}, R = {cfg.radius:g} m" if curved else cfg.scenario
         title = (
-            f"{cfg.scenario}, R = {cfg.radius:g} m, v = {cfg.speed:g} m/s, controller {cfg.controller}, "
+            f"{shape}, v = {cfg.speed:g} m/s, controller {cfg.controller}, "
             f"{cfg.sensors} sensors, seed {cfg.seed} — {m.get('end_cause')}"
         )
     return finish_grid(fig, axs, title)
