@@ -5,6 +5,7 @@ pendulum, the sampled-data loop against a nonlinear one-step map, and the
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -335,6 +336,12 @@ def test_linearization_record_of_the_standstill():
 def test_eigs_cli_writes_figure_json_csv_and_the_stability_boundary(tmp_path, capsys):
     out = tmp_path / "eigs"
     assert main(["eigs", "--speeds", "0.5:0.7:0.1", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    # the stability in words, never "stable above -" (issue 15)
+    assert "above -" not in text
+    assert re.search(r"^open .*continuous unstable at every swept speed", text, re.M), text
+    assert re.search(r"^gyro .*continuous neutral .*never asymptotically stable", text, re.M), text
+    assert re.search(r"^C .*continuous stable above 0\.6\d\d m/s", text, re.M), text
     for name in ("eigs.png", "eigs.pdf", "eigs.svg", "eigs.csv", "eigs.json"):
         assert (out / name).is_file()
     rec = json.loads((out / "eigs.json").read_text())
@@ -351,8 +358,10 @@ def test_eigs_cli_writes_figure_json_csv_and_the_stability_boundary(tmp_path, ca
 
 
 def test_sweep_skips_steering_loops_below_v_min():
-    sw = eig_sweep([0.3, 1.0], P, period=0.01, loops=(("C", "C", None),))
+    calls = []
+    sw = eig_sweep([0.3, 1.0], P, period=0.01, loops=(("C", "C", None),), progress=lambda: calls.append(1))
     assert sw.eigenvalues["C"]["continuous"][0] is None and sw.stable["C"]["sampled"][1] is True
+    assert len(calls) == 2 * 2  # the skipped speed counts too: a progress bar ends full
 
 
 @pytest.mark.parametrize(

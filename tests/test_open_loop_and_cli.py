@@ -97,7 +97,7 @@ def test_set_and_params_file_reach_the_run(tmp_path):
         (["simulate", "--set", "a1=0"], "EicGains.a1 must be a finite number > 0"),
         (["simulate", "--period", "fast"], "--period: 'fast' is neither a number"),
         (["simulate", "--radius", "1", "--scenario", "circle"], "needs a steering angle"),
-        (["study", "--seeds", "0"], "--seeds and --workers must be >= 1"),
+        (["study", "--seeds", "0"], "argument --seeds: must be >= 1, got '0'"),
     ],
 )
 def test_bad_options_exit_2_with_one_line(argv, message, tmp_path):

@@ -413,8 +413,6 @@ def study(args) -> int:
     from bikebot_drake.viz.common import save_figure
     from bikebot_drake.viz.tracking import plot_study
 
-    if args.seeds < 1 or args.workers < 1:
-        raise CliError("--seeds and --workers must be >= 1")
     out = Path(args.out)
     configs = ts.study_configs(duration=args.duration, seeds=args.seeds)
     save_run_config(
