@@ -104,3 +104,13 @@ def test_jobs_beyond_the_cpus_are_capped_with_a_note(capsys):
     args = parser().parse_args(["roa", "--jobs", "1000"])
     assert args.workers == (os.cpu_count() or 1) < 1000
     assert f"note: --jobs 1000 capped at {args.workers}" in capsys.readouterr().err
+
+
+def test_a_stationary_run_prints_no_speed_or_position_error_and_its_orbit_warning_once(tmp_path, capsys):
+    # Table 1's flywheel cannot hold the 2 deg orbit: the config warns about it
+    argv = ["simulate", "--scenario", "stationary", "--duration", "0.5", "--transient", "0"]
+    main([*argv, "--out", str(tmp_path)])
+    cap = capsys.readouterr()
+    assert cap.out.startswith("stationary: "), cap.out
+    assert "v=" not in cap.out and "position error" not in cap.out
+    assert cap.out.count("beyond what this flywheel") == 1 and "Warning" not in cap.err, (cap.out, cap.err)
