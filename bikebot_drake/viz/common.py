@@ -87,15 +87,6 @@ def break_where(mask, *series):
     return tuple(np.where(mask, np.asarray(s, dtype=float), np.nan) for s in series)
 
 
-def break_at_jumps(x, y, max_step):
-    """``(x, y)`` with NaN inserted between consecutive samples whose ``y``
-    differs by more than ``max_step`` (a wrap or a switch), so that no
-    straight segment joins them."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    cut = np.flatnonzero(np.abs(np.diff(y)) > max_step) + 1
-    return np.insert(x, cut, np.nan), np.insert(y, cut, np.nan)
-
-
 def finish_grid(fig, axs, title: str):
     """Grid every panel of ``axs``, put ``title`` above them and lay the
     figure out; returns ``fig``."""
