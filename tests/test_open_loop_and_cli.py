@@ -65,6 +65,8 @@ def test_demo_writes_every_file_it_lists(tmp_path, capsys):
     listed = text.split("== summary", 1)[1].splitlines()[3:]
     paths = [line.split()[-1] for line in listed if line.startswith("  ")]
     assert len(paths) >= 8 and all(Path(path).is_file() and Path(path).stat().st_size > 0 for path in paths)
+    unlisted = {str(p) for p in tmp_path.rglob("*.png")} - set(paths)
+    assert not unlisted, f"the demo wrote figures it does not list: {sorted(unlisted)}"
     switching = json.loads((tmp_path / "switching" / "result.json").read_text())["metrics"]
     assert [s["to"] for s in switching["switches"]] == ["moving", "transition", "stationary"]
     assert not switching["fell"]
@@ -95,7 +97,7 @@ def test_set_and_params_file_reach_the_run(tmp_path):
         (["simulate", "--set", "a1=0"], "EicGains.a1 must be a finite number > 0"),
         (["simulate", "--period", "fast"], "--period: 'fast' is neither a number"),
         (["simulate", "--radius", "1", "--scenario", "circle"], "needs a steering angle"),
-        (["study", "--seeds", "0"], "--seeds and --workers must be >= 1"),
+        (["study", "--seeds", "0"], "argument --seeds: must be >= 1, got '0'"),
     ],
 )
 def test_bad_options_exit_2_with_one_line(argv, message, tmp_path):

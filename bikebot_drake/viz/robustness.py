@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bikebot_drake.scenarios.campaign import FAULT_VALUES
+from bikebot_drake.viz.common import legend_below
 
 
 def plot_campaign(summary: dict):
@@ -35,8 +36,11 @@ def plot_campaign(summary: dict):
     none = np.isnan(err)
     if none.any():  # the values where no run survived, marked on the axis
         ax_e.plot(v[none], np.zeros(none.sum()), "x", color="0.4", clip_on=False, label="no survivor")
-        ax_e.legend(fontsize=8, loc="best")
+        legend_below(ax_e, ncol=1)
     ax_e.grid(alpha=0.3)
+    if len(v) <= 8:  # the values themselves as ticks, short (0.02, not 0.0200), so they cannot collide
+        for a in (ax, ax_e):
+            a.set_xticks(v, [f"{x:g}" for x in v])
     sc = summary["scenario"]
     shape = sc["scenario"] if sc["radius_m"] is None else f"{sc['scenario']} R = {sc['radius_m']:g} m"
     n = max(r["runs"] for r in rows)
