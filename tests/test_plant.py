@@ -144,7 +144,13 @@ def test_no_nan_at_standstill_for_any_steering_and_pivot():
         assert np.all(np.isfinite(_derivatives(plant, x[:, j], u[:, j])))
 
 
-def test_pivot_and_steer_stops_cut_the_rate_and_say_so():
+@pytest.mark.parametrize("backend", ["off", "auto"])
+def test_pivot_and_steer_stops_cut_the_rate_and_say_so(backend, monkeypatch):
+    # "off" runs the equation functions themselves (equal to the bit); the
+    # compiled path runs them traced and compiled (equal to rounding).
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    exact = backend == "off"
+    same = (lambda a, b: a == b) if exact else (lambda a, b: a == pytest.approx(b, rel=1e-13))
     plant = BikebotPlant(P)
     context = plant.CreateDefaultContext()
     x = np.zeros(9)
@@ -155,8 +161,10 @@ def test_pivot_and_steer_stops_cut_the_rate_and_say_so():
     xdot = plant.EvalTimeDerivatives(context).CopyToVector()
     assert xdot[8] == 0.0 and xdot[5] == 0.0
     # The cut rates, not the commanded ones, enter Eq. (12).
-    assert xdot[7] == eq.roll_accel(P, 0.0, 0.0, x[5], 0.0, 0.0, 0.0, x[8], 0.0)
-    assert xdot[7] != eq.roll_accel(P, 0.0, 0.0, x[5], -1.0, 0.0, 0.0, x[8], 2.0)
+    assert same(xdot[7], eq.roll_accel(P, 0.0, 0.0, x[5], 0.0, 0.0, 0.0, x[8], 0.0))
+    # At pivot = 90 deg the uncut rates change Eq. (12) by about 1e-17 only:
+    # visible to the bit, not through the rounding of the compiled path.
+    assert not exact or xdot[7] != eq.roll_accel(P, 0.0, 0.0, x[5], -1.0, 0.0, 0.0, x[8], 2.0)
     sig = eq.signals(P, x, np.array([0.0, -1.0, 2.0]))
     assert sig["pivot_rate_applied"] == 0.0 and sig["steer_rate_applied"] == 0.0
     derived = dict(zip(DERIVED_NAMES, plant.GetOutputPort("derived").Eval(context), strict=True))

@@ -80,6 +80,7 @@ class RiderlessModel(Model):
     inputs = {"actuation": ACTUATION_NAMES}
     input_units = {"actuation": ACTUATION_UNITS}
     derived_names, derived_units = DERIVED_NAMES, DERIVED_UNITS
+    compiles = True
 
     def dynamics(self, x, inputs):
         return eq.plant_dynamics(self.params, x, inputs["actuation"])

@@ -21,6 +21,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from bikebot_drake import _compile
 from bikebot_drake._math import errstate_for
 from bikebot_drake.params import BikebotParams
 
@@ -62,6 +63,10 @@ class Model:
     roll_name = "roll"
     #: Name used in messages (the Drake class that wraps the model).
     system_name = "plant"
+    #: True when :meth:`dynamics` depends on nothing but its arguments and
+    #: ``self.params``: the float path of :class:`PlantSystem_` then runs
+    #: :meth:`compiled_dynamics`, the same method traced and compiled.
+    compiles: bool = False
 
     def __init__(self, params: BikebotParams | None = None):
         params = BikebotParams() if params is None else params
@@ -82,6 +87,18 @@ class Model:
         """The "derived" output, first axis :attr:`derived_names`."""
         raise NotImplementedError
 
+    def compiled_dynamics(self):
+        """(f, parameter values) with ``f(x, *inputs, parameter values)``
+        the tuple (finite, *x') of :meth:`dynamics` on floats, compiled
+        (:mod:`bikebot_drake._compile`); None when the model does not compile
+        or BIKEBOT_COMPILE=off; ``finite`` is 1.0 when x and the inputs
+        are all finite. One compilation per model class and backend: the
+        parameters are arguments, not constants."""
+        if not (self.compiles and _compile.enabled()):
+            return None
+        fn, names = _compiled_dynamics(type(self), _compile.backend(), self.params)
+        return fn, _compile.record_values(self.params, names)
+
     def measured(self, x):
         """What a full-state controller measures (the state itself)."""
         return x
@@ -99,6 +116,30 @@ class Model:
                 f"input {port}: " + ", ".join(f"{n} [{u}]" for n, u in zip(names, units, strict=True))
             )
         return "\n".join(rows)
+
+
+_COMPILED: dict = {}
+
+
+def _compiled_dynamics(model_type: type, backend: str, params):
+    key = (model_type, backend)
+    if key not in _COMPILED:
+        P, p_vars, names = _compile.symbolic_record(params, "p")
+        tracer = object.__new__(model_type)  # a model whose params are Variables
+        tracer.params = P
+        x, x_vars = _compile.symbolic_vector("x", len(model_type.state_names))
+        inputs, groups = {}, [x_vars]
+        for port, entries in model_type.inputs.items():
+            inputs[port], v = _compile.symbolic_vector(port, len(entries))
+            groups.append(v)
+        with errstate_for(_compile.Expression):
+            xdot = tracer.dynamics(x, inputs)
+        checked = range(len(groups))  # the state and the inputs
+        fn = _compile.compile_expressions(
+            f"{model_type.__name__}_dynamics", [*groups, p_vars], list(xdot), checked
+        )
+        _COMPILED[key] = fn, names
+    return _COMPILED[key]
 
 
 @TemplateSystem.define("PlantSystem_")
@@ -127,6 +168,7 @@ def PlantSystem_(T):
             if x0.shape != (n,) or not np.all(np.isfinite(x0)):
                 raise ValueError(f"{model.system_name}.initial_state must be {n} finite numbers, got {x0!r}")
             self.model, self.params, self.initial_state = model, model.params, x0
+            self._fast = None  # (compiled dynamics, parameter values), on the first float call
             index = self.DeclareContinuousState(BasicVector_[T](x0))
             self._in = [self.DeclareVectorInputPort(n, len(v)) for n, v in model.inputs.items()]
             self.DeclareStateOutputPort("state", index)
@@ -143,16 +185,33 @@ def PlantSystem_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            inputs = {port.get_name(): port.Eval(context) for port in self._in}
             if T is float:
-                values = np.concatenate([x, *inputs.values()])
+                inputs = [port.Eval(context) for port in self._in]
+                if self._fast is None:
+                    self._fast = self.model.compiled_dynamics() or False
+                if self._fast:
+                    fn, p = self._fast
+                    try:
+                        out = fn(x, *inputs, p)
+                    except _compile.CompiledDomainError:
+                        out = None  # the generic path below gives numpy's inf/NaN instead
+                    if out is not None and out[0] == 1.0:
+                        derivatives.SetFromVector(out[1:])
+                        return
+                values = np.concatenate([x, *inputs])
                 if not np.all(np.isfinite(values)):
-                    names = list(self.model.state_names) + [n for v in self.model.inputs.values() for n in v]
-                    bad = [n for n, v in zip(names, values, strict=True) if not np.isfinite(v)]
-                    raise NonFiniteError(context.get_time(), bad, self.model.system_name)
+                    self._raise_non_finite(context, values)
+                inputs = dict(zip(self.model.inputs, inputs, strict=True))
+            else:
+                inputs = {port.get_name(): port.Eval(context) for port in self._in}
             with errstate_for(T):
                 xdot = self.model.dynamics(x, inputs)
             derivatives.get_mutable_vector().SetFromVector(xdot)
+
+        def _raise_non_finite(self, context, values):
+            names = list(self.model.state_names) + [n for v in self.model.inputs.values() for n in v]
+            bad = [n for n, v in zip(names, values, strict=True) if not np.isfinite(v)]
+            raise NonFiniteError(context.get_time(), bad, self.model.system_name)
 
         def _calc_derived(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
