@@ -1,14 +1,16 @@
 """A compiled float path for the single-source equations (issue 12).
 
-Nothing here restates an equation. :func:`trace` runs one of the generic
-functions (the same source the float, batch, AutoDiffXd and Expression
-paths run) on pydrake ``symbolic.Variable`` inputs, parameters included, and
-:func:`compile_expressions` turns the resulting Expressions into the source
-of one scalar function: one line per distinct subexpression (common
-subexpressions are shared), ``math`` functions, ``if_then_else`` as a
-conditional expression. That source is then compiled by numba when numba is
-importable, or executed as plain Python, which is still several times faster
-than numpy on scalars.
+Nothing here restates an equation. A generic function (the same source the
+float, batch, AutoDiffXd and Expression paths run) is run once on
+:class:`Traced` inputs, parameters included: a scalar type that records each
+operation on a :class:`Tape`, once per distinct operation (common
+subexpressions are shared by construction, which pydrake's Expression, with
+no hash or identity visible from Python, cannot give an emitter without
+walking every shared subtree again). :func:`compile_traced` turns the tape
+into the source of one scalar function: one line per operation the outputs
+need, ``math`` functions, ``where`` as a conditional expression. That
+source is then compiled by numba when numba is importable, or executed as
+plain Python, which is still several times faster than numpy on scalars.
 
 The backend is chosen by the environment variable ``BIKEBOT_COMPILE``:
 
@@ -27,12 +29,15 @@ them itself.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import importlib.util
 import math
 import os
+import sys
 import types
+from pathlib import Path
 
 import numpy as np
-from pydrake.symbolic import Expression, ExpressionKind, Formula, FormulaKind, Variable
 
 BACKENDS = ("auto", "python", "off")
 
@@ -64,19 +69,187 @@ def enabled() -> bool:
 
 
 # ---------------------------------------------------------------------------
-# Tracing: the generic functions on symbolic Variables
+# Tracing: the generic functions on a recording scalar type
 # ---------------------------------------------------------------------------
 
 
-def symbolic_record(record, prefix: str):
-    """(namespace, variables, field names): a stand-in for a frozen dataclass
-    of floats (BikebotParams, EicGains) whose fields are symbolic Variables,
-    so parameters stay arguments of the compiled function instead of
-    constants baked into it."""
+class Tape:
+    """The operations of one trace, in order (so topologically sorted), each
+    recorded once: an operation on the same operands returns the earlier
+    node (common subexpressions are shared by construction)."""
+
+    def __init__(self):
+        self.nodes: list[tuple] = []  # (op, *operands): node indices ("input", "const": data)
+        self.memo: dict[tuple, int] = {}
+
+    def node(self, op: str, *args) -> Traced:
+        key = (op, *args)
+        i = self.memo.get(key)
+        if i is None:
+            i = self.memo[key] = len(self.nodes)
+            self.nodes.append(key)
+        return Traced(self, i)
+
+    def inputs(self, prefix: str, n: int) -> np.ndarray:
+        """An object array of n input nodes (one argument of the compiled
+        function, read entry by entry)."""
+        return np.array([self.node("input", prefix, i) for i in range(n)], dtype=object)
+
+
+def _operand(tape: Tape, x):
+    """The node index of x (a constant becomes a "const" node, keyed by its
+    repr so that 2 and 2.0 are one node and 0.0 and -0.0 are two), or None
+    for an operand a traced value does not combine with (a Jet: it then
+    handles the operation)."""
+    if isinstance(x, Traced):
+        return x.i
+    if isinstance(x, (bool, int, float, np.bool_, np.integer, np.floating)):
+        return tape.node("const", repr(float(x))).i
+    return None
+
+
+class Traced:
+    """A scalar whose operations are recorded on a :class:`Tape`.
+
+    It behaves as floats do under arithmetic, comparisons and the numpy
+    functions the equations use (through the methods numpy's object loops
+    call: ``sin``, ``arctan2``, ...), alone or inside object arrays, so the
+    generic functions run on it unchanged; a comparison is a traced
+    condition, used by :func:`bikebot_drake._math.where`, and has no truth
+    value (a Python branch on a value cannot be traced, and says so).
+    """
+
+    __slots__ = ("tape", "i")
+    traced = True  # read by bikebot_drake._math.where
+
+    def __init__(self, tape: Tape, i: int):
+        self.tape, self.i = tape, i
+
+    def _op(self, op, *others, reverse=False):
+        args = [_operand(self.tape, o) for o in others]
+        if any(a is None for a in args):
+            return NotImplemented
+        operands = [*args, self.i] if reverse else [self.i, *args]
+        return self.tape.node(op, *operands)
+
+    def select(self, a, b):
+        """``a if self else b``, recorded (self a traced condition)."""
+        return self.tape.node("where", self.i, _operand(self.tape, a), _operand(self.tape, b))
+
+    def __add__(self, o):
+        if isinstance(o, (int, float)) and o == 0:
+            return self
+        return self._op("+", o)
+
+    def __radd__(self, o):
+        if isinstance(o, (int, float)) and o == 0:
+            return self
+        return self._op("+", o, reverse=True)
+
+    def __sub__(self, o):
+        return self._op("-", o)
+
+    def __rsub__(self, o):
+        return self._op("-", o, reverse=True)
+
+    def __mul__(self, o):
+        if isinstance(o, (int, float, np.floating)) and o == 1:
+            return self
+        return self._op("*", o)
+
+    def __rmul__(self, o):
+        if isinstance(o, (int, float, np.floating)) and o == 1:
+            return self
+        return self._op("*", o, reverse=True)
+
+    def __truediv__(self, o):
+        return self._op("/", o)
+
+    def __rtruediv__(self, o):
+        return self._op("/", o, reverse=True)
+
+    def __pow__(self, o):
+        return self._op("**", o)
+
+    def __rpow__(self, o):
+        return self._op("**", o, reverse=True)
+
+    def __neg__(self):
+        return self.tape.node("neg", self.i)
+
+    def __pos__(self):
+        return self
+
+    def __abs__(self):
+        return self.tape.node("abs", self.i)
+
+    def __gt__(self, o):
+        return self._op(">", o)
+
+    def __ge__(self, o):
+        return self._op(">=", o)
+
+    def __lt__(self, o):
+        return self._op("<", o)
+
+    def __le__(self, o):
+        return self._op("<=", o)
+
+    def __eq__(self, o):
+        return self._op("==", o)
+
+    def __ne__(self, o):
+        return self._op("!=", o)
+
+    __hash__ = None
+
+    def __bool__(self):
+        raise TypeError("a traced value has no truth value: branch with bikebot_drake._math.where")
+
+    def __float__(self):
+        raise TypeError("a traced value has no float value")
+
+    def sin(self):
+        return self.tape.node("sin", self.i)
+
+    def cos(self):
+        return self.tape.node("cos", self.i)
+
+    def tan(self):
+        return self.tape.node("tan", self.i)
+
+    def arctan(self):
+        return self.tape.node("atan", self.i)
+
+    def arcsin(self):
+        return self.tape.node("asin", self.i)
+
+    def arccos(self):
+        return self.tape.node("acos", self.i)
+
+    def sqrt(self):
+        return self.tape.node("sqrt", self.i)
+
+    def exp(self):
+        return self.tape.node("exp", self.i)
+
+    def log(self):
+        return self.tape.node("log", self.i)
+
+    def arctan2(self, x):
+        return self._op("atan2", x)
+
+    # No __array_ufunc__: numpy's object loops call the methods above, alone
+    # (np.sin(t) on a 0-d object array) and inside object arrays alike.
+
+
+def symbolic_record(tape: Tape, record, prefix: str):
+    """(namespace, field names): a stand-in for a frozen dataclass of floats
+    (BikebotParams, EicGains) whose fields are traced inputs, so parameters
+    stay arguments of the compiled function instead of constants baked in."""
     names = [f.name for f in dataclasses.fields(record) if isinstance(getattr(record, f.name), float)]
-    variables = [Variable(f"{prefix}_{n}") for n in names]
-    ns = types.SimpleNamespace(**{n: Expression(v) for n, v in zip(names, variables, strict=True)})
-    return ns, variables, names
+    values = tape.inputs(prefix, len(names))
+    return types.SimpleNamespace(**dict(zip(names, values, strict=True))), names
 
 
 def record_values(record, names) -> np.ndarray:
@@ -84,129 +257,83 @@ def record_values(record, names) -> np.ndarray:
     return np.array([getattr(record, n) for n in names], dtype=float)
 
 
-def symbolic_vector(prefix: str, n: int):
-    """(object array of n Expressions, list of their Variables)."""
-    variables = [Variable(f"{prefix}_{i}") for i in range(n)]
-    return np.array([Expression(v) for v in variables], dtype=object), variables
-
-
 # ---------------------------------------------------------------------------
-# Emission: Expressions -> the source of one scalar function
+# Emission: a tape -> the source of one scalar function
 # ---------------------------------------------------------------------------
 
-_UNARY = {
-    ExpressionKind.Sin: "math.sin",
-    ExpressionKind.Cos: "math.cos",
-    ExpressionKind.Tan: "math.tan",
-    ExpressionKind.Asin: "math.asin",
-    ExpressionKind.Acos: "math.acos",
-    ExpressionKind.Atan: "math.atan",
-    ExpressionKind.Sinh: "math.sinh",
-    ExpressionKind.Cosh: "math.cosh",
-    ExpressionKind.Tanh: "math.tanh",
-    ExpressionKind.Exp: "math.exp",
-    ExpressionKind.Log: "math.log",
-    ExpressionKind.Sqrt: "math.sqrt",
-    ExpressionKind.Abs: "abs",
-    ExpressionKind.Ceil: "math.ceil",
-    ExpressionKind.Floor: "math.floor",
-}
-_COMPARE = {
-    FormulaKind.Gt: ">",
-    FormulaKind.Geq: ">=",
-    FormulaKind.Lt: "<",
-    FormulaKind.Leq: "<=",
-    FormulaKind.Eq: "==",
-    FormulaKind.Neq: "!=",
-}
+_BINARY = {"+": "+", "-": "-", "*": "*", "/": "/", "**": "**", ">": ">", ">=": ">=", "<": "<", "<=": "<="}
+_BINARY.update({"==": "==", "!=": "!="})
+_CALLS = {n: f"math.{n}" for n in ("sin", "cos", "tan", "atan", "asin", "acos", "sqrt", "exp", "log")}
 
 
-class _Emitter:
-    """Hash-consing on the emitted code: a node whose code (over the names
-    of its already emitted children) was seen before gets the earlier name,
-    so each distinct subexpression is computed once."""
-
-    def __init__(self, names: dict):
-        self.names = names  # Variable id -> source name
-        self.lines: list[str] = []
-        self.memo: dict[str, str] = {}
-
-    def _bind(self, e, code: str) -> str:
-        name = self.memo.get(code)
-        if name is None:
-            name = self.memo[code] = f"t{len(self.lines)}"
-            self.lines.append(f"    {name} = {code}")
-        return name
-
-    def term(self, e) -> str:
-        if isinstance(e, (int, float)):
-            return repr(float(e))
-        kind = e.get_kind()
-        if kind == ExpressionKind.Constant:
-            return repr(float(e.Evaluate()))
-        if kind == ExpressionKind.Var:
-            return self.names[e.Unapply()[1][0].get_id()]
-        _, args = e.Unapply()
-        if kind == ExpressionKind.Add:
-            code = " + ".join(self.term(a) for a in args if not (isinstance(a, float) and a == 0.0))
-        elif kind == ExpressionKind.Mul:
-            code = " * ".join(self.term(a) for a in args)
-        elif kind == ExpressionKind.Div:
-            code = f"{self.term(args[0])} / {self.term(args[1])}"
-        elif kind == ExpressionKind.Pow:
-            code = f"{self.term(args[0])} ** {self.term(args[1])}"
-        elif kind in _UNARY:
-            code = f"{_UNARY[kind]}({self.term(args[0])})"
-        elif kind == ExpressionKind.Atan2:
-            code = f"math.atan2({self.term(args[0])}, {self.term(args[1])})"
-        elif kind in (ExpressionKind.Min, ExpressionKind.Max):
-            fn = "min" if kind == ExpressionKind.Min else "max"
-            code = f"{fn}({self.term(args[0])}, {self.term(args[1])})"
-        elif kind == ExpressionKind.IfThenElse:
-            cond, a, b = args
-            code = f"({self.term(a)} if {self.formula(cond)} else {self.term(b)})"
-        else:
-            raise NotImplementedError(f"compile: no emitter for expression kind {kind}")
-        return self._bind(e, code)
-
-    def formula(self, f) -> str:
-        kind = f.get_kind()
-        _, args = f.Unapply()
-        if kind in _COMPARE:
-            return f"({self.term(args[0])} {_COMPARE[kind]} {self.term(args[1])})"
-        if kind == FormulaKind.And:
-            return "(" + " and ".join(self.formula(a) for a in args) + ")"
-        if kind == FormulaKind.Or:
-            return "(" + " or ".join(self.formula(a) for a in args) + ")"
-        if kind == FormulaKind.Not:
-            return f"(not {self.formula(args[0])})"
-        if kind == FormulaKind.True_:
-            return "True"
-        if kind == FormulaKind.False_:
-            return "False"
-        raise NotImplementedError(f"compile: no emitter for formula kind {kind}")
-
-
-def emit_source(name: str, groups, outputs, checked=()) -> str:
+def emit_source(name: str, tape: Tape, args, outputs, checked=()) -> str:
     """The source of ``def name(arg0, arg1, ...)`` returning the tuple of
-    ``outputs`` (Expressions or floats) with ``groups[k]`` the Variables
-    read from ``arg k``'s entries. With ``checked`` (indices of groups), the
-    tuple starts with one more entry: 1.0 when every entry of those
-    arguments is finite, else 0.0 (the input check, inside the compiled
-    function)."""
-    names, header = {}, []
-    for k, group in enumerate(groups):
-        for i, v in enumerate(group):
-            names[v.get_id()] = f"a{k}_{i}"
-            header.append(f"    a{k}_{i} = arg{k}[{i}]")
-    em = _Emitter(names)
-    terms = [em.term(Expression(o) if isinstance(o, (Variable, Formula)) else o) for o in outputs]
+    ``outputs`` (traced values or floats). ``args[k]`` is the prefix of the
+    tape's inputs read from ``arg k``'s entries. With ``checked`` (indices
+    into ``args``), the tuple starts with one more entry: 1.0 when every
+    entry of those arguments is finite, else 0.0 (the input check, inside
+    the compiled function). Only the operations the outputs need are
+    emitted."""
+    position = {prefix: k for k, prefix in enumerate(args)}
+    needed = set()
+    stack = [o.i for o in outputs if isinstance(o, Traced)]
+    while stack:
+        i = stack.pop()
+        if i in needed:
+            continue
+        needed.add(i)
+        op, *operands = tape.nodes[i]
+        if op not in ("input", "const"):
+            stack.extend(operands)
+    used_inputs: dict[str, int] = {}
+    names: dict[int, str] = {}
+    lines = []
+
+    def term(a):
+        return names[a]
+
+    for i in sorted(needed):
+        op, *operands = tape.nodes[i]
+        if op == "const":
+            value = float(operands[0])
+            literal = operands[0] if math.isfinite(value) else f"float({operands[0]!r})"
+            names[i] = f"({literal})" if literal.startswith("-") else literal
+            continue
+        if op == "input":
+            prefix, j = operands
+            names[i] = f"a{position[prefix]}_{j}"
+            used_inputs[names[i]] = (position[prefix], j)
+            continue
+        if op in _BINARY:
+            code = f"{term(operands[0])} {_BINARY[op]} {term(operands[1])}"
+        elif op in _CALLS:
+            code = f"{_CALLS[op]}({term(operands[0])})"
+        elif op == "neg":
+            code = f"-{term(operands[0])}"
+        elif op == "abs":
+            code = f"abs({term(operands[0])})"
+        elif op == "atan2":
+            code = f"math.atan2({term(operands[0])}, {term(operands[1])})"
+        elif op == "where":
+            code = f"{term(operands[1])} if {term(operands[0])} else {term(operands[2])}"
+        else:  # pragma: no cover - every op Traced records is above
+            raise NotImplementedError(f"compile: no emitter for {op!r}")
+        names[i] = f"t{i}"
+        lines.append(f"    t{i} = {code}")
+    header = [f"    a{k}_{j} = arg{k}[{j}]" for k in range(len(args)) for j in range(_count(tape, args[k]))]
+    terms = [names[o.i] if isinstance(o, Traced) else repr(float(o)) for o in outputs]
     if checked:
-        finite = " and ".join(f"math.isfinite(a{k}_{i})" for k in checked for i in range(len(groups[k])))
+        finite = " and ".join(
+            f"math.isfinite(a{k}_{j})" for k in checked for j in range(_count(tape, args[k]))
+        )
         terms.insert(0, f"(1.0 if {finite} else 0.0)")
-    args = ", ".join(f"arg{k}" for k in range(len(groups)))
+    signature = ", ".join(f"arg{k}" for k in range(len(args)))
     ret = ", ".join(terms) + ("," if len(terms) == 1 else "")
-    return "\n".join([f"def {name}({args}):", *header, *em.lines, f"    return ({ret})", ""])
+    return "\n".join([f"def {name}({signature}):", *header, *lines, f"    return ({ret})", ""])
+
+
+def _count(tape: Tape, prefix: str) -> int:
+    return sum(1 for node in tape.nodes if node[0] == "input" and node[1] == prefix)
 
 
 class CompiledFunction:
@@ -224,9 +351,7 @@ class CompiledFunction:
         self.backend = "python"
         self._fn = self._python_call
         if use_numba:
-            import numba
-
-            self.numba = numba.njit(error_model="numpy", fastmath=False)(self.python)
+            self.numba = _numba_function(name, source)
             self.backend = "numba"
             self._fn = self.numba
 
@@ -240,16 +365,48 @@ class CompiledFunction:
         return self._fn(*arrays)
 
 
-def compile_expressions(name: str, groups, outputs, checked=()) -> CompiledFunction:
-    """Compile Expressions of the Variables in ``groups`` (one group per
-    array argument) with the active backend; ``checked`` as for
-    :func:`emit_source`.
+def cache_dir() -> Path:
+    """Where numba's compiled machine code is kept between processes:
+    BIKEBOT_CACHE_DIR, else ~/.cache/bikebot_drake."""
+    return Path(os.environ.get("BIKEBOT_CACHE_DIR") or Path.home() / ".cache" / "bikebot_drake")
+
+
+def _numba_function(name: str, source: str):
+    """``name`` from ``source``, compiled by numba with its on-disk cache: the
+    source goes to a file named by its hash (numba caches by file), so a
+    second process loads the machine code instead of compiling again."""
+    import numba
+
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    path = cache_dir() / f"{name}_{digest}.py"
+    try:
+        if not path.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text("import math\n\n\n" + source)
+            os.replace(tmp, path)  # atomic: concurrent processes write the same text
+        spec = importlib.util.spec_from_file_location(f"_bikebot_compiled_{name}_{digest}", path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # numba's cache finds the function's module by name
+        spec.loader.exec_module(module)
+        return numba.njit(error_model="numpy", cache=True)(getattr(module, name))
+    except OSError:  # no writable cache: compile in memory
+        scope = {"math": math}
+        exec(compile(source, f"<bikebot_drake._compile {name}>", "exec"), scope)
+        return numba.njit(error_model="numpy")(scope[name])
+
+
+def compile_traced(name: str, tape: Tape, args, outputs, checked=()) -> CompiledFunction:
+    """Compile traced ``outputs`` as a function of the inputs ``args``
+    (prefixes, one array argument each) with the active backend; ``checked``
+    as for :func:`emit_source`.
 
     Raises:
         RuntimeError: BIKEBOT_COMPILE=off (callers check :func:`enabled`).
     """
     which = backend()
     if which == "off":
-        raise RuntimeError("compile_expressions: BIKEBOT_COMPILE=off")
-    source = emit_source(name, groups, list(outputs), checked)
+        raise RuntimeError("compile_traced: BIKEBOT_COMPILE=off")
+    outputs = list(outputs)
+    source = emit_source(name, tape, args, outputs, checked)
     return CompiledFunction(name, source, len(outputs) + bool(checked), which == "numba")

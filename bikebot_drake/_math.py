@@ -10,6 +10,7 @@ arrays of pydrake ``AutoDiffXd`` or ``symbolic.Expression``. Arithmetic and
 from __future__ import annotations
 
 import contextlib
+import types
 
 import numpy as np
 from pydrake.symbolic import Expression, Formula, if_then_else
@@ -22,16 +23,26 @@ def _is_formula(cond) -> bool:
     return arr.dtype == object and arr.size > 0 and isinstance(arr.flat[0], Formula)
 
 
+def _is_traced(cond) -> bool:
+    if getattr(cond, "traced", False):
+        return True
+    arr = np.asarray(cond)
+    return arr.dtype == object and arr.size > 0 and getattr(arr.flat[0], "traced", False)
+
+
 def where(cond, a, b):
     """Elementwise ``a if cond else b``.
 
-    Uses ``np.where`` for bool conditions (floats, AutoDiffXd, batches) and
+    Uses ``np.where`` for bool conditions (floats, AutoDiffXd, batches),
     ``symbolic.if_then_else`` when ``cond`` is a symbolic Formula, so the
-    branch survives conversion to Expression. A 0-d result is returned as a
+    branch survives conversion to Expression, and a recorded selection when
+    it is traced for the compiled path (:mod:`bikebot_drake._compile`). A 0-d result is returned as a
     scalar.
     """
     if _is_formula(cond):
         out = np.vectorize(if_then_else, otypes=[object])(cond, a, b)
+    elif _is_traced(cond):  # bikebot_drake._compile's recording scalar
+        out = np.vectorize(lambda c, x, y: c.select(x, y), otypes=[object])(cond, a, b)
     else:
         out = np.where(cond, a, b)
     return out[()] if np.ndim(out) == 0 else out
@@ -62,3 +73,22 @@ def clip_symmetric(x, limit):
     """x within +-limit, as ``where`` so it also runs on AutoDiffXd and
     symbolic Expression."""
     return where(x > limit, limit + 0 * x, where(x < -limit, -limit + 0 * x, x))
+
+
+def hypot(a, b):
+    """sqrt(a^2 + b^2): ``np.hypot`` on floats and arrays, the formula on
+    object arrays (symbolic Expression has no hypot)."""
+    if np.asarray(a).dtype == object or np.asarray(b).dtype == object:
+        return np.sqrt(a * a + b * b)
+    return np.hypot(a, b)
+
+
+#: The few array operations an iterative solver needs, for Python floats:
+#: a loop written over ``ops`` (numpy for arrays, FLOAT_OPS for floats) runs
+#: on both without numpy's cost per scalar call.
+FLOAT_OPS = types.SimpleNamespace(
+    abs=abs,
+    all=bool,
+    clip=lambda x, lo, hi: lo if x < lo else (hi if x > hi else x),
+    where=lambda cond, a, b: a if cond else b,
+)

@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.symbolic import Variable, atan2, if_then_else, sin
 
 from bikebot_drake import _compile
+from bikebot_drake._math import where
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.plant.bikebot import BikebotPlant, RiderlessModel
@@ -72,16 +72,17 @@ def test_without_numba_the_generated_python_runs(monkeypatch):
         assert _close(fn(x[:, j], u[:, j], p)[1:], eq.plant_dynamics(P, x[:, j], u[:, j])) < 1e-10
 
 
-def test_emitter_shares_subexpressions_and_keeps_branches():
-    a, b = Variable("a"), Variable("b")
-    s = sin(a * b)
-    outputs = [s + s * s, if_then_else(a > b, s, atan2(b, a)), 3.0]
-    source = _compile.emit_source("f", [[a, b]], outputs)
-    assert source.count("math.sin(") == 1  # sin(a b) computed once
-    fn = _compile.CompiledFunction("f", source, 3, use_numba=False)
+def test_tape_shares_subexpressions_and_keeps_branches():
+    tape = _compile.Tape()
+    a, b = tape.inputs("ab", 2)
+    s1, s2 = np.sin(a * b), np.sin(a * b)  # recorded once
+    outputs = [s1 + s2 * s1, where(a > b, s1, np.arctan2(b, a)), 3.0, -2.0 * a**2]
+    source = _compile.emit_source("f", tape, ["ab"], outputs)
+    assert source.count("math.sin(") == 1
+    fn = _compile.CompiledFunction("f", source, 4, use_numba=False)
     for av, bv in [(0.3, -0.7), (-1.2, 0.4)]:
         sv = math.sin(av * bv)
-        want = (sv + sv * sv, sv if av > bv else math.atan2(bv, av), 3.0)
+        want = (sv + sv * sv, sv if av > bv else math.atan2(bv, av), 3.0, -2.0 * av**2)
         assert np.allclose(fn(np.array([av, bv])), want, rtol=1e-15, atol=0)
 
 
@@ -132,3 +133,113 @@ def test_non_finite_state_or_input_raises_on_either_path(backend, monkeypatch):
     plant.get_input_port(0).FixValue(context, [0.0, np.inf, 0.0])
     with pytest.raises(NonFiniteError, match="non-finite BikebotPlant input or state: x, steer_rate"):
         plant.EvalTimeDerivatives(context)
+
+
+# ---------------------------------------------------------------------------
+# The EIC law: Eqs. (6)-(14), the BEM solve of Eq. (13) and its derivatives
+# ---------------------------------------------------------------------------
+
+
+def _eic_samples(n, seed=0):
+    """States and references near the R = 6 m "8" (the BEM feasible)."""
+    from bikebot_drake.simulation import SimulationConfig
+
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1)
+    traj = cfg.trajectory()
+    rng = np.random.default_rng(seed)
+    out = []
+    for t in rng.uniform(0.0, 30.0, n):
+        ref = traj.reference_vector(t)
+        x = cfg.initial_state().astype(float)
+        x[0:2] = ref[0:2] + rng.normal(0, 0.3, 2)
+        x[2] = math.atan2(ref[3], ref[2]) + rng.normal(0, 0.1)
+        x[3] = math.hypot(ref[2], ref[3]) + rng.normal(0, 0.2)
+        x[4], x[5] = rng.normal(0, 0.3), rng.normal(0, 0.1)
+        x[6], x[7], x[8] = rng.normal(0, 0.1), rng.normal(0, 0.3), rng.normal(0, 0.3)
+        out.append((x, ref, float(t)))
+    return out
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_compiled_eic_law_agrees_with_eic_control(backend, monkeypatch):
+    from bikebot_drake.controllers.eic_compiled import compiled_eic
+    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, eic_control
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    params, gains = P.replace(J_b=2.2), EicGains(a0=150.0, b1=7.0)  # arguments, not constants
+    law = compiled_eic(params, gains)
+    assert law.at_root.backend == ("python" if backend == "python" else _compile.backend())
+    for x, ref, t in _eic_samples(25):
+        for guess in (None, x[6]):
+            u, d = eic_control(params, gains, x, ref, guess=guess, time=t)
+            cu, cd = law(x, ref, guess, t)
+            assert _close(cu, u) < 1e-10
+            # the diagnostics hold phi_b^e (Eq. 13) and its derivatives along N_ext
+            assert _close(cd, [d[k] for k in DIAGNOSTIC_NAMES]) < 1e-10
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_compiled_bem_residual_and_newton_agree(backend, monkeypatch):
+    from bikebot_drake.controllers.eic_compiled import compiled_eic
+    from bikebot_drake.controllers.eic_laws import BEM_RELATIVE_TOLERANCE, EicGains, bem_residual, solve_bem
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    law = compiled_eic(P, EicGains())
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        roll, v, w, u, pw = (
+            rng.uniform(-1.2, 1.2),
+            rng.uniform(0.5, 4),
+            rng.normal(0, 0.5),
+            rng.normal(0, 2),
+            rng.normal(0, 0.5),
+        )
+        F = bem_residual(P, roll, v, w, u, pw)
+        assert abs(law.residual(roll, v, w, u, pw) - F) < 1e-10 * (1 + abs(F))
+        root = solve_bem(P, v, w, u, pw)
+        fast = solve_bem(P, v, w, u, pw, residual=law.residual)
+        assert type(fast) is float
+        assert abs(fast - root) < 1e-10
+        assert abs(bem_residual(P, fast, v, w, u, pw)) < BEM_RELATIVE_TOLERANCE * P.m_b * P.g * P.h_b
+
+
+def test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors(monkeypatch):
+    from bikebot_drake.controllers.eic import EicLaw
+    from bikebot_drake.controllers.eic_laws import LowSpeedError, NonFiniteInputError
+
+    def call(setting, x, ref, memory):
+        monkeypatch.setenv("BIKEBOT_COMPILE", setting)
+        law = EicLaw(P)
+        out, new = law(0.5, {"state": x, "reference": ref}, memory)
+        return out, new, law
+
+    for x, ref, _ in _eic_samples(5, seed=2):
+        for memory in (np.array([0.0, 0.0]), np.array([x[6], 1.0])):
+            fast, new_fast, law = call("auto", x, ref, memory)
+            assert law._compiled  # the compiled path ran
+            slow, new_slow, law = call("off", x, ref, memory)
+            assert law._compiled is False
+            for port in ("actuation", "diagnostics"):
+                assert _close(fast[port], slow[port]) < 1e-10
+            assert _close(new_fast, new_slow) < 1e-10
+    monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
+    x, ref, _ = _eic_samples(1)[0]
+    slow_x = x.copy()
+    slow_x[3] = 0.2
+    with pytest.raises(LowSpeedError, match="speed 0.200 m/s is below the EIC minimum"):
+        EicLaw(P)(0.0, {"state": slow_x, "reference": ref}, np.zeros(2))
+    bad = ref.copy()
+    bad[4] = np.nan
+    with pytest.raises(NonFiniteInputError, match="non-finite controller input"):
+        EicLaw(P)(0.0, {"state": x, "reference": bad}, np.zeros(2))
+    idle = EicLaw(P, on_low_speed="idle")
+    out, new = idle(0.0, {"state": slow_x, "reference": ref}, np.array([0.3, 1.0]))
+    assert np.all(out["actuation"] == 0.0) and np.array_equal(new, [0.3, 1.0])
+
+
+def test_a_python_branch_on_a_traced_value_says_where_to_go():
+    tape = _compile.Tape()
+    (a,) = tape.inputs("a", 1)
+    with pytest.raises(TypeError, match="no truth value: branch with bikebot_drake._math.where"):
+        if a > 0:
+            pass

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.common.containers import namedview
 
 from bikebot_drake._math import where
+from bikebot_drake.controllers.eic_compiled import compiled_eic
 from bikebot_drake.controllers.eic_laws import (
     DIAGNOSTIC_NAMES,
     V_MIN,
@@ -24,6 +25,7 @@ EicMemory = namedview("EicMemory", ("roll_e_guess", "warm"))
 #: Control period of the paper's experiments (Sec. 4.1), s.
 PAPER_PERIOD = 0.01
 LOW_SPEED_MODES = ("raise", "idle")
+_ROLL_E = DIAGNOSTIC_NAMES.index("roll_e")
 
 
 class EicLaw(Law):
@@ -63,9 +65,31 @@ class EicLaw(Law):
         if on_low_speed not in LOW_SPEED_MODES:
             raise ValueError(f"EicController.on_low_speed must be 'raise' or 'idle', got {on_low_speed!r}")
         self.v_min, self.on_low_speed = v_min, on_low_speed
+        self._compiled = None  # the compiled float path, built on the first float call
+
+    def _float_call(self, time, x, ref, memory):
+        """One float sample on the compiled path (:mod:`.eic_compiled`), or
+        None where the generic path must run: compiling off, non-finite
+        inputs or a speed below v_min (its typed errors and idling live
+        there)."""
+        if self._compiled is None:
+            self._compiled = compiled_eic(self.params, self.gains) or False
+        if not self._compiled or not x[3] >= self.v_min:
+            return None
+        t = float(time)
+        guess = float(memory[0]) if memory[1] > 0.5 else None
+        out = self._compiled(x, ref, guess, t)
+        if out is None:
+            return None
+        u, d = np.array(out[0]), np.array(out[1])
+        return {"actuation": u, "diagnostics": d}, np.array([d[_ROLL_E], 1.0])  # guess, warm
 
     def __call__(self, time, inputs, memory):
         x, ref = inputs["state"], inputs["reference"]
+        if _is_float_vector(x, 9) and _is_float_vector(ref, 10) and _is_float_vector(memory, 2):
+            fast = self._float_call(time, x, ref, memory)
+            if fast is not None:
+                return fast
         m = EicMemory(memory)
         t = float(_value(time))
         speed = BikebotState(x).speed
@@ -91,6 +115,10 @@ class EicLaw(Law):
             [where(slow, m.roll_e_guess + zero, diag["roll_e"]), where(slow, m.warm + zero, 1.0 + zero)]
         )
         return {"actuation": u, "diagnostics": d}, new
+
+
+def _is_float_vector(v, n: int) -> bool:
+    return type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
 
 
 def _eic_controller(params=None, gains=None, period=PAPER_PERIOD, v_min=V_MIN, on_low_speed="raise"):

@@ -24,10 +24,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.symbolic import Expression
 from scipy.optimize import brentq
 
 from bikebot_drake._jets import Jet, constant, taylor_root, value_and_derivative
-from bikebot_drake._math import clip_symmetric
+from bikebot_drake._math import FLOAT_OPS, clip_symmetric, hypot
 from bikebot_drake.params import BikebotParams, replace_checked
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
@@ -211,10 +212,34 @@ def bem_residual(p: BikebotParams, roll, speed, yaw_rate_, yaw_accel_, pivot):
 
 
 def _value(x):
+    """The float value of x (AutoDiffXd: its value). A symbolic Expression
+    or a value traced for the compiled path stays itself."""
     x = np.asarray(x)
     if x.dtype == object:
+        if x.size and (isinstance(x.flat[0], Expression) or getattr(x.flat[0], "traced", False)):
+            return x[()] if x.ndim == 0 else x
         return np.vectorize(lambda a: a.value() if hasattr(a, "value") else float(a), otypes=[float])(x)
     return x.astype(float)
+
+
+def _newton(residual, x, args, p: BikebotParams, ops):
+    """Newton's method on residual(x, *args) (Eq. 13) from x, with the
+    slope by central differences and steps limited to 0.2 rad, until |F| <
+    BEM_RELATIVE_TOLERANCE m_b g h_b everywhere or 30 steps: (x, F(x)).
+    ``ops`` is numpy (arrays) or :data:`~bikebot_drake._math.FLOAT_OPS`
+    (Python floats); the loop is the same."""
+    tol = BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b
+    x = ops.clip(x, -_ROLL_LIMIT, _ROLL_LIMIT)
+    h = 1e-7  # the slope only steers Newton; the root's accuracy is |F| < tol
+    for _ in range(30):
+        F = residual(x, *args)
+        done = ops.abs(F) < tol
+        if ops.all(done):
+            break
+        dF = (residual(x + h, *args) - residual(x - h, *args)) / (2 * h)
+        step = ops.clip(-F / ops.where(dF == 0, 1.0, dF), -0.2, 0.2)
+        x = ops.where(done, x, ops.clip(x + step, -_ROLL_LIMIT, _ROLL_LIMIT))
+    return x, residual(x, *args)
 
 
 def _bracket_root(f, guess):
@@ -228,7 +253,7 @@ def _bracket_root(f, guess):
     return min(roots, key=lambda r: abs(r - guess))
 
 
-def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None, time=None):
+def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None, time=None, residual=None):
     """phi_b^e (rad) solving Eq. (13), elementwise over batches.
 
     Newton's method from ``guess`` (default: the first-order lean
@@ -242,25 +267,27 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None,
     the implicit function theorem, -F_theta / F_phi, with F_phi exact too
     (an order-1 jet of :func:`bem_residual`).
 
+    The compiled float path (:mod:`bikebot_drake.controllers.eic_compiled`)
+    calls it with Python floats and ``residual``, :func:`bem_residual`
+    compiled (``residual(roll, speed, yaw_rate, yaw_accel, pivot)``): the
+    same Newton loop then runs on floats (:data:`~bikebot_drake._math.FLOAT_OPS`).
+
     Raises:
         BemInfeasibleError: no root in (-pi/2, pi/2) for some element.
     """
-    v, w, u, pw = (_value(a) for a in (speed, yaw_rate_, yaw_accel_, pivot))
+    args = (speed, yaw_rate_, yaw_accel_, pivot)
+    if residual is not None and all(type(a) is float for a in args):
+        x0 = math.atan(speed * yaw_rate_ / p.g) if guess is None else float(guess)
+        x, F = _newton(residual, x0, args, p, FLOAT_OPS)
+        if abs(F) < BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b:
+            return x
+        return solve_bem(p, *args, guess=guess, time=time)  # bracketing, in numpy
+    v, w, u, pw = (_value(a) for a in args)
     v, w, u, pw = np.broadcast_arrays(v, w, u, pw)
     tol = BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b
     x = np.arctan(v * w / p.g) if guess is None else np.broadcast_to(_value(guess), v.shape).astype(float)
-    x = np.clip(x, -_ROLL_LIMIT, _ROLL_LIMIT)
-    h = 1e-7  # the slope only steers Newton; the root's accuracy is |F| < tol
     with np.errstate(all="ignore"):
-        for _ in range(30):
-            F = bem_residual(p, x, v, w, u, pw)
-            done = np.abs(F) < tol
-            if np.all(done):
-                break
-            dF = (bem_residual(p, x + h, v, w, u, pw) - bem_residual(p, x - h, v, w, u, pw)) / (2 * h)
-            step = np.clip(-F / np.where(dF == 0, 1.0, dF), -0.2, 0.2)
-            x = np.where(done, x, np.clip(x + step, -_ROLL_LIMIT, _ROLL_LIMIT))
-        F = bem_residual(p, x, v, w, u, pw)
+        x, F = _newton(lambda r, *a: bem_residual(p, r, *a), x, (v, w, u, pw), p, np)
     bad = ~(np.abs(F) < tol)
     for idx in zip(*np.nonzero(np.atleast_1d(bad)), strict=False):
         args = tuple(np.atleast_1d(a)[idx] for a in (v, w, u, pw))
@@ -334,7 +361,21 @@ def external_flow_jets(gains: EicGains, state_r, reference, order: int = _FLOW_O
     return speed, accel, yaw, w, u_r, u_psi
 
 
-def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, guess=None, time=None):
+def bem_taylor(p: BikebotParams, phi_0, speed, yaw_rate_, yaw_accel_, pivot):
+    """(phi_e, L phi_e, L^2 phi_e) (rad, rad/s, rad/s^2) from the root phi_0
+    of Eq. (13) at tau = 0 and the jets of the external state along N_ext:
+    the implicit function theorem order by order
+    (:func:`~bikebot_drake._jets.taylor_root`) on jets of :func:`bem_residual`."""
+    (phi,) = taylor_root(
+        lambda x, th: (bem_residual(p, x[0], th[0], th[1], th[2], pivot),),
+        (phi_0,),
+        (speed, yaw_rate_, yaw_accel_),
+        _FLOW_ORDER,
+    )
+    return phi[0], phi[1], 2 * phi[2]
+
+
+def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, guess=None, time=None, solve=None):
     """phi_b^e and its first two directional derivatives along N_ext (Eq. 8),
     exactly.
 
@@ -347,20 +388,23 @@ def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, guess=N
     d^2/dtau^2 at tau = 0 hold to rounding, for floats, batches and
     AutoDiffXd alike.
 
+    Args:
+        solve: phi_0 = solve(speed, yaw_rate, yaw_accel, pivot) in place of
+            :func:`solve_bem` (the compiled path's tracing hook).
+
     Returns:
         (phi_e, L phi_e, L^2 phi_e, u_r_ext, u_psi_ext) in (rad, rad/s,
         rad/s^2, m/s^3, rad/s^2), the last two at tau = 0.
     """
     speed, _, _, w, u_r, u_psi = external_flow_jets(gains, external_state(p, state), reference)
     pivot = BikebotState(state).pivot
-    phi_0 = solve_bem(p, constant(speed), constant(w), constant(u_psi), pivot, guess=guess, time=time)
-    (phi,) = taylor_root(
-        lambda x, th: (bem_residual(p, x[0], th[0], th[1], th[2], pivot),),
-        (phi_0,),
-        (speed, w, u_psi),
-        _FLOW_ORDER,
-    )
-    return phi[0], phi[1], 2 * phi[2], constant(u_r), constant(u_psi)
+    root_args = (constant(speed), constant(w), constant(u_psi), pivot)
+    if solve is None:
+        phi_0 = solve_bem(p, *root_args, guess=guess, time=time)
+    else:
+        phi_0 = solve(*root_args)
+    phi = bem_taylor(p, phi_0, speed, w, u_psi, pivot)
+    return (*phi, constant(u_r), constant(u_psi))
 
 
 # ---------------------------------------------------------------------------
@@ -436,9 +480,12 @@ class RiderlessInternal:
     def extra_inputs(self) -> dict:
         return {}
 
-    def law(self, p: BikebotParams, gains: EicGains, state, reference, guess, time):
-        """(u_r^ext, u_psi^ext, u_psi^int, diagnostics) for the subsystem."""
-        phi_e, dphi_e, ddphi_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, guess, time)
+    def law(self, p: BikebotParams, gains: EicGains, state, reference, guess, time, solve=None):
+        """(u_r^ext, u_psi^ext, u_psi^int, diagnostics) for the subsystem;
+        ``solve`` as for :func:`bem_derivatives`."""
+        phi_e, dphi_e, ddphi_e, u_r, u_psi_ext = bem_derivatives(
+            p, gains, state, reference, guess, time, solve
+        )
         u_psi, v_int = internal_yaw_accel(p, gains, state, phi_e, dphi_e, ddphi_e)
         diag = {"roll_e": phi_e, "roll_e_rate": dphi_e, "roll_e_accel": ddphi_e, "v_int": v_int}
         return u_r, u_psi_ext, u_psi, diag
@@ -496,6 +543,15 @@ def eic_control(
     if np.any(_value(speed) < v_min):
         raise LowSpeedError(np.min(_value(speed)), v_min, time)
     u_r, u_psi_ext, u_psi, diag = internal.law(p, gains, state, reference, guess, time)
+    return eic_output(p, state, reference, u_r, u_psi_ext, u_psi, diag)
+
+
+def eic_output(p: BikebotParams, state, reference, u_r, u_psi_ext, u_psi, diag):
+    """The end of :func:`eic_control`: u_psi^int to the steering actuator
+    (limited, against the stop) and the diagnostics. Returns (actuation,
+    diagnostics) as :func:`eic_control` does."""
+    s = BikebotState(state[:9])
+    speed = s.speed
     steer_rate_cmd = eq.steer_rate_for_yaw_accel(p, speed, s.accel, s.steer, u_psi, s.roll, s.roll_rate)
     steer_rate = eq.stopped_rate(s.steer, _clip(steer_rate_cmd, p.steer_rate_max), p.steer_max)
     saturated = eq.where(
@@ -512,7 +568,7 @@ def eic_control(
         "e_x": e[0][0],
         "e_y": e[0][1],
         # |e_p| from values: for logging, and sqrt has no derivative at e = 0.
-        "e_p": np.hypot(_value(e[0][0]), _value(e[0][1])) + 0 * e[0][0],
+        "e_p": hypot(_value(e[0][0]), _value(e[0][1])) + 0 * e[0][0],
         "steer_rate_cmd": steer_rate_cmd,
         "saturated": saturated,
     }

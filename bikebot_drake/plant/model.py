@@ -124,20 +124,15 @@ _COMPILED: dict = {}
 def _compiled_dynamics(model_type: type, backend: str, params):
     key = (model_type, backend)
     if key not in _COMPILED:
-        P, p_vars, names = _compile.symbolic_record(params, "p")
-        tracer = object.__new__(model_type)  # a model whose params are Variables
-        tracer.params = P
-        x, x_vars = _compile.symbolic_vector("x", len(model_type.state_names))
-        inputs, groups = {}, [x_vars]
-        for port, entries in model_type.inputs.items():
-            inputs[port], v = _compile.symbolic_vector(port, len(entries))
-            groups.append(v)
-        with errstate_for(_compile.Expression):
-            xdot = tracer.dynamics(x, inputs)
-        checked = range(len(groups))  # the state and the inputs
-        fn = _compile.compile_expressions(
-            f"{model_type.__name__}_dynamics", [*groups, p_vars], list(xdot), checked
-        )
+        tape = _compile.Tape()
+        tracer = object.__new__(model_type)  # a model whose params are traced inputs
+        tracer.params, names = _compile.symbolic_record(tape, params, "p")
+        x = tape.inputs("x", len(model_type.state_names))
+        inputs = {port: tape.inputs(port, len(entries)) for port, entries in model_type.inputs.items()}
+        xdot = tracer.dynamics(x, inputs)
+        args = ["x", *inputs, "p"]
+        checked = range(len(args) - 1)  # the state and the inputs
+        fn = _compile.compile_traced(f"{model_type.__name__}_dynamics", tape, args, list(xdot), checked)
         _COMPILED[key] = fn, names
     return _COMPILED[key]
 
