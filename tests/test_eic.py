@@ -356,6 +356,9 @@ def test_fall_and_nan_end_the_run_in_bounded_time(monkeypatch):
         return np.where(x[0] > 1.0, np.nan, xdot) if np.ndim(x[0]) == 0 else xdot
 
     monkeypatch.setattr(eq_module, "plant_dynamics", nan_after_a_metre)
+    # the patch is seen by the generic path; the compiled one traced the real
+    # function (tests/test_compile.py checks its NaN handling)
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
     r = run(config=SimulationConfig(scenario="line", duration=20.0, start_offset=0.0, perturbation=0.0))
     assert not r.metrics["completed"] and r.metrics["sim_time_s"] < 1.5
     assert r.metrics["end_cause"].startswith(("non-finite state", "controller:"))

@@ -483,8 +483,9 @@ class RiderlessInternal:
     def law(self, p: BikebotParams, gains: EicGains, state, reference, guess, time, solve=None):
         """(u_r^ext, u_psi^ext, u_psi^int, diagnostics) for the subsystem;
         ``solve`` as for :func:`bem_derivatives`."""
+        hook = {} if solve is None else {"solve": solve}  # the float call keeps the 6-argument form
         phi_e, dphi_e, ddphi_e, u_r, u_psi_ext = bem_derivatives(
-            p, gains, state, reference, guess, time, solve
+            p, gains, state, reference, guess, time, **hook
         )
         u_psi, v_int = internal_yaw_accel(p, gains, state, phi_e, dphi_e, ddphi_e)
         diag = {"roll_e": phi_e, "roll_e_rate": dphi_e, "roll_e_accel": ddphi_e, "v_int": v_int}

@@ -1,0 +1,162 @@
+"""Benchmark (not a test) of the compiled float path (issue 12).
+
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_speed.py [--duration 60] [--repeat 2000]
+
+Times, in one run, each figure with the compiled path (BIKEBOT_COMPILE=auto)
+and with the generic numpy path (BIKEBOT_COMPILE=off), interleaved, and
+prints both and their ratio:
+
+1. one plant derivative called from Drake (BikebotPlant.CalcTimeDerivatives);
+2. one controller update (EicLaw on float inputs: the "8"'s first sample);
+3. the R = 6 m "8" at 2.1 m/s with paper-like sensors (real-time factor);
+4. the baseline of issue 12: a plain numpy scalar loop of the same closed
+   loop with ideal sensors (100 Hz hold, 10 RK4 substeps per period), which
+   calls the package's equation functions (eq.plant_dynamics, eic_control)
+   directly, without Drake; the "8"'s CPU time is given as a ratio to it.
+
+CPU times are process times (the machine's other load does not count);
+medians over the repeats. Prints figures; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+import warnings
+
+import numpy as np
+
+
+def _with_backend(backend: str, fn):
+    old = os.environ.get("BIKEBOT_COMPILE")
+    os.environ["BIKEBOT_COMPILE"] = backend
+    try:
+        return fn()
+    finally:
+        if old is None:
+            os.environ.pop("BIKEBOT_COMPILE")
+        else:
+            os.environ["BIKEBOT_COMPILE"] = old
+
+
+def _per_call(fn, repeat: int) -> float:
+    """Median CPU seconds per call over 5 batches of ``repeat`` calls."""
+    fn()  # compile, fill caches
+    batches = []
+    for _ in range(5):
+        t0 = time.process_time()
+        for _ in range(repeat):
+            fn()
+        batches.append((time.process_time() - t0) / repeat)
+    return statistics.median(batches)
+
+
+def plant_derivative(repeat: int) -> float:
+    from bikebot_drake.plant.bikebot import BikebotPlant
+    from bikebot_drake.simulation import SimulationConfig
+
+    x0 = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1).initial_state()
+    plant = BikebotPlant()
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState(x0)
+    plant.get_input_port(0).FixValue(context, [0.1, -0.2, 0.0])
+    derivatives = plant.AllocateTimeDerivatives()
+    return _per_call(lambda: plant.CalcTimeDerivatives(context, derivatives), repeat)
+
+
+def controller_update(repeat: int) -> float:
+    from bikebot_drake.controllers.eic import EicLaw
+    from bikebot_drake.simulation import SimulationConfig
+
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1)
+    x0 = cfg.initial_state()
+    inputs = {"state": x0, "reference": cfg.trajectory().reference_vector(0.0)}
+    law = EicLaw()
+    memory = np.array([x0[6], 1.0])  # warm, as every sample after the first
+    return _per_call(lambda: law(0.0, inputs, memory), repeat)
+
+
+def figure8(duration: float) -> tuple[float, float]:
+    """(CPU s, real-time factor by CPU) of the "8" with paper-like sensors."""
+    from bikebot_drake.loop.run import run
+    from bikebot_drake.simulation import SimulationConfig
+
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1, duration=duration, sensors="paper")
+    run(config=cfg.replace(duration=0.05))  # compile, fill caches
+    t0 = time.process_time()
+    r = run(config=cfg)
+    cpu = time.process_time() - t0
+    assert r.metrics["end_cause"] == "duration reached", r.metrics["end_cause"]
+    return cpu, duration / cpu
+
+
+def plain_loop(duration: float) -> float:
+    """CPU s of the plain numpy loop: 100 Hz EIC hold, 10 RK4 substeps."""
+    from bikebot_drake.controllers.eic_laws import EicGains, eic_control
+    from bikebot_drake.params import BikebotParams
+    from bikebot_drake.plant import equations as eq
+    from bikebot_drake.simulation import SimulationConfig
+
+    p, g = BikebotParams(), EicGains()
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1)
+    traj = cfg.trajectory()
+    x = cfg.initial_state().astype(float)
+    period, sub = 0.01, 10
+    h = period / sub
+    guess = None
+    t0 = time.process_time()
+    for k in range(round(duration / period)):
+        t = k * period
+        u, d = eic_control(p, g, x, traj.reference_vector(t), guess=guess, time=t)
+        guess = d["roll_e"]
+        for _ in range(sub):
+            k1 = eq.plant_dynamics(p, x, u)
+            k2 = eq.plant_dynamics(p, x + 0.5 * h * k1, u)
+            k3 = eq.plant_dynamics(p, x + 0.5 * h * k2, u)
+            k4 = eq.plant_dynamics(p, x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return time.process_time() - t0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="s simulated in the '8' runs")
+    ap.add_argument("--repeat", type=int, default=2000, help="calls per batch in the per-call timings")
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    from bikebot_drake import _compile
+
+    print(f"compiled backend: {_compile.backend()}; CPU (process) times, medians of 5 batches")
+    n_law = max(args.repeat // 10, 20)
+    rows = [
+        ("plant derivative from Drake", lambda: plant_derivative(args.repeat), 1e6, "us", 10.0),
+        ("controller update (EicLaw, float)", lambda: controller_update(n_law), 1e6, "us", 50.0),
+    ]
+    for name, fn, scale, unit, target in rows:
+        fast = _with_backend("auto", fn) * scale
+        slow = _with_backend("off", fn) * scale
+        print(
+            f"{name}: compiled {fast:.2f} {unit}, generic {slow:.2f} {unit}, "
+            f"generic/compiled {slow / fast:.1f}x; target <= {target:g} {unit} "
+            f"(compiled is {fast / target:.2f}x the target)"
+        )
+    cpu_fast, rtf_fast = _with_backend("auto", lambda: figure8(args.duration))
+    cpu_slow, rtf_slow = _with_backend("off", lambda: figure8(args.duration))
+    cpu_plain = plain_loop(args.duration)
+    print(
+        f'"8" R = 6 m, 2.1 m/s, {args.duration:g} s, paper-like sensors: compiled RTF {rtf_fast:.1f} '
+        f"({cpu_fast:.2f} s CPU), generic RTF {rtf_slow:.1f} ({cpu_slow:.2f} s CPU), "
+        f"generic/compiled {cpu_slow / cpu_fast:.1f}x; target RTF >= 80 "
+        f"(compiled reaches {rtf_fast / 80:.2f}x of it)"
+    )
+    print(
+        f"plain numpy loop (ideal sensors, no Drake): {cpu_plain:.2f} s CPU; "
+        f'compiled "8" / plain loop = {cpu_fast / cpu_plain:.2f} (target <= 0.2), '
+        f"generic / plain = {cpu_slow / cpu_plain:.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
