@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import builtins
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -224,6 +225,12 @@ def test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors(monkey
             assert _close(new_fast, new_slow) < 1e-10
     monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
     x, ref, _ = _eic_samples(1)[0]
+    # a used law still pickles (for worker processes); the copy compiles again
+    law = EicLaw(P)
+    first, _ = law(0.0, {"state": x, "reference": ref}, np.zeros(2))
+    copy = pickle.loads(pickle.dumps(law))
+    again, _ = copy(0.0, {"state": x, "reference": ref}, np.zeros(2))
+    assert copy._compiled and np.array_equal(first["actuation"], again["actuation"])
     slow_x = x.copy()
     slow_x[3] = 0.2
     with pytest.raises(LowSpeedError, match="speed 0.200 m/s is below the EIC minimum"):

@@ -67,6 +67,10 @@ class EicLaw(Law):
         self.v_min, self.on_low_speed = v_min, on_low_speed
         self._compiled = None  # the compiled float path, built on the first float call
 
+    def __getstate__(self):
+        # the compiled functions are a cache, rebuilt on the first float call
+        return {**self.__dict__, "_compiled": None}
+
     def _float_call(self, time, x, ref, memory):
         """One float sample on the compiled path (:mod:`.eic_compiled`), or
         None where the generic path must run: compiling off, non-finite
