@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.containers import namedview
 
+from bikebot_drake._compile import CompiledDomainError
 from bikebot_drake._math import where
 from bikebot_drake.controllers.eic_compiled import compiled_eic
 from bikebot_drake.controllers.eic_laws import (
@@ -74,15 +75,18 @@ class EicLaw(Law):
     def _float_call(self, time, x, ref, memory):
         """One float sample on the compiled path (:mod:`.eic_compiled`), or
         None where the generic path must run: compiling off, non-finite
-        inputs or a speed below v_min (its typed errors and idling live
-        there)."""
+        inputs, a speed below v_min or a domain error of the generated
+        Python (its typed errors and idling live there)."""
         if self._compiled is None:
             self._compiled = compiled_eic(self.params, self.gains) or False
         if not self._compiled or not x[3] >= self.v_min:
             return None
         t = float(time)
         guess = float(memory[0]) if memory[1] > 0.5 else None
-        out = self._compiled(x, ref, guess, t)
+        try:
+            out = self._compiled(x, ref, guess, t)
+        except CompiledDomainError:
+            out = None  # the generic path has numpy's inf/NaN and the typed errors
         if out is None:
             return None
         u, d = np.array(out[0]), np.array(out[1])
