@@ -41,6 +41,7 @@ from bikebot_drake.trajectories import (
     SpeedProfileLine,
     Trajectory,
 )
+from bikebot_drake.trajectories.progress import PROGRESS_NAMES, PathFollowing
 
 #: Tracking scenarios of Sec. 4.2 (Figs. 6-7) and a smooth variant.
 TRACKING_SCENARIOS = ("line", "circle", "figure8", "figure8-smooth")
@@ -84,6 +85,8 @@ class SimulationConfig(config_io.Record):
         switch: SwitchConfig (v1*, v2*, transition time).
         roll0: rad, initial roll of "stationary" and "switching".
         integrator: IntegratorConfig (Drake's SimulatorConfig as data).
+        path_following: PathFollowing, the reference on a suspended clock
+            (tracking scenarios; off by default: the nominal schedule).
     """
 
     scenario: str = "circle"
@@ -105,6 +108,7 @@ class SimulationConfig(config_io.Record):
     switch: SwitchConfig = field(default_factory=SwitchConfig)
     roll0: float = math.radians(-1.2)
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+    path_following: PathFollowing = field(default_factory=PathFollowing)
 
     def __post_init__(self):
         if self.scenario not in SCENARIOS:
@@ -145,6 +149,11 @@ class SimulationConfig(config_io.Record):
             raise ValueError(
                 f"SimulationConfig.speed = {self.speed:g} m/s: the switching scenario must cruise above "
                 f"v1* = {self.switch.v1:g} and v2* = {self.switch.v2:g} m/s"
+            )
+        if self.path_following.enabled and self.scenario not in TRACKING_SCENARIOS:
+            raise ValueError(
+                f"SimulationConfig.path_following applies to the tracking scenarios {TRACKING_SCENARIOS}, "
+                f"not {self.scenario!r}"
             )
         if self.uses_gyro and self.switch.v1 <= V_MIN_EIC:
             raise ValueError(
@@ -227,6 +236,8 @@ class SimulationConfig(config_io.Record):
         names = dict(SERIES_NAMES)
         if not self.uses_gyro:
             names.pop("gyro_diagnostics")
+        if not self.path_following.enabled:
+            names.pop("progress")
         return names
 
     def metrics(self, result, cause: str, end_time: float, wall: float) -> dict:
@@ -248,6 +259,7 @@ SERIES_NAMES = {
     "actuation": ACTUATION_NAMES,
     "diagnostics": DIAGNOSTIC_NAMES,
     "gyro_diagnostics": GYRO_DIAGNOSTIC_NAMES,
+    "progress": PROGRESS_NAMES,
 }
 
 
@@ -262,8 +274,10 @@ def _metrics(result, cause: str, end_time: float, wall: float) -> dict:
         return float(fn(x[mask])) if mask.any() else None
 
     gyro = _gyro_metrics(result, cause) if "gyro_diagnostics" in result.series else {}
+    progress = _progress_metrics(result, mask) if "progress" in result.series else {}
     return {
         **gyro,
+        **progress,
         "position_error_mean_m": stat(np.mean, e),
         "position_error_std_m": stat(np.std, e),
         "position_error_max_m": stat(np.max, e),
@@ -280,6 +294,19 @@ def _metrics(result, cause: str, end_time: float, wall: float) -> dict:
         "sim_time_s": end_time,
         "wall_time_s": wall,
         "real_time_factor": end_time / wall if wall > 0 else None,
+    }
+
+
+def _progress_metrics(result, mask) -> dict:
+    """Path following: the time lost against the nominal schedule at the
+    end (t - tau, s), the slowest progress rate and the fraction of the
+    samples after the transient with a target rate below 1."""
+    rho, sigma, lost = (result.get(n) for n in ("progress_rate", "progress_target", "time_lost"))
+    return {
+        "time_lost_s": float(lost[-1]) if lost.size else 0.0,
+        "nominal_time_reached_s": float(result.get("tau")[-1]) if lost.size else 0.0,
+        "progress_rate_min": float(rho.min()) if rho.size else 1.0,
+        "progress_slowed_fraction": float(np.mean(sigma[mask] < 1.0)) if mask.any() else None,
     }
 
 

@@ -117,6 +117,14 @@ def add_run_options(parser) -> None:
         "--trunk-series", metavar="CSV", help="trunk torque to replay: t_s,tau_h_Nm with a header"
     )
     parser.add_argument("--no-compare", action="store_true", help="rider model: skip the riderless run of C")
+    parser.add_argument(
+        "--path-following",
+        action="store_true",
+        default=None,
+        help="play the reference on a suspended clock that slows when the balance equilibrium is not "
+        "feasible for the steering or the cross-track error grows (docs/tracking.md; settings: "
+        "--set path_following.NAME=VALUE)",
+    )
     parser.add_argument("--json", help="also write the result JSON (config and metrics) here")
     add_params_options(parser, what="a parameter, gain or setting (SI units)")
 
@@ -146,6 +154,7 @@ def simulation_config(args):
         "period": period_arg(args.period),
         "transient": args.transient,
         "roll0": _deg(args.roll0_deg),
+        "path_following": {"enabled": True} if args.path_following else None,
     }
     return build_config(SimulationConfig, args, fields=fields)
 
@@ -163,6 +172,7 @@ def rider_config(args):
         ("--sensors", args.sensors),
         ("--seed", args.seed),
         ("--roll0-deg", args.roll0_deg),
+        ("--path-following", args.path_following),
     ):
         if value is not None:
             raise CliError(f"{option} applies to --model bike only")
@@ -208,6 +218,12 @@ def run_simulation(config, out, json_path=None) -> int:
             f"after {config.transient:g} s: position error mean {m['position_error_mean_m']:.4f} m, "
             f"std {m['position_error_std_m']:.4f} m, max {m['position_error_max_m']:.4f} m; "
             f"roll error max {m['roll_error_max_deg']:.3f} deg; steering max {m['steer_max_deg']:.1f} deg"
+        )
+    if config.path_following.enabled:
+        print(
+            f"path following: time lost {m['time_lost_s']:.2f} s against the nominal schedule "
+            f"(nominal time reached {m['nominal_time_reached_s']:.2f} s); slowest progress rate "
+            f"{m['progress_rate_min']:.3f}"
         )
     if config.uses_gyro:
         switches = (

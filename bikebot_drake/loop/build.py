@@ -22,6 +22,7 @@ from pydrake.systems.primitives import (
 )
 
 from bikebot_drake.controllers.eic import EicController
+from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
 from bikebot_drake.controllers.gyro import GyroBalancerController
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, SwitchSupervisor
 from bikebot_drake.loop.faults import Faults, GpsDropout, StuckPivot
@@ -35,6 +36,7 @@ from bikebot_drake.scenarios.open_loop import OpenLoopConfig
 from bikebot_drake.sensors import Sensors
 from bikebot_drake.simulation import GYRO_SCENARIOS, SUPERVISOR_PERIOD, SimulationConfig
 from bikebot_drake.trajectories import TrajectorySource
+from bikebot_drake.trajectories.progress import PathFollowingSource
 
 
 def _log(builder, ports: dict, period: float) -> dict:
@@ -79,11 +81,21 @@ def _actuator_faults(builder, actuation, faults: Faults, p):
     return actuation
 
 
+def _reference_source(config: SimulationConfig):
+    """TrajectorySource, or with path following its suspended clock
+    (:class:`PathFollowingSource`, sampled at the controller's period)."""
+    pf = config.path_following
+    if not pf.enabled:
+        return TrajectorySource(config.trajectory())
+    pf = dataclasses.replace(pf, period=config.period or pf.period)
+    return PathFollowingSource(config.trajectory(), pf, DIAGNOSTIC_NAMES)
+
+
 def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict, dict]:
     p = config.params
     pc = faults.controller_params(p)  # model mismatch: the controllers' view of the bike
     x0 = config.initial_state()
-    traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
+    traj = builder.AddNamedSystem("trajectory", _reference_source(config))
     plant = builder.AddNamedSystem("plant", BikebotPlant(p, x0))
     gyro = supervisor = sensors = None
     # Only a supervisor hands low speeds to the gyro; elsewhere a slow bike is
@@ -116,6 +128,8 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
     feedback = _measurement_faults(builder, feedback, faults, config.period or SUPERVISOR_PERIOD, x0)
     builder.Connect(feedback, ctl.GetInputPort("state"))
     builder.Connect(traj.GetOutputPort("reference"), ctl.GetInputPort("reference"))
+    if config.path_following.enabled:  # the time suspension reads the controller's errors
+        builder.Connect(ctl.GetOutputPort("diagnostics"), traj.GetInputPort("diagnostics"))
     actuation = ctl.GetOutputPort("actuation")
     if config.uses_gyro:
         gyro = builder.AddNamedSystem(
@@ -158,6 +172,8 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
     }
     if gyro is not None:
         ports["gyro_diagnostics"] = gyro.GetOutputPort("diagnostics")
+    if config.path_following.enabled:
+        ports["progress"] = traj.GetOutputPort("progress")
     handles = {
         "trajectory": traj,
         "sensors": sensors,
