@@ -22,12 +22,23 @@ import numpy as np
 
 from bikebot_drake._io import write_atomic
 from bikebot_drake.analysis.roa import RoaConfig, RoaResult, agreement, sampled_roa
-from bikebot_drake.analysis.switching_speeds import SwitchCriteria, choose_switch_speeds
+from bikebot_drake.analysis.switching_speeds import (
+    SwitchCriteria,
+    choose_switch_speeds,
+    v1_against_margin,
+    v2_against_ratio,
+)
 from bikebot_drake.controllers.eic_laws import V_MIN
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.sweeps.engine import run_tasks
 from bikebot_drake.sweeps.store import ResultStore
 
+#: The criteria's values over which the JSON and the figure give v1* and v2*:
+#: roll margins (deg), torque ratios tau_s / (I_z omega_s u_w^max) (1) and
+#: steering angles (deg) of tau_s.
+V1_MARGINS_DEG = tuple(0.5 * k for k in range(19))
+V2_RATIOS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0)
+V2_STEER_DEG = (5.0, 10.0, 20.0, 30.0, 40.0)
 #: The paper's switching speeds (Sec. 4.2), m/s.
 PAPER_V1, PAPER_V2 = 1.2, 1.9
 
@@ -245,9 +256,12 @@ def summarize(speeds, items, records: dict, crit: SwitchCriteria, p: BikebotPara
         "paper_v1_star_mps": PAPER_V1,
         "paper_v2_star_mps": PAPER_V2,
         "criteria": {
-            k: (math.degrees(v) if k != "orbit_b" else v) for k, v in dataclasses.asdict(crit).items()
+            k: (v if k in ("orbit_b", "torque_ratio") else math.degrees(v))
+            for k, v in dataclasses.asdict(crit).items()
         },
-        "criteria_units": "deg, deg/s (switch_rate), m/s^2 (orbit_b)",
+        "criteria_units": "deg, deg/s (switch_rate), m/s^2 (orbit_b), 1 (torque_ratio)",
+        "v1_star_vs_margin": v1_against_margin(p, regions, crit, np.radians(V1_MARGINS_DEG)),
+        "v2_star_vs_ratio": v2_against_ratio(p, V2_RATIOS, np.radians(V2_STEER_DEG)),
         "grid": items[0].grid,
         "horizon_s": items[0].horizon,
         "speeds": per_speed,

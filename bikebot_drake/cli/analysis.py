@@ -313,6 +313,13 @@ def add_roa(sub):
     ro.add_argument("--switch-rate-deg-s", type=float, default=1.0, help="v2*: its roll-rate box (deg/s)")
     ro.add_argument("--orbit-deg", type=float, default=1.0, help="stationary orbit amplitude (deg)")
     ro.add_argument("--steer-limit-deg", type=float, default=20.0, help="steering limit of tau_s (deg)")
+    ro.add_argument(
+        "--torque-ratio",
+        type=float,
+        default=1.0,
+        help="v2*: tau_s / (I_z omega_s u_w^max) below which the steering's balance torque counts as "
+        "negligible beside the gyro's (default 1)",
+    )
     ro.add_argument("--out", default="out/roa", help="output folder (items are kept; rerun resumes)")
     ro.add_argument("--json", help="summary JSON (default OUT/roa.json)")
     add_params_options(ro)
@@ -331,6 +338,7 @@ def roa(args) -> int:
         switch_rate=math.radians(args.switch_rate_deg_s),
         orbit_amplitude=math.radians(args.orbit_deg),
         steer_limit=math.radians(args.steer_limit_deg),
+        torque_ratio=args.torque_ratio,
     )
     p = params_from(args)
     out = Path(args.out)

@@ -106,4 +106,8 @@ def save_study_figures(fig_dir, summary: dict, records: dict, p: BikebotParams) 
         plot_fig4(p, v1=summary.get("v1_star_mps"), v2=summary.get("v2_star_mps")),
         f"{fig_dir}/fig4_steering_torque",
     )
+    if "v1_star_vs_margin" in summary:
+        from bikebot_drake.viz.switching_speeds import plot_switching_criteria
+
+        paths += save_figure(plot_switching_criteria(summary), f"{fig_dir}/switching_criteria")
     return paths
