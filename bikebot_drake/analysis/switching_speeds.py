@@ -184,8 +184,8 @@ def v1_against_margin(p: BikebotParams, eic_regions: dict, crit: SwitchCriteria,
         v1, _ = _v1_star(p, eic_regions, c)
         out.append(
             {
-                "margin_deg": math.degrees(m),
-                "stationary_set_amplitude_deg": math.degrees(c.orbit_amplitude + c.margin_roll),
+                "margin_deg": round(math.degrees(m), 9),
+                "stationary_set_amplitude_deg": round(math.degrees(c.orbit_amplitude + c.margin_roll), 9),
                 "v1_star_mps": v1,
             }
         )

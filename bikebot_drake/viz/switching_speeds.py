@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import matplotlib.pyplot as plt
+from matplotlib.ticker import NullFormatter
 
 
 def plot_switching_criteria(summary: dict):
@@ -44,6 +45,9 @@ def plot_switching_criteria(summary: dict):
         b.text(0.02, 0.04, "v2* = none: the switch state lies outside the gyro's region",
                transform=b.transAxes, fontsize=8)  # fmt: skip
     b.set_xscale("log")
+    ratios = sorted({r["torque_ratio"] for r in summary["v2_star_vs_ratio"]})
+    b.set_xticks(ratios, [f"{r:g}" for r in ratios])
+    b.xaxis.set_minor_formatter(NullFormatter())
     b.set_xlabel(r"torque ratio $\tau_s / (I_z \omega_s u_w^{max})$ at the switch")
     b.set_ylabel("v2* (m/s)")
     b.set_title(r"(b) v2*: where $\tau_s$ falls to the ratio times the gyro's")
