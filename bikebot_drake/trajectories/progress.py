@@ -65,9 +65,11 @@ class PathFollowing:
         error_start_m: m, cross-track error |e_n| at which the target rate
             starts to fall below 1 (>= 0).
         error_stop_m: m, |e_n| at which it reaches min_rate (> error_start_m).
-        feasibility_rate: target rate, in [0, 1], while the balance
-            equilibrium is not feasible for the steering actuator (the EIC's
-            steering-rate command was limited).
+        feasibility_rate: sigma_f in [0, 1] while the balance equilibrium
+            is not feasible for the steering actuator (the EIC's
+            steering-rate command was limited); the default 0 sends the
+            target to min_rate then (docs/tracking.md: 0.25 fell with
+            paper-like sensors on one seed of two, 0 on neither).
         filter_rate_per_s: a, 1/s, the rate of each of the three lags (> 0).
         min_rate: rho_min in [0, 1], the lowest target rate.
         period: s, how often the target is re-read from the controller
@@ -77,7 +79,7 @@ class PathFollowing:
     enabled: bool = False
     error_start_m: float = 0.5
     error_stop_m: float = 1.5
-    feasibility_rate: float = 0.25
+    feasibility_rate: float = 0.0
     filter_rate_per_s: float = 5.0
     min_rate: float = 0.5
     period: float = 0.01
