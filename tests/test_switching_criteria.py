@@ -109,3 +109,29 @@ def test_figure_draws_the_summary_values():
     curve20 = [ln for ln in b.get_lines() if "20 deg" in ln.get_label()][0]
     want20 = [r["v2_mps"] for r in summary["v2_star_vs_ratio"] if r["steer_limit_deg"] == pytest.approx(20)]
     np.testing.assert_allclose(curve20.get_ydata(), want20)
+
+
+def test_roa_json_keeps_the_speeds_and_adds_the_criteria_used():
+    """summarize (the `bikebot roa --json` document) on synthetic regions."""
+    import json
+
+    from bikebot_drake.analysis import roa_study
+
+    speeds = [0.8, 1.2, 1.6, 2.0]
+    records = {f"eic_v{v:.3f}": {"roa": _region(v, 3.0 * v).to_dict()} for v in speeds}
+    records["gyro_v0.000"] = {"roa": _region(0.6, 10.0).to_dict()}
+    crit = SwitchCriteria(torque_ratio=0.5, margin_roll=math.radians(2.0))
+    items = [roa.RoaConfig(speed=v, grid=41) for v in speeds]
+    s = json.loads(json.dumps(roa_study.summarize(speeds, items, records, crit, P)))
+    want = choose_switch_speeds(P, {v: _region(v, 3.0 * v) for v in speeds}, _region(0.6, 10.0), crit)
+    assert s["v1_star_mps"] == want["v1_star_mps"] and s["v2_star_mps"] == pytest.approx(want["v2_star_mps"])
+    assert s["v2_criterion"]["torque_ratio"] == 0.5 and s["criteria"]["torque_ratio"] == 0.5
+    assert s["v1_criterion"]["margin_deg"] == pytest.approx(2.0)
+    at_margin = [r for r in s["v1_star_vs_margin"] if r["margin_deg"] == pytest.approx(2.0)]
+    assert at_margin[0]["v1_star_mps"] == s["v1_star_mps"]
+    at_ratio = [
+        r
+        for r in s["v2_star_vs_ratio"]
+        if r["torque_ratio"] == 0.5 and r["steer_limit_deg"] == pytest.approx(20.0)
+    ]
+    assert at_ratio[0]["v2_mps"] == pytest.approx(s["v2_star_mps"])
