@@ -164,3 +164,19 @@ def test_cli_flag_sets_path_following_and_the_rider_refuses_it():
         rider_config(parser().parse_args(["simulate", "--model", "rider", "--path-following"]))
     with pytest.raises(ValueError, match="path_following"):
         SimulationConfig(scenario="stationary", path_following=PF)
+
+
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["--scenario", "figure8", "--path-following", "--set", "path_following.min_rate=2"], "min_rate"),
+        (["--scenario", "figure8", "--set", "path_following.error_stop_m=0.1"], "error_stop_m"),
+        (["--scenario", "stationary", "--path-following"], "path_following"),
+    ],
+)
+def test_bad_path_following_input_exits_2_with_one_line(argv, match, capsys, tmp_path):
+    from bikebot_drake.cli import main
+
+    assert main(["simulate", *argv, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and match in err
