@@ -78,7 +78,7 @@ def plot_gyro_run(result, title: str | None = None):
     if moves:
         ax.plot(t, np.degrees(r.get("steer")), label=r"steering $\phi$")
     stop = np.degrees(cfg.params.phi_w_max)
-    ax.axhline(stop, color="C0", lw=0.6, ls=":", label=f"pivot stops +-{stop:g} deg")
+    ax.axhline(stop, color="C0", lw=0.6, ls=":", label=f"pivot stops ±{stop:g} deg")
     ax.axhline(-stop, color="C0", lw=0.6, ls=":")
     mark(ax)
     ax.set_xlabel("time t (s)")
@@ -99,7 +99,7 @@ def plot_gyro_run(result, title: str | None = None):
         ax = ax_of["roll_phase"]
         ax.plot(roll, roll_rate, lw=0.8, label="roll in the stationary and transition modes")
         A = np.degrees(cfg.orbit.amplitude)
-        ax.axvline(A, color="C3", lw=0.7, ls=":", label=f"requested orbit +-{A:g} deg")
+        ax.axvline(A, color="C3", lw=0.7, ls=":", label=f"requested orbit ±{A:g} deg")
         ax.axvline(-A, color="C3", lw=0.7, ls=":")
         ax.set_xlabel(r"roll $\varphi_b$ (deg)")
         ax.set_ylabel(r"roll rate $\dot\varphi_b$ (deg/s)")

@@ -80,7 +80,7 @@ def plot_tracking(result, title: str | None = None):
     ax = axs[2, 0]
     ax.plot(t, np.degrees(r.get("steer")), lw=1.2, label=r"steering $\phi$")
     steer_max = np.degrees(cfg.params.steer_max)
-    ax.axhline(steer_max, color="k", lw=0.6, ls=":", label=f"limit +-{steer_max:g} deg")
+    ax.axhline(steer_max, color="k", lw=0.6, ls=":", label=f"limit ±{steer_max:g} deg")
     ax.axhline(-steer_max, color="k", lw=0.6, ls=":")
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(r"steering $\phi$ (deg)")
