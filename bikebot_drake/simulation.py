@@ -264,6 +264,7 @@ def _metrics(result, cause: str, end_time: float, wall: float) -> dict:
     gyro = _gyro_metrics(result, cause) if "gyro_diagnostics" in result.series else {}
     return {
         **gyro,
+        **_theorem1_metrics(result, cause),
         "position_error_mean_m": stat(np.mean, e),
         "position_error_std_m": stat(np.std, e),
         "position_error_max_m": stat(np.max, e),
@@ -281,6 +282,21 @@ def _metrics(result, cause: str, end_time: float, wall: float) -> dict:
         "wall_time_s": wall,
         "real_time_factor": end_time / wall if wall > 0 else None,
     }
+
+
+def _theorem1_metrics(result, cause: str) -> dict:
+    """Theorem 1's bound held against the run (tracking scenarios only;
+    :func:`bikebot_drake.analysis.theorem1.check_run`, docs/theorem1.md)."""
+    if result.config.scenario not in TRACKING_SCENARIOS:
+        return {
+            "theorem1_bound_m": None,
+            "theorem1_holds": None,
+            "theorem1_assumptions": ["a tracking scenario (Eq. 17 needs v_r > 0 and a reference)"],
+        }
+    # the analysis sits above this module; its import here, when a run ends, closes no cycle
+    from bikebot_drake.analysis.theorem1 import check_run
+
+    return check_run(result, cause)
 
 
 def _gyro_metrics(result, cause: str) -> dict:
