@@ -19,7 +19,7 @@ COMPLETED = {
     "roa": ["roa", "--speeds", "2.0", "--grid", "3", "--horizon", "0.5", "--check", "0", "--jobs", "1",
             "--out", "o/roa"],
     "study": ["study", "--duration", "2", "--seeds", "1", "--workers", "1", "--out", "o/study"],
-    "compare": ["compare", "--duration", "1", "--out", "o/compare"],
+    "compare": ["compare", "--scenario", "line", "--seeds", "1", "--duration", "1", "--out", "o/compare"],
     "diagram": ["diagram", "--format", "svg", "--out", "o/diagram"],
     "simulate": ["simulate", "--scenario", "line", "--duration", "2", "--transient", "0", "--out", "o/sim"],
     "simulate --model rider": ["simulate", "--model", "rider", "--duration", "2", "--transient", "0",

@@ -398,35 +398,103 @@ def study(args) -> int:
 
 
 def add_compare(sub):
-    co = sub.add_parser("compare", help="controller C against C-bar on the line and circles (Figs. 8-9)")
-    co.add_argument("--speed", type=float, default=2.6, help="m/s (default 2.6)")
+    co = sub.add_parser(
+        "compare", help="controller C against C-bar, paired by seed, on the paper's trajectories (Figs. 8-9)"
+    )
+    co.add_argument(
+        "--scenario",
+        action="append",
+        metavar="NAME",
+        help="line, circle-R4, circle-R6, figure8-R4, figure8-R6, or all (default; repeatable)",
+    )
+    co.add_argument("--seeds", type=int, default=10, help="paired seeds per scenario (default 10)")
+    co.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    co.add_argument("--speed", type=float, default=2.1, help="m/s (default 2.1)")
     co.add_argument("--duration", type=float, default=40.0, help="s (default 40)")
     co.add_argument("--sensors", default="paper", choices=["ideal", "paper"])
-    co.add_argument("--seed", type=int, default=0)
+    co.add_argument(
+        "--factors",
+        action="store_true",
+        help="also the factor sweep (gamma_w^max, eps_d, sensors, flywheel momentum, one at a time) on "
+        "the scenarios given, written to OUT/compare_factors.json and its figure",
+    )
     co.add_argument("--out", default="out/compare", help="output folder (runs are kept; rerun resumes)")
+    co.add_argument("--json", help="summary JSON (default OUT/compare_c_cbar.json)")
     add_engine_options(co)
+    add_params_options(co, what="a config field")
     return co
 
 
 def compare(args) -> int:
-    from bikebot_drake.scenarios.compare import compare_c_cbar, markdown_table
+    from bikebot_drake._io import write_atomic
+    from bikebot_drake.analysis.theorem1 import linear_disturbance_gains
+    from bikebot_drake.cli._common import build_config
+    from bikebot_drake.scenarios import compare as cmp
+    from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.viz.claims import plot_compare_summary, plot_factor_sweep, plot_linear_gap
+    from bikebot_drake.viz.common import save_figure
 
+    cases = cmp.parse_cases(args.scenario)
+    if args.seeds < 1 or args.seed < 0:
+        raise CliError(f"--seeds must be >= 1 and --seed >= 0, got --seeds {args.seeds}, --seed {args.seed}")
+    fields = dict(speed=args.speed, duration=args.duration, sensors=args.sensors)
+    base = build_config(SimulationConfig, args, fields=fields)  # validates speed, duration, --set
     out = Path(args.out)
-    save_run_config(
-        out / "config.yaml", speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed
-    )
-    rows = compare_c_cbar(
-        speed=args.speed, duration=args.duration, sensors=args.sensors, seed=args.seed, figure_dir=out,
-        store_dir=out / "runs", workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
-        progress=sys.stderr.isatty(),
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    save_run_config(out / "config.yaml", cases=[list(c) for c in cases], seeds=seeds, factors=args.factors,
+                    base=base)  # fmt: skip
+    engine = dict(store_dir=out / "runs", workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
+                  progress=sys.stderr.isatty())  # fmt: skip
+    rows = cmp.compare_c_cbar(
+        speed=base.speed, duration=base.duration, sensors=base.sensors, seeds=seeds, base=base,
+        figure_dir=out, cases=cases, **engine,
     )  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "compare_c_cbar.json").write_text(json.dumps(rows, indent=2) + "\n")
-    (out / "compare_c_cbar.md").write_text(markdown_table(rows))
-    print(markdown_table(rows))
-    figures = ", ".join(Path(r["figure"]).name for r in rows)
-    print(f"wrote {out / 'compare_c_cbar.md'}, {out / 'compare_c_cbar.json'}, {figures} (also .pdf, .svg)")
+    linear = linear_disturbance_gains(base.params, base.gains, speed=base.speed)
+    summary = {
+        "speed_mps": base.speed,
+        "duration_s": base.duration,
+        "transient_s": base.transient,
+        "sensors": base.sensors,
+        "seeds": seeds,
+        "ci_method": cmp.CI_METHOD,
+        "scenarios": {r["name"]: r for r in rows},
+        "lemma1_linearization": _without_curves(linear),
+    }
+    summary["figure"] = str(save_figure(plot_compare_summary(rows), out / "compare_summary")[0])
+    summary["linearization_figure"] = str(
+        save_figure(plot_linear_gap(linear), out / "lemma1_linearization")[0]
+    )
+    json_path = Path(args.json or out / "compare_c_cbar.json")
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
+    (out / "compare_c_cbar.md").write_text(cmp.markdown_table(rows))
+    print(cmp.markdown_table(rows))
+    wrote = [
+        str(json_path),
+        str(out / "compare_c_cbar.md"),
+        summary["figure"],
+        summary["linearization_figure"],
+    ]
+    if args.factors:
+        sweep = cmp.factor_sweep(cases=cases, seeds=seeds, speed=base.speed, duration=base.duration,
+                                 sensors=base.sensors, base=base, **engine)  # fmt: skip
+        sweep["figure"] = str(save_figure(plot_factor_sweep(sweep), out / "compare_factors")[0])
+        write_atomic(out / "compare_factors.json", json.dumps(sweep, indent=2) + "\n")
+        print(cmp.factor_table(sweep))
+        wrote += [str(out / "compare_factors.json"), sweep["figure"]]
+    print("wrote " + ", ".join(wrote) + " (figures also .pdf, .svg)")
     return 0
+
+
+def _without_curves(linear: dict) -> dict:
+    """The linearization record without its frequency responses (they are in the figure)."""
+    out = {k: v for k, v in linear.items() if k != "frequencies_rad_s"}
+    out["loops"] = {
+        name: {k: ({kk: vv for kk, vv in v.items() if kk != "magnitude_m"} if isinstance(v, dict) else v)
+               for k, v in rec.items()}
+        for name, rec in linear["loops"].items()
+    }  # fmt: skip
+    return out
 
 
 # -- campaign -------------------------------------------------------------------
