@@ -431,7 +431,12 @@ def compare(args) -> int:
     from bikebot_drake.cli._common import build_config
     from bikebot_drake.scenarios import compare as cmp
     from bikebot_drake.simulation import SimulationConfig
-    from bikebot_drake.viz.claims import plot_compare_summary, plot_factor_sweep, plot_linear_gap
+    from bikebot_drake.viz.claims import (
+        plot_compare_summary,
+        plot_factor_sweep,
+        plot_linear_gap,
+        plot_theorem1,
+    )
     from bikebot_drake.viz.common import save_figure
 
     cases = cmp.parse_cases(args.scenario)
@@ -461,6 +466,9 @@ def compare(args) -> int:
         "lemma1_linearization": _without_curves(linear),
     }
     summary["figure"] = str(save_figure(plot_compare_summary(rows), out / "compare_summary")[0])
+    records = [{"label": f"{r['name']}\n{label}", **r[name]} for r in rows
+               for name, label in (("C", "C"), ("Cbar", "C-bar"))]  # fmt: skip
+    summary["theorem1_figure"] = str(save_figure(plot_theorem1(records), out / "theorem1_bounds")[0])
     summary["linearization_figure"] = str(
         save_figure(plot_linear_gap(linear), out / "lemma1_linearization")[0]
     )
@@ -473,6 +481,7 @@ def compare(args) -> int:
         str(json_path),
         str(out / "compare_c_cbar.md"),
         summary["figure"],
+        summary["theorem1_figure"],
         summary["linearization_figure"],
     ]
     if args.factors:

@@ -271,6 +271,7 @@ def _paired(scenario, radius, seeds, stored) -> dict:
             "pivot_command_rms_rad_s": cb["pivot_command_rms_rad_s"],
             "theorem1_bound_C": c.get("theorem1_bound_m"), "theorem1_bound_Cbar": cb.get("theorem1_bound_m"),
             "theorem1_k0_C": c.get("theorem1_k0_m_s3"), "theorem1_k0_Cbar": cb.get("theorem1_k0_m_s3"),
+            "theorem1_holds_C": c.get("theorem1_holds"), "theorem1_holds_Cbar": cb.get("theorem1_holds"),
         })  # fmt: skip
 
     def mean(key):
@@ -295,6 +296,9 @@ def _paired(scenario, radius, seeds, stored) -> dict:
             for p in per_seed
             if p["theorem1_k0_C"] is not None and p["theorem1_k0_Cbar"] is not None
         ),
+        "theorem1_holds": {
+            name: sum(bool(p[f"theorem1_holds_{name}"]) for p in per_seed) for name in ("C", "Cbar")
+        },
         "not_compared": left_out,
         "per_seed": per_seed,
     }
