@@ -205,6 +205,11 @@ def d_phi(a1, roll_e_lie_rate, roll_e_lie_accel, roll_e_rate, roll_e_accel):
 EQ17_TOLERANCE = 0.1
 
 
+def _gyro_series(result, name: str) -> np.ndarray:
+    """A gyro diagnostic by name (d_0 is also an EIC diagnostic, which get() finds first)."""
+    return result.series["gyro_diagnostics"][result.names["gyro_diagnostics"].index(name)]
+
+
 def run_errors(result) -> dict:
     """From a tracking run: t (s), e_x (6, N) of the true state (m, m/s,
     m/s^2), ||d_p|| of Eq. (19) (or Eq. 20 under C-bar) from the law's logged
@@ -218,7 +223,7 @@ def run_errors(result) -> dict:
     e3 = np.gradient(e[2], t, axis=-1) if len(t) > 1 else np.zeros_like(e[2])
     d_eff = e3 + g.b2 * e[2] + g.b1 * e[1] + g.b0 * e[0]
     gyro = "gyro_diagnostics" in result.series and cfg.controller == "Cbar"
-    d0 = result.series["gyro_diagnostics"][3] if gyro else result.get("d_0")
+    d0 = _gyro_series(result, "d_bar_0") if gyro else result.get("d_0")
     d_p = np.abs(result.get("speed") * d0)  # ||R_psi [0, d_0]|| = v |d_0|
     return {
         "t": t,
@@ -342,7 +347,7 @@ def violated_assumptions(result, err: dict, cause: str = "duration reached", mas
             "of samples"
         )
     if cfg.controller == "Cbar" and "gyro_diagnostics" in result.series:
-        d0, db = result.series["gyro_diagnostics"][2][m], result.series["gyro_diagnostics"][3][m]
+        d0, db = _gyro_series(result, "d_0")[m], _gyro_series(result, "d_bar_0")[m]
         worse = np.abs(db) > np.abs(d0) + 1e-9
         if worse.any():
             out.append(

@@ -47,7 +47,8 @@ def plot_factor_sweep(sweep: dict):
     interval under each setting of the factor sweep."""
     settings = list(sweep["rows"])
     names = [r["name"] for r in sweep["rows"][settings[0]]]
-    fig, axs = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False, sharey=True)
+    size = (max(7.0, 4.2 * len(names)), 3.6)
+    fig, axs = plt.subplots(1, len(names), figsize=size, squeeze=False, sharey=True)
     for j, name in enumerate(names):
         ax = axs[0, j]
         for i, f in enumerate(settings):
