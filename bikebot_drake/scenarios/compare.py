@@ -189,7 +189,7 @@ def compare_c_cbar(
     store = None if store_dir is None else ResultStore(store_dir, fresh=fresh)
 
     def item(k):  # what a run is keyed by: its config and whether it keeps its series
-        return {"sim": configs[k], "keep_series": k[3] == first and figure_dir is not None}
+        return {"sim": configs[k], "keep_series": k[3] == first}
 
     keys = {k: config_hash({"sim": config_data(c), "keep_series": item(k)["keep_series"]})
             for k, c in configs.items()}  # fmt: skip
