@@ -92,7 +92,8 @@ def run_item(payload: dict) -> dict:
     if certify:
         from bikebot_drake.analysis.sos import certify_item
 
-        out["certificate"] = certify_item(cfg)
+        # certify: True, or a dict of certify_item's options (samples, iterations)
+        out["certificate"] = certify_item(cfg, **(certify if isinstance(certify, dict) else {}))
     return out
 
 
@@ -149,8 +150,9 @@ def run_roa_study(
         fresh: ignore the stored items.
         check: random initial conditions per item also run through the Drake
             Simulator for the batch-versus-Drake agreement (0: none).
-        certify: attempt the SOS certificate of each item (slow for the
-            8-state EIC loop; docs/roa.md).
+        certify: attempt the SOS certificate of each item (docs/roa.md):
+            True, or a dict of :func:`~bikebot_drake.analysis.sos.certify_item`'s
+            options (``samples``, ``iterations``).
         criteria: SwitchCriteria of v1*/v2*.
         announce: gets the line naming the cluster and its dashboard.
 

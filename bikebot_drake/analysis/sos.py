@@ -84,6 +84,225 @@ def certify_region(f, z, V, constraints=(), *, rho_max: float, tol: float = 1e-4
     return lo
 
 
+def _solver():
+    # CSDP is about 5x faster than Clarabel on the 8-state EIC program here (2 s against 10 s)
+    return CsdpSolver() if CsdpSolver().available() else ClarabelSolver()
+
+
+def _quadratic(P: np.ndarray, z, zs):
+    n = len(z)
+    return Polynomial(sum(P[i, j] * z[i] * z[j] for i in range(n) for j in range(n)), zs)
+
+
+def _vdot(V, f, z):
+    return sum(V.Differentiate(zi) * fi for zi, fi in zip(z, f, strict=True))
+
+
+def _box_level(P: np.ndarray) -> float:
+    """Largest level whose set {z'Pz <= level} lies in the box |z_i| <= 1."""
+    return float(1.0 / np.max(np.diag(np.linalg.inv(P))))
+
+
+def level_of_V(f, z, P: np.ndarray, *, eps: float = 0.0, solver=None) -> tuple[float, float]:
+    """The largest level rho (capped at the box |z_i| <= 1) for V = z'Pz, in
+    one SDP (Drake's RegionOfAttraction formulation, no bisection):
+
+        (z'z) (V - rho) - lambda (dV/dt + eps z'z)   is SOS,  lambda a constant,
+
+    so dV/dt + eps z'z vanishes nowhere in {V < rho} but at 0, and since it
+    is negative near 0 (its quadratic part is -(z'z)/lambda at worst), it is
+    negative on all of the ellipsoid: dV/dt < -eps z'z there.
+
+    Returns:
+        (rho, lambda); rho = 0.0 if the program fails.
+    """
+    zs = Variables(z)
+    prog = MathematicalProgram()
+    prog.AddIndeterminates(z)
+    V = _quadratic(P, z, zs)
+    zz = sum(Polynomial(zi * zi, zs) for zi in z)
+    rho, lam = prog.NewContinuousVariables(2, "rl")
+    prog.AddSosConstraint(zz * (V - Polynomial(rho, zs)) - Polynomial(lam, zs) * (_vdot(V, f, z) + eps * zz))
+    prog.AddBoundingBoxConstraint(0.0, _box_level(P), rho)
+    prog.AddBoundingBoxConstraint(0.0, 1e6, lam)
+    prog.AddLinearCost(-rho)
+    result = (solver or _solver()).Solve(prog)
+    if not result.is_success():
+        return 0.0, 0.0
+    return float(result.GetSolution(rho)), float(result.GetSolution(lam))
+
+
+def multiplier_step(f, z, P: np.ndarray, *, lam_degree: int = 2, solver=None):
+    """The multiplier step of the alternation: for V = z'Pz certified at
+    level 1, the SOS multiplier lambda(z) with the largest margin eps in
+
+        -dV/dt - lambda (1 - V) - eps z'z   SOS,   lambda SOS,
+
+    one SDP (linear in lambda and eps). eps > 0 certifies dV/dt <= -eps z'z
+    on {V <= 1}.
+
+    Returns:
+        (eps, lambda Polynomial), or (-inf, None) if the program fails.
+    """
+    zs = Variables(z)
+    prog = MathematicalProgram()
+    prog.AddIndeterminates(z)
+    V = _quadratic(P, z, zs)
+    zz = sum(Polynomial(zi * zi, zs) for zi in z)
+    lam, _ = prog.NewSosPolynomial(zs, lam_degree)
+    eps = prog.NewContinuousVariables(1, "eps")[0]
+    prog.AddSosConstraint(-_vdot(V, f, z) - lam * (1 - V) - Polynomial(eps, zs) * zz)
+    prog.AddBoundingBoxConstraint(-1e3, 1e3, eps)
+    prog.AddLinearCost(-eps)
+    result = (solver or _solver()).Solve(prog)
+    if not result.is_success():
+        return -math.inf, None
+    return float(result.GetSolution(eps)), result.GetSolution(lam)
+
+
+def reshape_V(f, z, lam, slice_index, *, eps: float, limits=(), solver=None):
+    """The V step of the alternation: with the multiplier ``lam`` of
+    :func:`multiplier_step` fixed, the quadratic V = z'Pz whose set
+    {V <= 1} is the largest in the slice ``slice_index`` (two state
+    indices, the others zero) subject to
+
+        -dV/dt - lam (1 - V) - eps z'z          SOS      (V decreases on the set),
+        {V <= 1} inside the box |z_i| <= 1               ([[P, e_i], [e_i', 1]] PSD),
+        b_k -+ c_k(z) - sigma_k (1 - V)         SOS      (each limit |c_k| <= b_k, sigma_k fixed),
+
+    which is linear in P. The slice's block S of P is pushed down by
+    minimising t with t I - S PSD: the slice then holds the disc of radius
+    1 / sqrt(t) (in scaled units).
+
+    Args:
+        limits: (c_k Polynomial, b_k, (sigma_plus, sigma_minus) Polynomials).
+
+    Returns:
+        P (n, n), or None if the program fails.
+    """
+    n = len(z)
+    zs = Variables(z)
+    prog = MathematicalProgram()
+    prog.AddIndeterminates(z)
+    Pv = prog.NewSymmetricContinuousVariables(n, "P")
+    # bounds: CSDP treats unbounded variables by a slow null-space elimination
+    prog.AddBoundingBoxConstraint(-1e6, 1e6, Pv[np.triu_indices(n)])
+    V = Polynomial(sum(Pv[i, j] * z[i] * z[j] for i in range(n) for j in range(n)), zs)
+    zz = sum(Polynomial(zi * zi, zs) for zi in z)
+    prog.AddSosConstraint(-_vdot(V, f, z) - lam * (1 - V) - eps * zz)
+    for i in range(n):
+        e = np.zeros((n, 1))
+        e[i] = 1.0
+        prog.AddPositiveSemidefiniteConstraint(np.block([[Pv, e], [e.T, np.ones((1, 1))]]))
+    for c, b, (sp, sm) in limits:
+        prog.AddSosConstraint(b - c - sp * (1 - V))
+        prog.AddSosConstraint(b + c - sm * (1 - V))
+    t = prog.NewContinuousVariables(1, "t")[0]
+    prog.AddBoundingBoxConstraint(0.0, 1e6, t)
+    i, j = slice_index
+    prog.AddPositiveSemidefiniteConstraint(
+        np.array([[t - Pv[i, i], -Pv[i, j]], [-Pv[j, i], t - Pv[j, j]]], dtype=object)
+    )
+    prog.AddLinearCost(t)
+    # Clarabel, not CSDP: on this program CSDP reports success for a P that
+    # misses the SOS condition (the multiplier step then finds eps < 0)
+    result = (solver or ClarabelSolver()).Solve(prog)
+    if not result.is_success():
+        return None
+    P = result.GetSolution(Pv)
+    return 0.5 * (P + P.T)
+
+
+def bound_on_set(c, z, P: np.ndarray, level: float, *, sigma_degree: int = 2, solver=None):
+    """An upper bound (SOS, one SDP) of max c(z) over {z'Pz <= level}:
+    the least gamma with gamma - c - sigma (level - V) SOS, sigma SOS.
+
+    Returns:
+        (gamma, sigma Polynomial), or (inf, None) if the program fails.
+    """
+    zs = Variables(z)
+    prog = MathematicalProgram()
+    prog.AddIndeterminates(z)
+    V = _quadratic(P, z, zs)
+    sigma, _ = prog.NewSosPolynomial(zs, sigma_degree)
+    gamma = prog.NewContinuousVariables(1, "gamma")[0]
+    prog.AddSosConstraint(Polynomial(gamma, zs) - c - sigma * (level - V))
+    prog.AddLinearCost(gamma)
+    result = (solver or _solver()).Solve(prog)
+    if not result.is_success():
+        return math.inf, None
+    return float(result.GetSolution(gamma)), result.GetSolution(sigma)
+
+
+def slice_halfwidths(P: np.ndarray, level: float, slice_index) -> tuple[float, float]:
+    """Extents (scaled units) of {z'Pz <= level} in the slice through the
+    two states ``slice_index`` with the others zero: max |z_i| and max |z_j|."""
+    i, j = slice_index
+    S = P[np.ix_([i, j], [i, j])]
+    Si = np.linalg.inv(S) * level
+    return float(np.sqrt(Si[0, 0])), float(np.sqrt(Si[1, 1]))
+
+
+def optimise_quadratic_V(f, z, P0: np.ndarray, slice_index, *, iterations: int = 6, rtol: float = 0.02,
+                         eps_min: float = 1e-4, limits=(), log=None):  # fmt: skip
+    """Bilinear alternation on V = z'Pz (the multiplier step and the V step
+    of the underactuated notes' region-of-attraction chapter):
+
+    0. the level rho of the Lyapunov P0 (:func:`level_of_V`); P <- P0 / (0.98 rho);
+    1. multiplier step (:func:`multiplier_step`): lambda(z) and the margin
+       eps of the certificate of {V <= 1}; limit multipliers sigma_k of
+       :func:`bound_on_set`, with the bound of |c_k| on the set;
+    2. V step (:func:`reshape_V`) with those multipliers and margin
+       ``eps_min`` (times the largest eigenvalue of P, so the margin does
+       not depend on V's scale): the largest slice.
+
+    Stops when the slice's smaller extent grows by less than ``rtol``
+    (relative) or after ``iterations`` V steps. Every P kept is certified:
+    a V step keeps the old V feasible, so it never loses the certificate.
+
+    Args:
+        limits: (c_k Polynomial, b_k): |c_k(z)| <= b_k must hold on the set.
+
+    Returns:
+        (P, history): the best P (certified on {z'Pz <= 1}; None if even
+        the first level fails or a limit does not hold on it), and per step
+        a dict of the margin eps, the slice extents and the limit bounds.
+    """
+    rho0, _ = level_of_V(f, z, P0)
+    history = []
+    if rho0 <= 0:
+        return None, history
+    P = P0 / (0.98 * rho0)  # a little inside the tight level, so the margin eps is > 0
+    best = None
+    for k in range(iterations + 1):
+        eps, lam = multiplier_step(f, z, P)
+        w = slice_halfwidths(P, 1.0, slice_index)
+        cmd = []
+        for c, b in limits:
+            hi, s_hi = bound_on_set(c, z, P, 1.0)
+            lo, s_lo = bound_on_set(-c, z, P, 1.0)
+            cmd.append((max(hi, lo), b, s_hi, s_lo))
+        ok = eps > 0 and all(m <= b for m, b, *_ in cmd)
+        history.append({"step": k, "eps": eps, "halfwidths": list(w), "limit_bounds": [m for m, *_ in cmd],
+                        "certified": ok})  # fmt: skip
+        if log:
+            log(history[-1])
+        if not ok:
+            break
+        grew = best is None or min(w) > (1 + rtol) * min(best[1])
+        if best is None or min(w) > min(best[1]):
+            best = (P.copy(), w)
+        if not grew or k == iterations:
+            break
+        lim = [(c, b, (s_hi, s_lo)) for (c, b), (_, _, s_hi, s_lo) in zip(limits, cmd, strict=True)]
+        Pn = reshape_V(f, z, lam, slice_index, eps=max(eps_min * np.linalg.eigvalsh(P)[-1], 0.5 * eps),
+                       limits=lim)  # fmt: skip
+        if Pn is None:
+            break
+        P = Pn
+    return (None if best is None else best[0]), history
+
+
 def known_case_rho() -> float:
     """x' = -x + x^3 with V = x^2: the region is |x| < 1, so rho -> 1."""
     prog = MathematicalProgram()
@@ -243,16 +462,46 @@ def _eic_model(cfg):
     return fun, 8, scale, [("steer_rate", 8, p.steer_rate_max)]
 
 
-def certify_item(cfg, *, samples: int = 400, seed: int = 0) -> dict:
-    """The SOS certificate of one study item (RoaConfig) and its sampling check.
+def _sample_ellipsoid(P: np.ndarray, level: float, m: int, rng) -> np.ndarray:
+    """m points uniform in {z'Pz <= level} (n, m)."""
+    n = P.shape[0]
+    L = np.linalg.cholesky(np.linalg.inv(P) * level)
+    d = rng.standard_normal((n, m))
+    d /= np.linalg.norm(d, axis=0)
+    return L @ (d * rng.uniform(0, 1, m) ** (1 / n))
 
-    Returns a dict: rho (None unless certified and no sampled state
-    inside failed), rho_sos (the SOS value before the check), failures and
-    samples of the check, the fit's largest residuals, and the boundary of
-    {V <= rho} in the (roll deg, roll rate deg/s) slice for plotting.
+
+def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 8, region=None) -> dict:
+    """The SOS certificate of one study item (RoaConfig) and its validation.
+
+    The certificate: V = z'Pz optimised by bilinear alternation
+    (:func:`optimise_quadratic_V`, from the Lyapunov P of the linear part)
+    for the largest extent in the (roll, roll rate) slice, on the fitted
+    model of the continuous loop, with |steering-rate command| <=
+    steer_rate_max proven on the set (:func:`bound_on_set`). Validation:
+    ``samples`` states uniform in {V <= rho} (all n dimensions) run on the
+    true 100 Hz loop (analysis.roa.simulate_batch), and dV/dt of the true
+    continuous loop (not the fit) evaluated at the same states.
+
+    Args:
+        region: the item's sampled RoaResult (computed here if None), for
+            the certified area fraction.
+
+    Returns:
+        a dict: rho (None unless certified and no sampled state failed),
+        rho_sos, certified_roll_halfwidth_deg and
+        certified_roll_rate_halfwidth_deg_s (extents of the set in the
+        slice, the other states zero), certified_area_fraction (the slice
+        ellipse's area over the sampled region's), certificate_seconds,
+        validation_failures and validation_samples, true_vdot_violations,
+        the alternation's history, the fit's largest residuals, and the
+        boundary in the slice (deg, deg/s) for plotting.
     """
-    from bikebot_drake.analysis.roa import initial_states, simulate_batch
+    import time
 
+    from bikebot_drake.analysis.roa import initial_states, sampled_roa, simulate_batch
+
+    wall = time.perf_counter()
     fun, n, scale, limits = (_gyro_model if cfg.controller == "gyro" else _eic_model)(cfg)
     exps, coef, resid = fit_polynomials(fun, n, 3, seed=seed)
     prog = MathematicalProgram()
@@ -262,31 +511,35 @@ def certify_item(cfg, *, samples: int = 400, seed: int = 0) -> dict:
         [[coef[i][exps.index(tuple(int(k == j) for k in range(n)))] for j in range(n)] for i in range(n)]
     )
     out = {"model": f"{cfg.controller} loop, {n} states, fitted degree 3 on |z| <= 1",
-           "fit_residual_max": [float(r) for r in resid], "rho": None}  # fmt: skip
+           "fit_residual_max": [float(r) for r in resid], "rho": None,
+           "certified_roll_halfwidth_deg": None, "certified_area_fraction": None,
+           "validation_failures": None}  # fmt: skip
     eig = np.linalg.eigvals(A)
     out["linear_eigenvalues"] = [[float(e.real), float(e.imag)] for e in eig]
     if not np.all(eig.real < 0):
         out["note"] = "linear part not Hurwitz: no quadratic certificate"
+        out["certificate_seconds"] = time.perf_counter() - wall
         return out
-    P = quadratic_lyapunov(A)
-    zs = Variables(z)
-    V = Polynomial(sum(P[i, j] * z[i] * z[j] for i in range(n) for j in range(n)), zs)
-    cons = []
-    for _name, row, bound in limits:
-        g = to_polynomial(exps, coef[row], z)
-        cons += [bound - g, bound + g]
-    # The fit holds on the box |z_i| <= 1: rho_max is the largest V-ellipse inside it.
-    rho_max = 1.0 / np.max(np.diag(np.linalg.inv(P)))
-    rho = certify_region(f, z, V, cons, rho_max=rho_max, tol=1e-2)
-    out["rho_sos"] = rho
-    if rho is None:
+    ij = (0, 1) if cfg.controller == "gyro" else (6, 7)
+    lims = [(to_polynomial(exps, coef[row], z), bound) for _name, row, bound in limits]
+    P, history = optimise_quadratic_V(f, z, quadratic_lyapunov(A), ij, iterations=iterations, limits=lims)
+    rho = 0.0 if P is None else 1.0
+    out["certificate_seconds"] = time.perf_counter() - wall
+    out["history"] = [
+        {**h, "halfwidths_deg": [math.degrees(h["halfwidths"][0] * scale[ij[0]]),
+                                 math.degrees(h["halfwidths"][1] * scale[ij[1]])]}
+        for h in history
+    ]  # fmt: skip
+    out["rho_sos"] = rho if rho > 0 else None
+    if rho <= 0:
         return out
-    # sampling check on the true 100 Hz loop: states inside {V <= rho}
     rng = np.random.default_rng(seed + 1)
-    L = np.linalg.cholesky(np.linalg.inv(P) * rho)
-    d = rng.standard_normal((n, samples))
-    d /= np.linalg.norm(d, axis=0)
-    Zs = L @ (d * rng.uniform(0, 1, samples) ** (1 / n))
+    Zs = _sample_ellipsoid(P, rho, samples, rng)
+    # dV/dt of the true continuous loop at the samples (the fit's error shows here)
+    F = fun(Zs)[:n]
+    vdot = 2 * np.einsum("im,ij,jm->m", Zs, P, F)
+    out["true_vdot_violations"] = int((vdot >= 0).sum())
+    out["true_vdot_max_relative"] = float(np.max(vdot / np.einsum("im,im->m", Zs, Zs)))
     Xs = scale[:, None] * Zs
     if cfg.controller == "gyro":
         x0 = initial_states(cfg, Xs[0], Xs[1])
@@ -297,16 +550,23 @@ def certify_item(cfg, *, samples: int = 400, seed: int = 0) -> dict:
         x0[3] += Xs[3]
     res = simulate_batch(cfg, x0)
     failures = int((~res.recovered).sum())
-    out.update(samples=samples, failures=failures)
+    out.update(validation_samples=samples, validation_failures=failures, samples=samples, failures=failures)
+    wr, ww = slice_halfwidths(P, rho, ij)
+    out["certified_roll_halfwidth_deg"] = math.degrees(wr * scale[ij[0]])
+    out["certified_roll_rate_halfwidth_deg_s"] = math.degrees(ww * scale[ij[1]])
+    S = P[np.ix_(ij, ij)]
+    area = (
+        math.pi * rho / math.sqrt(np.linalg.det(S)) * math.degrees(scale[ij[0]]) * math.degrees(scale[ij[1]])
+    )
+    region = sampled_roa(cfg) if region is None else region
+    out["certified_area_deg2_per_s"] = area
+    out["certified_area_fraction"] = area / region.area_deg2_per_s if region.area_deg2_per_s > 0 else None
+    th = np.linspace(0, 2 * np.pi, 73)
+    c = np.array([np.cos(th), np.sin(th)])
+    r = np.sqrt(rho / np.einsum("im,ij,jm->m", c, S, c))
+    out["boundary_deg"] = np.degrees(np.array([scale[ij[0]] * r * c[0], scale[ij[1]] * r * c[1]])).tolist()
     if failures == 0:
         out["rho"] = float(rho)
         out["P"] = P.tolist()
         out["scale"] = scale.tolist()
-        # slice through roll and roll rate (others zero)
-        i, j = (0, 1) if cfg.controller == "gyro" else (6, 7)
-        S = P[np.ix_([i, j], [i, j])]
-        th = np.linspace(0, 2 * np.pi, 73)
-        c = np.array([np.cos(th), np.sin(th)])
-        r = np.sqrt(rho / np.einsum("im,ij,jm->m", c, S, c))
-        out["boundary_deg"] = np.degrees(np.array([scale[i] * r * c[0], scale[j] * r * c[1]])).tolist()
     return out

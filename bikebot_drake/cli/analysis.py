@@ -307,7 +307,9 @@ def add_roa(sub):
     ro.add_argument("--horizon", type=float, default=10.0, help="s, horizon of the recovery criterion")
     add_engine_options(ro, workers_flag="--jobs")
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
-    ro.add_argument("--sos", action="store_true", help="also attempt SOS certificates (slow; docs/roa.md)")
+    ro.add_argument("--sos", action="store_true", help="also compute SOS certificates (docs/roa.md)")
+    ro.add_argument("--sos-samples", type=int, default=10_000, help="--sos: states simulated inside each set")
+    ro.add_argument("--sos-iterations", type=int, default=6, help="--sos: V steps of the alternation")
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
     ro.add_argument("--switch-roll-deg", type=float, default=0.5, help="v2*: switch state's roll box (deg)")
     ro.add_argument("--switch-rate-deg-s", type=float, default=1.0, help="v2*: its roll-rate box (deg/s)")
@@ -333,14 +335,17 @@ def roa(args) -> int:
         steer_limit=math.radians(args.steer_limit_deg),
     )
     p = params_from(args)
+    if args.sos and (args.sos_samples < 1 or args.sos_iterations < 0):
+        raise CliError("--sos-samples must be >= 1 and --sos-iterations >= 0")
+    certify = {"samples": args.sos_samples, "iterations": args.sos_iterations} if args.sos else False
     out = Path(args.out)
     save_run_config(
         out / "config.yaml", speeds=[float(v) for v in speeds], grid=args.grid, horizon=args.horizon,
-        check=args.check, sos=args.sos, criteria=crit, params=p,
+        check=args.check, sos=certify, criteria=crit, params=p,
     )  # fmt: skip
     s = roa_study.run_roa_study(
         out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.workers,
-        scheduler=args.scheduler, fresh=args.fresh, check=args.check, certify=args.sos, criteria=crit,
+        scheduler=args.scheduler, fresh=args.fresh, check=args.check, certify=certify, criteria=crit,
         params=p, progress=sys.stderr.isatty(),
     )  # fmt: skip
     json_path = Path(args.json or out / "roa.json")

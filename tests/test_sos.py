@@ -1,0 +1,108 @@
+"""SOS certificates (analysis/sos.py): the level step, the V step of the
+bilinear alternation and the bound of a command on the set, each checked
+against an independent answer (a known region, sampling, simulation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.solvers import MathematicalProgram
+from pydrake.symbolic import Polynomial, Variables
+
+from bikebot_drake.analysis import sos
+
+
+def _van_der_pol():
+    """The reversed Van der Pol oscillator x' = -y, y' = x + (x^2 - 1) y:
+    its region of attraction is bounded by an unstable limit cycle."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    x, y = z
+    f = [Polynomial(-y, zs), Polynomial(x + (x * x - 1) * y, zs)]
+    A = np.array([[0.0, -1.0], [1.0, -1.0]])
+    return f, z, A
+
+
+def _vdp_flow(z, t_end=30.0, h=0.01):
+    def F(z):
+        return np.array([-z[1], z[0] + (z[0] ** 2 - 1) * z[1]])
+
+    with np.errstate(all="ignore"):
+        for _ in range(int(t_end / h)):
+            k1 = F(z)
+            k2 = F(z + h / 2 * k1)
+            k3 = F(z + h / 2 * k2)
+            k4 = F(z + h * k3)
+            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return z
+
+
+def test_level_step_finds_the_known_interval():
+    """x' = -x + x^3 with V = x^2: the region is |x| < 1, found in one SDP
+    (no bisection), the box |x| <= 1.5 not binding."""
+    prog = MathematicalProgram()
+    x = prog.NewIndeterminates(1, "x")[0]
+    f = [Polynomial(-x + x**3, Variables([x]))]
+    rho, lam = sos.level_of_V(f, [x], np.array([[1.0 / 1.5**2]]))
+    # {x^2 / 2.25 <= rho} = {|x| <= 1.5 sqrt(rho)}
+    assert 1.5 * math.sqrt(rho) == pytest.approx(1.0, abs=2e-3)
+    assert lam > 0
+
+
+def test_alternation_keeps_the_van_der_pol_certificate_and_it_holds():
+    """The alternation starts from the Lyapunov P's level, every P it keeps
+    is certified (the multiplier step finds a margin eps > 0 for it), its
+    slice never shrinks, and the set stays an inner estimate: every state
+    sampled inside converges, and the set does not reach the limit cycle
+    (which crosses x = 0 near |y| = 2.17)."""
+    _, z, A = _van_der_pol()
+    # scaled states z = x / s: the box |z_i| <= 1 holds the true region
+    s = 3.0
+    zs_ = Variables(z)
+    fs = [Polynomial(-z[1], zs_), Polynomial(z[0] + (s * s * z[0] * z[0] - 1) * z[1], zs_)]
+    P0 = sos.quadratic_lyapunov(A)
+    rho0, _ = sos.level_of_V(fs, z, P0)
+    w0 = min(sos.slice_halfwidths(P0, rho0, (0, 1)))
+    P, history = sos.optimise_quadratic_V(fs, z, P0, (0, 1), iterations=4)
+    rho = 1.0
+    w = min(sos.slice_halfwidths(P, rho, (0, 1)))
+    assert min(history[0]["halfwidths"]) == pytest.approx(math.sqrt(0.98) * w0, rel=1e-6)
+    assert history[0]["certified"] and history[0]["eps"] > 0
+    assert sos.multiplier_step(fs, z, P)[0] > 0
+    assert w >= 0.98 * w0  # P0 is scaled 2 % inside its tight level
+    zs = sos._sample_ellipsoid(P, rho, 400, np.random.default_rng(0)) * s
+    end = _vdp_flow(zs)
+    assert np.all(np.isfinite(end)) and np.abs(end).max() < 1e-3
+    # an inner estimate: the ellipse's extent along y stays inside the cycle's 2.17
+    assert sos.slice_halfwidths(P, rho, (0, 1))[1] * s < 2.2
+
+
+def test_bound_on_set_is_an_upper_bound_close_to_the_sampled_maximum():
+    """max of c = x^3 + x y over {z'Pz <= 1}: the SOS bound is above every
+    sampled value and within a few percent of the largest."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    c = Polynomial(z[0] ** 3 + z[0] * z[1], zs)
+    P = np.array([[2.0, 0.3], [0.3, 1.0]])
+    gamma, sigma = sos.bound_on_set(c, z, P, 1.0)
+    th = np.linspace(0, 2 * np.pi, 20001)
+    u = np.array([np.cos(th), np.sin(th)])
+    edge = u / np.sqrt(np.einsum("im,ij,jm->m", u, P, u))
+    vals = edge[0] ** 3 + edge[0] * edge[1]
+    inside = sos._sample_ellipsoid(P, 1.0, 2000, np.random.default_rng(1))
+    assert gamma >= vals.max() - 1e-6
+    assert gamma >= (inside[0] ** 3 + inside[0] * inside[1]).max()
+    assert gamma <= 1.05 * vals.max()
+    assert sigma is not None
+
+
+def test_samples_lie_in_the_ellipsoid():
+    P = np.array([[3.0, 1.0, 0.0], [1.0, 2.0, 0.5], [0.0, 0.5, 1.0]])
+    Z = sos._sample_ellipsoid(P, 0.5, 1000, np.random.default_rng(2))
+    v = np.einsum("im,ij,jm->m", Z, P, Z)
+    assert v.max() <= 0.5 + 1e-12 and v.max() > 0.45
+
