@@ -12,6 +12,7 @@ from pydrake.solvers import MathematicalProgram
 from pydrake.symbolic import Polynomial, Variables
 
 from bikebot_drake.analysis import sos
+from bikebot_drake.params import BikebotParams
 
 
 def _van_der_pol():
@@ -106,3 +107,30 @@ def test_samples_lie_in_the_ellipsoid():
     v = np.einsum("im,ij,jm->m", Z, P, Z)
     assert v.max() <= 0.5 + 1e-12 and v.max() > 0.45
 
+
+@pytest.mark.slow
+def test_roa_sos_writes_validated_certificates(tmp_path):
+    """`bikebot roa --sos` at one speed, with no V step and few validation
+    samples (the small configuration): the EIC certificate's set is
+    nonempty, its steering-rate command bound is below the limit, and every
+    state sampled inside recovers on the true 100 Hz loop."""
+    import json
+
+    from bikebot_drake import cli
+
+    out = tmp_path / "roa"
+    rc = cli.main(
+        ["roa", "--speeds", "2.0", "--grid", "5", "--horizon", "2", "--check", "0", "--jobs", "1",
+         "--scheduler", "in-process", "--sos", "--sos-iterations", "0", "--sos-samples", "100",
+         "--out", str(out), "--json", str(tmp_path / "roa.json")]
+    )  # fmt: skip
+    assert rc == 0
+    summary = json.loads((tmp_path / "roa.json").read_text())
+    (row,) = summary["speeds"]
+    cert = row["certificate"]
+    assert row["certified_rho"] == 1.0
+    assert cert["validation_samples"] == 100 and cert["validation_failures"] == 0
+    assert cert["certified_roll_halfwidth_deg"] > 0.05
+    assert 0 < cert["certified_area_fraction"] < 1
+    assert cert["history"][0]["limit_bounds"][0] < BikebotParams().steer_rate_max
+    assert cert["certificate_seconds"] > 0
