@@ -134,3 +134,13 @@ def test_roa_sos_writes_validated_certificates(tmp_path):
     assert 0 < cert["certified_area_fraction"] < 1
     assert cert["history"][0]["limit_bounds"][0] < BikebotParams().steer_rate_max
     assert cert["certificate_seconds"] > 0
+
+
+@pytest.mark.parametrize("args", [["--sos-samples", "0"], ["--sos-iterations", "-1"]])
+def test_roa_sos_bad_options_exit_nonzero_with_one_line(args, capsys, tmp_path):
+    from bikebot_drake import cli
+
+    rc = cli.main(["roa", "--sos", *args, "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip()
+    assert rc != 0
+    assert len(err.splitlines()) == 1 and "--sos-" in err
