@@ -471,7 +471,7 @@ def _sample_ellipsoid(P: np.ndarray, level: float, m: int, rng) -> np.ndarray:
     return L @ (d * rng.uniform(0, 1, m) ** (1 / n))
 
 
-def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 8, region=None) -> dict:
+def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 1, region=None) -> dict:
     """The SOS certificate of one study item (RoaConfig) and its validation.
 
     The certificate: V = z'Pz optimised by bilinear alternation

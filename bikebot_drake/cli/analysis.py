@@ -309,7 +309,7 @@ def add_roa(sub):
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
     ro.add_argument("--sos", action="store_true", help="also compute SOS certificates (docs/roa.md)")
     ro.add_argument("--sos-samples", type=int, default=10_000, help="--sos: states simulated inside each set")
-    ro.add_argument("--sos-iterations", type=int, default=6, help="--sos: V steps of the alternation")
+    ro.add_argument("--sos-iterations", type=int, default=1, help="--sos: V steps of the alternation")
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
     ro.add_argument("--switch-roll-deg", type=float, default=0.5, help="v2*: switch state's roll box (deg)")
     ro.add_argument("--switch-rate-deg-s", type=float, default=1.0, help="v2*: its roll-rate box (deg/s)")
