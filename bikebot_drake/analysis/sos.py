@@ -109,9 +109,11 @@ def level_of_V(f, z, P: np.ndarray, *, eps: float = 0.0, solver=None) -> tuple[f
 
         (z'z) (V - rho) - lambda (dV/dt + eps z'z)   is SOS,  lambda a constant,
 
-    so dV/dt + eps z'z vanishes nowhere in {V < rho} but at 0, and since it
-    is negative near 0 (its quadratic part is -(z'z)/lambda at worst), it is
-    negative on all of the ellipsoid: dV/dt < -eps z'z there.
+    so dV/dt + eps z'z vanishes nowhere in {V < rho} but at 0. It is
+    negative near 0 (the lowest-degree part of an SOS polynomial is
+    nonnegative, so the quadratic part of dV/dt + eps z'z is at most
+    -(rho / lambda) z'z), and the punctured ellipsoid is connected (n >= 2),
+    so it is negative on all of it: dV/dt < -eps z'z there.
 
     Returns:
         (rho, lambda); rho = 0.0 if the program fails.
