@@ -105,7 +105,17 @@ def add_run_options(parser) -> None:
         help="initial roll of the stationary and switching scenarios, deg (default -1.2, Fig. 10)",
     )
     parser.add_argument(
-        "--model", default="bike", choices=["bike", "rider"], help="bike, or bikebot-rider (Eqs. 3-4)"
+        "--model",
+        default="bike",
+        choices=["bike", "rider", "whipple"],
+        help="bike, bikebot-rider (Eqs. 3-4), or the Whipple bicycle behind steer and drive servos "
+        "(docs/whipple.md; servo settings by --set servo.bandwidth=...)",
+    )
+    parser.add_argument(
+        "--bicycle",
+        choices=["bikebot", "benchmark"],
+        help="with --model whipple: the bikebot of Table 1 (default) or Meijaard 2007's benchmark "
+        "(no flywheel: controller C, tracking scenarios)",
     )
     parser.add_argument(
         "--trunk",
@@ -129,12 +139,18 @@ def add_simulate(sub):
 
 
 def simulation_config(args):
-    """The SimulationConfig that ``simulate``'s options describe."""
+    """The SimulationConfig (WhippleConfig with --model whipple) that
+    ``simulate``'s options describe."""
     from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.whipple_simulation import WhippleConfig
 
     for option, value in (("--trunk", args.trunk), ("--trunk-series", args.trunk_series)):
         if value is not None:
             raise CliError(f"{option} applies to --model rider only")
+    whipple = getattr(args, "model", "bike") == "whipple"
+    bicycle = getattr(args, "bicycle", None)
+    if bicycle is not None and not whipple:
+        raise CliError(f"--bicycle applies to --model whipple only, got --bicycle {bicycle}")
     fields = {
         "scenario": args.scenario,
         "radius": args.radius,
@@ -147,6 +163,8 @@ def simulation_config(args):
         "transient": args.transient,
         "roll0": _deg(args.roll0_deg),
     }
+    if whipple:
+        return build_config(WhippleConfig, args, fields={**fields, "bicycle": bicycle})
     return build_config(SimulationConfig, args, fields=fields)
 
 
@@ -159,6 +177,7 @@ def rider_config(args):
             f"--model rider runs the '8' only (--scenario figure8), got --scenario {args.scenario}"
         )
     for option, value in (
+        ("--bicycle", args.bicycle),
         ("--controller", args.controller),
         ("--sensors", args.sensors),
         ("--seed", args.seed),
@@ -203,6 +222,17 @@ def run_simulation(config, out, json_path=None) -> int:
         f"{shape} v={config.speed:g} m/s: {m['end_cause']} "
         f"at t = {m['sim_time_s']:.2f} s (real-time factor {m['real_time_factor']:.1f})"
     )
+    if m.get("model") == "whipple":
+        print(
+            f"Whipple ({m['bicycle']}): steer torque peak {m['steer_torque_peak_Nm']:.2f} N m (demand "
+            f"{m['steer_torque_demand_peak_Nm']:.2f})"
+        )
+    if m.get("model") == "whipple" and m["steer_torque_max_Nm"] is not None:
+        print(
+            f"after {config.transient:g} s: steer torque max {m['steer_torque_max_Nm']:.2f} N m, saturated "
+            f"{100 * m['steer_torque_saturated_fraction']:.1f} % of samples; servo error max "
+            f"{m['steer_servo_error_max_deg']:.2f} deg; rear torque max {m['rear_torque_max_Nm']:.2f} N m"
+        )
     if m["position_error_mean_m"] is not None:
         print(
             f"after {config.transient:g} s: position error mean {m['position_error_mean_m']:.4f} m, "

@@ -23,10 +23,12 @@ from pydrake.systems.primitives import (
 
 from bikebot_drake.controllers.eic import EicController
 from bikebot_drake.controllers.gyro import GyroBalancerController
+from bikebot_drake.controllers.steer_servo import WhippleServo
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, SwitchSupervisor
 from bikebot_drake.loop.faults import Faults, GpsDropout, StuckPivot
 from bikebot_drake.plant import BikebotPlant
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES
+from bikebot_drake.plant.whipple import WhipplePlant
 from bikebot_drake.rider.eic import RiderEicController
 from bikebot_drake.rider.plant import BikebotRiderPlant
 from bikebot_drake.rider.scenarios import RiderConfig
@@ -35,6 +37,7 @@ from bikebot_drake.scenarios.open_loop import OpenLoopConfig
 from bikebot_drake.sensors import Sensors
 from bikebot_drake.simulation import GYRO_SCENARIOS, SUPERVISOR_PERIOD, SimulationConfig
 from bikebot_drake.trajectories import TrajectorySource
+from bikebot_drake.whipple_simulation import WhippleConfig
 
 
 def _log(builder, ports: dict, period: float) -> dict:
@@ -79,12 +82,47 @@ def _actuator_faults(builder, actuation, faults: Faults, p):
     return actuation
 
 
+def _kinematic_plant(builder, config: SimulationConfig):
+    """The riderless plant: its state is what the laws measure, the laws'
+    actuation its input."""
+    plant = builder.AddNamedSystem("plant", BikebotPlant(config.params, config.initial_state()))
+    return plant, plant.GetOutputPort("state"), plant.GetInputPort("actuation"), {}, {}
+
+
+def _whipple_plant(builder, config: WhippleConfig):
+    """The Whipple bicycle behind its servo loops (steer servo, rear drive):
+    the laws read the servo's "measured_state" and command its "command"."""
+    model = config.model()
+    plant = builder.AddNamedSystem("plant", WhipplePlant(model.params, config.initial_state()))
+    servo = builder.AddNamedSystem(
+        "servo", WhippleServo(model, config.servo, config.params.steer_max, config.servo_initial_memory())
+    )
+    builder.Connect(plant.GetOutputPort("state"), servo.GetInputPort("state"))
+    builder.Connect(servo.GetOutputPort("actuation"), plant.GetInputPort("actuation"))
+    ports = {
+        "measured": servo.GetOutputPort("measured_state"),
+        "plant_actuation": servo.GetOutputPort("actuation"),
+        "servo_diagnostics": servo.GetOutputPort("diagnostics"),
+        "derived": plant.GetOutputPort("derived"),
+    }
+    return (
+        plant,
+        servo.GetOutputPort("measured_state"),
+        servo.GetInputPort("command"),
+        {"servo": servo},
+        ports,
+    )
+
+
+_PLANTS = {SimulationConfig: _kinematic_plant, WhippleConfig: _whipple_plant}
+
+
 def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict, dict]:
     p = config.params
     pc = faults.controller_params(p)  # model mismatch: the controllers' view of the bike
-    x0 = config.initial_state()
+    x0 = SimulationConfig.initial_state(config)  # the start as the laws measure it
     traj = builder.AddNamedSystem("trajectory", TrajectorySource(config.trajectory()))
-    plant = builder.AddNamedSystem("plant", BikebotPlant(p, x0))
+    plant, measured, actuation_input, plant_handles, plant_ports = _PLANTS[type(config)](builder, config)
     gyro = supervisor = sensors = None
     # Only a supervisor hands low speeds to the gyro; elsewhere a slow bike is
     # an error of the run, as under controller C.
@@ -92,7 +130,7 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
     ctl = builder.AddNamedSystem(
         "eic_controller", EicController(pc, config.gains, config.period, on_low_speed=low_speed)
     )
-    feedback = plant.GetOutputPort("state")
+    feedback = measured
     if config.sensors == "paper":
         sensor_cfg = config.sensor_config
         if config.period is not None:
@@ -109,7 +147,7 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
                 },
             )
         sensors = builder.AddNamedSystem("sensors", Sensors(sensor_cfg, config.seed, x0))
-        builder.Connect(plant.GetOutputPort("state"), sensors.GetInputPort("state"))
+        builder.Connect(measured, sensors.GetInputPort("state"))
         feedback = sensors.GetOutputPort("measured_state")
     elif faults.noise_scale != 1.0:
         raise ValueError("Faults.noise_scale scales the paper sensors' noise; the run has ideal sensors")
@@ -149,12 +187,13 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
         builder.Connect(actuation, delay.get_input_port())
         actuation = delay.get_output_port()
     actuation = _actuator_faults(builder, actuation, faults, p)
-    builder.Connect(actuation, plant.GetInputPort("actuation"))
+    builder.Connect(actuation, actuation_input)
     ports = {
         "state": plant.GetOutputPort("state"),
         "reference": traj.GetOutputPort("reference"),
         "actuation": actuation,
         "diagnostics": ctl.GetOutputPort("diagnostics"),
+        **plant_ports,
     }
     if gyro is not None:
         ports["gyro_diagnostics"] = gyro.GetOutputPort("diagnostics")
@@ -165,6 +204,7 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
         "plant": plant,
         "gyro": gyro,
         "supervisor": supervisor,
+        **plant_handles,
     }
     return handles, ports
 
@@ -209,10 +249,16 @@ def _open_loop(builder, config: OpenLoopConfig, faults: Faults) -> tuple[dict, d
     return {"plant": plant, "actuation": source}, {"state": plant.GetOutputPort("state")}
 
 
-_BUILDERS = {SimulationConfig: _riderless, RiderConfig: _rider, OpenLoopConfig: _open_loop}
+_BUILDERS = {
+    SimulationConfig: _riderless,
+    WhippleConfig: _riderless,
+    RiderConfig: _rider,
+    OpenLoopConfig: _open_loop,
+}
 #: Diagram names by config type.
 DIAGRAM_NAMES = {
     SimulationConfig: "bikebot_closed_loop",
+    WhippleConfig: "whipple_closed_loop",
     RiderConfig: "bikebot_rider_closed_loop",
     OpenLoopConfig: "bikebot_open_loop",
 }

@@ -29,6 +29,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from bikebot_drake._math import stack
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import whipple_generated as gen
+from bikebot_drake.plant.bikebot import STATE_NAMES as BIKEBOT_STATE_NAMES
 from bikebot_drake.plant.model import Model, PlantSystem_
 
 _RPM = 2.0 * math.pi / 60.0
@@ -382,6 +383,34 @@ class WhippleModel(Model):
                 gen.holonomic(self.k, q)[0, 0],
             ]
         )
+
+    def measured(self, x, accel=None):
+        """What the paper's laws measure: the riderless plant's state
+        (:data:`bikebot_drake.plant.bikebot.STATE_NAMES`, first axis) read
+        off the Whipple state.
+
+        x, y, yaw, roll, roll_rate and pivot are the same quantities in
+        both models (rear contact, rear frame). steer: the paper's phi is
+        the handlebar angle about the tilted steering axis, the Whipple's
+        delta (Eq. 1's cos(eps) / cos(roll) is the projection to the ground:
+        tan(phi_ground) = tan(delta) cos(eps) / cos(roll)), so steer = delta.
+        speed: the rear contact's, r_R (wheel_rate + pitch_rate). accel is
+        no Whipple state (it depends on the torque input): ``accel`` (m/s^2)
+        is passed in, the rear drive's commanded acceleration
+        (:class:`bikebot_drake.controllers.steer_servo.WhippleServoLaw`);
+        zero if None.
+        """
+        speed = self.derived(x)[0]
+        accel = 0 * speed if accel is None else accel + 0 * speed
+        values = {"speed": speed, "accel": accel}
+        return stack([values[n] if n in values else x[STATE_NAMES.index(n)] for n in BIKEBOT_STATE_NAMES])
+
+    def drive_mass(self) -> float:
+        """kg: the mass a rear hub torque accelerates along the track
+        (translation of every body plus both wheels' spin, rolling):
+        m + I_Ryy / r_R^2 + I_Fyy / r_F^2, so rear_torque = drive_mass r_R a."""
+        p = self.params
+        return p.mR + p.mB + p.mH + p.mF + p.IRyy / p.rR**2 + p.IFyy / p.rF**2
 
     def upright_state(self, speed: float, **overrides) -> np.ndarray:
         """Upright straight running at ``speed`` (m/s) along +X, with
