@@ -1,0 +1,167 @@
+"""The same laws on the kinematic plant and on the Whipple bicycle, side by
+side (issue 17): the paper's scenarios, a servo-bandwidth sweep and a speed
+sweep, each a pair of runs of one config (``SimulationConfig`` and the
+:class:`~bikebot_drake.whipple_simulation.WhippleConfig` with the same
+fields), every run kept as its metrics in a JSON file per item so a stopped
+comparison resumes.
+
+    table = compare_whipple(out_dir="out/whipple/compare")
+    table["rows"][0]["kinematic"]["position_error_mean_m"]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from bikebot_drake import config as config_io
+from bikebot_drake._io import write_atomic
+from bikebot_drake.simulation import SimulationConfig
+from bikebot_drake.whipple_simulation import ServoConfig, WhippleConfig
+
+#: Metrics the table keeps of each run.
+KEPT = (
+    "end_cause",
+    "fell",
+    "completed",
+    "sim_time_s",
+    "position_error_mean_m",
+    "position_error_max_m",
+    "roll_error_max_deg",
+    "steer_max_deg",
+    "orbit_amplitude_deg",
+    "pivot_max_deg",
+    "steer_torque_max_Nm",
+    "steer_torque_peak_Nm",
+    "steer_torque_demand_peak_Nm",
+    "steer_torque_saturated_fraction",
+    "steer_servo_error_max_deg",
+    "rear_torque_max_Nm",
+    "front_contact_height_max_m",
+    "wall_time_s",
+)
+
+
+#: rad/s: the flywheel spin of the gyro scenarios, twice Table 1's momentum
+#: (3000 rpm): Table 1's own cannot hold the 2 deg orbit from the -1.2 deg
+#: release and falls at 1.54 s on both plants (docs/gyro.md, Fig. 10).
+GYRO_OMEGA_S = 314.16
+
+
+def paper_items(duration: float = 15.0, transient: float = 5.0) -> list[dict]:
+    """The paper's scenarios (Sec. 4.2): line and circle (R = 6 m, 2.1 m/s,
+    C) for ``duration`` s; the "8" (R = 6 m, 2.1 m/s) under C and C-bar for
+    40 s, both lobes (transient 10 s); stationary (released at -1.2 deg,
+    20 s) and switching (cruise 2 m/s, C-bar, its own 57 s profile) at
+    :data:`GYRO_OMEGA_S`."""
+    base = {"duration": duration, "transient": transient, "radius": 6.0, "speed": 2.1}
+    eight = {**base, "scenario": "figure8", "duration": 40.0, "transient": 10.0}
+    gyro = {"params": {"omega_s": GYRO_OMEGA_S}, "transient": transient}
+    return [
+        {"group": "paper", "label": "line C", "config": {**base, "scenario": "line"}},
+        {"group": "paper", "label": "circle C", "config": {**base, "scenario": "circle"}},
+        {"group": "paper", "label": "figure8 C", "config": {**eight, "controller": "C"}},
+        {"group": "paper", "label": "figure8 Cbar", "config": {**eight, "controller": "Cbar"}},
+        {
+            "group": "paper",
+            "label": "stationary",
+            "config": {**gyro, "scenario": "stationary", "duration": 20.0},
+        },
+        {
+            "group": "paper",
+            "label": "switching Cbar",
+            "config": {**gyro, "scenario": "switching", "speed": 2.0, "controller": "Cbar"},
+        },
+    ]
+
+
+def bandwidth_items(
+    bandwidths=(2.0, 3.0, 5.0, 10.0, 20.0, 80.0), duration: float = 15.0, transient: float = 5.0
+) -> list[dict]:
+    """The circle (R = 6 m, 2.1 m/s, C) on the Whipple bicycle with
+    steer-servo bandwidths ``bandwidths`` (rad/s); the default 40 rad/s is
+    the paper item "circle C"."""
+    cfg = {"duration": duration, "transient": transient, "radius": 6.0, "speed": 2.1, "scenario": "circle"}
+    return [
+        {
+            "group": "bandwidth",
+            "label": f"circle C, servo {b:g} rad/s",
+            "config": cfg,
+            "servo": {"bandwidth": b},
+            "kinematic": False,
+        }
+        for b in bandwidths
+    ]
+
+
+def speed_items(speeds=(1.0, 3.5, 5.0), duration: float = 15.0, transient: float = 5.0) -> list[dict]:
+    """The circle (R = 6 m, C) at ``speeds`` (m/s); 2.1 m/s is the paper item."""
+    return [
+        {
+            "group": "speed",
+            "label": f"circle C {v:g} m/s",
+            "config": {
+                "duration": duration,
+                "transient": transient,
+                "radius": 6.0,
+                "speed": v,
+                "scenario": "circle",
+            },
+        }
+        for v in speeds
+    ]
+
+
+def _key(item) -> str:
+    return item["group"] + "__" + item["label"].replace(" ", "_").replace("/", "")
+
+
+def _run_item(item: dict) -> dict:
+    from bikebot_drake.loop.run import run
+
+    row = {"group": item["group"], "label": item["label"], "config": item["config"]}
+    if item.get("kinematic", True):
+        row["kinematic"] = _kept(run(config=config_io.from_data(SimulationConfig, item["config"])).metrics)
+    servo = ServoConfig(**item.get("servo", {}))
+    whipple = config_io.from_data(WhippleConfig, item["config"]).replace(servo=servo)
+    row["whipple"] = _kept(run(config=whipple).metrics)
+    row["servo"] = dataclasses.asdict(servo)
+    return row
+
+
+def _kept(metrics: dict) -> dict:
+    return {k: metrics.get(k) for k in KEPT}
+
+
+def compare_whipple(*, out_dir, items: list[dict] | None = None, workers: int = 1) -> dict:
+    """Run ``items`` (default: :func:`paper_items`, :func:`bandwidth_items`,
+    :func:`speed_items`) on both plants; write each row to
+    ``out_dir/rows/<key>.json`` (an existing one is reused) and the table to
+    ``out_dir/whipple_compare.json``.
+
+    Returns:
+        {"rows": [...]}, each row {"group", "label", "config", "servo",
+        "kinematic" (absent in the bandwidth sweep), "whipple"}: the KEPT metrics.
+    """
+    items = paper_items() + bandwidth_items() + speed_items() if items is None else items
+    rows_dir = Path(out_dir) / "rows"
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    todo = [it for it in items if not (rows_dir / f"{_key(it)}.json").is_file()]
+
+    def save(item, row):
+        write_atomic(rows_dir / f"{_key(item)}.json", json.dumps(row, indent=2) + "\n")
+
+    if workers > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            futures = {pool.submit(_run_item, item): item for item in todo}
+            for future in as_completed(futures):
+                save(futures[future], future.result())
+    else:
+        for item in todo:
+            save(item, _run_item(item))
+    rows = [json.loads((rows_dir / f"{_key(it)}.json").read_text()) for it in items]
+    table = {"rows": rows}
+    write_atomic(Path(out_dir) / "whipple_compare.json", json.dumps(table, indent=2) + "\n")
+    return table

@@ -1,0 +1,83 @@
+"""The kinematic plant against the Whipple bicycle (docs/whipple.md)."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+
+def _value(m, key):
+    v = None if m is None else m.get(key)
+    return np.nan if v is None else float(v)
+
+
+def plot_whipple_compare(table: dict):
+    """Three panels from :func:`bikebot_drake.scenarios.whipple_compare.compare_whipple`'s
+    table: the paper's scenarios (mean position error after the transient,
+    both plants, a cross where a run fell), the Whipple's peak steer torque
+    and servo error against the steer-servo bandwidth, and the position error
+    against speed on the circle."""
+    rows = table["rows"]
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    ax = axes[0]
+    paper = [r for r in rows if r["group"] == "paper"]
+    x = np.arange(len(paper))
+    for dx, plant, color in ((-0.2, "kinematic", "C0"), (0.2, "whipple", "C3")):
+        vals = [_value(r.get(plant), "position_error_mean_m") for r in paper]
+        ax.bar(x + dx, np.nan_to_num(vals), 0.4, color=color, label=plant)
+        for xi, r in zip(x, paper, strict=True):
+            if (r.get(plant) or {}).get("fell"):
+                ax.plot(xi + dx, 0.0, "kx", ms=10)
+    ax.set_xticks(x, [r["label"] for r in paper], rotation=30, ha="right")
+    ax.set_ylabel("position error mean after transient (m)")
+    ax.set_title("paper's scenarios (x: fell)")
+    ax.legend()
+
+    ax = axes[1]
+    bw = [r for r in rows if r["group"] == "bandwidth"]
+    bw += [r for r in paper if r["label"] == "figure8 C"]
+    bw.sort(key=lambda r: r["servo"]["bandwidth"])
+    if bw:
+        b = [r["servo"]["bandwidth"] for r in bw]
+        ax.plot(
+            b, [_value(r["whipple"], "steer_torque_max_Nm") for r in bw], "o-", label="steer torque max (N m)"
+        )
+        ax.plot(
+            b,
+            [_value(r["whipple"], "steer_servo_error_max_deg") for r in bw],
+            "s-",
+            label="servo error max (deg)",
+        )
+        ax.plot(
+            b,
+            [100 * _value(r["whipple"], "position_error_mean_m") for r in bw],
+            "^-",
+            label="position error mean (cm)",
+        )
+        for bi, r in zip(b, bw, strict=True):
+            if r["whipple"].get("fell"):
+                ax.axvline(bi, color="k", ls=":")
+        ax.set_xscale("log")
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no runs", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("steer servo bandwidth (rad/s)")
+    ax.set_title('Whipple, "8" R 6 m 2.1 m/s, C (dotted: fell)')
+
+    ax = axes[2]
+    sp = [r for r in rows if r["group"] == "speed"] + [r for r in paper if r["label"] == "circle C"]
+    sp.sort(key=lambda r: r["config"]["speed"])
+    if sp:
+        v = [r["config"]["speed"] for r in sp]
+        for plant, color in (("kinematic", "C0"), ("whipple", "C3")):
+            ax.plot(
+                v, [_value(r.get(plant), "position_error_mean_m") for r in sp], "o-", color=color, label=plant
+            )
+        ax.legend()
+    else:
+        ax.text(0.5, 0.5, "no runs", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("speed (m/s)")
+    ax.set_ylabel("position error mean after transient (m)")
+    ax.set_title("circle R 6 m, C")
+    fig.tight_layout()
+    return fig
