@@ -190,3 +190,20 @@ def test_cli_simulate_whipple_writes_the_kinematic_metrics_and_more(tmp_path):
     assert set(kin["metrics"]) < set(whi["metrics"])
     assert whi["kind"] == "WhippleConfig" and whi["config"]["servo"]["bandwidth"] == 30.0
     assert whi["metrics"]["fell"] is False and whi["metrics"]["position_error_max_m"] > 0
+
+
+@pytest.mark.slow
+def test_roa_point_on_the_whipple_classifies_as_the_kinematic_batch():
+    # One release the EIC recovers from and one it cannot, at 2 m/s: the
+    # Whipple bicycle through Drake and the kinematic batch agree on both.
+    from bikebot_drake.analysis.roa import RoaConfig, initial_states, simulate_batch, simulate_drake
+
+    cfg = RoaConfig(speed=2.0, controller="eic", grid=3, horizon=1.0)
+    x0 = initial_states(cfg, np.radians([3.0, 25.0]), np.radians([5.0, 120.0]))
+    batch = simulate_batch(cfg, x0).recovered
+    whipple = [simulate_drake(cfg, x0[:, i], model="whipple") for i in range(2)]
+    assert list(batch) == [True, False]
+    assert [w["recovered"] for w in whipple] == [True, False]
+    assert whipple[1]["fell"] or whipple[1]["failed"]
+    with pytest.raises(ValueError, match="roa model must be one of"):
+        simulate_drake(cfg, x0[:, 0], model="bmx")

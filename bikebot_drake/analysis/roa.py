@@ -55,6 +55,9 @@ from bikebot_drake.plant import equations as eq
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, BikebotState
 
 CONTROLLERS = ("eic", "gyro")
+#: Plants :func:`simulate_drake` runs: the riderless plant of the batch, or
+#: the Whipple bicycle (Drake only: the batch is the kinematic plant's).
+DRAKE_MODELS = ("bikebot", "whipple")
 #: Default half-widths of the grid axes (rad, rad/s): (EIC, gyro).
 _AXIS_DEFAULTS = {
     "roll_max": (math.radians(30.0), math.radians(3.0)),
@@ -429,23 +432,34 @@ def sampled_roa(cfg: RoaConfig) -> RoaResult:
 # ---------------------------------------------------------------------------
 
 
-def drake_config(cfg: RoaConfig):
+def drake_config(cfg: RoaConfig, model: str = "bikebot"):
     """The SimulationConfig whose diagram (loop.build.build_diagram) runs the
     loop of ``cfg``: the line scenario under C, or the stationary scenario
-    with the orbital law at amplitude 0."""
+    with the orbital law at amplitude 0; with ``model="whipple"`` the same
+    fields as a WhippleConfig (the Whipple bicycle behind its servos)."""
     from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.whipple_simulation import WhippleConfig
 
+    if model not in DRAKE_MODELS:
+        raise ValueError(f"roa model must be one of {DRAKE_MODELS}, got {model!r}")
+    kind = WhippleConfig if model == "whipple" else SimulationConfig
     common = dict(params=cfg.params, gains=cfg.gains, period=cfg.period, duration=cfg.horizon, transient=0.0)
     if cfg.controller == "eic":
-        return SimulationConfig(scenario="line", speed=cfg.speed, controller="C", **common)
-    return SimulationConfig(scenario="stationary", orbit=cfg.orbit, **common)
+        return kind(scenario="line", speed=cfg.speed, controller="C", **common)
+    return kind(scenario="stationary", orbit=cfg.orbit, **common)
 
 
-def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
+def simulate_drake(cfg: RoaConfig, x0: np.ndarray, model: str = "bikebot") -> dict:
     """Run one initial state (9,) through the Drake Simulator on the real
     diagram, with simulation.simulate's integrator settings, and classify it
     with the same criterion. Returns {"recovered", "fell", "failed",
-    "final_state", "target"}."""
+    "final_state", "target"}.
+
+    ``model="whipple"``: the Whipple bicycle (:func:`drake_config`) released
+    at the same roll, roll rate, steer, pivot and speed (rolling upright
+    otherwise, its servos' commands at the released steer and speed); the
+    criterion is applied to what the laws measure
+    (:meth:`WhippleModel.measured`), "final_state" is that (9,) vector."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import EventStatus
 
@@ -453,13 +467,21 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
     from bikebot_drake.loop.build import build_diagram
     from bikebot_drake.plant.model import NonFiniteError
 
-    p = cfg.params
-    sim_cfg = drake_config(cfg)
+    sim_cfg = drake_config(cfg, model)
     diagram, h = build_diagram(sim_cfg)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     plant = h["plant"]
-    plant.GetMyMutableContextFromRoot(context).SetContinuousState(np.asarray(x0, float))
+    x0 = np.asarray(x0, float)
+    if model == "whipple":
+        s0 = BikebotState(x0)
+        start = {n: getattr(s0, n) for n in ("roll", "roll_rate", "steer", "pivot")}
+        x_plant = plant.model.upright_state(float(s0.speed), **start)
+        servo_ctx = h["servo"].GetMyMutableContextFromRoot(context)
+        servo_ctx.SetContinuousState(np.array([s0.steer, s0.speed, s0.accel]))
+    else:
+        x_plant = x0
+    plant.GetMyMutableContextFromRoot(context).SetContinuousState(x_plant)
     integrator = simulator.get_mutable_integrator()
     integrator.set_target_accuracy(1e-6)
     integrator.set_maximum_step_size(cfg.period)
@@ -469,7 +491,7 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
         x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector().CopyToVector()
         if not np.all(np.isfinite(x)):
             outcome["failed"] = True
-        elif abs(BikebotState(x).roll) > p.roll_fall:
+        elif plant.model.fallen(x):
             outcome["fell"] = True
         else:
             return EventStatus.Succeeded()
@@ -482,6 +504,8 @@ def simulate_drake(cfg: RoaConfig, x0: np.ndarray) -> dict:
     except (EicError, NonFiniteError, RuntimeError):
         outcome["failed"] = True
     x = plant.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
+    if model == "whipple":
+        x = np.asarray(plant.model.measured(x), float)
     target = 0.0
     if cfg.controller == "eic":
         ctl = h["controller"]

@@ -303,8 +303,21 @@ def orbit_feasibility(args) -> int:
 def add_roa(sub):
     ro = sub.add_parser("roa", help="regions of attraction against speed and the switching speeds v1*, v2*")
     ro.add_argument("--speeds", default="0.2:3.2:0.2", help="m/s, START:STOP:STEP or a comma list")
-    ro.add_argument("--grid", type=int, default=41, help="points per axis of each region (>= 3)")
-    ro.add_argument("--horizon", type=float, default=10.0, help="s, horizon of the recovery criterion")
+    ro.add_argument(
+        "--grid", type=int, help="points per axis of each region (>= 3; default 41, 5 with --model whipple)"
+    )
+    ro.add_argument(
+        "--horizon",
+        type=float,
+        help="s, horizon of the recovery criterion (default 10, 3 with --model whipple)",
+    )
+    ro.add_argument(
+        "--model",
+        default="bikebot",
+        choices=["bikebot", "whipple"],
+        help="whipple: the same laws on the Whipple bicycle, a coarse grid through the Drake diagram "
+        "(+-4 deg, +-10 deg/s), beside the kinematic batch on that grid (docs/whipple.md)",
+    )
     add_engine_options(ro, workers_flag="--jobs")
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
     ro.add_argument("--sos", action="store_true", help="also attempt SOS certificates (slow; docs/roa.md)")
@@ -334,6 +347,10 @@ def roa(args) -> int:
     )
     p = params_from(args)
     out = Path(args.out)
+    if args.model == "whipple":
+        return _whipple_roa(args, speeds, crit, p, out)
+    args.grid = 41 if args.grid is None else args.grid
+    args.horizon = 10.0 if args.horizon is None else args.horizon
     save_run_config(
         out / "config.yaml", speeds=[float(v) for v in speeds], grid=args.grid, horizon=args.horizon,
         check=args.check, sos=args.sos, criteria=crit, params=p,
@@ -352,6 +369,39 @@ def roa(args) -> int:
         f"v1* = {fmt(s['v1_star_mps'])} (paper 1.2), v2* = {fmt(s['v2_star_mps'])} (paper 1.9); "
         f"batch vs Drake: {alike}; wrote {json_path}"
     )
+    return 0
+
+
+def _whipple_roa(args, speeds, crit, p, out) -> int:
+    from bikebot_drake._io import write_atomic
+    from bikebot_drake.analysis.whipple_roa import whipple_roa_study
+
+    grid = 5 if args.grid is None else args.grid
+    horizon = 3.0 if args.horizon is None else args.horizon
+    if grid < 3:
+        raise CliError(f"--grid must be an integer >= 3, got {grid}")
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise CliError(f"--horizon must be > 0 s, got {horizon:g}")
+    if args.sos:
+        raise CliError("--sos applies to --model bikebot only (the certificates are of the kinematic plant)")
+    save_run_config(
+        out / "config.yaml", model="whipple", speeds=[float(v) for v in speeds], grid=grid, horizon=horizon,
+        criteria=crit, params=p,
+    )  # fmt: skip
+    s = whipple_roa_study(
+        speeds=speeds, grid=grid, horizon=horizon, params=p, criteria=crit, jobs=args.workers
+    )
+    json_path = Path(args.json or out / "roa_whipple.json")
+    write_atomic(json_path, json.dumps(s, indent=2) + "\n")
+    fmt = lambda v: "none" if v is None else f"{v:.2f} m/s"  # noqa: E731
+    for name in ("kinematic", "whipple"):
+        m = s[name]
+        fr = ", ".join(f"{v:g}: {f:.2f}" for v, f in zip(s["speeds_mps"], m["fraction"], strict=True))
+        print(
+            f"{name}: recovered fraction by speed {{{fr}}}, gyro {m['gyro_fraction']:.2f}; "
+            f"v1* = {fmt(m['v1_star_mps'])}, v2* = {fmt(m['v2_star_mps'])}"
+        )
+    print(f"wrote {json_path}")
     return 0
 
 
