@@ -13,13 +13,14 @@ NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 ALLOWED_IMPORTS = {"bikebot_drake", "numpy", "matplotlib", "IPython", "math", "warnings"}
 
 
-def test_the_five_notebooks_exist():
+def test_the_six_notebooks_exist():
     assert [p.name for p in NOTEBOOKS] == [
         "01_model.ipynb",
         "02_tracking.ipynb",
         "03_c_vs_cbar.ipynb",
         "04_gyro.ipynb",
         "05_analysis.ipynb",
+        "06_whipple.ipynb",
     ]
 
 
