@@ -32,7 +32,7 @@ def test_compare_writes_rows_resumes_and_draws(tmp_path, monkeypatch):
 
     def fake(item):
         calls.append(item["label"])
-        fell = item["label"] == "stationary"
+        fell = item["label"] == "line C"
         m = {k: None for k in wc.KEPT} | {
             "fell": fell,
             "position_error_mean_m": 0.1,

@@ -13,29 +13,30 @@ def _value(m, key):
 
 def plot_whipple_compare(table: dict):
     """Three panels from :func:`bikebot_drake.scenarios.whipple_compare.compare_whipple`'s
-    table: the paper's scenarios (mean position error after the transient,
-    both plants, a cross where a run fell), the Whipple's peak steer torque
-    and servo error against the steer-servo bandwidth, and the position error
+    table: the paper's tracking scenarios (mean position error after the transient,
+    both plants, a cross where a run fell), the Whipple's steer torque
+    and servo error after the transient against the servo bandwidth (circle), and the position error
     against speed on the circle."""
     rows = table["rows"]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
     ax = axes[0]
     paper = [r for r in rows if r["group"] == "paper"]
-    x = np.arange(len(paper))
+    tracking = [r for r in paper if r["config"].get("scenario") not in ("stationary", "switching")]
+    x = np.arange(len(tracking))
     for dx, plant, color in ((-0.2, "kinematic", "C0"), (0.2, "whipple", "C3")):
-        vals = [_value(r.get(plant), "position_error_mean_m") for r in paper]
+        vals = [_value(r.get(plant), "position_error_mean_m") for r in tracking]
         ax.bar(x + dx, np.nan_to_num(vals), 0.4, color=color, label=plant)
-        for xi, r in zip(x, paper, strict=True):
+        for xi, r in zip(x, tracking, strict=True):
             if (r.get(plant) or {}).get("fell"):
                 ax.plot(xi + dx, 0.0, "kx", ms=10)
-    ax.set_xticks(x, [r["label"] for r in paper], rotation=30, ha="right")
+    ax.set_xticks(x, [r["label"] for r in tracking], rotation=30, ha="right")
     ax.set_ylabel("position error mean after transient (m)")
-    ax.set_title("paper's scenarios (x: fell)")
+    ax.set_title("paper's tracking scenarios (x: fell)")
     ax.legend()
 
     ax = axes[1]
     bw = [r for r in rows if r["group"] == "bandwidth"]
-    bw += [r for r in paper if r["label"] == "figure8 C"]
+    bw += [r for r in paper if r["label"] == "circle C"]
     bw.sort(key=lambda r: r["servo"]["bandwidth"])
     if bw:
         b = [r["servo"]["bandwidth"] for r in bw]
@@ -58,11 +59,13 @@ def plot_whipple_compare(table: dict):
             if r["whipple"].get("fell"):
                 ax.axvline(bi, color="k", ls=":")
         ax.set_xscale("log")
+        ax.set_xticks(b, [f"{v:g}" for v in b])
+        ax.minorticks_off()
         ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, "no runs", ha="center", transform=ax.transAxes)
     ax.set_xlabel("steer servo bandwidth (rad/s)")
-    ax.set_title('Whipple, "8" R 6 m 2.1 m/s, C (dotted: fell)')
+    ax.set_title("Whipple, circle R 6 m 2.1 m/s, C (dotted: fell)")
 
     ax = axes[2]
     sp = [r for r in rows if r["group"] == "speed"] + [r for r in paper if r["label"] == "circle C"]
