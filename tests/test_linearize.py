@@ -373,7 +373,7 @@ def test_sweep_skips_steering_loops_below_v_min():
         (["eigs", "--period", "0"], "--period must be > 0"),
         (["linearize", "--speed", "-1"], "--speed must be >= 0 m/s"),
         (["linearize", "--speed", "1", "--gains", "a9=3"], "--gains: unknown gain 'a9'"),
-        (["linearize", "--speed", "1", "--gains", "a1"], "--set expects NAME=VALUE"),
+        (["linearize", "--speed", "1", "--gains", "a1"], "--gains 'a1': expected NAME=VALUE"),
         (["linearize", "--speed", "1", "--period", "-0.01"], "--period must be > 0"),
         (["linearize", "--speed", "1", "--period", "fast"], "--period: 'fast' is not"),
         (["linearize", "--speed", "0.2", "--controller", "C"], "below controller C's minimum"),
