@@ -168,6 +168,12 @@ class Traced:
     def __rtruediv__(self, o):
         return self._op("/", o, reverse=True)
 
+    def __mod__(self, o):  # Python's float % and np.mod agree: the divisor's sign
+        return self._op("%", o)
+
+    def __rmod__(self, o):
+        return self._op("%", o, reverse=True)
+
     def __pow__(self, o):
         return self._op("**", o)
 
@@ -261,7 +267,8 @@ def record_values(record, names) -> np.ndarray:
 # Emission: a tape -> the source of one scalar function
 # ---------------------------------------------------------------------------
 
-_BINARY = {"+": "+", "-": "-", "*": "*", "/": "/", "**": "**", ">": ">", ">=": ">=", "<": "<", "<=": "<="}
+_BINARY = {"+": "+", "-": "-", "*": "*", "/": "/", "%": "%", "**": "**", ">": ">", ">=": ">=", "<": "<"}
+_BINARY["<="] = "<="
 _BINARY.update({"==": "==", "!=": "!="})
 _CALLS = {n: f"math.{n}" for n in ("sin", "cos", "tan", "atan", "asin", "acos", "sqrt", "exp", "log")}
 
@@ -358,7 +365,7 @@ class CompiledFunction:
     def _python_call(self, *arrays):
         try:
             return self.python(*[a.tolist() if isinstance(a, np.ndarray) else a for a in arrays])
-        except (ZeroDivisionError, ValueError, OverflowError) as exc:
+        except (ZeroDivisionError, ValueError, OverflowError) as exc:  # x % 0.0 too
             raise CompiledDomainError(f"{self.name}: {exc}") from exc
 
     def __call__(self, *arrays):

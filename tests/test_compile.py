@@ -250,3 +250,40 @@ def test_a_python_branch_on_a_traced_value_says_where_to_go():
     with pytest.raises(TypeError, match="no truth value: branch with bikebot_drake._math.where"):
         if a > 0:
             pass
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_compiled_references_agree_with_the_trajectories(backend, monkeypatch):
+    from bikebot_drake.trajectories import Circle, FigureEight, TrajectorySource
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    ts = np.random.default_rng(4).uniform(-50.0, 200.0, 300)  # both halves of the "8", and t < 0
+    # one compilation per class serves every radius and speed (they are arguments)
+    for traj in [FigureEight(radius=6.0, speed=2.1), FigureEight(radius=4, speed=1.3), Circle(turn=-1)]:
+        fn, values = traj.compiled_reference()
+        compiled = np.array([fn((t,), values) for t in ts]).T
+        assert _close(compiled, traj.reference_vector(ts)) < 1e-10
+    source = TrajectorySource(FigureEight())
+    context = source.CreateDefaultContext()
+    context.SetTime(40.0)  # in the second (left) circle
+    fast = source.get_output_port().Eval(context)
+    assert source._fast and _close(fast, FigureEight().reference_vector(40.0)) < 1e-10
+
+
+def test_traced_modulo_follows_numpy():
+    tape = _compile.Tape()
+    a, b = tape.inputs("ab", 2)
+    source = _compile.emit_source("f", tape, ["ab"], [np.mod(a, b), 7.5 % b])
+    fn = _compile.CompiledFunction("f", source, 2, use_numba=False)
+    for av, bv in [(7.3, 2.0), (-7.3, 2.0), (7.3, -2.0), (-0.0, 3.0)]:
+        assert fn(np.array([av, bv])) == (np.mod(av, bv), np.mod(7.5, bv))
+    with pytest.raises(_compile.CompiledDomainError):  # x % 0.0: the callers fall back
+        fn(np.array([1.0, 0.0]))
+
+
+def test_trajectories_compile_only_when_enabled(monkeypatch):
+    from bikebot_drake.trajectories import FigureEight, Line
+
+    assert Line().compiled_reference() is None  # not written traceably
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    assert FigureEight().compiled_reference() is None

@@ -5,18 +5,24 @@ order (Eqs. 6 and 14 need r_d''' and r_d''''), vectorised over time:
 ``traj.derivatives(t)`` has shape (5, 2, *np.shape(t)) with axis 0 the order
 (0 = position in m, 1 = velocity in m/s, ... 4 = snap in m/s^4) and axis 1
 (X, Y) in frame N (X forward at yaw 0, Y right, Z down; a right turn has
-positive yaw). Construction checks the trajectory against the bike: a
+positive yaw). A trajectory with ``compiles = True`` writes
+``derivatives`` traceably (``_math`` operations, no item assignment), so
+:class:`TrajectorySource` runs it compiled on floats
+(:meth:`Trajectory.compiled_reference`). Construction checks the trajectory against the bike: a
 negative radius, a non-positive duration, or a speed, steering angle or
 steady lean beyond what :class:`BikebotParams` allows raises ValueError.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from bikebot_drake import _compile
+from bikebot_drake._math import stack, where
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 
@@ -55,18 +61,48 @@ def _check_envelope(owner: str, p: BikebotParams, *, speed: float, radius: float
         )
 
 
+def _time(t):
+    """t as a float array, or itself when traced for the compiled path."""
+    return t if getattr(t, "traced", False) else np.asarray(t, dtype=float)
+
+
 def _circle(t, radius, speed, turn):
     """Derivatives (5, 2, ...) of a circle through the origin, heading +X at
-    t = 0, turning right (turn = +1, centre at +Y) or left (turn = -1)."""
-    t = np.asarray(t, dtype=float)
+    t = 0, turning right (turn = +1, centre at +Y) or left (turn = -1).
+    Traceable: every argument may be a traced value."""
+    t = _time(t)
     w = speed / radius
-    out = np.empty((ORDERS, 2) + t.shape)
+    rows = []
     for k in range(ORDERS):
         phase = w * t + k * np.pi / 2
-        out[k, 0] = radius * w**k * np.sin(phase)
-        out[k, 1] = -turn * radius * w**k * np.cos(phase)
-    out[0, 1] += turn * radius
-    return out
+        x = radius * w**k * np.sin(phase)
+        y = -turn * radius * w**k * np.cos(phase)
+        rows.append(stack([x, y + turn * radius if k == 0 else y]))
+    return stack(rows)
+
+
+_COMPILED: dict = {}
+
+
+def _numeric_fields(traj) -> tuple[str, ...]:
+    return tuple(
+        f.name
+        for f in dataclasses.fields(traj)
+        if isinstance(getattr(traj, f.name), (int, float)) and not isinstance(getattr(traj, f.name), bool)
+    )
+
+
+def _compiled_reference(kind: type, backend: str, names: tuple[str, ...]):
+    key = (kind, backend, names)
+    if key not in _COMPILED:
+        tape = _compile.Tape()
+        tracer = object.__new__(kind)  # a trajectory whose numbers are traced inputs
+        for name, value in zip(names, tape.inputs("traj", len(names)), strict=True):
+            object.__setattr__(tracer, name, value)
+        (t,) = tape.inputs("t", 1)
+        ref = tracer.reference_vector(t)
+        _COMPILED[key] = _compile.compile_traced(f"{kind.__name__}_reference", tape, ["t", "traj"], list(ref))
+    return _COMPILED[key]
 
 
 class Trajectory:
@@ -78,9 +114,25 @@ class Trajectory:
     """
 
     duration: float
+    #: True when :meth:`derivatives` is traceable (``_math`` operations on
+    #: any scalar type) and depends on nothing but t and the numeric fields:
+    #: :class:`TrajectorySource` then runs :meth:`compiled_reference`.
+    compiles: bool = False
 
     def derivatives(self, t) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def compiled_reference(self):
+        """(f, values) with ``f((t,), values)`` the tuple
+        :meth:`reference_vector` (t) on floats, compiled
+        (:mod:`bikebot_drake._compile`), or None when the trajectory does not
+        compile or BIKEBOT_COMPILE=off. The numeric fields are arguments, so
+        one compilation per class and backend serves every radius and speed."""
+        if not (self.compiles and _compile.enabled()):
+            return None
+        names = _numeric_fields(self)
+        fn = _compiled_reference(type(self), _compile.backend(), names)
+        return fn, np.array([float(getattr(self, n)) for n in names])
 
     def position(self, t) -> np.ndarray:
         """r_d(t) (m), shape (2, ...)."""
@@ -159,6 +211,7 @@ class Circle(Trajectory):
     turn: int = 1
     duration: float | None = None
     params: BikebotParams = field(default_factory=BikebotParams, repr=False, compare=False)
+    compiles = True
 
     def __post_init__(self):
         _positive("Circle", "radius", self.radius, "m")
@@ -212,15 +265,17 @@ class FigureEight(Trajectory):
         """Time of one circle, 2 pi R / v (s); the "8" takes twice this."""
         return 2 * math.pi * self.radius / self.speed
 
+    compiles = True
+
     def derivatives(self, t):
-        t = np.asarray(t, dtype=float)
+        t = _time(t)
         T = self.lap_time
         phase = np.mod(t, 2 * T)
         second = phase >= T
-        tau = np.where(second, phase - T, phase)
+        tau = where(second, phase - T, phase)
         right = _circle(tau, self.radius, self.speed, 1)
         left = _circle(tau, self.radius, self.speed, -1)
-        return np.where(second, left, right)
+        return where(second, left, right)
 
 
 @dataclass(frozen=True)

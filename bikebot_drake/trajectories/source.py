@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydrake.systems.framework import LeafSystem
 
+from bikebot_drake._compile import CompiledDomainError
 from bikebot_drake.trajectories.library import Trajectory
 
 #: Output "reference" of TrajectorySource: X_d, Y_d (m) and their first four
@@ -26,7 +27,8 @@ class TrajectorySource(LeafSystem):
     """Outputs r_d(t) and its derivatives up to the 4th order.
 
     Output port "reference" (10): see :data:`REFERENCE_NAMES`. No input
-    ports, no state; the output depends on time only.
+    ports, no state; the output depends on time only. A trajectory that
+    compiles (:meth:`Trajectory.compiled_reference`) runs compiled.
 
     Args:
         trajectory: any :class:`Trajectory`.
@@ -37,6 +39,7 @@ class TrajectorySource(LeafSystem):
         if not isinstance(trajectory, Trajectory):
             raise TypeError(f"TrajectorySource needs a Trajectory, got {type(trajectory).__name__}")
         self.trajectory = trajectory
+        self._fast = None  # (compiled reference, values), on the first evaluation
         self.DeclareVectorOutputPort(
             "reference",
             len(REFERENCE_NAMES),
@@ -45,4 +48,14 @@ class TrajectorySource(LeafSystem):
         )
 
     def _calc(self, context, output):
-        output.SetFromVector(self.trajectory.reference_vector(context.get_time()))
+        t = context.get_time()
+        if self._fast is None:
+            self._fast = self.trajectory.compiled_reference() or False
+        if self._fast:
+            fn, values = self._fast
+            try:
+                output.SetFromVector(fn((t,), values))
+                return
+            except CompiledDomainError:
+                pass  # the generic path below has numpy's semantics
+        output.SetFromVector(self.trajectory.reference_vector(t))
