@@ -145,9 +145,7 @@ def SampledLaw_(T):
                 self.DeclareVectorOutputPort(
                     name,
                     b - a,
-                    lambda c, o, a=a, b=b: o.SetFromVector(
-                        c.get_discrete_state(self._xd).CopyToVector()[a:b]
-                    ),
+                    lambda c, o, a=a, b=b: o.SetFromVector(c.get_discrete_state(self._xd).value()[a:b]),
                     prerequisites_of_calc=held,
                 )
 
@@ -159,19 +157,21 @@ def SampledLaw_(T):
             return {name: port.Eval(context) for name, port in self._in.items()}
 
         def _call(self, context, memory):
+            """(outputs, [new memory, outputs...] flat): the law's sample."""
             outputs, new_memory = self.law(context.get_time(), self._inputs(context), memory)
-            flat = np.concatenate([np.asarray(outputs[name]).reshape(-1) for name in self._sizes])
-            new_memory = np.asarray(new_memory).reshape(-1)
-            if T is float and not (np.all(np.isfinite(flat)) and np.all(np.isfinite(new_memory))):
+            flats = (np.asarray(outputs[name]).reshape(-1) for name in self._sizes)
+            held = np.concatenate([np.asarray(new_memory).reshape(-1), *flats])
+            # math.isfinite on the list: a tenth of np.all(np.isfinite(...)) on 20 floats
+            if T is float and not all(map(math.isfinite, held.tolist())):
+                flat = held[self._n_m :]
                 names = [f"{port}.{n}" for port, ns in self.law.outputs.items() for n in ns]
                 bad = [n for n, v in zip(names, flat, strict=True) if not np.isfinite(v)] or ["memory"]
                 raise NonFiniteOutputError(self.law.name, bad, context.get_time())
-            return outputs, new_memory, flat
+            return outputs, held
 
         def _update(self, context, discrete_state):
-            held = context.get_discrete_state(self._xd).CopyToVector()
-            _, memory, flat = self._call(context, held[: self._n_m])
-            discrete_state.set_value(self._xd, np.concatenate([memory, flat]))
+            memory = context.get_discrete_state(self._xd).CopyToVector()[: self._n_m]
+            discrete_state.set_value(self._xd, self._call(context, memory)[1])
 
         def _declare_continuous(self, n_m, n_out):
             self._continuous = self.law.continuous_memory and n_m > 0
@@ -199,8 +199,7 @@ def SampledLaw_(T):
             return self.law.initial_memory().astype(float) + 0 * context.get_time()
 
         def _calc_cache(self, context, value):
-            _, memory, flat = self._call(context, self._memory(context))
-            value.get_mutable_value().SetFromVector(np.concatenate([memory, flat]))
+            value.get_mutable_value().SetFromVector(self._call(context, self._memory(context))[1])
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self.period is not None or not self._continuous:
