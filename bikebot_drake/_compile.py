@@ -273,13 +273,17 @@ _BINARY.update({"==": "==", "!=": "!="})
 _CALLS = {n: f"math.{n}" for n in ("sin", "cos", "tan", "atan", "asin", "acos", "sqrt", "exp", "log")}
 
 
-def emit_source(name: str, tape: Tape, args, outputs, checked=()) -> str:
+def emit_source(name: str, tape: Tape, args, outputs, checked=(), into=False) -> str:
     """The source of ``def name(arg0, arg1, ...)`` returning the tuple of
     ``outputs`` (traced values or floats). ``args[k]`` is the prefix of the
     tape's inputs read from ``arg k``'s entries. With ``checked`` (indices
     into ``args``), the tuple starts with one more entry: 1.0 when every
     entry of those arguments is finite, else 0.0 (the input check, inside
-    the compiled function). Only the operations the outputs need are
+    the compiled function). With ``into``, the function takes one more
+    argument, a float array ``out``, writes the outputs into it and returns
+    only the finite flag (1.0 without ``checked``): a caller that hands the
+    values on as one vector (Drake's SetFromVector) then neither boxes a
+    tuple nor converts it. Only the operations the outputs need are
     emitted."""
     position = {prefix: k for k, prefix in enumerate(args)}
     needed = set()
@@ -329,12 +333,17 @@ def emit_source(name: str, tape: Tape, args, outputs, checked=()) -> str:
         lines.append(f"    t{i} = {code}")
     header = [f"    a{k}_{j} = arg{k}[{j}]" for k in range(len(args)) for j in range(_count(tape, args[k]))]
     terms = [names[o.i] if isinstance(o, Traced) else repr(float(o)) for o in outputs]
+    flag = "1.0"
     if checked:
         finite = " and ".join(
             f"math.isfinite(a{k}_{j})" for k in checked for j in range(_count(tape, args[k]))
         )
-        terms.insert(0, f"(1.0 if {finite} else 0.0)")
-    signature = ", ".join(f"arg{k}" for k in range(len(args)))
+        flag = f"(1.0 if {finite} else 0.0)"
+        terms.insert(0, flag)
+    signature = ", ".join([*(f"arg{k}" for k in range(len(args))), *(["out"] if into else [])])
+    if into:
+        stores = [f"    out[{i}] = {term}" for i, term in enumerate(terms[1:] if checked else terms)]
+        return "\n".join([f"def {name}({signature}):", *header, *lines, *stores, f"    return {flag}", ""])
     ret = ", ".join(terms) + ("," if len(terms) == 1 else "")
     return "\n".join([f"def {name}({signature}):", *header, *lines, f"    return ({ret})", ""])
 
@@ -344,14 +353,16 @@ def _count(tape: Tape, prefix: str) -> int:
 
 
 class CompiledFunction:
-    """One generated scalar function: ``f(*arrays) -> tuple of floats``.
+    """One generated scalar function: ``f(*arrays) -> tuple of floats``, or
+    with ``into`` ``f(*arrays, out) -> finite flag``, the outputs written
+    into the float array ``out``.
 
     Attributes: name, source (the generated Python), backend ("numba" or
-    "python"), n_out (the number of outputs).
+    "python"), n_out (the number of outputs), into.
     """
 
-    def __init__(self, name: str, source: str, n_out: int, use_numba: bool):
-        self.name, self.source, self.n_out = name, source, n_out
+    def __init__(self, name: str, source: str, n_out: int, use_numba: bool, into: bool = False):
+        self.name, self.source, self.n_out, self.into = name, source, n_out, into
         scope = {"math": math}
         exec(compile(source, f"<bikebot_drake._compile {name}>", "exec"), scope)
         self.python = scope[name]
@@ -363,8 +374,11 @@ class CompiledFunction:
             self._fn = self.numba
 
     def _python_call(self, *arrays):
+        args = [a.tolist() if isinstance(a, np.ndarray) else a for a in arrays]
+        if self.into:
+            args[-1] = arrays[-1]  # written in place
         try:
-            return self.python(*[a.tolist() if isinstance(a, np.ndarray) else a for a in arrays])
+            return self.python(*args)
         except (ZeroDivisionError, ValueError, OverflowError) as exc:  # x % 0.0 too
             raise CompiledDomainError(f"{self.name}: {exc}") from exc
 
@@ -403,10 +417,10 @@ def _numba_function(name: str, source: str):
         return numba.njit(error_model="numpy")(scope[name])
 
 
-def compile_traced(name: str, tape: Tape, args, outputs, checked=()) -> CompiledFunction:
+def compile_traced(name: str, tape: Tape, args, outputs, checked=(), into=False) -> CompiledFunction:
     """Compile traced ``outputs`` as a function of the inputs ``args``
     (prefixes, one array argument each) with the active backend; ``checked``
-    as for :func:`emit_source`.
+    and ``into`` as for :func:`emit_source`.
 
     Raises:
         RuntimeError: BIKEBOT_COMPILE=off (callers check :func:`enabled`).
@@ -415,5 +429,6 @@ def compile_traced(name: str, tape: Tape, args, outputs, checked=()) -> Compiled
     if which == "off":
         raise RuntimeError("compile_traced: BIKEBOT_COMPILE=off")
     outputs = list(outputs)
-    source = emit_source(name, tape, args, outputs, checked)
-    return CompiledFunction(name, source, len(outputs) + bool(checked), which == "numba")
+    source = emit_source(name, tape, args, outputs, checked, into)
+    n_out = len(outputs) + bool(checked and not into)
+    return CompiledFunction(name, source, n_out, which == "numba", into)

@@ -69,8 +69,10 @@ def test_without_numba_the_generated_python_runs(monkeypatch):
     fn, p = RiderlessModel(P).compiled_dynamics()
     assert fn.backend == "python"
     x, u = _random_states(5)
+    out = np.empty(9)
     for j in range(5):
-        assert _close(fn(x[:, j], u[:, j], p)[1:], eq.plant_dynamics(P, x[:, j], u[:, j])) < 1e-10
+        assert fn(x[:, j], u[:, j], p, out) == 1.0
+        assert _close(out, eq.plant_dynamics(P, x[:, j], u[:, j])) < 1e-10
 
 
 def test_tape_shares_subexpressions_and_keeps_branches():
@@ -94,7 +96,8 @@ def test_compiled_plant_dynamics_agree_with_the_equations(backend, monkeypatch):
     fn, p = RiderlessModel(params).compiled_dynamics()
     x, u = _random_states(200)
     generic = eq.plant_dynamics(params, x, u)
-    compiled = np.array([fn(x[:, j], u[:, j], p) for j in range(x.shape[1])]).T
+    out = np.empty(9)
+    compiled = np.array([[fn(x[:, j], u[:, j], p, out), *out] for j in range(x.shape[1])]).T
     assert np.all(compiled[0] == 1.0)  # the finite flag
     assert _close(compiled[1:], generic) < 1e-10
     # the stops: some states sit beyond them, and their cut rates agree exactly

@@ -88,12 +88,13 @@ class Model:
         raise NotImplementedError
 
     def compiled_dynamics(self):
-        """(f, parameter values) with ``f(x, *inputs, parameter values)``
-        the tuple (finite, *x') of :meth:`dynamics` on floats, compiled
-        (:mod:`bikebot_drake._compile`); None when the model does not compile
-        or BIKEBOT_COMPILE=off; ``finite`` is 1.0 when x and the inputs
-        are all finite. One compilation per model class and backend: the
-        parameters are arguments, not constants."""
+        """(f, parameter values) with ``f(x, *inputs, parameter values,
+        out)`` writing x' of :meth:`dynamics` on floats, compiled
+        (:mod:`bikebot_drake._compile`), into the float array ``out`` and
+        returning 1.0 when x and the inputs are all finite (else 0.0); None
+        when the model does not compile or BIKEBOT_COMPILE=off. One
+        compilation per model class and backend: the parameters are
+        arguments, not constants."""
         if not (self.compiles and _compile.enabled()):
             return None
         fn, names = _compiled_dynamics(type(self), _compile.backend(), self.params)
@@ -132,7 +133,8 @@ def _compiled_dynamics(model_type: type, backend: str, params):
         xdot = tracer.dynamics(x, inputs)
         args = ["x", *inputs, "p"]
         checked = range(len(args) - 1)  # the state and the inputs
-        fn = _compile.compile_traced(f"{model_type.__name__}_dynamics", tape, args, list(xdot), checked)
+        name = f"{model_type.__name__}_dynamics"
+        fn = _compile.compile_traced(name, tape, args, list(xdot), checked, into=True)
         _COMPILED[key] = fn, names
     return _COMPILED[key]
 
@@ -183,15 +185,16 @@ def PlantSystem_(T):
             if T is float:
                 inputs = [port.Eval(context) for port in self._in]
                 if self._fast is None:
-                    self._fast = self.model.compiled_dynamics() or False
+                    fast = self.model.compiled_dynamics()
+                    self._fast = (*fast, np.empty(len(self.model.state_names))) if fast else False
                 if self._fast:
-                    fn, p = self._fast
+                    fn, p, out = self._fast
                     try:
-                        out = fn(x, *inputs, p)
+                        finite = fn(x, *inputs, p, out)
                     except _compile.CompiledDomainError:
-                        out = None  # the generic path below gives numpy's inf/NaN instead
-                    if out is not None and out[0] == 1.0:
-                        derivatives.SetFromVector(out[1:])
+                        finite = 0.0  # the generic path below gives numpy's inf/NaN instead
+                    if finite == 1.0:
+                        derivatives.SetFromVector(out)
                         return
                 values = np.concatenate([x, *inputs])
                 if not np.all(np.isfinite(values)):
