@@ -235,7 +235,7 @@ def _newton(residual, x, args, p: BikebotParams, ops):
         F = residual(x, *args)
         done = ops.abs(F) < tol
         if ops.all(done):
-            break
+            return x, F  # F(x) already: not evaluated again
         dF = (residual(x + h, *args) - residual(x - h, *args)) / (2 * h)
         step = ops.clip(-F / ops.where(dF == 0, 1.0, dF), -0.2, 0.2)
         x = ops.where(done, x, ops.clip(x + step, -_ROLL_LIMIT, _ROLL_LIMIT))
