@@ -58,6 +58,7 @@ BAD = [
     (["study", "--seeds", "0"], r"argument --seeds: must be >= 1, got '0'"),
     (["study", "--workers", "-3"], r"argument --workers: must be >= 1 worker process, got '-3'"),
     (["compare", "--workers", "0"], r"argument --workers: must be >= 1"),
+    (["compare", "--duration", "5"], r"--transient 10 s \(the default; set it with --set transient=S\)"),
     (["campaign", "--fault", "delay", "--values", "0,0"], r"--values '0,0': 0 is given more than once"),
     (["campaign", "--fault", "delay", "--values", ","], r"--values ',': no values"),
     (["campaign", "--fault", "delay", "--values", "0", "--runs", "0"], r"argument --runs: must be >= 1"),

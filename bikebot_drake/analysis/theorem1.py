@@ -183,10 +183,17 @@ def free_response_sup(A: np.ndarray, C: np.ndarray, x0, t) -> np.ndarray:
     dt = np.diff(fine)
     x = expm(A * fine[0]) @ np.asarray(x0, float)
     y = np.empty(len(fine))
+    # one matrix exponential per distinct step (the grid is mostly uniform:
+    # its steps differ in the last digits only), not one per point: the
+    # 4000 expm calls were most of a run's cost when its metrics are taken
+    steps: dict[float, np.ndarray] = {}
     for i in range(len(fine)):
         y[i] = np.linalg.norm(C @ x)
         if i < len(dt):
-            x = expm(A * dt[i]) @ x
+            h = float(f"{dt[i]:.12g}")
+            if h not in steps:
+                steps[h] = expm(A * h)
+            x = steps[h] @ x
     suffix = np.maximum.accumulate(y[::-1])[::-1]
     return suffix[np.searchsorted(fine, t)]
 

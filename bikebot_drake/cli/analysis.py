@@ -543,6 +543,9 @@ def compare(args) -> int:
         raise CliError(f"--seeds must be >= 1 and --seed >= 0, got --seeds {args.seeds}, --seed {args.seed}")
     fields = dict(speed=args.speed, duration=args.duration, sensors=args.sensors)
     base = build_config(SimulationConfig, args, fields=fields)  # validates speed, duration, --set
+    set_keys = {item.partition("=")[0].strip() for item in args.set or []}
+    check_transient(base, given=bool(set_keys & {"transient"}), option="--set transient=S")
+    check_writable(args.json)
     out = Path(args.out)
     seeds = list(range(args.seed, args.seed + args.seeds))
     save_run_config(out / "config.yaml", cases=[list(c) for c in cases], seeds=seeds, factors=args.factors,
