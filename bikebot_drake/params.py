@@ -147,6 +147,17 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def check_positive(obj, names, unit: str = "") -> None:
+    """The check of every settings dataclass's strictly positive fields: a
+    ValueError naming ``Class.field`` and the value for the first of
+    ``names`` that is not a finite number > 0 (a bool is not a number)."""
+    unit = f" {unit}" if unit else ""
+    for name in names:
+        v = getattr(obj, name)
+        if not (_is_number(v) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{type(obj).__name__}.{name} must be a finite number > 0{unit}, got {v!r}")
+
+
 _RULES = {
     "positive": (lambda v: v > 0, "must be > 0"),
     "nonnegative": (lambda v: v >= 0, "must be >= 0"),

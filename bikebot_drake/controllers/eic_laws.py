@@ -29,7 +29,7 @@ from scipy.optimize import brentq
 
 from bikebot_drake._jets import Jet, constant, taylor_root, value_and_derivative
 from bikebot_drake._math import FLOAT_OPS, clip_symmetric, hypot
-from bikebot_drake.params import BikebotParams, replace_checked
+from bikebot_drake.params import BikebotParams, check_positive, replace_checked
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
 from bikebot_drake.trajectories.source import REFERENCE_NAMES
@@ -63,10 +63,7 @@ class EicGains:
     b2: float = 10.0
 
     def __post_init__(self):
-        for name in ("a0", "a1", "b0", "b1", "b2"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-                raise ValueError(f"EicGains.{name} must be a finite number > 0, got {v!r}")
+        check_positive(self, ("a0", "a1", "b0", "b1", "b2"))
         if not self.b2 * self.b1 > self.b0:  # Routh-Hurwitz for a cubic
             raise ValueError(
                 f"EicGains: s^3 + b2 s^2 + b1 s + b0 is not Hurwitz (needs b2 b1 > b0, "

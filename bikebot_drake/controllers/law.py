@@ -145,9 +145,16 @@ def SampledLaw_(T):
                 self.DeclareVectorOutputPort(
                     name,
                     b - a,
-                    lambda c, o, a=a, b=b: o.SetFromVector(c.get_discrete_state(self._xd).value()[a:b]),
+                    lambda c, o, a=a, b=b: o.SetFromVector(self._held(c)[a:b]),
                     prerequisites_of_calc=held,
                 )
+
+        def _held(self, context):
+            """The held [memory, outputs]: value() references a float state
+            without a copy; AutoDiffXd and Expression states (object arrays)
+            can only be copied out."""
+            state = context.get_discrete_state(self._xd)
+            return state.value() if T is float else state.CopyToVector()
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.law, other.period, other.offset, converter=converter)

@@ -35,6 +35,7 @@ from pydrake.common.containers import namedview
 
 from bikebot_drake._math import clip_symmetric, stack
 from bikebot_drake.controllers.law import Law, law_system
+from bikebot_drake.params import check_positive
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES, BikebotActuation
 from bikebot_drake.plant.whipple import ACTUATION_NAMES as WHIPPLE_ACTUATION_NAMES
@@ -84,11 +85,7 @@ class ServoConfig:
     rear_torque_max: float = 60.0
 
     def __post_init__(self):
-        for name in ("bandwidth", "damping", "torque_max", "drive_bandwidth", "rear_torque_max"):
-            v = getattr(self, name)
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
-            if not ok:
-                raise ValueError(f"ServoConfig.{name} must be a finite number > 0, got {v!r}")
+        check_positive(self, ("bandwidth", "damping", "torque_max", "drive_bandwidth", "rear_torque_max"))
 
 
 def steer_servo_torque(inertia, bandwidth, damping, steer_cmd, steer_rate_cmd, steer, steer_rate):

@@ -39,7 +39,7 @@ import numpy as np
 from pydrake.geometry import Box, Cylinder, Meshcat, Rgba
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from bikebot_drake.params import BikebotParams
+from bikebot_drake.params import BikebotParams, check_positive
 from bikebot_drake.plant import STATE_NAMES
 
 ROOT = "/bikebot"
@@ -81,9 +81,7 @@ class BikeGeometry:
     flywheel_thickness: float = 0.05
 
     def __post_init__(self):
-        for name, v in vars(self).items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"BikeGeometry.{name} must be a finite number > 0 m, got {v!r}")
+        check_positive(self, vars(self), unit="m")
 
 
 def steering_axis(p: BikebotParams, geometry: BikeGeometry = BikeGeometry()):
