@@ -337,6 +337,32 @@ def test_live_playback_skips_frames_it_is_late_for(run, meshcat):
         an.play_live(run, meshcat, rate=0.0)
 
 
+@pytest.mark.parametrize("rate", [1.0, 4.0])
+def test_live_view_holds_the_simulation_to_the_wall_clock_and_shows_its_states(meshcat, rate):
+    """simulate --meshcat: the view is called with the plant's state after
+    each step; it sleeps so that the run's 2 s take 2 s / rate on the wall
+    clock, and sends the state it was given, one frame each 1/fps s."""
+    cfg = SimulationConfig(scenario="circle", radius=4.0, duration=2.0, transient=0.0)
+    clock, seen = _Clock(), []
+    view = an.LiveView(meshcat, cfg, fps=10.0, rate=rate, clock=clock, sleep=clock.sleep)
+    assert meshcat.HasPath(f"{an.ROOT}/reference") and meshcat.HasPath(f"{an.ROOT}/body/fork/front_wheel")
+
+    def observe(t, x):
+        seen.append((t, np.array(x)))
+        view(t, x)
+
+    result = loop.run(config=cfg, observe=observe)
+    assert clock.slept == pytest.approx(cfg.duration / rate, abs=0.011)  # within one step
+    assert 10.0 * cfg.duration <= view.sent <= 10.0 * cfg.duration + 1
+    t_last, x_last = seen[-1]
+    assert t_last == pytest.approx(result.t[-1]) and np.allclose(x_last, result.series["state"][:, -1])
+    # the wheels turn by the distance travelled: the path length of the logged states
+    xy = result.series["state"][:2]
+    assert view.distance == pytest.approx(np.sum(np.hypot(*np.diff(xy, axis=1))), rel=1e-3)
+    with pytest.raises(ValueError, match="rate must be > 0"):
+        an.LiveView(meshcat, cfg, rate=-1.0)
+
+
 def test_cli_simulate_meshcat_records_the_run_into_the_out_folder(tmp_path, capsys):
     argv = ["simulate", "--scenario", "line", "--duration", "1.0", "--speed", "1.5", "--transient", "0"]
     assert main([*argv, "--meshcat", "--out", str(tmp_path)]) == 0

@@ -256,10 +256,11 @@ def _progress_bar(config, desc: str):
     return bar, update
 
 
-def run_simulation(config, out, json_path=None, *, progress: str | None = None) -> int:
+def run_simulation(config, out, json_path=None, *, progress: str | None = None, observe=None) -> int:
     """Simulate ``config``, write config.yaml, the series, the metrics and
     the figures to ``out``, print the summary; 0 if the run completed.
-    ``progress``: a label, to show a progress bar on stderr during the run."""
+    ``progress``: a label, to show a progress bar on stderr during the run;
+    ``observe``: called with (t, plant state) after each step (a live view)."""
     from bikebot_drake.loop.run import run
     from bikebot_drake.viz.common import save_figure
     from bikebot_drake.viz.gyro import plot_gyro_run
@@ -271,11 +272,11 @@ def run_simulation(config, out, json_path=None, *, progress: str | None = None) 
     with warnings.catch_warnings(record=True) as caught:  # the config's own warnings, printed below
         warnings.simplefilter("always")
         if progress is None:
-            result = run(config=config)
+            result = run(config=config, observe=observe)
         else:
             bar, update = _progress_bar(config, progress)
             with bar:
-                result = run(config=config, progress=update)
+                result = run(config=config, progress=update, observe=observe)
     paths = result.save(out)
     fig_paths = save_figure(plot_tracking(result), out / "tracking")
     if config.uses_gyro:
@@ -374,41 +375,44 @@ def simulate(args) -> int:
         if args.meshcat:
             raise CliError("--meshcat shows the riderless bike only (--model bike)")
         return run_rider(rider_config(args), args.out, args.json, compare=not args.no_compare)
-    code = run_simulation(simulation_config(args), args.out, args.json)
     if args.meshcat:
-        show_in_meshcat(Path(args.out))
-    return code
+        if args.model != "bike":
+            raise CliError(f"--meshcat shows the kinematic bike (--model bike), not --model {args.model}")
+        return simulate_in_meshcat(simulation_config(args), Path(args.out), args.json)
+    return run_simulation(simulation_config(args), args.out, args.json)
 
 
-def show_in_meshcat(out: Path, wait_s: float = 30.0) -> Path:
-    """The run saved in ``out`` in a Meshcat server: replayed in real time
-    when a browser connects (waiting ``wait_s`` for one when the terminal
-    is interactive), recorded for the viewer's Animations control, and saved
-    as ``out/meshcat.html``; interactively, the server stays until Enter."""
+def simulate_in_meshcat(config, out: Path, json_path=None, wait_s: float = 30.0) -> int:
+    """The run of ``config`` in a Meshcat server: shown live as it is
+    simulated, held to real time, when a browser is connected (waiting
+    ``wait_s`` for one when the terminal is interactive; otherwise the run
+    goes at full speed), then recorded for the viewer's Animations control
+    and saved as ``out/meshcat.html``; interactively, the server stays
+    until Enter. Returns run_simulation's status."""
     import sys
     import time
 
     from pydrake.geometry import Meshcat
 
     from bikebot_drake.loop.run import Result
-    from bikebot_drake.viz.animation import animate, play_live
+    from bikebot_drake.viz.animation import LiveView, animate
 
-    result = Result.load(out)
     meshcat = Meshcat()
     interactive = sys.stdin.isatty()
     print(f"Meshcat at {meshcat.web_url()}: open it to watch the run")
     deadline = time.monotonic() + (wait_s if interactive else 0.0)
     while meshcat.GetNumActiveConnections() == 0 and time.monotonic() < deadline:
         time.sleep(0.1)
-    if meshcat.GetNumActiveConnections():
-        play_live(result, meshcat)
+    view = LiveView(meshcat, config) if meshcat.GetNumActiveConnections() else None
+    code = run_simulation(config, out, json_path, observe=view)
+    result = Result.load(out)
     animate(result, meshcat=meshcat)  # the recording: the viewer's Animations control replays it
     path = out / "meshcat.html"
     path.write_text(meshcat.StaticHtml())
     print(f"wrote {path} (the recorded run, plays offline)")
     if interactive:
         input("Meshcat server running; press Enter to stop it ")
-    return path
+    return code
 
 
 # -- animate --------------------------------------------------------------------

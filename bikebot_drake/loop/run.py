@@ -87,11 +87,13 @@ class Result:
         return cls(config, t, series, names, data["metrics"])
 
 
-def run(*, config, faults=None, progress=None) -> Result:
+def run(*, config, faults=None, progress=None, observe=None) -> Result:
     """Run the scenario of ``config`` (SimulationConfig, RiderConfig or
     OpenLoopConfig) for its duration and return the :class:`Result`;
     ``faults``: :class:`bikebot_drake.loop.faults.Faults` of the diagram;
-    ``progress``: called with the simulated time (s) after every step.
+    ``progress``: called with the simulated time (s) after every step;
+    ``observe``: called with the time and the plant's state after every
+    step (a live view: :class:`bikebot_drake.viz.animation.LiveView`).
 
     Integrator: ``config.integrator`` (an IntegratorConfig) through Drake's
     ApplySimulatorConfig, its maximum step the controller period.
@@ -115,6 +117,8 @@ def run(*, config, faults=None, progress=None) -> Result:
             progress(root_context.get_time())
         mine = plant_context if root_context is context else plant.GetMyContextFromRoot(root_context)
         x = mine.get_continuous_state_vector().CopyToVector()
+        if observe is not None:
+            observe(root_context.get_time(), x)
         if not all(map(math.isfinite, x.tolist())):  # a fifth of np.all(np.isfinite(x)) per step
             outcome["cause"] = "non-finite state"
         elif model.fallen(x):

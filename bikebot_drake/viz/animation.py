@@ -3,7 +3,8 @@
     result = run(config=SimulationConfig(scenario="figure8", duration=20.0))
     write_html(result, "out/run.html")          # or: bikebot animate --out run.html
     meshcat = animate(result)                   # or draw into a live Meshcat
-    play_live(result, meshcat)                  # the run in real time (bikebot simulate --meshcat)
+    play_live(result, meshcat)                  # a finished run replayed in real time
+    run(config=config, observe=LiveView(meshcat, config))  # live while it runs (simulate --meshcat)
 
 The bike is drawn in the plant's frames (README, "Conventions and frames"):
 frame N has X forward, Y right and Z down, so the whole scene hangs under
@@ -250,13 +251,73 @@ def play_live(
         if due > now:
             sleep(due - now)
         x = np.array([np.interp(time_k, t, row) for row in states])
-        for node, X in bike_transforms(p, x, float(np.interp(time_k, t, distance)), geometry).items():
-            meshcat.SetTransform(f"{ROOT}/{node}", X)
-        shift = RigidTransform([x[0] - states[0, 0], -(x[1] - states[1, 0]), 0.0])
-        meshcat.SetTransform(ROOT, shift.inverse() @ _N_IN_WORLD)
-        meshcat.SetTransform("/Grid", RigidTransform(grid[:3, 3] - shift.translation()))
+        _send_frame(meshcat, p, x, float(np.interp(time_k, t, distance)), states[:2, 0], grid, geometry)
         sent += 1
     return sent
+
+
+def _send_frame(meshcat, p, x, distance: float, start_xy, grid, geometry: BikeGeometry) -> None:
+    """One frame to the open browsers: the bike at state ``x``, and the
+    scene moved back by its displacement from ``start_xy`` (as animate's
+    ``follow``)."""
+    for node, X in bike_transforms(p, x, distance, geometry).items():
+        meshcat.SetTransform(f"{ROOT}/{node}", X)
+    shift = RigidTransform([x[0] - start_xy[0], -(x[1] - start_xy[1]), 0.0])
+    meshcat.SetTransform(ROOT, shift.inverse() @ _N_IN_WORLD)
+    meshcat.SetTransform("/Grid", RigidTransform(grid[:3, 3] - shift.translation()))
+
+
+class LiveView:
+    """A run shown in a live Meshcat while it is simulated
+    (``bikebot simulate --meshcat``): the bike and the reference path are
+    drawn at once, the camera framed on the reference; then
+    ``view(t, x)``, called after each integrator step with the plant's
+    state (``run(config=..., observe=view)``), holds the simulation back
+    to ``rate`` s of motion per wall second (1 is real time) and sends a
+    frame when one is due at ``fps``. Follow it with :func:`animate` to
+    leave the recording for replay.
+
+    Raises:
+        ValueError: fps outside :data:`FPS_RANGE`, or rate not > 0.
+    """
+
+    def __init__(self, meshcat, config, *, fps: float = 30.0, rate: float = 1.0,
+                 geometry: BikeGeometry = BikeGeometry(), clock=time.monotonic,
+                 sleep=time.sleep):  # fmt: skip
+        check_fps(fps)
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"LiveView: rate must be > 0 (s of motion per s), got {rate!r}")
+        self.meshcat, self.params, self.geometry = meshcat, config.params, geometry
+        self.fps, self.rate, self.clock, self.sleep = fps, rate, clock, sleep
+        x0 = np.asarray(config.initial_state(), float)
+        self.start_xy = x0[:2]
+        ts = np.linspace(0.0, config.duration, max(2, int(config.duration * 20) + 1))
+        reference = np.asarray(config.trajectory().position(ts), float).reshape(2, -1)
+        extent = np.hstack([reference, x0[:2, None]])  # a stationary bike has no path of its own
+        meshcat.Delete(ROOT)
+        meshcat.SetTransform(ROOT, _N_IN_WORLD)
+        _draw_bike(meshcat, self.params, geometry)
+        z = np.full(reference.shape[1], -0.005)  # a few mm above the ground, as _draw_paths
+        meshcat.SetLine(f"{ROOT}/reference", np.vstack([reference, z]), 3.0, _REFERENCE)
+        _aim_camera(meshcat, extent, float(x0[STATE_NAMES.index("yaw")]), geometry)
+        self.grid = grid_transform(extent)
+        self.start_wall = self.t0 = self.last_xy = None
+        self.distance, self.next_frame, self.sent = 0.0, 0.0, 0
+
+    def __call__(self, t: float, x) -> None:
+        x = np.asarray(x, float)
+        if self.start_wall is None:
+            self.start_wall, self.t0, self.last_xy = self.clock(), t, x[:2]
+            self.next_frame = t
+        self.distance += float(np.hypot(*(x[:2] - self.last_xy)))
+        self.last_xy = x[:2]
+        wait = self.start_wall + (t - self.t0) / self.rate - self.clock()
+        if wait > 0:
+            self.sleep(wait)  # the simulation runs ahead of the wall clock: hold it back
+        if t >= self.next_frame:
+            _send_frame(self.meshcat, self.params, x, self.distance, self.start_xy, self.grid, self.geometry)
+            self.sent += 1
+            self.next_frame = t + 1.0 / self.fps
 
 
 def write_html(result, path, *, fps: float = 30.0, geometry: BikeGeometry = BikeGeometry()) -> Path:
