@@ -25,6 +25,7 @@ BAD = [
     (["simulate", "--json", "/proc/x.json", "--duration", "1", "--transient", "0"],
      r"--json: cannot write '/proc/x\.json'"),
     (["simulate", "--json", "DIR", "--duration", "1", "--transient", "0"], r"--json: '.*' is a directory"),
+    (["simulate", "--model", "whipple", "--meshcat"], r"--meshcat shows the kinematic bike \(--model bike\)"),
     # files
     (["simulate", "--params", "GARBAGE"], r"--params: .*garbage\.bin: not UTF-8 text \(byte 0xff"),
     (["simulate", "--params", "NOVALUES"], r"--params: .*novalues\.json: .*'units' table but no 'values'"),
