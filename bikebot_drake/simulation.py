@@ -334,6 +334,10 @@ def _gyro_metrics(result, cause: str) -> dict:
     t = result.t
     mode = result.get("mode").round().astype(int)
     speed = result.get("speed")
+    # the hand-over state as the laws see it: the plant's own state, or on a
+    # plant behind servos (the Whipple bicycle) the state the servos report
+    key = "measured" if "measured" in result.series else "state"
+    names = result.config.series_names()[key]
     switches = []
     for i in np.nonzero(np.diff(mode))[0] + 1:
         switches.append(
@@ -342,7 +346,7 @@ def _gyro_metrics(result, cause: str) -> dict:
                 "from": MODE_NAMES[int(mode[i - 1])],
                 "to": MODE_NAMES[int(mode[i])],
                 "speed_mps": float(speed[i]),
-                "state": dict(zip(STATE_NAMES, map(float, result.series["state"][:, i]), strict=True)),
+                "state": dict(zip(names, map(float, result.series[key][:, i]), strict=True)),
             }
         )
     u_w = result.get("pivot_rate")
