@@ -5,6 +5,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
+from bikebot_drake.viz.common import legend_below
+
 
 def _value(m, key):
     v = None if m is None else m.get(key)
@@ -40,28 +42,30 @@ def plot_whipple_compare(table: dict):
     bw.sort(key=lambda r: r["servo"]["bandwidth"])
     if bw:
         b = [r["servo"]["bandwidth"] for r in bw]
-        ax.plot(
-            b, [_value(r["whipple"], "steer_torque_max_Nm") for r in bw], "o-", label="steer torque max (N m)"
-        )
-        ax.plot(
-            b,
-            [_value(r["whipple"], "steer_servo_error_max_deg") for r in bw],
-            "s-",
-            label="servo error max (deg)",
-        )
-        ax.plot(
-            b,
-            [100 * _value(r["whipple"], "position_error_mean_m") for r in bw],
-            "^-",
-            label="position error mean (cm)",
-        )
+        # each quantity on an axis of its own unit: servo error (deg) left,
+        # steer torque (N m) right; the position error is written out
+        ax.plot(b, [_value(r["whipple"], "steer_servo_error_max_deg") for r in bw], "s-", color="C1",
+                label="servo error max (deg, left)")  # fmt: skip
+        ax.set_ylabel("servo error max after transient (deg)")
+        twin = ax.twinx()
+        torque = [_value(r["whipple"], "steer_torque_max_Nm") for r in bw]
+        twin.plot(b, torque, "o-", color="C0", label="steer torque max (N m, right)")
+        twin.set_ylabel("steer torque max after transient (N m)")
+        top = np.nanmax(torque) if np.isfinite(torque).any() else 1.0
+        twin.set_ylim(0.0, 1.6 * top)  # the curve below the note
+        held = [_value(r["whipple"], "position_error_mean_m") for r in bw if not r["whipple"].get("fell")]
+        if held:
+            lo, hi = f"{min(held):.3f}", f"{max(held):.3f}"
+            span = lo if lo == hi else f"{lo}-{hi}"
+            ax.text(0.98, 0.97, f"position error mean {span} m\nat every bandwidth that holds",
+                    ha="right", va="top", fontsize=8, transform=ax.transAxes)  # fmt: skip
         for bi, r in zip(b, bw, strict=True):
             if r["whipple"].get("fell"):
                 ax.axvline(bi, color="k", ls=":")
         ax.set_xscale("log")
         ax.set_xticks(b, [f"{v:g}" for v in b])
         ax.minorticks_off()
-        ax.legend(fontsize=8)
+        legend_below(ax, twin)
     else:
         ax.text(0.5, 0.5, "no runs", ha="center", transform=ax.transAxes)
     ax.set_xlabel("steer servo bandwidth (rad/s)")
