@@ -60,7 +60,8 @@ def test_compare_writes_rows_resumes_and_draws(tmp_path, monkeypatch):
     from bikebot_drake.viz.whipple import plot_whipple_compare
 
     fig = plot_whipple_compare(table)
-    assert len(fig.axes) == 3
+    # three panels (the bandwidth panel's torque axis is a twin of the same panel)
+    assert len({round(a.get_position().x0, 4) for a in fig.axes}) == 3
     # a cross marks the fallen run in the first panel, on each plant's bar
     crosses = [ln for ln in fig.axes[0].lines if ln.get_marker() == "x"]
     assert len(crosses) == 2
