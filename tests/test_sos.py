@@ -144,3 +144,120 @@ def test_roa_sos_bad_options_exit_nonzero_with_one_line(args, capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert rc != 0
     assert len(err.splitlines()) == 1 and "--sos-" in err
+
+
+# ---------------------------------------------------------------------------
+# Taylor models with a rigorous remainder
+# ---------------------------------------------------------------------------
+
+
+def test_interval_operations_enclose_every_point_value():
+    """Each operation of two random intervals contains the operation of any
+    two points in them (the libm functions included), and a comparison that
+    holds for part of the intervals refuses to pick a branch."""
+    rng = np.random.default_rng(3)
+    Iv = sos.Interval
+    for _ in range(300):
+        a, b = np.sort(rng.uniform(-4, 4, 2))
+        c, d = np.sort(rng.uniform(0.2, 3, 2))
+        X, Y = Iv(a, b), Iv(c, d)
+        x, y = rng.uniform(a, b, 50), rng.uniform(c, d, 50)
+        for out, val in [
+            (X + Y, x + y), (X - Y, x - y), (X * Y, x * y), (X / Y, x / y),
+            (Y / X if a * b > 0 else Y, y / x if a * b > 0 else y),
+            (np.sin(X), np.sin(x)), (np.cos(X), np.cos(x)), (np.arctan(X), np.arctan(x)),
+            (np.sqrt(Y), np.sqrt(y)),
+            (X**2, x**2), (X**3, x**3), (abs(X), np.abs(x)), (1.5 - X, 1.5 - x),
+        ]:  # fmt: skip
+            assert out.lo <= val.min() and val.max() <= out.hi
+    assert (Iv(0.0, 1.0) < Iv(2.0, 3.0)) is True and (Iv(0.0, 1.0) > 2.0) is False
+    with pytest.raises(sos.UndecidedGuardError):
+        _ = Iv(0.0, 1.0) < 0.5
+    with pytest.raises(sos.UndecidedGuardError):
+        _ = 1.0 / Iv(-1.0, 1.0)
+
+
+def _mixed_field(z):
+    x, y, w = z
+    return [y * np.cos(x) + np.arctan(x * w), -np.sin(x) - y + x * y * w, np.tan(w) * (1 + y) / (2 + x) - w]
+
+
+def test_taylor_polynomials_are_the_series_by_hand():
+    """The Taylor polynomials from jets along directions against the series
+    written out by hand: y cos x + atan(x w) = y + x w - x^2 y / 2 + O(4),
+    -sin x - y + x y w = -x - y + x^3 / 6 + x y w + O(5), and
+    tan(w)(1 + y)/(2 + x) - w = -w / 2 - x w / 4 + y w / 2 + x^2 w / 8 - x y w / 4 + w^3 / 6 + O(4)."""
+    exps, coef, resid = sos.taylor_polynomials(_mixed_field, 3, 3)
+    want = [
+        {(0, 1, 0): 1.0, (1, 0, 1): 1.0, (2, 1, 0): -0.5},
+        {(1, 0, 0): -1.0, (0, 1, 0): -1.0, (3, 0, 0): 1 / 6, (1, 1, 1): 1.0},
+        {
+            (0, 0, 1): -0.5,
+            (1, 0, 1): -0.25,
+            (0, 1, 1): 0.5,
+            (2, 0, 1): 0.125,
+            (1, 1, 1): -0.25,
+            (0, 0, 3): 1 / 6,
+        },
+    ]
+    for i in range(3):
+        expect = np.array([want[i].get(e, 0.0) for e in exps])
+        np.testing.assert_allclose(coef[i], expect, atol=1e-10)
+    assert resid < 1e-10
+
+
+def test_remainder_bound_bounds_the_true_field_and_is_not_vacuous():
+    """|f - T| at 4000 random points of the box is below M ||z/h||_inf^4,
+    and within a factor 100 of it somewhere (the bound is not vacuous)."""
+    h = np.array([0.4, 0.5, 0.3])
+    exps, coef, _ = sos.taylor_polynomials(_mixed_field, 3, 3)
+    M = sos.taylor_remainder_bound(_mixed_field, 3, h, 3)
+    Z = np.random.default_rng(4).uniform(-1, 1, (3, 4000)) * h[:, None]
+    err = np.abs(np.array(_mixed_field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
+    bound = M[:, None] * (np.abs(Z / h[:, None]).max(axis=0) ** 4)
+    assert np.all(err <= bound)
+    assert np.all((err / bound).max(axis=1) > 0.01)
+
+
+def test_remainder_refuses_a_branch_undecided_on_the_box():
+    """A guard inside the box has no Taylor model there; outside it, it does."""
+    from bikebot_drake._math import where
+
+    def field(z, c):
+        x, y = z
+        return [y, where(x.c[0] > c, -x, -2 * x) - y]
+
+    with pytest.raises(sos.UndecidedGuardError):
+        sos.taylor_remainder_bound(lambda z: field(z, 0.1), 2, [0.5, 0.5])
+    M = sos.taylor_remainder_bound(lambda z: field(z, 0.9), 2, [0.5, 0.5])
+    assert np.all(M < 1e-300)  # a linear field on the box: no remainder (but outward rounding)
+
+
+def _pendulum(z):
+    x, y = z
+    return [y, -np.sin(x) - y]
+
+
+def test_rigorous_certificate_of_the_damped_pendulum_holds_for_the_true_field():
+    """x'' = -sin x - x' with V = z'Pz (A'P + PA = -I): the certified level
+    with the remainder is below the Taylor polynomial's own (whose extra
+    equilibria are at x = +-sqrt 6, not +-pi), the set misses the saddle
+    (pi, 0), dV/dt of the true field is negative at 2000 states inside, and
+    they all converge."""
+    P = sos.quadratic_lyapunov(np.array([[0.0, 1.0], [-1.0, -1.0]]))
+    out = sos.rigorous_level(_pendulum, 2, P, level_max=100.0)
+    poly = sos.rigorous_level(_pendulum, 2, P, level_max=100.0, remainder=False)
+    s = out["level"]
+    assert 0 < s < poly["level"] and out["eps"] > 0
+    assert np.array([math.pi, 0.0]) @ P @ np.array([math.pi, 0.0]) > s
+    Z = sos._sample_ellipsoid(P, s, 2000, np.random.default_rng(5))
+    F = np.array(_pendulum(list(Z)))
+    assert np.all(2 * np.einsum("im,ij,jm->m", Z, P, F) < 0)
+    with np.errstate(all="ignore"):
+        for _ in range(3000):  # RK4, 30 s
+            k1 = np.array(_pendulum(list(Z)))
+            k2 = np.array(_pendulum(list(Z + 0.005 * k1)))
+            k3 = np.array(_pendulum(list(Z + 0.005 * k2)))
+            k4 = np.array(_pendulum(list(Z + 0.01 * k3)))
+            Z = Z + 0.01 / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    assert np.abs(Z).max() < 1e-4

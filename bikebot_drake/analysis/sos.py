@@ -572,3 +572,327 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
         out["P"] = P.tolist()
         out["scale"] = scale.tolist()
     return out
+
+
+# ---------------------------------------------------------------------------
+# Taylor models with a rigorous remainder
+# ---------------------------------------------------------------------------
+
+
+class UndecidedGuardError(ValueError):
+    """A comparison of intervals that holds for part of the box only: the
+    field's branch is not fixed on the box, so no smooth Taylor model holds."""
+
+
+def _down(x: float) -> float:
+    return float(np.nextafter(x, -np.inf))
+
+
+def _up(x: float) -> float:
+    return float(np.nextafter(x, np.inf))
+
+
+#: Relative widening of the libm functions' results (they are accurate to a
+#: few ulps; this is 2^20 ulps)
+_LIBM_SLACK = 2.0**-32
+
+
+class Interval:
+    """A closed interval [lo, hi] of reals, outward rounded (each result is
+    widened by one ulp, the libm functions by :data:`_LIBM_SLACK`), so the
+    true value of an expression lies in its interval evaluation.
+
+    A scalar to numpy (np.sin etc. of an object call the methods of the same
+    name), so :class:`bikebot_drake._jets.Jet` takes Intervals as
+    coefficients: a jet of intervals encloses the Taylor coefficients of a
+    function over a box. A comparison is a bool only if it holds for every
+    pair of points of the two intervals (else :class:`UndecidedGuardError`).
+    """
+
+    __slots__ = ("lo", "hi")
+
+    def __init__(self, lo, hi=None):
+        hi = lo if hi is None else hi
+        if not (lo <= hi):
+            raise ValueError(f"Interval needs lo <= hi, got [{lo}, {hi}]")
+        self.lo, self.hi = float(lo), float(hi)
+
+    def __repr__(self):
+        return f"Interval({self.lo!r}, {self.hi!r})"
+
+    @property
+    def mag(self) -> float:
+        """max |x| over the interval."""
+        return max(abs(self.lo), abs(self.hi))
+
+    @staticmethod
+    def _of(x) -> Interval:
+        return x if isinstance(x, Interval) else Interval(float(x))
+
+    def __add__(self, other):
+        o = Interval._of(other)
+        return Interval(_down(self.lo + o.lo), _up(self.hi + o.hi))
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Interval(-self.hi, -self.lo)
+
+    def __pos__(self):
+        return self
+
+    def __sub__(self, other):
+        return self + (-Interval._of(other))
+
+    def __rsub__(self, other):
+        return Interval._of(other) + (-self)
+
+    def __mul__(self, other):
+        o = Interval._of(other)
+        p = [self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi]
+        return Interval(_down(min(p)), _up(max(p)))
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, other):
+        o = Interval._of(other)
+        if o.lo <= 0.0 <= o.hi:
+            raise UndecidedGuardError(f"division by an interval containing 0: {o!r}")
+        inv = Interval(_down(1.0 / o.hi), _up(1.0 / o.lo))
+        return self * inv
+
+    def __rtruediv__(self, other):
+        return Interval._of(other) / self
+
+    def __pow__(self, k):
+        if not isinstance(k, (int, np.integer)) or k < 0:
+            raise TypeError(f"Interval ** {k!r}: only nonnegative integer powers")
+        if k % 2 == 0 and self.lo < 0 < self.hi:
+            return Interval(0.0, _up(self.mag**k))
+        a, b = sorted((self.lo**k, self.hi**k))
+        return Interval(_down(a), _up(b))
+
+    def _widen(self, lo, hi):
+        s = _LIBM_SLACK * max(abs(lo), abs(hi), 1e-300)
+        return Interval(lo - s, hi + s)
+
+    def sin(self):
+        return (self - math.pi / 2).cos()
+
+    def cos(self):
+        if self.hi - self.lo >= 2 * math.pi:
+            return Interval(-1.0, 1.0)
+        lo, hi = self.lo, self.hi
+        vals = [math.cos(lo), math.cos(hi)]
+        # extrema at k pi inside (cos = +-1); pi is rounded, so a near-miss counts too
+        k0, k1 = math.floor(lo / math.pi - 1e-9), math.ceil(hi / math.pi + 1e-9)
+        for k in range(k0, k1 + 1):
+            if lo - 1e-9 <= k * math.pi <= hi + 1e-9:
+                vals.append(1.0 if k % 2 == 0 else -1.0)
+        out = self._widen(min(vals), max(vals))
+        return Interval(max(out.lo, -1.0), min(out.hi, 1.0))
+
+    def tan(self):
+        return self.sin() / self.cos()
+
+    def arctan(self):
+        return self._widen(math.atan(self.lo), math.atan(self.hi))
+
+    def sqrt(self):
+        if self.lo < 0:
+            raise UndecidedGuardError(f"sqrt of an interval reaching below 0: {self!r}")
+        return self._widen(math.sqrt(self.lo), math.sqrt(self.hi))
+
+    def _cmp(self, other, strict: bool, less: bool):
+        o = Interval._of(other)
+        a, b = (self, o) if less else (o, self)
+        # a < b everywhere, or a >= b everywhere (and the same for <=)
+        if a.hi < b.lo or (not strict and a.hi <= b.lo):
+            return True
+        if a.lo > b.hi or (strict and a.lo >= b.hi):
+            return False
+        raise UndecidedGuardError(f"comparison {a!r} {'<' if strict else '<='} {b!r} undecided on the box")
+
+    def __lt__(self, other):
+        return self._cmp(other, True, True)
+
+    def __le__(self, other):
+        return self._cmp(other, False, True)
+
+    def __gt__(self, other):
+        return self._cmp(other, True, False)
+
+    def __ge__(self, other):
+        return self._cmp(other, False, False)
+
+    def __abs__(self):
+        if self.lo >= 0:
+            return self
+        if self.hi <= 0:
+            return -self
+        return Interval(0.0, self.mag)
+
+    absolute = __abs__
+
+
+def _homogeneous_exponents(n: int, k: int):
+    return list(_compositions(n, k))
+
+
+def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
+    """The Taylor polynomial at z = 0 (to ``degree``, no constant term) of
+    each component of ``field``, from jets of the field along directions:
+    along z(t) = t u the t^k coefficient is the homogeneous part h_k(u), so
+    h_k's coefficients solve a square-or-taller linear system in the values
+    at random directions u (exact up to rounding; no step size).
+
+    Args:
+        field: field(z) -> list of n components, z a list of n scalars
+            written with what :class:`~bikebot_drake._jets.Jet` supports.
+
+    Returns:
+        (exponents, coefficients (n, n_monomials) in the order of
+        :func:`_exponents`, largest relative residual of the linear solves).
+    """
+    from bikebot_drake._jets import Jet, coefficient
+
+    rng = np.random.default_rng(seed)
+    exps = _exponents(n, degree)
+    coef = np.zeros((n, len(exps)))
+    worst = 0.0
+    m = 3 * len(_homogeneous_exponents(n, degree)) + 4
+    U = rng.standard_normal((n, m))
+    zero = np.zeros(m)
+    out = field([Jet((zero, U[i]) + (zero,) * (degree - 1)) for i in range(n)])
+    for k in range(1, degree + 1):
+        ek = _homogeneous_exponents(n, k)
+        M = np.stack([np.prod(U ** np.array(e)[:, None], axis=0) for e in ek], axis=1)
+        for i in range(n):
+            y = np.broadcast_to(np.asarray(coefficient(out[i], k), float), (m,))
+            c, *_ = np.linalg.lstsq(M, y, rcond=None)
+            worst = max(worst, float(np.abs(M @ c - y).max() / max(np.abs(y).max(), 1e-300)))
+            for e, ci in zip(ek, c, strict=True):
+                coef[i, exps.index(e)] = ci
+    return exps, coef, worst
+
+
+def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.ndarray:
+    """M_i with |f_i(z) - T_i(z)| <= M_i max_j |z_j / h_j|^(degree + 1) for
+    every z in the box |z_j| <= h_j, T the Taylor polynomial of
+    :func:`taylor_polynomials`.
+
+    Lagrange's remainder: f_i(z) - T_i(z) is the t^(d+1) coefficient of
+    f_i along t -> xi + t z for some xi on the segment [0, z], a point of the
+    box. One jet of order d + 1 with interval coefficients (base point the
+    box, direction the box) encloses that coefficient for every xi and every
+    direction in the box at once; with z = ||z/h||_inf w, w in the box, it
+    scales as ||z/h||_inf^(d+1). Rigorous up to the enclosures' rounding
+    (outward by an ulp per operation; :class:`Interval`).
+
+    Raises:
+        UndecidedGuardError: a branch of the field is not fixed on the box.
+    """
+    from bikebot_drake._jets import Jet, coefficient
+
+    h = [float(x) for x in halfwidths]
+    box = [Interval(-hi, hi) for hi in h]
+    zero = Interval(0.0)
+    out = field([Jet((box[i], box[i]) + (zero,) * degree) for i in range(n)])
+    return np.array([Interval._of(coefficient(out[i], degree + 1)).mag for i in range(n)])
+
+
+def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
+    """The polynomials (rows of ``coef`` over ``exps``) at the points Z (n, m)."""
+    M = np.stack([np.prod(Z ** np.array(e)[:, None], axis=0) for e in exps], axis=1)
+    return coef @ M.T
+
+
+def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, solver=None):
+    """The multiplier step for the true field f + r, |r_i| <= M_i ||z/h||_inf^(d+1):
+    h the halfwidths of the box around {z'Pz <= level}, and on the set
+
+        dV/dt <= grad V . T + sum_i |d_i V| M_i ||z/h||_inf^(d+1)
+              <= grad V . T + K z' H^-2 z,   K = 2 sqrt(level) sum_i sqrt(P_ii) M_i
+
+    (|d_i V| = 2 |e_i'Pz| <= 2 sqrt(P_ii) sqrt(z'Pz) by Cauchy-Schwarz,
+    ||z/h||_inf^(d+1) <= ||z/h||_inf^2 <= z'H^-2 z in the box). So
+
+        -grad V . T - K z'H^-2 z - lambda (level - V) - eps z'z  SOS,  lambda SOS,
+
+    with eps > 0 proves dV/dt <= -eps z'z on the set for the true field.
+
+    Returns:
+        (eps, K, halfwidths): eps = -inf if the program fails.
+    """
+    zs = Variables(z)
+    h = np.sqrt(level * np.diag(np.linalg.inv(P)))
+    K = 2.0 * math.sqrt(level) * float(np.sum(np.sqrt(np.diag(P)) * M))
+    prog = MathematicalProgram()
+    prog.AddIndeterminates(z)
+    V = _quadratic(P, z, zs)
+    zz = sum(Polynomial(zi * zi, zs) for zi in z)
+    robust = sum(Polynomial(K / hi**2 * zi * zi, zs) for zi, hi in zip(z, h, strict=True))
+    lam, _ = prog.NewSosPolynomial(zs, 2)
+    eps = prog.NewContinuousVariables(1, "eps")[0]
+    prog.AddSosConstraint(-_vdot(V, f, z) - robust - lam * (level - V) - Polynomial(eps, zs) * zz)
+    prog.AddBoundingBoxConstraint(-1e3, 1e3, eps)
+    prog.AddLinearCost(-eps)
+    result = (solver or _solver()).Solve(prog)
+    eps_v = float(result.GetSolution(eps)) if result.is_success() else -math.inf
+    return eps_v, K, h
+
+
+def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
+                   remainder: bool = True, log=None) -> dict:  # fmt: skip
+    """The largest level s (to ``tol``, relative, by bisection) at which the
+    Taylor model of ``field`` with its rigorous remainder certifies
+    {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
+    set's bounding box at each trial level. ``remainder=False`` drops the
+    remainder (M = 0): the certificate of the Taylor polynomial alone, not
+    of the field, for comparison.
+
+    Returns:
+        a dict: level (0.0 if none), eps and K at it, the remainder bounds M,
+        the Taylor model (exps, coef) and its solve residual, the trials.
+    """
+    exps, coef, resid = taylor_polynomials(field, n, degree)
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(n, "z"))
+    f = [to_polynomial(exps, coef[i], z) for i in range(n)]
+    trials = []
+
+    def ok(s):
+        h = np.sqrt(s * np.diag(np.linalg.inv(P)))
+        try:
+            M = taylor_remainder_bound(field, n, h, degree) if remainder else np.zeros(n)
+        except UndecidedGuardError as e:
+            trials.append({"level": s, "eps": -math.inf, "note": str(e)})
+            return False, None
+        eps, K, _ = rigorous_margin_step(f, z, P, s, M)
+        trials.append({"level": s, "eps": eps, "K": K, "M": M.tolist()})
+        if log:
+            log(trials[-1])
+        return eps > 0, (eps, K, M)
+
+    lo, hi, best = 0.0, float(level_max), None
+    good, info = ok(hi)
+    if good:
+        lo, best = hi, info
+    else:
+        s = hi
+        for _ in range(40):  # find a certified level from above, by factors of 4
+            s /= 4.0
+            good, info = ok(s)
+            if good:
+                lo, best = s, info
+                break
+            hi = s
+        while best is not None and hi - lo > tol * lo:
+            mid = math.sqrt(lo * hi)
+            good, info = ok(mid)
+            lo, hi, best = (mid, hi, info) if good else (lo, mid, best)
+    out = {"level": lo if best else 0.0, "taylor_exponents": exps, "taylor_coefficients": coef,
+           "taylor_solve_residual": resid, "trials": trials}  # fmt: skip
+    if best:
+        out.update(eps=best[0], K=best[1], M=best[2].tolist())
+    return out
