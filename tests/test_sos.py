@@ -261,3 +261,29 @@ def test_rigorous_certificate_of_the_damped_pendulum_holds_for_the_true_field():
             k4 = np.array(_pendulum(list(Z + 0.01 * k3)))
             Z = Z + 0.01 / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     assert np.abs(Z).max() < 1e-4
+
+
+def test_scenario_level_stops_at_the_first_failure_and_bounds_the_rest(monkeypatch):
+    """With a loop that fails exactly where |roll| > 2 deg (a stand-in for
+    simulate_batch, so the answer is known): the scenario level lies between
+    the largest failure-free level of V and the sampled range, no state
+    below it failed, and the fresh check's failures sit under their bound."""
+    from bikebot_drake.analysis import roa
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    def fake(cfg, x0):
+        return roa.BatchOutcome(np.abs(x0[6]) < math.radians(2.0), *([None] * 5))
+
+    monkeypatch.setattr(roa, "simulate_batch", fake)
+    rng = np.random.default_rng(6)
+    G = rng.standard_normal((8, 8))
+    P = G @ G.T + 8 * np.eye(8)
+    scale = np.array([0.3, 0.3, 0.17, 0.6, 0.5, 0.17, math.radians(5), 0.35])
+    out = sos.scenario_level(
+        RoaConfig(speed=2.0), P, scale, level_max=50.0, samples=3000, check=2000, beta=1e-3
+    )
+    safe = (2.0 / 5.0) ** 2 / np.linalg.inv(P)[6, 6]  # {V <= safe} keeps |roll| <= 2 deg
+    assert 0 < out["failures"] < 3000
+    assert safe <= out["level"] < 50.0
+    assert (1 - out["eps"]) ** 3000 == pytest.approx(1e-3, rel=1e-9)  # the scenario theorem, d = 1
+    assert out["check_failures"] / 2000 <= out["check_failure_upper"] < 1

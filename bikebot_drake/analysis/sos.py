@@ -473,6 +473,69 @@ def _sample_ellipsoid(P: np.ndarray, level: float, m: int, rng) -> np.ndarray:
     return L @ (d * rng.uniform(0, 1, m) ** (1 / n))
 
 
+def _plant_states(cfg, Xs: np.ndarray) -> np.ndarray:
+    """Plant states (9, m) at the model's (unscaled) states Xs: the gyro's
+    (roll, roll rate, pivot) at standstill, the EIC's errors from the line."""
+    from bikebot_drake.analysis.roa import initial_states
+
+    if cfg.controller == "gyro":
+        x0 = initial_states(cfg, Xs[0], Xs[1])
+        x0[8] = Xs[2]
+    else:
+        x0 = initial_states(cfg, Xs[6], Xs[7])
+        x0[[0, 1, 2, 4, 5]] = Xs[[0, 1, 2, 4, 5]]
+        x0[3] += Xs[3]
+    return x0
+
+
+def scenario_level(cfg, P: np.ndarray, scale, *, level_max: float, samples: int = 2000, beta: float = 1e-3,
+                   check: int = 0, seed: int = 0) -> dict:  # fmt: skip
+    """A statistical estimate on the full state (all n model states, not the
+    slice): the largest level s* <= level_max of V = z'Pz with no failed
+    state among ``samples`` states uniform in {V <= level_max}, each run on
+    the true 100 Hz loop (analysis.roa.simulate_batch).
+
+    s* solves the scenario program max s s.t. s <= V(z_k) for every failed
+    z_k (one decision variable, one support constraint), so by the scenario
+    theorem (Campi and Garatti 2008) with confidence 1 - beta the states
+    that fail and have V < s* carry at most eps = 1 - beta^(1 / samples) of
+    the sampling distribution; of the set {V < s*} itself, at most
+    eps (level_max / s*)^(n / 2) (its share of the volume). ``check`` > 0
+    draws that many fresh states inside {V <= s*} and bounds the failed
+    fraction of the set directly (Clopper-Pearson, confidence 1 - beta).
+
+    Returns:
+        a dict: level (s*), eps, eps_within_set, beta, samples, failures
+        (in all of {V <= level_max}), with ``check`` check_failures and
+        check_failure_upper, and the seconds taken.
+    """
+    import time
+
+    from bikebot_drake.analysis.roa import simulate_batch
+
+    wall = time.perf_counter()
+    n = P.shape[0]
+    Z = _sample_ellipsoid(P, level_max, samples, np.random.default_rng(seed))
+    res = simulate_batch(cfg, _plant_states(cfg, np.asarray(scale)[:, None] * Z))
+    v = np.einsum("im,ij,jm->m", Z, P, Z)
+    fail = ~res.recovered
+    s = float(v[fail].min()) if fail.any() else float(level_max)
+    eps = 1.0 - beta ** (1.0 / samples)
+    within = min(1.0, eps * (level_max / s) ** (n / 2))
+    out = {"level": s, "level_max": float(level_max), "eps": eps, "beta": beta, "samples": samples,
+           "failures": int(fail.sum()), "eps_within_set": within}  # fmt: skip
+    if check:
+        # fresh states inside {V <= s*}: the failed fraction's Clopper-Pearson upper bound
+        from scipy.stats import beta as beta_dist
+
+        Zc = _sample_ellipsoid(P, s, check, np.random.default_rng(seed + 1))
+        k = int((~simulate_batch(cfg, _plant_states(cfg, np.asarray(scale)[:, None] * Zc)).recovered).sum())
+        out.update(check_samples=check, check_failures=k,
+                   check_failure_upper=float(beta_dist.ppf(1 - beta, k + 1, check - k)))  # fmt: skip
+    out["seconds"] = time.perf_counter() - wall
+    return out
+
+
 def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 1, region=None) -> dict:
     """The SOS certificate of one study item (RoaConfig) and its validation.
 
@@ -501,7 +564,7 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
     """
     import time
 
-    from bikebot_drake.analysis.roa import initial_states, sampled_roa, simulate_batch
+    from bikebot_drake.analysis.roa import sampled_roa, simulate_batch
 
     wall = time.perf_counter()
     fun, n, scale, limits = (_gyro_model if cfg.controller == "gyro" else _eic_model)(cfg)
@@ -542,15 +605,7 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
     vdot = 2 * np.einsum("im,ij,jm->m", Zs, P, F)
     out["true_vdot_violations"] = int((vdot >= 0).sum())
     out["true_vdot_max_relative"] = float(np.max(vdot / np.einsum("im,im->m", Zs, Zs)))
-    Xs = scale[:, None] * Zs
-    if cfg.controller == "gyro":
-        x0 = initial_states(cfg, Xs[0], Xs[1])
-        x0[8] = Xs[2]
-    else:
-        x0 = initial_states(cfg, Xs[6], Xs[7])
-        x0[[0, 1, 2, 4, 5]] = Xs[[0, 1, 2, 4, 5]]
-        x0[3] += Xs[3]
-    res = simulate_batch(cfg, x0)
+    res = simulate_batch(cfg, _plant_states(cfg, scale[:, None] * Zs))
     failures = int((~res.recovered).sum())
     out.update(validation_samples=samples, validation_failures=failures, samples=samples, failures=failures)
     wr, ww = slice_halfwidths(P, rho, ij)
