@@ -136,7 +136,9 @@ def test_roa_sos_writes_validated_certificates(tmp_path):
     assert cert["certificate_seconds"] > 0
 
 
-@pytest.mark.parametrize("args", [["--sos-samples", "0"], ["--sos-iterations", "-1"]])
+@pytest.mark.parametrize(
+    "args", [["--sos-samples", "0"], ["--sos-iterations", "-1"], ["--sos-scenario", "-5"]]
+)
 def test_roa_sos_bad_options_exit_nonzero_with_one_line(args, capsys, tmp_path):
     from bikebot_drake import cli
 

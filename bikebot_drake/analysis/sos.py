@@ -536,7 +536,8 @@ def scenario_level(cfg, P: np.ndarray, scale, *, level_max: float, samples: int 
     return out
 
 
-def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 1, region=None) -> dict:
+def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 1, region=None,
+                 scenario: int = 0, scenario_level_max: float = 400.0) -> dict:  # fmt: skip
     """The SOS certificate of one study item (RoaConfig) and its validation.
 
     The certificate: V = z'Pz optimised by bilinear alternation
@@ -551,6 +552,11 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
     Args:
         region: the item's sampled RoaResult (computed here if None), for
             the certified area fraction.
+        scenario: if > 0 and certified, the statistical estimate
+            :func:`scenario_level` on the full state with that many samples
+            (and as many to check) in {V <= scenario_level_max}, confidence
+            1 - 1e-3, as "scenario" (with its slice extents in deg, deg/s,
+            and its boundary for plotting).
 
     Returns:
         a dict: rho (None unless certified and no sampled state failed),
@@ -626,6 +632,16 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
         out["rho"] = float(rho)
         out["P"] = P.tolist()
         out["scale"] = scale.tolist()
+        if scenario > 0:
+            sc = scenario_level(cfg, P, scale, level_max=scenario_level_max, samples=scenario, check=scenario,
+                                seed=seed + 2)  # fmt: skip
+            wr, ww = slice_halfwidths(P, sc["level"], ij)
+            rs = np.sqrt(sc["level"] / np.einsum("im,ij,jm->m", c, S, c))
+            sc.update(roll_halfwidth_deg=math.degrees(wr * scale[ij[0]]),
+                      roll_rate_halfwidth_deg_s=math.degrees(ww * scale[ij[1]]),
+                      boundary_deg=np.degrees(np.array([scale[ij[0]] * rs * c[0],
+                                                        scale[ij[1]] * rs * c[1]])).tolist())  # fmt: skip
+            out["scenario"] = sc
     return out
 
 

@@ -358,6 +358,12 @@ def add_roa(sub):
     ro.add_argument("--sos", action="store_true", help="also compute SOS certificates (docs/roa.md)")
     ro.add_argument("--sos-samples", type=int, default=10_000, help="--sos: states simulated inside each set")
     ro.add_argument("--sos-iterations", type=int, default=1, help="--sos: V steps of the alternation")
+    ro.add_argument(
+        "--sos-scenario",
+        type=int,
+        default=0,
+        help="--sos: states of the full-state scenario estimate (0: none)",
+    )
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
     ro.add_argument("--switch-roll-deg", type=float, default=0.5, help="v2*: switch state's roll box (deg)")
     ro.add_argument("--switch-rate-deg-s", type=float, default=1.0, help="v2*: its roll-rate box (deg/s)")
@@ -394,7 +400,11 @@ def roa(args) -> int:
     p = params_from(args)
     if args.sos and (args.sos_samples < 1 or args.sos_iterations < 0):
         raise CliError("--sos-samples must be >= 1 and --sos-iterations >= 0")
+    if args.sos and args.sos_scenario < 0:
+        raise CliError(f"--sos-scenario must be >= 0 states, got {args.sos_scenario}")
     certify = {"samples": args.sos_samples, "iterations": args.sos_iterations} if args.sos else False
+    if args.sos and args.sos_scenario:  # only when asked, so earlier stored certificates keep their keys
+        certify["scenario"] = args.sos_scenario
     out = Path(args.out)
     if args.model == "whipple":
         return _whipple_roa(args, speeds, crit, p, out)
