@@ -175,8 +175,7 @@ def test_interval_operations_enclose_every_point_value():
     assert (Iv(0.0, 1.0) < Iv(2.0, 3.0)) is True and (Iv(0.0, 1.0) > 2.0) is False
     with pytest.raises(sos.UndecidedGuardError):
         _ = Iv(0.0, 1.0) < 0.5
-    with pytest.raises(sos.UndecidedGuardError):
-        _ = 1.0 / Iv(-1.0, 1.0)
+    assert isinstance(1.0 / Iv(-1.0, 1.0), sos._Poison)  # no enclosure: poisons what depends on it
 
 
 def _mixed_field(z):
@@ -227,7 +226,7 @@ def test_remainder_refuses_a_branch_undecided_on_the_box():
 
     def field(z, c):
         x, y = z
-        return [y, where(x.c[0] > c, -x, -2 * x) - y]
+        return [y, where(x > c, -x, -2 * x) - y]
 
     with pytest.raises(sos.UndecidedGuardError):
         sos.taylor_remainder_bound(lambda z: field(z, 0.1), 2, [0.5, 0.5])
@@ -289,3 +288,35 @@ def test_scenario_level_stops_at_the_first_failure_and_bounds_the_rest(monkeypat
     assert safe <= out["level"] < 50.0
     assert (1 - out["eps"]) ** 3000 == pytest.approx(1e-3, rel=1e-9)  # the scenario theorem, d = 1
     assert out["check_failures"] / 2000 <= out["check_failure_upper"] < 1
+
+
+def test_gyro_law_taylor_model_agrees_with_the_float_loop_and_its_remainder_holds():
+    """The diagram's GyroLaw at standstill on jets: its linear part equals
+    central differences of the same loop on float batches, and on a box of
+    +-0.2 deg roll, +-0.4 deg/s, +-1 deg pivot the interval remainder bounds
+    |f - T| of the float loop at 2000 random points."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    field, _ = sos.gyro_standstill_field(RoaConfig(speed=0.0, controller="gyro"))
+    exps, coef, resid = sos.taylor_polynomials(field, 3, 3)
+    d = 1e-5
+    E = np.eye(3) * d
+    J = (np.array(field(list(E))) - np.array(field(list(-E)))) / (2 * d)
+    np.testing.assert_allclose(coef[:, :3], J, rtol=1e-6, atol=1e-6)
+    assert resid < 1e-10
+    h = np.array([0.2, 0.2, 0.2])
+    M = sos.taylor_remainder_bound(field, 3, h, 3)
+    Z = np.random.default_rng(7).uniform(-1, 1, (3, 2000)) * h[:, None]
+    err = np.abs(np.array(field(list(Z)), float) - sos.evaluate_polynomials(exps, coef, Z))
+    assert np.all(err <= M[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-15)
+
+
+@pytest.mark.parametrize("h", [0.3, 1.0])
+def test_remainder_bound_of_sine_is_the_lagrange_bound_by_hand(h):
+    """For sin on |x| <= h the remainder after x - x^3/6 is sin(xi) x^4 / 24
+    (Lagrange, xi between 0 and x), whose largest value on the box is
+    sin(h) h^4 / 24: the interval jet finds exactly that (and so does not
+    lose to overestimation in one dimension)."""
+    (M,) = sos.taylor_remainder_bound(lambda z: [np.sin(z[0])], 1, [h], 3)
+    assert M == pytest.approx(math.sin(h) * h**4 / 24, rel=1e-9)
+    assert M >= math.sin(h) * h**4 / 24

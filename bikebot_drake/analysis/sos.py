@@ -437,6 +437,49 @@ def _gyro_model(cfg):
     return fun, 3, scale, limits
 
 
+def gyro_standstill_field(cfg):
+    """The continuous gyro loop at standstill as a function of the scaled
+    state z = (roll, roll rate, pivot) / scale, for a Taylor model: the
+    diagram's GyroLaw (stationary mode, continuous, no pivot servo, its rate
+    bounds applied) and plant_dynamics, the steering and speed at zero. Runs
+    on float arrays (one column per point) and on :data:`BranchJet` of
+    floats or :class:`Interval` (the law's guards through ``where``).
+
+    Returns:
+        (field, scale): field(z) -> [roll', roll_rate', pivot'] / scale.
+    """
+    from bikebot_drake.analysis.roa import trajectory
+    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
+    from bikebot_drake.controllers.gyro import GyroLaw
+    from bikebot_drake.controllers.supervisor import STATIONARY
+    from bikebot_drake.plant import equations as eq
+
+    p = cfg.params
+    law = GyroLaw(p, cfg.gains, cfg.orbit, period=None, pivot_servo=False)
+    ref = trajectory(cfg).reference_vector(0.0)
+    fixed = {"eic_actuation": np.zeros(3), "eic_diagnostics": np.zeros(len(DIAGNOSTIC_NAMES)),
+             "mode": np.array([float(STATIONARY), 0.0, 0.0])}  # fmt: skip
+    scale = np.array([math.radians(1.0), math.radians(2.0), math.radians(5.0)])
+    rows = (6, 7, 8)
+
+    def field(z):
+        X = np.empty(9, object)
+        X[:] = 0.0
+        for k, r in enumerate(rows):
+            X[r] = scale[k] * z[k]
+        inputs = {"state": X, "reference": ref, **fixed}
+        if not isinstance(z[0], BranchJet):  # a batch: one column per point
+            X = np.array([np.broadcast_to(x, np.shape(z[0])) for x in X], float)
+            inputs = {"state": X, **{k: v[:, None] for k, v in inputs.items() if k != "state"}}
+        with np.errstate(divide="ignore", invalid="ignore"):  # the moving branch, dropped, divides by 0
+            outputs, _ = law(0.0, inputs, law.initial_memory())
+            batch = X.dtype != object
+            dx = eq.plant_dynamics(p, X, np.array(list(outputs["actuation"]), float if batch else object))
+        return [dx[r] / scale[k] for k, r in enumerate(rows)]
+
+    return field, scale
+
+
 def _eic_model(cfg):
     """State error (x - v t, y, yaw, speed - v, accel, steer, roll,
     roll_rate) from the straight line at ``cfg.speed`` under the continuous
@@ -701,6 +744,8 @@ class Interval:
         return x if isinstance(x, Interval) else Interval(float(x))
 
     def __add__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
         o = Interval._of(other)
         return Interval(_down(self.lo + o.lo), _up(self.hi + o.hi))
 
@@ -713,12 +758,16 @@ class Interval:
         return self
 
     def __sub__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
         return self + (-Interval._of(other))
 
     def __rsub__(self, other):
         return Interval._of(other) + (-self)
 
     def __mul__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
         o = Interval._of(other)
         p = [self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi]
         return Interval(_down(min(p)), _up(max(p)))
@@ -726,9 +775,11 @@ class Interval:
     __rmul__ = __mul__
 
     def __truediv__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
         o = Interval._of(other)
         if o.lo <= 0.0 <= o.hi:
-            raise UndecidedGuardError(f"division by an interval containing 0: {o!r}")
+            return _POISON  # no enclosure: a result that depends on it is refused
         inv = Interval(_down(1.0 / o.hi), _up(1.0 / o.lo))
         return self * inv
 
@@ -771,7 +822,7 @@ class Interval:
 
     def sqrt(self):
         if self.lo < 0:
-            raise UndecidedGuardError(f"sqrt of an interval reaching below 0: {self!r}")
+            return _POISON
         return self._widen(math.sqrt(self.lo), math.sqrt(self.hi))
 
     def _cmp(self, other, strict: bool, less: bool):
@@ -806,6 +857,131 @@ class Interval:
     absolute = __abs__
 
 
+class _Poison:
+    """The value of a branch picked by an undecided guard: it absorbs every
+    operation, so a result that depends on such a branch is known to be
+    invalid (while a branch that a decided guard drops takes it away)."""
+
+    traced = False
+
+    def _self(self, *_):
+        return self
+
+    __add__ = __radd__ = __sub__ = __rsub__ = __mul__ = __rmul__ = _self
+    __truediv__ = __rtruediv__ = __pow__ = __neg__ = __pos__ = __abs__ = _self
+    sin = cos = tan = arctan = sqrt = absolute = _self
+
+    def __repr__(self):
+        return "POISON"
+
+
+_POISON = _Poison()
+
+
+def _separated(a, b):
+    """+1 if a > b strictly everywhere, -1 if a < b strictly everywhere, 0 if
+    neither (intervals, floats or arrays of floats; poison: 0)."""
+    if isinstance(a, _Poison) or isinstance(b, _Poison):
+        return 0
+    if isinstance(a, Interval) or isinstance(b, Interval):
+        A, B = Interval._of(a), Interval._of(b)
+        return 1 if A.lo > B.hi else (-1 if A.hi < B.lo else 0)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return 1 if np.all(a > b) else (-1 if np.all(a < b) else 0)
+
+
+class _Guard:
+    """The outcome of comparing jets by their values at t = 0 (over the box,
+    for interval coefficients): ``where`` takes it through its selection
+    hook (the protocol of bikebot_drake._compile's tracer), picking a branch
+    when the comparison holds strictly on the whole box and poisoning the
+    result when it does not (the function is not smooth there)."""
+
+    traced = True
+
+    def __init__(self, sign: int, want: tuple):
+        self.value = None if sign == 0 else sign in want
+
+    def select(self, a, b):
+        if self.value is None:
+            orders = [x.order for x in (a, b) if isinstance(x, BranchJet)]
+            return BranchJet((_POISON,) * (max(orders) + 1)) if orders else _POISON
+        return a if self.value else b
+
+
+def _c0(x):
+    from bikebot_drake._jets import Jet
+
+    return x.c[0] if isinstance(x, Jet) else x
+
+
+def _branch_jet_class():
+    from bikebot_drake._jets import Jet
+
+    def wrap(x):
+        if isinstance(x, Jet) and not isinstance(x, BranchJet):
+            j = object.__new__(BranchJet)
+            j.c = x.c
+            return j
+        return x
+
+    forward = {
+        "__radd__": "__add__",
+        "__rsub__": "__sub__",
+        "__rmul__": "__mul__",
+        "__rtruediv__": "__truediv__",
+    }
+
+    def lifted(name):
+        base = getattr(Jet, name)
+
+        def f(self, *args):
+            if name in forward and isinstance(args[0], Jet):
+                # Python tries a subclass's reflected method first: a plain Jet on the left
+                # is the forward operation, not a constant
+                return wrap(getattr(Jet, forward[name])(args[0], self))
+            return wrap(base(self, *args))
+
+        f.__name__ = name
+        return f
+
+    names = ["__add__", "__radd__", "__sub__", "__rsub__", "__mul__", "__rmul__", "__truediv__",
+             "__rtruediv__", "__pow__", "__neg__", "__pos__", "truncate", "_shift", "_integrate",
+             "sin", "cos", "tan", "arctan", "sqrt"]  # fmt: skip
+    body = {n: lifted(n) for n in names}
+    body["__slots__"] = ()
+
+    def cmp(want):
+        return lambda self, other: _Guard(_separated(_c0(self), _c0(other)), want)
+
+    body.update(__lt__=cmp((-1,)), __le__=cmp((-1,)), __gt__=cmp((1,)), __ge__=cmp((1,)))
+
+    def absolute(self):
+        sign = _separated(_c0(self), 0.0)
+        if sign == 0:
+            return BranchJet((_POISON,) * len(self.c))
+        return self if sign > 0 else -self
+
+    body["__abs__"] = absolute
+    body["absolute"] = absolute
+
+    def array_ufunc(self, ufunc, method, *inputs, **kwargs):
+        if ufunc is np.absolute and method == "__call__":
+            return absolute(self)
+        return wrap(Jet.__array_ufunc__(self, ufunc, method, *inputs, **kwargs))
+
+    body["__array_ufunc__"] = array_ufunc
+    body["__doc__"] = (
+        "A Jet that can be compared (by its value at t = 0, see _Guard) and "
+        "take abs: the laws' guards and |x| run on it, so a Taylor model of a "
+        "field with branches holds where the branches are fixed."
+    )
+    return type("BranchJet", (Jet,), body)
+
+
+BranchJet = _branch_jet_class()
+
+
 def _homogeneous_exponents(n: int, k: int):
     return list(_compositions(n, k))
 
@@ -825,8 +1001,9 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
         (exponents, coefficients (n, n_monomials) in the order of
         :func:`_exponents`, largest relative residual of the linear solves).
     """
-    from bikebot_drake._jets import Jet, coefficient
+    from bikebot_drake._jets import coefficient
 
+    Jet = BranchJet
     rng = np.random.default_rng(seed)
     exps = _exponents(n, degree)
     coef = np.zeros((n, len(exps)))
@@ -839,6 +1016,8 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
         ek = _homogeneous_exponents(n, k)
         M = np.stack([np.prod(U ** np.array(e)[:, None], axis=0) for e in ek], axis=1)
         for i in range(n):
+            if isinstance(coefficient(out[i], k), _Poison):
+                raise UndecidedGuardError(f"component {i}: a guard of the field is undecided at z = 0")
             y = np.broadcast_to(np.asarray(coefficient(out[i], k), float), (m,))
             c, *_ = np.linalg.lstsq(M, y, rcond=None)
             worst = max(worst, float(np.abs(M @ c - y).max() / max(np.abs(y).max(), 1e-300)))
@@ -863,13 +1042,36 @@ def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.nda
     Raises:
         UndecidedGuardError: a branch of the field is not fixed on the box.
     """
-    from bikebot_drake._jets import Jet, coefficient
+    from bikebot_drake._jets import coefficient
 
     h = [float(x) for x in halfwidths]
     box = [Interval(-hi, hi) for hi in h]
     zero = Interval(0.0)
-    out = field([Jet((box[i], box[i]) + (zero,) * degree) for i in range(n)])
-    return np.array([Interval._of(coefficient(out[i], degree + 1)).mag for i in range(n)])
+    out = field([BranchJet((box[i], box[i]) + (zero,) * degree) for i in range(n)])
+    M = []
+    for i in range(n):
+        r = coefficient(out[i], degree + 1)
+        if isinstance(r, _Poison):
+            raise UndecidedGuardError(f"component {i}: a guard of the field is undecided on the box {h}")
+        M.append(Interval._of(r).mag)
+    return np.array(M)
+
+
+def marginal_lyapunov(A: np.ndarray, solver=None) -> np.ndarray | None:
+    """A P with P >= I and A'P + PA <= 0 (one SDP, least trace), for a
+    linear part with eigenvalues on the imaginary axis, where A'P + PA = -I
+    has no solution; None if there is none."""
+    n = A.shape[0]
+    prog = MathematicalProgram()
+    P = prog.NewSymmetricContinuousVariables(n, "P")
+    prog.AddPositiveSemidefiniteConstraint(P - np.eye(n))
+    prog.AddPositiveSemidefiniteConstraint(-(A.T @ P + P @ A))
+    prog.AddLinearCost(np.trace(P))
+    result = (solver or ClarabelSolver()).Solve(prog)
+    if not result.is_success():
+        return None
+    P = result.GetSolution(P)
+    return 0.5 * (P + P.T)
 
 
 def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
@@ -878,7 +1080,7 @@ def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
     return coef @ M.T
 
 
-def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, solver=None):
+def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2, solver=None):
     """The multiplier step for the true field f + r, |r_i| <= M_i ||z/h||_inf^(d+1):
     h the halfwidths of the box around {z'Pz <= level}, and on the set
 
@@ -891,6 +1093,9 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, solve
         -grad V . T - K z'H^-2 z - lambda (level - V) - eps z'z  SOS,  lambda SOS,
 
     with eps > 0 proves dV/dt <= -eps z'z on the set for the true field.
+    ``power=4`` uses ||z/h||_inf^(d+1) <= (z'H^-2 z)^2 (d >= 3) and the
+    margin eps (z'z)^2 instead: for a loop whose linear part is only
+    marginally stable (a center), whose decay comes from cubic terms.
 
     Returns:
         (eps, K, halfwidths): eps = -inf if the program fails.
@@ -902,7 +1107,11 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, solve
     prog.AddIndeterminates(z)
     V = _quadratic(P, z, zs)
     zz = sum(Polynomial(zi * zi, zs) for zi in z)
-    robust = sum(Polynomial(K / hi**2 * zi * zi, zs) for zi, hi in zip(z, h, strict=True))
+    ww = sum(Polynomial(zi * zi / hi**2, zs) for zi, hi in zip(z, h, strict=True))
+    if power == 4:
+        robust, zz = K * ww * ww, zz * zz
+    else:
+        robust = K * ww
     lam, _ = prog.NewSosPolynomial(zs, 2)
     eps = prog.NewContinuousVariables(1, "eps")[0]
     prog.AddSosConstraint(-_vdot(V, f, z) - robust - lam * (level - V) - Polynomial(eps, zs) * zz)
@@ -914,7 +1123,7 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, solve
 
 
 def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
-                   remainder: bool = True, log=None) -> dict:  # fmt: skip
+                   remainder: bool = True, power: int = 2, log=None) -> dict:  # fmt: skip
     """The largest level s (to ``tol``, relative, by bisection) at which the
     Taylor model of ``field`` with its rigorous remainder certifies
     {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
@@ -939,7 +1148,7 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
         except UndecidedGuardError as e:
             trials.append({"level": s, "eps": -math.inf, "note": str(e)})
             return False, None
-        eps, K, _ = rigorous_margin_step(f, z, P, s, M)
+        eps, K, _ = rigorous_margin_step(f, z, P, s, M, power=power)
         trials.append({"level": s, "eps": eps, "K": K, "M": M.tolist()})
         if log:
             log(trials[-1])
