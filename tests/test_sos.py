@@ -320,3 +320,29 @@ def test_remainder_bound_of_sine_is_the_lagrange_bound_by_hand(h):
     (M,) = sos.taylor_remainder_bound(lambda z: [np.sin(z[0])], 1, [h], 3)
     assert M == pytest.approx(math.sin(h) * h**4 / 24, rel=1e-9)
     assert M >= math.sin(h) * h**4 / 24
+
+
+def test_map_figure_draws_the_certified_and_the_scenario_boundaries():
+    """The map of a certified item draws both sets, each where its boundary
+    says (the scenario's dashed), beside the sampled map."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bikebot_drake.analysis.roa import RoaConfig, RoaResult
+    from bikebot_drake.viz.roa import plot_maps
+
+    cfg = RoaConfig(speed=2.0, grid=5)
+    rolls, rates = cfg.axes()
+    roa = RoaResult(cfg, rolls, rates, np.ones((5, 5), bool), 1.0, 1.0, 0.0)
+    th = np.linspace(0, 2 * np.pi, 9)
+    ring = [np.cos(th).tolist(), np.sin(th).tolist()]
+    cert = {
+        "rho": 1.0,
+        "boundary_deg": ring,
+        "scenario": {"beta": 1e-3, "boundary_deg": (5 * np.array(ring)).tolist()},
+    }
+    fig = plot_maps([roa], [cert])
+    lines = fig.axes[0].get_lines()
+    assert [ln.get_linestyle() for ln in lines] == ["-", "--"]
+    assert np.abs(lines[1].get_xdata()).max() == pytest.approx(5.0)
+    assert "99.9%" in lines[1].get_label()

@@ -85,6 +85,11 @@ def plot_maps(roas: list[RoaResult], certificates: list | None = None):
         if cert and cert.get("rho") is not None and cert.get("boundary_deg") is not None:
             b = np.array(cert["boundary_deg"])
             ax.plot(b[0], b[1], "k-", lw=1.2, label="SOS {V <= rho}")
+            sc = cert.get("scenario")
+            if sc and sc.get("boundary_deg") is not None:
+                b = np.array(sc["boundary_deg"])
+                conf = 1 - sc["beta"]
+                ax.plot(b[0], b[1], "k--", lw=1.0, label=f"scenario, 8-D, {conf:.1%} conf.")
             legend_below(ax, ncol=1, fontsize=6, gap_pt=26)
         what = "EIC" if r.config.controller == "eic" else "gyro"
         ax.set_title(f"{what}, v = {r.config.speed:g} m/s", fontsize=9)
