@@ -998,7 +998,7 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
             written with what :class:`~bikebot_drake._jets.Jet` supports.
 
     Returns:
-        (exponents, coefficients (n, n_monomials) in the order of
+        (exponents, coefficients (components, n_monomials) in the order of
         :func:`_exponents`, largest relative residual of the linear solves).
     """
     from bikebot_drake._jets import coefficient
@@ -1006,16 +1006,16 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
     Jet = BranchJet
     rng = np.random.default_rng(seed)
     exps = _exponents(n, degree)
-    coef = np.zeros((n, len(exps)))
     worst = 0.0
     m = 3 * len(_homogeneous_exponents(n, degree)) + 4
     U = rng.standard_normal((n, m))
     zero = np.zeros(m)
     out = field([Jet((zero, U[i]) + (zero,) * (degree - 1)) for i in range(n)])
+    coef = np.zeros((len(out), len(exps)))
     for k in range(1, degree + 1):
         ek = _homogeneous_exponents(n, k)
         M = np.stack([np.prod(U ** np.array(e)[:, None], axis=0) for e in ek], axis=1)
-        for i in range(n):
+        for i in range(len(out)):
             if isinstance(coefficient(out[i], k), _Poison):
                 raise UndecidedGuardError(f"component {i}: a guard of the field is undecided at z = 0")
             y = np.broadcast_to(np.asarray(coefficient(out[i], k), float), (m,))
@@ -1049,7 +1049,7 @@ def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.nda
     zero = Interval(0.0)
     out = field([BranchJet((box[i], box[i]) + (zero,) * degree) for i in range(n)])
     M = []
-    for i in range(n):
+    for i in range(len(out)):
         r = coefficient(out[i], degree + 1)
         if isinstance(r, _Poison):
             raise UndecidedGuardError(f"component {i}: a guard of the field is undecided on the box {h}")
