@@ -346,3 +346,25 @@ def test_map_figure_draws_the_certified_and_the_scenario_boundaries():
     assert [ln.get_linestyle() for ln in lines] == ["-", "--"]
     assert np.abs(lines[1].get_xdata()).max() == pytest.approx(5.0)
     assert "99.9%" in lines[1].get_label()
+
+
+def test_rate_field_is_the_lyapunov_rate_and_zero_at_the_gyro_orbits_turning_points():
+    """rate_field on a linear field and V = z'Pz is 2 z'P A z (by hand); on
+    the gyro's standstill loop with V1 of Appendix C it is <= 0 at random
+    states and exactly 0 where the roll rate and the pivot are 0 (V1 is a
+    LaSalle function there, not a strict one)."""
+    from bikebot_drake.analysis.roa import RoaConfig
+    from bikebot_drake.controllers.gyro_laws import orbital_lyapunov
+
+    A = np.array([[0.0, 1.0], [-2.0, -0.5]])
+    P = np.array([[3.0, 0.5], [0.5, 1.0]])
+    g = sos.rate_field(lambda z: list(A @ np.array(z)), lambda x, y: 3 * x * x + x * y + y**2)
+    Z = np.random.default_rng(8).standard_normal((2, 50))
+    np.testing.assert_allclose(g(list(Z))[0], 2 * np.einsum("im,ij,jm->m", Z, P, A @ Z), rtol=1e-12)
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    f, scale = sos.gyro_standstill_field(cfg)
+    r = sos.rate_field(f, lambda *x: orbital_lyapunov(cfg.params, cfg.orbit, *x), scale)
+    Z = np.random.default_rng(9).uniform(-1, 1, (3, 2000))
+    assert np.all(r(list(Z))[0] <= 0)
+    turning = [np.array([0.5, -0.8]), np.zeros(2), np.zeros(2)]
+    assert np.all(r(turning)[0] == 0.0)

@@ -986,6 +986,71 @@ def _homogeneous_exponents(n: int, k: int):
     return list(_compositions(n, k))
 
 
+class _Dual:
+    """a + b e with e^2 = 0 (a, b: floats, arrays, jets, intervals): V at
+    x + e f(x) is V(x) + e dV/dt, so a Lyapunov rate is a field of its own."""
+
+    __slots__ = ("a", "b")
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def __add__(self, o):
+        return _Dual(self.a + o.a, self.b + o.b) if isinstance(o, _Dual) else _Dual(self.a + o, self.b)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return _Dual(-self.a, -self.b)
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, _Dual):
+            return _Dual(self.a * o.a, self.a * o.b + self.b * o.a)
+        return _Dual(self.a * o, self.b * o)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        if isinstance(o, _Dual):
+            return _Dual(self.a / o.a, (self.b * o.a - self.a * o.b) / (o.a * o.a))
+        return _Dual(self.a / o, self.b / o)
+
+    def __pow__(self, k):
+        if not isinstance(k, (int, np.integer)) or k < 0:
+            raise TypeError(f"_Dual ** {k!r}: only nonnegative integer powers")
+        out = 1.0
+        for _ in range(k):
+            out = self * out
+        return out
+
+    def sin(self):
+        return _Dual(np.sin(self.a), np.cos(self.a) * self.b)
+
+    def cos(self):
+        return _Dual(np.cos(self.a), -np.sin(self.a) * self.b)
+
+
+def rate_field(field, V, scale=None):
+    """dV/dt along ``field`` as a one-component field (for
+    :func:`taylor_polynomials` and :func:`taylor_remainder_bound`): V called
+    on dual numbers x + e x' (x = scale z, x' = scale field(z)), so V is
+    any function written with + - * / ** sin cos (e.g.
+    gyro_laws.orbital_lyapunov), not a polynomial of this module."""
+
+    def g(z):
+        F = field(z)
+        s = np.ones(len(z)) if scale is None else np.asarray(scale, float)
+        return [V(*[_Dual(s[k] * z[k], s[k] * F[k]) for k in range(len(z))]).b]
+
+    return g
+
+
 def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
     """The Taylor polynomial at z = 0 (to ``degree``, no constant term) of
     each component of ``field``, from jets of the field along directions:
