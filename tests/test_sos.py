@@ -172,6 +172,9 @@ def test_interval_operations_enclose_every_point_value():
             (X**2, x**2), (X**3, x**3), (abs(X), np.abs(x)), (1.5 - X, 1.5 - x),
         ]:  # fmt: skip
             assert out.lo <= val.min() and val.max() <= out.hi
+    # a point interval at 0 and across the extrema
+    assert np.sin(Iv(0.0)).lo <= 0.0 <= np.sin(Iv(0.0)).hi
+    assert np.sin(Iv(1.0, 2.0)).hi >= 1.0 and np.cos(Iv(3.0, 3.5)).lo <= -1.0
     assert (Iv(0.0, 1.0) < Iv(2.0, 3.0)) is True and (Iv(0.0, 1.0) > 2.0) is False
     with pytest.raises(sos.UndecidedGuardError):
         _ = Iv(0.0, 1.0) < 0.5

@@ -798,21 +798,29 @@ class Interval:
         s = _LIBM_SLACK * max(abs(lo), abs(hi), 1e-300)
         return Interval(lo - s, hi + s)
 
-    def sin(self):
-        return (self - math.pi / 2).cos()
-
-    def cos(self):
+    def _periodic(self, fn, offset: float):
+        """fn (sin or cos) over the interval: the endpoints' values and +-1
+        at each extremum offset + k pi inside (pi is rounded, so a near
+        miss counts too). Evaluated at the endpoints themselves, not at a
+        shifted argument, so sin(0) is 0."""
         if self.hi - self.lo >= 2 * math.pi:
             return Interval(-1.0, 1.0)
         lo, hi = self.lo, self.hi
-        vals = [math.cos(lo), math.cos(hi)]
-        # extrema at k pi inside (cos = +-1); pi is rounded, so a near-miss counts too
-        k0, k1 = math.floor(lo / math.pi - 1e-9), math.ceil(hi / math.pi + 1e-9)
+        vals = [fn(lo), fn(hi)]
+        k0, k1 = math.floor((lo - offset) / math.pi) - 1, math.ceil((hi - offset) / math.pi) + 1
         for k in range(k0, k1 + 1):
-            if lo - 1e-9 <= k * math.pi <= hi + 1e-9:
-                vals.append(1.0 if k % 2 == 0 else -1.0)
+            x = offset + k * math.pi
+            if lo - 1e-9 <= x <= hi + 1e-9:
+                vals.append(fn(x))
+                vals.append(math.copysign(1.0, fn(x)))
         out = self._widen(min(vals), max(vals))
         return Interval(max(out.lo, -1.0), min(out.hi, 1.0))
+
+    def sin(self):
+        return self._periodic(math.sin, math.pi / 2)
+
+    def cos(self):
+        return self._periodic(math.cos, 0.0)
 
     def tan(self):
         return self.sin() / self.cos()
