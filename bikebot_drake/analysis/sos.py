@@ -25,6 +25,18 @@ also the better model for a region, while the Taylor polynomial is exact
 only at the point.) Every certificate is then checked by sampling the
 true nonlinear 100 Hz loop (analysis.roa.simulate_batch) from states
 inside {V <= rho}: it is reported only if none of them fails.
+
+Taylor models with a rigorous remainder (the last section) make a
+certificate true for the field's own code instead of a fit:
+:func:`taylor_polynomials` (jets along directions), :func:`taylor_remainder_bound`
+(one jet of :class:`Interval` coefficients over the set's box; the laws'
+guards run on :data:`BranchJet`), :func:`rigorous_margin_step` and
+:func:`rigorous_level` (the remainder as a robustness term of the SOS
+condition), :func:`rate_field` (a Lyapunov rate as a field). They cover the
+gyro's standstill loop (:func:`gyro_standstill_field`) but not yet the EIC:
+its balance-equilibrium solve is exact to first order only on jets
+(docs/roa.md). :func:`scenario_level` is the statistical estimate on the
+full state beside the certificate.
 """
 
 from __future__ import annotations
