@@ -112,8 +112,9 @@ def test_samples_lie_in_the_ellipsoid():
 def test_roa_sos_writes_validated_certificates(tmp_path):
     """`bikebot roa --sos` at one speed, with no V step and few validation
     samples (the small configuration): the EIC certificate's set is
-    nonempty, its steering-rate command bound is below the limit, and every
-    state sampled inside recovers on the true 100 Hz loop."""
+    nonempty, its steering-rate command bound is below the limit, every
+    state sampled inside recovers on the true 100 Hz loop, and the
+    scenario estimate's level is not below the certified one."""
     import json
 
     from bikebot_drake import cli
@@ -122,6 +123,7 @@ def test_roa_sos_writes_validated_certificates(tmp_path):
     rc = cli.main(
         ["roa", "--speeds", "2.0", "--grid", "5", "--horizon", "2", "--check", "0", "--jobs", "1",
          "--scheduler", "in-process", "--sos", "--sos-iterations", "0", "--sos-samples", "100",
+         "--sos-scenario", "100",
          "--out", str(out), "--json", str(tmp_path / "roa.json")]
     )  # fmt: skip
     assert rc == 0
@@ -134,6 +136,12 @@ def test_roa_sos_writes_validated_certificates(tmp_path):
     assert 0 < cert["certified_area_fraction"] < 1
     assert cert["history"][0]["limit_bounds"][0] < BikebotParams().steer_rate_max
     assert cert["certificate_seconds"] > 0
+    # the full-state scenario set: no failure inside the certified set, so it contains the certificate's slice
+    sc = cert["scenario"]
+    assert sc["samples"] == 100 and sc["check_samples"] == 100
+    assert 1.0 <= sc["level"] <= sc["level_max"]
+    assert sc["roll_halfwidth_deg"] >= cert["certified_roll_halfwidth_deg"] * (1 - 1e-9)
+    assert sc["check_failures"] / 100 <= sc["check_failure_upper"]
 
 
 @pytest.mark.parametrize(
