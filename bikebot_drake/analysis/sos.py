@@ -25,6 +25,18 @@ also the better model for a region, while the Taylor polynomial is exact
 only at the point.) Every certificate is then checked by sampling the
 true nonlinear 100 Hz loop (analysis.roa.simulate_batch) from states
 inside {V <= rho}: it is reported only if none of them fails.
+
+Taylor models with a rigorous remainder (the last section) make a
+certificate true for the field's own code instead of a fit:
+:func:`taylor_polynomials` (jets along directions), :func:`taylor_remainder_bound`
+(one jet of :class:`Interval` coefficients over the set's box; the laws'
+guards run on :data:`BranchJet`), :func:`rigorous_margin_step` and
+:func:`rigorous_level` (the remainder as a robustness term of the SOS
+condition), :func:`rate_field` (a Lyapunov rate as a field). They cover the
+gyro's standstill loop (:func:`gyro_standstill_field`) but not yet the EIC:
+its balance-equilibrium solve is exact to first order only on jets
+(docs/roa.md). :func:`scenario_level` is the statistical estimate on the
+full state beside the certificate.
 """
 
 from __future__ import annotations
@@ -437,6 +449,49 @@ def _gyro_model(cfg):
     return fun, 3, scale, limits
 
 
+def gyro_standstill_field(cfg):
+    """The continuous gyro loop at standstill as a function of the scaled
+    state z = (roll, roll rate, pivot) / scale, for a Taylor model: the
+    diagram's GyroLaw (stationary mode, continuous, no pivot servo, its rate
+    bounds applied) and plant_dynamics, the steering and speed at zero. Runs
+    on float arrays (one column per point) and on :data:`BranchJet` of
+    floats or :class:`Interval` (the law's guards through ``where``).
+
+    Returns:
+        (field, scale): field(z) -> [roll', roll_rate', pivot'] / scale.
+    """
+    from bikebot_drake.analysis.roa import trajectory
+    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
+    from bikebot_drake.controllers.gyro import GyroLaw
+    from bikebot_drake.controllers.supervisor import STATIONARY
+    from bikebot_drake.plant import equations as eq
+
+    p = cfg.params
+    law = GyroLaw(p, cfg.gains, cfg.orbit, period=None, pivot_servo=False)
+    ref = trajectory(cfg).reference_vector(0.0)
+    fixed = {"eic_actuation": np.zeros(3), "eic_diagnostics": np.zeros(len(DIAGNOSTIC_NAMES)),
+             "mode": np.array([float(STATIONARY), 0.0, 0.0])}  # fmt: skip
+    scale = np.array([math.radians(1.0), math.radians(2.0), math.radians(5.0)])
+    rows = (6, 7, 8)
+
+    def field(z):
+        X = np.empty(9, object)
+        X[:] = 0.0
+        for k, r in enumerate(rows):
+            X[r] = scale[k] * z[k]
+        inputs = {"state": X, "reference": ref, **fixed}
+        if not isinstance(z[0], BranchJet):  # a batch: one column per point
+            X = np.array([np.broadcast_to(x, np.shape(z[0])) for x in X], float)
+            inputs = {"state": X, **{k: v[:, None] for k, v in inputs.items() if k != "state"}}
+        with np.errstate(divide="ignore", invalid="ignore"):  # the moving branch, dropped, divides by 0
+            outputs, _ = law(0.0, inputs, law.initial_memory())
+            batch = X.dtype != object
+            dx = eq.plant_dynamics(p, X, np.array(list(outputs["actuation"]), float if batch else object))
+        return [dx[r] / scale[k] for k, r in enumerate(rows)]
+
+    return field, scale
+
+
 def _eic_model(cfg):
     """State error (x - v t, y, yaw, speed - v, accel, steer, roll,
     roll_rate) from the straight line at ``cfg.speed`` under the continuous
@@ -473,7 +528,71 @@ def _sample_ellipsoid(P: np.ndarray, level: float, m: int, rng) -> np.ndarray:
     return L @ (d * rng.uniform(0, 1, m) ** (1 / n))
 
 
-def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 1, region=None) -> dict:
+def _plant_states(cfg, Xs: np.ndarray) -> np.ndarray:
+    """Plant states (9, m) at the model's (unscaled) states Xs: the gyro's
+    (roll, roll rate, pivot) at standstill, the EIC's errors from the line."""
+    from bikebot_drake.analysis.roa import initial_states
+
+    if cfg.controller == "gyro":
+        x0 = initial_states(cfg, Xs[0], Xs[1])
+        x0[8] = Xs[2]
+    else:
+        x0 = initial_states(cfg, Xs[6], Xs[7])
+        x0[[0, 1, 2, 4, 5]] = Xs[[0, 1, 2, 4, 5]]
+        x0[3] += Xs[3]
+    return x0
+
+
+def scenario_level(cfg, P: np.ndarray, scale, *, level_max: float, samples: int = 2000, beta: float = 1e-3,
+                   check: int = 0, seed: int = 0) -> dict:  # fmt: skip
+    """A statistical estimate on the full state (all n model states, not the
+    slice): the largest level s* <= level_max of V = z'Pz with no failed
+    state among ``samples`` states uniform in {V <= level_max}, each run on
+    the true 100 Hz loop (analysis.roa.simulate_batch).
+
+    s* solves the scenario program max s s.t. s <= V(z_k) for every failed
+    z_k (one decision variable, one support constraint), so by the scenario
+    theorem (Campi and Garatti 2008) with confidence 1 - beta the states
+    that fail and have V < s* carry at most eps = 1 - beta^(1 / samples) of
+    the sampling distribution; of the set {V < s*} itself, at most
+    eps (level_max / s*)^(n / 2) (its share of the volume). ``check`` > 0
+    draws that many fresh states inside {V <= s*} and bounds the failed
+    fraction of the set directly (Clopper-Pearson, confidence 1 - beta).
+
+    Returns:
+        a dict: level (s*), eps, eps_within_set, beta, samples, failures
+        (in all of {V <= level_max}), with ``check`` check_failures and
+        check_failure_upper, and the seconds taken.
+    """
+    import time
+
+    from bikebot_drake.analysis.roa import simulate_batch
+
+    wall = time.perf_counter()
+    n = P.shape[0]
+    Z = _sample_ellipsoid(P, level_max, samples, np.random.default_rng(seed))
+    res = simulate_batch(cfg, _plant_states(cfg, np.asarray(scale)[:, None] * Z))
+    v = np.einsum("im,ij,jm->m", Z, P, Z)
+    fail = ~res.recovered
+    s = float(v[fail].min()) if fail.any() else float(level_max)
+    eps = 1.0 - beta ** (1.0 / samples)
+    within = min(1.0, eps * (level_max / s) ** (n / 2))
+    out = {"level": s, "level_max": float(level_max), "eps": eps, "beta": beta, "samples": samples,
+           "failures": int(fail.sum()), "eps_within_set": within}  # fmt: skip
+    if check:
+        # fresh states inside {V <= s*}: the failed fraction's Clopper-Pearson upper bound
+        from scipy.stats import beta as beta_dist
+
+        Zc = _sample_ellipsoid(P, s, check, np.random.default_rng(seed + 1))
+        k = int((~simulate_batch(cfg, _plant_states(cfg, np.asarray(scale)[:, None] * Zc)).recovered).sum())
+        out.update(check_samples=check, check_failures=k,
+                   check_failure_upper=float(beta_dist.ppf(1 - beta, k + 1, check - k)))  # fmt: skip
+    out["seconds"] = time.perf_counter() - wall
+    return out
+
+
+def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int = 1, region=None,
+                 scenario: int = 0, scenario_level_max: float = 400.0) -> dict:  # fmt: skip
     """The SOS certificate of one study item (RoaConfig) and its validation.
 
     The certificate: V = z'Pz optimised by bilinear alternation
@@ -488,6 +607,11 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
     Args:
         region: the item's sampled RoaResult (computed here if None), for
             the certified area fraction.
+        scenario: if > 0 and certified, the statistical estimate
+            :func:`scenario_level` on the full state with that many samples
+            (and as many to check) in {V <= scenario_level_max}, confidence
+            1 - 1e-3, as "scenario" (with its slice extents in deg, deg/s,
+            and its boundary for plotting).
 
     Returns:
         a dict: rho (None unless certified and no sampled state failed),
@@ -501,7 +625,7 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
     """
     import time
 
-    from bikebot_drake.analysis.roa import initial_states, sampled_roa, simulate_batch
+    from bikebot_drake.analysis.roa import sampled_roa, simulate_batch
 
     wall = time.perf_counter()
     fun, n, scale, limits = (_gyro_model if cfg.controller == "gyro" else _eic_model)(cfg)
@@ -542,15 +666,7 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
     vdot = 2 * np.einsum("im,ij,jm->m", Zs, P, F)
     out["true_vdot_violations"] = int((vdot >= 0).sum())
     out["true_vdot_max_relative"] = float(np.max(vdot / np.einsum("im,im->m", Zs, Zs)))
-    Xs = scale[:, None] * Zs
-    if cfg.controller == "gyro":
-        x0 = initial_states(cfg, Xs[0], Xs[1])
-        x0[8] = Xs[2]
-    else:
-        x0 = initial_states(cfg, Xs[6], Xs[7])
-        x0[[0, 1, 2, 4, 5]] = Xs[[0, 1, 2, 4, 5]]
-        x0[3] += Xs[3]
-    res = simulate_batch(cfg, x0)
+    res = simulate_batch(cfg, _plant_states(cfg, scale[:, None] * Zs))
     failures = int((~res.recovered).sum())
     out.update(validation_samples=samples, validation_failures=failures, samples=samples, failures=failures)
     wr, ww = slice_halfwidths(P, rho, ij)
@@ -571,4 +687,577 @@ def certify_item(cfg, *, samples: int = 10_000, seed: int = 0, iterations: int =
         out["rho"] = float(rho)
         out["P"] = P.tolist()
         out["scale"] = scale.tolist()
+        if scenario > 0:
+            sc = scenario_level(cfg, P, scale, level_max=scenario_level_max, samples=scenario, check=scenario,
+                                seed=seed + 2)  # fmt: skip
+            wr, ww = slice_halfwidths(P, sc["level"], ij)
+            rs = np.sqrt(sc["level"] / np.einsum("im,ij,jm->m", c, S, c))
+            sc.update(roll_halfwidth_deg=math.degrees(wr * scale[ij[0]]),
+                      roll_rate_halfwidth_deg_s=math.degrees(ww * scale[ij[1]]),
+                      boundary_deg=np.degrees(np.array([scale[ij[0]] * rs * c[0],
+                                                        scale[ij[1]] * rs * c[1]])).tolist())  # fmt: skip
+            out["scenario"] = sc
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Taylor models with a rigorous remainder
+# ---------------------------------------------------------------------------
+
+
+class UndecidedGuardError(ValueError):
+    """A comparison of intervals that holds for part of the box only: the
+    field's branch is not fixed on the box, so no smooth Taylor model holds."""
+
+
+def _down(x: float) -> float:
+    return float(np.nextafter(x, -np.inf))
+
+
+def _up(x: float) -> float:
+    return float(np.nextafter(x, np.inf))
+
+
+#: Relative widening of the libm functions' results (they are accurate to a
+#: few ulps; this is 2^20 ulps)
+_LIBM_SLACK = 2.0**-32
+
+
+class Interval:
+    """A closed interval [lo, hi] of reals, outward rounded (each result is
+    widened by one ulp, the libm functions by :data:`_LIBM_SLACK`), so the
+    true value of an expression lies in its interval evaluation.
+
+    A scalar to numpy (np.sin etc. of an object call the methods of the same
+    name), so :class:`bikebot_drake._jets.Jet` takes Intervals as
+    coefficients: a jet of intervals encloses the Taylor coefficients of a
+    function over a box. A comparison is a bool only if it holds for every
+    pair of points of the two intervals (else :class:`UndecidedGuardError`).
+    """
+
+    __slots__ = ("lo", "hi")
+
+    def __init__(self, lo, hi=None):
+        hi = lo if hi is None else hi
+        if not (lo <= hi):
+            raise ValueError(f"Interval needs lo <= hi, got [{lo}, {hi}]")
+        self.lo, self.hi = float(lo), float(hi)
+
+    def __repr__(self):
+        return f"Interval({self.lo!r}, {self.hi!r})"
+
+    @property
+    def mag(self) -> float:
+        """max |x| over the interval."""
+        return max(abs(self.lo), abs(self.hi))
+
+    @staticmethod
+    def _of(x) -> Interval:
+        return x if isinstance(x, Interval) else Interval(float(x))
+
+    def __add__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
+        o = Interval._of(other)
+        return Interval(_down(self.lo + o.lo), _up(self.hi + o.hi))
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Interval(-self.hi, -self.lo)
+
+    def __pos__(self):
+        return self
+
+    def __sub__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
+        return self + (-Interval._of(other))
+
+    def __rsub__(self, other):
+        return Interval._of(other) + (-self)
+
+    def __mul__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
+        o = Interval._of(other)
+        p = [self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi]
+        return Interval(_down(min(p)), _up(max(p)))
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, other):
+        if isinstance(other, _Poison):
+            return NotImplemented
+        o = Interval._of(other)
+        if o.lo <= 0.0 <= o.hi:
+            return _POISON  # no enclosure: a result that depends on it is refused
+        inv = Interval(_down(1.0 / o.hi), _up(1.0 / o.lo))
+        return self * inv
+
+    def __rtruediv__(self, other):
+        return Interval._of(other) / self
+
+    def __pow__(self, k):
+        if not isinstance(k, (int, np.integer)) or k < 0:
+            raise TypeError(f"Interval ** {k!r}: only nonnegative integer powers")
+        if k % 2 == 0 and self.lo < 0 < self.hi:
+            return Interval(0.0, _up(self.mag**k))
+        a, b = sorted((self.lo**k, self.hi**k))
+        return Interval(_down(a), _up(b))
+
+    def _widen(self, lo, hi):
+        s = _LIBM_SLACK * max(abs(lo), abs(hi), 1e-300)
+        return Interval(lo - s, hi + s)
+
+    def _periodic(self, fn, offset: float):
+        """fn (sin or cos) over the interval: the endpoints' values and +-1
+        at each extremum offset + k pi inside (pi is rounded, so a near
+        miss counts too). Evaluated at the endpoints themselves, not at a
+        shifted argument, so sin(0) is 0."""
+        if self.hi - self.lo >= 2 * math.pi:
+            return Interval(-1.0, 1.0)
+        lo, hi = self.lo, self.hi
+        vals = [fn(lo), fn(hi)]
+        k0, k1 = math.floor((lo - offset) / math.pi) - 1, math.ceil((hi - offset) / math.pi) + 1
+        for k in range(k0, k1 + 1):
+            x = offset + k * math.pi
+            if lo - 1e-9 <= x <= hi + 1e-9:
+                vals.append(fn(x))
+                vals.append(math.copysign(1.0, fn(x)))
+        out = self._widen(min(vals), max(vals))
+        return Interval(max(out.lo, -1.0), min(out.hi, 1.0))
+
+    def sin(self):
+        return self._periodic(math.sin, math.pi / 2)
+
+    def cos(self):
+        return self._periodic(math.cos, 0.0)
+
+    def tan(self):
+        return self.sin() / self.cos()
+
+    def arctan(self):
+        return self._widen(math.atan(self.lo), math.atan(self.hi))
+
+    def sqrt(self):
+        if self.lo < 0:
+            return _POISON
+        return self._widen(math.sqrt(self.lo), math.sqrt(self.hi))
+
+    def _cmp(self, other, strict: bool, less: bool):
+        o = Interval._of(other)
+        a, b = (self, o) if less else (o, self)
+        # a < b everywhere, or a >= b everywhere (and the same for <=)
+        if a.hi < b.lo or (not strict and a.hi <= b.lo):
+            return True
+        if a.lo > b.hi or (strict and a.lo >= b.hi):
+            return False
+        raise UndecidedGuardError(f"comparison {a!r} {'<' if strict else '<='} {b!r} undecided on the box")
+
+    def __lt__(self, other):
+        return self._cmp(other, True, True)
+
+    def __le__(self, other):
+        return self._cmp(other, False, True)
+
+    def __gt__(self, other):
+        return self._cmp(other, True, False)
+
+    def __ge__(self, other):
+        return self._cmp(other, False, False)
+
+    def __abs__(self):
+        if self.lo >= 0:
+            return self
+        if self.hi <= 0:
+            return -self
+        return Interval(0.0, self.mag)
+
+    absolute = __abs__
+
+
+class _Poison:
+    """The value of a branch picked by an undecided guard: it absorbs every
+    operation, so a result that depends on such a branch is known to be
+    invalid (while a branch that a decided guard drops takes it away)."""
+
+    traced = False
+
+    def _self(self, *_):
+        return self
+
+    __add__ = __radd__ = __sub__ = __rsub__ = __mul__ = __rmul__ = _self
+    __truediv__ = __rtruediv__ = __pow__ = __neg__ = __pos__ = __abs__ = _self
+    sin = cos = tan = arctan = sqrt = absolute = _self
+
+    def __repr__(self):
+        return "POISON"
+
+
+_POISON = _Poison()
+
+
+def _separated(a, b):
+    """+1 if a > b strictly everywhere, -1 if a < b strictly everywhere, 0 if
+    neither (intervals, floats or arrays of floats; poison: 0)."""
+    if isinstance(a, _Poison) or isinstance(b, _Poison):
+        return 0
+    if isinstance(a, Interval) or isinstance(b, Interval):
+        A, B = Interval._of(a), Interval._of(b)
+        return 1 if A.lo > B.hi else (-1 if A.hi < B.lo else 0)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return 1 if np.all(a > b) else (-1 if np.all(a < b) else 0)
+
+
+class _Guard:
+    """The outcome of comparing jets by their values at t = 0 (over the box,
+    for interval coefficients): ``where`` takes it through its selection
+    hook (the protocol of bikebot_drake._compile's tracer), picking a branch
+    when the comparison holds strictly on the whole box and poisoning the
+    result when it does not (the function is not smooth there)."""
+
+    traced = True
+
+    def __init__(self, sign: int, want: tuple):
+        self.value = None if sign == 0 else sign in want
+
+    def select(self, a, b):
+        if self.value is None:
+            orders = [x.order for x in (a, b) if isinstance(x, BranchJet)]
+            return BranchJet((_POISON,) * (max(orders) + 1)) if orders else _POISON
+        return a if self.value else b
+
+
+def _c0(x):
+    from bikebot_drake._jets import Jet
+
+    return x.c[0] if isinstance(x, Jet) else x
+
+
+def _branch_jet_class():
+    from bikebot_drake._jets import Jet
+
+    def wrap(x):
+        if isinstance(x, Jet) and not isinstance(x, BranchJet):
+            j = object.__new__(BranchJet)
+            j.c = x.c
+            return j
+        return x
+
+    forward = {
+        "__radd__": "__add__",
+        "__rsub__": "__sub__",
+        "__rmul__": "__mul__",
+        "__rtruediv__": "__truediv__",
+    }
+
+    def lifted(name):
+        base = getattr(Jet, name)
+
+        def f(self, *args):
+            if name in forward and isinstance(args[0], Jet):
+                # Python tries a subclass's reflected method first: a plain Jet on the left
+                # is the forward operation, not a constant
+                return wrap(getattr(Jet, forward[name])(args[0], self))
+            return wrap(base(self, *args))
+
+        f.__name__ = name
+        return f
+
+    names = ["__add__", "__radd__", "__sub__", "__rsub__", "__mul__", "__rmul__", "__truediv__",
+             "__rtruediv__", "__pow__", "__neg__", "__pos__", "truncate", "_shift", "_integrate",
+             "sin", "cos", "tan", "arctan", "sqrt"]  # fmt: skip
+    body = {n: lifted(n) for n in names}
+    body["__slots__"] = ()
+
+    def cmp(want):
+        return lambda self, other: _Guard(_separated(_c0(self), _c0(other)), want)
+
+    body.update(__lt__=cmp((-1,)), __le__=cmp((-1,)), __gt__=cmp((1,)), __ge__=cmp((1,)))
+
+    def absolute(self):
+        sign = _separated(_c0(self), 0.0)
+        if sign == 0:
+            return BranchJet((_POISON,) * len(self.c))
+        return self if sign > 0 else -self
+
+    body["__abs__"] = absolute
+    body["absolute"] = absolute
+
+    def array_ufunc(self, ufunc, method, *inputs, **kwargs):
+        if ufunc is np.absolute and method == "__call__":
+            return absolute(self)
+        return wrap(Jet.__array_ufunc__(self, ufunc, method, *inputs, **kwargs))
+
+    body["__array_ufunc__"] = array_ufunc
+    body["__doc__"] = (
+        "A Jet that can be compared (by its value at t = 0, see _Guard) and "
+        "take abs: the laws' guards and |x| run on it, so a Taylor model of a "
+        "field with branches holds where the branches are fixed."
+    )
+    return type("BranchJet", (Jet,), body)
+
+
+BranchJet = _branch_jet_class()
+
+
+def _homogeneous_exponents(n: int, k: int):
+    return list(_compositions(n, k))
+
+
+class _Dual:
+    """a + b e with e^2 = 0 (a, b: floats, arrays, jets, intervals): V at
+    x + e f(x) is V(x) + e dV/dt, so a Lyapunov rate is a field of its own."""
+
+    __slots__ = ("a", "b")
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def __add__(self, o):
+        return _Dual(self.a + o.a, self.b + o.b) if isinstance(o, _Dual) else _Dual(self.a + o, self.b)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return _Dual(-self.a, -self.b)
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, _Dual):
+            return _Dual(self.a * o.a, self.a * o.b + self.b * o.a)
+        return _Dual(self.a * o, self.b * o)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        if isinstance(o, _Dual):
+            return _Dual(self.a / o.a, (self.b * o.a - self.a * o.b) / (o.a * o.a))
+        return _Dual(self.a / o, self.b / o)
+
+    def __pow__(self, k):
+        if not isinstance(k, (int, np.integer)) or k < 0:
+            raise TypeError(f"_Dual ** {k!r}: only nonnegative integer powers")
+        out = 1.0
+        for _ in range(k):
+            out = self * out
+        return out
+
+    def sin(self):
+        return _Dual(np.sin(self.a), np.cos(self.a) * self.b)
+
+    def cos(self):
+        return _Dual(np.cos(self.a), -np.sin(self.a) * self.b)
+
+
+def rate_field(field, V, scale=None):
+    """dV/dt along ``field`` as a one-component field (for
+    :func:`taylor_polynomials` and :func:`taylor_remainder_bound`): V called
+    on dual numbers x + e x' (x = scale z, x' = scale field(z)), so V is
+    any function written with + - * / ** sin cos (e.g.
+    gyro_laws.orbital_lyapunov), not a polynomial of this module."""
+
+    def g(z):
+        F = field(z)
+        s = np.ones(len(z)) if scale is None else np.asarray(scale, float)
+        return [V(*[_Dual(s[k] * z[k], s[k] * F[k]) for k in range(len(z))]).b]
+
+    return g
+
+
+def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
+    """The Taylor polynomial at z = 0 (to ``degree``, no constant term) of
+    each component of ``field``, from jets of the field along directions:
+    along z(t) = t u the t^k coefficient is the homogeneous part h_k(u), so
+    h_k's coefficients solve a square-or-taller linear system in the values
+    at random directions u (exact up to rounding; no step size).
+
+    Args:
+        field: field(z) -> list of n components, z a list of n scalars
+            written with what :class:`~bikebot_drake._jets.Jet` supports.
+
+    Returns:
+        (exponents, coefficients (components, n_monomials) in the order of
+        :func:`_exponents`, largest relative residual of the linear solves).
+    """
+    from bikebot_drake._jets import coefficient
+
+    Jet = BranchJet
+    rng = np.random.default_rng(seed)
+    exps = _exponents(n, degree)
+    worst = 0.0
+    m = 3 * len(_homogeneous_exponents(n, degree)) + 4
+    U = rng.standard_normal((n, m))
+    zero = np.zeros(m)
+    out = field([Jet((zero, U[i]) + (zero,) * (degree - 1)) for i in range(n)])
+    coef = np.zeros((len(out), len(exps)))
+    for k in range(1, degree + 1):
+        ek = _homogeneous_exponents(n, k)
+        M = np.stack([np.prod(U ** np.array(e)[:, None], axis=0) for e in ek], axis=1)
+        for i in range(len(out)):
+            if isinstance(coefficient(out[i], k), _Poison):
+                raise UndecidedGuardError(f"component {i}: a guard of the field is undecided at z = 0")
+            y = np.broadcast_to(np.asarray(coefficient(out[i], k), float), (m,))
+            c, *_ = np.linalg.lstsq(M, y, rcond=None)
+            worst = max(worst, float(np.abs(M @ c - y).max() / max(np.abs(y).max(), 1e-300)))
+            for e, ci in zip(ek, c, strict=True):
+                coef[i, exps.index(e)] = ci
+    return exps, coef, worst
+
+
+def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.ndarray:
+    """M_i with |f_i(z) - T_i(z)| <= M_i max_j |z_j / h_j|^(degree + 1) for
+    every z in the box |z_j| <= h_j, T the Taylor polynomial of
+    :func:`taylor_polynomials`.
+
+    Lagrange's remainder: f_i(z) - T_i(z) is the t^(d+1) coefficient of
+    f_i along t -> xi + t z for some xi on the segment [0, z], a point of the
+    box. One jet of order d + 1 with interval coefficients (base point the
+    box, direction the box) encloses that coefficient for every xi and every
+    direction in the box at once; with z = ||z/h||_inf w, w in the box, it
+    scales as ||z/h||_inf^(d+1). Rigorous up to the enclosures' rounding
+    (outward by an ulp per operation; :class:`Interval`).
+
+    Raises:
+        UndecidedGuardError: a branch of the field is not fixed on the box.
+    """
+    from bikebot_drake._jets import coefficient
+
+    h = [float(x) for x in halfwidths]
+    box = [Interval(-hi, hi) for hi in h]
+    zero = Interval(0.0)
+    out = field([BranchJet((box[i], box[i]) + (zero,) * degree) for i in range(n)])
+    M = []
+    for i in range(len(out)):
+        r = coefficient(out[i], degree + 1)
+        if isinstance(r, _Poison):
+            raise UndecidedGuardError(f"component {i}: a guard of the field is undecided on the box {h}")
+        M.append(Interval._of(r).mag)
+    return np.array(M)
+
+
+def marginal_lyapunov(A: np.ndarray, solver=None) -> np.ndarray | None:
+    """A P with P >= I and A'P + PA <= 0 (one SDP, least trace), for a
+    linear part with eigenvalues on the imaginary axis, where A'P + PA = -I
+    has no solution; None if there is none."""
+    n = A.shape[0]
+    prog = MathematicalProgram()
+    P = prog.NewSymmetricContinuousVariables(n, "P")
+    prog.AddPositiveSemidefiniteConstraint(P - np.eye(n))
+    prog.AddPositiveSemidefiniteConstraint(-(A.T @ P + P @ A))
+    prog.AddLinearCost(np.trace(P))
+    result = (solver or ClarabelSolver()).Solve(prog)
+    if not result.is_success():
+        return None
+    P = result.GetSolution(P)
+    return 0.5 * (P + P.T)
+
+
+def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
+    """The polynomials (rows of ``coef`` over ``exps``) at the points Z (n, m)."""
+    M = np.stack([np.prod(Z ** np.array(e)[:, None], axis=0) for e in exps], axis=1)
+    return coef @ M.T
+
+
+def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2, solver=None):
+    """The multiplier step for the true field f + r, |r_i| <= M_i ||z/h||_inf^(d+1):
+    h the halfwidths of the box around {z'Pz <= level}, and on the set
+
+        dV/dt <= grad V . T + sum_i |d_i V| M_i ||z/h||_inf^(d+1)
+              <= grad V . T + K z' H^-2 z,   K = 2 sqrt(level) sum_i sqrt(P_ii) M_i
+
+    (|d_i V| = 2 |e_i'Pz| <= 2 sqrt(P_ii) sqrt(z'Pz) by Cauchy-Schwarz,
+    ||z/h||_inf^(d+1) <= ||z/h||_inf^2 <= z'H^-2 z in the box). So
+
+        -grad V . T - K z'H^-2 z - lambda (level - V) - eps z'z  SOS,  lambda SOS,
+
+    with eps > 0 proves dV/dt <= -eps z'z on the set for the true field.
+    ``power=4`` uses ||z/h||_inf^(d+1) <= (z'H^-2 z)^2 (d >= 3) and the
+    margin eps (z'z)^2 instead: for a loop whose linear part is only
+    marginally stable (a center), whose decay comes from cubic terms.
+
+    Returns:
+        (eps, K, halfwidths): eps = -inf if the program fails.
+    """
+    zs = Variables(z)
+    h = np.sqrt(level * np.diag(np.linalg.inv(P)))
+    K = 2.0 * math.sqrt(level) * float(np.sum(np.sqrt(np.diag(P)) * M))
+    prog = MathematicalProgram()
+    prog.AddIndeterminates(z)
+    V = _quadratic(P, z, zs)
+    zz = sum(Polynomial(zi * zi, zs) for zi in z)
+    ww = sum(Polynomial(zi * zi / hi**2, zs) for zi, hi in zip(z, h, strict=True))
+    if power == 4:
+        robust, zz = K * ww * ww, zz * zz
+    else:
+        robust = K * ww
+    lam, _ = prog.NewSosPolynomial(zs, 2)
+    eps = prog.NewContinuousVariables(1, "eps")[0]
+    prog.AddSosConstraint(-_vdot(V, f, z) - robust - lam * (level - V) - Polynomial(eps, zs) * zz)
+    prog.AddBoundingBoxConstraint(-1e3, 1e3, eps)
+    prog.AddLinearCost(-eps)
+    result = (solver or _solver()).Solve(prog)
+    eps_v = float(result.GetSolution(eps)) if result.is_success() else -math.inf
+    return eps_v, K, h
+
+
+def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
+                   remainder: bool = True, power: int = 2, log=None) -> dict:  # fmt: skip
+    """The largest level s (to ``tol``, relative, by bisection) at which the
+    Taylor model of ``field`` with its rigorous remainder certifies
+    {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
+    set's bounding box at each trial level. ``remainder=False`` drops the
+    remainder (M = 0): the certificate of the Taylor polynomial alone, not
+    of the field, for comparison.
+
+    Returns:
+        a dict: level (0.0 if none), eps and K at it, the remainder bounds M,
+        the Taylor model (exps, coef) and its solve residual, the trials.
+    """
+    exps, coef, resid = taylor_polynomials(field, n, degree)
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(n, "z"))
+    f = [to_polynomial(exps, coef[i], z) for i in range(n)]
+    trials = []
+
+    def ok(s):
+        h = np.sqrt(s * np.diag(np.linalg.inv(P)))
+        try:
+            M = taylor_remainder_bound(field, n, h, degree) if remainder else np.zeros(n)
+        except UndecidedGuardError as e:
+            trials.append({"level": s, "eps": -math.inf, "note": str(e)})
+            return False, None
+        eps, K, _ = rigorous_margin_step(f, z, P, s, M, power=power)
+        trials.append({"level": s, "eps": eps, "K": K, "M": M.tolist()})
+        if log:
+            log(trials[-1])
+        return eps > 0, (eps, K, M)
+
+    lo, hi, best = 0.0, float(level_max), None
+    good, info = ok(hi)
+    if good:
+        lo, best = hi, info
+    else:
+        s = hi
+        for _ in range(40):  # find a certified level from above, by factors of 4
+            s /= 4.0
+            good, info = ok(s)
+            if good:
+                lo, best = s, info
+                break
+            hi = s
+        while best is not None and hi - lo > tol * lo:
+            mid = math.sqrt(lo * hi)
+            good, info = ok(mid)
+            lo, hi, best = (mid, hi, info) if good else (lo, mid, best)
+    out = {"level": lo if best else 0.0, "taylor_exponents": exps, "taylor_coefficients": coef,
+           "taylor_solve_residual": resid, "trials": trials}  # fmt: skip
+    if best:
+        out.update(eps=best[0], K=best[1], M=best[2].tolist())
     return out
