@@ -297,11 +297,17 @@ class BatchOutcome:
     saturated: np.ndarray
 
 
-def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
+def simulate_batch(cfg: RoaConfig, x0: np.ndarray, memory0=None, t0: float = 0.0) -> BatchOutcome:
     """Run the sampled closed loop of ``cfg`` from the states ``x0`` (9, N):
     the law of :func:`loop_laws`, sampled every ``cfg.period`` s with its
     memory carried per element, and the plant held in between
     (:func:`_hold_sample`).
+
+    ``memory0``: the law's memory at the first sample (its
+    ``memory_names``, broadcast to (m, N); default its initial memory), e.g.
+    the gyro's pivot rate at a hand-over; ``t0``: s, the time of the first
+    sample (a law that starts from rest at t = 0, as the gyro's does, reads
+    ``memory0`` only from ``t0 >= period``).
 
     Elements that fall or fail are dropped from the batch as they do, so
     the cost falls with the region.
@@ -318,7 +324,12 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
     saturated = np.zeros(n, bool)
     final = x0.astype(float).copy()
     target = np.zeros(n)
-    memory = np.repeat(law.initial_memory().astype(float)[:, None], n, axis=1)
+    if memory0 is None:
+        memory = np.repeat(law.initial_memory().astype(float)[:, None], n, axis=1)
+    else:
+        m0 = np.asarray(memory0, float)
+        m0 = m0[:, None] if m0.ndim == 1 else m0
+        memory = np.array(np.broadcast_to(m0, (len(law.memory_names), n)))
     if cfg.controller == "gyro":
         # What the diagram's idle EIC law and its supervisor give at standstill.
         fixed = {
@@ -332,7 +343,7 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
         for k in range(steps):
             if alive.size == 0:
                 break
-            t = k * cfg.period
+            t = t0 + k * cfg.period
             ref = traj.reference_vector(t)[:, None]  # broadcasts over the batch
             inputs = {"state": x, "reference": ref, **fixed}
             outputs, memory, ok = call_law(law, t, inputs, memory)

@@ -3,6 +3,7 @@ work itself lives in the package's functions. One module per command group:
 
     simulate.py  simulate, open-loop, animate
     analysis.py  params, gains, linearize, eigs, orbit-feasibility, roa, study, compare, campaign
+    handover.py  handover
     render.py    diagram
     demo.py      demo
 
@@ -24,7 +25,7 @@ import os
 import sys
 
 from bikebot_drake import __version__
-from bikebot_drake.cli import analysis, demo, render, simulate
+from bikebot_drake.cli import analysis, demo, handover, render, simulate
 from bikebot_drake.cli._common import CliError
 
 #: command -> (function adding its parser to the subparsers, function running it)
@@ -40,6 +41,7 @@ COMMANDS = {
     "eigs": (analysis.add_eigs, analysis.eigs),
     "orbit-feasibility": (analysis.add_orbit_feasibility, analysis.orbit_feasibility),
     "roa": (analysis.add_roa, analysis.roa),
+    "handover": (handover.add_handover, handover.handover),
     "campaign": (analysis.add_campaign, analysis.campaign),
     "params": (analysis.add_params, analysis.params),
     "diagram": (render.add_diagram, render.diagram),

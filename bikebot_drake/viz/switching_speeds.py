@@ -55,3 +55,61 @@ def plot_switching_criteria(summary: dict):
     b.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def plot_handover_regions(study: dict):
+    """The gyro's sampled region of attraction at standstill (roll, roll
+    rate) for each pivot angle (columns) and held pivot rate (rows) of the
+    ``bikebot handover`` JSON, with the hand-over states of its runs drawn
+    on the panel of the nearest pivot angle and rate (filled: the state
+    recovers when run from its own pivot angle and rate; cross: it does
+    not)."""
+    import numpy as np
+
+    regions = study["regions"]
+    pivots = sorted({r["pivot_deg"] for r in regions})
+    rates = sorted({r["pivot_rate_rad_s"] for r in regions})
+    rolls, roll_rates = np.array(study["rolls_deg"]), np.array(study["roll_rates_deg_s"])
+    fig, axs = plt.subplots(len(rates), len(pivots), figsize=(2.6 * len(pivots) + 1, 2.3 * len(rates) + 1.2),
+                            sharex=True, sharey=True, squeeze=False)  # fmt: skip
+    for r in regions:
+        ax = axs[rates.index(r["pivot_rate_rad_s"]), pivots.index(r["pivot_deg"])]
+        ax.contourf(rolls, roll_rates, np.array(r["recovered"], float), levels=[0.5, 1.5], colors=["#9ecae1"])
+        ax.contour(
+            rolls, roll_rates, np.array(r["recovered"], float), levels=[0.5], colors=["C0"], linewidths=0.8
+        )
+        ax.set_title(f"pivot {r['pivot_deg']:+g} deg, {r['pivot_rate_rad_s']:+g} rad/s\n"
+                     f"area {r['area_deg2_per_s']:.1f} deg x deg/s", fontsize=8)  # fmt: skip
+        ax.grid(alpha=0.3)
+    markers = {"moving->transition": "o", "transition->stationary": "s"}
+    seen = set()
+    for j, (label, rec) in enumerate(study["runs"].items()):
+        for h in rec["handovers"]:
+            kind = f"{h['from']}->{h['to']}"
+            if kind not in markers:
+                continue
+            i = int(np.argmin([abs(v - h["pivot_rate_rad_s"]) for v in rates]))
+            k = int(np.argmin([abs(v - h["pivot_deg"]) for v in pivots]))
+            name = f"{label}: {kind}"
+            ax = axs[i, k]
+            ax.plot(h["roll_deg"], h["roll_rate_deg_s"], markers[kind] if h.get("recovers", True) else "x",
+                    color=f"C{1 + j % 8}", mfc="none" if not h.get("recovers", True) else None, ms=6,
+                    label=None if name in seen else f"{name} (pivot {h['pivot_deg']:+.0f} deg, "
+                    f"{h['pivot_rate_rad_s']:+.2f} rad/s)")  # fmt: skip
+            seen.add(name)
+    for ax in axs[-1]:
+        ax.set_xlabel("roll (deg)")
+    for ax in axs[:, 0]:
+        ax.set_ylabel("roll rate (deg/s)")
+    handles, labels = [], []
+    for ax in axs.ravel():
+        h, lab = ax.get_legend_handles_labels()
+        handles += h
+        labels += lab
+    if handles:
+        fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=7, frameon=False)
+    fig.suptitle(f"The gyro's region of attraction at the hand-over (standstill, I_z omega_s = "
+                 f"{study['momentum_N_m_s']:.2f} N m s, {study['horizon_s']:g} s horizon): shaded = recovers",
+                 fontsize=9)  # fmt: skip
+    fig.tight_layout(rect=(0, 0.04 + 0.02 * len(set(labels)), 1, 1))
+    return fig
