@@ -1,6 +1,6 @@
 """``bikebot handover``: the gyro's region of attraction at the hand-over,
 as a function of the pivot angle and rate at the switch, with the hand-over
-states of switching runs on it (docs/roa.md, issue 13 part 3)."""
+states of switching runs on it (docs/gyro.md, issue 13 part 3)."""
 
 from __future__ import annotations
 

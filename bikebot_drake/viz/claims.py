@@ -43,29 +43,46 @@ def plot_compare_summary(rows: list[dict]):
 
 
 def plot_factor_sweep(sweep: dict):
-    """One panel per scenario: the relative change (%) with its 95 %
-    interval under each setting of the factor sweep."""
+    """One panel per scenario (three to a row): under each setting of the
+    factor sweep, the paired relative change of C-bar's integrated error
+    against C's (%), each seed's value (grey) and the mean with its 95 %
+    interval; each panel has its own scale, the verdict is written beside
+    each interval."""
+    from bikebot_drake.scenarios.compare import verdict
+
     settings = list(sweep["rows"])
     names = [r["name"] for r in sweep["rows"][settings[0]]]
-    size = (max(7.0, 4.2 * len(names)), 3.6)
-    fig, axs = plt.subplots(1, len(names), figsize=size, squeeze=False, sharey=True)
+    ncols = min(3, len(names))
+    nrows = -(-len(names) // ncols)
+    size = (4.6 * ncols + 1.6, (0.55 * len(settings) + 1.4) * nrows)
+    fig, axs = plt.subplots(nrows, ncols, figsize=size, squeeze=False, sharey=True)
+    short = {"C-bar smaller": "smaller", "C-bar larger": "larger", "no difference resolved": "n.s."}
     for j, name in enumerate(names):
-        ax = axs[0, j]
+        ax = axs[j // ncols, j % ncols]
         for i, f in enumerate(settings):
             row = next(r for r in sweep["rows"][f] if r["name"] == name)
+            per = [100 * p["relative_change"] for p in row.get("per_seed", [])]
+            ax.plot(per, [i] * len(per), "|", color="0.55", ms=7)
             iv = _interval(row)
             if iv is not None:
-                ax.errorbar([iv[0]], [i], xerr=[[iv[1]], [iv[2]]], fmt="o", color=f"C{i}", capsize=4)
-                active = row.get("gyro_active_fraction")
-                if active is not None:
-                    ax.annotate(f"gyro on {100 * active:.0f} %", (iv[0], i), xytext=(0, 6),
-                                textcoords="offset points", ha="center", fontsize=7)  # fmt: skip
+                ax.errorbar([iv[0]], [i], xerr=[[iv[1]], [iv[2]]], fmt="o", color=f"C{i}", capsize=3, ms=4)
+                said = short.get(verdict(row), verdict(row))
+                ax.annotate(f"{iv[0]:+.2f} % ({said})", (iv[0], i), xytext=(0, 5), textcoords="offset points",
+                            ha="center", fontsize=7)  # fmt: skip
+            else:
+                ax.annotate(f"{row['n_pairs']} pairs", (0, i), ha="center", fontsize=7, color="C3")
         ax.axvline(0, color="k", lw=0.8)
-        ax.set_yticks(range(len(settings)), [sweep["settings"][f] for f in settings])
-        ax.set_ylim(-0.6, len(settings) - 0.4)
-        ax.set_xlabel("C-bar vs C: change of int |e_p| dt (%)")
+        ax.set_yticks(range(len(settings)), [sweep["settings"][f] for f in settings], fontsize=8)
+        ax.set_ylim(len(settings) - 0.3, -0.6)  # the paper's setting on top
+        ax.set_xlabel("C-bar vs C: change of int |e_p| dt (%)", fontsize=8)
         ax.set_title(name, fontsize=9)
-    fig.suptitle("What C-bar's effect depends on: one factor at a time from the paper's setting", fontsize=10)
+        ax.grid(True, axis="x", alpha=0.3)
+    for k in range(len(names), nrows * ncols):
+        axs[k // ncols, k % ncols].axis("off")
+    r0 = sweep["rows"][settings[0]][0]
+    fig.suptitle(f"What C-bar's effect depends on, one factor at a time from the paper's setting "
+                 f"({r0.get('speed_mps', 0):g} m/s; below 0 C-bar is better; grey: one seed)",
+                 fontsize=10)  # fmt: skip
     fig.tight_layout()
     return fig
 
