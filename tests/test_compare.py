@@ -61,3 +61,31 @@ def test_paired_rows_leave_out_seeds_that_fell_and_state_the_verdict():
     assert cmp.verdict(row) == "C-bar smaller"
     assert cmp.verdict({"ci95": [-0.1, 0.2]}) == "no difference resolved"
     assert cmp.verdict({"ci95": None}).startswith("not resolved")
+
+
+def test_factor_figure_has_a_panel_per_scenario_and_an_interval_per_setting():
+    """Each scenario's panel carries one interval per setting, centred on
+    the row's mean change in per cent, and one mark per seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bikebot_drake.viz.claims import plot_factor_sweep
+
+    def row(name, mean):
+        per = [mean - 0.01, mean, mean + 0.01]
+        return {"name": name, "relative_change": mean, "ci95": [mean - 0.02, mean + 0.02], "n_pairs": 3,
+                "per_seed": [{"relative_change": v} for v in per], "seeds": [0, 1, 2]}  # fmt: skip
+
+    names = ["line", "circle-R4", "circle-R6", "figure8-R4"]
+    settings = {"paper": "the paper's", "eps_d=0": "eps_d = 0"}
+    sweep = {"settings": settings,
+             "rows": {f: [row(n, 0.01 * (i + 1) * (k + 1)) for i, n in enumerate(names)]
+                      for k, f in enumerate(settings)}}  # fmt: skip
+    fig = plot_factor_sweep(sweep)
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in panels] == names
+    for i, ax in enumerate(panels):
+        centres = sorted(line.get_xdata()[0] for line in ax.lines if line.get_marker() == "o")
+        assert centres == pytest.approx([100 * 0.01 * (i + 1) * (k + 1) for k in range(len(settings))])
+        seeds = [line for line in ax.lines if line.get_gid() == "seed"]
+        assert sum(len(line.get_xdata()) for line in seeds) == 3 * len(settings)

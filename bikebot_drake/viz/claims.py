@@ -62,7 +62,7 @@ def plot_factor_sweep(sweep: dict):
         for i, f in enumerate(settings):
             row = next(r for r in sweep["rows"][f] if r["name"] == name)
             per = [100 * p["relative_change"] for p in row.get("per_seed", [])]
-            ax.plot(per, [i] * len(per), "|", color="0.55", ms=7)
+            ax.plot(per, [i] * len(per), "|", color="0.55", ms=7, gid="seed")
             iv = _interval(row)
             if iv is not None:
                 ax.errorbar([iv[0]], [i], xerr=[[iv[1]], [iv[2]]], fmt="o", color=f"C{i}", capsize=3, ms=4)
