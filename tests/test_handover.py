@@ -97,6 +97,7 @@ def test_handover_states_take_the_state_after_and_the_rate_before_the_switch():
         ["--controllers", "D"],
         ["--horizon", "0"],
         ["--speed", "-1"],
+        ["--sensors", "perfect"],
     ],
 )
 def test_cli_bad_input_exits_2(argv, tmp_path, capsys):

@@ -47,7 +47,9 @@ def add_handover(sub):
         help="seeded switching runs per law (0: none)",
     )
     ho.add_argument("--speed", default="2", help="m/s, cruise speed of the switching runs (default 2)")
-    ho.add_argument("--sensors", default="ideal", choices=["ideal", "paper"])
+    ho.add_argument(
+        "--sensors", default="ideal", help="sensors of the switching runs: ideal, paper or both (ideal,paper)"
+    )
     ho.add_argument("--out", default="out/handover", help="output folder")
     ho.add_argument("--json", help="summary JSON (default OUT/handover.json)")
     add_params_options(ho, what="a config field of the switching runs (params too: the regions use them)")
@@ -71,9 +73,10 @@ def handover(args) -> int:
     if bad or not controllers:
         raise CliError(f"--controllers {args.controllers!r}: expected a comma list of C, Cbar")
     speed = positive(args.speed, "--speed", "a speed in m/s")
-    base = build_config(
-        SimulationConfig, args, fields=dict(scenario="switching", speed=speed, sensors=args.sensors)
-    )
+    sensors = [x.strip() for x in args.sensors.split(",") if x.strip()]
+    if not sensors or any(x not in ("ideal", "paper") for x in sensors):
+        raise CliError(f"--sensors {args.sensors!r}: expected ideal, paper or ideal,paper")
+    base = build_config(SimulationConfig, args, fields=dict(scenario="switching", speed=speed))
     p = base.params
     too_far = [v for v in pivots if abs(math.radians(v)) > p.phi_w_max]
     if too_far:
@@ -84,12 +87,11 @@ def handover(args) -> int:
     if too_fast:
         raise CliError(f"--pivot-rates: {too_fast[0]:g} rad/s is beyond u_w^max = {p.u_w_max:g} rad/s")
     cfg = RoaConfig(speed=0.0, controller="gyro", grid=args.grid, horizon=horizon, params=p)
-    runs = {
-        f"{c} seed {s}": base.replace(controller=c, seed=s) for c in controllers for s in range(args.seeds)
-    }
+    runs = {f"{c}, {x} sensors, seed {s}": base.replace(controller=c, sensors=x, seed=s)
+            for x in sensors for c in controllers for s in range(args.seeds)}  # fmt: skip
     out = Path(args.out)
     save_run_config(out / "config.yaml", roa=cfg, switching=base, pivots_deg=pivots, pivot_rates=rates,
-                    controllers=controllers, seeds=args.seeds)  # fmt: skip
+                    controllers=controllers, sensors=sensors, seeds=args.seeds)  # fmt: skip
     study = handover_study(cfg, runs, pivots_deg=pivots, pivot_rates=rates)
     study["figure"] = str(save_figure(plot_handover_regions(study), out / "handover_roa")[0])
     json_path = Path(args.json or out / "handover.json")
