@@ -19,7 +19,12 @@ from bikebot_drake import _compile
 from bikebot_drake._math import where
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
-from bikebot_drake.plant.bikebot import BikebotPlant, RiderlessModel
+from bikebot_drake.plant.bikebot import (
+    BikebotPlant,
+    DisturbedBikebotPlant,
+    DisturbedRiderlessModel,
+    RiderlessModel,
+)
 from bikebot_drake.plant.model import NonFiniteError
 
 P = BikebotParams()
@@ -102,6 +107,53 @@ def test_compiled_plant_dynamics_agree_with_the_equations(backend, monkeypatch):
     assert _close(compiled[1:], generic) < 1e-10
     # the stops: some states sit beyond them, and their cut rates agree exactly
     assert np.array_equal(compiled[[6, 9]] == 0.0, generic[[5, 8]] == 0.0)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_compiled_disturbed_plant_agrees_with_the_equations(backend, monkeypatch):
+    """The disturbance input (roll torque, flywheel spin) on the compiled path
+    is the generic equations' with the same disturbance."""
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    params = P.replace(m_b=47.0)
+    fn, p = DisturbedRiderlessModel(params).compiled_dynamics()
+    x, u = _random_states(200, seed=5)
+    rng = np.random.default_rng(6)
+    d = np.stack([rng.uniform(-80.0, 80.0, 200), rng.uniform(0.0, 1.2, 200) * P.omega_s])
+    generic = eq.plant_dynamics(params, x, u, d)
+    out = np.empty(9)
+    compiled = np.array([[fn(x[:, j], u[:, j], d[:, j], p, out), *out] for j in range(200)]).T
+    assert np.all(compiled[0] == 1.0)
+    assert _close(compiled[1:], generic) < 1e-10
+
+
+@pytest.mark.parametrize("backend", ["auto", "off"])
+def test_disturbed_plant_system_reads_both_inputs(backend, monkeypatch):
+    """DisturbedBikebotPlant's derivatives, compiled or not: with no torque
+    and the nominal spin they are BikebotPlant's; a torque tau adds tau / J_t
+    to the roll acceleration alone; a spin s gives the plant whose omega_s
+    is s."""
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    x, u = _random_states(10, seed=7)
+
+    def xdot(plant, xj, uj, d=None):
+        context = plant.CreateDefaultContext()
+        context.SetContinuousState(xj)
+        plant.GetInputPort("actuation").FixValue(context, uj)
+        if d is not None:
+            plant.GetInputPort("disturbance").FixValue(context, d)
+        return plant.EvalTimeDerivatives(context).CopyToVector()
+
+    plain, slow_spin = BikebotPlant(P), BikebotPlant(P.replace(omega_s=0.3 * P.omega_s))
+    disturbed = DisturbedBikebotPlant(P)
+    for j in range(x.shape[1]):
+        ref = xdot(plain, x[:, j], u[:, j])
+        assert _close(xdot(disturbed, x[:, j], u[:, j], [0.0, P.omega_s]), ref) < 1e-12
+        pushed = xdot(disturbed, x[:, j], u[:, j], [7.0, P.omega_s])
+        jump = np.zeros(9)
+        jump[7] = 7.0 / eq.roll_inertia(P, x[8, j])
+        assert _close(pushed - ref, jump) < 1e-9
+        spun = xdot(disturbed, x[:, j], u[:, j], [0.0, 0.3 * P.omega_s])
+        assert _close(spun, xdot(slow_spin, x[:, j], u[:, j])) < 1e-12
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -26,9 +26,9 @@ from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
 from bikebot_drake.controllers.gyro import GyroBalancerController
 from bikebot_drake.controllers.steer_servo import WhippleServo
 from bikebot_drake.controllers.supervisor import MOVING, STATIONARY, SwitchSupervisor
-from bikebot_drake.loop.faults import Faults, GpsDropout, StuckPivot
+from bikebot_drake.loop.faults import Disturbance, Faults, GpsDropout, StuckPivot
 from bikebot_drake.plant import BikebotPlant
-from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES
+from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES, DisturbedBikebotPlant
 from bikebot_drake.plant.whipple import WhipplePlant
 from bikebot_drake.rider.eic import RiderEicController
 from bikebot_drake.rider.plant import BikebotRiderPlant
@@ -101,6 +101,22 @@ def _kinematic_plant(builder, config: SimulationConfig):
     return plant, plant.GetOutputPort("state"), plant.GetInputPort("actuation"), {}, {}
 
 
+def _disturbed_plant(builder, config: SimulationConfig, faults: Faults):
+    """The riderless plant with its "disturbance" input fed by a
+    :class:`Disturbance` source (gusts, a flywheel spinning down)."""
+    plant = builder.AddNamedSystem("plant", DisturbedBikebotPlant(config.params, config.initial_state()))
+    source = builder.AddNamedSystem("disturbance", Disturbance(faults, config.params.omega_s))
+    builder.Connect(source.get_output_port(), plant.GetInputPort("disturbance"))
+    ports = {"disturbance": source.get_output_port()}
+    return (
+        plant,
+        plant.GetOutputPort("state"),
+        plant.GetInputPort("actuation"),
+        {"disturbance": source},
+        ports,
+    )
+
+
 def _whipple_plant(builder, config: WhippleConfig):
     """The Whipple bicycle behind its servo loops (steer servo, rear drive):
     the laws read the servo's "measured_state" and command its "command"."""
@@ -134,7 +150,11 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
     pc = faults.controller_params(p)  # model mismatch: the controllers' view of the bike
     x0 = SimulationConfig.initial_state(config)  # the start as the laws measure it
     traj = builder.AddNamedSystem("trajectory", _reference_source(config))
-    plant, measured, actuation_input, plant_handles, plant_ports = _PLANTS[type(config)](builder, config)
+    if faults.disturbs_plant():  # build_diagram admits faults on SimulationConfig only
+        plant_parts = _disturbed_plant(builder, config, faults)
+    else:
+        plant_parts = _PLANTS[type(config)](builder, config)
+    plant, measured, actuation_input, plant_handles, plant_ports = plant_parts
     gyro = supervisor = sensors = None
     # Only a supervisor hands low speeds to the gyro; elsewhere a slow bike is
     # an error of the run, as under controller C.

@@ -14,7 +14,14 @@ inside a controller:
   ``pivot_stuck_at`` stops the pivot motor from that time on
   (:class:`StuckPivot`);
 - ``delay``: an actuation delay, a DiscreteTimeDelay between the
-  controllers and the plant (whole controller periods).
+  controllers and the plant (whole controller periods);
+- disturbances of the plant itself, through the "disturbance" input of
+  :class:`~bikebot_drake.plant.bikebot.DisturbedBikebotPlant` fed by one
+  :class:`Disturbance` source: lateral gusts (``gust_impulse``: roll-torque
+  pulses of that impulse, ``gust_duration`` long, every ``gust_interval``
+  from ``gust_start``, alternating in direction) and the flywheel spinning
+  down (``spindown_tau``: omega_s decays with that time constant from
+  ``spindown_start``). Without them the plant is the undisturbed one.
 """
 
 from __future__ import annotations
@@ -47,6 +54,15 @@ class Faults:
         gps_dropout_start: s, when it is lost.
         steer_rate_scale: the steering motor's rate limit over steer_rate_max (0, 1].
         pivot_stuck_at: s, the pivot motor stops from then on (None: never).
+        gust_impulse: N m s, the roll impulse of each gust (0: none); the
+            first pushes toward +roll, the next toward -roll, and so on.
+        gust_duration: s, how long each gust's constant torque
+            (gust_impulse / gust_duration) lasts.
+        gust_start: s, when the first gust begins.
+        gust_interval: s, from one gust's start to the next (> gust_duration).
+        spindown_tau: s, the time constant of the flywheel spinning down:
+            omega = omega_s exp(-(t - spindown_start) / tau) (None: never).
+        spindown_start: s, when the flywheel's motor stops.
     """
 
     delay: float = 0.0
@@ -58,9 +74,16 @@ class Faults:
     gps_dropout_start: float = 5.0
     steer_rate_scale: float = 1.0
     pivot_stuck_at: float | None = None
+    gust_impulse: float = 0.0
+    gust_duration: float = 0.1
+    gust_start: float = 5.0
+    gust_interval: float = 5.0
+    spindown_tau: float | None = None
+    spindown_start: float = 5.0
 
     def __post_init__(self):
-        for name in ("delay", "noise_scale", "gps_dropout", "gps_dropout_start"):
+        names = ("delay", "noise_scale", "gps_dropout", "gps_dropout_start", "gust_start", "spindown_start")
+        for name in names:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"Faults.{name} must be a finite number >= 0, got {v!r}")
@@ -76,6 +99,21 @@ class Faults:
             raise ValueError(f"Faults.steer_rate_scale must lie in (0, 1], got {self.steer_rate_scale!r}")
         if self.pivot_stuck_at is not None and not (self.pivot_stuck_at >= 0):
             raise ValueError(f"Faults.pivot_stuck_at must be >= 0 s or None, got {self.pivot_stuck_at!r}")
+        if not math.isfinite(self.gust_impulse):
+            raise ValueError(f"Faults.gust_impulse must be finite (N m s), got {self.gust_impulse!r}")
+        if not (math.isfinite(self.gust_duration) and self.gust_duration > 0):
+            raise ValueError(f"Faults.gust_duration must be > 0 s, got {self.gust_duration!r}")
+        if not (math.isfinite(self.gust_interval) and self.gust_interval > self.gust_duration):
+            raise ValueError(
+                f"Faults.gust_interval must exceed gust_duration = {self.gust_duration:g} s, "
+                f"got {self.gust_interval!r}"
+            )
+        if self.spindown_tau is not None and not (math.isfinite(self.spindown_tau) and self.spindown_tau > 0):
+            raise ValueError(f"Faults.spindown_tau must be > 0 s or None, got {self.spindown_tau!r}")
+
+    def disturbs_plant(self) -> bool:
+        """True when the plant needs its disturbance input (a gust or a spin-down)."""
+        return self.gust_impulse != 0 or self.spindown_tau is not None
 
     def controller_params(self, p: BikebotParams) -> BikebotParams:
         """The parameters the controllers are built with."""
@@ -148,3 +186,43 @@ class StuckPivot(LeafSystem):
         if context.get_time() >= self.at:
             u[self._i] = 0.0
         output.SetFromVector(u)
+
+
+class Disturbance(LeafSystem):
+    """The plant's disturbances as a source: output port "disturbance"
+    (:data:`~bikebot_drake.plant.equations.DISTURBANCE_NAMES`), a function
+    of time alone.
+
+    - roll_torque (N m): gust k (k = 0, 1, ...) is a constant torque
+      (-1)^k gust_impulse / gust_duration on [gust_start + k gust_interval,
+      that + gust_duration), zero between gusts; its impulse is
+      gust_impulse.
+    - spin (rad/s): ``omega_s`` until spindown_start, then
+      omega_s exp(-(t - spindown_start) / spindown_tau); ``omega_s`` always
+      when spindown_tau is None.
+
+    Args:
+        faults: the :class:`Faults` that set the gusts and the spin-down.
+        omega_s: rad/s, the plant's flywheel spin before any spin-down.
+    """
+
+    def __init__(self, faults: Faults, omega_s: float):
+        super().__init__()
+        self.faults, self.omega_s = faults, float(omega_s)
+        self.DeclareVectorOutputPort("disturbance", 2, self._output)
+
+    def value(self, t: float) -> np.ndarray:
+        """[roll_torque (N m), spin (rad/s)] at time ``t`` (s)."""
+        f = self.faults
+        torque = 0.0
+        if f.gust_impulse and t >= f.gust_start:
+            k = math.floor((t - f.gust_start) / f.gust_interval)
+            if t - f.gust_start - k * f.gust_interval < f.gust_duration:
+                torque = (-1) ** k * f.gust_impulse / f.gust_duration
+        spin = self.omega_s
+        if f.spindown_tau is not None and t > f.spindown_start:
+            spin = self.omega_s * math.exp(-(t - f.spindown_start) / f.spindown_tau)
+        return np.array([torque, spin])
+
+    def _output(self, context, output):
+        output.SetFromVector(self.value(context.get_time()))

@@ -103,6 +103,40 @@ BikebotPlant_ = model_system(
 BikebotPlant = BikebotPlant_[None]
 
 
+class DisturbedRiderlessModel(RiderlessModel):
+    """:class:`RiderlessModel` with a second input, "disturbance"
+    (:data:`~bikebot_drake.plant.equations.DISTURBANCE_NAMES`): an external
+    roll torque (N m, > 0 toward +roll; a lateral gust) added to Eq. (12),
+    and the flywheel's spin rate (rad/s) in place of ``params.omega_s`` in
+    Eq. (11) (a flywheel spinning down). Its dynamics are those of
+    :func:`~bikebot_drake.plant.equations.plant_dynamics` with the
+    disturbance; at zero torque and spin ``params.omega_s`` they equal the
+    riderless model's. A separate model so that the undisturbed plant keeps
+    its one input and its compiled function."""
+
+    system_name = "DisturbedBikebotPlant"
+    inputs = {"actuation": ACTUATION_NAMES, "disturbance": eq.DISTURBANCE_NAMES}
+    input_units = {"actuation": ACTUATION_UNITS, "disturbance": eq.DISTURBANCE_UNITS}
+    disturbance_port = "disturbance"
+
+    def dynamics(self, x, inputs):
+        return eq.plant_dynamics(self.params, x, inputs["actuation"], inputs["disturbance"])
+
+
+DisturbedBikebotPlant_ = model_system(
+    "DisturbedBikebotPlant_",
+    DisturbedRiderlessModel,
+    """:class:`DisturbedRiderlessModel` as a Drake system: input ports
+    "actuation" and "disturbance", output ports "state" and "derived".
+
+    Args:
+        params: :class:`BikebotParams` (Table 1 by default).
+        initial_state: the default state (zeros if None).
+    """,
+)
+DisturbedBikebotPlant = DisturbedBikebotPlant_[None]
+
+
 @TemplateSystem.define("BikebotSignals_")
 def BikebotSignals_(T):
     class Impl(LeafSystem_[T]):

@@ -233,28 +233,74 @@ def steering_torque(p: BikebotParams, speed, steer, roll):
     return p.m_b * p.h_b * c * speed * w - trail_torque(p, steer, roll)
 
 
-def roll_torque(p: BikebotParams, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate):
+def roll_torque(
+    p: BikebotParams,
+    speed,
+    accel,
+    steer,
+    steer_rate,
+    roll,
+    roll_rate,
+    pivot,
+    pivot_rate,
+    disturbance_torque=None,
+):
     """Right-hand side of Eq. (12) (N m): f + g_psi u_psi + g_w u_w, written
     as the rigid terms + g_psi u_psi + the gyro torque of Eq. (11), which
-    holds both g_w psi' sin(phi_b) and g_w u_w."""
+    holds both g_w psi' sin(phi_b) and g_w u_w; plus ``disturbance_torque``
+    (N m about the body's x axis, > 0 toward +roll: a lateral gust; None,
+    the paper's model, adds nothing)."""
     w = yaw_rate(p, speed, steer, roll)
     u_psi = yaw_accel(p, speed, accel, steer, steer_rate, roll, roll_rate)
-    return (
+    torque = (
         _rigid_roll_torque(p, speed, steer, roll)
         + yaw_accel_gain(p, roll) * u_psi
         + gyro_torque(p, roll, roll_rate, w, pivot, pivot_rate)
     )
+    return torque if disturbance_torque is None else torque + disturbance_torque
 
 
-def roll_accel(p: BikebotParams, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate):
+def roll_accel(
+    p: BikebotParams,
+    speed,
+    accel,
+    steer,
+    steer_rate,
+    roll,
+    roll_rate,
+    pivot,
+    pivot_rate,
+    disturbance_torque=None,
+):
     """Roll acceleration phi_b'' of Eq. (12) (rad/s^2):
 
-        phi_b'' = (f + g_psi u_psi + g_w u_w) / J_t,
+        phi_b'' = (f + g_psi u_psi + g_w u_w + tau_d) / J_t,
 
-    with u_psi = psi'' from :func:`yaw_accel` and u_w the pivot rate.
+    with u_psi = psi'' from :func:`yaw_accel`, u_w the pivot rate and tau_d
+    the ``disturbance_torque`` (N m; None in the paper's model).
     """
-    torque = roll_torque(p, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate)
+    torque = roll_torque(
+        p, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate, disturbance_torque
+    )
     return torque / roll_inertia(p, pivot)
+
+
+class _Spinning:
+    """Parameters ``p`` with the flywheel spinning at ``omega_s`` (rad/s; a
+    float, batch, AutoDiffXd or Expression) instead of ``p.omega_s``: every
+    other field is read from ``p``. A view, not a copy, so it works on
+    BikebotParams and on the compiler's traced parameters alike."""
+
+    def __init__(self, p, omega_s):
+        self._p, self.omega_s = p, omega_s
+
+    def __getattr__(self, name):
+        return getattr(self._p, name)
+
+
+#: Entries of the plant's disturbance input, in order, with units.
+DISTURBANCE_NAMES = ("roll_torque", "spin")
+DISTURBANCE_UNITS = ("N m", "rad/s")
 
 
 # ---------------------------------------------------------------------------
@@ -277,7 +323,7 @@ def at_stop(angle, limit):
     return where(angle >= limit, 1.0, where(angle <= -limit, 1.0, 0.0))
 
 
-def plant_dynamics(p: BikebotParams, state, actuation):
+def plant_dynamics(p: BikebotParams, state, actuation, disturbance=None):
     """Time derivative of the BikebotPlant state.
 
     Args:
@@ -287,6 +333,11 @@ def plant_dynamics(p: BikebotParams, state, actuation):
             rad/s, rad); further axes are batch axes.
         actuation: first axis (jerk, steer_rate, pivot_rate) in (m/s^3,
             rad/s, rad/s), broadcastable against ``state[0]``.
+        disturbance: None (the paper's plant), or first axis
+            :data:`DISTURBANCE_NAMES`: an external roll torque (N m, > 0
+            toward +roll, added to Eq. 12) and the flywheel's actual spin
+            rate (rad/s, in place of ``p.omega_s`` in Eq. 11: a flywheel
+            spinning down).
 
     Returns:
         Array of the state's shape: [v cos psi, v sin psi, psi' (Eq. 1), v',
@@ -299,6 +350,9 @@ def plant_dynamics(p: BikebotParams, state, actuation):
     steer_rate = stopped_rate(steer, steer_rate, p.steer_max)
     pivot_rate = stopped_rate(pivot, pivot_rate, p.phi_w_max)
     v = rear_contact_velocity(speed, yaw)
+    tau_d = None
+    if disturbance is not None:
+        tau_d, p = disturbance[0], _Spinning(p, disturbance[1])
     return stack(
         [
             v[0],
@@ -308,7 +362,7 @@ def plant_dynamics(p: BikebotParams, state, actuation):
             jerk + 0 * speed,
             steer_rate + 0 * speed,
             roll_rate,
-            roll_accel(p, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate),
+            roll_accel(p, speed, accel, steer, steer_rate, roll, roll_rate, pivot, pivot_rate, tau_d),
             pivot_rate + 0 * speed,
         ]
     )

@@ -47,6 +47,10 @@ class Model:
         derived_names, derived_units: the "derived" output (functions of
             the state alone); empty for none.
         roll_index: the state entry a fall is judged on.
+        disturbance_port: the input port of external disturbances (a roll
+            torque in N m and the flywheel's spin in rad/s,
+            :data:`bikebot_drake.plant.equations.DISTURBANCE_NAMES`), or
+            None when the model takes none (the paper's plants).
 
     Args:
         params: the model's parameter set (:class:`BikebotParams`);
@@ -61,6 +65,7 @@ class Model:
     derived_names: tuple[str, ...] = ()
     derived_units: tuple[str, ...] = ()
     roll_name = "roll"
+    disturbance_port: str | None = None
     #: Name used in messages (the Drake class that wraps the model).
     system_name = "plant"
     #: True when :meth:`dynamics` depends on nothing but its arguments and

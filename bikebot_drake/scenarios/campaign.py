@@ -30,6 +30,8 @@ FAULT_VALUES = {
     "gps_dropout": "GPS fix lost for this long from t = 5 s, s",
     "steer_rate_limit": "steering motor's rate limit over steer_rate_max",
     "pivot_stuck": "time the pivot motor sticks, s",
+    "gust": "roll impulse of each lateral gust, N m s (0.1 s pulses every 5 s from t = 5 s, alternating)",
+    "spindown": "flywheel spin-down time constant from t = 5 s, s",
 }
 FAULTS = tuple(FAULT_VALUES)
 
@@ -46,10 +48,15 @@ def faults_of(fault: str, value: float) -> Faults:
         "gps_dropout": lambda v: Faults(gps_dropout=v),
         "steer_rate_limit": lambda v: Faults(steer_rate_scale=v),
         "pivot_stuck": lambda v: Faults(pivot_stuck_at=v),
+        "gust": lambda v: Faults(gust_impulse=v),
+        "spindown": lambda v: Faults(spindown_tau=v),
     }
     if fault not in make:
         raise ValueError(f"--fault {fault!r}: expected one of {', '.join(FAULTS)}")
-    return make[fault](value)
+    try:
+        return make[fault](value)
+    except ValueError as e:
+        raise ValueError(f"--fault {fault} --values {value:g}: {e}") from None
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -147,6 +154,23 @@ def run_campaign(
     return summarize(fault, values, items, metrics, base)
 
 
+def _settings(fault: str) -> dict:
+    """The fixed settings of a fault axis beside its value (its timing), for the JSON."""
+    f = Faults()
+    if fault == "gust":
+        return {
+            "pulse_duration_s": f.gust_duration,
+            "first_pulse_s": f.gust_start,
+            "pulse_interval_s": f.gust_interval,
+            "direction": "alternating, the first toward +roll",
+        }
+    if fault == "spindown":
+        return {"onset_s": f.spindown_start, "law": "omega_s exp(-(t - onset) / value)"}
+    if fault == "gps_dropout":
+        return {"onset_s": f.gps_dropout_start}
+    return {}
+
+
 def summarize(fault, values, items, metrics, base: SimulationConfig) -> dict:
     """The campaign's JSON: one entry per value with ``fault``, ``value``,
     ``runs``, ``success_rate``, ``ci95`` and the position-error statistics of
@@ -185,6 +209,7 @@ def summarize(fault, values, items, metrics, base: SimulationConfig) -> dict:
             "sensors": base.sensors,
             "controller": base.controller,
         },
+        "fault_settings": _settings(fault),
         "results": results,
         "survives_up_to": boundary,
     }
