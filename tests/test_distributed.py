@@ -250,3 +250,24 @@ def test_campaign_bad_input_exits_2_with_one_line(args, match, tmp_path, capsys)
     assert main(["campaign", *args, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err, err
+
+
+def test_eigs_on_the_cluster_equal_the_in_process_sweep_and_resume_from_the_store(cluster, tmp_path):
+    from bikebot_drake.analysis.eigs import eig_sweep
+
+    _, address, _ = cluster
+    kw = dict(speeds=[0.3, 1.0, 2.5], period=0.01, loops=(("open", "open", None), ("C", "C", None)))
+    here = eig_sweep(**kw)
+    there = eig_sweep(**kw, scheduler=address, store_dir=tmp_path)
+    for name in ("open", "C"):
+        for kind in ("continuous", "sampled"):
+            assert there.stable[name][kind] == here.stable[name][kind]
+            assert there.boundaries[name][kind] == here.boundaries[name][kind]
+            for a, b in zip(there.eigenvalues[name][kind], here.eigenvalues[name][kind], strict=True):
+                assert (a is None) == (b is None)
+                if a is not None:
+                    np.testing.assert_array_equal(np.sort_complex(a), np.sort_complex(b))
+    stamps = {p: p.stat().st_mtime_ns for p in tmp_path.glob("*.json")}
+    assert len(stamps) == 4  # one item per loop and kind
+    again = eig_sweep(**kw, scheduler="no-such-scheduler-is-contacted", store_dir=tmp_path)
+    assert again.stable == there.stable and {p: p.stat().st_mtime_ns for p in stamps} == stamps

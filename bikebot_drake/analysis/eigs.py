@@ -302,6 +302,38 @@ def _boundary(p, g, controller, eps_d, period, v_min, speeds, stable) -> float |
     return hi
 
 
+def eig_column(payload: dict) -> dict:
+    """One task of :func:`eig_sweep` on the engine: one loop, continuous or
+    sampled, at every speed, and its stability boundary. ``payload`` is plain
+    data (params, gains, loop [name, controller, eps_d], period or None,
+    v_min, speeds); so is the result (eigenvalues as sorted [re, im] pairs,
+    None where a steering loop cannot run)."""
+    from bikebot_drake import config
+
+    p = config.from_data(BikebotParams, payload["params"])
+    g = config.from_data(EicGains, payload["gains"])
+    _, controller, eps_d = payload["loop"]
+    T, v_min, speeds = payload["period"], payload["v_min"], np.asarray(payload["speeds"], float)
+    eig, st, gr = [], [], []
+    for v in speeds:
+        if controller in STEERING_CONTROLLERS and v < v_min:
+            for column in (eig, st, gr):
+                column.append(None)
+            continue
+        lin = _lin(p, g, v, controller, eps_d, T, v_min)
+        eig.append(_pairs(lin.eigenvalues))
+        st.append(bool(lin.stable))
+        gr.append(float(lin.max_growth))
+    return {"eigenvalues": eig, "stable": st, "growth": gr,
+            "boundary": _boundary(p, g, controller, eps_d, T, v_min, speeds, st)}  # fmt: skip
+
+
+def _check_column(result) -> None:
+    n = len(result["stable"])
+    if not (len(result["eigenvalues"]) == len(result["growth"]) == n):
+        raise ValueError("eigenvalue, stability and growth lists differ in length")
+
+
 def eig_sweep(
     speeds,
     params: BikebotParams | None = None,
@@ -311,35 +343,64 @@ def eig_sweep(
     v_min: float = V_MIN,
     loops=SWEEP_LOOPS,
     progress=None,
+    workers: int = 2,
+    scheduler: str | None = "in-process",
+    store_dir=None,
+    fresh: bool = False,
+    announce=print,
 ) -> EigSweep:
     """Linearize every loop of ``loops`` at every speed, continuous and
-    sampled every ``period`` s (ZOH)."""
+    sampled every ``period`` s (ZOH), on the sweep engine: one task
+    (:func:`eig_column`) per loop and kind. ``scheduler`` and ``workers`` as
+    for :func:`bikebot_drake.sweeps.engine.run_tasks` (default: in this
+    process; None: a local Dask cluster of ``workers``); with ``store_dir``
+    the columns are kept in the result store and a rerun of the same sweep
+    reads them back (``fresh``: recompute). ``progress()`` is called once
+    per speed of each finished column."""
+    from bikebot_drake import config
+    from bikebot_drake.sweeps.engine import run_tasks
+    from bikebot_drake.sweeps.store import ResultStore
+
     p = BikebotParams() if params is None else params
     g = EicGains() if gains is None else gains
     if not (math.isfinite(period) and period > 0):
         raise ValueError(f"period must be > 0 s, got {period!r}")
     speeds = np.asarray(speeds, float)
     out = EigSweep(speeds, period, v_min)
+    common = {"params": config.to_data(p), "gains": config.to_data(g), "v_min": float(v_min),
+              "speeds": [float(v) for v in speeds]}  # fmt: skip
+    store = None if store_dir is None else ResultStore(store_dir, fresh=fresh)
+    items, done = {}, {}
     for name, controller, eps_d in loops:
-        out.eigenvalues[name], out.stable[name], out.growth[name], out.boundaries[name] = {}, {}, {}, {}
-        for kind, T in (("continuous", None), ("sampled", period)):
-            eig, st, gr = [], [], []
-            for v in speeds:
-                if controller in STEERING_CONTROLLERS and v < v_min:
-                    eig.append(None)
-                    st.append(None)
-                    gr.append(None)
-                    if progress is not None:  # done, as far as the progress bar counts
-                        progress()
-                    continue
-                lin = _lin(p, g, v, controller, eps_d, T, v_min)
-                eig.append(lin.eigenvalues)
-                st.append(lin.stable)
-                gr.append(lin.max_growth)
-                if progress is not None:
-                    progress()
-            out.eigenvalues[name][kind], out.stable[name][kind], out.growth[name][kind] = eig, st, gr
-            out.boundaries[name][kind] = _boundary(p, g, controller, eps_d, T, v_min, speeds, st)
+        for kind, T in (("continuous", None), ("sampled", float(period))):
+            payload = {**common, "loop": [name, controller, eps_d], "period": T}
+            key = f"{name}_{kind}" if store is None else store.key(f"eigs_{name}_{kind}", payload)
+            items[key] = (name, kind, payload)
+            rec = None if store is None else store.get(key, payload, check=_check_column)
+            if rec is not None:
+                done[key] = rec["result"]
+
+    def keep(key, result):
+        done[key] = result if store is None else store.put(key, items[key][2], result)["result"]
+        for _ in speeds:
+            if progress is not None:
+                progress()
+
+    if progress is not None:
+        for _ in range(len(done) * len(speeds)):
+            progress()
+    todo = [(k, payload) for k, (_, _, payload) in items.items() if k not in done]
+    run_tasks(eig_column, todo, on_result=keep, workers=workers, scheduler=scheduler, total=len(items),
+              desc="eigs", unit="column", progress=False, announce=announce)  # fmt: skip
+    for key, (name, kind, _) in items.items():
+        r = done[key]
+        for d in (out.eigenvalues, out.stable, out.growth, out.boundaries):
+            d.setdefault(name, {})
+        out.eigenvalues[name][kind] = [
+            None if e is None else np.array([complex(re, im) for re, im in e]) for e in r["eigenvalues"]
+        ]
+        out.stable[name][kind], out.growth[name][kind] = r["stable"], r["growth"]
+        out.boundaries[name][kind] = r["boundary"]
     return out
 
 

@@ -144,6 +144,7 @@ def add_eigs(sub):
         "--json", help="with --model whipple: write speeds, eigenvalues, weave/capsize speeds here"
     )
     _add_linear_options(ei, period_default="0.01")
+    add_engine_options(ei)
     return ei
 
 
@@ -264,7 +265,10 @@ def eigs(args) -> int:
         out / "config.yaml", speeds=speed_list, period=period, v_min=args.v_min, gains=g, params=p
     )
     with tqdm(total=2 * len(speeds) * len(eigs_.SWEEP_LOOPS), desc="eigs", disable=args.quiet) as bar:
-        sweep = eigs_.eig_sweep(speeds, p, g, period=period, v_min=args.v_min, progress=bar.update)
+        sweep = eigs_.eig_sweep(
+            speeds, p, g, period=period, v_min=args.v_min, progress=bar.update, workers=args.workers,
+            scheduler=args.scheduler, store_dir=out / "runs", fresh=args.fresh,
+        )  # fmt: skip
     paths = eigs_.write_sweep(sweep, out)
     fig_paths = save_figure(plot_eig_sweep(sweep), out / "eigs")
     for name, kinds in sweep.boundaries.items():
