@@ -8,12 +8,20 @@ Each mode runs the same campaign (actuation delay 0, 10, 20 ms on the R = 4 m
 store, and prints wall time, runs per minute and the load average (the
 machine is shared: wall time depends on the load). The LocalCluster's time
 includes its start and each worker's first import of Drake. Asserts nothing.
+
+It also prints the CPU time each mode took, this process and every process
+it started (the nannies and workers, counted once they have exited:
+``getrusage(RUSAGE_CHILDREN)``), as runs per CPU-minute and as the ratio to
+the one-process mode timed in the same run: on a loaded machine the wall
+times say how much of the machine the sweep got, the CPU times what the
+engine costs. The 1 -> 2 worker speed-up is printed from the wall times.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 
@@ -32,6 +40,7 @@ def main(argv=None):
         scenario="figure8", radius=4.0, speed=2.1, duration=args.duration, sensors="paper"
     )
     n = len(values) * args.runs
+    walls, cpus = {}, {}
     for name, kw in (
         ("one process (--scheduler in-process)", dict(scheduler="in-process")),
         ("LocalCluster, 1 worker", dict(workers=1)),
@@ -39,14 +48,25 @@ def main(argv=None):
     ):
         load = os.getloadavg()[0]
         with tempfile.TemporaryDirectory() as out:
-            w = time.perf_counter()
+            c, w = _cpu(), time.perf_counter()
             run_campaign(
                 out, fault="delay", values=values, runs=args.runs, base=base, announce=lambda _: None, **kw
             )
-            wall = time.perf_counter() - w
+            wall, cpu = time.perf_counter() - w, _cpu() - c
+        walls[name], cpus[name] = wall, cpu
+        ratio = cpu / next(iter(cpus.values()))
         print(
-            f"{name:38s} {n} runs in {wall:6.1f} s = {60 * n / wall:5.1f} runs/min (load before {load:.2f})"
+            f"{name:38s} {n} runs in {wall:6.1f} s = {60 * n / wall:5.1f} runs/min (load before {load:.2f}); "
+            f"CPU {cpu:6.1f} s = {60 * n / cpu:5.1f} runs/CPU-min, {ratio:.2f}x the one process's CPU"
         )
+    one, two = walls["LocalCluster, 1 worker"], walls["LocalCluster, 2 workers"]
+    print(f"1 -> 2 workers: wall {one:.1f} s -> {two:.1f} s, speed-up {one / two:.2f}")
+
+
+def _cpu() -> float:
+    """s of CPU, this process and its exited (waited-for) children."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 if __name__ == "__main__":

@@ -141,3 +141,22 @@ def test_gust_and_spindown_bad_values_exit_2_with_one_line(args, match, tmp_path
     assert main(["campaign", *args, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err, err
+
+
+def test_the_campaign_figure_puts_wide_value_ranges_on_a_log_axis():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bikebot_drake.viz.robustness import plot_campaign
+
+    def summary(values):
+        rows = [{"value": v, "runs": 8, "success_rate": 1.0 if v > 500 else 0.0, "ci95": [0.0, 1.0],
+                 "position_error_mean_m": 0.1 if v > 500 else None} for v in values]  # fmt: skip
+        sc = {"scenario": "stationary", "radius_m": None, "speed_mps": 0.0, "duration_s": 30.0,
+              "sensors": "ideal", "controller": "Cbar"}  # fmt: skip
+        return {"fault": "spindown", "scenario": sc, "results": rows}
+
+    fig = plot_campaign(summary([10000, 3000, 1000, 300, 100]))
+    assert [a.get_xscale() for a in fig.axes[:2]] == ["log", "log"]
+    assert sorted(fig.axes[0].get_xticks()) == [100, 300, 1000, 3000, 10000]
+    assert plot_campaign(summary([5, 10, 20, 30, 40])).axes[0].get_xscale() == "linear"

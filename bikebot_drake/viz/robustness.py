@@ -38,6 +38,10 @@ def plot_campaign(summary: dict):
         ax_e.plot(v[none], np.zeros(none.sum()), "x", color="0.4", clip_on=False, label="no survivor")
         legend_below(ax_e, ncol=1)
     ax_e.grid(alpha=0.3)
+    if np.all(v > 0) and v.max() / v.min() > 30:  # e.g. spin-down time constants of 100-10000 s
+        for a in (ax, ax_e):
+            a.set_xscale("log")
+            a.minorticks_off()
     if len(v) <= 8:  # the values themselves as ticks, short (0.02, not 0.0200), so they cannot collide
         for a in (ax, ax_e):
             a.set_xticks(v, [f"{x:g}" for x in v])
