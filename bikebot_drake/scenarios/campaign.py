@@ -30,8 +30,8 @@ FAULT_VALUES = {
     "gps_dropout": "GPS fix lost for this long from t = 5 s, s",
     "steer_rate_limit": "steering motor's rate limit over steer_rate_max",
     "pivot_stuck": "time the pivot motor sticks, s",
-    "gust": "roll impulse of each lateral gust, N m s (0.1 s pulses every 5 s from t = 5 s, alternating)",
-    "spindown": "flywheel spin-down time constant from t = 5 s, s",
+    "gust": "roll impulse per gust, N m s (0.1 s, every 5 s from 5 s)",
+    "spindown": "flywheel spin-down time constant, s (from t = 5 s)",
 }
 FAULTS = tuple(FAULT_VALUES)
 
