@@ -25,7 +25,7 @@ COMMANDS = {
                              "--transient", "0.5"],
     "simulate rider": ["simulate", "--model", "rider", "--duration", "1", "--transient", "0"],
     "gains": ["gains", "--n", "3"],
-    "eigs": ["eigs", "--speeds", "1:2:1", "--quiet"],
+    "eigs": ["eigs", "--speeds", "1:2:1", "--quiet", "--scheduler", "in-process"],
     "roa": ["roa", "--speeds", "2.0", "--grid", "3", "--horizon", "0.5", "--check", "0",
             "--scheduler", "in-process"],
     "compare": ["compare", "--scenario", "line", "--scenario", "circle-R6", "--seeds", "2",
