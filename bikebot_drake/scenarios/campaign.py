@@ -203,8 +203,8 @@ def summarize(fault, values, items, metrics, base: SimulationConfig) -> dict:
         "fault": fault,
         "scenario": {
             "scenario": base.scenario,
-            "radius_m": None if base.scenario == "line" else base.radius,
-            "speed_mps": base.speed,
+            "radius_m": base.radius if base.scenario in ("circle", "figure8", "figure8-smooth") else None,
+            "speed_mps": None if base.scenario == "stationary" else base.speed,  # the standstill ignores it
             "duration_s": base.duration,
             "sensors": base.sensors,
             "controller": base.controller,

@@ -48,8 +48,9 @@ def plot_campaign(summary: dict):
     sc = summary["scenario"]
     shape = sc["scenario"] if sc["radius_m"] is None else f"{sc['scenario']} R = {sc['radius_m']:g} m"
     n = max(r["runs"] for r in rows)
+    speed = "" if sc["speed_mps"] is None else f", {sc['speed_mps']:g} m/s"
     fig.suptitle(
-        f"{summary['fault']}: {shape}, {sc['speed_mps']:g} m/s, {sc['duration_s']:g} s, controller "
+        f"{summary['fault']}: {shape}{speed}, {sc['duration_s']:g} s, controller "
         f"{sc['controller']}, {sc['sensors']} sensors, {n} runs per value",
         fontsize=10,
     )
