@@ -27,6 +27,8 @@ COMPLETED = {
                                "--out", "o/rider"],
     "open-loop": ["open-loop", "--duration", "0.5", "--out", "o/ol"],
     "animate": ["animate", "--duration", "1", "--transient", "0", "--out", "o/anim"],
+    "handover": ["handover", "--grid", "3", "--horizon", "0.5", "--seeds", "0", "--pivots-deg", "0",
+                 "--pivot-rates", "0", "--out", "o/handover"],
 }  # fmt: skip
 # Completed elsewhere, and slow: demo --quick (a 15 s "8" and every figure,
 # test_open_loop_and_cli.py), eigs (test_linearize.py) and campaign (on a
@@ -63,6 +65,7 @@ BAD = {
     "animate": (["animate", "--fps", "1e6"], r"--fps must be between 1 and 240 frames/s, got 1e\+06"),
     "demo": (["demo", "--quick", "--out", "/proc/no-such-dir"], r"No such file or directory: /proc/no-such"),
     "campaign": (["campaign", "--fault", "delay", "--values", "fast"], r"comma list of numbers"),
+    "handover": (["handover", "--pivots-deg", "abc"], r"--pivots-deg 'abc': expected a comma list of numbers"),
 }  # fmt: skip
 
 
