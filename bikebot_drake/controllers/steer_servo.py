@@ -27,12 +27,15 @@ plant's accel is the integral of the commanded jerk in the same way).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import types
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.containers import namedview
 
+from bikebot_drake import _compile
 from bikebot_drake._math import clip_symmetric, stack
 from bikebot_drake.controllers.law import Law, law_system
 from bikebot_drake.params import check_positive
@@ -151,6 +154,31 @@ class WhippleServoLaw(Law):
         self._m0 = m0
         self.steer_inertia = steer_inertia(model)
         self.drive_mass = model.drive_mass()
+        self._fast = None  # {"call", "rate"}: compiled (fn, values, out), on the first float call
+
+    def __getstate__(self):
+        return {**self.__dict__, "_fast": None}  # compiled functions stay in their process
+
+    def _compiled(self):
+        """The float path: :meth:`_call_generic` and :meth:`_memory_rate_generic`
+        traced and compiled (parameters as arguments), or False when
+        BIKEBOT_COMPILE=off."""
+        if self._fast is None:
+            self._fast = False
+            if _compile.enabled():
+                fns, names = _compiled_servo(_compile.backend())
+                values = np.array([_parameter_values(self)[n] for n in names], float)
+                self._fast = {
+                    what: (fn, values, np.empty(n))
+                    for what, (fn, n) in zip(("call", "rate"), fns, strict=True)
+                }
+        return self._fast
+
+    def _float_inputs(self, inputs, memory):
+        cmd, state = inputs["command"], inputs["state"]
+        if all(type(a) is np.ndarray and a.dtype == float for a in (cmd, state, memory)):
+            return cmd, state, memory
+        return None
 
     def initial_memory(self) -> np.ndarray:
         return self._m0.copy()
@@ -160,6 +188,23 @@ class WhippleServoLaw(Law):
         return eq.stopped_rate(ServoMemory(memory).steer_cmd, cmd.steer_rate, self.steer_max)
 
     def __call__(self, time, inputs, memory):
+        arrays = self._float_inputs(inputs, memory)
+        fast = arrays is not None and self._compiled()
+        if fast:
+            fn, values, out = fast["call"]
+            try:
+                if fn(*arrays, values, out) == 1.0:
+                    out = out.copy()
+                    return {
+                        "actuation": out[:3],
+                        "measured_state": out[3 : 3 + len(STATE_NAMES)],
+                        "diagnostics": out[3 + len(STATE_NAMES) :],
+                    }, memory
+            except _compile.CompiledDomainError:
+                pass  # the generic path gives numpy's inf/NaN
+        return self._call_generic(time, inputs, memory)
+
+    def _call_generic(self, time, inputs, memory):
         s, m, cmd = WhippleState(inputs["state"]), ServoMemory(memory), BikebotActuation(inputs["command"])
         sv = self.servo
         rate_cmd = self._steer_rate_cmd(inputs, memory)
@@ -169,7 +214,7 @@ class WhippleServoLaw(Law):
         measured = self.model.measured(inputs["state"], m.accel_cmd)
         speed = measured[STATE_NAMES.index("speed")]
         tau_r = drive_torque(
-            self.drive_mass, self.model.params.rR, sv.drive_bandwidth, m.accel_cmd, m.speed_cmd, speed
+            self.drive_mass, self.model.k["rR"], sv.drive_bandwidth, m.accel_cmd, m.speed_cmd, speed
         )
         actuation = stack(
             [
@@ -185,9 +230,75 @@ class WhippleServoLaw(Law):
         return {"actuation": actuation, "measured_state": measured, "diagnostics": diagnostics}, memory
 
     def memory_rate(self, time, inputs, memory, outputs):
+        arrays = self._float_inputs(inputs, memory)
+        fast = arrays is not None and self._compiled()
+        if fast:
+            fn, values, out = fast["rate"]
+            try:
+                if fn(*arrays, values, out) == 1.0:
+                    return out.copy()
+            except _compile.CompiledDomainError:
+                pass
+        return self._memory_rate_generic(time, inputs, memory, outputs)
+
+    def _memory_rate_generic(self, time, inputs, memory, outputs):
         m, cmd = ServoMemory(memory), BikebotActuation(inputs["command"])
         rate_cmd = self._steer_rate_cmd(inputs, memory)
         return stack([rate_cmd, m.accel_cmd + 0 * rate_cmd, cmd.jerk + 0 * rate_cmd])
+
+
+_SERVO_SCALARS = ("steer_inertia", "drive_mass", "steer_max")
+
+
+def _parameter_values(law: WhippleServoLaw) -> dict:
+    """The float parameters the servo law reads, by name: the ServoConfig's
+    fields, its scalars and the model's geometric parameters ("k.<name>")."""
+    values = {f"servo.{n}": getattr(law.servo, n) for n in _float_fields(law.servo)}
+    values.update({n: getattr(law, n) for n in _SERVO_SCALARS})
+    values.update({f"k.{n}": v for n, v in law.model.k.items()})
+    return values
+
+
+def _float_fields(record) -> list[str]:
+    return [f.name for f in dataclasses.fields(record) if isinstance(getattr(record, f.name), float)]
+
+
+_COMPILED: dict = {}
+
+
+def _compiled_servo(backend: str):
+    """((call fn, its output count), (rate fn, 3)), parameter names: the
+    generic :meth:`WhippleServoLaw._call_generic` (actuation, measured
+    state, diagnostics, flat) and ``_memory_rate_generic`` traced on a law
+    whose parameters are traced inputs; f(command, state, memory, p, out)."""
+    if backend not in _COMPILED:
+        from bikebot_drake.plant.whipple import benchmark
+
+        tape = _compile.Tape()
+        template = WhippleServoLaw.__new__(WhippleServoLaw)
+        template.servo, template.model = ServoConfig(), WhippleModel(benchmark())
+        template.steer_inertia = template.drive_mass = template.steer_max = 1.0
+        names = list(_parameter_values(template))
+        p = dict(zip(names, tape.inputs("p", len(names)), strict=True))
+        tracer = WhippleServoLaw.__new__(WhippleServoLaw)
+        tracer.servo = types.SimpleNamespace(**{n[6:]: v for n, v in p.items() if n.startswith("servo.")})
+        for n in _SERVO_SCALARS:
+            setattr(tracer, n, p[n])
+        tracer.model = WhippleModel.__new__(WhippleModel)
+        tracer.model.k = {n[2:]: v for n, v in p.items() if n.startswith("k.")}
+        inputs = {
+            "command": tape.inputs("command", 3),
+            "state": tape.inputs("state", len(WHIPPLE_STATE_NAMES)),
+        }
+        memory = tape.inputs("memory", len(SERVO_MEMORY_NAMES))
+        outputs, _ = tracer._call_generic(0.0, inputs, memory)
+        flat = [*outputs["actuation"], *outputs["measured_state"], *outputs["diagnostics"]]
+        rate = tracer._memory_rate_generic(0.0, inputs, memory, None)
+        args, checked = ["command", "state", "memory", "p"], range(3)
+        call = _compile.compile_traced("WhippleServoLaw_call", tape, args, flat, checked, into=True)
+        rate = _compile.compile_traced("WhippleServoLaw_rate", tape, args, list(rate), checked, into=True)
+        _COMPILED[backend] = ((call, len(flat)), (rate, len(SERVO_MEMORY_NAMES))), names
+    return _COMPILED[backend]
 
 
 def steer_inertia(model: WhippleModel) -> float:

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from bikebot_drake import _compile
 from bikebot_drake._math import stack
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import whipple_generated as gen
@@ -251,12 +252,11 @@ _IND, _DEP = (0, 1, 2), (3, 4, 5)
 
 def dependent_speeds(k: dict, q: dict, u_ind):
     """(yaw_rate, pitch_rate, front_wheel_rate) from (roll_rate, wheel_rate,
-    steer_rate): the velocity constraints B u = 0 (M's bottom rows) solved."""
-    zero = {n: 0 * u_ind[0] for n in gen_speed_names()}
-    zero.update(dict(zip(("roll_rate", "wheel_rate", "steer_rate"), u_ind, strict=True)))
-    M, _ = gen.mass_forcing(k, q, zero, {"rear_torque": 0, "steer_torque": 0, "pivot_rate": 0})
-    a = [[M[3 + i, 3 + j] for j in range(3)] for i in range(3)]
-    rhs = [-sum(M[3 + i, j] * u_ind[j] for j in range(3)) for i in range(3)]
+    steer_rate): the velocity constraints B u = 0 (M's bottom rows, generated
+    on their own so that the forcing is not computed) solved."""
+    B = gen.velocity_constraints(k, q)
+    a = [[B[i, 3 + j] for j in range(3)] for i in range(3)]
+    rhs = [-sum(B[i, j] * u_ind[j] for j in range(3)) for i in range(3)]
     return _solve3(a, rhs)
 
 
@@ -340,6 +340,21 @@ class WhippleModel(Model):
             raise TypeError(f"WhippleModel(params) needs a WhippleParams, got {type(params).__name__}")
         self.params = params
         self.k = geometric_parameters(params)
+        self._fast_derived = None  # (compiled derived, k values, out), on the first float call
+
+    compiles = True
+
+    def __getstate__(self):
+        return {**self.__dict__, "_fast_derived": None}  # compiled functions stay in their process
+
+    def compiled_dynamics(self):
+        """(f, parameter values) as :meth:`Model.compiled_dynamics`:
+        :meth:`dynamics` traced with the geometric parameters (``self.k``)
+        as inputs and compiled; None when BIKEBOT_COMPILE=off."""
+        if not _compile.enabled():
+            return None
+        fn, names = _compiled("dynamics", _compile.backend())
+        return fn, np.array([self.k[n] for n in names], float)
 
     def _q(self, x):
         return {"roll": x[3], "pitch": x[4], "steer": x[5], "pivot": x[6]}
@@ -356,7 +371,7 @@ class WhippleModel(Model):
         q, u = self._speeds(x)
         acts = {"rear_torque": a[0], "steer_torque": a[1], "pivot_rate": a[2]}
         droll, dwheel, dsteer = accelerations(self.k, q, u, acts)
-        speed = self.params.rR * (u["wheel_rate"] + u["pitch_rate"])
+        speed = self.k["rR"] * (u["wheel_rate"] + u["pitch_rate"])
         return stack(
             [
                 speed * np.cos(x[2]),
@@ -373,10 +388,28 @@ class WhippleModel(Model):
         )
 
     def derived(self, x):
+        if type(x) is np.ndarray and x.dtype == float and x.shape == (len(STATE_NAMES),):
+            if self._fast_derived is None:
+                fast = _compile.enabled() and _compiled("derived", _compile.backend())
+                self._fast_derived = (
+                    (fast[0], np.array([self.k[n] for n in fast[1]], float), np.empty(len(DERIVED_NAMES)))
+                    if fast
+                    else False
+                )
+            if self._fast_derived:
+                fn, k, out = self._fast_derived
+                try:
+                    if fn(x, k, out) == 1.0:
+                        return out.copy()
+                except _compile.CompiledDomainError:
+                    pass  # the generic path gives numpy's inf/NaN
+        return self._derived(x)
+
+    def _derived(self, x):
         q, u = self._speeds(x)
         return stack(
             [
-                self.params.rR * (u["wheel_rate"] + u["pitch_rate"]),
+                self.k["rR"] * (u["wheel_rate"] + u["pitch_rate"]),
                 u["yaw_rate"],
                 u["pitch_rate"],
                 u["front_wheel_rate"],
@@ -422,6 +455,33 @@ class WhippleModel(Model):
         if "pitch" not in overrides:
             x[4] = pitch_for(self.params, x[3], x[5])
         return x
+
+
+_COMPILED: dict = {}
+
+
+def _compiled(what: str, backend: str):
+    """(compiled function, names of its parameter argument): the generic
+    ``WhippleModel.dynamics`` ("dynamics": f(x, actuation, k, out)) or its
+    derived output ("derived": f(x, k, out)) traced with the geometric
+    parameters as inputs, so one compilation serves every bicycle."""
+    key = (what, backend)
+    if key not in _COMPILED:
+        tape = _compile.Tape()
+        tracer = object.__new__(WhippleModel)
+        names = list(geometric_parameters(benchmark()))
+        tracer.k = dict(zip(names, tape.inputs("k", len(names)), strict=True))
+        x = tape.inputs("x", len(STATE_NAMES))
+        if what == "dynamics":
+            out = tracer.dynamics(x, {"actuation": tape.inputs("actuation", len(ACTUATION_NAMES))})
+            args = ["x", "actuation", "k"]
+        else:
+            out = tracer._derived(x)
+            args = ["x", "k"]
+        checked = range(len(args) - 1)
+        fn = _compile.compile_traced(f"WhippleModel_{what}", tape, args, list(out), checked, into=True)
+        _COMPILED[key] = fn, names
+    return _COMPILED[key]
 
 
 @TemplateSystem.define("WhipplePlant_")

@@ -275,6 +275,14 @@ def generate() -> str:
     )
     body += ["", ""]
     body += _function(
+        "velocity_constraints",
+        "B (3 x 6) of the velocity constraints B u = 0 (M's bottom rows, functions of q only): "
+        "the dependent speeds without the forcing.",
+        "k, q",
+        {"B": d["M"][3:, :]},
+    )
+    body += ["", ""]
+    body += _function(
         "holonomic",
         "Height of the front contact above the ground (m), shape (1, 1): zero on a valid pitch.",
         "k, q",

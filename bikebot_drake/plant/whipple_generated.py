@@ -718,6 +718,55 @@ def mass_forcing(k, q, u, inputs):
     return _matrix([[I_z*x26**2 + Ifork22*x11 + Iwf11*x4 + Iwf22*x11 + mfork*(rR*x53 + x11*x59 + x47 + x51**2 + x52*x56 + x53*x56 + x54*x56 + x55 + x58*x6 + x64) + mframe*(x0 + x17**2 + 2*x18) + mwf*(-rR*x71 - rR*x72 + x11*x75 - x56*x70 - x56*x71 - x56*x72 + x6*x74 + x64 + x65 + x69**2) + x1 + x13*x14 - x183*x87 + x189*x233 - x236*x240 + x28**2*x29 + x32*x38 - x36*x40 + x41*x43 - x42*x44 + x7 + x8, x181*(-x160*x256 + x189*x250), x183*x271 - x189*x268 - x19*x44 + x22*x43 + x274, (1/2)*I_z*x205*x208*x90 + I_z*x205*x26*x90 - Ifork22*x224 + Iwf11*x12*x5*x95 + Iwf11*x3*x5*x90 - Iwf22*x224 - mfork*(forkcg1*x124*x279 + rR*x275 - x172*x53 + x228 + x260*x48 + x275*x56 - x276*x277 - x278*x94) - mwf*(forklength*framelength*x277 - rR*x280 + x108*x69 - x170*x279*x6 + x172*x71 + x224*x73 + x224*x75 + x227 + x260*x66 - x280*x56 + x281*x94 + x85*x94) - x198*x243 - x200*x40 - x202*x38 - x209*x44 - x211*x43 - x306*x311 - x314*x93 - x326*x329, Ifork22*x330 - Iwf11*x330 + Iwf22*x330 + x12*x314 - x311*x342 + x329*x348 - x331*x43 - x332*x44 + x334*(forkcg1*x333 - x278 + x45*x48 + x84) + x335*(-forklength*x333 + x281 + x45*x66 + x86), Iwf22*(x112 - x12*x310 + x308*x313 + x328*x93)], [-x357*(x109*x349 + x232*x356 + x354), -x250*x361 + x255 - x256*x362 + x358 + x359 + x360, x364*(-x110*x271*x308*x9*x93 + x174*x308*(x262*x363 + x267) - x262 - x266), Iwf22*rR*x180*x237*x308*x93*x98 + (1/2)*rR*x110*x306*x308*x5*x9*x93 + (1/2)*rR*x174*x308*x326*x5*x9 - x250, -x181*x220*x354 + x256 - 1/2*x342*x362 - 1/2*x361*(-x213*x331 - x216*x332 + x229*x343 + x231*x344 + x305), x366*(x110*x12*x5*x9*x93 - x174*x224 - x365)], [x233*x376 + x240*(-x138*(x356*x379 - x382*x384) + x353*x371*x5 - x385) + x274 - x349*x381 + x367*x41 - x368*x42, x250*x308*x388 - x256*x390 - x266*x364 - x386*x45, Iwf11 + mfork*x59 + mwf*x75 + x162*x271*x381 - x19*x368 + x22*x367 - x268*x376, Iwf11*x5*x90 + forkcg3*mfork*x265 + forkoffset*mwf*x363 - x209*x368 - x211*x367 - x306*x391 - x326*x395 - x394*x93, Iwf22*x12*x237*x308*x392*x98 + forkoffset*mwf*x270*x9 - x269*x9 + (1/2)*x308*x348*x388 - x331*x367 - x332*x368 - x342*x391, x312*(-x117*x389 + x388*x93 + x393)], [x234, rR, x387*x5, x139, -x168, x100*x142], [x188, 0, x379, x352, x382, x100*x112], [x114*x95 - x132, 0, -x384, x111, -x356, 0]]), _matrix([[-Iwf22*x112*x429 + forkcg1*g*mfork*x5*x9*x95 - forkcg1*x112*x456 + forkcg3*framelength*mfork*x418*x5*x9 + forkcg3*g*mfork*x6*x9*x90 + forkoffset*framelength*mwf*x418*x5*x9 + forkoffset*g*mwf*x6*x9*x90 + forkoffset*mwf*x472*x5*x9 + framelength*g*mfork*x3*x88 + framelength*g*mwf*x3*x88 + framelength*mfork*rR*x422 + framelength*mfork*x422*x54 + framelength*mwf*rR*x422 + framelength*mwf*x12*x3*x489 + framelength*mwf*x3*x455*x9 + g*mfork*rR*x88 + g*mfork*x51*x93 + g*mframe*rR*x88 + g*mframe*x17*x88 + g*mwf*rR*x88 + g*mwr*rR*x88 + g*x308*x327*x528 + mfork*rR*x423*x9*(forkcg1*x12*x3*x5 - forkcg3*x6 - x3*x51) + mfork*x3*x422*x60 - mfork*x400*x55 - mfork*x486*x51 + mwf*rR*x12*x489 + mwf*rR*x398*x72*x90*yaw_rate + mwf*rR*x455*x9 + mwf*x3*x422*x60 - mwf*x430*x72 - mwf*x489*x69 - x1*x400 - x112*x257*x405 - x112*x266*x471 - x112*x515 - x113*x457 - x126*x405 + x204*x481 - x205*x29*(x503*x504 + x508) - x220*x487 - x254*x437 - x272*x487 - x3*x435 - x3*(-x466 - x468 + x469) + (1/2)*x308*x309*x565 - x310*x532 - x314*x429 - x32*(x397*x493 + x492*x494 + x499) - x329*x608 - x334*x413*x48 - x334*x450*x56 - x335*x413*x66 - x358*x400 - x359*x400 + x36*(-x397*x501 + x502) - x360*x400 - x401*x403 - x402*x407 - x403*x404 - x406*x437 - x41*x520 + x42*x522 - x424*(forkoffset*x6 + x3*x68 - x3*x69) - x434*x5 - x450*x451 - x464*x76], [Iwr22*x414 - g*x528*x612 + mfork*x610 + mframe*x45*x553 + mwf*x610 + rear_torque + x246*x3*x472 + x246*x545 - x249*x3*x471 + x249*x545 + x316*x414 + x334*x45*x486 - x335*x45*x489 + x358*x609 + x359*x609 + x360*x609 + x365*x366*x429 - x456*x561 + x457*x561 + x532*x611 + x559 - 1/2*x565*x611 + (1/2)*x608*x612], [forkcg3*framelength*mfork*x12*x422 + forkcg3*g*mfork*x93 + forkoffset*framelength*mwf*x12*x422 + forkoffset*g*mwf*x93 + forkoffset*mwf*x489 + g*x308*x388*x528 - rR*x530*x569 + steer_torque + x19*x522 - x22*x520 - x266*x413*x9 - x266*x486 + (1/2)*x308*x389*x565*x93 - x386*x413 - x390*x532 - x394*x429 - x395*x608 - x423*x451*x48 - x424*x66 + x466 + x468 - x469 - x531*x584 - x579*x613 - x581*x613], [pitch_rate*(pitch_rate*x177 + pitch_rate*x549 + pitch_rate*x550 + pitch_rate*x82 - roll_rate*x370 - x3*x622 + x453*x617*x90*x93) - roll_rate*(-pitch_rate*x127 + x112*x628 + x114*x629 + x121*x626 - x184*x626 + x3*x634 + x627*x71 - x630*x76) + steer_rate*(-x100*x453*x76 + x165*x415 + x378*x623 + x590*x621*x88 - x624*x76 + x625) + x616*(x145*x453*x614*x93 - x615) - yaw_rate*(framelength*pitch_rate*x5*x88 + pitch_rate*x103*x12*x3*x93 + pitch_rate*x105*x5*x93 - x108*x636 - x112*x639 + x12*x5*x640 - x156*x629 - x230*x627 + x3*x641 - x534 - x635)], [-pitch_rate*(framelength*x643 + pitch_rate*x130 + steer_rate*x142*x175 - steer_rate*x144*x170 + x163*x643 + x164*x623 + x170*x615 - x175*x642 + x351*(rF*steer_rate*x12*x93*x99 - x439*x619 - x618 - x620*x632)) - roll_rate*(pitch_rate*x172 + roll_rate*x128 + roll_rate*x130 - x114*x642 + x120*x438*x88 - x142*x628 + x144*x630 + x351*x634 + x567 - x615*x69 - x632*x93) - steer_rate*(forkoffset*x615 - x100*x438 - x134*x632 + x144*x631 + x144*x633 + x372*x642) - x616*(steer_rate*x76 - x224*x439*x614 + x636) - yaw_rate*(x103*x642*x93 + x108*x615 - x135*x623 + x142*x639 - x144*x640 - x154*x644 - x155*x644 - x350*x643 + x5*x641*x88)], [pitch_rate*(-framelength*x637 + pitch_rate*x147 + pitch_rate*x164*x90 - steer_rate*x107*x9 + steer_rate*x586 + x101*x622 - x12*x638 - x163*x637 + x170*x453) - roll_rate*(-pitch_rate*x101*x120 + pitch_rate*x176 + roll_rate*x127*x88 - x101*x634 + x114*x484 - x439*x69 - x534 + x628*x93 + x630*x95 - x635) - steer_rate*x641 - yaw_rate*(pitch_rate*x105*x3*x90*x93 - x101*x641 + x108*x439 - x156*x484 - x350*x637 - x639*x93 - x640*x95)]])
 
 
+def velocity_constraints(k, q):
+    """B (3 x 6) of the velocity constraints B u = 0 (M's bottom rows, functions of q only): the dependent speeds without the forcing."""
+    rF = k["rF"]
+    rR = k["rR"]
+    htangle = k["htangle"]
+    forkoffset = k["forkoffset"]
+    forklength = k["forklength"]
+    framelength = k["framelength"]
+    roll = q["roll"]
+    pitch = q["pitch"]
+    steer = q["steer"]
+    x0 = htangle + pitch
+    x1 = np.sin(x0)
+    x2 = np.sin(steer)
+    x3 = np.cos(x0)
+    x4 = np.cos(steer)
+    x5 = forklength*x1
+    x6 = -forkoffset*x3 + x4*x5
+    x7 = np.sin(roll)
+    x8 = x4*x7
+    x9 = np.cos(roll)
+    x10 = x2*x9
+    x11 = x10*x3 + x8
+    x12 = 1/np.sqrt(1 - x11**2)
+    x13 = rF*x12
+    x14 = x11*x13
+    x15 = forkoffset*x2 - x14*x4
+    x16 = x11*x3
+    x17 = -x13*x16 + x2*x5
+    x18 = x2*x7
+    x19 = x18 - x3*x4*x9
+    x20 = -x19
+    x21 = forkoffset - x13*x20
+    x22 = x1*x9
+    x23 = forklength*x20 + forkoffset*x22
+    x24 = x1*x2
+    x25 = forklength + x13*x22
+    x26 = framelength*x3
+    x27 = rR*x7 + x26*x7
+    x28 = forkoffset*x4 + x14*x2
+    x29 = x18*x3 - x4*x9
+    x30 = x1**2
+    x31 = x10 + x3*x8
+    x32 = framelength*x1
+    x33 = x1*x7
+    x34 = forklength*x2
+    return _matrix([[x1*(x15*x3 - x17*x4 + x2*x6), rR, x1*(-x13*x7 - x15), x1*x11*x25*x4 - x16*x21 - x23*x24 - x27, framelength*x3 + rR - x13*x9 - x2**2*x5 + x28*x3 - x4**2*x5, x13*x29], [rF*x12 - rR*x9 + x15*x30*x7 + x17*x31 - x26*x9 - x29*x6, 0, forkoffset*x29 + x13*x3 - x14*x31, -x11*x21*x33 - x11*x25*x31 + x23*x29 - x32*x7**2 - x32*x9**2, forklength*x31*x4 + x28*x33 + x29*x34 + x32*x7, x13*x24], [x11*x6 - x15*x30*x9 + x17*x19 - x27, 0, -x11*(forkoffset + x13*x19), x11*(x1*x21*x9 - x19*x25 - x23), forklength*x19*x4 - framelength*x22 - x11*x34 - x22*x28, 0]])
+
+
 def holonomic(k, q):
     """Height of the front contact above the ground (m), shape (1, 1): zero on a valid pitch."""
     rF = k["rF"]
