@@ -207,3 +207,17 @@ def test_roa_point_on_the_whipple_classifies_as_the_kinematic_batch():
     assert whipple[1]["fell"] or whipple[1]["failed"]
     with pytest.raises(ValueError, match="roa model must be one of"):
         simulate_drake(cfg, x0[:, 0], model="bmx")
+
+
+@pytest.mark.parametrize(
+    "scenario", ["line", "circle", "figure8", "figure8-smooth", "stationary"]
+)  # switching: tests/test_whipple_switching.py
+def test_every_scenario_runs_on_the_whipple_with_the_kinematic_metrics(scenario):
+    # Same config on both plants: the Whipple's metrics are a superset of
+    # the kinematic plant's, scenario by scenario (the gyro scenarios' orbit
+    # and switch metrics included).
+    kw = {"scenario": scenario, "duration": 0.3, "transient": 0.1, "params": P.replace(omega_s=314.16)}
+    kin = run(config=SimulationConfig(**kw)).metrics
+    whi = run(config=WhippleConfig(**kw)).metrics
+    assert set(kin) < set(whi), set(kin) - set(whi)
+    assert whi["completed"] and not whi["fell"] and whi["model"] == "whipple"
