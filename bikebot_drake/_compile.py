@@ -245,8 +245,41 @@ class Traced:
     def arctan2(self, x):
         return self._op("atan2", x)
 
-    # No __array_ufunc__: numpy's object loops call the methods above, alone
-    # (np.sin(t) on a 0-d object array) and inside object arrays alike.
+    # numpy's object loops call the methods above, alone (np.sin(t) on a 0-d
+    # object array) and inside object arrays alike. Only np.maximum and
+    # np.minimum need more: their object loop asks a comparison for its
+    # truth value, so on a traced scalar they are recorded as selections.
+
+    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
+        if method == "__call__" and ufunc.__name__ in _SELECTIONS and not kwargs and len(inputs) == 2:
+            a, b = inputs
+            if all(isinstance(v, Traced) or np.ndim(v) == 0 for v in inputs):
+                return _SELECTIONS[ufunc.__name__](a, b)
+        # everything else as before: the object loop on 0-d object arrays
+        inputs = [np.asarray(v, dtype=object) if isinstance(v, Traced) else v for v in inputs]
+        return getattr(ufunc, method)(*inputs, **kwargs)
+
+
+def _maximum(a, b):
+    """np.maximum's value on a traced scalar: a if a >= b, b if a < b, and
+    NaN (a + b) when either is NaN, as numpy propagates it."""
+    a, b = (v if isinstance(v, Traced) else float(v) for v in (a, b))
+    return _math_where(a >= b, a, _math_where(a < b, b, a + b))
+
+
+def _minimum(a, b):
+    """np.minimum's value on a traced scalar (NaN propagated as numpy does)."""
+    a, b = (v if isinstance(v, Traced) else float(v) for v in (a, b))
+    return _math_where(a <= b, a, _math_where(a > b, b, a + b))
+
+
+def _math_where(cond, a, b):
+    if isinstance(cond, Traced):
+        return cond.select(a, b)
+    return a if cond else b
+
+
+_SELECTIONS = {"maximum": _maximum, "minimum": _minimum}
 
 
 def symbolic_record(tape: Tape, record, prefix: str):
@@ -432,3 +465,121 @@ def compile_traced(name: str, tape: Tape, args, outputs, checked=(), into=False)
     source = emit_source(name, tape, args, outputs, checked, into)
     n_out = len(outputs) + bool(checked and not into)
     return CompiledFunction(name, source, n_out, which == "numba", into)
+
+
+# ---------------------------------------------------------------------------
+# Loops over ``ops`` and whole modules (the compiled batch, issue 12)
+# ---------------------------------------------------------------------------
+
+#: The numba-compilable form of :data:`bikebot_drake._math.FLOAT_OPS`: the
+#: same four operations on floats (tests/test_compile_batch.py checks that
+#: they agree), named as :func:`ops_loop_source` rewrites ``ops.NAME``.
+FLOAT_OPS_SOURCE = """
+def _ops_abs(x):
+    return abs(x)
+
+
+def _ops_all(x):
+    return bool(x)
+
+
+def _ops_clip(x, lo, hi):
+    return lo if x < lo else (hi if x > hi else x)
+
+
+def _ops_where(cond, a, b):
+    return a if cond else b
+"""
+
+
+def ops_loop_source(fn, name: str, record_names, bind=None) -> str:
+    """The source of ``fn`` (an iterative solver written over an ``ops``
+    parameter and a parameter record ``p``, as
+    :func:`~bikebot_drake.controllers.eic_laws._newton` is) rewritten for
+    numba under the name ``name``: the ``ops`` parameter dropped and
+    ``ops.NAME`` calling ``_ops_NAME`` of :data:`FLOAT_OPS_SOURCE`,
+    ``p.NAME`` read as ``p[i]`` of the float array of ``record_names``
+    (the parameter argument every compiled function takes), and the float
+    module constants it reads defined before it. ``bind`` maps parameters
+    that are functions (``residual``) to the names of module functions: the
+    parameter is dropped and the calls go to that function (numba caches a
+    function that calls another by name, not one handed a function). The
+    loop itself is the function's own text: nothing is restated."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+    (func,) = tree.body
+    func.name = name
+    func.decorator_list = []
+    func.returns = None
+    bind = dict(bind or {})
+    func.args.args = [a for a in func.args.args if a.arg != "ops" and a.arg not in bind]
+    for a in func.args.args:
+        a.annotation = None
+    index = {n: i for i, n in enumerate(record_names)}
+
+    class Rewrite(ast.NodeTransformer):
+        def visit_Name(self, node):
+            if node.id in bind:
+                return ast.copy_location(ast.Name(bind[node.id], node.ctx), node)
+            return node
+
+        def visit_Attribute(self, node):
+            self.generic_visit(node)
+            if isinstance(node.value, ast.Name) and node.value.id == "ops":
+                return ast.copy_location(ast.Name(f"_ops_{node.attr}", ast.Load()), node)
+            if isinstance(node.value, ast.Name) and node.value.id == "p":
+                sub = ast.Subscript(node.value, ast.Constant(index[node.attr]), ast.Load())
+                return ast.copy_location(sub, node)
+            return node
+
+    func = ast.fix_missing_locations(Rewrite().visit(func))
+    if func.body and isinstance(func.body[0], ast.Expr) and isinstance(func.body[0].value, ast.Constant):
+        func.body = func.body[1:]  # the docstring
+    constants = [
+        f"{n} = {fn.__globals__[n]!r}"
+        for n in fn.__code__.co_names
+        if isinstance(fn.__globals__.get(n), float)
+    ]
+    return "\n".join([*constants, "", "", ast.unparse(func), ""])
+
+
+def compile_module(name: str, source: str, functions):
+    """A module from ``source`` (generated text: the emitted functions and
+    what calls them) with the functions named in ``functions`` compiled by
+    numba, its machine code cached on disk like the single functions': the
+    file is named by the hash of its source, so a changed equation is a new
+    file and never a stale cache. The functions are compiled before any of
+    them runs, so each one's calls to the others are calls between
+    compiled functions. Returns the module; numba only (callers check
+    :func:`backend`).
+    """
+    import numba
+
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    modname = f"_bikebot_compiled_{name}_{digest}"
+    if modname in sys.modules:
+        return sys.modules[modname]
+    path = cache_dir() / f"{name}_{digest}.py"
+    module = None
+    try:
+        if not path.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(source)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(modname, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[modname] = module
+        spec.loader.exec_module(module)
+        cache = True
+    except OSError:  # no writable cache: compile in memory
+        module = types.ModuleType(modname)
+        exec(compile(source, f"<bikebot_drake._compile {name}>", "exec"), module.__dict__)
+        sys.modules[modname] = module
+        cache = False
+    for f in functions:
+        setattr(module, f, numba.njit(error_model="numpy", cache=cache)(getattr(module, f)))
+    return module

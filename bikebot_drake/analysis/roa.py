@@ -297,7 +297,7 @@ class BatchOutcome:
     saturated: np.ndarray
 
 
-def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
+def simulate_batch(cfg: RoaConfig, x0: np.ndarray, compiled: bool | None = None) -> BatchOutcome:
     """Run the sampled closed loop of ``cfg`` from the states ``x0`` (9, N):
     the law of :func:`loop_laws`, sampled every ``cfg.period`` s with its
     memory carried per element, and the plant held in between
@@ -305,7 +305,47 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
 
     Elements that fall or fail are dropped from the batch as they do, so
     the cost falls with the region.
+
+    ``compiled``: None (default) runs the compiled kernel of
+    :mod:`bikebot_drake.analysis.roa_compiled` where numba is available and
+    the generic numpy batch otherwise; False the generic batch; True the
+    kernel (ValueError without numba). The kernel hands the elements whose
+    BEM Newton loop does not converge back to the generic batch.
     """
+    from bikebot_drake.analysis import roa_compiled
+
+    if compiled is None:
+        compiled = roa_compiled.available()
+    if not compiled:
+        return _simulate_generic(cfg, x0)
+    if not roa_compiled.available():
+        raise ValueError(
+            "simulate_batch(compiled=True) needs numba and BIKEBOT_COMPILE other than off/python"
+        )
+    x0 = np.asarray(x0, float)
+    final, status, target, saturated = roa_compiled.simulate_compiled(cfg, x0)
+    deferred = status == roa_compiled.DEFERRED
+    fell, failed = status == roa_compiled.FELL, status == roa_compiled.FAILED
+    if deferred.any():
+        again = _simulate_generic(cfg, x0[:, deferred])
+        final[:, deferred], target[deferred], saturated[deferred] = (
+            again.final_state,
+            again.target,
+            again.saturated,
+        )
+        fell[deferred], failed[deferred] = again.fell, again.failed
+    return _outcome(cfg, fell, failed, final, target, saturated)
+
+
+def _outcome(cfg: RoaConfig, fell, failed, final, target, saturated) -> BatchOutcome:
+    """The criterion of the module's docstring on a finished batch."""
+    done = ~(fell | failed)
+    recovered = done & (np.abs(final[6] - target) < cfg.roll_tol) & (np.abs(final[7]) < cfg.rate_tol)
+    return BatchOutcome(recovered, fell, failed, final, target, saturated)
+
+
+def _simulate_generic(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
+    """:func:`simulate_batch` on numpy batches: the generic laws and plant."""
     p = cfg.params
     n = x0.shape[1]
     traj = trajectory(cfg)
@@ -350,9 +390,7 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray) -> BatchOutcome:
     if cfg.controller == "eic" and alive.size:
         # The target at T: phi_b^e of the controller's last sample (its memory).
         target[alive] = memory[0]
-    done = ~(fell | failed)
-    recovered = done & (np.abs(final[6] - target) < cfg.roll_tol) & (np.abs(final[7]) < cfg.rate_tol)
-    return BatchOutcome(recovered, fell, failed, final, target, saturated)
+    return _outcome(cfg, fell, failed, final, target, saturated)
 
 
 @dataclass
