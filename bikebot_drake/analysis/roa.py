@@ -323,7 +323,7 @@ def simulate_batch(cfg: RoaConfig, x0: np.ndarray, compiled: bool | None = None)
             "simulate_batch(compiled=True) needs numba and BIKEBOT_COMPILE other than off/python"
         )
     x0 = np.asarray(x0, float)
-    final, status, target, saturated = roa_compiled.simulate_compiled(cfg, x0)
+    final, status, target, saturated, _ = roa_compiled.simulate_compiled(cfg, x0)
     deferred = status == roa_compiled.DEFERRED
     fell, failed = status == roa_compiled.FELL, status == roa_compiled.FAILED
     if deferred.any():

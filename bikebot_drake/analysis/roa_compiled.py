@@ -133,10 +133,11 @@ def _finite(a):
 
 def batch_kernel(
     x0, refs, ref_index, controller, gv, pv, pp, v_min, steer_max, phi_w_max, roll_fall, period, substeps,
-    steps, final, status, target, saturated,
+    steps, final, status, target, saturated, samples,
 ):  # fmt: skip
     """The sampled closed loop of roa.simulate_batch per element (see the
-    module's docstring); writes final (9, N), status, target and saturated."""
+    module's docstring); writes final (9, N), status, target, saturated
+    and samples (the controller samples each element ran)."""
     n = x0.shape[1]
     x = np.empty(9)
     u = np.empty(3)
@@ -150,7 +151,9 @@ def batch_kernel(
         prev = 0.0
         st = ALIVE
         hit = False
+        ran = 0
         for k in range(steps):
+            ran = k + 1
             ref = refs[ref_index[j], k]
             ok = True
             if controller == 0:
@@ -192,6 +195,7 @@ def batch_kernel(
         status[j] = st
         target[j] = roll_e if (st == ALIVE and controller == 0) else 0.0
         saturated[j] = hit
+        samples[j] = ran
 
 
 _KERNEL_FUNCTIONS = (_bem_res, _sign, _minimum, _time_to_stop, _rk4, _step, _finite, batch_kernel)
@@ -277,9 +281,11 @@ def available() -> bool:
 def simulate_compiled(cfg, x0: np.ndarray, refs: np.ndarray | None = None, ref_index=None):
     """The batch of ``cfg`` from ``x0`` (9, N) in the kernel, or None when
     :func:`available` is False. Returns (final (9, N), status (N,) of
-    ALIVE/FELL/FAILED/DEFERRED, target (N,), saturated (N,)); ``refs``
+    ALIVE/FELL/FAILED/DEFERRED, target (N,), saturated (N,), samples (N,)); ``refs``
     (n_refs, steps, 10) and ``ref_index`` (N,) give each element its
-    reference (default: the one of ``cfg``, sampled every period)."""
+    reference (default: the one of ``cfg``, sampled every period); samples
+    (N,): the controller samples each element ran (its cost: samples x
+    substeps RK4 steps)."""
     from bikebot_drake.analysis import roa
     from bikebot_drake.plant.model import _compiled_dynamics
 
@@ -302,15 +308,16 @@ def simulate_compiled(cfg, x0: np.ndarray, refs: np.ndarray | None = None, ref_i
     status = np.empty(n, np.int64)
     target = np.zeros(n)
     saturated = np.zeros(n, np.bool_)
+    samples = np.zeros(n, np.int64)
     p = cfg.params
     kernel(
         np.ascontiguousarray(x0, float), np.ascontiguousarray(refs, float),
         np.asarray(ref_index, np.int64), _CONTROLLERS[cfg.controller],
         _compile.record_values(cfg.gains, _gain_names()), _compile.record_values(p, p_names),
         _compile.record_values(p, plant_names), float(getattr(law, "v_min", 0.0)), p.steer_max,
-        p.phi_w_max, p.roll_fall, cfg.period, cfg.substeps, steps, final, status, target, saturated,
+        p.phi_w_max, p.roll_fall, cfg.period, cfg.substeps, steps, final, status, target, saturated, samples,
     )  # fmt: skip
-    return final, status, target, saturated
+    return final, status, target, saturated, samples
 
 
 def reference_table(cfg, steps: int) -> np.ndarray:
