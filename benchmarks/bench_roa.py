@@ -1,14 +1,25 @@
-"""Benchmark (not a test): the default region-of-attraction study (41 x 41
-grid, 16 speeds 0.2:3.2:0.2, 10 s horizon) with the batched sweep, and the
-same initial conditions through a loop of Drake Simulator runs on a subset,
-measured in the same run.
+"""Benchmark (not a test): the region-of-attraction batch, compiled and
+generic, and the default study (41 x 41 grid, 16 speeds 0.2:3.2:0.2, 10 s
+horizon, --check 2), each figure beside a baseline timed in the same run.
 
-    PYTHONPATH=$PWD python benchmarks/bench_roa.py [--jobs 2] [--subset 6]
+    PYTHONPATH=$PWD python benchmarks/bench_roa.py [--jobs 2] [--parts kernel,many,study,drake]
 
-Prints wall and CPU times, the batch and Drake cost per initial condition,
-their ratio and the agreement on the subset, and the machine's load average
-(the machine is shared: wall time depends on the load, CPU time much less).
-Asserts nothing.
+Parts:
+
+- ``kernel``: CPU per element-step (one element through one RK4 step of
+  the hold, with its share of the 100 Hz law) of the compiled batch
+  (analysis/roa_compiled.py) and of the generic numpy batch, on the same
+  41 x 41 grids (EIC at 2 m/s and 0.6 m/s, the gyro), one process, one core;
+- ``many``: 10^4 random releases at 2 m/s (EIC) and of the gyro, 1
+  simulated second, one core, compiled against generic;
+- ``study``: the default study with --jobs workers, wall and CPU (its
+  worker processes included), with and without its figures;
+- ``drake``: the batch against Drake Simulator runs of the same initial
+  conditions, per initial condition.
+
+CPU times are of this process (and its children for the study); the
+machine is shared, so wall times depend on the load (printed before and
+after). Asserts nothing.
 """
 
 from __future__ import annotations
@@ -19,50 +30,139 @@ import resource
 import tempfile
 import time
 
+import numpy as np
+
 
 def _cpu():
     s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
 
 
-def main(argv=None):
+def _element_steps(cfg, x0):
+    """Element-steps the batch runs from x0 (the kernel counts the samples)."""
+    from bikebot_drake.analysis import roa_compiled
+
+    samples = roa_compiled.simulate_compiled(cfg, x0)[4]
+    return int(samples.sum()) * cfg.substeps
+
+
+def _timed(fn, *args, **kwargs):
+    t = time.process_time()
+    out = fn(*args, **kwargs)
+    return out, time.process_time() - t
+
+
+def part_kernel(grid: int, horizon: float, generic_horizon: float):
     from bikebot_drake.analysis import roa
+
+    print(
+        f"-- per element-step, one core ({grid}x{grid}; generic over {generic_horizon:g} s, "
+        f"compiled over that and {horizon:g} s)"
+    )
+    for ctl, v in (("eic", 2.0), ("eic", 0.6), ("gyro", 0.0)):
+        short = roa.RoaConfig(speed=v, controller=ctl, grid=grid, horizon=generic_horizon)
+        x0 = roa.initial_states(short, *short.grid_states())
+        roa.simulate_batch(short, x0[:, :2], compiled=True)  # compile / load the kernel
+        n_short = _element_steps(short, x0)
+        _, c_short = _timed(roa.simulate_batch, short, x0, compiled=True)
+        _, g_short = _timed(roa.simulate_batch, short, x0, compiled=False)
+        full = short.replace(horizon=horizon)
+        n_full = _element_steps(full, x0)
+        _, c_full = _timed(roa.simulate_batch, full, x0, compiled=True)
+        cs, gs, cf = (1e6 * t / n for t, n in ((c_short, n_short), (g_short, n_short), (c_full, n_full)))
+        print(
+            f"{ctl} {v:g} m/s: generic {gs:.2f} us, compiled {cs:.3f} us ({n_short} element-steps) -> "
+            f"{gs / cs:.1f}x; compiled over {horizon:g} s {cf:.3f} us ({n_full} element-steps, "
+            f"{c_full:.2f} s CPU); target <= 1.3 us: {cf / 1.3:.2f} of it"
+        )
+
+
+def part_many(n: int):
+    from bikebot_drake.analysis import roa
+
+    print(f"-- {n} trajectories of 1 simulated second, one core")
+    for ctl, v in (("eic", 2.0), ("gyro", 0.0)):
+        cfg = roa.RoaConfig(speed=v, controller=ctl, horizon=1.0)
+        rng = np.random.default_rng(0)
+        x0 = roa.initial_states(
+            cfg,
+            rng.uniform(-cfg.roll_max, cfg.roll_max, n),
+            rng.uniform(-cfg.roll_rate_max, cfg.roll_rate_max, n),
+        )
+        roa.simulate_batch(cfg, x0[:, :2], compiled=True)
+        c, tc = _timed(roa.simulate_batch, cfg, x0, compiled=True)
+        g, tg = _timed(roa.simulate_batch, cfg, x0, compiled=False)
+        same = bool(np.array_equal(c.recovered, g.recovered) and np.array_equal(c.fell, g.fell))
+        print(
+            f"{ctl} {v:g} m/s: compiled {tc:.2f} s CPU, generic {tg:.2f} s CPU -> {tg / tc:.1f}x; "
+            f"target <= 1 s: {tc:.2f} of it; outcomes alike: {same}; fell {int(c.fell.sum())}/{n}"
+        )
+
+
+def part_study(speeds_text: str, grid: int, horizon: float, jobs: int, check: int):
     from bikebot_drake.analysis.roa_study import parse_speeds, run_roa_study
 
+    speeds = parse_speeds(speeds_text)
+    print(
+        f"-- the study: --speeds {speeds_text} --grid {grid} --horizon {horizon:g} --check {check} "
+        f"--jobs {jobs}"
+    )
+    for figures in (False, True):
+        with tempfile.TemporaryDirectory() as out:
+            w, c = time.perf_counter(), _cpu()
+            s = run_roa_study(
+                out, speeds=speeds, grid=grid, horizon=horizon, jobs=jobs, check=check, progress=False,
+                figures=figures, announce=lambda *_: None,
+            )  # fmt: skip
+            wall, cpu = time.perf_counter() - w, _cpu() - c
+        n_items = sum(r["eic_runnable"] for r in s["speeds"]) + 1
+        print(
+            f"figures {'on ' if figures else 'off'}: wall {wall:.1f} s, CPU {cpu:.1f} s (workers included), "
+            f"{n_items} regions, {n_items * grid**2} initial conditions; v1* = {s['v1_star_mps']}, "
+            f"v2* = {s['v2_star_mps']}; target <= 20 s wall on 2 cores"
+        )
+
+
+def part_drake(subset: int, grid: int, horizon: float):
+    from bikebot_drake.analysis import roa
+
+    cfg = roa.RoaConfig(speed=2.0, grid=grid, horizon=horizon)
+    x0 = roa.initial_states(cfg, *cfg.grid_states())
+    _, t_batch = _timed(lambda: roa.simulate_batch(cfg, x0))
+    a = roa.agreement(cfg, subset, seed=5)
+    per_ic = t_batch / x0.shape[1]
+    print(
+        f"-- Drake loop: {a['n']} initial conditions (EIC, 2 m/s, {horizon:g} s): "
+        f"{a['drake_s_per_ic']:.2f} s each (wall); the batch {per_ic * 1e3:.3f} ms each "
+        f"(CPU, {grid}x{grid}) -> "
+        f"{a['drake_s_per_ic'] / per_ic:.0f}x; agreement {a['agree']}/{a['n']}"
+    )
+
+
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--parts", default="kernel,many,study,drake")
     ap.add_argument("--subset", type=int, default=6, help="initial conditions through Drake (EIC, 2 m/s)")
     ap.add_argument("--grid", type=int, default=41)
     ap.add_argument("--horizon", type=float, default=10.0)
+    ap.add_argument(
+        "--generic-horizon", type=float, default=2.0, help="s, the generic batch's (slow) baseline"
+    )
+    ap.add_argument("--many", type=int, default=10**4)
     ap.add_argument("--speeds", default="0.2:3.2:0.2")
+    ap.add_argument("--check", type=int, default=2)
     args = ap.parse_args(argv)
-
+    parts = args.parts.split(",")
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores)")
-    speeds = parse_speeds(args.speeds)
-    with tempfile.TemporaryDirectory() as out:
-        w, c = time.perf_counter(), _cpu()
-        s = run_roa_study(
-            out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.jobs, check=0, progress=False
-        )
-        wall, cpu = time.perf_counter() - w, _cpu() - c
-    n_items = sum(r["eic_runnable"] for r in s["speeds"]) + 1
-    n_ic = n_items * args.grid**2
-    print(
-        f"default study ({args.grid}x{args.grid}, {len(speeds)} speeds -> {n_items} regions, "
-        f"{args.horizon:g} s, --jobs {args.jobs}): wall {wall:.1f} s, CPU {cpu:.1f} s, "
-        f"{n_ic} initial conditions; v1* = {s['v1_star_mps']}, v2* = {s['v2_star_mps']}"
-    )
-    cfg = roa.RoaConfig(speed=2.0, grid=args.grid, horizon=args.horizon)
-    a = roa.agreement(cfg, args.subset, seed=5)
-    # the batch's cost per initial condition in the study itself (a batch of
-    # a few is dominated by its fixed cost per sample)
-    batch_per_ic = wall / n_ic
-    print(
-        f"Drake loop: {a['n']} initial conditions (EIC, 2 m/s, {args.horizon:g} s): "
-        f"{a['drake_s_per_ic']:.2f} s each; batched study: {batch_per_ic * 1e3:.2f} ms each (wall) -> "
-        f"{a['drake_s_per_ic'] / batch_per_ic:.0f}x faster per initial condition; "
-        f"agreement on the subset {a['agree']}/{a['n']}"
-    )
+    if "kernel" in parts:
+        part_kernel(args.grid, args.horizon, args.generic_horizon)
+    if "many" in parts:
+        part_many(args.many)
+    if "study" in parts:
+        part_study(args.speeds, args.grid, args.horizon, args.jobs, args.check)
+    if "drake" in parts:
+        part_drake(args.subset, args.grid, args.horizon)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 
