@@ -2,7 +2,7 @@
 generic, and the default study (41 x 41 grid, 16 speeds 0.2:3.2:0.2, 10 s
 horizon, --check 2), each figure beside a baseline timed in the same run.
 
-    PYTHONPATH=$PWD python benchmarks/bench_roa.py [--jobs 2] [--parts kernel,many,study,drake]
+    PYTHONPATH=$PWD python benchmarks/bench_roa.py [--jobs 2] [--parts kernel,pieces,many,study,drake]
 
 Parts:
 
@@ -10,6 +10,8 @@ Parts:
   the hold, with its share of the 100 Hz law) of the compiled batch
   (analysis/roa_compiled.py) and of the generic numpy batch, on the same
   41 x 41 grids (EIC at 2 m/s and 0.6 m/s, the gyro), one process, one core;
+- ``pieces``: CPU per call of the kernel's compiled pieces (plant, EIC
+  pieces, the Newton loop, one RK4 step with its stop checks);
 - ``many``: 10^4 random releases at 2 m/s (EIC) and of the gyro, 1
   simulated second, one core, compiled against generic;
 - ``study``: the default study with --jobs workers, wall and CPU (its
@@ -77,6 +79,62 @@ def part_kernel(grid: int, horizon: float, generic_horizon: float):
         )
 
 
+def part_pieces(n: int = 200_000):
+    """CPU per call of the kernel's pieces (EIC, 2 m/s), each called n times
+    from a numba loop on inputs that change every call (so nothing is
+    hoisted out of the loop)."""
+    import numba
+
+    from bikebot_drake import _compile
+    from bikebot_drake.analysis import roa, roa_compiled
+
+    cfg = roa.RoaConfig(speed=2.0)
+    m, p_names = roa_compiled.kernel_module(cfg)
+    pv = _compile.record_values(cfg.params, p_names)
+    gv = _compile.record_values(cfg.gains, roa_compiled._gain_names())
+    x = roa.initial_states(cfg, [0.05], [0.1])[:, 0].copy()
+    ref = roa_compiled.reference_table(cfg, 1)[0]
+    plant, root_args, at_root, newton = (
+        m.RiderlessModel_dynamics,
+        m.eic_root_args,
+        m.eic_at_root,
+        m.bem_newton_loop,
+    )
+    rk4_step = m._step
+
+    @numba.njit
+    def loop(which, x0, ref, gv, pv, n):
+        x, out, s = x0.copy(), np.empty(9), 0.0
+        u = np.array([0.1, 0.2, 0.0])
+        k1, k2, k3, k4, xs = np.empty(9), np.empty(9), np.empty(9), np.empty(9), np.empty(9)
+        f, v, w, ue, pw = root_args(x0, ref, gv, pv)
+        root = newton(0.0, (v, w, ue, pw, pv), pv)[0]
+        for i in range(n):
+            for k in range(9):
+                x[k] = x0[k] + 1e-9 * i
+            if which == 0:
+                plant(x, u, pv, out)
+                s += out[7]
+            elif which == 1:
+                s += root_args(x, ref, gv, pv)[1]
+            elif which == 2:  # from the previous sample's root, one sample (0.01 s) on
+                s += newton(root + 1e-4 * (i % 3), (v + 1e-9 * i, w, ue, pw, pv), pv)[0]
+            elif which == 3:
+                s += at_root(x, ref, (root,), gv, pv)[1]
+            else:
+                rk4_step(x, u, 0.005, pv, pv[0] * 0 + 0.5, 1.5, k1, k2, k3, k4, xs)
+                s += x[7]
+        return s
+
+    print(f"-- the kernel's pieces (EIC, 2 m/s; {n} calls each, one core)")
+    for which, name in enumerate(
+        ("plant derivative", "eic_root_args", "Newton loop (warm)", "eic_at_root", "RK4 step")
+    ):
+        loop(which, x, ref, gv, pv, 10)
+        _, t = _timed(loop, which, x, ref, gv, pv, n)
+        print(f"{name}: {1e6 * t / n:.3f} us")
+
+
 def part_many(n: int):
     from bikebot_drake.analysis import roa
 
@@ -142,7 +200,7 @@ def part_drake(subset: int, grid: int, horizon: float):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--parts", default="kernel,many,study,drake")
+    ap.add_argument("--parts", default="kernel,pieces,many,study,drake")
     ap.add_argument("--subset", type=int, default=6, help="initial conditions through Drake (EIC, 2 m/s)")
     ap.add_argument("--grid", type=int, default=41)
     ap.add_argument("--horizon", type=float, default=10.0)
@@ -157,6 +215,8 @@ def main(argv=None):
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores)")
     if "kernel" in parts:
         part_kernel(args.grid, args.horizon, args.generic_horizon)
+    if "pieces" in parts:
+        part_pieces()
     if "many" in parts:
         part_many(args.many)
     if "study" in parts:

@@ -292,12 +292,8 @@ def simulate_compiled(cfg, x0: np.ndarray, refs: np.ndarray | None = None, ref_i
     if not available():
         return None
     law = roa.loop_laws(cfg)
-    key = (cfg.controller, cfg.params, cfg.gains, cfg.orbit, cfg.period)
-    if key not in _KERNELS:
-        source, _, p_names = _module_source(cfg, law)
-        module = _compile.compile_module("roa_batch", source, _entries(source))
-        _KERNELS[key] = module.batch_kernel, p_names
-    kernel, p_names = _KERNELS[key]
+    module, p_names = kernel_module(cfg)
+    kernel = module.batch_kernel
     _, plant_names = _compiled_dynamics(type(_riderless()), _compile.backend(), cfg.params)
     steps = int(round(cfg.horizon / cfg.period))
     if refs is None:
@@ -318,6 +314,21 @@ def simulate_compiled(cfg, x0: np.ndarray, refs: np.ndarray | None = None, ref_i
         p.phi_w_max, p.roll_fall, cfg.period, cfg.substeps, steps, final, status, target, saturated, samples,
     )  # fmt: skip
     return final, status, target, saturated, samples
+
+
+def kernel_module(cfg):
+    """(the generated module of ``cfg``'s controller and parameters, the
+    names of its parameter array): built, compiled or loaded once per
+    process. Its functions (``RiderlessModel_dynamics``, ``eic_at_root``,
+    ``bem_newton_loop``, ``batch_kernel``, ...) are numba functions;
+    benchmarks/bench_roa.py times them one by one."""
+    from bikebot_drake.analysis import roa
+
+    key = (cfg.controller, cfg.params, cfg.gains, cfg.orbit, cfg.period)
+    if key not in _KERNELS:
+        source, _, p_names = _module_source(cfg, roa.loop_laws(cfg))
+        _KERNELS[key] = _compile.compile_module("roa_batch", source, _entries(source)), p_names
+    return _KERNELS[key]
 
 
 def reference_table(cfg, steps: int) -> np.ndarray:
