@@ -2,7 +2,7 @@
 generic, and the default study (41 x 41 grid, 16 speeds 0.2:3.2:0.2, 10 s
 horizon, --check 2), each figure beside a baseline timed in the same run.
 
-    PYTHONPATH=$PWD python benchmarks/bench_roa.py [--jobs 2] [--parts kernel,pieces,many,study,drake]
+    PYTHONPATH=$PWD python benchmarks/bench_roa.py [--jobs 2] [--parts kernel,pieces,many,items,study,drake]
 
 Parts:
 
@@ -14,6 +14,7 @@ Parts:
   pieces, the Newton loop, one RK4 step with its stop checks);
 - ``many``: 10^4 random releases at 2 m/s (EIC) and of the gyro, 1
   simulated second, one core, compiled against generic;
+- ``items``: the kernel's CPU for each region of the study, one core;
 - ``study``: the default study with --jobs workers, wall and CPU (its
   worker processes included), with and without its figures;
 - ``drake``: the batch against Drake Simulator runs of the same initial
@@ -157,6 +158,24 @@ def part_many(n: int):
         )
 
 
+def part_items(speeds_text: str, grid: int, horizon: float):
+    """The kernel's CPU per item of the study, one process, one core."""
+    from bikebot_drake.analysis import roa
+    from bikebot_drake.analysis.roa_study import parse_speeds, study_items
+
+    items = study_items(parse_speeds(speeds_text), grid=grid, horizon=horizon)
+    print(f"-- the study's regions through the kernel, one core ({grid}x{grid}, {horizon:g} s)")
+    total = steps = 0
+    for cfg in items:
+        x0 = roa.initial_states(cfg, *cfg.grid_states())
+        roa.simulate_batch(cfg, x0[:, :1], compiled=True)
+        n = _element_steps(cfg, x0)
+        _, t = _timed(roa.simulate_batch, cfg, x0, compiled=True)
+        total, steps = total + t, steps + n
+        print(f"{cfg.controller} {cfg.speed:g} m/s: {t:.2f} s CPU, {n} element-steps")
+    print(f"all {len(items)}: {total:.1f} s CPU, {steps} element-steps, {1e6 * total / steps:.3f} us each")
+
+
 def part_study(speeds_text: str, grid: int, horizon: float, jobs: int, check: int):
     from bikebot_drake.analysis.roa_study import parse_speeds, run_roa_study
 
@@ -200,7 +219,7 @@ def part_drake(subset: int, grid: int, horizon: float):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--parts", default="kernel,pieces,many,study,drake")
+    ap.add_argument("--parts", default="kernel,pieces,many,items,study,drake")
     ap.add_argument("--subset", type=int, default=6, help="initial conditions through Drake (EIC, 2 m/s)")
     ap.add_argument("--grid", type=int, default=41)
     ap.add_argument("--horizon", type=float, default=10.0)
@@ -219,6 +238,8 @@ def main(argv=None):
         part_pieces()
     if "many" in parts:
         part_many(args.many)
+    if "items" in parts:
+        part_items(args.speeds, args.grid, args.horizon)
     if "study" in parts:
         part_study(args.speeds, args.grid, args.horizon, args.jobs, args.check)
     if "drake" in parts:
