@@ -41,12 +41,15 @@ def _cpu():
     return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
 
 
-def _element_steps(cfg, x0):
-    """Element-steps the batch runs from x0 (the kernel counts the samples)."""
+def _element_steps(cfg, x0, deferred=False):
+    """Element-steps the batch runs from x0 (the kernel counts the samples),
+    and with ``deferred`` how many elements the kernel hands back to the
+    generic batch."""
     from bikebot_drake.analysis import roa_compiled
 
-    samples = roa_compiled.simulate_compiled(cfg, x0)[4]
-    return int(samples.sum()) * cfg.substeps
+    _, status, _, _, samples = roa_compiled.simulate_compiled(cfg, x0)
+    n = int(samples.sum()) * cfg.substeps
+    return (n, int((status == roa_compiled.DEFERRED).sum())) if deferred else n
 
 
 def _timed(fn, *args, **kwargs):
@@ -169,10 +172,10 @@ def part_items(speeds_text: str, grid: int, horizon: float):
     for cfg in items:
         x0 = roa.initial_states(cfg, *cfg.grid_states())
         roa.simulate_batch(cfg, x0[:, :1], compiled=True)
-        n = _element_steps(cfg, x0)
+        n, deferred = _element_steps(cfg, x0, deferred=True)
         _, t = _timed(roa.simulate_batch, cfg, x0, compiled=True)
         total, steps = total + t, steps + n
-        print(f"{cfg.controller} {cfg.speed:g} m/s: {t:.2f} s CPU, {n} element-steps")
+        print(f"{cfg.controller} {cfg.speed:g} m/s: {t:.2f} s CPU, {n} element-steps, {deferred} deferred")
     print(f"all {len(items)}: {total:.1f} s CPU, {steps} element-steps, {1e6 * total / steps:.3f} us each")
 
 

@@ -61,7 +61,7 @@ def test_compiled_batch_matches_the_generic_batch(controller, speed, seed):
 
 
 @needs_numba
-def test_compiled_batch_matches_on_the_grid_over_the_whole_horizon():
+def test_compiled_batch_matches_on_a_grid_over_4_s():
     cfg = roa.RoaConfig(speed=2.0, grid=7, horizon=4.0)
     x0 = roa.initial_states(cfg, *cfg.grid_states())
     compiled = roa.simulate_batch(cfg, x0, compiled=True)

@@ -19,6 +19,11 @@ grid at once and runs the same sampled-data loop the Drake diagram of
   and the rest integrated with the rate the plant cuts
   (:func:`~bikebot_drake.plant.equations.stopped_rate`).
 
+Where numba is present the same loop runs compiled, one element at a time
+through the whole horizon (:mod:`bikebot_drake.analysis.roa_compiled`,
+built from the same law and plant functions); ``simulate_batch(...,
+compiled=False)`` runs the numpy batch below.
+
 Recovery criterion (docs/roa.md): an initial condition *recovers* when, over
 the horizon T,
 
