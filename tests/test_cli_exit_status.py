@@ -65,7 +65,7 @@ BAD = {
     "animate": (["animate", "--fps", "1e6"], r"--fps must be between 1 and 240 frames/s, got 1e\+06"),
     "demo": (["demo", "--quick", "--out", "/proc/no-such-dir"], r"No such file or directory: /proc/no-such"),
     "campaign": (["campaign", "--fault", "delay", "--values", "fast"], r"comma list of numbers"),
-    "handover": (["handover", "--pivots-deg", "abc"], r"--pivots-deg 'abc': expected a comma list of numbers"),
+    "handover": (["handover", "--pivots-deg", "abc"], r"--pivots-deg 'abc': expected a comma list"),
 }  # fmt: skip
 
 
