@@ -1,0 +1,113 @@
+"""Mutation testing of one core module with the tests that cover it.
+
+mutmut 3 mutates every file of ``[tool.mutmut] only_mutate`` and runs the
+whole selected suite once to record which test reaches which function; on
+this package that costs more than the budget of a module. This runs mutmut
+on a scratch copy of the repository (``out/mutation/<module>/``) whose
+``pyproject.toml`` mutates only MODULE and selects only the test files that
+exercise it (``TESTS`` below, or ``--tests``), so one module fits in minutes.
+
+    python tools/mutation.py bikebot_drake/sensors.py [--max-children 1]
+
+prints mutmut's results and one line ``MODULE: killed K / N (P %), survived S,
+no tests T, timeout O``. Not in CI (slow). ``make mutation MODULE=...`` runs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# The test files that exercise each module quickly (seconds, not minutes).
+TESTS: dict[str, list[str]] = {
+    "bikebot_drake/sensors.py": ["tests/test_sensors.py", "tests/test_mutants_sensors.py"],
+    "bikebot_drake/controllers/supervisor.py": [
+        "tests/test_gyro_controller.py",
+        "tests/test_mutants_supervisor.py",
+    ],
+    "bikebot_drake/controllers/gyro_laws.py": [
+        "tests/test_gyro_laws.py",
+        "tests/test_independent_references.py",
+        "tests/test_gyro_controller.py",
+    ],
+    "bikebot_drake/controllers/law.py": ["tests/test_gyro_controller.py", "tests/test_eic.py"],
+    "bikebot_drake/trajectories/library.py": ["tests/test_trajectories.py", "tests/test_compile.py"],
+    "bikebot_drake/trajectories/source.py": ["tests/test_trajectories.py"],
+    "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
+    "bikebot_drake/loop/faults.py": ["tests/test_eic.py", "tests/test_params.py"],
+}
+
+COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
+
+
+def _scratch(module: str, tests: list[str]) -> Path:
+    slug = re.sub(r"[^A-Za-z0-9]+", "_", module.removesuffix(".py"))
+    work = ROOT / "out" / "mutation" / slug
+    work.mkdir(parents=True, exist_ok=True)
+    for name in COPY:
+        src, dst = ROOT / name, work / name
+        if dst.is_dir():
+            shutil.rmtree(dst)
+        if src.is_dir():
+            shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        elif src.exists():
+            shutil.copy2(src, dst)
+    text = (ROOT / "pyproject.toml").read_text()
+    block = (
+        "[tool.mutmut]\n"
+        'source_paths = ["bikebot_drake/"]\n'
+        f'only_mutate = ["{module}"]\n'
+        'mutants_dir = "mutants"\n'
+        f"also_copy = {COPY[2:]!r}\n".replace("'", '"')
+        + 'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q"]\n'
+        + f"pytest_add_cli_args_test_selection = {tests!r}\n".replace("'", '"')
+    )
+    text = re.sub(r"\[tool\.mutmut\]\n(?:(?!\n\[).)*", block, text, count=1, flags=re.S)
+    (work / "pyproject.toml").write_text(text)
+    return work
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("module", help="a file under bikebot_drake/, e.g. bikebot_drake/sensors.py")
+    parser.add_argument("--tests", nargs="+", help="test files (default: TESTS[module])")
+    parser.add_argument("--max-children", type=int, default=1, help="mutmut workers (default 1)")
+    args = parser.parse_args(argv)
+    module = args.module
+    if not (ROOT / module).is_file() or not module.endswith(".py"):
+        parser.exit(2, f"error: module: {module!r} is not a .py file of the repository\n")
+    tests = args.tests or TESTS.get(module)
+    if not tests:
+        parser.exit(2, f"error: --tests: none given and no default for module {module!r}\n")
+    tests = [t for t in tests if (ROOT / t).exists()]
+    work = _scratch(module, tests)
+    mutmut = Path(sys.executable).with_name("mutmut")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"MPLBACKEND": "Agg"}
+    run = subprocess.run([str(mutmut), "run", "--max-children", str(args.max_children)], cwd=work, env=env)
+    if run.returncode != 0:
+        return run.returncode
+    res = subprocess.run(
+        [str(mutmut), "results", "--all", "true"], cwd=work, env=env, capture_output=True, text=True
+    )
+    lines = [ln.strip() for ln in res.stdout.splitlines() if ":" in ln]
+    status = [ln.rsplit(":", 1)[1].strip() for ln in lines]
+    n = len(status)
+    killed = status.count("killed")
+    surv = [ln for ln in lines if ln.endswith("survived")]
+    print("\n".join(surv))
+    print(
+        f"{module}: killed {killed} / {n} ({100 * killed / max(n, 1):.0f} %), survived {len(surv)}, "
+        f"no tests {status.count('no tests')}, timeout {status.count('timeout')}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
