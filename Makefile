@@ -7,7 +7,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format graphviz chromium setup clean diagrams notebooks mutation coverage
+.PHONY: demo test lint format graphviz chromium setup clean diagrams notebooks mutation coverage docs-figures
 
 setup: $(STAMP) graphviz chromium
 
@@ -66,11 +66,24 @@ test: setup lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
 # Mutation testing, not in CI (slow): every core module of [tool.mutmut], or
-# one: make mutation MODULE=bikebot_drake/controllers/supervisor.py
-# Results stay in out/mutants/ (rerunning resumes); `mutmut results` lists survivors.
+# one: make mutation MODULE=bikebot_drake/controllers/supervisor.py, which runs
+# tools/mutation.py (mutmut on a scratch copy, out/mutation/<module>/, with only
+# that module mutated and only the tests of tools/mutation.py's TESTS selected;
+# TESTS="tests/a.py tests/b.py" overrides them). Results stay there (rerunning
+# resumes); the last line is the module's score.
 mutation: $(STAMP)
-	$(BIN)/mutmut run $(if $(MODULE),"$(subst /,.,$(basename $(MODULE)))*")
+ifdef MODULE
+	$(BIN)/python tools/mutation.py $(MODULE) $(if $(TESTS),--tests $(TESTS))
+else
+	$(BIN)/mutmut run
 	$(BIN)/mutmut results
+endif
+
+# The figures the docs quote from runs, re-measured (not in CI: minutes):
+# make docs-figures, or one doc: make docs-figures DOC=docs/gyro.md.
+# tests/test_docs_figures.py checks only that the quoted figures' anchors are there.
+docs-figures: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python tools/docs_figures.py $(if $(DOC),--doc $(DOC))
 
 # Line coverage of the package with subprocesses (CLI, notebooks) counted; prints the total.
 coverage: $(STAMP)

@@ -1,0 +1,79 @@
+"""The registry of tools/docs_figures.py against the docs: every anchor of a
+quoted figure is found exactly once (a doc edit that removes or rewrites a
+quoted number is caught here), and the checker notices what it must. The
+re-measurement itself (`make docs-figures`) is not run here: it takes minutes."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def df():
+    spec = importlib.util.spec_from_file_location("docs_figures", ROOT / "tools" / "docs_figures.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["docs_figures"] = mod  # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_every_anchor_is_found_once_with_one_key_per_quoted_number(df):
+    assert df.anchor_problems() == []
+
+
+def test_the_registry_covers_the_docs_the_issue_names(df):
+    quoted = {e.doc for e in df.REGISTRY if isinstance(e, df.Quote)}
+    assert {"docs/gyro.md", "docs/roa.md", "docs/tracking.md"} <= quoted
+    for e in df.REGISTRY:
+        assert e.why.strip(), e  # every tolerance and every exclusion says why
+
+
+def test_a_changed_number_or_a_removed_sentence_is_reported(df):
+    quote = next(e for e in df.REGISTRY if isinstance(e, df.Quote) and e.doc == "docs/gyro.md")
+    text = (ROOT / quote.doc).read_text()
+    number = df._numbers(quote.anchor)[-1]
+    edited = text.replace(quote.anchor, quote.anchor.replace(number, number + "1"))
+    problems = df.anchor_problems([quote], read=lambda doc: edited)
+    assert len(problems) == 1 and "not found" in problems[0]
+    removed = text.replace(quote.anchor, "")
+    assert df.anchor_problems([quote], read=lambda doc: removed)
+    # an anchor found twice is ambiguous
+    twice = text + "\n" + quote.anchor
+    assert "found 2 times" in df.anchor_problems([quote], read=lambda doc: twice)[0]
+
+
+def test_anchor_matching_ignores_line_breaks(df):
+    quote = df.Quote("x.md", "falls at 13.95 s", "f8_v26", ("fell_at_s",))
+    assert df.anchor_problems([quote], read=lambda doc: "it\nfalls  at\n13.95 s.") == []
+
+
+def test_quoted_numbers_and_tolerances(df):
+    assert df._numbers("| 5 deg | 1.93 | - | - |") == ["5", "1.93", "-", "-"]
+    assert df._numbers("at t = 18.29 s (1.21 m/s), moving -> transition") == ["18.29", "1.21"]
+    assert df.tolerance("1.057", "digits") == pytest.approx(0.0005)
+    assert df.tolerance("69", "digits") == pytest.approx(0.5)
+    assert df.tolerance("0.80", "5%") == pytest.approx(0.04)
+    assert df.tolerance("13.95", 0.005) == 0.005
+
+
+def test_a_stale_figure_fails_the_check(df, monkeypatch):
+    quote = df.Quote("docs/gyro.md", "**falls at 13.95 s**", "fake", ("fell_at_s",), 0.005, "an event time")
+    lines = []
+    monkeypatch.setattr(df, "REGISTRY", [quote])
+    monkeypatch.setitem(df.MEASUREMENTS, "fake", df.Measurement("fake", lambda: {"fell_at_s": 13.95}))
+    assert df.check(log=lines.append) == 0
+    monkeypatch.setitem(df.MEASUREMENTS, "fake", df.Measurement("fake", lambda: {"fell_at_s": 13.97}))
+    assert df.check(log=lines.append) == 1
+    assert any(line.startswith("STALE") and "13.97" in line for line in lines)
+
+
+def test_bad_doc_option_exits_2_with_one_line(df, capsys):
+    with pytest.raises(SystemExit) as exc:
+        df.main(["--doc", "docs/nope.md"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--doc" in err[0] and "docs/nope.md" in err[0]
