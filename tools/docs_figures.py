@@ -37,9 +37,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
-# a number, or a table cell "-" (quoted as "no value": the measurement must give None)
-NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?:e[-+]?\d+)?|(?<=\| )-(?= \|)")
+# a number (not an exponent such as the 2 of m^2), or a table cell "-" (quoted as
+# "no value": the measurement must give None)
+NUMBER = re.compile(r"(?<![\w.^])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?|(?<=\| )-(?= \|)")
 
 
 @dataclass(frozen=True)
@@ -198,6 +201,59 @@ def bem_jump() -> dict:
     return {f"lean_jump_v{v:g}": math.degrees(2 * math.atan(v * v / (g * 4.0))) for v in (2.1, 2.6)}
 
 
+LIN_SPEEDS = (0.55, 0.6, 0.7, 1.0, 1.2, 1.9, 2.1, 2.6, 3.0, 4.0)
+
+
+def linearization() -> dict:
+    """Controller C's roll pair (the modes of largest |imag|) at LIN_SPEEDS,
+    continuous and at 100 Hz; its stability boundaries (``bikebot eigs``'s
+    ``stable_above_mps``); the open loop's pendulum pair and J_t."""
+    from bikebot_drake.analysis import eigs
+    from bikebot_drake.params import BikebotParams
+    from bikebot_drake.plant import equations as eq
+
+    out = {}
+    for kind, period in (("c", None), ("s", 0.01)):
+        for v in LIN_SPEEDS:
+            ev = [
+                complex(re, im)
+                for re, im in eigs.linearization_record(speed=v, controller="C", period=period)["eigenvalues"]
+            ]
+            out[f"roll_re_{kind}_{v:g}"] = max(ev, key=lambda z: abs(z.imag)).real
+    sweep = eigs.eig_sweep(np.arange(0.2, 4.0 + 1e-9, 0.1), loops=(("C", "C", None),))
+    out["bound_c"] = sweep.boundaries["C"]["continuous"]
+    out["bound_s"] = sweep.boundaries["C"]["sampled"]
+    ev = [
+        complex(re, im)
+        for re, im in eigs.linearization_record(speed=1.0, controller="open", period=None)["eigenvalues"]
+    ]
+    out["open_neg"] = min(z.real for z in ev)
+    out["J_t"] = float(eq.roll_inertia(BikebotParams(), 0.0))
+    return out
+
+
+def theorem1() -> dict:
+    """Appendix B's constants for b = (3, 6, 10) and the two impulse-response L1 norms."""
+    from bikebot_drake.analysis import theorem1 as th
+    from bikebot_drake.controllers.eic_laws import EicGains
+
+    g = EicGains()
+    c = th.constants(g)
+    v0 = th.decay_rate(c, 0.0)
+    return {
+        "lambda_1": c.lambda_1,
+        "lambda_2": c.lambda_2,
+        "lambda_r": c.lambda_2 / c.lambda_1,
+        "k1_max": c.lambda_1 / (2 * c.lambda_2**2),
+        "v0": v0,
+        "tau0": 1 / v0,
+        "bound_derived": th.ultimate_bound(c, 1.0, 0.0, "derived"),
+        "bound_paper": th.ultimate_bound(c, 1.0, 0.0, "paper"),
+        "h1_track": th.impulse_l1_norm((g.b0, g.b1, g.b2)),
+        "h1_roll": th.impulse_l1_norm((g.a0, g.a1)),
+    }
+
+
 def _sim(*args):
     return Measurement("bikebot simulate " + " ".join(args), functools.partial(simulate, *args))
 
@@ -242,6 +298,11 @@ MEASUREMENTS: dict[str, Measurement] = {
     "switching_2x": _sim("--scenario", "switching", "--speed", "2", "--set", "omega_s=314.16"),
     "switching_speeds": Measurement("analysis/switching_speeds.py: v2_against_ratio", switching_speeds),
     "bem_jump": Measurement("2 atan(v^2 / (g R)), R = 4 m", bem_jump),
+    "linearization": Measurement(
+        "bikebot linearize --speed V --controller C [--period 0.01]; bikebot eigs --speeds 0.2:4:0.1",
+        linearization,
+    ),
+    "theorem1": Measurement("analysis/theorem1.py: constants, ultimate_bound, impulse_l1_norm", theorem1),
     "f8_v26": _sim(*F8, "--speed", "2.6"),
     "f8_v23": _sim(*F8, "--speed", "2.3"),
     "f8_v24": _sim(*F8, "--speed", "2.4"),
@@ -435,7 +496,7 @@ REGISTRY: list = [
         "docs/tracking.md",
         "(2 atan(v^2 / (g R)) = 19.4 deg of steady lean at 2.6 m/s, 12.8 deg at 2.1 m/s",
         "bem_jump",
-        (None, None, "lean_jump_v2.6", None, "lean_jump_v2.1", None),
+        (None, "lean_jump_v2.6", None, "lean_jump_v2.1", None),
     ),
     Quote(
         "docs/tracking.md",
@@ -453,6 +514,85 @@ REGISTRY: list = [
     ),
 ]
 
+
+_LIN_ROW = "an eigenvalue of a linearization (the doc rounds to the digits shown)"
+REGISTRY += [
+    Quote(
+        "docs/linearization.md",
+        "At every speed the eigenvalues are **+-3.697 1/s** plus 7 zeros",
+        "linearization",
+        ("open_neg", None, None),
+    ),
+    Quote("docs/linearization.md", "I_z / 2 = 23.41 kg m^2", "linearization", (None, "J_t")),
+    Quote(
+        "docs/linearization.md",
+        "| continuous (1/s) | **+0.40** | **+0.06** | -0.58 | -2.21 | -3.18 "
+        "| -6.18 | -6.91 | -8.22 | -7.74 | -5.66 |",
+        "linearization",
+        (None, *(f"roll_re_c_{v:g}" for v in LIN_SPEEDS)),
+        "digits",
+        _LIN_ROW,
+    ),
+    Quote(
+        "docs/linearization.md",
+        "| 100 Hz (1/s) | **+0.86** | **+0.52** | -0.10 | -1.78 | -2.81 "
+        "| -6.26 | -7.19 | -9.00 | -8.11 | -5.73 |",
+        "linearization",
+        (None, None, *(f"roll_re_s_{v:g}" for v in LIN_SPEEDS)),
+        "digits",
+        _LIN_ROW,
+    ),
+    Quote(
+        "docs/linearization.md",
+        "**C is linearly unstable below 0.609 m/s in continuous time, and below 0.684 m/s at 100 Hz.**",
+        "linearization",
+        ("bound_c", "bound_s", None),
+        0.0015,
+        "a bisection to 1 mm/s, quoted to 1 mm/s",
+    ),
+    Quote(
+        "docs/theorem1.md",
+        "| lambda_1, lambda_2 | 0.05288 s, 5.599 s |",
+        "theorem1",
+        ("lambda_1", "lambda_2"),
+    ),
+    Quote("docs/theorem1.md", "| lambda_r | 105.9 |", "theorem1", ("lambda_r",)),
+    Quote(
+        "docs/theorem1.md",
+        "| k1_max = lambda_1 / (2 lambda_2^2) | 8.43e-4 1/s^3 |",
+        "theorem1",
+        (None, "k1_max", None),
+        "0.06%",
+        "three significant digits (half a unit of the last: 0.06 % of 8.43)",
+    ),
+    Quote(
+        "docs/theorem1.md",
+        "| v at k1 = 0 | 0.0893 1/s (a time constant of 11.2 s) |",
+        "theorem1",
+        (None, "v0", None, "tau0"),
+    ),
+    Quote(
+        "docs/theorem1.md",
+        "ultimate bound per unit of k0, derived reading (below) | 1186 m per m/s^3 |",
+        "theorem1",
+        ("bound_derived",),
+    ),
+    Quote(
+        "docs/theorem1.md",
+        "ultimate bound per unit of k0, (B3) as printed | 2.51e5 m per m/s^3 |",
+        "theorem1",
+        ("bound_paper",),
+        "0.2%",
+        "three significant digits (half a unit of the last: 0.2 % of 2.51)",
+    ),
+    Quote(
+        "docs/theorem1.md",
+        "with ||h||_1 = 0.439 s^3 for b = (3, 6, 10)",
+        "theorem1",
+        ("h1_track", None, None, None),
+    ),  # fmt: skip
+    Quote("docs/theorem1.md", "(||h||_1 = 0.005559 s^2 for", "theorem1", ("h1_roll",)),
+]
 
 # -- checking -----------------------------------------------------------------
 
@@ -517,6 +657,8 @@ def check(doc: str | None = None, *, log=print) -> int:
             except Exception as err:  # a failed measurement is a finding, reported per figure
                 cache[e.measure] = {"__error__": f"{type(err).__name__}: {err}"}
         got = cache[e.measure]
+        if len(_numbers(e.anchor)) != len(e.keys):
+            continue  # reported above as an anchor problem
         for text, key in zip(_numbers(e.anchor), e.keys, strict=True):
             if key is None:
                 continue
