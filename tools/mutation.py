@@ -25,20 +25,21 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# The test files that exercise each module quickly (seconds, not minutes).
+# The test files that exercise each module quickly (seconds, not minutes). The
+# closed-loop tests (test_gyro_controller.py and the like) are left out: each
+# mutant would rerun minutes of simulation. A score measured with this
+# selection is therefore a lower bound on what the whole suite kills.
 TESTS: dict[str, list[str]] = {
     "bikebot_drake/sensors.py": ["tests/test_sensors.py", "tests/test_mutants_sensors.py"],
     "bikebot_drake/controllers/supervisor.py": [
-        "tests/test_gyro_controller.py",
         "tests/test_mutants_supervisor.py",
     ],
     "bikebot_drake/controllers/gyro_laws.py": [
         "tests/test_gyro_laws.py",
         "tests/test_independent_references.py",
-        "tests/test_gyro_controller.py",
     ],
     "bikebot_drake/controllers/law.py": ["tests/test_gyro_controller.py", "tests/test_eic.py"],
-    "bikebot_drake/trajectories/library.py": ["tests/test_trajectories.py", "tests/test_compile.py"],
+    "bikebot_drake/trajectories/library.py": ["tests/test_trajectories.py"],
     "bikebot_drake/trajectories/source.py": ["tests/test_trajectories.py"],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
     "bikebot_drake/loop/faults.py": ["tests/test_eic.py", "tests/test_params.py"],
