@@ -63,7 +63,8 @@ class Quote:
     (None: that number is not a figure of this measurement, e.g. a setting
     in the same sentence). ``tol``: "digits" (half a unit of the last quoted
     digit: the run is deterministic and the doc rounds), a float (absolute,
-    in the quoted unit) or "N%" (relative). ``why`` says why that tolerance.
+    in the quoted unit), "N%" (relative) or a tuple of those (the largest).
+    ``why`` says why that tolerance.
     """
 
     doc: str
@@ -129,6 +130,29 @@ def simulate(*args: str) -> dict:
     for k in ("progress_slowed_fraction",):
         if m.get(k) is not None:
             m[k + "_pct"] = 100 * m[k]
+    return m
+
+
+def simulate_rider(*args: str) -> dict:
+    """``bikebot simulate --model rider ARGS --json``: the rider's metrics as
+    ``rider_NAME`` and, unless --no-compare, the riderless run's as
+    ``riderless_NAME``; each with ``fell_at_s`` and ``end_s``."""
+    with tempfile.TemporaryDirectory(prefix="docs_figures_") as tmp:
+        out = Path(tmp)
+        proc = _cli("simulate", "--model", "rider", *args, "--out", str(out), "--json", str(out / "r.json"))
+        if proc.returncode not in (0, 1):
+            raise RuntimeError(
+                f"bikebot simulate {' '.join(args)} exited {proc.returncode}: {proc.stderr.strip()}"
+            )
+        data = json.loads((out / "r.json").read_text())
+    m = {}
+    for run in ("rider", "riderless"):
+        for k, v in (data.get(run) or {}).items():
+            m[f"{run}_{k}"] = v
+        if run in data:
+            fell = data[run].get("end_cause") == "fell"
+            m[f"{run}_fell_at_s"] = data[run]["sim_time_s"] if fell else None
+            m[f"{run}_end_s"] = None if fell else data[run]["sim_time_s"]
     return m
 
 
@@ -594,6 +618,133 @@ REGISTRY += [
     Quote("docs/theorem1.md", "(||h||_1 = 0.005559 s^2 for", "theorem1", ("h1_roll",)),
 ]
 
+_RIDER = ("position_error_mean_m", "position_error_max_m", "roll_error_mean_deg", "roll_error_max_deg")
+_TRUNK = ("trunk_error_mean_deg", "trunk_error_max_deg")
+_FALL = (
+    "a run that falls amplifies 1e-14 differences of arithmetic (docs/rider.md): "
+    "1 % or the digits shown, whichever is larger"
+)
+
+
+def _rider_row(run, end_key, trunk=True, torque=True):
+    keys = [f"{run}_{end_key}", *(f"{run}_{k}" for k in _RIDER)]
+    keys += [f"{run}_{k}" for k in _TRUNK] if trunk else ["-"]
+    keys += [f"{run}_trunk_torque_max_Nm" if torque else "-"]
+    return keys
+
+
+def _rows(prefix, keys):
+    """keys with "-" (a "-" cell: the measurement has no such figure) mapped to a missing key."""
+    return (*prefix, *(k if k != "-" else "__none__" for k in keys))
+
+
+R3 = ("--scenario", "figure8", "--radius", "3", "--speed", "2.0")
+R6 = ("--scenario", "figure8", "--radius", "6", "--speed", "2.1")
+MEASUREMENTS.update(
+    {
+        "rider_r6_passive": Measurement(
+            "bikebot simulate --model rider " + " ".join(R6) + " --trunk passive",
+            functools.partial(simulate_rider, *R6, "--trunk", "passive"),
+        ),
+        "rider_r6_eic": Measurement(
+            "bikebot simulate --model rider " + " ".join(R6) + " --trunk eic --no-compare",
+            functools.partial(simulate_rider, *R6, "--trunk", "eic", "--no-compare"),
+        ),
+        "rider_r3_passive": Measurement(
+            "bikebot simulate --model rider " + " ".join(R3) + " --trunk passive",
+            functools.partial(simulate_rider, *R3, "--trunk", "passive"),
+        ),
+        "rider_r3_steer60": Measurement(
+            "bikebot simulate --model rider "
+            + " ".join(R3)
+            + " --duration 20 --trunk passive --set steer_max=1.05",
+            functools.partial(
+                simulate_rider, *R3, "--duration", "20", "--trunk", "passive", "--set", "steer_max=1.05"
+            ),
+        ),
+        "rider_r3_steer60_eic": Measurement(
+            "bikebot simulate --model rider " + " ".join(R3) + " --duration 20 --trunk eic --no-compare "
+            "--set steer_max=1.05",
+            functools.partial(
+                simulate_rider,
+                *R3,
+                "--duration",
+                "20",
+                "--trunk",
+                "eic",
+                "--no-compare",
+                "--set",
+                "steer_max=1.05",
+            ),
+        ),
+    }
+)
+REGISTRY += [
+    Quote(
+        "docs/rider.md",
+        "| R = 6 m, 2.1 m/s, rider, trunk passive | 60 s | 0.142 / 0.576 | 0.36 / 16.5 | 0.10 / 4.1 | 8.6 |",
+        "rider_r6_passive",
+        _rows((None, None), _rider_row("rider", "end_s")),
+    ),
+    Quote(
+        "docs/rider.md",
+        "| R = 6 m, 2.1 m/s, rider, trunk by Eq. (10) | 60 s "
+        "| 0.144 / 0.581 | 0.34 / 16.3 | 0.04 / 2.5 | 37.8 |",
+        "rider_r6_eic",
+        _rows((None, None, None), _rider_row("rider", "end_s")),
+    ),
+    Quote(
+        "docs/rider.md",
+        "| R = 6 m, 2.1 m/s, riderless, C | 60 s | 0.134 / 0.537 | 0.22 / 13.9 | - | - |",
+        "rider_r6_passive",
+        _rows((None, None), _rider_row("riderless", "end_s", trunk=False, torque=False)),
+    ),
+    Quote(
+        "docs/rider.md",
+        "| R = 3 m, 2.0 m/s, rider, trunk passive | **fell at 10.36 s** "
+        "| 0.846 / 1.090 | 6.5 / 13.1 | 1.9 / 3.4 | 11.1 |",
+        "rider_r3_passive",
+        _rows((None, None), _rider_row("rider", "fell_at_s")),
+        ("digits", "1%"),
+        _FALL,
+    ),
+    Quote(
+        "docs/rider.md",
+        "| R = 3 m, 2.0 m/s, riderless, C | **fell at 10.35 s** | 0.746 / 0.937 | 9.2 / 18.3 | - | - |",
+        "rider_r3_passive",
+        _rows((None, None), _rider_row("riderless", "fell_at_s", trunk=False, torque=False)),
+        ("digits", "1%"),
+        _FALL,
+    ),
+    Quote(
+        "docs/rider.md",
+        "| R = 3 m, 2.0 m/s, steer_max 60 deg, rider, passive "
+        "| **fell at 10.43 s** | 0.800 / 0.856 | 27.7 / 40.6 "
+        "| 0.6 / 2.4 | 4.5 |",
+        "rider_r3_steer60",
+        _rows((None, None, None), _rider_row("rider", "fell_at_s")),
+        ("digits", "1%"),
+        _FALL,
+    ),
+    Quote(
+        "docs/rider.md",
+        "| R = 3 m, 2.0 m/s, steer_max 60 deg, rider, trunk by Eq. (10) "
+        "| **fell at 10.42 s** | 0.798 / 0.854 "
+        "| 28.6 / 40.8 | 9.1 / 10.8 | - |",
+        "rider_r3_steer60_eic",
+        (None, None, None, None, *_rider_row("rider", "fell_at_s")[:-1], None),
+        ("digits", "1%"),
+        _FALL,
+    ),
+    Quote(
+        "docs/rider.md",
+        "| R = 3 m, 2.0 m/s, steer_max 60 deg, riderless, C | 20 s (run length) "
+        "| 0.385 / 0.844 | 1.1 / 21.9 | - | - |",
+        "rider_r3_steer60",
+        _rows((None, None, None), _rider_row("riderless", "end_s", trunk=False, torque=False)),
+    ),
+]
+
 # -- checking -----------------------------------------------------------------
 
 
@@ -629,7 +780,9 @@ def anchor_problems(entries=None, read=lambda doc: (ROOT / doc).read_text()) -> 
 
 
 def tolerance(quoted: str, tol) -> float:
-    """Absolute tolerance for a quoted number text."""
+    """Absolute tolerance for a quoted number text (a tuple: the largest of its parts)."""
+    if isinstance(tol, tuple):
+        return max(tolerance(quoted, t) for t in tol)
     if tol == "digits":
         decimals = len(quoted.split(".")[1]) if "." in quoted else 0
         return 0.5 * 10.0**-decimals * (1 + 1e-9)
