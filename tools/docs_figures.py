@@ -745,6 +745,61 @@ REGISTRY += [
     ),
 ]
 
+REGISTRY += [
+    Quote(
+        "README.md",
+        "**Table 1's flywheel can hold stationary roll orbits only up to 1.06 deg.**",
+        "orbit_feasibility",
+        (None, "A_max_deg"),
+    ),
+    Quote(
+        "README.md",
+        "needs about 10.7 N m s of flywheel momentum, against Table 1's 5.65.",
+        "orbit_feasibility",
+        ("H_need", None, "H"),
+    ),
+    Quote(
+        "README.md",
+        "Released at -1.2 deg with Table 1, the bike falls after 1.54 s.",
+        "stationary_table1",
+        (None, None, "fell_at_s"),
+        0.005,
+        _EVENT,
+    ),
+    Quote(
+        "README.md",
+        "within 10 s (|E - E_d| / E_d of 0.0007)",
+        "stationary_2x",
+        (None, "orbit_energy_error"),
+    ),
+    Quote(
+        "README.md",
+        "stationary -> moving -> stationary without falling, within 0.15 m.",
+        "switching_2x",
+        ("position_error_max_m",),
+    ),
+    Quote(
+        "README.md",
+        "The open loop is the inverted pendulum +-3.70 1/s at every speed.",
+        "linearization",
+        ("open_neg", None),
+    ),
+    Quote(
+        "README.md",
+        "C is linearly stable only above 0.609 m/s (0.684 m/s at 100 Hz).",
+        "linearization",
+        ("bound_c", "bound_s", None),
+        0.0015,
+        "a bisection to 1 mm/s, quoted to 1 mm/s",
+    ),
+    Excluded(
+        "docs/performance.md",
+        "| plant derivative called from Drake | 5.2 us | 60 us | 11.6x |",
+        "timings: they move with the machine's load; benchmarks/bench_speed.py re-measures them "
+        "against a baseline timed in the same run",
+    ),
+]
+
 # -- checking -----------------------------------------------------------------
 
 
