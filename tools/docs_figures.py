@@ -493,8 +493,8 @@ REGISTRY: list = [
     Excluded(
         "docs/tracking.md",
         "`bikebot study --out out/tracking_study` (resumable; it took 49 min here",
-        "the study's table (Fig. 7): 720 runs of 60 s, 49 min here; "
-        "its own command re-measures it (resumable)",
+        "the study's table (Fig. 7): 120 runs of 60 s (5 paths x 3 speeds x 4 seeds x 2 sensor sets), "
+        "49 min here; its own command re-measures it (resumable)",
     ),
     Quote(
         "docs/tracking.md",
