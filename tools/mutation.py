@@ -37,6 +37,7 @@ TESTS: dict[str, list[str]] = {
     "bikebot_drake/controllers/gyro_laws.py": [
         "tests/test_gyro_laws.py",
         "tests/test_independent_references.py",
+        "tests/test_mutants_gyro_laws.py",
     ],
     "bikebot_drake/controllers/law.py": ["tests/test_gyro_controller.py", "tests/test_eic.py"],
     "bikebot_drake/trajectories/library.py": ["tests/test_trajectories.py"],
