@@ -43,7 +43,10 @@ TESTS: dict[str, list[str]] = {
     "bikebot_drake/trajectories/library.py": ["tests/test_trajectories.py"],
     "bikebot_drake/trajectories/source.py": ["tests/test_trajectories.py"],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
-    "bikebot_drake/loop/faults.py": ["tests/test_eic.py", "tests/test_params.py"],
+    "bikebot_drake/loop/faults.py": [
+        "tests/test_mutants_faults.py",
+        "tests/test_distributed.py::test_the_fault_systems_act_as_named",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
