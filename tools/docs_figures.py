@@ -518,10 +518,11 @@ REGISTRY: list = [
     Quote("docs/tracking.md", "/ 11.78 s / 11.19 s |", "f8_v25", (None, "fell_at_s"), 0.005, _EVENT),
     Quote(
         "docs/tracking.md",
-        "(2 atan(v^2 / (g R)) = 19.4 deg of steady lean at 2.6 m/s, 12.8 deg at 2.1 m/s",
+        "(2 atan(v^2 / (g R)) = 19.6 deg of steady lean at 2.6 m/s, 12.8 deg at 2.1 m/s",
         "bem_jump",
         (None, "lean_jump_v2.6", None, "lean_jump_v2.1", None),
     ),
+    Quote("docs/tracking.md", "reverse by 19.6 deg at the step", "bem_jump", ("lean_jump_v2.6",)),
     Quote(
         "docs/tracking.md",
         "| ideal, 0 (the command above) | 60 s, no fall | 0.630 / 1.496 | 4.01 | 0.643 | 37.0 % |",
