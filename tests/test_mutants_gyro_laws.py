@@ -89,3 +89,86 @@ def test_stationary_command_is_the_orbital_law_on_the_predicted_state():
     ahead[3] = 0.5
     jerk, _ = gl.stationary_command(P, EicGains(), orbit, ahead, ref, 0.0, 0.0)
     assert jerk < 0
+
+
+def _orbit_in_time(p, g, A, n=200001):
+    """Independent of orbit_requirements: integrate the orbit's pendulum
+    xi_1'' = -w sin(xi_1) from xi_1 = A at rest over one period, put the pivot
+    on Lemma 2's set sin(phi_w) = -L xi_2 and differentiate it numerically."""
+    from scipy.integrate import solve_ivp
+
+    L, _ = gl.orbit_constants(p, g)
+    w = g.b * p.m_b * p.h_b / gl.orbit_inertia(p, g)
+    T = 2 * math.pi / math.sqrt(w) * 1.2  # more than a period at this amplitude
+    t = np.linspace(0.0, T, n)
+    sol = solve_ivp(
+        lambda _, y: [y[1], -w * math.sin(y[0])], (0, T), [A, 0.0], t_eval=t, rtol=1e-11, atol=1e-13
+    )
+    rate = sol.y[1]
+    pivot = np.arcsin(-L * rate)
+    pivot_rate = np.gradient(pivot, t)
+    pivot_accel = np.gradient(pivot_rate, t)
+    return np.abs(rate).max(), np.abs(pivot).max(), np.abs(pivot_rate).max(), np.abs(pivot_accel[5:-5]).max()
+
+
+@pytest.mark.parametrize("amplitude_deg", [0.5, 1.0])
+@pytest.mark.parametrize("inertia", ["plant", "paper"])
+def test_orbit_requirements_agree_with_the_orbit_integrated_in_time(amplitude_deg, inertia):
+    g = gl.OrbitGains(b=1.0, amplitude=math.radians(amplitude_deg), inertia=inertia)
+    A = g.amplitude
+    req = gl.orbit_requirements(P, g)  # the default amplitude is the gains'
+    assert req.amplitude == A
+    rate, pivot, pivot_rate, pivot_accel = _orbit_in_time(P, g, A)
+    w = g.b * P.m_b * P.h_b / gl.orbit_inertia(P, g)
+    # the largest roll rate is the pendulum's at upright, sampled exactly (an odd n)
+    assert req.roll_rate_max == pytest.approx(math.sqrt(2 * w * (1 - math.cos(A))), rel=1e-12)
+    assert req.roll_rate_max == pytest.approx(rate, rel=1e-6)
+    L, _ = gl.orbit_constants(P, g)
+    assert req.sin_pivot_max == pytest.approx(L * req.roll_rate_max, rel=1e-12)
+    assert req.pivot_max == pytest.approx(pivot, rel=1e-6)
+    assert req.pivot_rate_max == pytest.approx(pivot_rate, rel=1e-4)
+    assert req.pivot_accel_max == pytest.approx(pivot_accel, rel=1e-3)
+    limits = (
+        req.pivot_max <= P.phi_w_max,
+        req.pivot_rate_max <= P.u_w_max,
+        req.pivot_accel_max <= P.gamma_w_max,
+    )
+    assert req.feasible == all(limits)
+
+
+def test_orbit_feasibility_is_decided_by_each_limit_of_eq21():
+    g = gl.OrbitGains(b=1.0, amplitude=math.radians(0.8))
+    req = gl.orbit_requirements(P, g)
+    assert req.feasible
+    for name, value in (
+        ("phi_w_max", 0.99 * req.pivot_max),
+        ("u_w_max", 0.99 * req.pivot_rate_max),
+        ("gamma_w_max", 0.99 * req.pivot_accel_max),
+    ):
+        assert not gl.orbit_requirements(P.replace(**{name: value}), g).feasible, name
+    # beyond what the flywheel can swing: nan angle, infinite rates, not feasible
+    far = gl.orbit_requirements(P, g, math.radians(3.0))
+    assert math.isnan(far.pivot_max) and far.pivot_rate_max == far.pivot_accel_max == math.inf
+    assert far.sin_pivot_max >= 1 and not far.feasible
+    assert far.roll_rate_max > req.roll_rate_max > 0
+    # upright: nothing needed
+    zero = gl.orbit_requirements(P, g, 0.0)
+    assert zero.feasible and zero.roll_rate_max == 0.0 and zero.pivot_max == 0.0
+
+
+def test_momentum_and_amplitude_bisections_are_tight_and_use_their_defaults():
+    g = gl.OrbitGains(b=1.0, amplitude=math.radians(2.0))
+    H = gl.momentum_for_orbit(P, g)  # the default amplitude is the gains'
+    assert H == gl.momentum_for_orbit(P, g, math.radians(2.0))
+    feasible = lambda h: gl.orbit_requirements(P.replace(omega_s=h / P.I_z), g).feasible  # noqa: E731
+    assert feasible(H) and not feasible(H * (1 - 1e-9))
+    assert gl.momentum_for_orbit(P, g, 0.0) == 0.0
+    A = gl.max_orbit_amplitude(P, g)
+    assert gl.orbit_requirements(P, g, A).feasible and not gl.orbit_requirements(P, g, A + 2e-6).feasible
+    # a flywheel that holds every orbit up to 45 deg returns the bracket's top
+    huge = P.replace(omega_s=1e4, u_w_max=1e3, gamma_w_max=1e4)
+    assert gl.max_orbit_amplitude(huge, g) == pytest.approx(math.radians(45.0))
+    with pytest.raises(
+        ValueError, match=r"no flywheel momentum below 1e5 N m s holds an orbit of 20\.00 deg"
+    ):
+        gl.momentum_for_orbit(P.replace(u_w_max=1e-9), g, math.radians(20.0))
