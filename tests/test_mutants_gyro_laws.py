@@ -172,3 +172,141 @@ def test_momentum_and_amplitude_bisections_are_tight_and_use_their_defaults():
         ValueError, match=r"no flywheel momentum below 1e5 N m s holds an orbit of 20\.00 deg"
     ):
         gl.momentum_for_orbit(P.replace(u_w_max=1e-9), g, math.radians(20.0))
+
+
+J_T = P.m_b * P.h_b**2 + P.J_b + P.I_z / 2  # J_t at zero pivot, Table 1 typed in (docs/linearization.md)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(b=None), r"OrbitGains\.b must be a finite number > 0, got None"),
+        (dict(energy_rate=None), r"OrbitGains\.energy_rate must be a finite number > 0, got None"),
+        (dict(amplitude=math.pi / 2), r"OrbitGains\.amplitude must lie in \[0, pi/2\) rad"),
+        (dict(amplitude=-0.01), r"OrbitGains\.amplitude must lie in \[0, pi/2\) rad"),
+        (dict(inertia="J_t"), r"OrbitGains\.inertia must be 'plant' or 'paper', got 'J_t'"),
+    ],
+)
+def test_bad_orbit_gains_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gl.OrbitGains(**kwargs)
+
+
+def test_orbit_gains_accept_upright_and_large_amplitudes():
+    assert gl.OrbitGains(amplitude=0.0).amplitude == 0.0
+    assert gl.OrbitGains(amplitude=1.2).amplitude == 1.2  # below pi/2, above pi/3
+
+
+def test_the_default_centering_rate_depends_on_the_kind_of_orbit():
+    assert gl.centering_rate(gl.OrbitGains(amplitude=0.0)) == 3.0  # upright regulation
+    assert gl.centering_rate(gl.OrbitGains(amplitude=0.01)) == 0.3  # an orbit
+    assert gl.centering_rate(gl.OrbitGains(amplitude=0.0, centering_rate=0.7)) == 0.7
+
+
+def test_orbit_inertia_frequency_and_constants_from_table_1():
+    plant, paper = gl.OrbitGains(), gl.OrbitGains(inertia="paper")
+    assert gl.orbit_inertia(P, plant) == pytest.approx(J_T, rel=1e-12)
+    assert gl.orbit_inertia(P, paper) == pytest.approx(P.m_b * P.h_b**2, rel=1e-12)
+    # docs/gyro.md: sqrt(b m_b h_b / J) = 1.18 rad/s at b = 1
+    assert gl.orbit_frequency(P, plant) == pytest.approx(math.sqrt(P.m_b * P.h_b / J_T), rel=1e-12)
+    assert round(gl.orbit_frequency(P, plant), 2) == 1.18
+    assert gl.orbit_frequency(P, gl.OrbitGains(b=4.0)) == pytest.approx(2 * gl.orbit_frequency(P, plant))
+    L, gamma = gl.orbit_constants(P, plant)
+    H = P.I_z * P.omega_s
+    assert L == pytest.approx((P.g + 1.0) * J_T / H, rel=1e-12)
+    assert gamma == pytest.approx(P.g / H, rel=1e-12)
+    small = P.replace(omega_s=0.5 / P.I_z)  # 0.5 N m s: small but spinning
+    assert gl.orbit_constants(small, plant)[0] > 0
+    for bad in (P.replace(omega_s=0.0), P.replace(I_z=0.0)):
+        with pytest.raises(
+            ValueError, match=r"needs a spinning flywheel: BikebotParams\.I_z \* omega_s must be > 0"
+        ):
+            gl.orbit_constants(bad, plant)
+        with pytest.raises(ValueError, match=r"needs a spinning flywheel"):
+            gl.orbit_kappas(bad, gl.OrbitGains(kappa_2=1.0))
+
+
+def test_the_derived_kappas_give_the_requested_rates_and_given_kappas_scale_them():
+    for g in (
+        gl.OrbitGains(),
+        gl.OrbitGains(amplitude=0.0),
+        gl.OrbitGains(energy_rate=0.2, centering_rate=0.05),
+    ):
+        r = gl.orbit_rates(P, g)
+        assert r["energy_rate"] == pytest.approx(g.energy_rate, rel=1e-12)
+        assert r["centering_rate"] == pytest.approx(gl.centering_rate(g), rel=1e-12)
+        assert (r["kappa_1"], r["kappa_2"]) == gl.orbit_kappas(P, g)
+        assert r["orbit_frequency"] == gl.orbit_frequency(P, g)
+    one = gl.orbit_rates(P, gl.OrbitGains(kappa_1=1.0, kappa_2=1.0))
+    two = gl.orbit_rates(P, gl.OrbitGains(kappa_1=2.0, kappa_2=3.0))
+    assert two["energy_rate"] == pytest.approx(3 * one["energy_rate"])
+    assert two["centering_rate"] == pytest.approx(6 * one["centering_rate"])
+    # docs/gyro.md: kappa_1 = kappa_2 = 1 centre at about 270 1/s at twice Table 1's momentum
+    two_x = gl.orbit_rates(P.replace(omega_s=2 * P.omega_s), gl.OrbitGains(kappa_1=1.0, kappa_2=1.0))
+    assert 250 < two_x["centering_rate"] < 290
+    assert two_x["centering_rate"] == pytest.approx(one["centering_rate"] / 4)  # 1 / momentum^2
+
+
+def test_orbit_design_problems_flag_each_cause_at_its_threshold():
+    P2 = P.replace(omega_s=2 * P.omega_s)  # the 2 deg orbit is feasible there
+    f = gl.orbit_frequency(P2, gl.OrbitGains())
+    assert gl.orbit_design_problems(P2, gl.OrbitGains(), 0.01) == []
+    slow = gl.orbit_design_problems(P2, gl.OrbitGains(centering_rate=0.45 * f), None)
+    fast = gl.orbit_design_problems(P2, gl.OrbitGains(centering_rate=0.55 * f), None)
+    assert slow == [] and len(fast) == 1 and "not below half the orbit frequency" in fast[0]
+    # the upright regulation has no orbit to choke
+    assert gl.orbit_design_problems(P2, gl.OrbitGains(amplitude=0.0, centering_rate=5 * f), None) == []
+    # sampling: rate x period above 0.5
+    ok = gl.orbit_design_problems(P2, gl.OrbitGains(energy_rate=40.0), 0.01)
+    bad = gl.orbit_design_problems(P2, gl.OrbitGains(energy_rate=60.0), 0.01)
+    assert ok == []
+    assert bad == [
+        "the orbital law's energy rate 60 1/s is too fast for a 0.01 s controller period "
+        "(rate x period = 0.6 > 0.5)"
+    ]
+    beyond = gl.orbit_design_problems(P, gl.OrbitGains(), None)  # Table 1's flywheel, 2 deg
+    assert len(beyond) == 1 and "(5.65 N m s)" in beyond[0] and "at most 1.06 deg" in beyond[0]
+
+
+def test_orbital_law_divides_by_cos_pivot_with_a_floor_near_the_stop():
+    g = gl.OrbitGains()
+    for pivot, c in (
+        (0.3, math.cos(0.3)),
+        (math.acos(0.06), 0.06),
+        (math.acos(0.02), 0.05),
+        (math.acos(-0.02), 0.05),
+    ):
+        u_w, u_g, _ = gl.orbital_law(P, g, 0.02, -0.01, pivot)
+        assert u_g != 0
+        assert u_w == pytest.approx(u_g / c, rel=1e-9), pivot
+    # E at a turning point of the orbit is E_d
+    E, E_d = gl.orbital_energy(P, gl.OrbitGains(b=2.0), gl.OrbitGains().amplitude, 0.0)
+    assert E == pytest.approx(E_d, rel=1e-12) and E_d == pytest.approx(
+        P.m_b * P.h_b * 2.0 * (1 - math.cos(math.radians(2)))
+    )
+
+
+def _cbar(d0, u_ext=0.7, pivot=0.2):
+    state = np.array([0.0, 0.0, 0.0, 2.1, 0.0, 0.05, 0.03, 0.01, pivot])
+    return state, gl.gyro_enhanced_tracking(P, state, u_ext + d0, u_ext)
+
+
+def test_cbar_gyro_law_follows_eq_22_23():
+    state, (u0, ubar, d_0, dbar) = _cbar(0.5 * P.eps_d)
+    assert d_0 == pytest.approx(0.5 * P.eps_d) and u0 == 0.0 and ubar == pytest.approx(0.7 + d_0)  # dead band
+    # just past the dead band: |k| (|d_0| - eps_d), with the sign of k d_0
+    s = gl.BikebotState(state)
+    w = eq.yaw_rate(P, s.speed, s.steer, s.roll)
+    k = eq.yaw_accel_gain(P, s.roll) / eq.gyro_gain(P, s.roll, s.roll_rate, w, s.pivot)
+    lo, hi = gl.pivot_rate_bounds(P, s.pivot)
+    for sign in (1.0, -1.0):
+        d = sign * (P.eps_d + 0.01)
+        _, (u0, ubar, d_0, dbar) = _cbar(d)
+        assert d_0 == pytest.approx(d)
+        assert u0 == pytest.approx(np.sign(k * d) * abs(k) * 0.01, rel=1e-9)
+        # the pivot rate replaces part of the needed yaw acceleration: d-bar_0 = d_0 - u_w / k
+        assert dbar == pytest.approx(d_0 - u0 / k, rel=1e-9)
+        assert ubar == pytest.approx(0.7 + d_0 - u0 / k, rel=1e-9)
+        # far past it: the bound of Eq. (21) on that side
+        _, (u_far, *_rest) = _cbar(sign * 1e3)
+        assert u_far == pytest.approx(hi if np.sign(k * sign) > 0 else lo, rel=1e-12)
