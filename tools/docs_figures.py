@@ -149,7 +149,7 @@ def simulate_rider(*args: str) -> dict:
     for run in ("rider", "riderless"):
         for k, v in (data.get(run) or {}).items():
             m[f"{run}_{k}"] = v
-        if run in data:
+        if data.get(run):  # None for the riderless run under --no-compare
             fell = data[run].get("end_cause") == "fell"
             m[f"{run}_fell_at_s"] = data[run]["sim_time_s"] if fell else None
             m[f"{run}_end_s"] = None if fell else data[run]["sim_time_s"]
