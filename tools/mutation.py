@@ -40,7 +40,10 @@ TESTS: dict[str, list[str]] = {
         "tests/test_mutants_gyro_laws.py",
     ],
     "bikebot_drake/controllers/law.py": ["tests/test_gyro_controller.py", "tests/test_eic.py"],
-    "bikebot_drake/trajectories/library.py": ["tests/test_trajectories.py"],
+    "bikebot_drake/trajectories/library.py": [
+        "tests/test_trajectories.py",
+        "tests/test_mutants_trajectories.py",
+    ],
     "bikebot_drake/trajectories/source.py": ["tests/test_trajectories.py"],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
     "bikebot_drake/loop/faults.py": [

@@ -1,0 +1,181 @@
+"""The reference trajectories (trajectories/library.py) against their
+docstrings and against numerical derivatives of their own positions: every
+bad option named in one error, the envelope checks, the default durations,
+each derivative the derivative of the one before, and the initial state
+the reference's own kinematics (docs/testing.md, scores)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.trajectories.library import (
+    Circle,
+    FigureEight,
+    Line,
+    Rest,
+    SmoothFigureEight,
+    SpeedProfileLine,
+)
+
+P = BikebotParams()
+
+BAD = [
+    (Line, "speed", 0.0, "m/s"),
+    (Line, "duration", -1.0, "s"),
+    (Circle, "radius", math.nan, "m"),
+    (Circle, "speed", -2.0, "m/s"),
+    (Circle, "duration", 0.0, "s"),
+    (FigureEight, "radius", 0.0, "m"),
+    (FigureEight, "speed", math.inf, "m/s"),
+    (FigureEight, "duration", -5.0, "s"),
+    (SmoothFigureEight, "radius", -1.0, "m"),
+    (SmoothFigureEight, "speed", 0.0, "m/s"),
+    (SmoothFigureEight, "duration", 0.0, "s"),
+    *((SpeedProfileLine, n, 0.0, "s") for n in ("t_rest", "t_accel", "t_cruise", "t_decel", "t_rest_end")),
+    (SpeedProfileLine, "speed", -1.0, "m/s"),
+    (Rest, "duration", 0.0, "s"),
+]
+
+
+@pytest.mark.parametrize("cls, name, value, unit", BAD, ids=lambda v: getattr(v, "__name__", str(v)))
+def test_a_bad_option_raises_naming_class_option_unit_and_value(cls, name, value, unit):
+    match = rf"^{cls.__name__}\.{name} must be a finite number > 0 {unit}, got {value!r}$".replace("(", r"\(")
+    with pytest.raises(ValueError, match=match):
+        cls(**{name: value})
+
+
+@pytest.mark.parametrize("turn", [0, 2, -2, 1.5])
+def test_circle_turn_is_plus_or_minus_one(turn):
+    with pytest.raises(
+        ValueError, match=rf"^Circle\.turn must be \+1 \(right\) or -1 \(left\), got {turn!r}$"
+    ):
+        Circle(turn=turn)
+
+
+def test_the_envelope_names_the_owner_and_the_limit():
+    with pytest.raises(ValueError, match=r"^Line\.speed = 6 m/s exceeds BikebotParams\.v_max = 5 m/s$"):
+        Line(speed=6.0)
+    with pytest.raises(ValueError, match=r"^SpeedProfileLine\.speed = 6 m/s exceeds BikebotParams\.v_max"):
+        SpeedProfileLine(speed=6.0)
+    with pytest.raises(ValueError, match=r"^Circle: turning radius 1 m needs a steering angle of 49\.5 deg"):
+        Circle(radius=1.0, speed=1.0)
+    with pytest.raises(
+        ValueError, match=r"^FigureEight: 4\.5 m/s on a turning radius of 3 m needs a lean of 34\.6 deg"
+    ):
+        FigureEight(radius=3.0, speed=4.5)
+    with pytest.raises(
+        ValueError, match=r"^SmoothFigureEight\.peak speed = .* m/s exceeds BikebotParams\.v_max"
+    ):
+        SmoothFigureEight(speed=4.0)
+    with pytest.raises(
+        ValueError, match=r"^SmoothFigureEight \(radius is a shape scale; the tightest turn is 0\.42 R\)"
+    ):
+        SmoothFigureEight(radius=2.0, speed=2.0)
+
+
+def test_default_durations_and_lap_times():
+    c = Circle(radius=4.0, speed=2.0)
+    assert c.lap_time == pytest.approx(2 * math.pi * 2.0) and c.duration == pytest.approx(2 * c.lap_time)
+    assert Circle(turn=-1, duration=7.0).duration == 7.0
+    e = FigureEight(radius=4.0, speed=2.0)
+    assert e.lap_time == pytest.approx(4 * math.pi) and e.duration == pytest.approx(8 * math.pi)
+    s = SmoothFigureEight()
+    np.testing.assert_allclose(s.position(s.duration), s.position(0.0), atol=1e-9)  # one period
+    assert not np.allclose(s.position(0.25 * s.duration), s.position(0.0))
+    # the mean speed over the period is the requested one
+    t = np.linspace(0.0, s.duration, 20001)[:-1]
+    v = s.derivatives(t)[1]
+    assert np.mean(np.hypot(v[0], v[1])) == pytest.approx(2.1, rel=1e-6)
+    sp = SpeedProfileLine(t_rest=1.0, t_accel=2.0, t_cruise=3.0, t_decel=4.0, t_rest_end=5.0)
+    assert sp.duration == 15.0
+
+
+def _all():
+    return [
+        Line(speed=1.5, heading=0.4, start=(1.0, -2.0)),
+        Circle(radius=5.0, speed=2.0),
+        Circle(radius=5.0, speed=2.0, turn=-1),
+        FigureEight(radius=4.0, speed=2.1),
+        SmoothFigureEight(radius=6.0, speed=2.1),
+        SpeedProfileLine(
+            speed=2.0, t_rest=1.0, t_accel=2.0, t_cruise=1.5, t_decel=2.5, t_rest_end=1.0, heading=0.3
+        ),
+        Rest(heading=0.7, start=(2.0, 3.0)),
+    ]
+
+
+@pytest.mark.parametrize("traj", _all(), ids=lambda t: type(t).__name__)
+def test_each_derivative_is_the_numerical_derivative_of_the_one_before(traj):
+    h = 1e-5
+    ts = np.linspace(0.3, 7.7, 23)
+    # off the FigureEight's curvature steps and the profile's phase boundaries
+    d, dp, dm = traj.derivatives(ts), traj.derivatives(ts + h), traj.derivatives(ts - h)
+    for k in range(4):
+        np.testing.assert_allclose(
+            (dp[k] - dm[k]) / (2 * h), d[k + 1], atol=2e-5 * max(1, np.abs(d[k + 1]).max())
+        )
+    np.testing.assert_array_equal(traj.position(ts), d[0])
+    assert traj.reference_vector(ts).shape == (10, ts.size)
+    np.testing.assert_array_equal(traj.reference_vector(ts)[2:4], d[1])
+
+
+def _forward(f, t, h):
+    """Second-order forward difference f'(t) (the "8" turns the other way just before t = 0)."""
+    return (-3 * f(t) + 4 * f(t + h) - f(t + 2 * h)) / (2 * h)
+
+
+@pytest.mark.parametrize("traj", _all(), ids=lambda t: type(t).__name__)
+@pytest.mark.parametrize("t", [0.0, 2.2, 5.0])
+def test_the_initial_state_is_the_references_own_kinematics(traj, t):
+    s = traj.initial_state(t)
+    assert (s["x"], s["y"]) == pytest.approx(tuple(traj.position(t)), abs=1e-12)
+    vel = lambda tt: _forward(traj.position, tt, 1e-6)  # noqa: E731
+    speed = lambda tt: float(np.hypot(*vel(tt)))  # noqa: E731
+    if speed(t) > 1e-6:
+        v = vel(t)
+        assert s["speed"] == pytest.approx(speed(t), abs=1e-6)
+        assert math.cos(s["yaw"] - math.atan2(v[1], v[0])) == pytest.approx(1.0, abs=1e-9)
+        assert s["accel"] == pytest.approx(_forward(speed, t, 1e-3), abs=2e-3)
+        yaw = lambda tt: float(np.unwrap([math.atan2(v[1], v[0]), math.atan2(*vel(tt)[::-1])])[1])  # noqa: E731
+        assert s["yaw_rate"] == pytest.approx(_forward(yaw, t, 1e-3), abs=2e-3)
+    else:
+        assert s["speed"] == s["accel"] == s["yaw_rate"] == 0.0
+        # at rest the yaw is the documented heading (0 where none)
+        assert s["yaw"] == getattr(traj, "heading", 0.0)
+
+
+def test_speed_profile_is_rest_ramp_cruise_ramp_rest_and_continuous():
+    sp = SpeedProfileLine(speed=2.0, t_rest=1.0, t_accel=2.0, t_cruise=3.0, t_decel=4.0, t_rest_end=5.0)
+    t1, t2, t3, t4 = 1.0, 3.0, 6.0, 10.0
+    s = sp.arc(np.array([0.5, t1, 4.5, 12.0, 14.9]))
+    np.testing.assert_allclose(
+        s[0], [0.0, 0.0, 2.0 + 2.0 * 1.5, 2.0 + 6.0 + 4.0, 12.0]
+    )  # V ta/2 + V tc + V td/2
+    np.testing.assert_allclose(s[1], [0.0, 0.0, 2.0, 0.0, 0.0])
+    np.testing.assert_allclose(s[2:, [0, 2, 3]], 0.0)
+    for tb in (t1, t2, t3, t4):
+        lo, hi = sp.arc(tb - 1e-9), sp.arc(tb + 1e-9)
+        np.testing.assert_allclose(lo[:4], hi[:4], atol=1e-6)  # C^3 through each phase boundary
+    # mid-ramp: half the speed (the smoothstep's symmetry)
+    assert sp.arc(t1 + 1.0)[1] == pytest.approx(1.0) and sp.arc(t3 + 2.0)[1] == pytest.approx(1.0)
+    # the direction of travel and the start
+    line = SpeedProfileLine(heading=math.pi / 2, start=(1.0, 2.0))
+    p = line.position(line.duration)
+    assert p[0] == pytest.approx(1.0) and p[1] > 2.0
+
+
+def test_rest_stands_at_its_start_facing_its_heading():
+    r = Rest(duration=5.0, heading=0.7, start=(2.0, 3.0))
+    d = r.derivatives(np.array([0.0, 1.0]))
+    np.testing.assert_array_equal(d[0, 0], [2.0, 2.0]) and np.testing.assert_array_equal(d[0, 1], [3.0, 3.0])
+    np.testing.assert_array_equal(d[1:], 0.0)
+    assert r.initial_state(3.0) == {
+        "x": 2.0,
+        "y": 3.0,
+        "yaw": 0.7,
+        "speed": 0.0,
+        "accel": 0.0,
+        "yaw_rate": 0.0,
+    }
