@@ -77,7 +77,9 @@ def test_the_delay_is_counted_in_whole_periods():
     assert Faults(delay=0.05).delay_steps(0.025) == 2
     with pytest.raises(ValueError, match=r"Faults\.delay = 0\.015 s is not a multiple of the period 0\.01 s"):
         Faults(delay=0.015).delay_steps(0.01)
-    with pytest.raises(ValueError, match=r"an actuation delay needs a sampled controller \(config\.period\)"):
+    with pytest.raises(
+        ValueError, match=r"^an actuation delay needs a sampled controller \(config\.period\)$"
+    ):
         Faults(delay=0.03).delay_steps(None)
 
 
@@ -106,7 +108,10 @@ def test_gps_dropout_holds_the_last_fix_only_while_lost():
     assert out[1][0] == pytest.approx(x(0.99)) and out[2][0] == pytest.approx(x(0.99))
     assert out[1][1] == pytest.approx(x0[1] - 0.99)
     assert out[1][2] == pytest.approx(x0[2] + 0.12)  # the other channels pass through
-    assert out[3][0] == pytest.approx(x(1.6))  # found again at 1.5 s
+    assert out[3][0] == pytest.approx(x(1.6))  # found again after 1.5 s
+    # lost on [start, start + duration): at 1.5 s exactly the fix is back
+    again = GpsDropout(start=1.0, duration=0.5, period=0.01, initial_state=x0)
+    assert _run(again, rows, [0.0, 10.0], 2.0, [1.5])[0][0] == pytest.approx(x(1.5))
     # the default context holds the initial fix (a dropout from t = 0 holds it)
     d0 = GpsDropout(start=0.0, duration=1.0, period=0.01, initial_state=x0)
     np.testing.assert_allclose(_run(d0, rows, [0.0, 10.0], 1.0, [0.5])[0][:2], x0[:2])

@@ -163,3 +163,36 @@ def test_the_drake_supervisor_switches_at_its_first_sample_past_v1():
     for bad in (None, 0.0, -0.01):
         with pytest.raises(ValueError, match=r"SwitchSupervisor\.period must be > 0 s, got"):
             SwitchSupervisor(CFG, period=bad)
+
+
+def test_speeds_below_1_m_s_are_valid_thresholds():
+    cfg = SwitchConfig(v1=0.5, v2=0.8)
+    assert int(next_mode(STATIONARY, 0.6, 0.0, False, cfg)[0]) == MOVING
+
+
+def test_at_standstill_the_memory_stays_finite():
+    law = SupervisorLaw(CFG)
+    memory = law.initial_memory()
+    for t in (0.01, 0.02):
+        _, memory = law(t, {"state": _state(0.0)}, memory)
+    assert np.all(np.isfinite(memory)) and tuple(memory) == (STATIONARY, 0.0, 0.0)
+
+
+def test_the_drake_supervisor_uses_its_config_and_initial_mode():
+    from bikebot_drake.controllers.supervisor import SwitchSupervisor
+
+    # v1* = 1.0 m/s: the ramp (1 m/s^2, 1.2 m/s at 0.105 s) is past it before the first sample
+    assert _switch_time(SwitchSupervisor(SwitchConfig(v1=1.0, v2=1.9, transition=2.5))) == pytest.approx(0.0)
+    # started moving at 0.5 m/s (below v1*): the first sample sends it to the transition
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    for initial, expected in ((MOVING, TRANSITION), (STATIONARY, STATIONARY)):
+        b = DiagramBuilder()
+        src = b.AddSystem(ConstantVectorSource(_state(0.5)))
+        sup = b.AddSystem(SwitchSupervisor(CFG, initial_mode=initial))
+        b.Connect(src.get_output_port(), sup.get_input_port())
+        sim = Simulator(b.Build())
+        sim.AdvanceTo(0.005)
+        assert sup.get_output_port().Eval(sup.GetMyContextFromRoot(sim.get_context()))[0] == expected

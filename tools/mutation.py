@@ -43,6 +43,7 @@ TESTS: dict[str, list[str]] = {
     "bikebot_drake/trajectories/library.py": [
         "tests/test_trajectories.py",
         "tests/test_mutants_trajectories.py",
+        "tests/test_compile.py",
     ],
     "bikebot_drake/trajectories/source.py": ["tests/test_trajectories.py"],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
