@@ -45,7 +45,11 @@ TESTS: dict[str, list[str]] = {
         "tests/test_mutants_trajectories.py",
         "tests/test_compile.py",
     ],
-    "bikebot_drake/trajectories/source.py": ["tests/test_trajectories.py"],
+    "bikebot_drake/trajectories/source.py": [
+        "tests/test_trajectories.py",
+        "tests/test_mutants_source.py",
+        "tests/test_compile.py",
+    ],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
     "bikebot_drake/loop/faults.py": [
         "tests/test_mutants_faults.py",
