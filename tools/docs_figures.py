@@ -720,8 +720,8 @@ REGISTRY += [
     Quote(
         "docs/rider.md",
         "| R = 3 m, 2.0 m/s, steer_max 60 deg, rider, passive "
-        "| **fell at 10.43 s** | 0.800 / 0.856 | 27.7 / 40.6 "
-        "| 0.6 / 2.4 | 4.5 |",
+        "| **fell at 10.47 s** | 0.796 / 0.852 | 28.0 / 41.4 "
+        "| 0.8 / 2.4 | 6.6 |",
         "rider_r3_steer60",
         _rows((None, None, None), _rider_row("rider", "fell_at_s")),
         ("digits", "1%"),
@@ -730,8 +730,8 @@ REGISTRY += [
     Quote(
         "docs/rider.md",
         "| R = 3 m, 2.0 m/s, steer_max 60 deg, rider, trunk by Eq. (10) "
-        "| **fell at 10.42 s** | 0.798 / 0.854 "
-        "| 28.6 / 40.8 | 9.1 / 10.8 | - |",
+        "| **fell at 10.48 s** | 0.794 / 0.849 "
+        "| 28.6 / 40.8 | 8.9 / 10.9 | - |",
         "rider_r3_steer60_eic",
         (None, None, None, None, *_rider_row("rider", "fell_at_s")[:-1], None),
         ("digits", "1%"),
@@ -740,7 +740,7 @@ REGISTRY += [
     Quote(
         "docs/rider.md",
         "| R = 3 m, 2.0 m/s, steer_max 60 deg, riderless, C | 20 s (run length) "
-        "| 0.385 / 0.844 | 1.1 / 21.9 | - | - |",
+        "| 0.384 / 0.844 | 1.1 / 21.9 | - | - |",
         "rider_r3_steer60",
         _rows((None, None, None), _rider_row("riderless", "end_s", trunk=False, torque=False)),
     ),
