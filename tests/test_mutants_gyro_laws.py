@@ -310,3 +310,42 @@ def test_cbar_gyro_law_follows_eq_22_23():
         # far past it: the bound of Eq. (21) on that side
         _, (u_far, *_rest) = _cbar(sign * 1e3)
         assert u_far == pytest.approx(hi if np.sign(k * sign) > 0 else lo, rel=1e-12)
+
+
+def test_the_second_round_of_gyro_law_survivors():
+    # C-bar: d_0 = 0 exactly is inside the dead band: no pivot rate, not nan
+    _, (u0, *_rest) = _cbar(0.0)
+    assert u0 == 0.0
+    # the predictor at upright roll stays finite
+    upright = STATE.copy()
+    upright[6] = 0.0
+    assert np.all(np.isfinite(gl.predict_orbit_state(P, upright, 0.3, 0.005)))
+    # the stationary command's jerk feedforward is the reference's jerk along the heading (+X here)
+    orbit = gl.OrbitGains()
+    rest = np.zeros(9)
+    base = gl.stationary_command(P, EicGains(), orbit, rest, np.zeros(8), 0.0, 0.0)[0]
+    x_jerk, y_jerk = np.zeros(8), np.zeros(8)
+    x_jerk[6], y_jerk[7] = 1.0, 1.0
+    assert gl.stationary_command(P, EicGains(), orbit, rest, x_jerk, 0.0, 0.0)[0] == pytest.approx(base + 1.0)
+    assert gl.stationary_command(P, EicGains(), orbit, rest, y_jerk, 0.0, 0.0)[0] == pytest.approx(base)
+    # the flywheel check names BikebotParams in full, wherever it fires; 0.5 N m s is spinning
+    msg = r"^the orbital law needs a spinning flywheel: BikebotParams\.I_z \* omega_s must be > 0$"
+    with pytest.raises(ValueError, match=msg):
+        gl.orbit_kappas(P.replace(omega_s=0.0), gl.OrbitGains(kappa_2=1.0))
+    with pytest.raises(ValueError, match=msg):
+        gl.orbit_constants(P.replace(omega_s=0.0), gl.OrbitGains())
+    assert gl.orbit_kappas(P.replace(omega_s=0.5 / P.I_z), gl.OrbitGains())[0] > 0
+    # the momentum is that of the amplitude asked for, not the gains' default
+    g2 = gl.OrbitGains(amplitude=math.radians(2.0))
+    h1 = gl.momentum_for_orbit(P, g2, math.radians(1.0))
+    assert h1 < gl.momentum_for_orbit(P, g2)
+    assert gl.orbit_requirements(P.replace(omega_s=h1 / P.I_z), g2, math.radians(1.0)).feasible
+    # a flywheel that holds the gains' 2 deg but not 45 deg: the bisection decides
+    P2 = P.replace(omega_s=2 * P.omega_s)
+    a2 = gl.max_orbit_amplitude(P2, g2)
+    assert math.radians(2.0) < a2 < math.radians(3.0)
+    # between |sin phi_w| = 1 and 2: still beyond the flywheel
+    mid = gl.orbit_requirements(P, g2, math.radians(1.5))
+    assert 1 < mid.sin_pivot_max < 2
+    assert math.isnan(mid.pivot_max) and mid.pivot_rate_max == math.inf
+    assert mid.feasible is False and mid.amplitude == math.radians(1.5)
