@@ -769,9 +769,9 @@ REGISTRY += [
     ),
     Quote(
         "README.md",
-        "within 10 s (|E - E_d| / E_d of 0.0007)",
+        "within 10 s (mean |E - E_d| / E_d of 0.00065 over the last 10 s of 40)",
         "stationary_2x",
-        (None, "orbit_energy_error"),
+        (None, "orbit_energy_error", None, None),
     ),
     Quote(
         "README.md",
