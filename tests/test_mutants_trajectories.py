@@ -82,7 +82,7 @@ def test_default_durations_and_lap_times():
     e = FigureEight(radius=4.0, speed=2.0)
     assert e.lap_time == pytest.approx(4 * math.pi) and e.duration == pytest.approx(8 * math.pi)
     s = SmoothFigureEight()
-    np.testing.assert_allclose(s.position(s.duration), s.position(0.0), atol=1e-9)  # one period
+    np.testing.assert_allclose(s.derivatives(s.duration)[:2], s.derivatives(0.0)[:2], atol=1e-9)  # one period
     assert not np.allclose(s.position(0.25 * s.duration), s.position(0.0))
     # the mean speed over the period is the requested one
     t = np.linspace(0.0, s.duration, 20001)[:-1]
@@ -127,7 +127,7 @@ def _forward(f, t, h):
 
 
 @pytest.mark.parametrize("traj", _all(), ids=lambda t: type(t).__name__)
-@pytest.mark.parametrize("t", [0.0, 2.2, 5.0])
+@pytest.mark.parametrize("t", [0.0, 1.5, 2.2, 5.0])  # 1.5 s: the profile's ramp below 1 m/s
 def test_the_initial_state_is_the_references_own_kinematics(traj, t):
     s = traj.initial_state(t)
     assert (s["x"], s["y"]) == pytest.approx(tuple(traj.position(t)), abs=1e-12)
