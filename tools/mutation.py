@@ -51,6 +51,12 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile.py",
     ],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
+    "bikebot_drake/analysis/switching_speeds.py": ["tests/test_switching_criteria.py"],
+    "bikebot_drake/controllers/eic_laws.py": [
+        "tests/test_bem_derivatives.py",
+        "tests/test_independent_references.py",
+        "tests/test_compile.py",
+    ],
     "bikebot_drake/loop/faults.py": [
         "tests/test_mutants_faults.py",
         "tests/test_distributed.py::test_the_fault_systems_act_as_named",
