@@ -51,7 +51,10 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile.py",
     ],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
-    "bikebot_drake/analysis/switching_speeds.py": ["tests/test_switching_criteria.py"],
+    "bikebot_drake/analysis/switching_speeds.py": [
+        "tests/test_switching_criteria.py",
+        "tests/test_mutants_switching_speeds.py",
+    ],
     "bikebot_drake/controllers/eic_laws.py": [
         "tests/test_bem_derivatives.py",
         "tests/test_independent_references.py",
