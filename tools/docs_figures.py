@@ -365,7 +365,7 @@ REGISTRY: list = [
     ),
     Quote(
         "docs/gyro.md",
-        "Eq. 29) they are 1.11 deg, 10.2 N m s and 12.9 N m s",
+        "Eq. 29) they are 1.11 deg, 10.2 N m s and 12.8 N m s",
         "orbit_paper_inertia",
         (None, "A_max_deg", "H_need", "H50"),
     ),
@@ -447,8 +447,8 @@ REGISTRY: list = [
     ),
     Excluded(
         "docs/gyro.md",
-        "bikebot compare --scenario all --seeds 5 --duration 30 --speed 2.1 --sensors paper",
-        "the C against C-bar table: 50 runs of 30 s (about 25 min here); re-measure with its command",
+        "bikebot compare --scenario all --seeds 10 --duration 40 --speed 2.1 --sensors paper --out out/compare",
+        "the C against C-bar table: 100 runs of 40 s (its factor sweep 330 more); re-measure with its command",
     ),
     # docs/roa.md
     Quote(
