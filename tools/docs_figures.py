@@ -447,8 +447,8 @@ REGISTRY: list = [
     ),
     Excluded(
         "docs/gyro.md",
-        "bikebot compare --scenario all --seeds 10 --duration 40 --speed 2.1 --sensors paper --out out/compare",
-        "the C against C-bar table: 100 runs of 40 s (its factor sweep 330 more); re-measure with its command",
+        "bikebot compare --scenario all --seeds 10 --duration 40 --speed 2.1 --sensors paper",
+        "the C against C-bar table: 100 runs of 40 s; re-measure with its command",
     ),
     # docs/roa.md
     Quote(
