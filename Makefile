@@ -62,8 +62,13 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# The suite on TEST_WORKERS processes (pytest-xdist, from the dev extra;
+# `auto`: one per core). --dist loadgroup keeps the tests that share a
+# module-scoped fixture on one worker (tests/conftest.py); TEST_WORKERS=0 runs
+# it in this process, as a plain `pytest` does.
+TEST_WORKERS ?= auto
 test: setup lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 # Mutation testing, not in CI (slow): every core module of [tool.mutmut], or
 # one: make mutation MODULE=bikebot_drake/controllers/supervisor.py

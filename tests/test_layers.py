@@ -2,6 +2,7 @@
 own in a fresh interpreter, no module below viz loads matplotlib or viz when
 imported, and viz leaves the choice of matplotlib's backend to the user."""
 
+import functools
 import os
 import pkgutil
 import subprocess
@@ -45,20 +46,35 @@ def test_the_layers_are_all_found():
         assert gone not in MODULES
 
 
-@pytest.mark.parametrize("module", MODULES)
-def test_every_module_imports_alone_in_a_fresh_interpreter(module):
-    """A cycle between modules shows as an ImportError when the cycle is
-    entered from the wrong end; each module alone enters it from its own."""
-    _run(f"import {module}")
-
-
-@pytest.mark.parametrize("module", BELOW_VIZ)
-def test_modules_below_viz_load_neither_matplotlib_nor_viz(module):
-    loaded = _run(
+@functools.cache
+def _import_alone(module: str) -> str:
+    """``import {module}`` in a fresh interpreter (failing on a non-zero
+    exit); prints the matplotlib and viz modules that import loaded. One
+    interpreter per module serves both tests below: printing sys.modules
+    after the import changes nothing in the import itself."""
+    return _run(
         f"import sys, {module}\n"
         "print(sorted({'matplotlib' if m.startswith('matplotlib') else m for m in sys.modules "
         "if m.split('.')[0] == 'matplotlib' or m.startswith('bikebot_drake.viz')}))"
     )
+
+
+def _per_module(modules):
+    """Parameters that keep a module's two tests on one pytest-xdist worker
+    (`make test` runs --dist loadgroup), where they share _import_alone."""
+    return [pytest.param(m, marks=pytest.mark.xdist_group(f"import {m}")) for m in modules]
+
+
+@pytest.mark.parametrize("module", _per_module(MODULES))
+def test_every_module_imports_alone_in_a_fresh_interpreter(module):
+    """A cycle between modules shows as an ImportError when the cycle is
+    entered from the wrong end; each module alone enters it from its own."""
+    _import_alone(module)
+
+
+@pytest.mark.parametrize("module", _per_module(BELOW_VIZ))
+def test_modules_below_viz_load_neither_matplotlib_nor_viz(module):
+    loaded = _import_alone(module)
     assert loaded == "[]", f"importing {module} loads {loaded}"
 
 
