@@ -62,11 +62,13 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-# The suite on TEST_WORKERS processes (pytest-xdist, from the dev extra;
-# `auto`: one per core). --dist loadgroup keeps the tests that share a
-# module-scoped fixture on one worker (tests/conftest.py); TEST_WORKERS=0 runs
-# it in this process, as a plain `pytest` does.
-TEST_WORKERS ?= auto
+# The suite on TEST_WORKERS processes (pytest-xdist, from the dev extra).
+# The default 0 runs it in this one process, as before: on 2 workers the
+# SIGINT-within-2-s tests failed and one worker aborted (docs/testing.md,
+# "Running the suite in parallel"). `make test TEST_WORKERS=auto` runs one
+# worker per core; --dist loadgroup keeps the tests that share a
+# module-scoped fixture on one worker (tests/conftest.py).
+TEST_WORKERS ?= 0
 test: setup lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 

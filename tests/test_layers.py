@@ -61,7 +61,8 @@ def _import_alone(module: str) -> str:
 
 def _per_module(modules):
     """Parameters that keep a module's two tests on one pytest-xdist worker
-    (`make test` runs --dist loadgroup), where they share _import_alone."""
+    (`make test TEST_WORKERS=auto`: --dist loadgroup), where they share
+    _import_alone."""
     return [pytest.param(m, marks=pytest.mark.xdist_group(f"import {m}")) for m in modules]
 
 
