@@ -42,7 +42,7 @@ def test_plain_threshold_would_chatter_and_the_armed_switch_does_not():
     cfg = SwitchConfig(v1=1.2, v2=1.9)
     # at 1.5 m/s, accelerating: moving, not yet armed, so no switch back
     assert next_mode(MOVING, 1.5, 0.1, False, cfg) == (MOVING, False)
-    assert next_mode(MOVING, 1.95, 0.1, False, cfg) == (MOVING, True)
+    assert next_mode(MOVING, 1.96, 0.1, False, cfg) == (MOVING, True)  # above v2* + band
     assert next_mode(MOVING, 1.85, 0.1, True, cfg) == (TRANSITION, False)
 
 

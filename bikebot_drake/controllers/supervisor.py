@@ -28,11 +28,19 @@ class SwitchConfig:
         v2: m/s, moving -> transition when the speed falls below it (> 0).
         transition: s, time after a switch back during which the steering
             is brought to zero before the stationary mode (>= 0).
+        band: m/s (>= 0), hysteresis around v2* against a noisy speed: the
+            switch back arms only once the speed exceeds v2* + band, and the
+            transition resumes moving only above max(v1*, v2*) + band. The
+            default 0.05 m/s is five sigmas of the paper-like speed noise
+            (SensorConfig.speed_sigma = 0.01 m/s), so a speed held within
+            the band around v2* does not chatter; 0 is the paper's single
+            threshold.
     """
 
     v1: float = 1.2
     v2: float = 1.9
     transition: float = 5.0
+    band: float = 0.05
 
     def __post_init__(self):
         for name in ("v1", "v2"):
@@ -42,6 +50,9 @@ class SwitchConfig:
         t = self.transition
         if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
             raise ValueError(f"SwitchConfig.transition must be a finite number >= 0 s, got {t!r}")
+        b = self.band
+        if not (isinstance(b, (int, float)) and math.isfinite(b) and b >= 0):
+            raise ValueError(f"SwitchConfig.band must be a finite number >= 0 m/s, got {b!r}")
 
 
 def next_mode(mode, speed, time_in_mode, armed, cfg: SwitchConfig):
@@ -57,18 +68,28 @@ def next_mode(mode, speed, time_in_mode, armed, cfg: SwitchConfig):
     s, or back to moving if the speed rises above both thresholds again.
     Whatever the arming, moving -> transition when the speed falls below
     v1*.
+
+    Hysteresis (``cfg.band``): arming needs speed > v2* + band and resuming
+    needs speed > max(v1*, v2*) + band, while moving -> transition still
+    fires below v2* (armed) or v1*. A switch back followed by a resume thus
+    needs the speed to cross a band of width ``band``, which noise of a few
+    hundredths of m/s around v2* does not. The moving -> transition
+    threshold itself is not moved: the band above v2* already separates it
+    from the arming and resume thresholds, and v2* keeps the paper's
+    meaning (where the gyro takes over on the way down).
     """
     mode = np.round(np.asarray(mode)).astype(int)
     speed, armed = np.asarray(speed, float), np.asarray(armed, bool)
     # stationary
     start = speed > cfg.v1
-    st_mode, st_armed = np.where(start, MOVING, STATIONARY), start & (speed > cfg.v2)
+    arm = speed > cfg.v2 + cfg.band
+    st_mode, st_armed = np.where(start, MOVING, STATIONARY), start & arm
     # moving: below v1* the steering balance is not trusted, armed or not
-    mv_armed = armed | (speed > cfg.v2)
+    mv_armed = armed | arm
     back = (mv_armed & (speed < cfg.v2)) | (speed < cfg.v1)
     mv_mode, mv_armed = np.where(back, TRANSITION, MOVING), mv_armed & ~back
     # transition
-    resume = speed > max(cfg.v1, cfg.v2)
+    resume = speed > max(cfg.v1, cfg.v2) + cfg.band
     tr_mode = np.where(resume, MOVING, np.where(time_in_mode >= cfg.transition, STATIONARY, TRANSITION))
     new_mode = np.where(mode == STATIONARY, st_mode, np.where(mode == MOVING, mv_mode, tr_mode))
     new_armed = np.where(mode == STATIONARY, st_armed, np.where(mode == MOVING, mv_armed, resume))
