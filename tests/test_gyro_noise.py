@@ -74,7 +74,18 @@ def test_the_band_only_delays_arming_and_resume_by_the_band():
     assert next_mode(TRANSITION, 2.01, 0.1, False, cfg)[0] == MOVING
     # start from standstill is untouched (v1*), and an unarmed bike below v1* still goes back
     assert next_mode(STATIONARY, 1.21, 0.1, False, cfg)[0] == MOVING
-    assert next_mode(MOVING, 1.19, 0.1, False, cfg)[0] == TRANSITION
+    assert next_mode(MOVING, 1.15, 0.1, False, cfg)[0] == MOVING  # within the band below v1*
+    assert next_mode(MOVING, 1.09, 0.1, False, cfg)[0] == TRANSITION
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_speed_dithering_at_v1_on_the_start_does_not_fall_back(seed):
+    cfg = SwitchConfig()
+    start = np.concatenate([np.linspace(0.0, cfg.v1, 50), _dither(cfg.v1, 0.9 * cfg.band, 300, seed)])
+    modes = _modes(start, cfg, mode=STATIONARY)
+    assert _switches(modes, STATIONARY, MOVING) == 1 and not np.any(modes == TRANSITION)
+    # with the paper's single threshold the first noisy dip below v1* sends it back
+    assert _switches(_modes(start, SwitchConfig(band=0.0), mode=STATIONARY), MOVING, TRANSITION) >= 1
 
 
 @pytest.mark.parametrize("band", [-0.01, math.nan, math.inf, "0.05"])

@@ -28,9 +28,10 @@ class SwitchConfig:
         v2: m/s, moving -> transition when the speed falls below it (> 0).
         transition: s, time after a switch back during which the steering
             is brought to zero before the stationary mode (>= 0).
-        band: m/s (>= 0), hysteresis around v2* against a noisy speed: the
-            switch back arms only once the speed exceeds v2* + band, and the
-            transition resumes moving only above max(v1*, v2*) + band. The
+        band: m/s (>= 0), hysteresis against a noisy speed: the switch back
+            arms only once the speed exceeds v2* + band, the transition
+            resumes moving only above max(v1*, v2*) + band, and an unarmed
+            moving bike falls back only below v1* - band. The
             default 0.05 m/s is five sigmas of the paper-like speed noise
             (SensorConfig.speed_sigma = 0.01 m/s), so a speed held within
             the band around v2* does not chatter; 0 is the paper's single
@@ -70,13 +71,15 @@ def next_mode(mode, speed, time_in_mode, armed, cfg: SwitchConfig):
     v1*.
 
     Hysteresis (``cfg.band``): arming needs speed > v2* + band and resuming
-    needs speed > max(v1*, v2*) + band, while moving -> transition still
-    fires below v2* (armed) or v1*. A switch back followed by a resume thus
-    needs the speed to cross a band of width ``band``, which noise of a few
-    hundredths of m/s around v2* does not. The moving -> transition
-    threshold itself is not moved: the band above v2* already separates it
-    from the arming and resume thresholds, and v2* keeps the paper's
-    meaning (where the gyro takes over on the way down).
+    needs speed > max(v1*, v2*) + band, while the armed moving -> transition
+    still fires below v2*. A switch back followed by a resume thus needs the
+    speed to cross a band of width ``band``, which noise of a few hundredths
+    of m/s around v2* does not. The armed switch-back threshold itself is
+    not moved: the band above v2* already separates it from the arming and
+    resume thresholds, and v2* keeps the paper's meaning (where the gyro
+    takes over on the way down). The unarmed fallback below v1* has the
+    same problem at the start (stationary -> moving above v1*, straight
+    back below it on the next noisy sample), so it fires below v1* - band.
     """
     mode = np.round(np.asarray(mode)).astype(int)
     speed, armed = np.asarray(speed, float), np.asarray(armed, bool)
@@ -86,7 +89,7 @@ def next_mode(mode, speed, time_in_mode, armed, cfg: SwitchConfig):
     st_mode, st_armed = np.where(start, MOVING, STATIONARY), start & arm
     # moving: below v1* the steering balance is not trusted, armed or not
     mv_armed = armed | arm
-    back = (mv_armed & (speed < cfg.v2)) | (speed < cfg.v1)
+    back = (mv_armed & (speed < cfg.v2)) | (speed < cfg.v1 - cfg.band)
     mv_mode, mv_armed = np.where(back, TRANSITION, MOVING), mv_armed & ~back
     # transition
     resume = speed > max(cfg.v1, cfg.v2) + cfg.band
