@@ -129,3 +129,9 @@ def test_stationary_gyro_with_a_1_5_deg_orbit_holds_under_paper_sensors(seed):
     roll, pivot = r.get("roll"), r.get("pivot")
     assert np.max(np.abs(roll)) < math.radians(3.0)  # an orbit near its amplitude, not a slow fall
     assert np.max(np.abs(pivot)) < math.radians(80.0)  # clear of the 90 deg stop
+
+
+@pytest.mark.parametrize("value", ["linear", "", 1.0])
+def test_bad_transition_steer_raises(value):
+    with pytest.raises(ValueError, match=r"SwitchConfig\.transition_steer must be 'return' or 'ramp'"):
+        SwitchConfig(transition_steer=value)

@@ -196,8 +196,11 @@ class GyroLaw(Law):
             rate_moving = eq.steer_rate_for_yaw_accel(p, speed, accel, steer, u_bar, roll, roll_rate)
             remaining = self.switch.transition - (t - _value(since))
             remaining = np.maximum(remaining, self.period or 0.01)
-            rate_transition = -steer / remaining
             rate_stationary = steer_return_rate(p, steer, self.k_steer)
+            if self.switch.transition_steer == "ramp":
+                rate_transition = -steer / remaining
+            else:
+                rate_transition = rate_stationary
             steer_rate = where(moving, rate_moving, where(transition, rate_transition, rate_stationary))
         steer_rate = eq.stopped_rate(steer, clip_symmetric(steer_rate, p.steer_rate_max), p.steer_max)
         jerk = where(moving, BikebotActuation(eic_u).jerk, jerk_st)

@@ -36,12 +36,21 @@ class SwitchConfig:
             (SensorConfig.speed_sigma = 0.01 m/s), so a speed held within
             the band around v2* does not chatter; 0 is the paper's single
             threshold.
+        transition_steer: how the transition brings the steering to zero:
+            "return" at the stationary mode's rate,
+            -STEER_RETURN_RATE phi (2 1/s), or "ramp" (default), linearly over the
+            ``transition`` time. With noisy sensors the steering at the
+            switch back is not zero (0.6 deg on seed 0) and the ramp keeps
+            it while the bike still moves; the pivot integrates the turn's
+            roll torque to its stop (docs/gyro.md, "Sensor noise and the
+            stationary gyro").
     """
 
     v1: float = 1.2
     v2: float = 1.9
     transition: float = 5.0
     band: float = 0.05
+    transition_steer: str = "ramp"
 
     def __post_init__(self):
         for name in ("v1", "v2"):
@@ -51,6 +60,10 @@ class SwitchConfig:
         t = self.transition
         if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
             raise ValueError(f"SwitchConfig.transition must be a finite number >= 0 s, got {t!r}")
+        if self.transition_steer not in ("return", "ramp"):
+            raise ValueError(
+                f"SwitchConfig.transition_steer must be 'return' or 'ramp', got {self.transition_steer!r}"
+            )
         b = self.band
         if not (isinstance(b, (int, float)) and math.isfinite(b) and b >= 0):
             raise ValueError(f"SwitchConfig.band must be a finite number >= 0 m/s, got {b!r}")
