@@ -19,7 +19,9 @@ from bikebot_drake.controllers.supervisor import (
 )
 from bikebot_drake.plant.bikebot import STATE_NAMES
 
-CFG = SwitchConfig(v1=1.2, v2=1.9, transition=2.5)
+# band = 0: the thresholds themselves; the band's shift of them is tabled below.
+CFG = SwitchConfig(v1=1.2, v2=1.9, transition=2.5, band=0.0)
+BANDED = SwitchConfig(v1=1.2, v2=1.9, transition=2.5, band=0.05)
 
 
 @pytest.mark.parametrize(
@@ -56,8 +58,31 @@ def test_next_mode_follows_the_specification(mode, speed, t_in, armed, expected)
     assert (int(new), bool(new_armed)) == expected
 
 
+@pytest.mark.parametrize(
+    "mode, speed, t_in, armed, expected",
+    [
+        # arming and resuming need v2* + band; the start stays at v1*
+        (STATIONARY, 1.21, 0.0, False, (MOVING, False)),
+        (STATIONARY, 1.95, 0.0, False, (MOVING, False)),
+        (STATIONARY, 1.96, 0.0, False, (MOVING, True)),
+        (MOVING, 1.95, 0.0, False, (MOVING, False)),
+        (MOVING, 1.96, 0.0, False, (MOVING, True)),
+        (TRANSITION, 1.95, 0.1, False, (TRANSITION, False)),
+        (TRANSITION, 1.96, 0.1, False, (MOVING, True)),
+        # the armed switch-back stays at v2*; the unarmed fallback moves to v1* - band
+        (MOVING, 1.89, 0.0, True, (TRANSITION, False)),
+        (MOVING, 1.9, 0.0, True, (MOVING, True)),
+        (MOVING, 1.16, 0.0, False, (MOVING, False)),
+        (MOVING, 1.14, 0.0, False, (TRANSITION, False)),
+    ],
+)
+def test_the_band_shifts_arming_resume_and_the_fallback_only(mode, speed, t_in, armed, expected):
+    new, new_armed = next_mode(mode, speed, t_in, armed, BANDED)
+    assert (int(new), bool(new_armed)) == expected
+
+
 def test_resume_takes_the_larger_threshold_when_v1_is_above_v2():
-    cfg = SwitchConfig(v1=2.0, v2=1.5, transition=1.0)
+    cfg = SwitchConfig(v1=2.0, v2=1.5, transition=1.0, band=0.0)
     assert int(next_mode(TRANSITION, 1.8, 0.0, False, cfg)[0]) == TRANSITION
     assert int(next_mode(TRANSITION, 2.01, 0.0, False, cfg)[0]) == MOVING
 
