@@ -46,14 +46,16 @@ def test_compare_writes_rows_resumes_and_draws(tmp_path, monkeypatch):
 
     monkeypatch.setattr(wc, "_run_item", fake)
     items = wc.paper_items() + wc.bandwidth_items()[:2] + wc.speed_items()[:1]
-    table = wc.compare_whipple(out_dir=tmp_path, items=items)
+    run = dict(out_dir=tmp_path, items=items, scheduler="in-process")
+    table = wc.compare_whipple(**run)
     assert [r["label"] for r in table["rows"]] == [it["label"] for it in items]
     assert json.loads((tmp_path / "whipple_compare.json").read_text()) == table
     n = len(calls)
-    wc.compare_whipple(out_dir=tmp_path, items=items)
+    wc.compare_whipple(**run)
     assert len(calls) == n  # every row reused
-    (tmp_path / "rows" / f"{wc._key(items[0])}.json").unlink()
-    wc.compare_whipple(out_dir=tmp_path, items=items)
+    (stored,) = (tmp_path / "rows").glob(f"{wc._key(items[0])}-*.json")
+    stored.unlink()
+    wc.compare_whipple(**run)
     assert calls[n:] == [items[0]["label"]]
 
     pytest.importorskip("matplotlib")

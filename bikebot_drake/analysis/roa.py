@@ -583,10 +583,19 @@ def _drake_recovered(item) -> bool:
     return bool(simulate_drake(cfg, x0)["recovered"])
 
 
+def drake_chunk(payload: dict) -> list[bool]:
+    """A task of the sweep engine: the initial states ``payload["x0"]``
+    (a list of (9,) lists) of the region ``payload["roa"]`` (RoaConfig data)
+    through the Drake Simulator; whether each recovers."""
+    cfg = RoaConfig.from_dict(payload["roa"])
+    return [_drake_recovered((cfg, np.asarray(x, float))) for x in payload["x0"]]
+
+
 def agreement(cfg: RoaConfig, n: int, seed: int = 0, jobs: int = 1) -> dict:
     """Classify ``n`` random grid points of ``cfg`` (all of them when ``n``
     is at least the grid's size) by the batch and by the Drake Simulator,
-    the Drake runs in ``jobs`` worker processes; return {"n", "agree",
+    the Drake runs in this process (``jobs`` = 1) or on the sweep engine's
+    local Dask cluster of ``jobs`` workers (chunks of 8 points); return {"n", "agree",
     "fraction", "recovered" (by the batch), "saturated" (how many of the points drive the steering or
     the pivot onto a stop in the batch), "disagreements": [(roll rad,
     roll_rate rad/s, batch, drake)], "batch_s_per_ic", "drake_s_per_ic"
@@ -603,16 +612,18 @@ def agreement(cfg: RoaConfig, n: int, seed: int = 0, jobs: int = 1) -> dict:
     out = simulate_batch(cfg, x0)
     batch = out.recovered
     t1 = time.perf_counter()
-    items = [(cfg, x0[:, j]) for j in range(x0.shape[1])]
     if jobs > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from bikebot_drake.sweeps.engine import run_tasks
 
-        # spawn: a fresh interpreter per worker rather than a fork of one holding Drake
-        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            drake = np.array(list(pool.map(_drake_recovered, items, chunksize=8)), bool)
+        chunks = {
+            j: {"roa": cfg.to_dict(), "x0": x0[:, j : j + 8].T.tolist()} for j in range(0, x0.shape[1], 8)
+        }
+        done = {}
+        run_tasks(drake_chunk, chunks.items(), on_result=done.__setitem__, workers=jobs, desc="agreement",
+                  announce=lambda line: None)  # fmt: skip
+        drake = np.array([b for j in sorted(done) for b in done[j]], bool)
     else:
-        drake = np.array([_drake_recovered(item) for item in items], bool)
+        drake = np.array([_drake_recovered((cfg, x0[:, j])) for j in range(x0.shape[1])], bool)
     t2 = time.perf_counter()
     same = batch == drake
     return {

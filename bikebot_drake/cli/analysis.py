@@ -447,13 +447,22 @@ def _whipple_roa(args, speeds, crit, p, out) -> int:
         raise CliError(f"--horizon must be > 0 s, got {horizon:g}")
     if args.sos:
         raise CliError("--sos applies to --model bikebot only (the certificates are of the kinematic plant)")
+    from bikebot_drake.controllers import V_MIN
+
+    for v in speeds:  # the Whipple study has no standstill stand-in for slow speeds: each is an EIC region
+        if v < V_MIN or v > p.v_max:
+            raise CliError(
+                f"--speeds: {v:g} m/s is outside the EIC's range [{V_MIN:g}, v_max = {p.v_max:g}] m/s "
+                "(--model whipple runs controller C at every speed given)"
+            )
     save_run_config(
         out / "config.yaml", model="whipple", speeds=[float(v) for v in speeds], grid=grid, horizon=horizon,
         criteria=crit, params=p,
     )  # fmt: skip
     s = whipple_roa_study(
-        speeds=speeds, grid=grid, horizon=horizon, params=p, criteria=crit, jobs=args.workers
-    )
+        speeds=speeds, grid=grid, horizon=horizon, params=p, criteria=crit, jobs=args.workers,
+        scheduler=args.scheduler, store_dir=out / "rows", fresh=args.fresh, progress=sys.stderr.isatty(),
+    )  # fmt: skip
     json_path = Path(args.json or out / "roa_whipple.json")
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")
     fmt = lambda v: "none" if v is None else f"{v:.2f} m/s"  # noqa: E731

@@ -2,8 +2,10 @@
 side (issue 17): the paper's scenarios, a servo-bandwidth sweep and a speed
 sweep, each a pair of runs of one config (``SimulationConfig`` and the
 :class:`~bikebot_drake.whipple_simulation.WhippleConfig` with the same
-fields), every run kept as its metrics in a JSON file per item so a stopped
-comparison resumes.
+fields), run on the sweep engine (:mod:`bikebot_drake.sweeps.engine`), every
+run kept as its metrics in the result store
+(:class:`~bikebot_drake.sweeps.store.ResultStore`, keyed by the item's full
+config), so a stopped comparison resumes and a changed setting recomputes.
 
     table = compare_whipple(out_dir="out/whipple/compare")
     table["rows"][0]["kinematic"]["position_error_mean_m"]
@@ -13,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from bikebot_drake import config as config_io
@@ -135,33 +136,59 @@ def _kept(metrics: dict) -> dict:
     return {k: metrics.get(k) for k in KEPT}
 
 
-def compare_whipple(*, out_dir, items: list[dict] | None = None, workers: int = 1) -> dict:
+def _check_row(row) -> None:
+    if not (isinstance(row, dict) and isinstance(row["whipple"], dict) and isinstance(row["label"], str)):
+        raise TypeError("a row needs a label and the Whipple run's metrics")
+
+
+def compare_whipple(
+    *,
+    out_dir,
+    items: list[dict] | None = None,
+    workers: int = 2,
+    scheduler: str | None = None,
+    fresh: bool = False,
+    progress: bool = False,
+    announce=print,
+) -> dict:
     """Run ``items`` (default: :func:`paper_items`, :func:`bandwidth_items`,
-    :func:`speed_items`) on both plants; write each row to
-    ``out_dir/rows/<key>.json`` (an existing one is reused) and the table to
-    ``out_dir/whipple_compare.json``.
+    :func:`speed_items`) on both plants on the sweep engine (a local Dask
+    cluster of ``workers`` processes, the cluster at ``scheduler``, or
+    "in-process"); keep each row in the result store ``out_dir/rows/``
+    (``<key>-<hash of the item>.json``: reused only when the stored item
+    equals the requested one; ``fresh``: recompute all) and write the table
+    to ``out_dir/whipple_compare.json``.
 
     Returns:
         {"rows": [...]}, each row {"group", "label", "config", "servo",
         "kinematic" (absent in the bandwidth sweep), "whipple"}: the KEPT metrics.
     """
+    from bikebot_drake.sweeps.engine import run_tasks
+    from bikebot_drake.sweeps.store import ResultStore
+
     items = paper_items() + bandwidth_items() + speed_items() if items is None else items
-    rows_dir = Path(out_dir) / "rows"
-    rows_dir.mkdir(parents=True, exist_ok=True)
-    todo = [it for it in items if not (rows_dir / f"{_key(it)}.json").is_file()]
+    store = ResultStore(Path(out_dir) / "rows", fresh=fresh)
+    keys = [store.key(_key(it), it) for it in items]
+    if len(set(keys)) != len(keys):
+        raise ValueError("compare_whipple: two items have the same config")
+    by_key = dict(zip(keys, items, strict=True))
+    rows = {}
+    for key, it in by_key.items():
+        rec = store.get(key, it, check=_check_row)
+        if rec is not None:
+            rows[key] = rec["result"]
 
-    def save(item, row):
-        write_atomic(rows_dir / f"{_key(item)}.json", json.dumps(row, indent=2) + "\n")
+    def keep(key, row):
+        rows[key] = store.put(key, by_key[key], row)["result"]
 
-    if workers > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            futures = {pool.submit(_run_item, item): item for item in todo}
-            for future in as_completed(futures):
-                save(futures[future], future.result())
-    else:
-        for item in todo:
-            save(item, _run_item(item))
-    rows = [json.loads((rows_dir / f"{_key(it)}.json").read_text()) for it in items]
-    table = {"rows": rows}
+    todo = [(k, it) for k, it in by_key.items() if k not in rows]
+    run_tasks(_task, todo, on_result=keep, workers=workers, scheduler=scheduler, total=len(items),
+              desc="whipple compare", unit="item", progress=progress, announce=announce)  # fmt: skip
+    table = {"rows": [rows[k] for k in keys]}
     write_atomic(Path(out_dir) / "whipple_compare.json", json.dumps(table, indent=2) + "\n")
     return table
+
+
+def _task(item: dict) -> dict:
+    """The engine's task: :func:`_run_item`, looked up when it runs."""
+    return _run_item(item)
