@@ -121,3 +121,31 @@ def test_whipple_roa_bad_input_exits_2_with_one_line(args, match, tmp_path, caps
     assert main(["roa", "--model", "whipple", *args, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err, err
+
+
+def test_sigint_ends_a_whipple_roa_within_2_s_with_130_keeping_the_finished_rows(tmp_path):
+    import _interrupt as interrupting
+
+    rows = tmp_path / "rows"
+    proc = interrupting.start(
+        [
+            "roa",
+            "--model",
+            "whipple",
+            "--speeds",
+            "1.5,2.0",
+            "--grid",
+            "7",
+            "--jobs",
+            "2",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    interrupting.wait_until(proc, lambda: rows.is_dir() and any(rows.glob("*.json")), timeout=120)
+    kept = set(rows.glob("*.json"))
+    interrupting.interrupt(proc)  # asserts exit 130 within 2 s, one line, no traceback
+    assert kept and kept <= set(rows.glob("*.json"))
+    assert not (tmp_path / "roa_whipple.json").exists()
+    for p in rows.glob("*.json"):  # every stored row is whole
+        assert len(json.loads(p.read_text())["result"]) == 7
