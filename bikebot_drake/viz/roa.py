@@ -77,10 +77,11 @@ def plot_maps(roas: list[RoaResult], certificates: list | None = None):
             ax.axis("off")
             continue
         r = roas[k]
+        # rasterized: 41 x 41 cells as vector paths cost seconds in PDF and SVG
         ax.pcolormesh(
             np.degrees(r.rolls), np.degrees(r.roll_rates), r.recovered.astype(float),
             cmap="RdYlGn", vmin=0, vmax=1, shading="nearest", rasterized=True,
-        )  # fmt: skip  (rasterized: 41 x 41 cells as vector paths cost seconds in PDF and SVG)
+        )  # fmt: skip
         cert = certificates[k] if certificates else None
         if cert and cert.get("rho") is not None and cert.get("boundary_deg") is not None:
             b = np.array(cert["boundary_deg"])
