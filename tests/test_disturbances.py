@@ -160,3 +160,20 @@ def test_the_campaign_figure_puts_wide_value_ranges_on_a_log_axis():
     assert [a.get_xscale() for a in fig.axes[:2]] == ["log", "log"]
     assert sorted(fig.axes[0].get_xticks()) == [100, 300, 1000, 3000, 10000]
     assert plot_campaign(summary([5, 10, 20, 30, 40])).axes[0].get_xscale() == "linear"
+
+
+def test_the_campaign_figure_leaves_room_above_the_largest_error():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bikebot_drake.viz.robustness import plot_campaign
+
+    sc = {"scenario": "figure8", "radius_m": 6.0, "speed_mps": 2.1, "duration_s": 30.0,
+          "sensors": "paper", "controller": "C"}  # fmt: skip
+    errors = [0.138, 0.136, None]
+    rows = [{"value": v, "runs": 8, "success_rate": 0.0 if e is None else 1.0, "ci95": [0.0, 1.0],
+             "position_error_mean_m": e} for v, e in zip([0.8, 0.9, 1.1], errors, strict=True)]  # fmt: skip
+    lo, hi = plot_campaign({"fault": "mismatch:m_b", "scenario": sc, "results": rows}).axes[1].get_ylim()
+    assert lo == 0 and hi >= 1.1 * max(e for e in errors if e is not None)  # room above the top marker
+    none = [{**r, "position_error_mean_m": None, "success_rate": 0.0} for r in rows]
+    assert plot_campaign({"fault": "mismatch:m_b", "scenario": sc, "results": none}).axes[1].get_ylim()[1] > 0

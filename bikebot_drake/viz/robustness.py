@@ -32,7 +32,10 @@ def plot_campaign(summary: dict):
     ax_e.plot(v, err, "s-", color="C3")
     ax_e.set_xlabel(label, fontsize=8)
     ax_e.set_ylabel("mean position error of the survivors (m)")
-    ax_e.set_ylim(bottom=0)  # an error axis from zero: a 1 cm spread is not drawn as a cliff
+    # an error axis from zero (a 1 cm spread is not drawn as a cliff), with room above the largest
+    # error so its marker is not cut by the frame
+    top = np.nanmax(err) if np.isfinite(err).any() else 0.0
+    ax_e.set_ylim(0, 1.15 * top if top > 0 else 1.0)
     none = np.isnan(err)
     if none.any():  # the values where no run survived, marked on the axis
         ax_e.plot(v[none], np.zeros(none.sum()), "x", color="0.4", clip_on=False, label="no survivor")
