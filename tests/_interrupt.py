@@ -11,12 +11,23 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _sigint_as_at_a_terminal() -> None:
+    """In the child: SIGINT back to its default. A shell starts background
+    jobs (`pytest ... &`, some CI runners) with SIGINT ignored, children
+    inherit that, and a Python started with SIGINT ignored installs no
+    KeyboardInterrupt handler: the command would never see the Ctrl-C the
+    test sends, while a user at a terminal always delivers it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(argv) -> subprocess.Popen:
-    """`bikebot ARGV` in a subprocess, on this checkout's package."""
+    """`bikebot ARGV` in a subprocess, on this checkout's package, with
+    SIGINT delivered as at a terminal (:func:`_sigint_as_at_a_terminal`)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     return subprocess.Popen(
         [sys.executable, "-m", "bikebot_drake.cli", *argv],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_sigint_as_at_a_terminal,
     )  # fmt: skip
 
 
