@@ -30,6 +30,8 @@ COMMANDS = {
             "--scheduler", "in-process"],
     "compare": ["compare", "--scenario", "line", "--scenario", "circle-R6", "--seeds", "2",
                 "--duration", "1.5", "--set", "transient=0.5", "--scheduler", "in-process"],
+    "roa whipple": ["roa", "--model", "whipple", "--speeds", "1.0", "--grid", "3", "--horizon", "0.3",
+                    "--scheduler", "in-process"],
     "campaign": ["campaign", "--fault", "delay", "--values", "0,0.02", "--runs", "1", "--duration", "1.5",
                  "--set", "transient=0.5",
                  "--scenario", "line", "--scheduler", "in-process"],

@@ -465,6 +465,10 @@ def _whipple_roa(args, speeds, crit, p, out) -> int:
     )  # fmt: skip
     json_path = Path(args.json or out / "roa_whipple.json")
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.whipple import plot_whipple_roa
+
+    figure = save_figure(plot_whipple_roa(s), out / "whipple_roa")[0]
     fmt = lambda v: "none" if v is None else f"{v:.2f} m/s"  # noqa: E731
     for name in ("kinematic", "whipple"):
         m = s[name]
@@ -473,7 +477,7 @@ def _whipple_roa(args, speeds, crit, p, out) -> int:
             f"{name}: recovered fraction by speed {{{fr}}}, gyro {m['gyro_fraction']:.2f}; "
             f"v1* = {fmt(m['v1_star_mps'])}, v2* = {fmt(m['v2_star_mps'])}"
         )
-    print(f"wrote {json_path}")
+    print(f"wrote {json_path}, {figure} (also .pdf, .svg)")
     return 0
 
 

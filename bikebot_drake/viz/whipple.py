@@ -88,3 +88,70 @@ def plot_whipple_compare(table: dict):
     ax.set_title("circle R 6 m, C")
     fig.tight_layout()
     return fig
+
+
+def plot_whipple_roa(study: dict):
+    """Figure of a :func:`whipple_roa_study` (its JSON): the recovered
+    fraction of the grid against speed on both plants with their v1* and
+    v2*, and per speed the grid (roll deg x roll rate deg/s) coloured by
+    which plant recovers."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    speeds = study["speeds_mps"]
+    n = len(speeds) + 1
+    cols = min(n, 5)
+    rows = 1 + -(-n // cols)
+    fig = plt.figure(figsize=(2.4 * cols, 2.6 * rows + 0.6))
+    grid = fig.add_gridspec(rows, cols, height_ratios=[1.3] + [1] * (rows - 1))
+    ax = fig.add_subplot(grid[0, :])
+    style = {"kinematic": ("tab:blue", "-"), "whipple": ("tab:red", "--")}
+    for name, (colour, ls) in style.items():
+        m = study[name]
+        ax.plot(speeds, m["fraction"], ls, marker="o", color=colour, label=f"{name} plant")
+        for key, mark in (("v1_star_mps", "v1*"), ("v2_star_mps", "v2*")):
+            if m[key] is not None:
+                ax.axvline(m[key], color=colour, ls=ls, lw=1)
+                ax.annotate(
+                    f"{mark} {m[key]:.2f}", (m[key], 0.02 if name == "kinematic" else 0.12), color=colour
+                )
+    ax.set_xlabel("speed (m/s)")
+    ax.set_ylabel("recovered fraction of the grid")
+    ax.set_ylim(0, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")  # the fractions rise to 1 with speed: the lower right is free
+    ax.set_title(
+        f"EIC regions, {study['grid']} x {study['grid']} grid over +-{study['roll_max_deg']:g} deg, "
+        f"+-{study['roll_rate_max_deg_s']:g} deg/s, {study['horizon_s']:g} s horizon"
+    )
+    cmap = ListedColormap(["0.85", "tab:blue", "tab:red", "tab:purple"])  # neither / kin / whipple / both
+    extent = [
+        -study["roll_max_deg"],
+        study["roll_max_deg"],
+        -study["roll_rate_max_deg_s"],
+        study["roll_rate_max_deg_s"],
+    ]
+    maps = [
+        (
+            f"{v:g} m/s (EIC)",
+            study["kinematic"]["recovered"][f"{v:g}"],
+            study["whipple"]["recovered"][f"{v:g}"],
+        )
+        for v in speeds
+    ]
+    maps.append(("0 m/s (gyro)", study["kinematic"]["gyro_recovered"], study["whipple"]["gyro_recovered"]))
+    for i, (title, kin, whi) in enumerate(maps):
+        a = fig.add_subplot(grid[1 + i // cols, i % cols])
+        code = np.asarray(kin, int) + 2 * np.asarray(whi, int)
+        a.imshow(code, origin="lower", extent=extent, aspect="auto", cmap=cmap, vmin=0, vmax=3)
+        a.set_title(title, fontsize=9)
+        a.tick_params(labelsize=7)
+        if i % cols == 0:
+            a.set_ylabel("roll rate (deg/s)", fontsize=8)
+        if i // cols == rows - 2:
+            a.set_xlabel("roll (deg)", fontsize=8)
+    labels = ["neither recovers", "kinematic only", "Whipple only", "both"]
+    handles = [Patch(color=cmap(k), label=lab) for k, lab in enumerate(labels)]
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    return fig
