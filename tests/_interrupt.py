@@ -51,7 +51,7 @@ def interrupt(proc: subprocess.Popen) -> str:
         raise
     assert time.time() - start_ < 2.0 and rc == 130
     err = proc.stderr.read()
-    assert "Traceback" not in err
+    assert "Traceback" not in err, err  # shown: a rare traceback under load is not yet explained
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "interrupted" in lines[0], err
     return proc.stdout.read()
