@@ -14,6 +14,7 @@ import pickle
 
 import numpy as np
 import pytest
+from _drake_plant import drake_derivatives
 
 from bikebot_drake import _compile
 from bikebot_drake._math import where
@@ -160,20 +161,9 @@ def test_disturbed_plant_system_reads_both_inputs(backend, monkeypatch):
 def test_plant_system_gives_the_same_derivatives_compiled_or_not(backend, monkeypatch):
     x, u = _random_states(20, seed=3)
 
-    def derivatives(setting):
-        monkeypatch.setenv("BIKEBOT_COMPILE", setting)
-        plant = BikebotPlant(P)
-        context = plant.CreateDefaultContext()
-        out = []
-        for j in range(x.shape[1]):
-            context.SetContinuousState(x[:, j])
-            plant.get_input_port(0).FixValue(context, u[:, j])
-            out.append(plant.EvalTimeDerivatives(context).CopyToVector())
-        return np.array(out), plant
-
-    fast, plant = derivatives(backend)
+    fast, plant = drake_derivatives(lambda: BikebotPlant(P), x, u, backend, monkeypatch)
     assert plant._fast  # the compiled path ran
-    slow, plant = derivatives("off")
+    slow, plant = drake_derivatives(lambda: BikebotPlant(P), x, u, "off", monkeypatch)
     assert plant._fast is False
     assert _close(fast, slow) < 1e-10
 

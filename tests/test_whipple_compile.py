@@ -15,6 +15,7 @@ import pickle
 
 import numpy as np
 import pytest
+from _drake_plant import drake_derivatives
 
 from bikebot_drake.controllers.steer_servo import ServoConfig, WhippleServoLaw
 from bikebot_drake.params import BikebotParams
@@ -99,20 +100,9 @@ def test_plant_system_gives_the_same_derivatives_compiled_or_not(backend, monkey
     params = BICYCLES["bikebot"]
     x, u = _random_states(params, 10, seed=3)
 
-    def derivatives(setting):
-        monkeypatch.setenv("BIKEBOT_COMPILE", setting)
-        plant = WhipplePlant(params)
-        context = plant.CreateDefaultContext()
-        out = []
-        for j in range(x.shape[1]):
-            context.SetContinuousState(x[:, j])
-            plant.get_input_port(0).FixValue(context, u[:, j])
-            out.append(plant.EvalTimeDerivatives(context).CopyToVector())
-        return np.array(out), plant
-
-    fast, plant = derivatives(backend)
+    fast, plant = drake_derivatives(lambda: WhipplePlant(params), x, u, backend, monkeypatch)
     assert plant._fast  # the compiled path ran
-    slow, plant = derivatives("off")
+    slow, plant = drake_derivatives(lambda: WhipplePlant(params), x, u, "off", monkeypatch)
     assert plant._fast is False
     assert _close(fast, slow) < 1e-10
     # a non-finite input is still named, on the compiled path too
