@@ -18,31 +18,60 @@ Where things live (docs/architecture.md has the map):
 See docs/architecture.md for who imports whom.
 """
 
-from bikebot_drake.controllers import (
-    EicController,
-    EicGains,
-    EicLaw,
-    GyroBalancerController,
-    GyroLaw,
-    Law,
-    SampledLaw,
-    SupervisorLaw,
-    SwitchConfig,
-    SwitchSupervisor,
-)
-from bikebot_drake.controllers.gyro_laws import OrbitGains
-from bikebot_drake.loop.build import build_diagram
-from bikebot_drake.loop.integrator import IntegratorConfig
-from bikebot_drake.loop.run import Result, run
-from bikebot_drake.params import BikebotParams
-from bikebot_drake.plant import BikebotPlant, BikebotPlant_, BikebotState
-from bikebot_drake.plant.bikebot import RiderlessModel
-from bikebot_drake.plant.model import Model, PlantSystem
-from bikebot_drake.rider.plant import BikebotRiderPlant, RiderModel
-from bikebot_drake.rider.scenarios import RiderConfig
-from bikebot_drake.scenarios.open_loop import OpenLoopConfig
-from bikebot_drake.sensors import SensorConfig
-from bikebot_drake.simulation import SimulationConfig
+import importlib
+
+#: Where each public name lives. The names are imported on first use (PEP 562),
+#: so that ``import bikebot_drake.params`` (or any one module, as a worker
+#: process or ``tests/test_layers.py`` does) loads that module and what it
+#: imports, not pydrake, scipy and every plant and law. ``from bikebot_drake
+#: import run`` and ``bikebot_drake.run`` work as before.
+_EXPORTS = {
+    "EicController": "bikebot_drake.controllers",
+    "EicGains": "bikebot_drake.controllers",
+    "EicLaw": "bikebot_drake.controllers",
+    "GyroBalancerController": "bikebot_drake.controllers",
+    "GyroLaw": "bikebot_drake.controllers",
+    "Law": "bikebot_drake.controllers",
+    "SampledLaw": "bikebot_drake.controllers",
+    "SupervisorLaw": "bikebot_drake.controllers",
+    "SwitchConfig": "bikebot_drake.controllers",
+    "SwitchSupervisor": "bikebot_drake.controllers",
+    "OrbitGains": "bikebot_drake.controllers.gyro_laws",
+    "build_diagram": "bikebot_drake.loop.build",
+    "IntegratorConfig": "bikebot_drake.loop.integrator",
+    "Result": "bikebot_drake.loop.run",
+    "run": "bikebot_drake.loop.run",
+    "BikebotParams": "bikebot_drake.params",
+    "BikebotPlant": "bikebot_drake.plant",
+    "BikebotPlant_": "bikebot_drake.plant",
+    "BikebotState": "bikebot_drake.plant",
+    "RiderlessModel": "bikebot_drake.plant.bikebot",
+    "Model": "bikebot_drake.plant.model",
+    "PlantSystem": "bikebot_drake.plant.model",
+    "BikebotRiderPlant": "bikebot_drake.rider.plant",
+    "RiderModel": "bikebot_drake.rider.plant",
+    "RiderConfig": "bikebot_drake.rider.scenarios",
+    "OpenLoopConfig": "bikebot_drake.scenarios.open_loop",
+    "SensorConfig": "bikebot_drake.sensors",
+    "SimulationConfig": "bikebot_drake.simulation",
+}
+
+
+def __getattr__(name: str):
+    """A public name, imported from its module on first use (then cached);
+    any other missing attribute is an AttributeError as usual (a submodule
+    not imported yet is found by the import system, not here)."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "BikebotParams",
