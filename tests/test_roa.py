@@ -185,14 +185,20 @@ AGREEMENT_GRID, AGREEMENT_HORIZON = 15, 2.0
 def test_batch_and_drake_classify_alike(cfg):
     """Every point of the grid through the batch and through the Drake
     Simulator on the real diagram (loop.build.build_diagram, Drake's
-    error-controlled RK3), two worker processes: all classified alike,
-    saturating points (steering or pivot onto a stop) included.
+    error-controlled RK3): all classified alike, saturating points (steering
+    or pivot onto a stop) included.
 
     The full 21 x 21 grids with a 3 s horizon were measured once (docs/roa.md:
     1764/1764 alike, 1291 of them saturating), but their Drake runs take about
     10 min on this shared 2-core machine. To stay within about 3 min the test
-    keeps the largest grid that fits, 15 x 15, with a 2 s horizon."""
-    a = roa.agreement(cfg, cfg.grid**2, jobs=2)
+    keeps the largest grid that fits, 15 x 15, with a 2 s horizon.
+
+    The Drake runs stay in this process (jobs=1): a local cluster of 2
+    workers made the 1.2 m/s case cost 16.0 s CPU instead of 3.9 s (the
+    workers' start and imports), and the suite already runs on every core.
+    That agreement() gives the same answer on the engine is
+    test_whipple_engine.py's test_agreement_on_the_engine_equals_the_one_process_run."""
+    a = roa.agreement(cfg, cfg.grid**2, jobs=1)
     assert a["fraction"] == 1.0, a["disagreements"]
     assert a["saturated"] > 0  # the stops are part of what is compared
     assert 0 < a["recovered"] < a["n"]  # both outcomes, or it tests little
