@@ -146,14 +146,18 @@ def test_simulate_cli_writes_results_and_routes_gains_and_params(tmp_path):
 def test_study_resumes_without_rerunning_finished_runs(tmp_path):
     from bikebot_drake.scenarios import tracking_study as ts
     from bikebot_drake.simulation import SimulationConfig
+    from bikebot_drake.sweeps.engine import IN_PROCESS
 
+    # in-process: resuming is the store's doing, whatever the engine (the
+    # cluster's own tests are test_distributed.py); a local cluster for each
+    # of the three studies cost most of this test's time
     configs = [
         SimulationConfig(scenario="line", speed=2.1, duration=2.0, transient=0.5, seed=s) for s in (0, 1)
     ]
-    first = ts.run_study(tmp_path, configs=configs[:1], workers=1, progress=False)
+    first = ts.run_study(tmp_path, configs=configs[:1], scheduler=IN_PROCESS, progress=False)
     marker = tmp_path / "runs" / f"{ts.run_key(configs[0])}.json"
     stamp = marker.stat().st_mtime_ns
-    both = ts.run_study(tmp_path, configs=configs, workers=1, progress=False)
+    both = ts.run_study(tmp_path, configs=configs, scheduler=IN_PROCESS, progress=False)
     assert marker.stat().st_mtime_ns == stamp  # the finished run was not redone
     assert both[0] == first[0] and len(both) == 2
     rows = ts.summarize(both)
@@ -161,7 +165,7 @@ def test_study_resumes_without_rerunning_finished_runs(tmp_path):
     assert "| line | - | 2.1 |" in ts.markdown_table(rows)
     # a run file left half-written (killed mid-write by an older version) is redone
     marker.write_text(marker.read_text()[:40])
-    again = ts.run_study(tmp_path, configs=configs, workers=1, progress=False)
+    again = ts.run_study(tmp_path, configs=configs, scheduler=IN_PROCESS, progress=False)
 
     def timeless(rec):
         return {k: v for k, v in rec["metrics"].items() if k not in ("wall_time_s", "real_time_factor")}

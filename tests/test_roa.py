@@ -267,7 +267,20 @@ def _run_cli(args, **kw):
 
 @pytest.mark.slow
 def test_interrupted_roa_resumes_to_the_same_json(tmp_path):
-    args = ["--speeds", "1.0:2.0:0.5", "--grid", "5", "--horizon", "3", "--jobs", "1", "--check", "0"]
+    # in-process: what is kept and redone is the store's doing, whatever the
+    # engine; a local cluster per run (three of them) cost most of the time
+    args = [
+        "--speeds",
+        "1.0:2.0:0.5",
+        "--grid",
+        "5",
+        "--horizon",
+        "3",
+        "--scheduler",
+        "in-process",
+        "--check",
+        "0",
+    ]
     whole = _run_cli([*args, "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
     assert whole.wait(timeout=300) == 0, whole.stderr.read().decode()
     out_b = tmp_path / "b"

@@ -86,11 +86,12 @@ def test_whipple_compare_on_the_cluster_recomputes_a_changed_duration(address, t
     assert _stamps(tmp_path / "rows")[next(iter(stamps))] != stamps[next(iter(stamps))]
 
 
-def test_agreement_on_the_engine_equals_the_one_process_run():
+def test_agreement_on_the_engine_equals_the_one_process_run(address):
+    # on this module's cluster of 2 workers, not one more started for 9 points
     cfg = RoaConfig(
         speed=1.0, grid=3, horizon=0.5, roll_max=math.radians(8.0), roll_rate_max=math.radians(20.0)
     )
-    here, there = roa.agreement(cfg, 9, jobs=1), roa.agreement(cfg, 9, jobs=2)
+    here, there = roa.agreement(cfg, 9, jobs=1), roa.agreement(cfg, 9, jobs=2, scheduler=address)
     for k in ("n", "agree", "recovered", "saturated", "disagreements"):
         assert here[k] == there[k], k
 

@@ -591,11 +591,12 @@ def drake_chunk(payload: dict) -> list[bool]:
     return [_drake_recovered((cfg, np.asarray(x, float))) for x in payload["x0"]]
 
 
-def agreement(cfg: RoaConfig, n: int, seed: int = 0, jobs: int = 1) -> dict:
+def agreement(cfg: RoaConfig, n: int, seed: int = 0, jobs: int = 1, scheduler: str | None = None) -> dict:
     """Classify ``n`` random grid points of ``cfg`` (all of them when ``n``
     is at least the grid's size) by the batch and by the Drake Simulator,
     the Drake runs in this process (``jobs`` = 1) or on the sweep engine's
-    local Dask cluster of ``jobs`` workers (chunks of 8 points); return {"n", "agree",
+    local Dask cluster of ``jobs`` workers, or on the running Dask scheduler
+    at ``scheduler`` (chunks of 8 points); return {"n", "agree",
     "fraction", "recovered" (by the batch), "saturated" (how many of the points drive the steering or
     the pivot onto a stop in the batch), "disagreements": [(roll rad,
     roll_rate rad/s, batch, drake)], "batch_s_per_ic", "drake_s_per_ic"
@@ -612,15 +613,15 @@ def agreement(cfg: RoaConfig, n: int, seed: int = 0, jobs: int = 1) -> dict:
     out = simulate_batch(cfg, x0)
     batch = out.recovered
     t1 = time.perf_counter()
-    if jobs > 1:
+    if jobs > 1 or scheduler is not None:
         from bikebot_drake.sweeps.engine import run_tasks
 
         chunks = {
             j: {"roa": cfg.to_dict(), "x0": x0[:, j : j + 8].T.tolist()} for j in range(0, x0.shape[1], 8)
         }
         done = {}
-        run_tasks(drake_chunk, chunks.items(), on_result=done.__setitem__, workers=jobs, desc="agreement",
-                  announce=lambda line: None)  # fmt: skip
+        run_tasks(drake_chunk, chunks.items(), on_result=done.__setitem__, workers=jobs, scheduler=scheduler,
+                  desc="agreement", announce=lambda line: None)  # fmt: skip
         drake = np.array([b for j in sorted(done) for b in done[j]], bool)
     else:
         drake = np.array([_drake_recovered((cfg, x0[:, j])) for j in range(x0.shape[1])], bool)
