@@ -62,15 +62,19 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-# The suite on TEST_WORKERS processes (pytest-xdist, from the dev extra).
-# The default 0 runs it in this one process, as before: on 2 workers the
-# SIGINT-within-2-s tests failed and one worker aborted (docs/testing.md,
-# "Running the suite in parallel"). `make test TEST_WORKERS=auto` runs one
-# worker per core; --dist loadgroup keeps the tests that share a
-# module-scoped fixture on one worker (tests/conftest.py).
-TEST_WORKERS ?= 0
+# The suite on TEST_WORKERS pytest-xdist processes (from the dev extra), 2 by
+# default: the CI machine's cores (`-n auto` counts physical cores, 1 on a
+# 2-vCPU machine with hyper-threads; say TEST_WORKERS=auto or 8 on a bigger
+# one). --dist loadgroup keeps the tests that share a module-scoped fixture
+# on one worker (tests/conftest.py). `make test TEST_WORKERS=0` runs the
+# suite in this one process, and so does `make test` where pytest-xdist is
+# missing (with a note). docs/testing.md, "Running the suite in parallel".
+TEST_WORKERS ?= 2
+XDIST = $(shell $(BIN)/python -c "import xdist" >/dev/null 2>&1 && echo yes)
+PARALLEL = $(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),-n $(TEST_WORKERS) --dist loadgroup))
 test: setup lint
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
+	@$(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),:,echo "note: pytest-xdist not found; running the suite in one process"),:)
+	MPLBACKEND=Agg $(BIN)/python -m pytest $(PARALLEL)
 
 # Mutation testing, not in CI (slow): every core module of [tool.mutmut], or
 # one: make mutation MODULE=bikebot_drake/controllers/supervisor.py, which runs
