@@ -1,0 +1,92 @@
+"""Benchmark (not a test): CPU of two costs of the test suite (docs/testing.md,
+"Cutting the suite's CPU").
+
+    .venv/bin/python benchmarks/bench_suite.py imports [--root OTHER_CHECKOUT]
+    .venv/bin/python benchmarks/bench_suite.py agreement [--speed 1.2]
+
+``imports``: every module of the package imported alone in a fresh
+interpreter, as tests/test_layers.py does; prints the total CPU of those
+interpreters (user + sys, from getrusage of the children) for this checkout
+and, with --root, for another one timed in the same run, and their ratio.
+``agreement``: tests/test_roa.py's batch-vs-Drake agreement case at --speed
+(15 x 15 grid, 2 s horizon) with the Drake runs in this process (jobs=1)
+and on a 2-worker local Dask cluster (jobs=2); prints the CPU of each, this
+process and its children included, and their ratio. Asserts nothing; on a
+loaded machine compare the ratios, not the seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime + _children_cpu()
+
+
+def _modules(root: Path) -> list[str]:
+    code = (
+        "import pkgutil, bikebot_drake\n"
+        "print('\\n'.join(m.name for m in pkgutil.walk_packages(bikebot_drake.__path__, 'bikebot_drake.')"
+        " if not m.name.endswith('.__main__')))"
+    )
+    env = dict(os.environ, PYTHONPATH=str(root))
+    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True)
+    return ["bikebot_drake"] + sorted(out.stdout.split())
+
+
+def imports_cpu(root: Path) -> tuple[int, float]:
+    """(number of modules, CPU s) of importing each module of ``root`` alone."""
+    env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
+    mods = _modules(root)
+    c0 = _children_cpu()
+    for m in mods:
+        subprocess.run([sys.executable, "-c", f"import {m}"], env=env, cwd=root, check=True)
+    return len(mods), _children_cpu() - c0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=("imports", "agreement"))
+    ap.add_argument("--root", type=Path, help="imports: another checkout to time in the same run")
+    ap.add_argument("--speed", type=float, default=1.2, help="agreement: m/s (0 for the gyro at standstill)")
+    args = ap.parse_args(argv)
+    if args.what == "imports":
+        n, here = imports_cpu(ROOT)
+        print(f"{ROOT}: {n} modules imported alone, {here:.1f} s CPU ({here / n:.2f} s each)")
+        if args.root is not None:
+            n2, there = imports_cpu(args.root.resolve())
+            print(f"{args.root}: {n2} modules imported alone, {there:.1f} s CPU ({there / n2:.2f} s each)")
+            print(f"ratio here / there: {here / there:.2f}")
+        return
+    from bikebot_drake.analysis import roa
+
+    cfg = roa.RoaConfig(
+        speed=args.speed, controller="gyro" if args.speed == 0 else "eic", grid=15, horizon=2.0
+    )
+    cpu = {}
+    for jobs in (1, 2):
+        c0, w0 = _cpu(), time.perf_counter()
+        a = roa.agreement(cfg, cfg.grid**2, jobs=jobs)
+        cpu[jobs] = _cpu() - c0
+        wall = time.perf_counter() - w0
+        print(f"jobs={jobs}: {a['agree']}/{a['n']} alike, {cpu[jobs]:.1f} s CPU, {wall:.1f} s wall")
+    print(f"ratio jobs=2 / jobs=1: {cpu[2] / cpu[1]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
