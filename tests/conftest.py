@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 
 
 def pytest_collection_modifyitems(config, items):
-    """Under pytest-xdist (`make test TEST_WORKERS=auto`: --dist loadgroup), keep
+    """Under pytest-xdist (`make test`: -n 2 --dist loadgroup), keep
     the tests of a module that share one of its module- or class-scoped
     fixtures (a closed-loop run, a Dask cluster, a Meshcat server) on one
     worker, so that the fixture is built once, as in a serial run; every

@@ -61,7 +61,7 @@ def _import_alone(module: str) -> str:
 
 def _per_module(modules):
     """Parameters that keep a module's two tests on one pytest-xdist worker
-    (`make test TEST_WORKERS=auto`: --dist loadgroup), where they share
+    (`make test`: -n 2 --dist loadgroup), where they share
     _import_alone."""
     return [pytest.param(m, marks=pytest.mark.xdist_group(f"import {m}")) for m in modules]
 
