@@ -59,6 +59,7 @@ TESTS: dict[str, list[str]] = {
         "tests/test_bem_derivatives.py",
         "tests/test_independent_references.py",
         "tests/test_compile.py",
+        "tests/test_mutants_eic_laws.py",
     ],
     "bikebot_drake/loop/faults.py": [
         "tests/test_mutants_faults.py",
