@@ -39,7 +39,7 @@ TESTS: dict[str, list[str]] = {
         "tests/test_independent_references.py",
         "tests/test_mutants_gyro_laws.py",
     ],
-    "bikebot_drake/controllers/law.py": ["tests/test_gyro_controller.py", "tests/test_eic.py"],
+    "bikebot_drake/controllers/law.py": ["tests/test_mutants_law.py", "tests/test_mutants_eic.py"],
     "bikebot_drake/trajectories/library.py": [
         "tests/test_trajectories.py",
         "tests/test_mutants_trajectories.py",
