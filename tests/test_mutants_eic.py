@@ -100,7 +100,9 @@ def test_the_system_is_sampled_at_the_paper_period_or_continuous():
     cont = EicController(period=None)
     assert cont.period is None and cont.GetUniquePeriodicDiscreteUpdateAttribute() is None
     assert cont.HasDirectFeedthrough(0, 0)
-    assert EicController(P, EicGains(), 0.02, 0.7, "idle").law.v_min == 0.7
+    q, g = P.replace(m_b=30.0), EicGains(a0=100.0)
+    law = EicController(q, g, 0.02, 0.7, "idle").law
+    assert (law.params, law.gains, law.v_min, law.on_low_speed) == (q, g, 0.7, "idle")
     with pytest.raises(ValueError, match=r"^EicController\.period must be None or > 0 s, got 0"):
         EicController(period=0)
 
@@ -232,12 +234,12 @@ def test_idle_batch_masks_the_slow_samples_and_keeps_their_memory():
     law = EicLaw(on_low_speed="idle", v_min=1.0)
     x = np.stack([_state(), _state(speed=0.6), _state(speed=1.8)], axis=1)
     ref = np.repeat(REF[:, None], 3, axis=1)
-    memory = np.array([[0.0, 0.11, 0.0], [0.0, 1.0, 0.0]])
+    memory = np.array([[0.0, 0.11, 0.0], [0.0, 0.0, 0.0]])  # the slow one not warm yet
     out, new = law(T, _inputs(x, ref), memory)
     assert out["actuation"].shape == (3, 3) and out["diagnostics"].shape == (len(DIAGNOSTIC_NAMES), 3)
     np.testing.assert_array_equal(out["actuation"][:, 1], 0.0)
     np.testing.assert_array_equal(out["diagnostics"][:, 1], 0.0)
-    np.testing.assert_array_equal(new[:, 1], [0.11, 1.0])
+    np.testing.assert_array_equal(new[:, 1], [0.11, 0.0])
     for k in (0, 2):  # the others as eic_control gives them alone
         u, d = eic_control(P, EicGains(), x[:, k], REF, time=T, v_min=1.0)
         np.testing.assert_allclose(out["actuation"][:, k], u, rtol=1e-9, atol=1e-12)
@@ -246,6 +248,33 @@ def test_idle_batch_masks_the_slow_samples_and_keeps_their_memory():
         )
         np.testing.assert_allclose(new[:, k], [d["roll_e"], 1.0], rtol=1e-9)
     np.testing.assert_array_equal(x[3], [_state()[3], 0.6, 1.8])  # the input is not changed
+
+
+def test_idle_at_exactly_v_min_runs_and_at_standstill_gives_zeros():
+    law = EicLaw(on_low_speed="idle", v_min=1.0)
+    rest = _state()
+    rest[3] = 0.0
+    x = np.stack([_state(speed=1.0), rest], axis=1)
+    out, new = law(T, _inputs(x, np.repeat(REF[:, None], 2, axis=1)), np.zeros((2, 2)))
+    u, d = eic_control(P, EicGains(), x[:, 0], REF, time=T, v_min=1.0)
+    np.testing.assert_allclose(out["actuation"][:, 0], u, rtol=1e-9, atol=1e-12)
+    assert new[1, 0] == 1.0
+    np.testing.assert_array_equal(out["actuation"][:, 1], 0.0)  # zeros, not NaN, at v = 0
+    np.testing.assert_array_equal(out["diagnostics"][:, 1], 0.0)
+    out, new = law(T, _inputs(rest), np.array([0.2, 1.0]))  # a float sample at rest
+    np.testing.assert_array_equal(out["actuation"], np.zeros(3))
+    np.testing.assert_array_equal(out["diagnostics"], np.zeros(len(DIAGNOSTIC_NAMES)))
+    np.testing.assert_array_equal(new, [0.2, 1.0])
+
+
+def test_with_compiling_off_the_law_runs_the_generic_path(monkeypatch):
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    law = EicLaw()
+    out, new = law(T, _inputs(_state()), np.zeros(2))
+    assert law._compiled is False
+    u, d = eic_control(P, EicGains(), _state(), REF, time=T)
+    np.testing.assert_allclose(out["actuation"], u, rtol=1e-12)
+    np.testing.assert_allclose(new, [d["roll_e"], 1.0], rtol=1e-12)
 
 
 def test_idle_batch_all_slow_returns_zeros_and_the_memory():
