@@ -177,21 +177,33 @@ def test_samples_at_initialization_and_every_period_from_the_offset_and_holds_be
     assert y[0] == a + b + 13.0 and z[1] == pytest.approx(0.25)
 
 
+def _initialize_error(diagram):
+    """(law, names, time) of the NonFiniteOutputError that initializing a
+    simulation of ``diagram`` raises. The exception's traceback holds the
+    Simulator's Context (frames of the update callback), so it is dropped
+    here while the Simulator is alive: a traceback that outlives it crashed
+    a later test (a segfault, seen in the mutation run's copy)."""
+    sim = Simulator(diagram)
+    try:
+        sim.Initialize()
+    except NonFiniteOutputError as e:
+        found = (e.law, e.names, e.time)
+        e.__traceback__ = None
+    else:
+        pytest.fail("no NonFiniteOutputError")
+    del sim
+    return found
+
+
 def test_a_non_finite_output_stops_the_run_with_the_names():
     diagram, sys_ = _loop(SampledLaw(Memoryless(), period=0.1), [0.0])
-    sim = Simulator(diagram)
-    with pytest.raises(NonFiniteOutputError) as info:
-        sim.Initialize()
-    assert info.value.names == ["y.v2", "y.v4", "y.v5"] and info.value.law == "memoryless"
-    assert info.value.time == 0.0
+    assert _initialize_error(diagram) == ("memoryless", ["y.v2", "y.v4", "y.v5"], 0.0)
 
 
 def test_a_non_finite_memory_alone_is_named_memory():
     diagram, sys_ = _loop(SampledLaw(Toy(initial=(0.0, 0.0)), period=0.1), [math.inf, 0.0])
     # a = inf: the output y is infinite, and so is the memory's last a
-    with pytest.raises(NonFiniteOutputError) as info:
-        Simulator(diagram).Initialize()
-    assert info.value.names[0] == "y.s"
+    assert _initialize_error(diagram)[1][0] == "y.s"
 
     class MemoryOnly(Toy):
         def __call__(self, time, inputs, memory):
@@ -199,9 +211,7 @@ def test_a_non_finite_memory_alone_is_named_memory():
             return out, np.array([math.nan, 0.0])
 
     diagram, sys_ = _loop(SampledLaw(MemoryOnly(), period=0.1), [1.0, 1.0])
-    with pytest.raises(NonFiniteOutputError) as info:
-        Simulator(diagram).Initialize()
-    assert info.value.names == ["memory"]
+    assert _initialize_error(diagram)[1] == ["memory"]
 
 
 def test_the_shell_rejects_what_is_not_a_law_a_bad_period_and_an_unsupported_scalar():
