@@ -517,3 +517,114 @@ def test_eic_control_raises_below_v_min_with_the_slowest_speed():
     with pytest.raises(el.LowSpeedError) as info:
         el.eic_control(P, G, xb, ref[:, None], v_min=1.0)
     assert info.value.speed == 0.3 and info.value.v_min == 1.0
+
+
+# ------------------------------------------- survivors of the first run
+
+
+def test_low_speed_message_in_full():
+    assert str(el.LowSpeedError(0.25, 0.5, time=1.0)) == (
+        "t = 1.000 s: speed 0.250 m/s is below the EIC minimum v_min = 0.500 m/s (the external "
+        "law of Eq. 7 is singular at standstill; the supervisor hands low speeds to the gyrobalancer)"
+    )
+
+
+class _TracedLike:
+    """A stand-in for the compiler's traced values: ``traced`` set, no value()."""
+
+    traced = True
+
+
+def test_value_leaves_traced_values_alone_and_reads_mixed_object_arrays():
+    t = np.array([_TracedLike(), _TracedLike()], dtype=object)
+    assert el._value(t) is t
+    mixed = np.array([AutoDiffXd(1.5, [1.0]), 2.0, 3], dtype=object)  # a plain float and int among AutoDiffXd
+    got = el._value(mixed)
+    assert got.dtype == np.float64 and got.tolist() == [1.5, 2.0, 3.0]
+    empty = el._value(np.array([], dtype=object))
+    assert empty.dtype == np.float64 and empty.shape == (0,)
+
+
+def test_newton_flat_slope_steps_by_minus_f_and_leaves_converged_elements_unmoved():
+    res = _Recorder(lambda x: 0.1)  # dF = 0: the step is -F / 1
+    el._newton(res, 0.5, (), P, FLOAT_OPS)
+    assert res.points[3] == pytest.approx(0.4, abs=1e-12)
+    # a batch: element 0 within tolerance at the start stays exactly where it is
+    target = np.array([0.25, 0.5])
+    x, F = el._newton(lambda x: x - target + np.array([0.5 * TOL, 0.0]), np.array([0.25, 0.0]), (), P, np)
+    assert x[0] == 0.25 and abs(x[1] - 0.5) < TOL
+
+
+def test_bracket_root_at_the_last_grid_point_and_in_the_last_cell():
+    grid = np.linspace(-math.pi / 2 + 1e-6, math.pi / 2 - 1e-6, 721)
+    assert el._bracket_root(lambda x: grid[-1] - x, 0.0) == grid[-1]
+    mid = 0.5 * (grid[-2] + grid[-1])
+    assert el._bracket_root(lambda x: x - mid, 0.0) == pytest.approx(mid, abs=1e-13)
+
+
+def test_solve_bem_tolerances_are_relative_to_m_b_g_h_b():
+    # just above the tolerance (h_b = 0.64 < 1, so * h_b and / h_b differ):
+    # the float path's answer is not accepted, the numpy path solves Eq. (13)
+    args = (2.3, 0.45, 0.7, 0.3)
+    expected = _bracketed_root(P, *args)
+    assert P.h_b < 0.8
+    got = el.solve_bem(P, *args, residual=lambda r, *a: 1.5 * TOL)
+    assert got == pytest.approx(expected, abs=1e-10)
+
+
+def test_solve_bem_numpy_path_rejects_a_residual_just_above_the_tolerance(monkeypatch):
+    newton = _NEWTON
+
+    def patched(residual, x, args, p, ops):
+        x, F = newton(residual, x, args, p, ops)
+        return x + 0.3, 0 * F + 1.5 * TOL
+
+    monkeypatch.setattr(el, "_newton", patched)
+    assert float(el.solve_bem(P, 2.3, 0.45, 0.7, 0.3)) == pytest.approx(
+        _bracketed_root(P, 2.3, 0.45, 0.7, 0.3)
+    )
+
+
+def test_solve_bem_scalars_are_not_arrays_and_the_float_fallback_keeps_the_time():
+    assert not isinstance(el.solve_bem(P, 2.0, 0.3, 0.5, 0.1), np.ndarray)
+    assert el.solve_bem(P, np.array([2.0]), 0.3, 0.5, 0.1).shape == (1,)
+
+    def residual(r, *a):
+        return el.bem_residual(P, r, *a)
+
+    with pytest.raises(el.BemInfeasibleError) as info:
+        el.solve_bem(P, math.nan, 0.3, 0.5, 0.1, time=2.0, residual=residual)
+    assert info.value.time == 2.0
+
+
+def test_flow_jets_have_the_order_asked_for():
+    for order in (1, 2, 3):
+        jets = el.external_flow_jets(G, el.external_state(P, STATE), _reference(), order=order)
+        assert all(len(j.c) == order + 1 for j in jets)
+
+
+def test_the_time_and_the_solve_hook_reach_the_bem_solve(monkeypatch):
+    spy = []
+    solve = el.solve_bem
+    monkeypatch.setattr(el, "solve_bem", lambda *a, **k: spy.append(k) or solve(*a, **k))
+    el.eic_control(P, G, STATE, _reference(), time=1.7, guess=0.02)
+    assert spy[-1]["time"] == 1.7 and spy[-1]["guess"] == 0.02
+    # the hook replaces the solve: its root is the one the law uses
+    n = len(spy)
+    root = float(el.bem_derivatives(P, G, STATE, _reference())[0])
+    u_r, u_ext, u_psi, diag = el.RIDERLESS.law(
+        P, G, STATE, _reference(), None, 1.0, solve=lambda *a: root + 0.01
+    )
+    assert len(spy) == n + 1  # only the bem_derivatives call above
+    assert float(diag["roll_e"]) == pytest.approx(root + 0.01, abs=1e-14)
+
+
+def test_eic_output_reads_the_first_nine_of_a_longer_state_and_e_p_at_zero_error():
+    ref = _reference()
+    u9, d9 = el.eic_output(P, STATE, ref, 0.1, 0.2, 0.3, {})
+    u11, d11 = el.eic_output(P, np.concatenate([STATE, [5.0, -5.0]]), ref, 0.1, 0.2, 0.3, {})
+    np.testing.assert_array_equal(u9, u11)
+    on = STATE.copy()
+    on[0], on[1] = ref[0], ref[1]  # on the reference point: e_x = e_y = 0
+    _, d = el.eic_output(P, on, ref, 0.1, 0.2, 0.3, {})
+    assert d["e_p"] == 0.0 and d["e_x"] == 0.0
