@@ -499,6 +499,14 @@ def test_eic_control_names_the_non_finite_inputs():
     with pytest.raises(el.NonFiniteInputError) as info:
         el.eic_control(P, G, np.concatenate([STATE, [0.0, math.nan]]), ref)
     assert info.value.names == ["state[10]"]
+    # a batch: each entry named once, whichever sample is not finite
+    xb, rb = np.stack([STATE, STATE, STATE], axis=1), np.repeat(ref[:, None], 3, axis=1)
+    xb[0, 1] = math.nan
+    xb[6, 2] = math.inf
+    rb[9, 2] = math.nan
+    with pytest.raises(el.NonFiniteInputError) as info:
+        el.eic_control(P, G, xb, rb)
+    assert info.value.names == ["x", "roll", REFERENCE_NAMES[9]]
 
 
 def test_eic_control_raises_below_v_min_with_the_slowest_speed():

@@ -536,8 +536,14 @@ def eic_control(
         # a rider's state extends the bike's nine: its extra entries by index
         state_names = [*STATE_NAMES, *(f"state[{i}]" for i in range(len(STATE_NAMES), len(state)))]
         names = [*state_names, *REFERENCE_NAMES, *extra]
-        bad = [n for n, v in zip(names, values, strict=False) if not np.isfinite(v)]
-        raise NonFiniteInputError(bad or ["(batch)"], time)
+        # one row per named entry, its samples along the row (a batch's trailing axes)
+        rows = [
+            *_value(state).reshape(len(state), -1),
+            *_value(reference).reshape(len(reference), -1),
+            *(np.ravel(v).astype(float) for v in extra.values()),
+        ]
+        bad = [n for n, row in zip(names, rows, strict=True) if not np.all(np.isfinite(row))]
+        raise NonFiniteInputError(bad, time)
     if np.any(_value(speed) < v_min):
         raise LowSpeedError(np.min(_value(speed)), v_min, time)
     u_r, u_psi_ext, u_psi, diag = internal.law(p, gains, state, reference, guess, time)
