@@ -508,6 +508,21 @@ def test_eic_control_names_the_non_finite_inputs():
         el.eic_control(P, G, xb, rb)
     assert info.value.names == ["x", "roll", REFERENCE_NAMES[9]]
 
+    # a subsystem's extra inputs are checked too, and named only when they are not finite
+    class Extra(el.RiderlessInternal):
+        def __init__(self, value):
+            self.value = value
+
+        def extra_inputs(self):
+            return {"trunk_torque": self.value}
+
+    with pytest.raises(el.NonFiniteInputError) as info:
+        el.eic_control(P, G, x, ref, internal=Extra(2.0))
+    assert info.value.names == ["roll"]
+    with pytest.raises(el.NonFiniteInputError) as info:
+        el.eic_control(P, G, STATE, ref, internal=Extra(math.nan))
+    assert info.value.names == ["trunk_torque"]
+
 
 def test_eic_control_raises_below_v_min_with_the_slowest_speed():
     ref = _reference()
