@@ -546,7 +546,7 @@ def ops_loop_source(fn, name: str, record_names, bind=None) -> str:
     return "\n".join([*constants, "", "", ast.unparse(func), ""])
 
 
-def compile_module(name: str, source: str, functions):
+def compile_module(name: str, source: str, functions, nrt: bool = True):
     """A module from ``source`` (generated text: the emitted functions and
     what calls them) with the functions named in ``functions`` compiled by
     numba, its machine code cached on disk like the single functions': the
@@ -555,10 +555,17 @@ def compile_module(name: str, source: str, functions):
     them runs, so each one's calls to the others are calls between
     compiled functions. Returns the module; numba only (callers check
     :func:`backend`).
+
+    ``nrt=False`` compiles without numba's runtime: no function may then
+    allocate an array (the caller hands scratch arrays in), and no call
+    between them increments and decrements the reference counts of the
+    arrays it passes (atomic operations; in the region-of-attraction
+    kernel they were a fifth of its time, docs/performance.md).
     """
     import numba
 
-    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    keyed = source if nrt else source + "\n# compiled without numba's runtime\n"
+    digest = hashlib.sha256(keyed.encode()).hexdigest()[:16]
     modname = f"_bikebot_compiled_{name}_{digest}"
     if modname in sys.modules:
         return sys.modules[modname]
@@ -581,5 +588,6 @@ def compile_module(name: str, source: str, functions):
         sys.modules[modname] = module
         cache = False
     for f in functions:
-        setattr(module, f, numba.njit(error_model="numpy", cache=cache)(getattr(module, f)))
+        fn = numba.njit(error_model="numpy", cache=cache, _nrt=nrt)(getattr(module, f))
+        setattr(module, f, fn)
     return module

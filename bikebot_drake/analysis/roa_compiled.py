@@ -133,15 +133,17 @@ def _finite(a):
 
 def batch_kernel(
     x0, refs, ref_index, controller, gv, pv, pp, v_min, steer_max, phi_w_max, roll_fall, period, substeps,
-    steps, final, status, target, saturated, samples,
+    steps, final, status, target, saturated, samples, work,
 ):  # fmt: skip
     """The sampled closed loop of roa.simulate_batch per element (see the
     module's docstring); writes final (9, N), status, target, saturated
-    and samples (the controller samples each element ran)."""
+    and samples (the controller samples each element ran). ``work`` (7, 9):
+    scratch for the state, the held actuation and the RK4 stages (handed
+    in, so that the module compiles without numba's reference counting)."""
     n = x0.shape[1]
-    x = np.empty(9)
-    u = np.empty(3)
-    k1, k2, k3, k4, xs = np.empty(9), np.empty(9), np.empty(9), np.empty(9), np.empty(9)
+    x = work[0]
+    u = work[1, :3]
+    k1, k2, k3, k4, xs = work[2], work[3], work[4], work[5], work[6]
     h = period / substeps
     for j in range(n):
         for i in range(9):
@@ -312,6 +314,7 @@ def simulate_compiled(cfg, x0: np.ndarray, refs: np.ndarray | None = None, ref_i
         _compile.record_values(cfg.gains, _gain_names()), _compile.record_values(p, p_names),
         _compile.record_values(p, plant_names), float(getattr(law, "v_min", 0.0)), p.steer_max,
         p.phi_w_max, p.roll_fall, cfg.period, cfg.substeps, steps, final, status, target, saturated, samples,
+        np.empty((7, 9)),
     )  # fmt: skip
     return final, status, target, saturated, samples
 
@@ -327,7 +330,7 @@ def kernel_module(cfg):
     key = (cfg.controller, cfg.params, cfg.gains, cfg.orbit, cfg.period)
     if key not in _KERNELS:
         source, _, p_names = _module_source(cfg, roa.loop_laws(cfg))
-        _KERNELS[key] = _compile.compile_module("roa_batch", source, _entries(source)), p_names
+        _KERNELS[key] = _compile.compile_module("roa_batch", source, _entries(source), nrt=False), p_names
     return _KERNELS[key]
 
 
