@@ -245,6 +245,9 @@ class Traced:
     def arctan2(self, x):
         return self._op("atan2", x)
 
+    def rint(self):  # np.round on an object array calls it
+        return self.tape.node("rint", self.i)
+
     # numpy's object loops call the methods above, alone (np.sin(t) on a 0-d
     # object array) and inside object arrays alike. Only np.maximum and
     # np.minimum need more: their object loop asks a comparison for its
@@ -356,6 +359,8 @@ def emit_source(name: str, tape: Tape, args, outputs, checked=(), into=False) ->
             code = f"-{term(operands[0])}"
         elif op == "abs":
             code = f"abs({term(operands[0])})"
+        elif op == "rint":  # round half to even, as np.rint (numba: llvm.rint)
+            code = f"float(round({term(operands[0])}))"
         elif op == "atan2":
             code = f"math.atan2({term(operands[0])}, {term(operands[1])})"
         elif op == "where":

@@ -9,9 +9,11 @@ import math
 import numpy as np
 from pydrake.common.containers import namedview
 
+from bikebot_drake._compile import CompiledDomainError
 from bikebot_drake._math import clip_symmetric, where
-from bikebot_drake.controllers.eic import EicDiagnostics
+from bikebot_drake.controllers.eic import EicDiagnostics, _is_float_vector
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, _value
+from bikebot_drake.controllers.gyro_compiled import compiled_gyro
 from bikebot_drake.controllers.gyro_laws import (
     HOLD_LAG_FRACTION,
     STEER_RETURN_RATE,
@@ -148,6 +150,7 @@ class GyroLaw(Law):
             self.continuous_memory = False  # the memory stays at its initial 0
         #: Why the orbital law may not reach its orbit (run() warns of them).
         self.orbit_problems = orbit_design_problems(self.params, self.orbit, period)
+        self._compiled = None  # the compiled float path, built on the first float call
 
     @property
     def lag_horizon(self) -> float:
@@ -226,12 +229,39 @@ class GyroLaw(Law):
             # acceleration-limited step at t = 0, not two.
             prev = 0 * prev
         mode = ModeVector(inputs["mode"])
-        u, d = self.control(
+        args = (
             inputs["state"], inputs["reference"], inputs["eic_actuation"], inputs["eic_diagnostics"],
             mode.mode, mode.since, t, prev,
         )  # fmt: skip
+        fast = self._float_control(args)
+        u, d = self.control(*args) if fast is None else fast
         new_memory = np.array([u[2]]) if self.period is not None else np.asarray(memory)
         return {"actuation": u, "diagnostics": d}, new_memory
+
+    def _float_control(self, args):
+        """``control(*args)`` on the compiled path (:mod:`.gyro_compiled`) when
+        every argument is a float (a Drake float sample), or None where the
+        generic path runs: compiling off, batches, AutoDiffXd, non-finite
+        inputs, a domain error of the generated Python."""
+        vectors, scalars = args[:4], args[4:]
+        sizes = (9, 10, 3, len(DIAGNOSTIC_NAMES))
+        if not (
+            all(_is_float_vector(v, n) for v, n in zip(vectors, sizes, strict=True))
+            and all(type(a) in (float, np.float64) for a in scalars)
+        ):
+            return None
+        if self._compiled is None:
+            self._compiled = compiled_gyro(self) or False
+        if not self._compiled:
+            return None
+        try:
+            return self._compiled(*args)
+        except CompiledDomainError:
+            return None
+
+    def __getstate__(self):
+        # the compiled function is a cache, rebuilt on the first float call
+        return {**self.__dict__, "_compiled": None}
 
     def memory_rate(self, time, inputs, memory, outputs):
         """The continuous pivot servo: u_w' = clip((f(u_w^cmd) - u_w) / tau,

@@ -1,0 +1,160 @@
+"""The gyro law's compiled float path (controllers/gyro_compiled.py) runs the
+same function: ``GyroLaw.control`` traced and compiled agrees with the
+generic ``control`` at random states, inputs and gains, with numba and with
+the generated Python, and the law's float samples fall back to the generic
+path where they must (non-finite inputs, batches, compiling off)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd
+
+from bikebot_drake._compile import CompiledDomainError
+from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains
+from bikebot_drake.controllers.gyro import GyroLaw
+from bikebot_drake.controllers.gyro_compiled import compiled_gyro
+from bikebot_drake.controllers.gyro_laws import OrbitGains
+from bikebot_drake.controllers.supervisor import SwitchConfig
+from bikebot_drake.params import BikebotParams
+
+P = BikebotParams()
+BACKENDS = ["auto", "python"]
+
+
+def _random_law(rng, moving_law, period, pivot_servo=True):
+    b1 = rng.uniform(3.0, 8.0)
+    b2 = rng.uniform(5.0, 12.0)
+    gains = EicGains(
+        a0=rng.uniform(50, 300), a1=rng.uniform(10, 40), b0=rng.uniform(0.5, 0.9) * b1 * b2, b1=b1, b2=b2
+    )
+    orbit = OrbitGains(amplitude=math.radians(rng.choice([0.0, rng.uniform(0.5, 3.0)])))
+    switch = SwitchConfig(transition=rng.uniform(0.5, 6.0), transition_steer=rng.choice(["ramp", "return"]))
+    return GyroLaw(
+        gains=gains, orbit=orbit, switch=switch, moving_law=moving_law, period=period,
+        k_center=rng.uniform(0.5, 3.0), k_steer=rng.uniform(1.0, 4.0),
+        pivot_time_constant=rng.uniform(0.002, 0.02), pivot_servo=pivot_servo,
+    )  # fmt: skip
+
+
+def _random_args(rng):
+    x = rng.uniform(-1.0, 1.0, 9)
+    x[0:2] *= 20.0
+    x[2] *= math.pi
+    x[3] = rng.choice([0.0, rng.uniform(0.0, 4.0)])
+    x[5] *= 1.2 * P.steer_max  # some beyond the stops
+    x[6] *= 0.3
+    x[8] *= 1.2 * P.phi_w_max
+    ref = rng.normal(size=10)
+    eic_u, eic_d = rng.normal(size=3), rng.normal(size=len(DIAGNOSTIC_NAMES))
+    mode = float(rng.integers(0, 3))
+    t = rng.uniform(0.0, 20.0)
+    return x, ref, eic_u, eic_d, mode, t - rng.uniform(0.0, 6.0), t, rng.normal()
+
+
+def _close(a, b):
+    """Largest |a - b| / (1 + |b|); NaN and inf must sit in the same places."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert np.array_equal(np.isfinite(a), np.isfinite(b))
+    assert np.array_equal(a[~np.isfinite(a)], b[~np.isfinite(b)], equal_nan=True)
+    f = np.isfinite(b)
+    return np.max(np.abs(a[f] - b[f]) / (1.0 + np.abs(b[f])), initial=0.0)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(
+    "moving_law,period,servo",
+    [("C", 0.01, True), ("Cbar", 0.01, True), ("Cbar", None, True), ("C", None, False)],
+)
+def test_compiled_gyro_control_agrees_with_control(backend, moving_law, period, servo, monkeypatch):
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    rng = np.random.default_rng(hash((moving_law, period, servo)) % 2**32)
+    for _ in range(2):  # two random gain sets
+        law = _random_law(rng, moving_law, period, servo)
+        fast = compiled_gyro(law)
+        assert fast.fn.backend == ("python" if backend == "python" else "numba")
+        worst, compared = 0.0, 0
+        for _ in range(60):
+            args = _random_args(rng)
+            with np.errstate(all="ignore"):
+                u, d = law.control(*args)
+            try:
+                out = fast(*args)
+            except CompiledDomainError:  # the generated Python at standstill: numpy gives inf there
+                assert backend == "python" and args[0][3] == 0.0
+                continue
+            assert out is not None  # finite inputs give compiled outputs
+            worst = max(worst, _close(out[0], u), _close(out[1], d))
+            compared += 1
+        assert compared >= 20 and worst < 1e-10
+
+
+def test_the_modes_and_branches_are_all_exercised():
+    """The random inputs above reach every mode and both pivot-limit sides
+    (else the agreement would not cover the where() branches)."""
+    rng = np.random.default_rng(3)
+    law = _random_law(rng, "Cbar", 0.01)
+    modes, signs = set(), set()
+    for _ in range(200):
+        args = _random_args(rng)
+        with np.errstate(all="ignore"):
+            _, d = law.control(*args)
+        modes.add(int(d[7]))
+        signs.add(np.sign(d[1] - d[0]))  # applied pivot rate against the command: limited or not
+    assert modes == {0, 1, 2} and len(signs) >= 2
+
+
+def _inputs(args):
+    x, ref, eic_u, eic_d, mode, since, t, prev = args
+    return t, {
+        "state": x, "reference": ref, "eic_actuation": eic_u, "eic_diagnostics": eic_d,
+        "mode": np.array([mode, since, 1.0]),
+    }, np.array([prev])  # fmt: skip
+
+
+def test_gyro_law_samples_run_compiled_and_match_the_generic_path(monkeypatch):
+    rng = np.random.default_rng(7)
+    for moving_law in ("C", "Cbar"):
+        law_on, law_off = _random_law(rng, moving_law, 0.01), None
+        law_off = GyroLaw(
+            **{k: getattr(law_on, k) for k in ("params", "gains", "orbit", "switch", "moving_law")}
+        )
+        law_off.__dict__.update({k: v for k, v in law_on.__dict__.items() if k != "_compiled"})
+        for _ in range(20):
+            t, inputs, memory = _inputs(_random_args(rng))
+            monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
+            on, mem_on = law_on(t, inputs, memory)
+            monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+            law_off._compiled = None
+            with np.errstate(all="ignore"):
+                off, mem_off = law_off(t, inputs, memory)
+            assert law_off._compiled is False and law_on._compiled
+            for port in ("actuation", "diagnostics"):
+                assert _close(on[port], off[port]) < 1e-10
+            assert _close(mem_on, mem_off) < 1e-10
+
+
+def test_non_finite_batched_and_autodiff_inputs_take_the_generic_path(monkeypatch):
+    monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
+    rng = np.random.default_rng(11)
+    law = _random_law(rng, "Cbar", 0.01)
+    args = _random_args(rng)
+    bad = (args[0].copy(), *args[1:])
+    bad[0][6] = math.nan
+    assert law._float_control(bad) is None  # the compiled check sends it back
+    with np.errstate(all="ignore"):
+        u, d = law.control(*bad)
+    assert np.isnan(d[5])  # the orbital energy: numpy's NaN, from the generic path
+    # a batch of the same samples, column by column as the float samples
+    cols = [_random_args(rng) for _ in range(4)]
+    batch = [np.stack([c[k] for c in cols], axis=-1) for k in range(8)]
+    assert law._float_control(batch) is None
+    with np.errstate(all="ignore"):
+        ub, db = law.control(*batch)
+        for j, c in enumerate(cols):
+            u, d = law._float_control(c)
+            assert _close(u, ub[:, j]) < 1e-10 and _close(d, db[:, j]) < 1e-10
+    ad = (np.array([AutoDiffXd(v, [1.0]) for v in args[0]]), *args[1:])
+    assert law._float_control(ad) is None
