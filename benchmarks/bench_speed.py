@@ -78,6 +78,65 @@ def controller_update(repeat: int) -> float:
     return _per_call(lambda: law(0.0, inputs, memory), repeat)
 
 
+def _gyro_inputs():
+    """A GyroLaw (the demo's flywheel, C-bar) and the float inputs of one
+    stationary sample: released at 2 deg, the pivot off centre."""
+    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
+    from bikebot_drake.controllers.gyro import GyroLaw
+    from bikebot_drake.params import BikebotParams
+    from bikebot_drake.simulation import SimulationConfig
+
+    params = BikebotParams().replace(omega_s=2 * BikebotParams().omega_s)
+    cfg = SimulationConfig(scenario="stationary", params=params)
+    x0 = cfg.initial_state()
+    x0[8] = 0.05
+    inputs = {
+        "state": x0,
+        "reference": cfg.trajectory().reference_vector(0.5),
+        "eic_actuation": np.zeros(3),
+        "eic_diagnostics": np.zeros(len(DIAGNOSTIC_NAMES)),
+        "mode": np.array([0.0, 0.0, 0.0]),
+    }
+    return GyroLaw(params=params, moving_law="Cbar"), inputs
+
+
+def gyro_update(repeat: int) -> float:
+    """CPU s of one GyroLaw sample on float inputs (the stationary mode)."""
+    law, inputs = _gyro_inputs()
+    memory = np.array([0.01])
+    return _per_call(lambda: law(0.5, inputs, memory), repeat)
+
+
+def supervisor_update(repeat: int) -> float:
+    """CPU s of one SupervisorLaw sample (generic: not compiled)."""
+    from bikebot_drake.controllers.supervisor import SupervisorLaw
+
+    law, inputs = SupervisorLaw(), _gyro_inputs()[1]
+    memory = law.initial_memory()
+    return _per_call(lambda: law(0.5, {"state": inputs["state"]}, memory), repeat)
+
+
+def gyro_scenario(scenario: str, repeats: int = 2) -> tuple[float, float]:
+    """(CPU s, real-time factor by CPU, the faster of ``repeats`` runs) of
+    ``bikebot simulate --scenario stationary`` (8 s) or a switching run (the
+    line's speed profile at 2 m/s), on the demo's flywheel."""
+    from bikebot_drake.loop.run import run
+    from bikebot_drake.params import BikebotParams
+    from bikebot_drake.simulation import SimulationConfig
+
+    params = BikebotParams().replace(omega_s=2 * BikebotParams().omega_s)
+    extra = {"duration": 8.0} if scenario == "stationary" else {"speed": 2.0}
+    cfg = SimulationConfig(scenario=scenario, params=params, **extra)
+    run(config=cfg.replace(duration=0.05) if scenario == "stationary" else cfg)  # compile, fill caches
+    best = None
+    for _ in range(repeats):
+        t0 = time.process_time()
+        r = run(config=cfg)
+        cpu = time.process_time() - t0
+        best = cpu if best is None else min(best, cpu)
+    return best, r.metrics["sim_time_s"] / best
+
+
 def figure8(duration: float) -> tuple[float, float]:
     """(CPU s, real-time factor by CPU) of the "8" with paper-like sensors."""
     from bikebot_drake.loop.run import run
@@ -120,20 +179,56 @@ def plain_loop(duration: float) -> float:
     return time.process_time() - t0
 
 
+def part_gyro(n_law: int) -> None:
+    """The gyro law's update compiled and generic (the generic one with the
+    law's compiled function switched off, so that only the law differs),
+    the supervisor's (generic), and the CPU real-time factor of the
+    stationary and switching runs (run with PYTHONPATH at another commit
+    for the before/after: there the gyro law is generic)."""
+
+    def generic_gyro():
+        law, inputs = _gyro_inputs()
+        law._compiled = False  # the generic control on this law only
+        memory = np.array([0.01])
+        return _per_call(lambda: law(0.5, inputs, memory), n_law)
+
+    fast, slow = gyro_update(n_law) * 1e6, generic_gyro() * 1e6
+    print(
+        f"controller update (GyroLaw, float, stationary): compiled {fast:.2f} us, generic {slow:.2f} us, "
+        f"generic/compiled {slow / fast:.1f}x; target <= 50 us (compiled is {fast / 50:.2f}x the target)"
+    )
+    print(f"supervisor update (SupervisorLaw, float, generic): {supervisor_update(n_law) * 1e6:.2f} us")
+    for scenario in ("stationary", "switching"):
+        cpu, rtf = gyro_scenario(scenario)
+        print(f"{scenario} (demo flywheel): RTF {rtf:.1f} by CPU ({cpu:.2f} s CPU, the faster of 2 runs)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="s simulated in the '8' runs")
     ap.add_argument("--repeat", type=int, default=2000, help="calls per batch in the per-call timings")
+    ap.add_argument(
+        "--parts",
+        default="eic,gyro,figure8",
+        help="comma-separated: eic (plant derivative, EIC update), gyro (gyro and supervisor "
+        "updates, the stationary and switching runs' RTF), figure8 (the '8' and the plain loop)",
+    )
     args = ap.parse_args(argv)
+    parts = args.parts.split(",")
     warnings.simplefilter("ignore")
     from bikebot_drake import _compile
 
     print(f"compiled backend: {_compile.backend()}; CPU (process) times, medians of 5 batches")
     n_law = max(args.repeat // 10, 20)
-    rows = [
-        ("plant derivative from Drake", lambda: plant_derivative(args.repeat), 1e6, "us", 10.0),
-        ("controller update (EicLaw, float)", lambda: controller_update(n_law), 1e6, "us", 50.0),
-    ]
+    if "gyro" in parts:
+        part_gyro(n_law)
+    if "eic" not in parts:
+        rows = []
+    else:
+        rows = [
+            ("plant derivative from Drake", lambda: plant_derivative(args.repeat), 1e6, "us", 10.0),
+            ("controller update (EicLaw, float)", lambda: controller_update(n_law), 1e6, "us", 50.0),
+        ]
     for name, fn, scale, unit, target in rows:
         fast = _with_backend("auto", fn) * scale
         slow = _with_backend("off", fn) * scale
@@ -142,6 +237,8 @@ def main(argv=None):
             f"generic/compiled {slow / fast:.1f}x; target <= {target:g} {unit} "
             f"(compiled is {fast / target:.2f}x the target)"
         )
+    if "figure8" not in parts:
+        return
     cpu_fast, rtf_fast = _with_backend("auto", lambda: figure8(args.duration))
     cpu_slow, rtf_slow = _with_backend("off", lambda: figure8(args.duration))
     cpu_plain = plain_loop(args.duration)

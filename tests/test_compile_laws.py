@@ -1,8 +1,10 @@
-"""The gyro law's compiled float path (controllers/gyro_compiled.py) runs the
-same function: ``GyroLaw.control`` traced and compiled agrees with the
-generic ``control`` at random states, inputs and gains, with numba and with
-the generated Python, and the law's float samples fall back to the generic
-path where they must (non-finite inputs, batches, compiling off)."""
+"""The compiled float paths of the gyro law (controllers/gyro_compiled.py)
+and of the rider's EIC law (rider/eic_compiled.py) run the same functions:
+traced and compiled, they agree with the generic ``GyroLaw.control`` and
+``rider_eic_control`` at random states, inputs and gains, with numba and
+with the generated Python, and the laws' float samples fall back to the
+generic path where they must (non-finite inputs, low speed, batches,
+AutoDiffXd, compiling off), with the same typed errors."""
 
 from __future__ import annotations
 
@@ -13,12 +15,15 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd
 
 from bikebot_drake._compile import CompiledDomainError
-from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains
+from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, LowSpeedError, NonFiniteInputError
 from bikebot_drake.controllers.gyro import GyroLaw
 from bikebot_drake.controllers.gyro_compiled import compiled_gyro
 from bikebot_drake.controllers.gyro_laws import OrbitGains
 from bikebot_drake.controllers.supervisor import SwitchConfig
 from bikebot_drake.params import BikebotParams
+from bikebot_drake.rider.eic import DIAGNOSTIC_NAMES as RIDER_DIAGNOSTIC_NAMES
+from bikebot_drake.rider.eic import RiderBemInfeasibleError, RiderEicLaw, rider_eic_control
+from bikebot_drake.rider.eic_compiled import compiled_rider_eic
 
 P = BikebotParams()
 BACKENDS = ["auto", "python"]
@@ -158,3 +163,87 @@ def test_non_finite_batched_and_autodiff_inputs_take_the_generic_path(monkeypatc
             assert _close(u, ub[:, j]) < 1e-10 and _close(d, db[:, j]) < 1e-10
     ad = (np.array([AutoDiffXd(v, [1.0]) for v in args[0]]), *args[1:])
     assert law._float_control(ad) is None
+
+
+# ---------------------------------------------------------------------------
+# The rider's EIC law (rider/eic_compiled.py)
+# ---------------------------------------------------------------------------
+
+
+def _rider_args(rng):
+    x = np.zeros(11)
+    x[0:2] = rng.uniform(-5.0, 5.0, 2)
+    x[2] = rng.uniform(-math.pi, math.pi)
+    x[3] = rng.uniform(0.8, 4.0)
+    x[4] = rng.uniform(-0.5, 0.5)
+    x[5] = rng.uniform(-0.2, 0.2)
+    x[6], x[7] = rng.uniform(-0.1, 0.1), rng.uniform(-0.3, 0.3)
+    x[8] = rng.uniform(-0.5, 0.5) * P.phi_w_max
+    x[9], x[10] = rng.uniform(-0.1, 0.1), rng.uniform(-0.3, 0.3)
+    ref = np.zeros(10)
+    ref[0:2] = x[0:2] + rng.normal(scale=0.3, size=2)
+    ref[2:4] = x[3] * np.array([math.cos(x[2]), math.sin(x[2])]) + rng.normal(scale=0.2, size=2)
+    ref[4:] = rng.normal(scale=0.3, size=6)
+    return x, ref, rng.uniform(-5.0, 5.0)
+
+
+def _rider_gains(rng):
+    b1, b2 = rng.uniform(3.0, 8.0), rng.uniform(5.0, 12.0)
+    return EicGains(
+        a0=rng.uniform(50, 300), a1=rng.uniform(10, 40), b0=rng.uniform(0.5, 0.9) * b1 * b2, b1=b1, b2=b2
+    )
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("trunk", ["eic", "measured"])
+def test_compiled_rider_eic_agrees_with_rider_eic_control(backend, trunk, monkeypatch):
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    rng = np.random.default_rng(17 if trunk == "eic" else 19)
+    p = RiderEicLaw().params
+    worst, compared = 0.0, 0
+    for _ in range(2):  # two random gain sets
+        gains = _rider_gains(rng)
+        fast = compiled_rider_eic(p, gains, trunk)
+        for _ in range(15):
+            x, ref, tau = _rider_args(rng)
+            guess = None if rng.uniform() < 0.3 else np.array([x[6], x[9]])
+            try:
+                u, tau_h, d = rider_eic_control(p, gains, x, ref, trunk=trunk, trunk_torque=tau, guess=guess)
+            except RiderBemInfeasibleError:
+                with pytest.raises(RiderBemInfeasibleError):
+                    fast(x, ref, tau, guess, None)
+                continue
+            fu, ftau, fd = fast(x, ref, tau, guess, None)
+            worst = max(worst, _close(fu, u), _close([ftau], [tau_h]))
+            worst = max(worst, _close(fd, [d[k] for k in RIDER_DIAGNOSTIC_NAMES]))
+            compared += 1
+    assert compared >= 20 and worst < 1e-10
+
+
+def test_rider_law_samples_run_compiled_and_keep_the_generic_errors(monkeypatch):
+    rng = np.random.default_rng(23)
+    on, off = RiderEicLaw(trunk="measured"), RiderEicLaw(trunk="measured")
+    memory = np.zeros(3)
+    for _ in range(10):
+        x, ref, tau = _rider_args(rng)
+        inputs = {"state": x, "reference": ref, "trunk_torque": np.array([tau])}
+        monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
+        a, ma = on(0.0, inputs, memory)
+        monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+        off._compiled = None
+        b, mb = off(0.0, inputs, memory)
+        assert on._compiled and off._compiled is False
+        for port in a:
+            assert _close(a[port], b[port]) < 1e-10
+        assert _close(ma, mb) < 1e-10
+        memory = ma
+    monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
+    x, ref, tau = _rider_args(rng)
+    slow = x.copy()
+    slow[3] = 0.1
+    with pytest.raises(LowSpeedError):
+        on(0.0, {"state": slow, "reference": ref, "trunk_torque": np.array([tau])}, np.zeros(3))
+    bad = ref.copy()
+    bad[4] = math.inf
+    with pytest.raises(NonFiniteInputError, match="x_d2"):
+        on(0.0, {"state": x, "reference": bad, "trunk_torque": np.array([tau])}, np.zeros(3))

@@ -83,16 +83,17 @@ def bem_residual(p: BikebotParams, roll, trunk, speed, yaw_rate_, yaw_accel_, tr
     return stack([D[0] + B[0, 1] * yaw_accel_, D[1] + B[1, 1] * yaw_accel_ + trunk_torque])
 
 
-def _newton(p, args, x, tol, h=1e-7, iterations=40):
+def _newton(p, args, x, tol, h=1e-7, iterations=40, residual=None):
+    res = residual or (lambda *a: bem_residual(p, *a))
     for _ in range(iterations):
-        F = bem_residual(p, x[0], x[1], *args)
+        F = res(x[0], x[1], *args)
         if np.all(np.abs(F) < tol):
             return x, F
         J = np.empty((2, 2))
         for k in range(2):
             dx = np.zeros(2)
             dx[k] = h
-            J[:, k] = (bem_residual(p, *(x + dx), *args) - bem_residual(p, *(x - dx), *args)) / (2 * h)
+            J[:, k] = (res(*(x + dx), *args) - res(*(x - dx), *args)) / (2 * h)
         det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
         if not np.isfinite(det) or det == 0:
             return None, F
@@ -101,11 +102,13 @@ def _newton(p, args, x, tol, h=1e-7, iterations=40):
         x = x + step
         if abs(x[0]) > _LIMIT or abs(x[0] + x[1]) > _LIMIT:
             return None, F
-    F = bem_residual(p, x[0], x[1], *args)
+    F = res(x[0], x[1], *args)
     return (x, F) if np.all(np.abs(F) < tol) else (None, F)
 
 
-def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivot, guess=None, time=None):
+def solve_bem(
+    p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivot, guess=None, time=None, residual=None
+):
     """q_e = (phi_b^e, phi_h^e) (rad) solving Eq. (9), for float inputs.
 
     Newton's method on the 2x2 system (Jacobian by central differences,
@@ -114,6 +117,11 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivo
     default and from a 5x5 grid of starts over +-60 deg, until both
     |F_i| < BEM_RELATIVE_TOLERANCE m_b g h_b; the root closest to the first
     start is returned.
+
+    ``residual(roll, trunk, speed, yaw_rate, yaw_accel, trunk_torque,
+    pivot)`` -> F (2,) replaces :func:`bem_residual` (the compiled float
+    path, :mod:`bikebot_drake.rider.eic_compiled`: the same loop then
+    calls the compiled residual).
 
     Raises:
         RiderBemInfeasibleError: no start converges inside |phi_b|,
@@ -133,7 +141,7 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivo
     best_F = None
     with np.errstate(all="ignore"):
         for x0 in starts:
-            root, F = _newton(p, args, np.array(x0, dtype=float), tol)
+            root, F = _newton(p, args, np.array(x0, dtype=float), tol, residual=residual)
             if root is not None:
                 return root
             best_F = F if best_F is None else best_F
@@ -144,7 +152,9 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, trunk_torque, pivo
     )
 
 
-def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, trunk_torque, guess=None, time=None):
+def bem_derivatives(
+    p: BikebotParams, gains: EicGains, state, reference, trunk_torque, guess=None, time=None, solve=None
+):
     """q_e and its first two directional derivatives along N_ext (Eq. 8),
     exactly.
 
@@ -156,6 +166,10 @@ def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, trunk_t
     :func:`bem_residual` (:func:`~bikebot_drake._jets.taylor_root`, with the
     2x2 Jacobian dF/dq exact too).
 
+    Args:
+        solve: q_0 = solve(speed, yaw_rate, yaw_accel, trunk_torque, pivot)
+            in place of :func:`solve_bem` (the compiled path's tracing hook).
+
     Returns:
         (q_e, L q_e, L^2 q_e, u_r^ext, u_psi^ext): three arrays of shape (2,)
         in rad, rad/s, rad/s^2, then m/s^3 and rad/s^2 at tau = 0.
@@ -163,15 +177,18 @@ def bem_derivatives(p: BikebotParams, gains: EicGains, state, reference, trunk_t
     speed, _, _, w, u_r, u_psi = external_flow_jets(gains, external_state(p, state), reference)
     pivot = RiderState(state).pivot
     ext = (constant(speed), constant(w), constant(u_psi))
-    q0 = solve_bem(p, *ext, trunk_torque, pivot, guess=guess, time=time)
+    if solve is None:
+        q0 = solve_bem(p, *ext, trunk_torque, pivot, guess=guess, time=time)
+    else:
+        q0 = solve(*ext, trunk_torque, pivot)
     roll, trunk = taylor_root(
         lambda q, th: bem_residual(p, q[0], q[1], th[0], th[1], th[2], trunk_torque, pivot),
         tuple(q0),
         (speed, w, u_psi),
         2,
     )
-    coeffs = np.array([roll, trunk], dtype=float)  # (2 unknowns, orders 0..2)
-    return coeffs[:, 0], coeffs[:, 1], 2 * coeffs[:, 2], float(constant(u_r)), float(constant(u_psi))
+    q_e, dq_e, ddq_e = (np.array([roll[k], trunk[k]]) for k in range(3))  # orders 0..2
+    return q_e, dq_e, 2 * ddq_e, constant(u_r), constant(u_psi)
 
 
 def internal_law(p: BikebotParams, gains: EicGains, state, q_e, dq_e, ddq_e, trunk_torque=None):
@@ -241,10 +258,14 @@ class RiderInternal:
     def extra_inputs(self) -> dict:
         return {"trunk_torque": self.trunk_torque}
 
-    def law(self, p, gains, state, reference, guess, time):
+    def law(self, p, gains, state, reference, guess, time, solve=None):
+        """(u_r^ext, u_psi^ext, u_psi, diagnostics); ``solve`` as for
+        :func:`bem_derivatives`."""
         measured = self.trunk == "measured"
         tau_bem = self.trunk_torque if measured else 0.0
-        q_e, dq_e, ddq_e, u_r, u_psi_ext = bem_derivatives(p, gains, state, reference, tau_bem, guess, time)
+        q_e, dq_e, ddq_e, u_r, u_psi_ext = bem_derivatives(
+            p, gains, state, reference, tau_bem, guess, time, solve=solve
+        )
         u_psi, tau_h, v_int = internal_law(
             p, gains, state, q_e, dq_e, ddq_e, self.trunk_torque if measured else None
         )
@@ -323,9 +344,40 @@ class RiderEicLaw(Law):
         if trunk not in TRUNK_MODES:
             raise ValueError(f"RiderEicController.trunk must be one of {TRUNK_MODES}, got {trunk!r}")
         self.trunk, self.v_min = trunk, v_min
+        self._compiled = None  # the compiled float path, built on the first call
+
+    def __getstate__(self):
+        # the compiled functions are a cache, rebuilt on the first call
+        return {**self.__dict__, "_compiled": None}
+
+    def _float_call(self, time, inputs, guess):
+        """The sample on the compiled path (:mod:`.eic_compiled`), or None
+        where the generic path must run: compiling off, non-finite inputs, a
+        speed below v_min, a domain error of the generated Python (its typed
+        errors live there)."""
+        from bikebot_drake._compile import CompiledDomainError
+        from bikebot_drake.rider.eic_compiled import compiled_rider_eic
+
+        x, ref, tau = inputs["state"], inputs["reference"], inputs["trunk_torque"]
+        floats = all(type(a) is np.ndarray and a.dtype == np.float64 for a in (x, ref, tau))
+        if not (floats and x.shape == (len(STATE_NAMES),) and ref.shape == (10,) and x[3] >= self.v_min):
+            return None
+        if self._compiled is None:
+            self._compiled = compiled_rider_eic(self.params, self.gains, self.trunk) or False
+        if not self._compiled:
+            return None
+        try:
+            return self._compiled(x, ref, float(tau[0]), guess, time)
+        except CompiledDomainError:
+            return None
 
     def __call__(self, time, inputs, memory):
         guess = memory[:2] if memory[2] > 0.5 else None
+        fast = self._float_call(time, inputs, guess)
+        if fast is not None:
+            u, tau_h, d = fast
+            outputs = {"actuation": u, "trunk_torque": np.array([tau_h]), "diagnostics": d}
+            return outputs, np.array([d[0], d[1], 1.0])
         u, tau_h, diag = rider_eic_control(
             self.params,
             self.gains,
