@@ -203,15 +203,55 @@ def part_gyro(n_law: int) -> None:
         print(f"{scenario} (demo flywheel): RTF {rtf:.1f} by CPU ({cpu:.2f} s CPU, the faster of 2 runs)")
 
 
+def part_rider(n_law: int) -> None:
+    """The rider's EIC law update compiled and generic (the generic one
+    with the law's compiled function switched off) at the first sample of
+    the rider run (warm start from the state's roll and trunk), and the CPU
+    real-time factor of the rider run with the Eq. (10) trunk (10 s)."""
+    from bikebot_drake.loop.run import run
+    from bikebot_drake.rider.eic import RiderEicLaw
+    from bikebot_drake.rider.scenarios import RiderConfig
+
+    cfg = RiderConfig(duration=10.0, trunk="eic", transient=2.0)
+    run(config=cfg.replace(duration=0.05))  # compile, fill caches
+    x0 = cfg.initial_state().astype(float)
+    ref = np.asarray(cfg.trajectory().reference_vector(0.0), float)
+    inputs = {"state": x0, "reference": ref, "trunk_torque": np.zeros(1)}
+    memory = np.array([x0[6], x0[9], 1.0])
+
+    def update(compiled):
+        law = RiderEicLaw(params=cfg.params)
+        if not compiled:
+            law._compiled = False  # the generic law on this law only
+        return _per_call(lambda: law(0.0, inputs, memory), n_law)
+
+    fast, slow = update(True) * 1e6, update(False) * 1e6
+    print(
+        f"controller update (RiderEicLaw, float): compiled {fast:.2f} us, generic {slow:.2f} us, "
+        f"generic/compiled {slow / fast:.1f}x; target <= 50 us (compiled is {fast / 50:.2f}x the target)"
+    )
+    best = None
+    for _ in range(2):
+        t0 = time.process_time()
+        run(config=cfg)
+        cpu = time.process_time() - t0
+        best = cpu if best is None else min(best, cpu)
+    print(
+        f"rider run (Eq. 10 trunk, 10 s): RTF {10.0 / best:.1f} by CPU ({best:.2f} s CPU, "
+        "the faster of 2 runs)"
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="s simulated in the '8' runs")
     ap.add_argument("--repeat", type=int, default=2000, help="calls per batch in the per-call timings")
     ap.add_argument(
         "--parts",
-        default="eic,gyro,figure8",
+        default="eic,gyro,rider,figure8",
         help="comma-separated: eic (plant derivative, EIC update), gyro (gyro and supervisor "
-        "updates, the stationary and switching runs' RTF), figure8 (the '8' and the plain loop)",
+        "updates, the stationary and switching runs' RTF), rider (its EIC update, its run's RTF), "
+        "figure8 (the '8' and the plain loop)",
     )
     args = ap.parse_args(argv)
     parts = args.parts.split(",")
@@ -222,6 +262,8 @@ def main(argv=None):
     n_law = max(args.repeat // 10, 20)
     if "gyro" in parts:
         part_gyro(n_law)
+    if "rider" in parts:
+        part_rider(n_law)
     if "eic" not in parts:
         rows = []
     else:
