@@ -247,3 +247,26 @@ def test_rider_law_samples_run_compiled_and_keep_the_generic_errors(monkeypatch)
     bad[4] = math.inf
     with pytest.raises(NonFiniteInputError, match="x_d2"):
         on(0.0, {"state": x, "reference": bad, "trunk_torque": np.array([tau])}, np.zeros(3))
+
+
+def test_laws_with_a_compiled_path_pickle_without_it(monkeypatch):
+    """A law sent to a worker process leaves its compiled functions behind
+    (numba functions and closures do not pickle) and rebuilds them there."""
+    import pickle
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
+    rng = np.random.default_rng(29)
+    gyro = _random_law(rng, "Cbar", 0.01)
+    args = _random_args(rng)
+    before = gyro._float_control(args)
+    copy = pickle.loads(pickle.dumps(gyro))
+    assert copy._compiled is None
+    after = copy._float_control(args)
+    assert _close(after[0], before[0]) == 0.0 and _close(after[1], before[1]) == 0.0
+    rider = RiderEicLaw()
+    x, ref, tau = _rider_args(rng)
+    inputs = {"state": x, "reference": ref, "trunk_torque": np.array([tau])}
+    a, _ = rider(0.0, inputs, np.zeros(3))
+    assert rider._compiled
+    b, _ = pickle.loads(pickle.dumps(rider))(0.0, inputs, np.zeros(3))
+    assert all(_close(a[k], b[k]) == 0.0 for k in a)
