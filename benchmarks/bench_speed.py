@@ -21,6 +21,7 @@ medians over the repeats. Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import time
@@ -127,7 +128,7 @@ def gyro_scenario(scenario: str, repeats: int = 2) -> tuple[float, float]:
     params = BikebotParams().replace(omega_s=2 * BikebotParams().omega_s)
     extra = {"duration": 8.0} if scenario == "stationary" else {"speed": 2.0}
     cfg = SimulationConfig(scenario=scenario, params=params, **extra)
-    run(config=cfg.replace(duration=0.05) if scenario == "stationary" else cfg)  # compile, fill caches
+    run(config=cfg.replace(scenario="stationary", duration=0.05))  # compile, fill caches
     best = None
     for _ in range(repeats):
         t0 = time.process_time()
@@ -213,16 +214,17 @@ def part_rider(n_law: int) -> None:
     from bikebot_drake.rider.scenarios import RiderConfig
 
     cfg = RiderConfig(duration=10.0, trunk="eic", transient=2.0)
-    run(config=cfg.replace(duration=0.05))  # compile, fill caches
+    run(config=dataclasses.replace(cfg, duration=0.05))  # compile, fill caches
     x0 = cfg.initial_state().astype(float)
     ref = np.asarray(cfg.trajectory().reference_vector(0.0), float)
     inputs = {"state": x0, "reference": ref, "trunk_torque": np.zeros(1)}
-    memory = np.array([x0[6], x0[9], 1.0])
+    cold = np.array([x0[6], x0[9], 1.0])
 
     def update(compiled):
         law = RiderEicLaw(params=cfg.params)
         if not compiled:
             law._compiled = False  # the generic law on this law only
+        memory = law(0.0, inputs, cold)[1]  # warm: the root, as every sample after the first
         return _per_call(lambda: law(0.0, inputs, memory), n_law)
 
     fast, slow = update(True) * 1e6, update(False) * 1e6

@@ -136,20 +136,31 @@ def solve_bem(
     tol = BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b
     default = np.array([math.atan(speed * yaw_rate_ / p.g), 0.0])
     first = default if guess is None else np.asarray(guess, dtype=float)
-    grid = np.radians(np.linspace(-60, 60, 5))
-    starts = [first, default] + [np.array([b, h - b]) for b in grid for h in grid]
-    best_F = None
+    best_F, tried = None, 0
     with np.errstate(all="ignore"):
-        for x0 in starts:
+        for x0 in _starts(first, default):
             root, F = _newton(p, args, np.array(x0, dtype=float), tol, residual=residual)
             if root is not None:
                 return root
             best_F = F if best_F is None else best_F
+            tried += 1
     raise RiderBemInfeasibleError(
         *args[:4],
-        reason=f"Newton did not converge from {len(starts)} starts (|F| = {np.abs(best_F)} N m)",
+        reason=f"Newton did not converge from {tried} starts (|F| = {np.abs(best_F)} N m)",
         time=time,
     )
+
+
+def _starts(first, default):
+    """solve_bem's starts in order, made as they are needed (the grid is
+    reached only when the first two fail): ``first``, ``default``, then a
+    5 x 5 grid of (phi_b, phi_b + phi_h) over +-60 deg."""
+    yield first
+    yield default
+    grid = np.radians(np.linspace(-60, 60, 5))
+    for b in grid:
+        for h in grid:
+            yield np.array([b, h - b])
 
 
 def bem_derivatives(
