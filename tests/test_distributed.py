@@ -170,6 +170,40 @@ def test_wilson_interval(k, n, low, high):
     assert wilson_interval(k, n) == pytest.approx((low, high), abs=1e-4)
 
 
+@pytest.mark.parametrize("delay", [0.01, 0.0125, 0.02])
+def test_the_plant_gets_the_controllers_actuation_exactly_the_delay_later(delay):
+    """In the closed loop itself: the actuation out of the delay line at t
+    equals the controllers' (into the line) at t - delay, sampled every
+    0.5 ms on the "8", and not at t - delay - 10 ms (what a line of
+    delay / period steps gave)."""
+    from pydrake.systems.analysis import Simulator
+
+    from bikebot_drake.loop.build import build_diagram
+    from bikebot_drake.loop.faults import Faults
+
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1, duration=0.5)
+    diagram, _ = build_diagram(cfg, Faults(delay=delay))
+    line = next(s for s in diagram.GetSystems() if s.get_name() == "actuation_delay")
+    sim = Simulator(diagram)
+    ctx = line.GetMyContextFromRoot(sim.get_mutable_context())
+    ts = np.arange(0.1003, 0.4, 0.0005)
+    u, y = [], []
+    for t in ts:
+        sim.AdvanceTo(t)
+        u.append(line.get_input_port().Eval(ctx).copy())
+        y.append(line.get_output_port().Eval(ctx).copy())
+    u, y = np.array(u), np.array(y)
+    late = ts > 0.1003 + delay + 0.011
+
+    def shifted(s):
+        return np.array([np.interp(ts[late] - s, ts, u[:, j], left=np.nan) for j in range(u.shape[1])]).T
+
+    # u is held (piecewise constant), so interp at a sample time of u's own grid is exact
+    assert np.abs(u[:, 0]).max() > 0 and np.ptp(u[:, 0]) > 0  # the signal moves
+    assert np.allclose(y[late], shifted(delay), atol=1e-12)
+    assert not np.allclose(y[late], shifted(delay + 0.01), atol=1e-6)
+
+
 def test_faults_are_systems_of_the_diagram_not_patches():
     from bikebot_drake.loop.build import build_diagram
     from bikebot_drake.loop.faults import Faults
@@ -184,7 +218,7 @@ def test_faults_are_systems_of_the_diagram_not_patches():
         cfg.params
     ).J_b == pytest.approx(1.2 * cfg.params.J_b)
     with pytest.raises(ValueError, match="not a multiple of the period"):
-        build_diagram(cfg, Faults(delay=0.015))
+        build_diagram(cfg, Faults(delay=0.01234))
     # every family is a system of the diagram (or a parameter of one)
     every = Faults(roll_bias=0.01, gps_dropout=1.0, steer_rate_scale=0.5, pivot_stuck_at=2.0, noise_scale=3)
     diagram, h = build_diagram(cfg.replace(sensors="paper", controller="Cbar"), every)
@@ -237,7 +271,7 @@ def test_a_campaign_on_the_cluster_reports_success_rates_and_resumes(cluster, tm
     ("args", "match"),
     [
         (["--fault", "delay", "--values", "fast"], "comma list of numbers"),
-        (["--fault", "delay", "--values", "0.015"], "not a multiple of the period"),
+        (["--fault", "delay", "--values", "0.01234"], "not a multiple of the period"),
         (["--fault", "delay", "--values", "0", "--runs", "0"], "--runs"),
         (["--fault", "noise", "--values", "3", "--sensors", "ideal"], "--sensors paper"),
         (["--fault", "steer_rate_limit", "--values", "1.5"], "steer_rate_scale"),

@@ -1,5 +1,5 @@
 """The fault systems and their config (loop/faults.py) alone, against their
-docstrings: every bad value named in one error, the delay in whole periods,
+docstrings: every bad value named in one error, the delay line's steps,
 the GPS fix held only while lost, the pivot stuck from its time on
 (docs/testing.md, scores)."""
 
@@ -20,7 +20,7 @@ def test_the_defaults_are_no_fault():
     f = Faults()
     p = BikebotParams()
     assert f.controller_params(p) is p
-    assert f.delay_steps(0.01) == 0 and f.delay_steps(None) == 0
+    assert f.delay_line(0.01) == (0.0, 0) and f.delay_line(None) == (0.0, 0)
     assert (f.noise_scale, f.roll_bias, f.gps_dropout, f.steer_rate_scale, f.pivot_stuck_at) == (
         1.0,
         0.0,
@@ -72,15 +72,53 @@ def test_a_mismatch_scales_only_its_parameter_for_the_controllers(name):
     assert all(getattr(q, f) == getattr(p, f) for f in others)
 
 
-def test_the_delay_is_counted_in_whole_periods():
-    assert Faults(delay=0.03).delay_steps(0.01) == 3
-    assert Faults(delay=0.05).delay_steps(0.025) == 2
-    with pytest.raises(ValueError, match=r"Faults\.delay = 0\.015 s is not a multiple of the period 0\.01 s"):
-        Faults(delay=0.015).delay_steps(0.01)
+def test_the_delay_line_steps_at_the_common_divisor_of_delay_and_period():
+    # (steps + 1) * step is the delay: the line holds steps + 1 samples
+    assert Faults(delay=0.01).delay_line(0.01) == pytest.approx((0.01, 0))
+    assert Faults(delay=0.03).delay_line(0.01) == pytest.approx((0.01, 2))
+    assert Faults(delay=0.05).delay_line(0.025) == pytest.approx((0.025, 1))
+    assert Faults(delay=0.0125).delay_line(0.01) == pytest.approx((0.0025, 4))
+    assert Faults(delay=0.015).delay_line(0.01) == pytest.approx((0.005, 2))
+    assert Faults(delay=0.0101).delay_line(0.01) == pytest.approx((0.0001, 100))
+    for d in (0.0125, 0.015, 0.0175, 0.02, 0.0371):
+        step, n = Faults(delay=d).delay_line(0.01)
+        assert step * (n + 1) == pytest.approx(d) and round(0.01 / step) * step == pytest.approx(0.01)
+    with pytest.raises(
+        ValueError, match=r"Faults\.delay = 0\.01234 s is not a multiple of the period 0\.01 s / 100"
+    ):
+        Faults(delay=0.01234).delay_line(0.01)
     with pytest.raises(
         ValueError, match=r"^an actuation delay needs a sampled controller \(config\.period\)$"
     ):
-        Faults(delay=0.03).delay_steps(None)
+        Faults(delay=0.03).delay_line(None)
+
+
+@pytest.mark.parametrize("delay", [0.01, 0.0125, 0.015, 0.0175, 0.02, 0.03])
+def test_the_delay_line_shifts_a_held_signal_by_exactly_the_delay(delay):
+    """A signal held every 10 ms (as the controllers' outputs are: a
+    ZeroOrderHold of u = t, updated at the same instants as the line) leaves
+    the line ``delay`` later, also for a delay that is not a whole period:
+    y(t) = hold(t - delay). (Until this test the line had ``delay / period``
+    steps and shifted a held signal by one period more than asked.)"""
+    from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
+
+    period = 0.01
+    step, n = Faults(delay=delay).delay_line(period)
+    b = DiagramBuilder()
+    src = b.AddSystem(
+        TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.array([[0.0, 1.0]])))
+    )
+    zoh = b.AddSystem(ZeroOrderHold(period, 1))
+    line = b.AddSystem(DiscreteTimeDelay(step, n, 1))
+    b.Connect(src.get_output_port(), zoh.get_input_port())
+    b.Connect(zoh.get_output_port(), line.get_input_port())
+    diagram = b.Build()
+    sim = Simulator(diagram)
+    ctx = line.GetMyContextFromRoot(sim.get_mutable_context())
+    for t in np.arange(0.0513, 0.3, 0.0071):  # between the updates
+        sim.AdvanceTo(t)
+        held = period * math.floor((t - delay) / period + 1e-9)
+        assert line.get_output_port().Eval(ctx)[0] == pytest.approx(held, abs=1e-12), t
 
 
 def _run(system, truth_rows, times, t_end, sample_times):

@@ -213,11 +213,9 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
         builder.Connect(ctl.GetOutputPort("diagnostics"), gyro.GetInputPort("eic_diagnostics"))
         builder.Connect(mode_port, gyro.GetInputPort("mode"))
         actuation = gyro.GetOutputPort("actuation")
-    steps = faults.delay_steps(config.period)
-    if steps:
-        delay = builder.AddNamedSystem(
-            "actuation_delay", DiscreteTimeDelay(config.period, steps, actuation.size())
-        )
+    step, steps = faults.delay_line(config.period)
+    if step:
+        delay = builder.AddNamedSystem("actuation_delay", DiscreteTimeDelay(step, steps, actuation.size()))
         builder.Connect(actuation, delay.get_input_port())
         actuation = delay.get_output_port()
     actuation = _actuator_faults(builder, actuation, faults, p)

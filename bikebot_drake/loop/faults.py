@@ -14,7 +14,7 @@ inside a controller:
   ``pivot_stuck_at`` stops the pivot motor from that time on
   (:class:`StuckPivot`);
 - ``delay``: an actuation delay, a DiscreteTimeDelay between the
-  controllers and the plant (whole controller periods);
+  controllers and the plant (:meth:`Faults.delay_line`);
 - disturbances of the plant itself, through the "disturbance" input of
   :class:`~bikebot_drake.plant.bikebot.DisturbedBikebotPlant` fed by one
   :class:`Disturbance` source: lateral gusts (``gust_impulse``: roll-torque
@@ -45,7 +45,7 @@ class Faults:
     """Faults of one run (the defaults: none).
 
     Args:
-        delay: s, actuation delay (>= 0; a multiple of the controller period).
+        delay: s, actuation delay (>= 0; a multiple of the controller period / 100).
         mismatch_param: "" or one of :data:`MISMATCH_PARAMS`.
         mismatch_scale: the controllers' value of it over the plant's (> 0).
         noise_scale: factor on every sensor noise sigma (paper sensors).
@@ -122,16 +122,34 @@ class Faults:
         value = getattr(p, self.mismatch_param) * self.mismatch_scale
         return dataclasses.replace(p, **{self.mismatch_param: value})
 
-    def delay_steps(self, period: float | None) -> int:
-        """The delay in controller periods (raises ValueError when it is not whole)."""
+    def delay_line(self, period: float | None) -> tuple[float, int]:
+        """The actuation delay as ``DiscreteTimeDelay(step, steps)``: (step in
+        s, steps); (0.0, 0) without a delay.
+
+        The step is the largest that divides both the delay and the
+        controller period (0.0125 s at a 0.01 s period: 0.0025 s). Such a
+        line samples its input at each step before the controllers' update
+        of the same instant, and holds steps + 1 samples (Drake's
+        DiscreteTimeDelay keeps steps + 1 for a continuous input's
+        u(t - steps * step)): a held output, which changes only at
+        multiples of the period, leaves it (steps + 1) * step later. So
+        ``steps = delay / step - 1`` gives exactly ``delay``
+        (tests/test_mutants_faults.py). Raises ValueError when the delay is
+        not a multiple of period / 100 (a finer step costs a discrete
+        update per step)."""
         if self.delay == 0:
-            return 0
+            return 0.0, 0
         if period is None:
             raise ValueError("an actuation delay needs a sampled controller (config.period)")
-        n = round(self.delay / period)
-        if abs(n * period - self.delay) > 1e-9:
-            raise ValueError(f"Faults.delay = {self.delay:g} s is not a multiple of the period {period:g} s")
-        return n
+        grain = period / 100
+        n = round(self.delay / grain)
+        if abs(n * grain - self.delay) > 1e-9 * max(1.0, self.delay):
+            raise ValueError(
+                f"Faults.delay = {self.delay:g} s is not a multiple of "
+                f"the period {period:g} s / 100 = {grain:g} s"
+            )
+        k = math.gcd(n, 100)  # the step in grains: divides the delay's n and the period's 100
+        return k * grain, n // k - 1
 
 
 class GpsDropout(LeafSystem):

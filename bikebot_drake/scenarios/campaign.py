@@ -23,7 +23,7 @@ from bikebot_drake.sweeps.store import ResultStore
 
 #: Fault axes and what their values are (:class:`bikebot_drake.loop.faults.Faults`).
 FAULT_VALUES = {
-    "delay": "actuation delay, s (a multiple of the controller period)",
+    "delay": "actuation delay, s (a multiple of the controller period / 100)",
     **{f"mismatch:{n}": f"the controllers' {n} over the plant's (1: no mismatch)" for n in MISMATCH_PARAMS},
     "noise": "factor on every sensor noise sigma (paper sensors)",
     "roll_bias": "IMU roll bias, deg",
@@ -117,7 +117,7 @@ def run_campaign(
     store = ResultStore(Path(out_dir) / "runs", fresh=fresh)
     for v in values:
         faults = faults_of(fault, v)
-        faults.delay_steps(base.period)  # a bad delay fails here, not in a worker
+        faults.delay_line(base.period)  # a bad delay fails here, not in a worker
         for seed in range(runs):
             cfg = base.replace(seed=seed)
             item = {"sim": cfg, "faults": faults}

@@ -26,7 +26,8 @@ from bikebot_drake._io import write_atomic
 
 #: Part of every item's key: bump it when a change to the equations, laws or
 #: integrator changes results, so that items computed before are recomputed.
-MODEL_VERSION = f"bikebot-drake {__version__} model 1"
+#: model 2: the actuation delay is what it says (the line held one period more).
+MODEL_VERSION = f"bikebot-drake {__version__} model 2"
 
 
 def config_data(cfg) -> dict:
