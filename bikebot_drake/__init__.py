@@ -18,31 +18,58 @@ Where things live (docs/architecture.md has the map):
 See docs/architecture.md for who imports whom.
 """
 
-from bikebot_drake.controllers import (
-    EicController,
-    EicGains,
-    EicLaw,
-    GyroBalancerController,
-    GyroLaw,
-    Law,
-    SampledLaw,
-    SupervisorLaw,
-    SwitchConfig,
-    SwitchSupervisor,
-)
-from bikebot_drake.controllers.gyro_laws import OrbitGains
-from bikebot_drake.loop.build import build_diagram
-from bikebot_drake.loop.integrator import IntegratorConfig
-from bikebot_drake.loop.run import Result, run
-from bikebot_drake.params import BikebotParams
-from bikebot_drake.plant import BikebotPlant, BikebotPlant_, BikebotState
-from bikebot_drake.plant.bikebot import RiderlessModel
-from bikebot_drake.plant.model import Model, PlantSystem
-from bikebot_drake.rider.plant import BikebotRiderPlant, RiderModel
-from bikebot_drake.rider.scenarios import RiderConfig
-from bikebot_drake.scenarios.open_loop import OpenLoopConfig
-from bikebot_drake.sensors import SensorConfig
-from bikebot_drake.simulation import SimulationConfig
+import importlib
+
+#: name -> the module it is imported from, on first use (PEP 562): ``import
+#: bikebot_drake`` (and so the ``bikebot`` command's start) does not load
+#: Drake; the first ``bikebot_drake.run`` or ``from bikebot_drake import run``
+#: does. The command needs this: Ctrl-C during the seconds Drake's import
+#: takes on a loaded machine would otherwise end in a traceback from the
+#: middle of pydrake (and an ImportError), before the command's own handler
+#: (``cli.main``: one line, exit 130) exists.
+_LAZY = {
+    "EicController": "bikebot_drake.controllers",
+    "EicGains": "bikebot_drake.controllers",
+    "EicLaw": "bikebot_drake.controllers",
+    "GyroBalancerController": "bikebot_drake.controllers",
+    "GyroLaw": "bikebot_drake.controllers",
+    "Law": "bikebot_drake.controllers",
+    "SampledLaw": "bikebot_drake.controllers",
+    "SupervisorLaw": "bikebot_drake.controllers",
+    "SwitchConfig": "bikebot_drake.controllers",
+    "SwitchSupervisor": "bikebot_drake.controllers",
+    "OrbitGains": "bikebot_drake.controllers.gyro_laws",
+    "build_diagram": "bikebot_drake.loop.build",
+    "IntegratorConfig": "bikebot_drake.loop.integrator",
+    "Result": "bikebot_drake.loop.run",
+    "run": "bikebot_drake.loop.run",
+    "BikebotParams": "bikebot_drake.params",
+    "BikebotPlant": "bikebot_drake.plant",
+    "BikebotPlant_": "bikebot_drake.plant",
+    "BikebotState": "bikebot_drake.plant",
+    "RiderlessModel": "bikebot_drake.plant.bikebot",
+    "Model": "bikebot_drake.plant.model",
+    "PlantSystem": "bikebot_drake.plant.model",
+    "BikebotRiderPlant": "bikebot_drake.rider.plant",
+    "RiderModel": "bikebot_drake.rider.plant",
+    "RiderConfig": "bikebot_drake.rider.scenarios",
+    "OpenLoopConfig": "bikebot_drake.scenarios.open_loop",
+    "SensorConfig": "bikebot_drake.sensors",
+    "SimulationConfig": "bikebot_drake.simulation",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'bikebot_drake' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "BikebotParams",

@@ -35,7 +35,6 @@ import typing
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load, yaml_load_typed
 
 
 class ConfigError(ValueError):
@@ -244,6 +243,10 @@ def from_data(cls, data: dict, *, base=None):
     base = cls() if base is None else base
     # Drake reads a document; dump the (checked) data back to one.
     text = yaml.safe_dump(_plain(data), sort_keys=False)
+    # Drake imported here, not at module level: the ``bikebot`` command
+    # imports this module before its Ctrl-C handler exists (bikebot_drake/__init__.py).
+    from pydrake.common.yaml import yaml_load_typed
+
     try:
         mirror = yaml_load_typed(schema=_mirror(cls), data=text, defaults=_thaw(base))
     except (RuntimeError, ValueError) as e:  # check_data should have caught it
@@ -278,6 +281,8 @@ def dumps(obj, *, fmt: str = "yaml") -> str:
 def parse_text(text: str, where: str):
     """YAML or JSON text (JSON is YAML) as plain data; a syntax error is one
     ConfigError naming ``where`` and the line."""
+    from pydrake.common.yaml import yaml_load  # inside, as in from_data
+
     try:
         return yaml_load(data=text)
     except yaml.YAMLError as e:
