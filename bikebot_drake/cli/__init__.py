@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 
 from bikebot_drake import __version__
@@ -75,12 +76,72 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv=None) -> int:
+#: While a command runs: the stderr kept for its one line after a Ctrl-C
+#: (fd 2 itself then points to /dev/null), and the command's name.
+_run_state = {"stderr": None, "command": None}
+
+
+def main(argv=None, *, _exiting: bool = False) -> int:
+    """Run one command; its exit status (0; 2 bad input; 130 Ctrl-C, with
+    one line on stderr).
+
+    While it runs, SIGINT (when not ignored) goes to :func:`_on_sigint`,
+    and any exception it causes ends the command as interrupted: Drake,
+    for one, turns a KeyboardInterrupt during its import into an
+    ImportError. ``_exiting`` (the console script): fd 2 is left on
+    /dev/null after a Ctrl-C, for the rest of the process's short life."""
+    import threading
+
+    handler = signal.getsignal(signal.SIGINT)
+    ours = handler is signal.default_int_handler and threading.current_thread() is threading.main_thread()
+    _run_state.update(stderr=None, command=None)
+    if ours:
+        signal.signal(signal.SIGINT, _on_sigint)
+    try:
+        try:
+            status = _main(argv)
+        except BaseException:
+            if _run_state["stderr"] is None:
+                raise
+        if _run_state["stderr"] is not None:
+            name = " ".join(filter(None, ("bikebot", _run_state["command"])))
+            os.write(_run_state["stderr"], f"{name}: interrupted; finished results are kept\n".encode())
+            status = EXIT_INTERRUPTED
+        return status
+    finally:
+        if ours:
+            signal.signal(signal.SIGINT, handler)
+        kept = _run_state["stderr"]
+        if kept is not None and not _exiting:
+            os.dup2(kept, 2)
+            os.close(kept)
+
+
+def _on_sigint(signum, frame):
+    """Ctrl-C: from this moment nothing but the command's one line reaches
+    stderr, then KeyboardInterrupt as Python's own handler raises it. A
+    sweep's clean-up (the Dask client's loop thread closing its comms, its
+    killed workers, garbage-collected coroutines) and Drake (interrupted
+    in its import, it logs from C++) can otherwise write a log, a warning
+    or an ignored exception with its traceback, from any thread, while the
+    command unwinds; so fd 2 itself goes to /dev/null, and :func:`main`
+    writes the one line to the stderr kept aside."""
+    if _run_state["stderr"] is None:
+        sys.stderr.flush()
+        _run_state["stderr"] = os.dup(2)
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 2)
+        os.close(null)
+    raise KeyboardInterrupt
+
+
+def _main(argv) -> int:
     try:
         args = parser().parse_args(argv)
     except UsageError as e:
         print(f"{e.prog}: error: {e}", file=sys.stderr)
         return 2
+    _run_state["command"] = args.command
     _, run = COMMANDS[args.command]
     try:
         return run(args)
@@ -103,13 +164,17 @@ def entry() -> None:
     killed), and the interpreter's own shutdown (distributed's, Drake's and
     multiprocessing's exit hooks) can take more than a second on a loaded
     machine, past the 2 s a Ctrl-C is allowed."""
-    status = main()
+    status = main(_exiting=True)
     if status == EXIT_INTERRUPTED:
         import multiprocessing.util
 
-        multiprocessing.util._exit_function()  # children reaped, semaphores released
         sys.stdout.flush()
         sys.stderr.flush()
+        # the one line is out: nothing else of this process reaches stderr
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 2)
+        multiprocessing.util._exit_function()  # children reaped, semaphores released
+        sys.stdout.flush()
         os._exit(status)
     sys.exit(status)
 

@@ -67,12 +67,14 @@ def dask_client(*, workers: int = 2, scheduler: str | None = None, announce: Cal
             where = f"cluster at {scheduler}"
         announce(f"dask: {where}, dashboard {client.dashboard_link}")
         yield client
+        # The graceful close is inside the try too: Ctrl-C can land while it
+        # waits for the workers to exit (a second or more on a loaded machine).
+        client.close()
+        if cluster is not None:
+            cluster.close()
     except BaseException:
         _abort(client, set(SpecCluster._instances) - before, local=scheduler is None)
         raise
-    client.close()
-    if cluster is not None:
-        cluster.close()
 
 
 def _abort(client, clusters, *, local: bool) -> None:
@@ -81,13 +83,40 @@ def _abort(client, clusters, *, local: bool) -> None:
     is stored already), then the client and the clusters this sweep started
     are closed with short timeouts. Those clusters are also taken off
     distributed's exit hook, which would otherwise retry the close of a
-    half-started cluster at exit and print its traceback."""
+    half-started cluster at exit and print its traceback. Ctrl-C is
+    ignored meanwhile (in the main thread): a second one would stop the
+    clean-up half-way and leave workers running."""
+    import threading
+
+    quiet_dask_logs()
+    in_main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main else None
+    try:
+        _close_now(client, clusters, local=local)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGINT, old)
+
+
+def quiet_dask_logs() -> None:
+    """Silence every logger of Dask and what it runs on, for good: after an
+    abort, the client's event loop thread goes on closing comms for a
+    moment, and what it logs (a closed stream, a cancelled callback, each
+    with its traceback) is noise. Setting "distributed" alone is not
+    enough: Dask's logging config gives "distributed.client",
+    "distributed.gc", "tornado.application" and "bokeh" their own levels
+    and stream handlers."""
+    roots = ("distributed", "tornado", "asyncio", "bokeh")
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] in roots]
+    for name in (*roots, *names):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _close_now(client, clusters, *, local: bool) -> None:
     import multiprocessing
 
     from distributed.deploy.spec import SpecCluster
 
-    for name in ("distributed", "tornado", "asyncio"):
-        logging.getLogger(name).setLevel(logging.CRITICAL)
     if local:
         for cluster in clusters:
             _kill_workers(cluster)
