@@ -146,7 +146,8 @@ def test_sigint_ends_a_study_within_2_s_with_130_keeping_the_finished_runs(tmp_p
         ["study", "--duration", "3", "--seeds", "1", "--workers", "2", "--out", str(out)]
     )
     runs = out / "runs"
-    interrupting.wait_until(proc, lambda: len(list(runs.glob("*.json"))) >= 2, timeout=60)
+    # the workers' start (Drake's import, numba's compile) took 70 s at load 17
+    interrupting.wait_until(proc, lambda: len(list(runs.glob("*.json"))) >= 2, timeout=300)
     assert "dashboard http://127.0.0.1:" in interrupting.interrupt(proc)
     done = list(runs.glob("*.json"))
     assert 2 <= len(done) < 30 and not list(runs.glob(".*.tmp"))
@@ -155,6 +156,39 @@ def test_sigint_ends_a_study_within_2_s_with_130_keeping_the_finished_runs(tmp_p
     assert not (out / "summary.json").exists()  # it did not pretend to finish
     for path in done:
         assert json.loads(path.read_text())["result"]["completed"] is True
+
+
+#: (the light sweep's mark to wait for, then s to wait, import Drake first):
+#: Drake's import, Dask's import and the cluster's start, tasks being
+#: submitted, the first result stored, the last (the client and cluster
+#: closing), the summary being written.
+SIGINT_MOMENTS = [
+    ("start", 0.0, True),
+    ("start", 0.3, False),
+    ("up", 0.0, False),
+    ("item0.json", 0.0, False),
+    (f"item{interrupting.ITEMS - 1}.json", 0.0, False),
+    ("closed", 0.0, False),
+]
+
+
+def test_sigint_at_each_moment_of_a_sweep_ends_it_with_130_and_one_line(tmp_path):
+    """The console script running a light sweep on a real LocalCluster
+    (tests/_interrupt.py: its tasks sleep), Ctrl-C'd at each moment of its
+    life: every time exit 130 within 2 s, one line on stderr, no traceback
+    (interrupting.interrupt), no summary, and every item stored whole."""
+    for i, (mark, wait_s, drake) in enumerate(SIGINT_MOMENTS):
+        out = tmp_path / str(i)
+        proc = interrupting.start(["--out", str(out), *["--drake"] * drake], module="_interrupt")
+        interrupting.wait_until(proc, (out / mark).exists, timeout=120)
+        time.sleep(wait_s)
+        assert (out / mark).exists(), mark
+        interrupting.interrupt(proc)
+        assert not (out / "summary.json").exists(), mark
+        items = list(out.glob("item*.json"))
+        assert all(json.loads(p.read_text())["result"] == interrupting.NAP_S for p in items)
+        if (out / "up").exists() and not (out / "closed").exists():  # interrupted inside the sweep
+            assert json.loads((out / "summary.partial.json").read_text())["done"] == len(items), mark
 
 
 # --- robustness campaigns ------------------------------------------------------
