@@ -191,6 +191,30 @@ def test_sigint_at_each_moment_of_a_sweep_ends_it_with_130_and_one_line(tmp_path
             assert json.loads((out / "summary.partial.json").read_text())["done"] == len(items), mark
 
 
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="reads /proc/PID/maps")
+def test_sigint_while_a_command_imports_drake_ends_it_with_130_and_one_line(tmp_path):
+    """Ctrl-C once Drake's library is loaded and pydrake's import goes on
+    (a second or more of template instantiation; 5-7 s at load 12-17):
+    ``import bikebot_drake`` imported Drake before the command's handler
+    existed, and pydrake turns the KeyboardInterrupt into an ImportError
+    (a traceback, exit 1)."""
+    out = tmp_path / "study"
+    proc = interrupting.start(
+        ["study", "--duration", "3", "--seeds", "1", "--workers", "2", "--out", str(out)]
+    )
+    maps = Path(f"/proc/{proc.pid}/maps")
+
+    def drake_loaded():
+        try:
+            return "libdrake" in maps.read_text()
+        except OSError:
+            return False
+
+    interrupting.wait_until(proc, drake_loaded, timeout=120)
+    assert drake_loaded()
+    interrupting.interrupt(proc)
+
+
 # --- robustness campaigns ------------------------------------------------------
 
 
