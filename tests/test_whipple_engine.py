@@ -142,7 +142,8 @@ def test_sigint_ends_a_whipple_roa_within_2_s_with_130_keeping_the_finished_rows
             str(tmp_path),
         ]
     )
-    interrupting.wait_until(proc, lambda: rows.is_dir() and any(rows.glob("*.json")), timeout=120)
+    # a poll: it costs nothing on an idle machine; at load 23 the first row took > 120 s
+    interrupting.wait_until(proc, lambda: rows.is_dir() and any(rows.glob("*.json")), timeout=300)
     kept = set(rows.glob("*.json"))
     interrupting.interrupt(proc)  # asserts exit 130 within 2 s, one line, no traceback
     assert kept and kept <= set(rows.glob("*.json"))
