@@ -146,7 +146,8 @@ def test_sigint_ends_a_study_within_2_s_with_130_keeping_the_finished_runs(tmp_p
         ["study", "--duration", "3", "--seeds", "1", "--workers", "2", "--out", str(out)]
     )
     runs = out / "runs"
-    interrupting.wait_until(proc, lambda: len(list(runs.glob("*.json"))) >= 2, timeout=60)
+    # the workers' start (Drake's import, numba's compile) took 70 s at load 17
+    interrupting.wait_until(proc, lambda: len(list(runs.glob("*.json"))) >= 2, timeout=300)
     assert "dashboard http://127.0.0.1:" in interrupting.interrupt(proc)
     done = list(runs.glob("*.json"))
     assert 2 <= len(done) < 30 and not list(runs.glob(".*.tmp"))
@@ -155,6 +156,63 @@ def test_sigint_ends_a_study_within_2_s_with_130_keeping_the_finished_runs(tmp_p
     assert not (out / "summary.json").exists()  # it did not pretend to finish
     for path in done:
         assert json.loads(path.read_text())["result"]["completed"] is True
+
+
+#: (the light sweep's mark to wait for, then s to wait, import Drake first):
+#: Drake's import, Dask's import and the cluster's start, tasks being
+#: submitted, the first result stored, the last (the client and cluster
+#: closing), the summary being written.
+SIGINT_MOMENTS = [
+    ("start", 0.0, True),
+    ("start", 0.3, False),
+    ("up", 0.0, False),
+    ("item0.json", 0.0, False),
+    (f"item{interrupting.ITEMS - 1}.json", 0.0, False),
+    ("closed", 0.0, False),
+]
+
+
+def test_sigint_at_each_moment_of_a_sweep_ends_it_with_130_and_one_line(tmp_path):
+    """The console script running a light sweep on a real LocalCluster
+    (tests/_interrupt.py: its tasks sleep), Ctrl-C'd at each moment of its
+    life: every time exit 130 within 2 s, one line on stderr, no traceback
+    (interrupting.interrupt), no summary, and every item stored whole."""
+    for i, (mark, wait_s, drake) in enumerate(SIGINT_MOMENTS):
+        out = tmp_path / str(i)
+        proc = interrupting.start(["--out", str(out), *["--drake"] * drake], module="_interrupt")
+        interrupting.wait_until(proc, (out / mark).exists, timeout=120)
+        time.sleep(wait_s)
+        assert (out / mark).exists(), mark
+        interrupting.interrupt(proc)
+        assert not (out / "summary.json").exists(), mark
+        items = list(out.glob("item*.json"))
+        assert all(json.loads(p.read_text())["result"] == interrupting.NAP_S for p in items)
+        if (out / "up").exists() and not (out / "closed").exists():  # interrupted inside the sweep
+            assert json.loads((out / "summary.partial.json").read_text())["done"] == len(items), mark
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="reads /proc/PID/maps")
+def test_sigint_while_a_command_imports_drake_ends_it_with_130_and_one_line(tmp_path):
+    """Ctrl-C once Drake's library is loaded and pydrake's import goes on
+    (a second or more of template instantiation; 5-7 s at load 12-17):
+    ``import bikebot_drake`` imported Drake before the command's handler
+    existed, and pydrake turns the KeyboardInterrupt into an ImportError
+    (a traceback, exit 1)."""
+    out = tmp_path / "study"
+    proc = interrupting.start(
+        ["study", "--duration", "3", "--seeds", "1", "--workers", "2", "--out", str(out)]
+    )
+    maps = Path(f"/proc/{proc.pid}/maps")
+
+    def drake_loaded():
+        try:
+            return "libdrake" in maps.read_text()
+        except OSError:
+            return False
+
+    interrupting.wait_until(proc, drake_loaded, timeout=120)
+    assert drake_loaded()
+    interrupting.interrupt(proc)
 
 
 # --- robustness campaigns ------------------------------------------------------
@@ -168,6 +226,40 @@ def test_wilson_interval(k, n, low, high):
     from bikebot_drake.scenarios.campaign import wilson_interval
 
     assert wilson_interval(k, n) == pytest.approx((low, high), abs=1e-4)
+
+
+@pytest.mark.parametrize("delay", [0.01, 0.0125, 0.02])
+def test_the_plant_gets_the_controllers_actuation_exactly_the_delay_later(delay):
+    """In the closed loop itself: the actuation out of the delay line at t
+    equals the controllers' (into the line) at t - delay, sampled every
+    0.5 ms on the "8", and not at t - delay - 10 ms (what a line of
+    delay / period steps gave)."""
+    from pydrake.systems.analysis import Simulator
+
+    from bikebot_drake.loop.build import build_diagram
+    from bikebot_drake.loop.faults import Faults
+
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1, duration=0.5)
+    diagram, _ = build_diagram(cfg, Faults(delay=delay))
+    line = next(s for s in diagram.GetSystems() if s.get_name() == "actuation_delay")
+    sim = Simulator(diagram)
+    ctx = line.GetMyContextFromRoot(sim.get_mutable_context())
+    ts = np.arange(0.1003, 0.4, 0.0005)
+    u, y = [], []
+    for t in ts:
+        sim.AdvanceTo(t)
+        u.append(line.get_input_port().Eval(ctx).copy())
+        y.append(line.get_output_port().Eval(ctx).copy())
+    u, y = np.array(u), np.array(y)
+    late = ts > 0.1003 + delay + 0.011
+
+    def shifted(s):
+        return np.array([np.interp(ts[late] - s, ts, u[:, j], left=np.nan) for j in range(u.shape[1])]).T
+
+    # u is held (piecewise constant), so interp at a sample time of u's own grid is exact
+    assert np.abs(u[:, 0]).max() > 0 and np.ptp(u[:, 0]) > 0  # the signal moves
+    assert np.allclose(y[late], shifted(delay), atol=1e-12)
+    assert not np.allclose(y[late], shifted(delay + 0.01), atol=1e-6)
 
 
 def test_faults_are_systems_of_the_diagram_not_patches():
@@ -184,7 +276,7 @@ def test_faults_are_systems_of_the_diagram_not_patches():
         cfg.params
     ).J_b == pytest.approx(1.2 * cfg.params.J_b)
     with pytest.raises(ValueError, match="not a multiple of the period"):
-        build_diagram(cfg, Faults(delay=0.015))
+        build_diagram(cfg, Faults(delay=0.01234))
     # every family is a system of the diagram (or a parameter of one)
     every = Faults(roll_bias=0.01, gps_dropout=1.0, steer_rate_scale=0.5, pivot_stuck_at=2.0, noise_scale=3)
     diagram, h = build_diagram(cfg.replace(sensors="paper", controller="Cbar"), every)
@@ -237,7 +329,7 @@ def test_a_campaign_on_the_cluster_reports_success_rates_and_resumes(cluster, tm
     ("args", "match"),
     [
         (["--fault", "delay", "--values", "fast"], "comma list of numbers"),
-        (["--fault", "delay", "--values", "0.015"], "not a multiple of the period"),
+        (["--fault", "delay", "--values", "0.01234"], "not a multiple of the period"),
         (["--fault", "delay", "--values", "0", "--runs", "0"], "--runs"),
         (["--fault", "noise", "--values", "3", "--sensors", "ideal"], "--sensors paper"),
         (["--fault", "steer_rate_limit", "--values", "1.5"], "steer_rate_scale"),
