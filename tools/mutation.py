@@ -51,6 +51,18 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile.py",
     ],
     "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
+    "bikebot_drake/plant/equations.py": [
+        "tests/test_equations.py",
+        "tests/test_lagrangian.py",
+        "tests/test_plant.py",
+        "tests/test_equations_doc.py",
+        "tests/test_mutants_equations.py",
+    ],
+    "bikebot_drake/plant/model.py": [
+        "tests/test_plant.py",
+        "tests/test_compile.py",
+        "tests/test_whipple_compile.py",
+    ],
     "bikebot_drake/analysis/switching_speeds.py": [
         "tests/test_switching_criteria.py",
         "tests/test_mutants_switching_speeds.py",
