@@ -39,6 +39,10 @@ TESTS: dict[str, list[str]] = {
         "tests/test_independent_references.py",
         "tests/test_mutants_gyro_laws.py",
     ],
+    "bikebot_drake/controllers/gyro.py": [
+        "tests/test_mutants_gyro.py",
+        "tests/test_gyro_controller.py::test_cbar_keeps_lemma_1_at_every_step_where_any_admissible_pivot_rate_can",
+    ],
     "bikebot_drake/controllers/law.py": ["tests/test_gyro_controller.py", "tests/test_eic.py"],
     "bikebot_drake/trajectories/library.py": [
         "tests/test_trajectories.py",
