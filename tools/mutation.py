@@ -66,6 +66,7 @@ TESTS: dict[str, list[str]] = {
         "tests/test_plant.py",
         "tests/test_compile.py",
         "tests/test_whipple_compile.py",
+        "tests/test_mutants_model.py",
     ],
     "bikebot_drake/analysis/switching_speeds.py": [
         "tests/test_switching_criteria.py",
