@@ -59,7 +59,13 @@ TESTS: dict[str, list[str]] = {
         "tests/test_mutants_source.py",
         "tests/test_compile.py",
     ],
-    "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
+    "bikebot_drake/trajectories/progress.py": [
+        "tests/test_mutants_progress.py",
+        "tests/test_path_following.py::test_time_scaled_is_the_chain_rule_of_a_circle_on_a_warped_clock",
+        "tests/test_path_following.py::test_cascade_derivatives_are_the_derivatives_of_its_flow",
+        "tests/test_path_following.py::test_target_is_below_one_exactly_when_the_criterion_fires",
+        "tests/test_path_following.py::test_cross_track_error_ignores_the_along_track_part",
+    ],
     "bikebot_drake/plant/equations.py": [
         "tests/test_equations.py",
         "tests/test_lagrangian.py",
