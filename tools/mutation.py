@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     tests = args.tests or TESTS.get(module)
     if not tests:
         parser.exit(2, f"error: --tests: none given and no default for module {module!r}\n")
-    tests = [t for t in tests if (ROOT / t).exists()]
+    tests = [t for t in tests if (ROOT / t.split("::")[0]).exists()]  # a file or a test node id
     work = _scratch(module, tests)
     mutmut = Path(sys.executable).with_name("mutmut")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"MPLBACKEND": "Agg"}
