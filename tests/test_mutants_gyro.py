@@ -246,3 +246,68 @@ def test_lag_horizon_is_half_a_period_or_the_servo_constant():
 def test_bad_arguments_name_the_option_and_value(kwargs, match):
     with pytest.raises(ValueError, match=r"GyroBalancerController\." + match):
         GyroLaw(P, **kwargs)
+
+
+@pytest.mark.parametrize("mode", [STATIONARY, TRANSITION])
+@pytest.mark.parametrize("steer", [0.0, 0.1])
+def test_upright_at_standstill_every_output_is_finite_and_nothing_warns(mode, steer):
+    """At v = 0 the moving branch divides by zero (x / 0 and 0 / 0); where()
+    drops it, and the law says nothing about it. Upright (roll = 0) too."""
+    import warnings
+
+    law = GyroLaw(P, moving_law="Cbar")
+    x = _state(steer=steer)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        u, d = law.control(x, np.zeros(10), EIC_U, _eic_diag(0.5, 0.1), mode, 0.0, 1.0, 0.0)
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(d))
+    assert d[D["d_0"]] == d[D["d_bar_0"]] == d[D["u_psi_bar"]] == 0.0
+
+
+def test_continuous_transition_ramp_floors_the_time_left_at_10_ms():
+    """With period=None the ramp's time left is floored at 0.01 s, not more."""
+    law = GyroLaw(P, switch=SwitchConfig(transition=2.5), period=None)
+    x = _state(speed=1.5, steer=0.01)
+    u, _ = law.control(x, np.zeros(10), EIC_U, _eic_diag(0, 0), TRANSITION, 0.0, 2.0, 0.0)
+    assert u[1] == pytest.approx(-0.01 / 0.5, rel=1e-12)
+    u, _ = law.control(x, np.zeros(10), EIC_U, _eic_diag(0, 0), TRANSITION, 0.0, 2.495, 0.0)
+    assert u[1] == pytest.approx(-0.01 / 0.01, rel=1e-9)
+
+
+def test_the_first_sample_from_a_pivot_at_rest_is_finite():
+    law = GyroLaw(P, moving_law="C")
+    inputs = {
+        "state": MOVING_X,
+        "reference": np.zeros(10),
+        "eic_actuation": EIC_U,
+        "eic_diagnostics": _eic_diag(0, 0),
+        "mode": np.array([MOVING, 0.0, 0.0]),
+    }
+    out, memory = law(1e-6, inputs, np.zeros(1))
+    assert np.all(np.isfinite(out["actuation"])) and np.isfinite(memory[0])
+    assert out["actuation"][2] == pytest.approx(-P.gamma_w_max * law.period)  # one step toward -0.2
+
+
+def test_the_ideal_continuous_pivot_keeps_no_memory():
+    law = GyroLaw(P, moving_law="C", period=None, pivot_servo=False)
+    inputs = {
+        "state": MOVING_X,
+        "reference": np.zeros(10),
+        "eic_actuation": EIC_U,
+        "eic_diagnostics": _eic_diag(0, 0),
+        "mode": np.array([MOVING, 0.0, 0.0]),
+    }
+    out, memory = law(3.0, inputs, np.zeros(1))
+    assert out["actuation"][2] == pytest.approx(-0.2) and memory[0] == 0.0
+
+
+@pytest.mark.parametrize("period,offset", [(0.02, 1e-6), (None, 0.0)])
+def test_drake_system_samples_the_law_after_the_others(period, offset):
+    from bikebot_drake.controllers.gyro import GYRO_OFFSET, GyroBalancerController
+
+    system = GyroBalancerController(P, moving_law="Cbar", period=period, k_steer=3.0)
+    assert isinstance(system.law, GyroLaw) and system.law.moving_law == "Cbar"
+    assert system.law.k_steer == 3.0 and system.period == period
+    assert system.offset == offset and GYRO_OFFSET == 1e-6
+    names = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
+    assert names == ["state", "reference", "eic_actuation", "eic_diagnostics", "mode"]
