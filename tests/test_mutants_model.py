@@ -260,3 +260,21 @@ def test_model_system_names_the_template_and_builds_the_model():
     assert model_system("TinyDoc_", Tiny, "Other doc.")[None]().__doc__ == "Other doc."
     ad = plant.ToAutoDiffXd()
     assert isinstance(ad, template[AutoDiffXd]) and ad.model is plant.model
+
+
+@pytest.mark.parametrize(
+    "names,units",
+    [
+        ({"state_names": ("q", "r"), "state_units": ("m",)}, {}),
+        (
+            {"state_names": ("q",), "state_units": ("m",)},
+            {"inputs": {"u": ("a", "b")}, "input_units": {"u": ("N",)}},
+        ),
+    ],
+)
+def test_describe_refuses_a_model_whose_units_do_not_match_its_names(names, units):
+    """A unit list shorter than its names is a mistake of the model's
+    declaration; describe() says so rather than dropping a name."""
+    bad = type("Bad", (Model,), {**names, **units})
+    with pytest.raises(ValueError, match="zip"):
+        bad(P).describe()
