@@ -311,3 +311,20 @@ def test_drake_system_samples_the_law_after_the_others(period, offset):
     assert system.offset == offset and GYRO_OFFSET == 1e-6
     names = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
     assert names == ["state", "reference", "eic_actuation", "eic_diagnostics", "mode"]
+
+
+def test_the_law_keeps_its_settings_and_checks_the_orbit_against_its_period():
+    from bikebot_drake.controllers.eic_laws import EicGains
+
+    assert GyroLaw().params == BikebotParams()
+    params, gains = P.replace(m_b=40.0), EicGains(a0=150.0)
+    orbit = OrbitGains(energy_rate=30.0)  # too fast for a 0.1 s period: rate x period = 3
+    law = GyroLaw(params, gains, orbit, period=0.1)
+    assert law.params is params and law.gains is gains and law.orbit is orbit
+    assert any("too fast for a 0.1 s controller period" in s for s in law.orbit_problems)
+    assert not any("period" in s for s in GyroLaw(params, gains, orbit, period=None).orbit_problems)
+
+
+def test_the_continuous_servo_time_constant_is_5_ms_by_default():
+    """docs/gyro.md: "the servo's time constant ahead (tau = 5 ms by default)"."""
+    assert GyroLaw(P, period=None).lag_horizon == 0.005
