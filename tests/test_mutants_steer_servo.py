@@ -188,3 +188,34 @@ def test_steer_max_just_inside_its_range_is_accepted():
 def test_each_servo_setting_must_be_positive(field):
     with pytest.raises(ValueError, match=rf"^ServoConfig\.{field} must be a finite number > 0, got -1\.0$"):
         ServoConfig(**{field: -1.0})
+
+
+def test_on_floats_both_calls_run_compiled_and_off_both_run_generic(monkeypatch):
+    """The float path is the compiled one (its reason to exist); with
+    BIKEBOT_COMPILE=off the same numbers come from the generic methods."""
+    command, memory = np.array([0.4, 0.5, 1.5]), np.array([0.12, 2.2, 0.3])
+    inputs = {"command": command, "state": _state()}
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    law = WhippleServoLaw(MODEL, CFG, steer_max=0.6)
+    slow, _ = law(0.0, inputs, memory)
+    slow_rate = law.memory_rate(0.0, inputs, memory, slow)
+    assert law._fast is False
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    monkeypatch.setattr(servo_module, "_COMPILED", {})
+    law = WhippleServoLaw(MODEL, CFG, steer_max=0.6)
+
+    def refuse(*args):
+        raise AssertionError("the generic path ran on floats")
+
+    monkeypatch.setattr(law, "_call_generic", refuse)
+    monkeypatch.setattr(law, "_memory_rate_generic", refuse)
+    fast, _ = law(0.0, inputs, memory)
+    fast_rate = law.memory_rate(0.0, inputs, memory, fast)
+    for name in slow:
+        np.testing.assert_allclose(fast[name], slow[name], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast_rate, slow_rate, rtol=1e-12, atol=1e-15)
+
+
+def test_drake_system_passes_its_settings_to_the_law():
+    system = WhippleServo(MODEL, CFG, 0.6)
+    assert system.law.servo is CFG and system.law.steer_max == 0.6 and system.period is None
