@@ -69,6 +69,7 @@ CASES = [
     ([0.0, -2.0, 0.0], [-0.6, 2.0, 0.0]),  # at the -stop, pushing out
     ([0.0, 0.3, 0.0], [0.5, 4.0, 0.9]),  # both torques saturate
     ([0.0, -0.3, 0.0], [-0.5, 0.0, -0.9]),  # both saturate the other way
+    ([0.0, 0.3, 0.7], [0.1, 2.0, 0.0]),  # on its command at its rate: tau_s = 0 exactly, all finite
 ]
 
 
@@ -104,6 +105,7 @@ def test_the_cases_reach_both_limits_and_the_stop():
     assert any(h[2][3] == 1.0 for h in hits) and any(h[2][3] == 0.0 for h in hits)
     assert any(abs(h[0][0]) == CFG.rear_torque_max for h in hits)
     assert any(h[3][0] == 0.0 for h in hits)
+    assert any(h[2][2] == 0.0 for h in hits)  # tau_s exactly zero (0 / tau_s would be NaN)
 
 
 def test_a_non_float_call_takes_the_generic_path_on_autodiff():
