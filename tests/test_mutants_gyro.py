@@ -249,17 +249,18 @@ def test_bad_arguments_name_the_option_and_value(kwargs, match):
 
 
 @pytest.mark.parametrize("mode", [STATIONARY, TRANSITION])
-@pytest.mark.parametrize("steer", [0.0, 0.1])
-def test_upright_at_standstill_every_output_is_finite_and_nothing_warns(mode, steer):
-    """At v = 0 the moving branch divides by zero (x / 0 and 0 / 0); where()
-    drops it, and the law says nothing about it. Upright (roll = 0) too."""
+@pytest.mark.parametrize("steer,u_psi_int", [(0.0, 0.5), (0.1, 0.5), (0.0, 0.0)])
+def test_upright_at_standstill_every_output_is_finite_and_nothing_warns(mode, steer, u_psi_int):
+    """At v = 0 the moving branch divides by zero (x / 0, and 0 / 0 when
+    nothing asks for yaw); where() drops it, and the law says nothing about
+    it. Upright (roll = 0) too."""
     import warnings
 
     law = GyroLaw(P, moving_law="Cbar")
     x = _state(steer=steer)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        u, d = law.control(x, np.zeros(10), EIC_U, _eic_diag(0.5, 0.1), mode, 0.0, 1.0, 0.0)
+        u, d = law.control(x, np.zeros(10), EIC_U, _eic_diag(u_psi_int, 0.0), mode, 0.0, 1.0, 0.0)
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(d))
     assert d[D["d_0"]] == d[D["d_bar_0"]] == d[D["u_psi_bar"]] == 0.0
 
