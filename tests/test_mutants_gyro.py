@@ -306,8 +306,10 @@ def test_the_ideal_continuous_pivot_keeps_no_memory():
 def test_drake_system_samples_the_law_after_the_others(period, offset):
     from bikebot_drake.controllers.gyro import GYRO_OFFSET, GyroBalancerController
 
-    system = GyroBalancerController(P, moving_law="Cbar", period=period, k_steer=3.0)
+    params = P.replace(m_b=40.0)
+    system = GyroBalancerController(params, moving_law="Cbar", period=period, k_steer=3.0)
     assert isinstance(system.law, GyroLaw) and system.law.moving_law == "Cbar"
+    assert system.law.params is params  # positional arguments reach the law too
     assert system.law.k_steer == 3.0 and system.period == period
     assert system.offset == offset and GYRO_OFFSET == 1e-6
     names = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
