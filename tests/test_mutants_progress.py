@@ -134,6 +134,8 @@ def test_a_source_needs_a_trajectory():
         ({"min_rate": 1.5}, r"^PathFollowing\.min_rate must be a finite number in \[0, 1\] \(1\), got 1\.5$"),
         ({"filter_rate_per_s": -1.0}, r"^PathFollowing\.filter_rate_per_s must be a finite number > 0 1/s"),
         ({"period": math.inf}, r"^PathFollowing\.period must be a finite number > 0 s, got inf$"),
+        ({"period": 0.0}, r"^PathFollowing\.period must be a finite number > 0 s, got 0\.0$"),
+        ({"filter_rate_per_s": 0.0}, r"^PathFollowing\.filter_rate_per_s must be a finite number > 0 1/s"),
         ({"period": True}, r"^PathFollowing\.period must be a finite number > 0 s, got True$"),
         ({"min_rate": "0.5"}, r"^PathFollowing\.min_rate must be"),
         (
@@ -151,3 +153,5 @@ def test_the_edges_of_each_range_are_accepted():
     cfg = PathFollowing(error_start_m=0.0, feasibility_rate=1.0, min_rate=0.0)
     assert cfg.min_rate == 0.0 and cfg.feasibility_rate == 1.0
     assert PathFollowing(feasibility_rate=0.0, min_rate=1.0).min_rate == 1.0
+    small = PathFollowing(error_start_m=0.1, error_stop_m=0.5, filter_rate_per_s=0.5, period=0.001)
+    assert (small.error_stop_m, small.filter_rate_per_s, small.period) == (0.5, 0.5, 0.001)
