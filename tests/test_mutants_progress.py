@@ -65,6 +65,7 @@ def test_starts_on_the_nominal_schedule_with_the_plain_reference():
     np.testing.assert_allclose(ref, CIRCLE.reference_vector(0.0), rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(src.GetOutputPort("progress").Eval(context), [0.0, 1.0, 1.0, 0.0])
     assert src.get_input_port(0).size() == len(DIAGNOSTIC_NAMES)
+    assert src.get_input_port(0).get_name() == "diagnostics"  # the name loop/build.py connects
     assert [src.get_output_port(i).get_name() for i in range(2)] == ["reference", "progress"]
 
 
