@@ -39,15 +39,6 @@ TESTS: dict[str, list[str]] = {
         "tests/test_independent_references.py",
         "tests/test_mutants_gyro_laws.py",
     ],
-    "bikebot_drake/controllers/gyro.py": [
-        "tests/test_mutants_gyro.py",
-        "tests/test_gyro_controller.py::test_cbar_keeps_lemma_1_at_every_step_where_any_admissible_pivot_rate_can",
-    ],
-    "bikebot_drake/controllers/steer_servo.py": [
-        "tests/test_mutants_steer_servo.py",
-        "tests/test_whipple_compile.py::test_compiled_servo_law_agrees_with_the_generic_law",
-        "tests/test_whipple_control.py::test_steer_inertia_is_meijaards_M_deltadelta",
-    ],
     "bikebot_drake/controllers/law.py": ["tests/test_gyro_controller.py", "tests/test_eic.py"],
     "bikebot_drake/trajectories/library.py": [
         "tests/test_trajectories.py",
@@ -78,6 +69,15 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile.py",
         "tests/test_whipple_compile.py",
         "tests/test_mutants_model.py",
+    ],
+    "bikebot_drake/controllers/gyro.py": [
+        "tests/test_mutants_gyro.py",
+        "tests/test_gyro_controller.py::test_cbar_keeps_lemma_1_at_every_step_where_any_admissible_pivot_rate_can",
+    ],
+    "bikebot_drake/controllers/steer_servo.py": [
+        "tests/test_mutants_steer_servo.py",
+        "tests/test_whipple_compile.py::test_compiled_servo_law_agrees_with_the_generic_law",
+        "tests/test_whipple_control.py::test_steer_inertia_is_meijaards_M_deltadelta",
     ],
     "bikebot_drake/analysis/switching_speeds.py": [
         "tests/test_switching_criteria.py",
