@@ -50,7 +50,35 @@ TESTS: dict[str, list[str]] = {
         "tests/test_mutants_source.py",
         "tests/test_compile.py",
     ],
-    "bikebot_drake/trajectories/progress.py": ["tests/test_path_following.py"],
+    "bikebot_drake/trajectories/progress.py": [
+        "tests/test_mutants_progress.py",
+        "tests/test_path_following.py::test_time_scaled_is_the_chain_rule_of_a_circle_on_a_warped_clock",
+        "tests/test_path_following.py::test_cascade_derivatives_are_the_derivatives_of_its_flow",
+        "tests/test_path_following.py::test_target_is_below_one_exactly_when_the_criterion_fires",
+        "tests/test_path_following.py::test_cross_track_error_ignores_the_along_track_part",
+    ],
+    "bikebot_drake/plant/equations.py": [
+        "tests/test_equations.py",
+        "tests/test_lagrangian.py",
+        "tests/test_plant.py",
+        "tests/test_equations_doc.py",
+        "tests/test_mutants_equations.py",
+    ],
+    "bikebot_drake/plant/model.py": [
+        "tests/test_plant.py",
+        "tests/test_compile.py",
+        "tests/test_whipple_compile.py",
+        "tests/test_mutants_model.py",
+    ],
+    "bikebot_drake/controllers/gyro.py": [
+        "tests/test_mutants_gyro.py",
+        "tests/test_gyro_controller.py::test_cbar_keeps_lemma_1_at_every_step_where_any_admissible_pivot_rate_can",
+    ],
+    "bikebot_drake/controllers/steer_servo.py": [
+        "tests/test_mutants_steer_servo.py",
+        "tests/test_whipple_compile.py::test_compiled_servo_law_agrees_with_the_generic_law",
+        "tests/test_whipple_control.py::test_steer_inertia_is_meijaards_M_deltadelta",
+    ],
     "bikebot_drake/analysis/switching_speeds.py": [
         "tests/test_switching_criteria.py",
         "tests/test_mutants_switching_speeds.py",
@@ -110,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     tests = args.tests or TESTS.get(module)
     if not tests:
         parser.exit(2, f"error: --tests: none given and no default for module {module!r}\n")
-    tests = [t for t in tests if (ROOT / t).exists()]
+    tests = [t for t in tests if (ROOT / t.split("::")[0]).exists()]  # a file or a test node id
     work = _scratch(module, tests)
     mutmut = Path(sys.executable).with_name("mutmut")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"MPLBACKEND": "Agg"}
