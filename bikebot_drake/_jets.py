@@ -37,6 +37,11 @@ class Jet:
     """
 
     __slots__ = ("c",)
+    #: Nesting depth: a jet treats a jet of a deeper level as a constant
+    #: coefficient and leaves an operation with a shallower one to it, so a
+    #: jet in tau whose coefficients are jets in t (of a subclass with
+    #: level 1) is a Taylor polynomial in tau of Taylor polynomials in t.
+    level = 0
 
     def __init__(self, coefficients):
         self.c = tuple(coefficients)
@@ -52,7 +57,17 @@ class Jet:
         return math.factorial(k) * self.c[k]
 
     def truncate(self, order: int) -> Jet:
-        return Jet(self.c[: order + 1])
+        return _jet(self.c[: order + 1], type(self))
+
+    def _kind(self, other) -> int:
+        """1: a jet of this level; 0: a constant (a jet of a deeper level
+        included); -1: a jet of a shallower level (it handles the operation)."""
+        if isinstance(other, Jet):
+            if other.level == self.level:
+                return 1
+            return 0 if other.level > self.level else -1
+        _check_constant(other)
+        return 0
 
     def __repr__(self):
         return f"Jet({list(self.c)!r})"
@@ -60,40 +75,48 @@ class Jet:
     # ------------------------------------------------------------ arithmetic
 
     def __add__(self, other):
-        if isinstance(other, Jet):
+        kind = self._kind(other)
+        if kind < 0:
+            return NotImplemented
+        if kind:
             n = min(len(self.c), len(other.c))
-            return _jet(tuple([a + b for a, b in zip(self.c[:n], other.c[:n], strict=True)]))
-        _check_constant(other)
-        return _jet((self.c[0] + other,) + self.c[1:])
+            return _jet(tuple([a + b for a, b in zip(self.c[:n], other.c[:n], strict=True)]), type(self))
+        return _jet((self.c[0] + other,) + self.c[1:], type(self))
 
     __radd__ = __add__
 
     def __neg__(self):
-        return _jet(tuple([-a for a in self.c]))
+        return _jet(tuple([-a for a in self.c]), type(self))
 
     def __pos__(self):
         return self
 
     def __sub__(self, other):
+        if self._kind(other) < 0:
+            return NotImplemented
         return self + (-other)
 
     def __rsub__(self, other):
         return (-self) + other
 
     def __mul__(self, other):
-        if isinstance(other, Jet):
+        kind = self._kind(other)
+        if kind < 0:
+            return NotImplemented
+        if kind:
             n = min(len(self.c), len(other.c))
             a, b = self.c, other.c
-            return _jet(tuple([_cauchy(a, b, k) for k in range(n)]))
-        _check_constant(other)
-        return _jet(tuple([a * other for a in self.c]))
+            return _jet(tuple([_cauchy(a, b, k) for k in range(n)]), type(self))
+        return _jet(tuple([a * other for a in self.c]), type(self))
 
     __rmul__ = __mul__
 
     def __truediv__(self, other):
-        if not isinstance(other, Jet):
-            _check_constant(other)
-            return _jet(tuple([a / other for a in self.c]))
+        kind = self._kind(other)
+        if kind < 0:
+            return NotImplemented
+        if not kind:
+            return _jet(tuple([a / other for a in self.c]), type(self))
         n = min(len(self.c), len(other.c))
         a, b, q = self.c, other.c, []
         for k in range(n):
@@ -101,18 +124,18 @@ class Jet:
             for i in range(1, k + 1):
                 acc = acc - b[i] * q[k - i]
             q.append(acc / b[0])
-        return _jet(tuple(q))
+        return _jet(tuple(q), type(self))
 
     def __rtruediv__(self, other):
-        _check_constant(other)
-        return Jet((other + 0 * self.c[0],) + tuple(0 * a for a in self.c[1:])) / self
+        self._kind(other)  # other is a constant here (a jet of this level takes __truediv__)
+        return _jet((other + 0 * self.c[0],) + tuple(0 * a for a in self.c[1:]), type(self)) / self
 
     def __pow__(self, exponent):
         if not (isinstance(exponent, (int, np.integer)) and not isinstance(exponent, bool)):
             raise TypeError(f"Jet ** {exponent!r}: only integer powers are supported")
         if exponent < 0:
             return 1.0 / self**-exponent
-        out = Jet((1.0 + 0 * self.c[0],) + tuple(0 * a for a in self.c[1:]))
+        out = _jet((1.0 + 0 * self.c[0],) + tuple(0 * a for a in self.c[1:]), type(self))
         for _ in range(exponent):
             out = out * self
         return out
@@ -121,11 +144,11 @@ class Jet:
 
     def _shift(self) -> Jet:
         """The derivative jet dx/dt, one order lower."""
-        return _jet(tuple([(k + 1) * a for k, a in enumerate(self.c[1:])]))
+        return _jet(tuple([(k + 1) * a for k, a in enumerate(self.c[1:])]), type(self))
 
     def _integrate(self, value, rate: Jet) -> Jet:
         """The jet with c[0] = value and d/dt = rate (rate of order n - 1)."""
-        return Jet((value,) + tuple(r / (k + 1) for k, r in enumerate(rate.c)))
+        return _jet((value,) + tuple(r / (k + 1) for k, r in enumerate(rate.c)), type(self))
 
     def _sincos(self):
         s, c = [np.sin(self.c[0])], [np.cos(self.c[0])]
@@ -134,7 +157,7 @@ class Jet:
             # s' = c a', c' = -s a', coefficient k - 1 of each product
             s.append(sum(da[j] * c[k - 1 - j] for j in range(k)) / k)
             c.append(-sum(da[j] * s[k - 1 - j] for j in range(k)) / k)
-        return _jet(tuple(s)), _jet(tuple(c))
+        return _jet(tuple(s), type(self)), _jet(tuple(c), type(self))
 
     def sin(self):
         return self._sincos()[0]
@@ -148,7 +171,7 @@ class Jet:
 
     def arctan(self):
         if len(self.c) == 1:
-            return Jet((np.arctan(self.c[0]),))
+            return _jet((np.arctan(self.c[0]),), type(self))
         low = self.truncate(self.order - 1)
         return self._integrate(np.arctan(self.c[0]), self._shift() / (1.0 + low * low))
 
@@ -160,7 +183,7 @@ class Jet:
             for j in range(1, k):
                 acc = acc - s[j] * s[k - j]
             s.append(acc / (2 * s0))
-        return Jet(s)
+        return _jet(tuple(s), type(self))
 
     def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
         if method != "__call__" or kwargs:
@@ -171,10 +194,10 @@ class Jet:
         return fn(*inputs)
 
 
-def _jet(c: tuple) -> Jet:
-    """A Jet from a tuple of coefficients, without the checks of __init__
-    (the arithmetic builds many)."""
-    j = object.__new__(Jet)
+def _jet(c: tuple, cls=None) -> Jet:
+    """A jet of class ``cls`` (default Jet) from a tuple of coefficients,
+    without the checks of __init__ (the arithmetic builds many)."""
+    j = object.__new__(cls or Jet)
     j.c = c
     return j
 
@@ -192,21 +215,29 @@ def _check_constant(x):
 
 
 def arctan2(y, x):
-    """arctan2 of jets (either argument may be a constant)."""
-    if not isinstance(y, Jet) and not isinstance(x, Jet):
+    """arctan2 of jets (either argument may be a constant, or a jet of a
+    deeper level: a constant coefficient of the shallower one)."""
+    jets = [j for j in (y, x) if isinstance(j, Jet)]
+    if not jets:
         return np.arctan2(y, x)
-    n = min(j.order for j in (y, x) if isinstance(j, Jet))
-    y0 = y.c[0] if isinstance(y, Jet) else y
-    x0 = x.c[0] if isinstance(x, Jet) else x
+    top = min(j.level for j in jets)
+    cls = next(type(j) for j in jets if j.level == top)
+
+    def at(j):
+        return isinstance(j, Jet) and j.level == top
+
+    n = min(j.order for j in jets if j.level == top)
+    y0 = y.c[0] if at(y) else y
+    x0 = x.c[0] if at(x) else x
     value = np.arctan2(y0, x0)
     if n == 0:
-        return Jet((value,))
-    yl = y.truncate(n - 1) if isinstance(y, Jet) else y
-    xl = x.truncate(n - 1) if isinstance(x, Jet) else x
-    dy = y.truncate(n)._shift() if isinstance(y, Jet) else 0.0
-    dx = x.truncate(n)._shift() if isinstance(x, Jet) else 0.0
+        return _jet((value,), cls)
+    yl = y.truncate(n - 1) if at(y) else y
+    xl = x.truncate(n - 1) if at(x) else x
+    dy = y.truncate(n)._shift() if at(y) else 0.0
+    dx = x.truncate(n)._shift() if at(x) else 0.0
     rate = (xl * dy - yl * dx) / (xl * xl + yl * yl)
-    return Jet((value,) + tuple(r / (k + 1) for k, r in enumerate(rate.c)))
+    return _jet((value,) + tuple(r / (k + 1) for k, r in enumerate(rate.c)), cls)
 
 
 def _unary(name):
@@ -234,16 +265,17 @@ _UFUNCS = {
 }
 
 
-def coefficient(x, k: int):
-    """c[k] of a jet; a constant has c[0] = x and no higher terms (0)."""
-    if isinstance(x, Jet):
+def coefficient(x, k: int, level: int = 0):
+    """c[k] of a jet of nesting ``level``; a constant (a jet of another
+    level too) has c[0] = x and no higher terms (0)."""
+    if isinstance(x, Jet) and x.level == level:
         return x.c[k]
     return x if k == 0 else 0 * x
 
 
-def constant(x):
-    """c[0] of a jet, or x itself."""
-    return coefficient(x, 0)
+def constant(x, level: int = 0):
+    """c[0] of a jet of nesting ``level``, or x itself."""
+    return coefficient(x, 0, level)
 
 
 def value_and_derivative(f, x):
@@ -280,7 +312,9 @@ def taylor_root(residual, root, params, order: int):
         root: x(0), a sequence of 1 or 2 values solving residual = 0 at
             theta(0) (floats, arrays or AutoDiffXd).
         params: theta(t), a sequence of jets of order >= ``order`` (or
-            constants, held along the curve).
+            constants, held along the curve). The unknowns' jets take the
+            class (and nesting level) of the first jet among them, so a
+            root can be continued along jets of any level.
         order: highest Taylor coefficient wanted.
 
     Returns:
@@ -288,19 +322,25 @@ def taylor_root(residual, root, params, order: int):
         the k-th derivative along the curve is k! x_k.
     """
     n = len(root)
-    theta0 = [constant(t) for t in params]
+    cls = next((type(t) for t in params if isinstance(t, Jet)), Jet)
+    lv = cls.level
+
+    def own(t):
+        return isinstance(t, Jet) and t.level == lv
+
+    theta0 = [constant(t, lv) for t in params]
     J = [[None] * n for _ in range(n)]
     for j in range(n):
-        xs = [Jet((root[i], 1.0 + 0 * root[i])) if i == j else root[i] for i in range(n)]
+        xs = [_jet((root[i], 1.0 + 0 * root[i]), cls) if i == j else root[i] for i in range(n)]
         F = residual(xs, theta0)
         for r in range(n):
-            J[r][j] = coefficient(F[r], 1)
+            J[r][j] = coefficient(F[r], 1, lv)
     coeffs = [[x] for x in root]
     for k in range(1, order + 1):
-        thetas = [t.truncate(k) if isinstance(t, Jet) else t for t in params]
-        xs = [Jet(c + [0 * c[0]]) for c in coeffs]
+        thetas = [t.truncate(k) if own(t) else t for t in params]
+        xs = [_jet(tuple(c + [0 * c[0]]), cls) for c in coeffs]
         F = residual(xs, thetas)
-        step = _solve(J, [coefficient(F[r], k) for r in range(n)])
+        step = _solve(J, [coefficient(F[r], k, lv) for r in range(n)])
         for i in range(n):
             coeffs[i].append(-step[i])
     return coeffs

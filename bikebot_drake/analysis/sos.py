@@ -755,8 +755,14 @@ class Interval:
     def _of(x) -> Interval:
         return x if isinstance(x, Interval) else Interval(float(x))
 
+    @staticmethod
+    def _foreign(x) -> bool:
+        """A poison or a jet: it handles the operation (an Interval is a
+        jet's constant coefficient)."""
+        return not isinstance(x, (Interval, int, float, np.floating, np.integer))
+
     def __add__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         o = Interval._of(other)
         return Interval(_down(self.lo + o.lo), _up(self.hi + o.hi))
@@ -770,15 +776,17 @@ class Interval:
         return self
 
     def __sub__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         return self + (-Interval._of(other))
 
     def __rsub__(self, other):
+        if Interval._foreign(other):
+            return NotImplemented
         return Interval._of(other) + (-self)
 
     def __mul__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         o = Interval._of(other)
         p = [self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi]
@@ -787,7 +795,7 @@ class Interval:
     __rmul__ = __mul__
 
     def __truediv__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         o = Interval._of(other)
         if o.lo <= 0.0 <= o.hi:
@@ -796,6 +804,8 @@ class Interval:
         return self * inv
 
     def __rtruediv__(self, other):
+        if Interval._foreign(other):
+            return NotImplemented
         return Interval._of(other) / self
 
     def __pow__(self, k):
@@ -839,6 +849,14 @@ class Interval:
 
     def arctan(self):
         return self._widen(math.atan(self.lo), math.atan(self.hi))
+
+    def arctan2(self, x):
+        """arctan2(self, x) for x > 0 on the whole interval (arctan(self / x),
+        the branch of a heading near 0); poison otherwise."""
+        x = Interval._of(x)
+        if x.lo <= 0.0:
+            return _POISON
+        return (self / x).arctan()
 
     def sqrt(self):
         if self.lo < 0:
@@ -930,51 +948,14 @@ class _Guard:
 
 
 def _c0(x):
-    from bikebot_drake._jets import Jet
-
-    return x.c[0] if isinstance(x, Jet) else x
+    return x.c[0] if isinstance(x, BranchJet) else x
 
 
 def _branch_jet_class():
     from bikebot_drake._jets import Jet
 
-    def wrap(x):
-        if isinstance(x, Jet) and not isinstance(x, BranchJet):
-            j = object.__new__(BranchJet)
-            j.c = x.c
-            return j
-        return x
-
-    forward = {
-        "__radd__": "__add__",
-        "__rsub__": "__sub__",
-        "__rmul__": "__mul__",
-        "__rtruediv__": "__truediv__",
-    }
-
-    def lifted(name):
-        base = getattr(Jet, name)
-
-        def f(self, *args):
-            if name in forward and isinstance(args[0], Jet):
-                # Python tries a subclass's reflected method first: a plain Jet on the left
-                # is the forward operation, not a constant
-                return wrap(getattr(Jet, forward[name])(args[0], self))
-            return wrap(base(self, *args))
-
-        f.__name__ = name
-        return f
-
-    names = ["__add__", "__radd__", "__sub__", "__rsub__", "__mul__", "__rmul__", "__truediv__",
-             "__rtruediv__", "__pow__", "__neg__", "__pos__", "truncate", "_shift", "_integrate",
-             "sin", "cos", "tan", "arctan", "sqrt"]  # fmt: skip
-    body = {n: lifted(n) for n in names}
-    body["__slots__"] = ()
-
     def cmp(want):
         return lambda self, other: _Guard(_separated(_c0(self), _c0(other)), want)
-
-    body.update(__lt__=cmp((-1,)), __le__=cmp((-1,)), __gt__=cmp((1,)), __ge__=cmp((1,)))
 
     def absolute(self):
         sign = _separated(_c0(self), 0.0)
@@ -982,20 +963,27 @@ def _branch_jet_class():
             return BranchJet((_POISON,) * len(self.c))
         return self if sign > 0 else -self
 
-    body["__abs__"] = absolute
-    body["absolute"] = absolute
-
     def array_ufunc(self, ufunc, method, *inputs, **kwargs):
         if ufunc is np.absolute and method == "__call__":
             return absolute(self)
-        return wrap(Jet.__array_ufunc__(self, ufunc, method, *inputs, **kwargs))
+        return Jet.__array_ufunc__(self, ufunc, method, *inputs, **kwargs)
 
-    body["__array_ufunc__"] = array_ufunc
-    body["__doc__"] = (
-        "A Jet that can be compared (by its value at t = 0, see _Guard) and "
-        "take abs: the laws' guards and |x| run on it, so a Taylor model of a "
-        "field with branches holds where the branches are fixed."
-    )
+    body = {
+        "__slots__": (),
+        # nested under the jets the laws build themselves (the EIC's jets in
+        # tau along N_ext): those take a BranchJet as a constant coefficient
+        "level": 1,
+        # eic_laws._value leaves it itself, as it does the compiled path's traced scalars
+        "traced": True,
+        "__lt__": cmp((-1,)), "__le__": cmp((-1,)), "__gt__": cmp((1,)), "__ge__": cmp((1,)),
+        "__abs__": absolute, "absolute": absolute, "__array_ufunc__": array_ufunc,
+        "__doc__": (
+            "A Jet in the state's direction t (nesting level 1) that can be "
+            "compared (by its value at t = 0, see _Guard) and take abs: the "
+            "laws' guards and |x| run on it, so a Taylor model of a field with "
+            "branches holds where the branches are fixed."
+        ),
+    }  # fmt: skip
     return type("BranchJet", (Jet,), body)
 
 
@@ -1101,9 +1089,9 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
         ek = _homogeneous_exponents(n, k)
         M = np.stack([np.prod(U ** np.array(e)[:, None], axis=0) for e in ek], axis=1)
         for i in range(len(out)):
-            if isinstance(coefficient(out[i], k), _Poison):
+            if isinstance(coefficient(out[i], k, 1), _Poison):
                 raise UndecidedGuardError(f"component {i}: a guard of the field is undecided at z = 0")
-            y = np.broadcast_to(np.asarray(coefficient(out[i], k), float), (m,))
+            y = np.broadcast_to(np.asarray(coefficient(out[i], k, 1), float), (m,))
             c, *_ = np.linalg.lstsq(M, y, rcond=None)
             worst = max(worst, float(np.abs(M @ c - y).max() / max(np.abs(y).max(), 1e-300)))
             for e, ci in zip(ek, c, strict=True):
@@ -1111,7 +1099,8 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
     return exps, coef, worst
 
 
-def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.ndarray:
+def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3, *, max_boxes: int = 1,
+                           weights=None, stats: dict | None = None) -> np.ndarray:  # fmt: skip
     """M_i with |f_i(z) - T_i(z)| <= M_i max_j |z_j / h_j|^(degree + 1) for
     every z in the box |z_j| <= h_j, T the Taylor polynomial of
     :func:`taylor_polynomials`.
@@ -1124,22 +1113,55 @@ def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.nda
     scales as ||z/h||_inf^(d+1). Rigorous up to the enclosures' rounding
     (outward by an ulp per operation; :class:`Interval`).
 
+    The base point's box may be split (``max_boxes`` > 1): xi lies in one
+    of the pieces, so the largest bound over the pieces (each with the
+    whole box as direction) is a bound. A piece is split in two, along the
+    coordinate of the largest ``weights_j`` x (its width / h_j), when a
+    guard of the field is undecided on it or its root has no enclosure:
+    interval evaluation over-estimates the values a guard compares (the
+    dependency problem), and it does so less on smaller pieces.
+
+    Args:
+        stats: if given, receives "boxes" (pieces evaluated).
+
     Raises:
-        UndecidedGuardError: a branch of the field is not fixed on the box.
+        UndecidedGuardError: a branch of the field is not fixed on a piece
+            and ``max_boxes`` pieces do not settle it.
     """
     from bikebot_drake._jets import coefficient
 
-    h = [float(x) for x in halfwidths]
-    box = [Interval(-hi, hi) for hi in h]
+    h = np.array([float(x) for x in halfwidths])
+    w = np.ones(n) if weights is None else np.asarray(weights, float)
+    full = [Interval(-hi, hi) for hi in h]
     zero = Interval(0.0)
-    out = field([BranchJet((box[i], box[i]) + (zero,) * degree) for i in range(n)])
-    M = []
-    for i in range(len(out)):
-        r = coefficient(out[i], degree + 1)
-        if isinstance(r, _Poison):
-            raise UndecidedGuardError(f"component {i}: a guard of the field is undecided on the box {h}")
-        M.append(Interval._of(r).mag)
-    return np.array(M)
+    M = None
+    pending, evaluated = [[(-hi, hi) for hi in h]], 0
+    while pending:
+        piece = pending.pop()
+        evaluated += 1
+        note = None
+        try:
+            out = field([BranchJet((Interval(*piece[i]), full[i]) + (zero,) * degree) for i in range(n)])
+            r = [coefficient(out[i], degree + 1, 1) for i in range(len(out))]
+            bad = [i for i, ri in enumerate(r) if isinstance(ri, _Poison)]
+            if bad:
+                note = f"component {bad[0]}: a guard of the field is undecided"
+        except UndecidedGuardError as e:
+            note = str(e)
+        if note is None:
+            mags = np.array([Interval._of(ri).mag for ri in r])
+            M = mags if M is None else np.maximum(M, mags)
+            continue
+        if evaluated + len(pending) + 2 > max_boxes:
+            raise UndecidedGuardError(f"{note} on the box {h.tolist()} ({evaluated} pieces evaluated)")
+        k = int(np.argmax(w * np.array([hi - lo for lo, hi in piece]) / h))
+        lo, hi = piece[k]
+        mid = 0.5 * (lo + hi)
+        pending.append(piece[:k] + [(lo, mid)] + piece[k + 1 :])
+        pending.append(piece[:k] + [(mid, hi)] + piece[k + 1 :])
+    if stats is not None:
+        stats["boxes"] = evaluated
+    return M
 
 
 def marginal_lyapunov(A: np.ndarray, solver=None) -> np.ndarray | None:
@@ -1233,7 +1255,7 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
         except UndecidedGuardError as e:
             trials.append({"level": s, "eps": -math.inf, "note": str(e)})
             return False, None
-        eps, K, _ = rigorous_margin_step(f, z, P, s, M, power=power)
+        eps, K, _ = rigorous_margin_step(f, z, P, s, M[:n], power=power)
         trials.append({"level": s, "eps": eps, "K": K, "M": M.tolist()})
         if log:
             log(trials[-1])
@@ -1261,3 +1283,142 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
     if best:
         out.update(eps=best[0], K=best[1], M=best[2].tolist())
     return out
+
+
+# ---------------------------------------------------------------------------
+# The EIC loop as a Taylor model: the balance equilibrium on jets
+# ---------------------------------------------------------------------------
+
+
+def _hull(a: Interval, b: Interval) -> Interval:
+    return Interval(min(a.lo, b.lo), max(a.hi, b.hi))
+
+
+def interval_bem_root(p, speed, yaw_rate_, yaw_accel_, pivot, *, steps: int = 8) -> Interval:
+    """An interval enclosing, for every (v, psi', u_psi, phi_w) in the
+    given intervals, the one root of Eq. (13) (:func:`eic_laws.bem_residual`)
+    in it: the interval Newton operator N(X) = m - F(m, Theta) / F_phi(X,
+    Theta), m the float root at the intervals' midpoints. N(X) inside X
+    proves that each residual of the family has exactly one root in X (F_phi
+    keeps its sign on X), and that it lies in N(X) (Moore; Neumaier,
+    "Interval methods for systems of equations", Thm. 5.1.7).
+
+    Raises:
+        UndecidedGuardError: no enclosure found (F_phi not sign-definite on
+            the trial intervals, or N(X) never inside X).
+    """
+    from bikebot_drake._jets import value_and_derivative
+    from bikebot_drake.controllers.eic_laws import bem_residual, solve_bem
+
+    theta = [Interval._of(a) for a in (speed, yaw_rate_, yaw_accel_, pivot)]
+    mid = [0.5 * (t.lo + t.hi) for t in theta]
+    m = float(solve_bem(p, *mid))
+    M = Interval(m)
+    F_m = bem_residual(p, M, *theta)
+    if isinstance(F_m, _Poison):
+        raise UndecidedGuardError("interval_bem_root: the residual has no enclosure at the midpoint root")
+
+    def slope_on(X):
+        return value_and_derivative(lambda x: bem_residual(p, x, *theta), X)[1]
+
+    s_m = slope_on(M)
+    if isinstance(s_m, _Poison) or s_m.lo <= 0.0 <= s_m.hi:
+        raise UndecidedGuardError(f"interval_bem_root: dF/dphi {s_m!r} at the midpoint root")
+    r = 2.0 * max(F_m.mag, 1e-300) / min(abs(s_m.lo), abs(s_m.hi))
+    for _ in range(steps):  # widen X until N(X) lies inside it
+        X = Interval(m - r, m + r)
+        slope = slope_on(X)
+        if isinstance(slope, _Poison) or slope.lo <= 0.0 <= slope.hi:
+            raise UndecidedGuardError(f"interval_bem_root: dF/dphi {slope!r} not sign-definite on {X!r}")
+        N = M - F_m / slope
+        if X.lo < N.lo and N.hi < X.hi:
+            return N
+        r *= 2.0
+    raise UndecidedGuardError("interval_bem_root: no interval Newton enclosure of the root")
+
+
+def _bem_root_on_jets(p):
+    """The ``solve`` hook of :func:`eic_laws.bem_derivatives` for states of
+    :data:`BranchJet`: phi_0 as a jet in t, its value the float root
+    (:func:`eic_laws.solve_bem`; an :func:`interval_bem_root` enclosure when
+    the values are intervals) and its Taylor coefficients by the implicit
+    function theorem order by order (:func:`_jets.taylor_root` at the state
+    jets' level) on :func:`eic_laws.bem_residual` itself. On floats and
+    arrays it is solve_bem."""
+    from bikebot_drake._jets import taylor_root
+    from bikebot_drake.controllers.eic_laws import bem_residual, solve_bem
+
+    def solve(*args):
+        jets = [a for a in args if isinstance(a, BranchJet)]
+        if not jets:
+            return solve_bem(p, *args)
+        base = [_c0(a) for a in args]
+        if any(isinstance(b, _Poison) for b in base):
+            return BranchJet((_POISON,) * len(jets[0].c))
+        if any(isinstance(b, Interval) for b in base):
+            root = interval_bem_root(p, *base)
+        else:
+            root = solve_bem(p, *base)
+        order = min(j.order for j in jets)
+        (phi,) = taylor_root(lambda x, th: (bem_residual(p, x[0], *th),), (root,), args, order)
+        return BranchJet(tuple(phi))
+
+    return solve
+
+
+def eic_line_field(cfg):
+    """The continuous EIC loop on the straight line at ``cfg.speed`` as a
+    function of the scaled error z = (x - v t, y, yaw, speed - v, accel,
+    steer, roll, roll rate) / scale (pivot 0), for a Taylor model: the
+    EIC law as EicLaw evaluates it (:meth:`RiderlessInternal.law
+    <bikebot_drake.controllers.eic_laws.RiderlessInternal.law>` with the
+    BEM root of :func:`_bem_root_on_jets`, then :func:`eic_laws.eic_output`,
+    as the compiled path traces them) and plant_dynamics (the steering stop
+    included). The steering rate is the law's own command, before its
+    +-steer_rate_max limit (as in :func:`_loop_field`): the field is the
+    loop's where |command| <= steer_rate_max, which a certificate must then
+    show on its set (the command is the 9th component, for that). Runs on
+    float arrays (one column per point) and on :data:`BranchJet` of floats
+    or :class:`Interval`.
+
+    Returns:
+        (field, scale): field(z) -> the scaled error's rate (8 components)
+        and the steering-rate command (rad/s).
+    """
+    from bikebot_drake.analysis.roa import trajectory
+    from bikebot_drake.controllers.eic_laws import RIDERLESS, eic_output
+    from bikebot_drake.plant import equations as eq
+
+    p, v, gains = cfg.params, cfg.speed, cfg.gains
+    ref = trajectory(cfg).reference_vector(0.0)
+    scale = np.array(
+        [0.3, 0.3, math.radians(10), 0.3 * v, 0.5, math.radians(10), math.radians(5), math.radians(20)]
+    )
+    solve = _bem_root_on_jets(p)
+
+    def field(z):
+        jets = isinstance(z[0], BranchJet)
+        if jets:
+            X = np.empty(9, object)
+            X[:] = 0.0
+            for k in range(8):
+                X[k] = scale[k] * z[k]
+            X[3] = X[3] + v
+            r = ref
+        else:
+            Z = np.asarray(z, float)
+            X = np.zeros((9,) + Z.shape[1:])
+            X[:8] = scale.reshape((8,) + (1,) * (Z.ndim - 1)) * Z
+            X[3] += v
+            r = ref.reshape((10,) + (1,) * (Z.ndim - 1))
+        with np.errstate(divide="ignore", invalid="ignore"):  # |e_p|'s sqrt at e = 0: a diagnostic only
+            u_r, u_psi_ext, u_psi, diag = RIDERLESS.law(p, gains, X, r, None, None, solve=solve)
+            actuation, diagnostics = eic_output(p, X, r, u_r, u_psi_ext, u_psi, diag)
+            cmd = diagnostics["steer_rate_cmd"]
+            u = [actuation[0], cmd, actuation[2]]
+            dx = eq.plant_dynamics(p, X, np.array(u, object if jets else float))
+        out = [dx[k] for k in range(8)]
+        out[0] = out[0] - v  # the reference moves at v along X
+        return [out[k] / scale[k] for k in range(8)] + [cmd]
+
+    return field, scale
