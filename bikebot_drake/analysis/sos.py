@@ -1230,7 +1230,7 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
 
 
 def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
-                   remainder: bool = True, power: int = 2, log=None) -> dict:  # fmt: skip
+                   remainder: bool = True, power: int = 2, max_boxes: int = 1, log=None) -> dict:  # fmt: skip
     """The largest level s (to ``tol``, relative, by bisection) at which the
     Taylor model of ``field`` with its rigorous remainder certifies
     {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
@@ -1251,7 +1251,7 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
     def ok(s):
         h = np.sqrt(s * np.diag(np.linalg.inv(P)))
         try:
-            M = taylor_remainder_bound(field, n, h, degree) if remainder else np.zeros(n)
+            M = taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes) if remainder else np.zeros(n)
         except UndecidedGuardError as e:
             trials.append({"level": s, "eps": -math.inf, "note": str(e)})
             return False, None
@@ -1422,3 +1422,90 @@ def eic_line_field(cfg):
         return [out[k] / scale[k] for k in range(8)] + [cmd]
 
     return field, scale
+
+
+def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000, seed: int = 0, region=None,
+                             log=None) -> dict:  # fmt: skip
+    """A certificate of the continuous EIC loop itself (not a fit) on the
+    line at ``cfg.speed``, and its validation on the true 100 Hz loop.
+
+    1. The Taylor model of :func:`eic_line_field` at 0 (degree 3, from jets
+       through the law's own code, the BEM root by :func:`_bem_root_on_jets`).
+    2. V = z'Pz shaped by the bilinear alternation (:func:`optimise_quadratic_V`,
+       ``iterations`` V steps from the Lyapunov P of the exact linear part)
+       on the Taylor cubic, with the steering-rate command's cubic bounded
+       by steer_rate_max: a search, not yet a certificate.
+    3. The certificate: :func:`rigorous_level` of that P, the remainder
+       bounded on the set's bounding box (:func:`taylor_remainder_bound`), so
+       dV/dt <= -eps z'z on {z'Pz <= s} for the continuous loop; and the
+       command's bound on the set, the SOS bound of its cubic
+       (:func:`bound_on_set`) plus its remainder bound, at most
+       steer_rate_max, so the limit is inactive there and the field is the
+       loop's.
+    4. Validation: ``samples`` states uniform in the set run on the true
+       100 Hz loop (analysis.roa.simulate_batch), and dV/dt of the field at
+       the same states.
+
+    What is not covered: the 100 Hz hold (the validation is the evidence
+    for it), the rounding of the Taylor coefficients (1e-15 relative) and
+    the SDP solver's tolerance (its answer is taken as it stands).
+
+    Returns:
+        a dict with certified (bool), level, certified_roll_halfwidth_deg,
+        certified_roll_rate_halfwidth_deg_s, the command bound,
+        validation_failures and validation_samples, true_vdot_violations,
+        certificate_seconds (wall) and certificate_cpu_seconds, the
+        alternation's history and the rigorous level's trials, P and scale.
+    """
+    import time
+
+    from bikebot_drake.analysis.roa import sampled_roa, simulate_batch
+
+    wall, cpu = time.perf_counter(), time.process_time()
+    p = cfg.params
+    field, scale = eic_line_field(cfg)
+    n, ij = 8, (6, 7)
+    exps, coef, resid = taylor_polynomials(field, n, 3, seed=seed)
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(n, "z"))
+    f = [to_polynomial(exps, coef[i], z) for i in range(n)]
+    cmd = to_polynomial(exps, coef[n], z)
+    A = coef[:n, :n]
+    P0 = quadratic_lyapunov(A)
+    P, history = optimise_quadratic_V(f, z, P0, ij, iterations=iterations, limits=[(cmd, p.steer_rate_max)],
+                                      log=log)  # fmt: skip
+    if P is None:
+        P = P0
+    rig = rigorous_level(field, n, P, level_max=1.0 if P is not P0 else 1e-2, log=log)
+    s = rig["level"]
+    out = {"model": "EIC loop, 8 states, Taylor degree 3 at 0, interval remainder bound (jets of the law)",
+           "taylor_solve_residual": resid, "history": history,
+           "rigorous_trials": rig["trials"], "level": s, "certified": False,
+           "linear_eigenvalues": [[float(e.real), float(e.imag)] for e in np.linalg.eigvals(A)],
+           "P": P.tolist(), "scale": scale.tolist()}  # fmt: skip
+    if s > 0:
+        M = np.array(rig["M"])
+        hi, _ = bound_on_set(cmd, z, P, s)
+        lo, _ = bound_on_set(-cmd, z, P, s)
+        out["steer_rate_command_bound"] = max(hi, lo) + float(M[n])
+        out["eps"], out["K"], out["M"] = rig["eps"], rig["K"], M.tolist()
+        out["certified"] = bool(out["steer_rate_command_bound"] <= p.steer_rate_max)
+    out["certificate_seconds"] = time.perf_counter() - wall
+    out["certificate_cpu_seconds"] = time.process_time() - cpu
+    if not out["certified"]:
+        return out
+    wr, ww = slice_halfwidths(P, s, ij)
+    out["certified_roll_halfwidth_deg"] = math.degrees(wr * scale[ij[0]])
+    out["certified_roll_rate_halfwidth_deg_s"] = math.degrees(ww * scale[ij[1]])
+    Zs = _sample_ellipsoid(P, s, samples, np.random.default_rng(seed + 1))
+    F = np.array(field(list(Zs)))[:n]
+    vdot = 2 * np.einsum("im,ij,jm->m", Zs, P, F)
+    out["true_vdot_violations"] = int((vdot >= 0).sum())
+    out["true_vdot_max_relative"] = float(np.max(vdot / np.einsum("im,im->m", Zs, Zs)))
+    res = simulate_batch(cfg, _plant_states(cfg, scale[:, None] * Zs))
+    out.update(validation_samples=samples, validation_failures=int((~res.recovered).sum()))
+    S = P[np.ix_(ij, ij)]
+    area = math.pi * s / math.sqrt(np.linalg.det(S)) * math.degrees(scale[6]) * math.degrees(scale[7])
+    region = sampled_roa(cfg) if region is None else region
+    out["certified_area_fraction"] = area / region.area_deg2_per_s if region.area_deg2_per_s > 0 else None
+    return out
