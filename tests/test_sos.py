@@ -250,14 +250,15 @@ def _pendulum(z):
     return [y, -np.sin(x) - y]
 
 
-def test_rigorous_certificate_of_the_damped_pendulum_holds_for_the_true_field():
-    """x'' = -sin x - x' with V = z'Pz (A'P + PA = -I): the certified level
-    with the remainder is below the Taylor polynomial's own (whose extra
-    equilibria are at x = +-sqrt 6, not +-pi), the set misses the saddle
-    (pi, 0), dV/dt of the true field is negative at 2000 states inside, and
-    they all converge."""
+@pytest.mark.parametrize("form", ["quadratic", "quartic"])
+def test_rigorous_certificate_of_the_damped_pendulum_holds_for_the_true_field(form):
+    """x'' = -sin x - x' with V = z'Pz (A'P + PA = -I), the remainder term
+    in either form: the certified level with the remainder is below the
+    Taylor polynomial's own (whose extra equilibria are at x = +-sqrt 6, not
+    +-pi), the set misses the saddle (pi, 0), dV/dt of the true field is
+    negative at 2000 states inside, and they all converge."""
     P = sos.quadratic_lyapunov(np.array([[0.0, 1.0], [-1.0, -1.0]]))
-    out = sos.rigorous_level(_pendulum, 2, P, level_max=100.0)
+    out = sos.rigorous_level(_pendulum, 2, P, level_max=100.0, form=form)
     poly = sos.rigorous_level(_pendulum, 2, P, level_max=100.0, remainder=False)
     s = out["level"]
     assert 0 < s < poly["level"] and out["eps"] > 0

@@ -1187,7 +1187,8 @@ def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
     return coef @ M.T
 
 
-def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2, solver=None):
+def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2,
+                         form: str = "quadratic", solver=None):  # fmt: skip
     """The multiplier step for the true field f + r, |r_i| <= M_i ||z/h||_inf^(d+1):
     h the halfwidths of the box around {z'Pz <= level}, and on the set
 
@@ -1203,6 +1204,10 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     ``power=4`` uses ||z/h||_inf^(d+1) <= (z'H^-2 z)^2 (d >= 3) and the
     margin eps (z'z)^2 instead: for a loop whose linear part is only
     marginally stable (a center), whose decay comes from cubic terms.
+    ``form="quartic"`` (with power 2) bounds ||z/h||_inf^(d+1) by
+    sum_i (z_i/h_i)^4 instead: near 0 it vanishes to 4th order, so the
+    remainder no longer competes with the linear decay there, at the price
+    of up to n times z'H^-2 z where one |z_i / h_i| is 1.
 
     Returns:
         (eps, K, halfwidths): eps = -inf if the program fails.
@@ -1217,6 +1222,8 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     ww = sum(Polynomial(zi * zi / hi**2, zs) for zi, hi in zip(z, h, strict=True))
     if power == 4:
         robust, zz = K * ww * ww, zz * zz
+    elif form == "quartic":
+        robust = K * sum(Polynomial(zi**4 / hi**4, zs) for zi, hi in zip(z, h, strict=True))
     else:
         robust = K * ww
     lam, _ = prog.NewSosPolynomial(zs, 2)
@@ -1230,7 +1237,8 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
 
 
 def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
-                   remainder: bool = True, power: int = 2, max_boxes: int = 1, log=None) -> dict:  # fmt: skip
+                   remainder: bool = True, power: int = 2, form: str = "quadratic", max_boxes: int = 1,
+                   log=None) -> dict:  # fmt: skip
     """The largest level s (to ``tol``, relative, by bisection) at which the
     Taylor model of ``field`` with its rigorous remainder certifies
     {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
@@ -1255,7 +1263,7 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
         except UndecidedGuardError as e:
             trials.append({"level": s, "eps": -math.inf, "note": str(e)})
             return False, None
-        eps, K, _ = rigorous_margin_step(f, z, P, s, M[:n], power=power)
+        eps, K, _ = rigorous_margin_step(f, z, P, s, M[:n], power=power, form=form)
         trials.append({"level": s, "eps": eps, "K": K, "M": M.tolist()})
         if log:
             log(trials[-1])
