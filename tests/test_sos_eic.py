@@ -125,3 +125,36 @@ def test_split_remainder_settles_a_guard_that_interval_overestimation_leaves_ope
     err = np.abs(np.array(field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
     assert np.all(err <= M[:, None] * np.abs(Z / 0.5).max(axis=0) ** 4 + 1e-12)  # T rounded to 1e-16
     assert M[1] >= math.sin(0.5) * 0.5**4 / 24  # the sine's own Lagrange bound on the box
+
+
+@pytest.mark.parametrize("h", [0.3, 1.0])
+def test_higher_order_remainder_of_sine_is_the_next_lagrange_term(h):
+    """For sin after x - x^3/6, through the degree-4 Taylor polynomial (whose
+    x^4 term is 0) and the order-5 interval remainder: cos(xi) x^5 / 120 at
+    most h^5 / 120 on |x| <= h, which the bound finds exactly; below the
+    order-4 bound sin(h) h^4 / 24 when h / 5 < sin h."""
+    field = lambda z: [np.sin(z[0])]  # noqa: E731
+    higher = sos.taylor_polynomials(field, 1, 4)[:2]
+    (M,) = sos.higher_order_remainder_bound(field, 1, [h], 3, higher)
+    assert M == pytest.approx(h**5 / 120, rel=1e-9)
+    assert M < math.sin(h) * h**4 / 24
+
+
+def test_higher_order_remainder_bound_holds_on_a_mixed_field():
+    """Through degree 5, the bound of |f - T3| still holds at 4000 random
+    points of the box for a field of sin, cos, tan, atan and a division."""
+
+    def field(z):
+        x, y, w = z
+        return [
+            y * np.cos(x) + np.arctan(x * w),
+            -np.sin(x) - y + x * y * w,
+            np.tan(w) * (1 + y) / (2 + x) - w,
+        ]
+
+    h = np.array([0.4, 0.5, 0.3])
+    exps, coef, _ = sos.taylor_polynomials(field, 3, 3)
+    M = sos.higher_order_remainder_bound(field, 3, h, 3, sos.taylor_polynomials(field, 3, 5)[:2])
+    Z = np.random.default_rng(14).uniform(-1, 1, (3, 4000)) * h[:, None]
+    err = np.abs(np.array(field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
+    assert np.all(err <= M[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-12)

@@ -1164,6 +1164,37 @@ def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3, *, max_bo
     return M
 
 
+def higher_order_remainder_bound(field, n: int, halfwidths, degree: int, higher, **kwargs) -> np.ndarray:
+    """M_i as :func:`taylor_remainder_bound` gives (|f_i - T_i| <= M_i
+    ||z/h||_inf^(d+1) on the box, T of degree d = ``degree``), from a
+    Taylor polynomial of higher degree D at 0 and the interval remainder of
+    that one:
+
+        f - T = (T_D - T) + (f - T_D),
+        |T_D - T| <= sum over the monomials of degree d+1..D of |a_alpha| h^alpha ||z/h||^(d+1),
+        |f - T_D| <= M_D ||z/h||^(D+1) <= M_D ||z/h||^(d+1)     (||z/h||_inf <= 1 on the box).
+
+    The interval jet over-estimates its top coefficient by the dependency
+    problem (on the EIC loop, 300 times the sampled maximum of the 4th
+    coefficient); here that loss moves to the coefficient of order D + 1,
+    which is smaller by the box's width to the power D - d, while the terms
+    in between are the Taylor coefficients at 0 themselves (floats, like T's).
+
+    Args:
+        higher: (exponents, coefficients) of :func:`taylor_polynomials` of
+            ``field`` to degree D > degree.
+        kwargs: for the :func:`taylor_remainder_bound` of order D + 1.
+    """
+    exps, coef = higher
+    D = max(sum(e) for e in exps)
+    h = np.asarray(halfwidths, float)
+    top = [k for k, e in enumerate(exps) if sum(e) > degree]
+    hp = np.array([np.prod(h ** np.array(exps[k])) for k in top])
+    mid = np.abs(np.asarray(coef)[:, top]) @ hp
+    # outward for the float sum: a relative 1e-12 is far above its rounding
+    return mid * (1 + 1e-12) + taylor_remainder_bound(field, n, h, D, **kwargs)
+
+
 def marginal_lyapunov(A: np.ndarray, solver=None) -> np.ndarray | None:
     """A P with P >= I and A'P + PA <= 0 (one SDP, least trace), for a
     linear part with eigenvalues on the imaginary axis, where A'P + PA = -I
@@ -1238,28 +1269,39 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
 
 def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
                    remainder: bool = True, power: int = 2, form: str = "quadratic", max_boxes: int = 1,
-                   log=None) -> dict:  # fmt: skip
+                   extra_orders: int = 0, log=None) -> dict:  # fmt: skip
     """The largest level s (to ``tol``, relative, by bisection) at which the
     Taylor model of ``field`` with its rigorous remainder certifies
     {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
     set's bounding box at each trial level. ``remainder=False`` drops the
     remainder (M = 0): the certificate of the Taylor polynomial alone, not
-    of the field, for comparison.
+    of the field, for comparison. ``extra_orders`` = k > 0 bounds the
+    remainder through the Taylor polynomial of degree d + k
+    (:func:`higher_order_remainder_bound`), a much tighter bound for a long
+    chain of operations such as the EIC law.
 
     Returns:
         a dict: level (0.0 if none), eps and K at it, the remainder bounds M,
         the Taylor model (exps, coef) and its solve residual, the trials.
     """
     exps, coef, resid = taylor_polynomials(field, n, degree)
+    higher = taylor_polynomials(field, n, degree + extra_orders)[:2] if extra_orders > 0 else None
     prog = MathematicalProgram()
     z = list(prog.NewIndeterminates(n, "z"))
     f = [to_polynomial(exps, coef[i], z) for i in range(n)]
     trials = []
 
+    def bound(h):
+        if not remainder:
+            return np.zeros(n)
+        if higher is None:
+            return taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes)
+        return higher_order_remainder_bound(field, n, h, degree, higher, max_boxes=max_boxes)
+
     def ok(s):
         h = np.sqrt(s * np.diag(np.linalg.inv(P)))
         try:
-            M = taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes) if remainder else np.zeros(n)
+            M = bound(h)
         except UndecidedGuardError as e:
             trials.append({"level": s, "eps": -math.inf, "note": str(e)})
             return False, None
@@ -1433,6 +1475,7 @@ def eic_line_field(cfg):
 
 
 def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000, seed: int = 0, region=None,
+                             P=None, level_max: float = 1.0, form: str = "quartic", extra_orders: int = 2,
                              log=None) -> dict:  # fmt: skip
     """A certificate of the continuous EIC loop itself (not a fit) on the
     line at ``cfg.speed``, and its validation on the true 100 Hz loop.
@@ -1453,6 +1496,13 @@ def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000,
     4. Validation: ``samples`` states uniform in the set run on the true
        100 Hz loop (analysis.roa.simulate_batch), and dV/dt of the field at
        the same states.
+
+    Args:
+        P: a given V = z'Pz to certify (step 2 skipped; e.g. the "P" of an
+            earlier run), with ``level_max`` the largest level tried.
+        form: the remainder term of :func:`rigorous_margin_step`.
+        extra_orders: of :func:`rigorous_level` (the remainder through the
+            Taylor polynomial of degree 3 + extra_orders).
 
     What is not covered: the 100 Hz hold (the validation is the evidence
     for it), the rounding of the Taylor coefficients (1e-15 relative) and
@@ -1480,17 +1530,21 @@ def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000,
     cmd = to_polynomial(exps, coef[n], z)
     A = coef[:n, :n]
     P0 = quadratic_lyapunov(A)
-    P, history = optimise_quadratic_V(f, z, P0, ij, iterations=iterations, limits=[(cmd, p.steer_rate_max)],
-                                      log=log)  # fmt: skip
+    history = []
     if P is None:
-        P = P0
-    rig = rigorous_level(field, n, P, level_max=1.0 if P is not P0 else 1e-2, log=log)
+        lim = [(cmd, p.steer_rate_max)]
+        P, history = optimise_quadratic_V(f, z, P0, ij, iterations=iterations, limits=lim, log=log)
+    if P is None:  # the Taylor cubic has no level for the Lyapunov P: try it from 1e-2 down
+        P, level_max = P0, 1e-2
+    P = np.asarray(P, float)
+    rig = rigorous_level(field, n, P, level_max=level_max, form=form, extra_orders=extra_orders, log=log)
     s = rig["level"]
     out = {"model": "EIC loop, 8 states, Taylor degree 3 at 0, interval remainder bound (jets of the law)",
            "taylor_solve_residual": resid, "history": history,
            "rigorous_trials": rig["trials"], "level": s, "certified": False,
            "linear_eigenvalues": [[float(e.real), float(e.imag)] for e in np.linalg.eigvals(A)],
-           "P": P.tolist(), "scale": scale.tolist()}  # fmt: skip
+           "P": P.tolist(), "scale": scale.tolist(), "remainder_form": form,
+           "remainder_extra_orders": extra_orders}  # fmt: skip
     if s > 0:
         M = np.array(rig["M"])
         hi, _ = bound_on_set(cmd, z, P, s)
