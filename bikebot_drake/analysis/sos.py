@@ -33,10 +33,13 @@ certificate true for the field's own code instead of a fit:
 guards run on :data:`BranchJet`), :func:`rigorous_margin_step` and
 :func:`rigorous_level` (the remainder as a robustness term of the SOS
 condition), :func:`rate_field` (a Lyapunov rate as a field). They cover the
-gyro's standstill loop (:func:`gyro_standstill_field`) but not yet the EIC:
-its balance-equilibrium solve is exact to first order only on jets
-(docs/roa.md). :func:`scenario_level` is the statistical estimate on the
-full state beside the certificate.
+gyro's standstill loop (:func:`gyro_standstill_field`) and the EIC loop on
+the line (:func:`eic_line_field`: the law's own code on jets, the balance
+equilibrium continued on the state jets by :func:`_jets.taylor_root` and
+enclosed by :func:`interval_bem_root`); :func:`rigorous_eic_certificate` is
+its certificate and validation. :func:`certify_item` (``bikebot roa
+--sos``) still certifies the fitted model. :func:`scenario_level` is the
+statistical estimate on the full state beside the certificate.
 """
 
 from __future__ import annotations
@@ -1175,7 +1178,7 @@ def higher_order_remainder_bound(field, n: int, halfwidths, degree: int, higher,
         |f - T_D| <= M_D ||z/h||^(D+1) <= M_D ||z/h||^(d+1)     (||z/h||_inf <= 1 on the box).
 
     The interval jet over-estimates its top coefficient by the dependency
-    problem (on the EIC loop, 300 times the sampled maximum of the 4th
+    problem (on the EIC loop, 400 times the sampled maximum of the 4th
     coefficient); here that loss moves to the coefficient of order D + 1,
     which is smaller by the box's width to the power D - d, while the terms
     in between are the Taylor coefficients at 0 themselves (floats, like T's).
