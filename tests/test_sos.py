@@ -250,7 +250,7 @@ def _pendulum(z):
     return [y, -np.sin(x) - y]
 
 
-@pytest.mark.parametrize("form", ["quadratic", "quartic"])
+@pytest.mark.parametrize("form", ["quadratic", "quartic", "V"])
 def test_rigorous_certificate_of_the_damped_pendulum_holds_for_the_true_field(form):
     """x'' = -sin x - x' with V = z'Pz (A'P + PA = -I), the remainder term
     in either form: the certified level with the remainder is below the

@@ -1241,7 +1241,11 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     ``form="quartic"`` (with power 2) bounds ||z/h||_inf^(d+1) by
     sum_i (z_i/h_i)^4 instead: near 0 it vanishes to 4th order, so the
     remainder no longer competes with the linear decay there, at the price
-    of up to n times z'H^-2 z where one |z_i / h_i| is 1.
+    of up to n times z'H^-2 z where one |z_i / h_i| is 1. ``form="V"``
+    bounds it by (V / level)^2: |z_i| <= sqrt((P^-1)_ii z'Pz) = h_i sqrt(V /
+    level) for every z (Cauchy-Schwarz), so ||z/h||_inf^4 <= (V / level)^2
+    everywhere; quartic at 0 too, without the 1 / h_i^4 coefficients that a
+    thin box axis puts into the quartic form.
 
     Returns:
         (eps, K, halfwidths): eps = -inf if the program fails.
@@ -1258,6 +1262,8 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
         robust, zz = K * ww * ww, zz * zz
     elif form == "quartic":
         robust = K * sum(Polynomial(zi**4 / hi**4, zs) for zi, hi in zip(z, h, strict=True))
+    elif form == "V":
+        robust = K * (V * V) * (1.0 / level**2)
     else:
         robust = K * ww
     lam, _ = prog.NewSosPolynomial(zs, 2)
