@@ -20,12 +20,14 @@ See docs/architecture.md for who imports whom.
 
 import importlib
 
-#: Where each public name lives. The names are imported on first use (PEP 562),
-#: so that ``import bikebot_drake.params`` (or any one module, as a worker
-#: process or ``tests/test_layers.py`` does) loads that module and what it
-#: imports, not pydrake, scipy and every plant and law. ``from bikebot_drake
-#: import run`` and ``bikebot_drake.run`` work as before.
-_EXPORTS = {
+#: name -> the module it is imported from, on first use (PEP 562): ``import
+#: bikebot_drake`` (and so the ``bikebot`` command's start) does not load
+#: Drake; the first ``bikebot_drake.run`` or ``from bikebot_drake import run``
+#: does. The command needs this: Ctrl-C during the seconds Drake's import
+#: takes on a loaded machine would otherwise end in a traceback from the
+#: middle of pydrake (and an ImportError), before the command's own handler
+#: (``cli.main``: one line, exit 130) exists.
+_LAZY = {
     "EicController": "bikebot_drake.controllers",
     "EicGains": "bikebot_drake.controllers",
     "EicLaw": "bikebot_drake.controllers",
@@ -58,19 +60,15 @@ _EXPORTS = {
 
 
 def __getattr__(name: str):
-    """A public name, imported from its module on first use (then cached);
-    any other missing attribute is an AttributeError as usual (a submodule
-    not imported yet is found by the import system, not here)."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'bikebot_drake' has no attribute {name!r}")
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+    return sorted({*globals(), *_LAZY})
 
 
 __all__ = [

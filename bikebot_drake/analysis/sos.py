@@ -33,10 +33,13 @@ certificate true for the field's own code instead of a fit:
 guards run on :data:`BranchJet`), :func:`rigorous_margin_step` and
 :func:`rigorous_level` (the remainder as a robustness term of the SOS
 condition), :func:`rate_field` (a Lyapunov rate as a field). They cover the
-gyro's standstill loop (:func:`gyro_standstill_field`) but not yet the EIC:
-its balance-equilibrium solve is exact to first order only on jets
-(docs/roa.md). :func:`scenario_level` is the statistical estimate on the
-full state beside the certificate.
+gyro's standstill loop (:func:`gyro_standstill_field`) and the EIC loop on
+the line (:func:`eic_line_field`: the law's own code on jets, the balance
+equilibrium continued on the state jets by :func:`_jets.taylor_root` and
+enclosed by :func:`interval_bem_root`); :func:`rigorous_eic_certificate` is
+its certificate and validation. :func:`certify_item` (``bikebot roa
+--sos``) still certifies the fitted model. :func:`scenario_level` is the
+statistical estimate on the full state beside the certificate.
 """
 
 from __future__ import annotations
@@ -755,8 +758,14 @@ class Interval:
     def _of(x) -> Interval:
         return x if isinstance(x, Interval) else Interval(float(x))
 
+    @staticmethod
+    def _foreign(x) -> bool:
+        """A poison or a jet: it handles the operation (an Interval is a
+        jet's constant coefficient)."""
+        return not isinstance(x, (Interval, int, float, np.floating, np.integer))
+
     def __add__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         o = Interval._of(other)
         return Interval(_down(self.lo + o.lo), _up(self.hi + o.hi))
@@ -770,15 +779,17 @@ class Interval:
         return self
 
     def __sub__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         return self + (-Interval._of(other))
 
     def __rsub__(self, other):
+        if Interval._foreign(other):
+            return NotImplemented
         return Interval._of(other) + (-self)
 
     def __mul__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         o = Interval._of(other)
         p = [self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi]
@@ -787,7 +798,7 @@ class Interval:
     __rmul__ = __mul__
 
     def __truediv__(self, other):
-        if isinstance(other, _Poison):
+        if Interval._foreign(other):
             return NotImplemented
         o = Interval._of(other)
         if o.lo <= 0.0 <= o.hi:
@@ -796,6 +807,8 @@ class Interval:
         return self * inv
 
     def __rtruediv__(self, other):
+        if Interval._foreign(other):
+            return NotImplemented
         return Interval._of(other) / self
 
     def __pow__(self, k):
@@ -839,6 +852,14 @@ class Interval:
 
     def arctan(self):
         return self._widen(math.atan(self.lo), math.atan(self.hi))
+
+    def arctan2(self, x):
+        """arctan2(self, x) for x > 0 on the whole interval (arctan(self / x),
+        the branch of a heading near 0); poison otherwise."""
+        x = Interval._of(x)
+        if x.lo <= 0.0:
+            return _POISON
+        return (self / x).arctan()
 
     def sqrt(self):
         if self.lo < 0:
@@ -930,51 +951,14 @@ class _Guard:
 
 
 def _c0(x):
-    from bikebot_drake._jets import Jet
-
-    return x.c[0] if isinstance(x, Jet) else x
+    return x.c[0] if isinstance(x, BranchJet) else x
 
 
 def _branch_jet_class():
     from bikebot_drake._jets import Jet
 
-    def wrap(x):
-        if isinstance(x, Jet) and not isinstance(x, BranchJet):
-            j = object.__new__(BranchJet)
-            j.c = x.c
-            return j
-        return x
-
-    forward = {
-        "__radd__": "__add__",
-        "__rsub__": "__sub__",
-        "__rmul__": "__mul__",
-        "__rtruediv__": "__truediv__",
-    }
-
-    def lifted(name):
-        base = getattr(Jet, name)
-
-        def f(self, *args):
-            if name in forward and isinstance(args[0], Jet):
-                # Python tries a subclass's reflected method first: a plain Jet on the left
-                # is the forward operation, not a constant
-                return wrap(getattr(Jet, forward[name])(args[0], self))
-            return wrap(base(self, *args))
-
-        f.__name__ = name
-        return f
-
-    names = ["__add__", "__radd__", "__sub__", "__rsub__", "__mul__", "__rmul__", "__truediv__",
-             "__rtruediv__", "__pow__", "__neg__", "__pos__", "truncate", "_shift", "_integrate",
-             "sin", "cos", "tan", "arctan", "sqrt"]  # fmt: skip
-    body = {n: lifted(n) for n in names}
-    body["__slots__"] = ()
-
     def cmp(want):
         return lambda self, other: _Guard(_separated(_c0(self), _c0(other)), want)
-
-    body.update(__lt__=cmp((-1,)), __le__=cmp((-1,)), __gt__=cmp((1,)), __ge__=cmp((1,)))
 
     def absolute(self):
         sign = _separated(_c0(self), 0.0)
@@ -982,20 +966,27 @@ def _branch_jet_class():
             return BranchJet((_POISON,) * len(self.c))
         return self if sign > 0 else -self
 
-    body["__abs__"] = absolute
-    body["absolute"] = absolute
-
     def array_ufunc(self, ufunc, method, *inputs, **kwargs):
         if ufunc is np.absolute and method == "__call__":
             return absolute(self)
-        return wrap(Jet.__array_ufunc__(self, ufunc, method, *inputs, **kwargs))
+        return Jet.__array_ufunc__(self, ufunc, method, *inputs, **kwargs)
 
-    body["__array_ufunc__"] = array_ufunc
-    body["__doc__"] = (
-        "A Jet that can be compared (by its value at t = 0, see _Guard) and "
-        "take abs: the laws' guards and |x| run on it, so a Taylor model of a "
-        "field with branches holds where the branches are fixed."
-    )
+    body = {
+        "__slots__": (),
+        # nested under the jets the laws build themselves (the EIC's jets in
+        # tau along N_ext): those take a BranchJet as a constant coefficient
+        "level": 1,
+        # eic_laws._value leaves it itself, as it does the compiled path's traced scalars
+        "traced": True,
+        "__lt__": cmp((-1,)), "__le__": cmp((-1,)), "__gt__": cmp((1,)), "__ge__": cmp((1,)),
+        "__abs__": absolute, "absolute": absolute, "__array_ufunc__": array_ufunc,
+        "__doc__": (
+            "A Jet in the state's direction t (nesting level 1) that can be "
+            "compared (by its value at t = 0, see _Guard) and take abs: the "
+            "laws' guards and |x| run on it, so a Taylor model of a field with "
+            "branches holds where the branches are fixed."
+        ),
+    }  # fmt: skip
     return type("BranchJet", (Jet,), body)
 
 
@@ -1101,9 +1092,9 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
         ek = _homogeneous_exponents(n, k)
         M = np.stack([np.prod(U ** np.array(e)[:, None], axis=0) for e in ek], axis=1)
         for i in range(len(out)):
-            if isinstance(coefficient(out[i], k), _Poison):
+            if isinstance(coefficient(out[i], k, 1), _Poison):
                 raise UndecidedGuardError(f"component {i}: a guard of the field is undecided at z = 0")
-            y = np.broadcast_to(np.asarray(coefficient(out[i], k), float), (m,))
+            y = np.broadcast_to(np.asarray(coefficient(out[i], k, 1), float), (m,))
             c, *_ = np.linalg.lstsq(M, y, rcond=None)
             worst = max(worst, float(np.abs(M @ c - y).max() / max(np.abs(y).max(), 1e-300)))
             for e, ci in zip(ek, c, strict=True):
@@ -1111,7 +1102,8 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
     return exps, coef, worst
 
 
-def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.ndarray:
+def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3, *, max_boxes: int = 1,
+                           weights=None, stats: dict | None = None) -> np.ndarray:  # fmt: skip
     """M_i with |f_i(z) - T_i(z)| <= M_i max_j |z_j / h_j|^(degree + 1) for
     every z in the box |z_j| <= h_j, T the Taylor polynomial of
     :func:`taylor_polynomials`.
@@ -1124,22 +1116,86 @@ def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3) -> np.nda
     scales as ||z/h||_inf^(d+1). Rigorous up to the enclosures' rounding
     (outward by an ulp per operation; :class:`Interval`).
 
+    The base point's box may be split (``max_boxes`` > 1): xi lies in one
+    of the pieces, so the largest bound over the pieces (each with the
+    whole box as direction) is a bound. A piece is split in two, along the
+    coordinate of the largest ``weights_j`` x (its width / h_j), when a
+    guard of the field is undecided on it or its root has no enclosure:
+    interval evaluation over-estimates the values a guard compares (the
+    dependency problem), and it does so less on smaller pieces.
+
+    Args:
+        stats: if given, receives "boxes" (pieces evaluated).
+
     Raises:
-        UndecidedGuardError: a branch of the field is not fixed on the box.
+        UndecidedGuardError: a branch of the field is not fixed on a piece
+            and ``max_boxes`` pieces do not settle it.
     """
     from bikebot_drake._jets import coefficient
 
-    h = [float(x) for x in halfwidths]
-    box = [Interval(-hi, hi) for hi in h]
+    h = np.array([float(x) for x in halfwidths])
+    w = np.ones(n) if weights is None else np.asarray(weights, float)
+    full = [Interval(-hi, hi) for hi in h]
     zero = Interval(0.0)
-    out = field([BranchJet((box[i], box[i]) + (zero,) * degree) for i in range(n)])
-    M = []
-    for i in range(len(out)):
-        r = coefficient(out[i], degree + 1)
-        if isinstance(r, _Poison):
-            raise UndecidedGuardError(f"component {i}: a guard of the field is undecided on the box {h}")
-        M.append(Interval._of(r).mag)
-    return np.array(M)
+    M = None
+    pending, evaluated = [[(-hi, hi) for hi in h]], 0
+    while pending:
+        piece = pending.pop()
+        evaluated += 1
+        note = None
+        try:
+            out = field([BranchJet((Interval(*piece[i]), full[i]) + (zero,) * degree) for i in range(n)])
+            r = [coefficient(out[i], degree + 1, 1) for i in range(len(out))]
+            bad = [i for i, ri in enumerate(r) if isinstance(ri, _Poison)]
+            if bad:
+                note = f"component {bad[0]}: a guard of the field is undecided"
+        except UndecidedGuardError as e:
+            note = str(e)
+        if note is None:
+            mags = np.array([Interval._of(ri).mag for ri in r])
+            M = mags if M is None else np.maximum(M, mags)
+            continue
+        if evaluated + len(pending) + 2 > max_boxes:
+            raise UndecidedGuardError(f"{note} on the box {h.tolist()} ({evaluated} pieces evaluated)")
+        k = int(np.argmax(w * np.array([hi - lo for lo, hi in piece]) / h))
+        lo, hi = piece[k]
+        mid = 0.5 * (lo + hi)
+        pending.append(piece[:k] + [(lo, mid)] + piece[k + 1 :])
+        pending.append(piece[:k] + [(mid, hi)] + piece[k + 1 :])
+    if stats is not None:
+        stats["boxes"] = evaluated
+    return M
+
+
+def higher_order_remainder_bound(field, n: int, halfwidths, degree: int, higher, **kwargs) -> np.ndarray:
+    """M_i as :func:`taylor_remainder_bound` gives (|f_i - T_i| <= M_i
+    ||z/h||_inf^(d+1) on the box, T of degree d = ``degree``), from a
+    Taylor polynomial of higher degree D at 0 and the interval remainder of
+    that one:
+
+        f - T = (T_D - T) + (f - T_D),
+        |T_D - T| <= sum over the monomials of degree d+1..D of |a_alpha| h^alpha ||z/h||^(d+1),
+        |f - T_D| <= M_D ||z/h||^(D+1) <= M_D ||z/h||^(d+1)     (||z/h||_inf <= 1 on the box).
+
+    The interval jet over-estimates its top coefficient by the dependency
+    problem (on the EIC loop, 400 times the sampled maximum of the 4th
+    coefficient); here that loss moves to the coefficient of order D + 1,
+    which is smaller by the box's width to the power D - d, while the terms
+    in between are the Taylor coefficients at 0 themselves (floats, like T's).
+
+    Args:
+        higher: (exponents, coefficients) of :func:`taylor_polynomials` of
+            ``field`` to degree D > degree.
+        kwargs: for the :func:`taylor_remainder_bound` of order D + 1.
+    """
+    exps, coef = higher
+    D = max(sum(e) for e in exps)
+    h = np.asarray(halfwidths, float)
+    top = [k for k, e in enumerate(exps) if sum(e) > degree]
+    hp = np.array([np.prod(h ** np.array(exps[k])) for k in top])
+    mid = np.abs(np.asarray(coef)[:, top]) @ hp
+    # outward for the float sum: a relative 1e-12 is far above its rounding
+    return mid * (1 + 1e-12) + taylor_remainder_bound(field, n, h, D, **kwargs)
 
 
 def marginal_lyapunov(A: np.ndarray, solver=None) -> np.ndarray | None:
@@ -1165,7 +1221,8 @@ def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
     return coef @ M.T
 
 
-def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2, solver=None):
+def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2,
+                         form: str = "quadratic", solver=None):  # fmt: skip
     """The multiplier step for the true field f + r, |r_i| <= M_i ||z/h||_inf^(d+1):
     h the halfwidths of the box around {z'Pz <= level}, and on the set
 
@@ -1181,6 +1238,14 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     ``power=4`` uses ||z/h||_inf^(d+1) <= (z'H^-2 z)^2 (d >= 3) and the
     margin eps (z'z)^2 instead: for a loop whose linear part is only
     marginally stable (a center), whose decay comes from cubic terms.
+    ``form="quartic"`` (with power 2) bounds ||z/h||_inf^(d+1) by
+    sum_i (z_i/h_i)^4 instead: near 0 it vanishes to 4th order, so the
+    remainder no longer competes with the linear decay there, at the price
+    of up to n times z'H^-2 z where one |z_i / h_i| is 1. ``form="V"``
+    bounds it by (V / level)^2: |z_i| <= sqrt((P^-1)_ii z'Pz) = h_i sqrt(V /
+    level) for every z (Cauchy-Schwarz), so ||z/h||_inf^4 <= (V / level)^2
+    everywhere; quartic at 0 too, without the 1 / h_i^4 coefficients that a
+    thin box axis puts into the quartic form.
 
     Returns:
         (eps, K, halfwidths): eps = -inf if the program fails.
@@ -1195,6 +1260,10 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     ww = sum(Polynomial(zi * zi / hi**2, zs) for zi, hi in zip(z, h, strict=True))
     if power == 4:
         robust, zz = K * ww * ww, zz * zz
+    elif form == "quartic":
+        robust = K * sum(Polynomial(zi**4 / hi**4, zs) for zi, hi in zip(z, h, strict=True))
+    elif form == "V":
+        robust = K * (V * V) * (1.0 / level**2)
     else:
         robust = K * ww
     lam, _ = prog.NewSosPolynomial(zs, 2)
@@ -1208,32 +1277,44 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
 
 
 def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
-                   remainder: bool = True, power: int = 2, log=None) -> dict:  # fmt: skip
+                   remainder: bool = True, power: int = 2, form: str = "quadratic", max_boxes: int = 1,
+                   extra_orders: int = 0, log=None) -> dict:  # fmt: skip
     """The largest level s (to ``tol``, relative, by bisection) at which the
     Taylor model of ``field`` with its rigorous remainder certifies
     {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
     set's bounding box at each trial level. ``remainder=False`` drops the
     remainder (M = 0): the certificate of the Taylor polynomial alone, not
-    of the field, for comparison.
+    of the field, for comparison. ``extra_orders`` = k > 0 bounds the
+    remainder through the Taylor polynomial of degree d + k
+    (:func:`higher_order_remainder_bound`), a much tighter bound for a long
+    chain of operations such as the EIC law.
 
     Returns:
         a dict: level (0.0 if none), eps and K at it, the remainder bounds M,
         the Taylor model (exps, coef) and its solve residual, the trials.
     """
     exps, coef, resid = taylor_polynomials(field, n, degree)
+    higher = taylor_polynomials(field, n, degree + extra_orders)[:2] if extra_orders > 0 else None
     prog = MathematicalProgram()
     z = list(prog.NewIndeterminates(n, "z"))
     f = [to_polynomial(exps, coef[i], z) for i in range(n)]
     trials = []
 
+    def bound(h):
+        if not remainder:
+            return np.zeros(n)
+        if higher is None:
+            return taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes)
+        return higher_order_remainder_bound(field, n, h, degree, higher, max_boxes=max_boxes)
+
     def ok(s):
         h = np.sqrt(s * np.diag(np.linalg.inv(P)))
         try:
-            M = taylor_remainder_bound(field, n, h, degree) if remainder else np.zeros(n)
+            M = bound(h)
         except UndecidedGuardError as e:
             trials.append({"level": s, "eps": -math.inf, "note": str(e)})
             return False, None
-        eps, K, _ = rigorous_margin_step(f, z, P, s, M, power=power)
+        eps, K, _ = rigorous_margin_step(f, z, P, s, M[:n], power=power, form=form)
         trials.append({"level": s, "eps": eps, "K": K, "M": M.tolist()})
         if log:
             log(trials[-1])
@@ -1260,4 +1341,242 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
            "taylor_solve_residual": resid, "trials": trials}  # fmt: skip
     if best:
         out.update(eps=best[0], K=best[1], M=best[2].tolist())
+    return out
+
+
+# ---------------------------------------------------------------------------
+# The EIC loop as a Taylor model: the balance equilibrium on jets
+# ---------------------------------------------------------------------------
+
+
+def _hull(a: Interval, b: Interval) -> Interval:
+    return Interval(min(a.lo, b.lo), max(a.hi, b.hi))
+
+
+def interval_bem_root(p, speed, yaw_rate_, yaw_accel_, pivot, *, steps: int = 8) -> Interval:
+    """An interval enclosing, for every (v, psi', u_psi, phi_w) in the
+    given intervals, the one root of Eq. (13) (:func:`eic_laws.bem_residual`)
+    in it: the interval Newton operator N(X) = m - F(m, Theta) / F_phi(X,
+    Theta), m the float root at the intervals' midpoints. N(X) inside X
+    proves that each residual of the family has exactly one root in X (F_phi
+    keeps its sign on X), and that it lies in N(X) (Moore; Neumaier,
+    "Interval methods for systems of equations", Thm. 5.1.7).
+
+    Raises:
+        UndecidedGuardError: no enclosure found (F_phi not sign-definite on
+            the trial intervals, or N(X) never inside X).
+    """
+    from bikebot_drake._jets import value_and_derivative
+    from bikebot_drake.controllers.eic_laws import bem_residual, solve_bem
+
+    theta = [Interval._of(a) for a in (speed, yaw_rate_, yaw_accel_, pivot)]
+    mid = [0.5 * (t.lo + t.hi) for t in theta]
+    m = float(solve_bem(p, *mid))
+    M = Interval(m)
+    F_m = bem_residual(p, M, *theta)
+    if isinstance(F_m, _Poison):
+        raise UndecidedGuardError("interval_bem_root: the residual has no enclosure at the midpoint root")
+
+    def slope_on(X):
+        return value_and_derivative(lambda x: bem_residual(p, x, *theta), X)[1]
+
+    s_m = slope_on(M)
+    if isinstance(s_m, _Poison) or s_m.lo <= 0.0 <= s_m.hi:
+        raise UndecidedGuardError(f"interval_bem_root: dF/dphi {s_m!r} at the midpoint root")
+    r = 2.0 * max(F_m.mag, 1e-300) / min(abs(s_m.lo), abs(s_m.hi))
+    for _ in range(steps):  # widen X until N(X) lies inside it
+        X = Interval(m - r, m + r)
+        slope = slope_on(X)
+        if isinstance(slope, _Poison) or slope.lo <= 0.0 <= slope.hi:
+            raise UndecidedGuardError(f"interval_bem_root: dF/dphi {slope!r} not sign-definite on {X!r}")
+        N = M - F_m / slope
+        if X.lo < N.lo and N.hi < X.hi:
+            return N
+        r *= 2.0
+    raise UndecidedGuardError("interval_bem_root: no interval Newton enclosure of the root")
+
+
+def _bem_root_on_jets(p):
+    """The ``solve`` hook of :func:`eic_laws.bem_derivatives` for states of
+    :data:`BranchJet`: phi_0 as a jet in t, its value the float root
+    (:func:`eic_laws.solve_bem`; an :func:`interval_bem_root` enclosure when
+    the values are intervals) and its Taylor coefficients by the implicit
+    function theorem order by order (:func:`_jets.taylor_root` at the state
+    jets' level) on :func:`eic_laws.bem_residual` itself. On floats and
+    arrays it is solve_bem."""
+    from bikebot_drake._jets import taylor_root
+    from bikebot_drake.controllers.eic_laws import bem_residual, solve_bem
+
+    def solve(*args):
+        jets = [a for a in args if isinstance(a, BranchJet)]
+        if not jets:
+            return solve_bem(p, *args)
+        base = [_c0(a) for a in args]
+        if any(isinstance(b, _Poison) for b in base):
+            return BranchJet((_POISON,) * len(jets[0].c))
+        if any(isinstance(b, Interval) for b in base):
+            root = interval_bem_root(p, *base)
+        else:
+            root = solve_bem(p, *base)
+        order = min(j.order for j in jets)
+        (phi,) = taylor_root(lambda x, th: (bem_residual(p, x[0], *th),), (root,), args, order)
+        return BranchJet(tuple(phi))
+
+    return solve
+
+
+def eic_line_field(cfg):
+    """The continuous EIC loop on the straight line at ``cfg.speed`` as a
+    function of the scaled error z = (x - v t, y, yaw, speed - v, accel,
+    steer, roll, roll rate) / scale (pivot 0), for a Taylor model: the
+    EIC law as EicLaw evaluates it (:meth:`RiderlessInternal.law
+    <bikebot_drake.controllers.eic_laws.RiderlessInternal.law>` with the
+    BEM root of :func:`_bem_root_on_jets`, then :func:`eic_laws.eic_output`,
+    as the compiled path traces them) and plant_dynamics (the steering stop
+    included). The steering rate is the law's own command, before its
+    +-steer_rate_max limit (as in :func:`_loop_field`): the field is the
+    loop's where |command| <= steer_rate_max, which a certificate must then
+    show on its set (the command is the 9th component, for that). Runs on
+    float arrays (one column per point) and on :data:`BranchJet` of floats
+    or :class:`Interval`.
+
+    Returns:
+        (field, scale): field(z) -> the scaled error's rate (8 components)
+        and the steering-rate command (rad/s).
+    """
+    from bikebot_drake.analysis.roa import trajectory
+    from bikebot_drake.controllers.eic_laws import RIDERLESS, eic_output
+    from bikebot_drake.plant import equations as eq
+
+    p, v, gains = cfg.params, cfg.speed, cfg.gains
+    ref = trajectory(cfg).reference_vector(0.0)
+    scale = np.array(
+        [0.3, 0.3, math.radians(10), 0.3 * v, 0.5, math.radians(10), math.radians(5), math.radians(20)]
+    )
+    solve = _bem_root_on_jets(p)
+
+    def field(z):
+        jets = isinstance(z[0], BranchJet)
+        if jets:
+            X = np.empty(9, object)
+            X[:] = 0.0
+            for k in range(8):
+                X[k] = scale[k] * z[k]
+            X[3] = X[3] + v
+            r = ref
+        else:
+            Z = np.asarray(z, float)
+            X = np.zeros((9,) + Z.shape[1:])
+            X[:8] = scale.reshape((8,) + (1,) * (Z.ndim - 1)) * Z
+            X[3] += v
+            r = ref.reshape((10,) + (1,) * (Z.ndim - 1))
+        with np.errstate(divide="ignore", invalid="ignore"):  # |e_p|'s sqrt at e = 0: a diagnostic only
+            u_r, u_psi_ext, u_psi, diag = RIDERLESS.law(p, gains, X, r, None, None, solve=solve)
+            actuation, diagnostics = eic_output(p, X, r, u_r, u_psi_ext, u_psi, diag)
+            cmd = diagnostics["steer_rate_cmd"]
+            u = [actuation[0], cmd, actuation[2]]
+            dx = eq.plant_dynamics(p, X, np.array(u, object if jets else float))
+        out = [dx[k] for k in range(8)]
+        out[0] = out[0] - v  # the reference moves at v along X
+        return [out[k] / scale[k] for k in range(8)] + [cmd]
+
+    return field, scale
+
+
+def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000, seed: int = 0, region=None,
+                             P=None, level_max: float = 1.0, form: str = "quartic", extra_orders: int = 2,
+                             log=None) -> dict:  # fmt: skip
+    """A certificate of the continuous EIC loop itself (not a fit) on the
+    line at ``cfg.speed``, and its validation on the true 100 Hz loop.
+
+    1. The Taylor model of :func:`eic_line_field` at 0 (degree 3, from jets
+       through the law's own code, the BEM root by :func:`_bem_root_on_jets`).
+    2. V = z'Pz shaped by the bilinear alternation (:func:`optimise_quadratic_V`,
+       ``iterations`` V steps from the Lyapunov P of the exact linear part)
+       on the Taylor cubic, with the steering-rate command's cubic bounded
+       by steer_rate_max: a search, not yet a certificate.
+    3. The certificate: :func:`rigorous_level` of that P, the remainder
+       bounded on the set's bounding box (:func:`taylor_remainder_bound`), so
+       dV/dt <= -eps z'z on {z'Pz <= s} for the continuous loop; and the
+       command's bound on the set, the SOS bound of its cubic
+       (:func:`bound_on_set`) plus its remainder bound, at most
+       steer_rate_max, so the limit is inactive there and the field is the
+       loop's.
+    4. Validation: ``samples`` states uniform in the set run on the true
+       100 Hz loop (analysis.roa.simulate_batch), and dV/dt of the field at
+       the same states.
+
+    Args:
+        P: a given V = z'Pz to certify (step 2 skipped; e.g. the "P" of an
+            earlier run), with ``level_max`` the largest level tried.
+        form: the remainder term of :func:`rigorous_margin_step`.
+        extra_orders: of :func:`rigorous_level` (the remainder through the
+            Taylor polynomial of degree 3 + extra_orders).
+
+    What is not covered: the 100 Hz hold (the validation is the evidence
+    for it), the rounding of the Taylor coefficients (1e-15 relative) and
+    the SDP solver's tolerance (its answer is taken as it stands).
+
+    Returns:
+        a dict with certified (bool), level, certified_roll_halfwidth_deg,
+        certified_roll_rate_halfwidth_deg_s, the command bound,
+        validation_failures and validation_samples, true_vdot_violations,
+        certificate_seconds (wall) and certificate_cpu_seconds, the
+        alternation's history and the rigorous level's trials, P and scale.
+    """
+    import time
+
+    from bikebot_drake.analysis.roa import sampled_roa, simulate_batch
+
+    wall, cpu = time.perf_counter(), time.process_time()
+    p = cfg.params
+    field, scale = eic_line_field(cfg)
+    n, ij = 8, (6, 7)
+    exps, coef, resid = taylor_polynomials(field, n, 3, seed=seed)
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(n, "z"))
+    f = [to_polynomial(exps, coef[i], z) for i in range(n)]
+    cmd = to_polynomial(exps, coef[n], z)
+    A = coef[:n, :n]
+    P0 = quadratic_lyapunov(A)
+    history = []
+    if P is None:
+        lim = [(cmd, p.steer_rate_max)]
+        P, history = optimise_quadratic_V(f, z, P0, ij, iterations=iterations, limits=lim, log=log)
+    if P is None:  # the Taylor cubic has no level for the Lyapunov P: try it from 1e-2 down
+        P, level_max = P0, 1e-2
+    P = np.asarray(P, float)
+    rig = rigorous_level(field, n, P, level_max=level_max, form=form, extra_orders=extra_orders, log=log)
+    s = rig["level"]
+    out = {"model": "EIC loop, 8 states, Taylor degree 3 at 0, interval remainder bound (jets of the law)",
+           "taylor_solve_residual": resid, "history": history,
+           "rigorous_trials": rig["trials"], "level": s, "certified": False,
+           "linear_eigenvalues": [[float(e.real), float(e.imag)] for e in np.linalg.eigvals(A)],
+           "P": P.tolist(), "scale": scale.tolist(), "remainder_form": form,
+           "remainder_extra_orders": extra_orders}  # fmt: skip
+    if s > 0:
+        M = np.array(rig["M"])
+        hi, _ = bound_on_set(cmd, z, P, s)
+        lo, _ = bound_on_set(-cmd, z, P, s)
+        out["steer_rate_command_bound"] = max(hi, lo) + float(M[n])
+        out["eps"], out["K"], out["M"] = rig["eps"], rig["K"], M.tolist()
+        out["certified"] = bool(out["steer_rate_command_bound"] <= p.steer_rate_max)
+    out["certificate_seconds"] = time.perf_counter() - wall
+    out["certificate_cpu_seconds"] = time.process_time() - cpu
+    if not out["certified"]:
+        return out
+    wr, ww = slice_halfwidths(P, s, ij)
+    out["certified_roll_halfwidth_deg"] = math.degrees(wr * scale[ij[0]])
+    out["certified_roll_rate_halfwidth_deg_s"] = math.degrees(ww * scale[ij[1]])
+    Zs = _sample_ellipsoid(P, s, samples, np.random.default_rng(seed + 1))
+    F = np.array(field(list(Zs)))[:n]
+    vdot = 2 * np.einsum("im,ij,jm->m", Zs, P, F)
+    out["true_vdot_violations"] = int((vdot >= 0).sum())
+    out["true_vdot_max_relative"] = float(np.max(vdot / np.einsum("im,im->m", Zs, Zs)))
+    res = simulate_batch(cfg, _plant_states(cfg, scale[:, None] * Zs))
+    out.update(validation_samples=samples, validation_failures=int((~res.recovered).sum()))
+    S = P[np.ix_(ij, ij)]
+    area = math.pi * s / math.sqrt(np.linalg.det(S)) * math.degrees(scale[6]) * math.degrees(scale[7])
+    region = sampled_roa(cfg) if region is None else region
+    out["certified_area_fraction"] = area / region.area_deg2_per_s if region.area_deg2_per_s > 0 else None
     return out
