@@ -63,7 +63,8 @@ class Quote:
     (None: that number is not a figure of this measurement, e.g. a setting
     in the same sentence). ``tol``: "digits" (half a unit of the last quoted
     digit: the run is deterministic and the doc rounds), a float (absolute,
-    in the quoted unit), "N%" (relative) or a tuple of those (the largest).
+    in the quoted unit), "N%" (relative) or a tuple of those (the largest);
+    "upper": the quoted number is a bound the measurement must not exceed.
     ``why`` says why that tolerance.
     """
 
@@ -801,6 +802,585 @@ REGISTRY += [
     ),
 ]
 
+# -- docs/whipple.md, docs/gains.md, docs/equations.md, docs/distributed.md, README's demo ------------
+
+
+def whipple_eigs() -> dict:
+    """The weave and capsize speeds (``bikebot eigs --model whipple``'s
+    ``stable_band``) of the benchmark and the bikebot set, and the servo's
+    J_s (``steer_inertia``) and m_d (``drive_mass``)."""
+    from bikebot_drake.analysis.whipple_eigs import stable_band
+    from bikebot_drake.controllers.steer_servo import steer_inertia
+    from bikebot_drake.plant.whipple import WhippleModel, benchmark, bikebot
+
+    out = {}
+    for name, wp in (("benchmark", benchmark()), ("bikebot", bikebot())):
+        model = WhippleModel(wp)
+        out[f"{name}_weave"], out[f"{name}_capsize"] = stable_band(model)
+        out[f"{name}_J_s"] = steer_inertia(model)
+        out[f"{name}_m_d"] = model.drive_mass()
+    return out
+
+
+def whipple_compare() -> dict:
+    """``benchmarks/whipple_compare.py``'s table (``compare_whipple``, in this
+    process, into a scratch store), flattened to ``LABEL:PLANT:METRIC``, plus
+    per run ``fell_at_s`` and ``saturated_pct``."""
+    from bikebot_drake.scenarios.whipple_compare import compare_whipple
+
+    with tempfile.TemporaryDirectory(prefix="docs_figures_") as tmp:
+        table = compare_whipple(out_dir=tmp, scheduler="in-process", announce=lambda *a, **k: None)
+    out = {}
+    for row in table["rows"]:
+        for plant in ("kinematic", "whipple"):
+            m = row.get(plant)
+            if m is None:
+                continue
+            for k, v in m.items():
+                out[f"{row['label']}:{plant}:{k}"] = v
+            out[f"{row['label']}:{plant}:fell_at_s"] = m["sim_time_s"] if m["fell"] else None
+            sat = m.get("steer_torque_saturated_fraction")
+            out[f"{row['label']}:{plant}:saturated_pct"] = None if sat is None else 100 * sat
+    return out
+
+
+def gains_linearization() -> dict:
+    """``bikebot gains --speed 2.1``'s eigenvalues (``linearize_line``): per
+    gain set (``d`` defaults, ``p`` printed) and loop (``c`` continuous, ``s``
+    100 Hz), ``{g}{l}_r{i}`` the real eigenvalues in ascending order,
+    ``{g}{l}_p{i}_re``/``_im`` the complex pairs (imaginary part > 0) in
+    ascending real part, ``{g}{l}_zmax`` the largest |z| of the sampled loop."""
+    from bikebot_drake.analysis.linearization import linearize_line
+    from bikebot_drake.controllers import EicGains
+    from bikebot_drake.params import BikebotParams
+
+    out = {}
+    for g, gains in (("d", EicGains()), ("p", EicGains.paper())):
+        for loop, period in (("c", None), ("s", 0.01)):
+            lin = linearize_line(BikebotParams(), gains, speed=2.1, period=period)
+            ev = np.asarray(lin.eigenvalues)
+            reals = sorted(float(z.real) for z in ev if abs(z.imag) < 1e-9)
+            pairs = sorted((float(z.real), float(z.imag)) for z in ev if z.imag >= 1e-9)
+            for i, r in enumerate(reals):
+                out[f"{g}{loop}_r{i}"] = r
+            for i, (re_, im) in enumerate(pairs):
+                out[f"{g}{loop}_p{i}_re"], out[f"{g}{loop}_p{i}_im"] = re_, im
+            if lin.z_eigenvalues is not None:
+                out[f"{g}{loop}_zmax"] = float(np.max(np.abs(lin.z_eigenvalues)))
+    return out
+
+
+def steering_torque_zero() -> dict:
+    """The speed (m/s) where ``steering_torque`` changes sign (Table 1, 10 deg
+    steer, upright), found by bisection on the function itself."""
+    from scipy.optimize import brentq
+
+    from bikebot_drake.params import BikebotParams
+    from bikebot_drake.plant import equations as eq
+
+    p = BikebotParams()
+    return {"v_zero": brentq(lambda v: float(eq.steering_torque(p, v, math.radians(10.0), 0.0)), 0.1, 2.0)}
+
+
+def demo() -> dict:
+    """``bikebot demo --out TMP``: its flywheel line and summary, parsed, and
+    its open-loop fall (``open_loop_fall.json``)."""
+    with tempfile.TemporaryDirectory(prefix="docs_figures_") as tmp:
+        proc = _cli("demo", "--out", tmp)
+        if proc.returncode != 0:
+            raise RuntimeError(f"bikebot demo exited {proc.returncode}: {proc.stderr.strip()}")
+        fall = json.loads((Path(tmp) / "open_loop_fall.json").read_text())["metrics"]
+    text = proc.stdout
+    pick = lambda pattern: float(re.search(pattern, text).group(1))  # noqa: E731
+    out = {
+        "omega_s": pick(r"flywheel at ([\d.]+) rad/s"),
+        "H": pick(r"rad/s \(([\d.]+) N m s;"),
+        "H_need": pick(r"the 2 deg orbit needs ([\d.]+)\)"),
+        "moving_error_max_m": pick(r"moving-phase position error max ([\d.]+) m"),
+        "pivot_max_deg": pick(r"pivot max ([\d.]+) deg"),
+        "f8_mean_m": pick(r"under C-bar: [^;]*; position error mean ([\d.]+) m"),
+        "f8_max_m": pick(r"under C-bar: .*, max ([\d.]+) m after"),
+        "fall_time_s": fall["fall_time_s"],
+        "predicted_fall_time_s": fall["predicted_fall_time_s"],
+        "lam_neg": -fall["roll_eigenvalue_per_s"],
+    }
+    switches = re.findall(r"(\w+)->(\w+) at ([\d.]+) s \(([\d.]+) m/s\)", text)
+    for i, (_, _, t, v) in enumerate(switches):
+        out[f"switch{i}_t"], out[f"switch{i}_v"] = float(t), float(v)
+    return out
+
+
+MEASUREMENTS.update(
+    {
+        "whipple_eigs": Measurement(
+            "bikebot eigs --model whipple --bicycle {benchmark,bikebot} (stable_band); "
+            "steer_servo.steer_inertia, WhippleModel.drive_mass",
+            whipple_eigs,
+        ),
+        "whipple_compare": Measurement(
+            "PYTHONPATH=. python benchmarks/whipple_compare.py (compare_whipple, in-process)", whipple_compare
+        ),
+        "gains": Measurement("bikebot gains --speed 2.1 (linearize_line)", gains_linearization),
+        "line_printed_gains": _sim("--scenario", "line", "--set", "a0=25", "--set", "a1=180"),
+        "steering_torque_zero": Measurement("equations.steering_torque = 0 (brentq)", steering_torque_zero),
+        "demo": Measurement("bikebot demo --out TMP", demo),
+        "f8_paper_sensors": _sim("--scenario", "figure8", "--sensors", "paper"),
+    }
+)
+
+_W = ("pos_mean", "pos_max", "roll", "steer", "tmax", "tpeak", "tdemand", "sat", "servo", "rear")
+_W_KEYS = {
+    "pos_mean": "position_error_mean_m",
+    "pos_max": "position_error_max_m",
+    "roll": "roll_error_max_deg",
+    "steer": "steer_max_deg",
+    "tmax": "steer_torque_max_Nm",
+    "tpeak": "steer_torque_peak_Nm",
+    "tdemand": "steer_torque_demand_peak_Nm",
+    "sat": "steer_torque_saturated_fraction",
+    "servo": "steer_servo_error_max_deg",
+    "rear": "rear_torque_max_Nm",
+}
+
+
+def _wk(label, plant, *names):
+    """Keys of whipple_compare: ``label:plant:METRIC`` for each short name (or metric name)."""
+    return tuple(f"{label}:{plant}:{_W_KEYS.get(n, n)}" for n in names)
+
+
+def _whipple_row(label, plant, cells):
+    """The row ``| label | plant | no | cells |`` of whipple.md's main table.
+    A kinematic row quotes four figures and "-" for the servo's three."""
+    names = _W if plant == "whipple" else (*_W[:4], *_W[7:])
+    skip = (None,) * len(NUMBER.findall(label))
+    return Quote(
+        "docs/whipple.md",
+        f"| {label} | {plant} | no | {cells} |",
+        "whipple_compare",
+        (*skip, *_wk(label, plant, *names)),
+    )
+
+
+def _bandwidth_row(bandwidth, cells, fell=False):
+    label = "circle C" if bandwidth == 40 else f"circle C, servo {bandwidth} rad/s"
+    names = (
+        ("fell_at_s", "roll", "tdemand", "servo")
+        if fell
+        else ("pos_mean", "pos_max", "roll", "tmax", "tdemand", "servo")
+    )
+    return Quote(
+        "docs/whipple.md",
+        f"| {bandwidth} | {cells} |",
+        "whipple_compare",
+        (None, *_wk(label, "whipple", *names)),
+    )
+
+
+_WROWS = {
+    "line C": ("0.024 / 0.057 | 0.00 | 0.6 | - / - / - | - | - | -",
+               "0.025 / 0.058 | 0.00 | 0.6 | 0.03 / 20.0 / 95.7 | 0.000 | 0.01 | 0.02"),
+    "circle C": ("0.025 / 0.059 | 0.00 | 11.7 | - / - / - | - | - | -",
+                 "0.059 / 0.078 | 0.04 | 11.7 | 0.58 / 20.0 / 95.7 | 0.000 | 0.11 | 0.89"),
+    "figure8 C": ("0.136 / 0.537 | 13.95 | 40.0 | - / - / - | - | - | -",
+                  "0.180 / 0.550 | 13.21 | 42.0 | 20.00 / 20.0 / 125.7 | 0.013 | 15.77 | 10.67"),
+    "figure8 Cbar": ("0.125 / 0.496 | 13.94 | 40.0 | - / - / - | - | - | -",
+                     "0.178 / 0.548 | 13.18 | 42.1 | 20.00 / 20.0 / 130.9 | 0.014 | 16.76 | 10.73"),
+    "stationary": ("0.000 / 0.000 | 2.00 | 0.0 | - / - / - | - | - | -",
+                   "0.000 / 0.000 | 2.02 | 0.1 | 0.70 / 0.7 / 0.7 | 0.000 | 0.13 | 0.00"),
+    "switching Cbar": ("0.005 / 0.062 | 6.84 | 24.5 | - / - / - | - | - | -",
+                       "0.005 / 0.058 | 3.88 | 14.4 | 20.00 / 20.0 / 95.1 | 0.001 | 7.75 | 13.40"),
+    "circle C 1 m/s": ("0.025 / 0.058 | 0.01 | 14.4 | - / - / - | - | - | -",
+                       "0.047 / 0.063 | 0.21 | 13.9 | 17.91 / 20.0 / 95.7 | 0.000 | 0.84 | 0.43"),
+    "circle C 3.5 m/s": ("0.026 / 0.062 | 0.00 | 10.9 | - / - / - | - | - | -",
+                         "0.243 / 0.274 | 0.03 | 10.9 | 0.37 / 20.0 / 95.7 | 0.000 | 0.07 | 1.16"),
+    "circle C 5 m/s": ("0.029 / 0.066 | 0.00 | 10.3 | - / - / - | - | - | -",
+                       "0.373 / 0.452 | 0.26 | 10.7 | 0.17 / 20.0 / 86.8 | 0.000 | 0.03 | 1.84"),
+}  # fmt: skip
+
+_C = "circle C"
+_F8, _F8B, _ST, _SW = "figure8 C", "figure8 Cbar", "stationary", "switching Cbar"
+_V1, _V35, _V5 = "circle C 1 m/s", "circle C 3.5 m/s", "circle C 5 m/s"
+_BW = lambda b: f"circle C, servo {b} rad/s"  # noqa: E731
+_TIMING = "a timing on the shared, loaded 2-core machine: it moves with the load"
+
+REGISTRY += [
+    # docs/whipple.md
+    Quote(
+        "docs/whipple.md",
+        "| weave speed | 4.29238253634111 m/s | 4.292382536341098 |",
+        "whipple_eigs",
+        (None, "benchmark_weave"),
+        1e-12,
+        "Brent's method to 1e-13 m/s on a linearization; the doc shows all 16 digits",
+    ),
+    Quote(
+        "docs/whipple.md",
+        "| capsize speed | 6.02426201538837 m/s | 6.0242620153883655 |",
+        "whipple_eigs",
+        (None, "benchmark_capsize"),
+        1e-12,
+        "Brent's method to 1e-13 m/s on a linearization; the doc shows all 16 digits",
+    ),
+    Quote(
+        "docs/whipple.md",
+        "self-stable between 5.2437 and 6.5600 m/s",
+        "whipple_eigs",
+        ("bikebot_weave", "bikebot_capsize"),
+    ),
+    Quote(
+        "docs/whipple.md",
+        "(0.199 kg m^2 for the bikebot set; 0.2978 for the benchmark",
+        "whipple_eigs",
+        ("bikebot_J_s", "benchmark_J_s"),
+    ),
+    Quote("docs/whipple.md", "(55.67 kg for the bikebot set;", "whipple_eigs", ("bikebot_m_d",)),
+    Excluded(
+        "docs/whipple.md",
+        "| circle C | 11.39 s | 7.27 s | 0.68 s | 0.14 s | 16.8 | 1.57 | 4.8 |",
+        _TIMING + " (CPU times and their ratios); benchmarks/whipple_speed.py re-measures them",
+    ),
+    Excluded(
+        "docs/whipple.md",
+        "The switching scenario (57 s) now costs about 13-14 s of CPU",
+        _TIMING,
+    ),
+    *(
+        _whipple_row(label, plant, cells[i])
+        for label, cells in _WROWS.items()
+        for i, plant in enumerate(("kinematic", "whipple"))
+    ),  # fmt: skip
+    _bandwidth_row(2, "fell at 2.11 s | - / - | - | - / 4.8 | -", fell=True),
+    _bandwidth_row(3, "fell at 3.93 s | - / - | - | - / 7.2 | -", fell=True),
+    _bandwidth_row(5, "no | 0.059 / 0.080 | 0.04 | 0.58 / 12.0 | 6.83"),
+    _bandwidth_row(10, "no | 0.059 / 0.079 | 0.04 | 0.58 / 23.9 | 1.70"),
+    _bandwidth_row(20, "no | 0.059 / 0.078 | 0.04 | 0.58 / 47.9 | 0.42"),
+    _bandwidth_row(40, "no | 0.059 / 0.078 | 0.04 | 0.58 / 95.7 | 0.11"),
+    _bandwidth_row(80, "no | 0.059 / 0.078 | 0.04 | 0.58 / 244.4 | 0.03"),
+    Quote(
+        "docs/whipple.md",
+        "the two plants agree (mean error 0.024 against 0.025 m). The steer torque after the transient "
+        "is 0.03 N m",
+        "whipple_compare",
+        (*_wk("line C", "kinematic", "pos_mean"), *_wk("line C", "whipple", "pos_mean", "tmax")),
+    ),
+    Quote(
+        "docs/whipple.md",
+        'the PD demand is 96 N m (126-131 N m on the "8")',
+        "whipple_compare",
+        (
+            *_wk("line C", "whipple", "tdemand"),
+            *_wk(_F8, "whipple", "tdemand"),
+            *_wk(_F8B, "whipple", "tdemand"),
+            None,
+        ),
+    ),
+    Quote(
+        "docs/whipple.md",
+        "extra offset (mean 0.059 against 0.025 m). The roll follows the laws' target to 0.04 deg",
+        "whipple_compare",
+        (*_wk(_C, "whipple", "pos_mean"), *_wk(_C, "kinematic", "pos_mean"), *_wk(_C, "whipple", "roll")),
+    ),
+    Quote(
+        "docs/whipple.md", "The servo holds it with 0.58 N m.", "whipple_compare", _wk(_C, "whipple", "tmax")
+    ),
+    Quote(
+        "docs/whipple.md",
+        "(mean 0.18 against 0.14 m under C, 0.18 against 0.13 m under C-bar; max 0.55 against 0.54 / 0.50 m)",
+        "whipple_compare",
+        (
+            *_wk(_F8, "whipple", "pos_mean"),
+            *_wk(_F8, "kinematic", "pos_mean"),
+            *_wk(_F8B, "whipple", "pos_mean"),
+            *_wk(_F8B, "kinematic", "pos_mean"),
+            *_wk(_F8, "whipple", "pos_max"),
+            *_wk(_F8, "kinematic", "pos_max"),
+            *_wk(_F8B, "kinematic", "pos_max"),
+        ),
+    ),  # fmt: skip
+    Quote(
+        "docs/whipple.md",
+        "(20 N m for 1.3-1.4 % of the samples), lags its command by up to 16-17 deg and lets the fork pass "
+        "the stop to 42 deg",
+        "whipple_compare",
+        (
+            *_wk(_F8, "whipple", "tmax", "saturated_pct"),
+            *_wk(_F8B, "whipple", "saturated_pct"),
+            *_wk(_F8, "whipple", "servo"),
+            *_wk(_F8B, "whipple", "servo"),
+            *_wk(_F8, "whipple", "steer"),
+        ),
+    ),  # fmt: skip
+    Quote(
+        "docs/whipple.md", "The rear drive peaks at 10.7 N m.", "whipple_compare", _wk(_F8, "whipple", "rear")
+    ),
+    Quote(
+        "docs/whipple.md",
+        "(amplitude 2.00 against 2.01 deg, pivot max 68.9 against 70.6 deg). The steer servo holds the fork "
+        "at zero with at most 0.70 N m",
+        "whipple_compare",
+        (
+            *_wk(_ST, "kinematic", "orbit_amplitude_deg"),
+            *_wk(_ST, "whipple", "orbit_amplitude_deg"),
+            *_wk(_ST, "kinematic", "pivot_max_deg"),
+            *_wk(_ST, "whipple", "pivot_max_deg", "tmax"),
+        ),
+    ),  # fmt: skip
+    Quote(
+        "docs/whipple.md",
+        "the 2 deg orbit (2.00 against 2.01 deg); the position errors agree (mean 0.005 m)",
+        "whipple_compare",
+        (
+            None,
+            *_wk(_SW, "kinematic", "orbit_amplitude_deg"),
+            *_wk(_SW, "whipple", "orbit_amplitude_deg"),
+            *_wk(_SW, "whipple", "pos_mean"),
+        ),
+    ),  # fmt: skip
+    Quote(
+        "docs/whipple.md",
+        "3.9 against 6.8 deg, steer max 14 against 24 deg); its servo saturates on 0.08 % of the samples",
+        "whipple_compare",
+        (
+            *_wk(_SW, "whipple", "roll"),
+            *_wk(_SW, "kinematic", "roll"),
+            *_wk(_SW, "whipple", "steer"),
+            *_wk(_SW, "kinematic", "steer"),
+            *_wk(_SW, "whipple", "saturated_pct"),
+        ),
+    ),  # fmt: skip
+    Quote(
+        "docs/whipple.md",
+        "error stays at 0.025-0.029 m from 1 to 5 m/s",
+        "whipple_compare",
+        (*_wk(_V1, "kinematic", "pos_mean"), *_wk(_V5, "kinematic", "pos_mean"), None, None),
+    ),
+    Quote(
+        "docs/whipple.md",
+        "0.047 m at 1 m/s, 0.059 at 2.1, 0.243 at 3.5 and 0.373 m at 5 m/s, while its roll still follows "
+        "the laws' target to 0.03-0.26 deg",
+        "whipple_compare",
+        (
+            *_wk(_V1, "whipple", "pos_mean"),
+            None,
+            *_wk(_C, "whipple", "pos_mean"),
+            None,
+            *_wk(_V35, "whipple", "pos_mean"),
+            None,
+            *_wk(_V5, "whipple", "pos_mean"),
+            None,
+            *_wk(_V35, "whipple", "roll"),
+            *_wk(_V5, "whipple", "roll"),
+        ),
+    ),  # fmt: skip
+    Quote(
+        "docs/whipple.md",
+        "the bike falls (at 2.1 and 3.9 s)",
+        "whipple_compare",
+        _wk(_BW(2), "whipple", "fell_at_s") + _wk(_BW(3), "whipple", "fell_at_s"),
+        0.005,
+        _EVENT,
+    ),
+    Quote(
+        "docs/whipple.md",
+        "by up to 6.8 deg at 5 rad/s, 1.7 at 10, 0.42 at 20, 0.11 at 40 and 0.03 at 80, but the position "
+        "error stays 0.059 m",
+        "whipple_compare",
+        (
+            *_wk(_BW(5), "whipple", "servo"),
+            None,
+            *_wk(_BW(10), "whipple", "servo"),
+            None,
+            *_wk(_BW(20), "whipple", "servo"),
+            None,
+            *_wk(_C, "whipple", "servo"),
+            None,
+            *_wk(_BW(80), "whipple", "servo"),
+            None,
+            *_wk(_C, "whipple", "pos_mean"),
+        ),
+    ),  # fmt: skip
+    Quote(
+        "docs/whipple.md",
+        "(12.0 N m at 5 rad/s, 95.7 at 40, as that formula gives). At 80 rad/s the demand is 244 N m",
+        "whipple_compare",
+        (
+            *_wk(_BW(5), "whipple", "tdemand"),
+            None,
+            *_wk(_C, "whipple", "tdemand"),
+            None,
+            None,
+            *_wk(_BW(80), "whipple", "tdemand"),
+        ),
+    ),  # fmt: skip
+    Excluded(
+        "docs/whipple.md",
+        "bikebot roa --model whipple --speeds 0.6:2.4:0.2 --grid 11 --horizon 3 --jobs 2",
+        "the Whipple RoA table, v1* and v2* on it: 1331 Drake runs (about 0.9 CPU s per point, 20 min of "
+        "CPU here); its own command re-measures them (resumable)",
+    ),
+    Excluded(
+        "docs/whipple.md",
+        "took 5 min 21 s wall, 226 s CPU of the worker processes",
+        _TIMING,
+    ),
+    # docs/gains.md
+    Quote(
+        "docs/gains.md",
+        "| printed a0 = 25, a1 = 180 | continuous | -440, -9.40, -4.77, -0.30 +- 0.48j (x2), 0 (pivot), "
+        "**+1.96** | no |",
+        "gains",
+        (None, None, "pc_r0", "pc_r1", "pc_r2", "pc_p0_re", "pc_p0_im", "pc_r3", "pc_r4"),
+    ),
+    Quote(
+        "docs/gains.md",
+        "| printed a0 = 25, a1 = 180 | 100 Hz | ..., **+1.96**, and a mode with abs(z) = 3.47 | no |",
+        "gains",
+        (None, None, None, "ps_r3", "ps_zmax"),
+    ),
+    *(
+        Quote(
+            "docs/gains.md",
+            f"| defaults a0 = 180, a1 = 25 | {kind} | {cells} | yes |",
+            "gains",
+            (
+                None,
+                None,
+                *((None,) if kind == "100 Hz" else ()),
+                *(
+                    f"d{k}_{n}"
+                    for n in ("r0", "p0_re", "p0_im", "r1", "p1_re", "p1_im", "p2_re", "p2_im", "r2")
+                ),
+            ),
+        )
+        for k, kind, cells in (
+            (
+                "c",
+                "continuous",
+                "-9.40, -6.91 +- 12.29j, -6.35, -0.308 +- 0.472j, -0.302 +- 0.477j, 0 (pivot)",
+            ),
+            ("s", "100 Hz", "-9.90, -7.19 +- 12.97j, -6.39, -0.308 +- 0.472j, -0.302 +- 0.477j, 0 (pivot)"),
+        )
+    ),  # fmt: skip
+    Quote(
+        "docs/gains.md",
+        "The along-track modes, -9.40 and -0.30 +- 0.48j, are exactly the roots",
+        "gains",
+        ("dc_r0", "dc_p2_re", "dc_p2_im"),
+    ),
+    Quote(
+        "docs/gains.md",
+        "the coupled loop has -6.91 +- 12.29j and -6.35 instead",
+        "gains",
+        ("dc_p0_re", "dc_p0_im", "dc_r1"),
+    ),
+    Quote("docs/gains.md", "has a real eigenvalue at +1.96 1/s", "gains", ("pc_r4", None)),
+    Quote(
+        "docs/gains.md",
+        "the bike falls within 2 s of a 0.3 m offset start",
+        "line_printed_gains",
+        ("fell_at_s", None),
+        "upper",
+        "the doc gives a bound: the fall must come before it",
+    ),
+    # docs/equations.md: figures of other docs' runs, quoted again
+    Quote(
+        "docs/equations.md",
+        "just below where tau_s changes sign (0.51 m/s)",
+        "steering_torque_zero",
+        ("v_zero",),
+    ),
+    Quote(
+        "docs/equations.md",
+        "the largest orbit (1.06 deg for Table 1)",
+        "orbit_feasibility",
+        ("A_max_deg", None),
+    ),
+    Quote(
+        "docs/equations.md",
+        "Table 1's momentum holds orbits up to 1.06 deg.",
+        "orbit_feasibility",
+        (None, "A_max_deg"),
+    ),
+    Quote(
+        "docs/equations.md",
+        "the rider plant under C (mean error 0.142 m",
+        "rider_r6_passive",
+        ("rider_position_error_mean_m",),
+    ),
+    # README.md: the demo, the open-loop fall, the sign change, the "8" under C
+    Excluded(
+        "README.md",
+        "After the setup it takes 39 s of CPU time",
+        _TIMING + " (the demo's CPU and wall time)",
+    ),
+    Quote(
+        "README.md",
+        "switching: stationary->moving at 18.29 s (1.21 m/s), moving->transition at 37.37 s (1.90 m/s), "
+        "transition->stationary at 42.37 s (0.00 m/s); fell: False; moving-phase position error max "
+        "0.149 m (paper: 0.4 m); pivot max 68.9 deg",
+        "demo",
+        (
+            "switch0_t",
+            "switch0_v",
+            "switch1_t",
+            "switch1_v",
+            "switch2_t",
+            "switch2_v",
+            "moving_error_max_m",
+            None,
+            "pivot_max_deg",
+        ),
+    ),  # fmt: skip
+    Quote(
+        "README.md",
+        '"8" under C-bar: duration reached; position error mean 0.149 m, max 0.490 m after 10 s',
+        "demo",
+        (None, "f8_mean_m", "f8_max_m", None),
+    ),
+    Quote(
+        "README.md",
+        "+-3.70 1/s, and it reaches the 30 deg fall angle at t = 1.109 s, against 1.108 s for the linearised",
+        "demo",
+        ("lam_neg", None, None, "fall_time_s", "predicted_fall_time_s"),
+    ),
+    Quote(
+        "README.md",
+        "The switching run uses omega_s = 314.2 rad/s (11.3 N m s). The 2 deg orbit fits within the pivot "
+        "limits of Eq. (21) from 10.70 N m s on",
+        "demo",
+        ("omega_s", "H", None, None, "H_need"),
+    ),
+    Quote(
+        "README.md",
+        "(0.16 m mean, 0.53 m at most: `bikebot simulate --scenario figure8 --sensors paper`",
+        "f8_paper_sensors",
+        ("position_error_mean_m", "position_error_max_m"),
+    ),
+    Quote("README.md", "Table 1 holds a 0.8 deg orbit.", "stationary_orbit08", (None, "orbit_amplitude_deg")),
+    Quote(
+        "README.md",
+        "which changes sign at v = 0.51 m/s for Table 1.",
+        "steering_torque_zero",
+        ("v_zero", None),
+    ),
+    # docs/distributed.md: timings only
+    Excluded(
+        "docs/distributed.md",
+        "| one process (`--scheduler in-process`) | 54.4 s | 17.6 |",
+        _TIMING + "; benchmarks/bench_sweeps.py re-measures the three modes in one run",
+    ),
+    Excluded(
+        "docs/distributed.md",
+        "| one process | 59.6 s | 16.1 | 10.2 s | 93.7 | 1.00 |",
+        _TIMING + "; benchmarks/bench_sweeps.py re-measures the three modes in one run",
+    ),
+    Excluded(
+        "docs/distributed.md",
+        "whole sweep takes about 11 s of CPU in one process",
+        _TIMING,
+    ),
+]
+
 # -- checking -----------------------------------------------------------------
 
 
@@ -882,6 +1462,12 @@ def check(doc: str | None = None, *, log=print) -> int:
             if "__error__" in got or value is None:
                 log(f"STALE  {label}, measured nothing ({got.get('__error__', 'no such figure')}) {where}")
                 stale += 1
+                continue
+            if e.tol == "upper":  # the doc gives a bound ("within 2 s"), not a value
+                ok = value <= float(text)
+                log(f"{'ok    ' if ok else 'STALE '} {label} (a bound), measured {value:.6g}"
+                    + ("" if ok else f" ({e.why}) {where}"))  # fmt: skip
+                stale += not ok
                 continue
             tol = tolerance(text, e.tol)
             if abs(value - float(text)) <= tol:
