@@ -28,6 +28,10 @@ def test_every_anchor_is_found_once_with_one_key_per_quoted_number(df):
 def test_the_registry_covers_the_docs_the_issue_names(df):
     quoted = {e.doc for e in df.REGISTRY if isinstance(e, df.Quote)}
     assert {"docs/gyro.md", "docs/roa.md", "docs/tracking.md"} <= quoted
+    # and the docs with run figures registered since (issue 16, second round)
+    assert {"docs/whipple.md", "docs/gains.md", "docs/equations.md", "README.md"} <= quoted
+    excluded = {e.doc for e in df.REGISTRY if isinstance(e, df.Excluded)}
+    assert "docs/distributed.md" in excluded  # its figures are timings only
     for e in df.REGISTRY:
         assert e.why.strip(), e  # every tolerance and every exclusion says why
 
@@ -77,3 +81,17 @@ def test_bad_doc_option_exits_2_with_one_line(df, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--doc" in err[0] and "docs/nope.md" in err[0]
+
+
+def test_a_quoted_bound_fails_only_when_exceeded(df, monkeypatch):
+    quote = df.Quote("docs/gains.md", "the bike falls within 2 s of a 0.3 m offset start", "fake",
+                     ("fell_at_s", None), "upper", "a bound")  # fmt: skip
+    monkeypatch.setattr(df, "REGISTRY", [quote])
+    lines = []
+    for value, status in ((1.55, 0), (2.0, 0), (2.01, 1)):
+        monkeypatch.setitem(df.MEASUREMENTS, "fake", df.Measurement("fake", lambda v=value: {"fell_at_s": v}))
+        assert df.check(log=lines.append) == status, value
+    assert lines[-2].startswith("STALE") and "2.01" in lines[-2]
+    # a run that did not fall has no fall time: stale, not passed
+    monkeypatch.setitem(df.MEASUREMENTS, "fake", df.Measurement("fake", lambda: {"fell_at_s": None}))
+    assert df.check(log=lines.append) == 1
