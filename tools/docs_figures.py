@@ -910,8 +910,43 @@ def demo() -> dict:
     return out
 
 
+def gyro_linearization() -> dict:
+    """``bikebot linearize --speed 0 --controller gyro [--period 0.01]``: the
+    upright regulation (amplitude 0), its modes, its growth at 100 Hz with and
+    without ``predict_lag``, and the same with centering 0.3 1/s and with the
+    paper's kappa_1 = kappa_2 = 1."""
+    from bikebot_drake.analysis.linearization import linearize_line
+    from bikebot_drake.controllers.gyro_laws import OrbitGains
+
+    up = OrbitGains(amplitude=0.0)
+    lin = lambda orbit=up, **kw: linearize_line(speed=0.0, controller="gyro", orbit=orbit, **kw)  # noqa: E731
+    c = lin(period=None)
+    ev = np.asarray(c.eigenvalues)
+    reals = sorted(float(z.real) for z in ev if abs(z.imag) < 1e-9 and z.real < -1e-9)
+    lag = lin(period=0.01)
+    k1 = OrbitGains(amplitude=0.0, kappa_1=1.0, kappa_2=1.0)
+    return {
+        "pair_im_neg": -float(np.max(np.abs(ev.imag))),
+        "centering": reals[-2],  # -3 1/s; reals[-1] is the steering return, -2 1/s
+        "steering_return": reals[-1],
+        "growth_nolag": lin(period=0.01, predict_lag=False).max_growth,
+        "growth_nolag_c03": lin(
+            OrbitGains(amplitude=0.0, centering_rate=0.3), period=0.01, predict_lag=False
+        ).max_growth,
+        "decay_lag": -lag.max_growth,
+        "A_d_rows": lag.A_d.shape[0],
+        "A_d_cols": lag.A_d.shape[1],
+        "k1_centering": float(np.min(np.asarray(lin(k1, period=None).eigenvalues).real)),
+        "k1_zmax": float(np.max(np.abs(lin(k1, period=0.01).z_eigenvalues))),
+    }
+
+
 MEASUREMENTS.update(
     {
+        "gyro_linearization": Measurement(
+            "bikebot linearize --speed 0 --controller gyro [--period 0.01] (linearize_line, upright)",
+            gyro_linearization,
+        ),
         "whipple_eigs": Measurement(
             "bikebot eigs --model whipple --bicycle {benchmark,bikebot} (stable_band); "
             "steer_servo.steer_inertia, WhippleModel.drive_mass",
@@ -1004,6 +1039,38 @@ _BW = lambda b: f"circle C, servo {b} rad/s"  # noqa: E731
 _TIMING = "a timing on the shared, loaded 2-core machine: it moves with the load"
 
 REGISTRY += [
+    # docs/linearization.md: the gyro's upright regulation
+    Quote(
+        "docs/linearization.md", "**-3 1/s, the pivot centering**", "gyro_linearization", ("centering", None)
+    ),
+    Quote(
+        "docs/linearization.md",
+        "-2 1/s, the steering return",
+        "gyro_linearization",
+        ("steering_return", None),
+    ),
+    Quote("docs/linearization.md", "a **marginal pair +-1.181j**", "gyro_linearization", ("pair_im_neg",)),
+    Quote(
+        "docs/linearization.md",
+        "the pair grows at **+0.0052 1/s** (+0.035 1/s with the orbit's slower centering of 0.3 1/s)",
+        "gyro_linearization",
+        ("growth_nolag", None, "growth_nolag_c03", None, None, None),
+    ),
+    Quote(
+        "docs/linearization.md",
+        "the pair decays at 1.3e-4 1/s",
+        "gyro_linearization",
+        ("decay_lag", None),
+        "4%",
+        "two significant digits (half a unit of the last: 4 % of 1.3)",
+    ),
+    Quote("docs/linearization.md", "(A_d is 10 x 10)", "gyro_linearization", ("A_d_rows", "A_d_cols")),
+    Quote(
+        "docs/linearization.md",
+        "is -1059 1/s, and at 100 Hz the loop is unstable, with |z| = 15.2",
+        "gyro_linearization",
+        ("k1_centering", None, None, "k1_zmax"),
+    ),
     # docs/whipple.md
     Quote(
         "docs/whipple.md",
@@ -1471,9 +1538,11 @@ def check(doc: str | None = None, *, log=print) -> int:
                 continue
             tol = tolerance(text, e.tol)
             if abs(value - float(text)) <= tol:
-                log(f"ok     {label}, measured {value:.6g} (tol {tol:.3g})")
+                prec = max(6, sum(c.isdigit() for c in text) + 1)  # as many digits as the doc shows, and one
+                log(f"ok     {label}, measured {value:.{prec}g} (tol {tol:.3g})")
             else:
-                log(f"STALE  {label}, measured {value:.6g} (tol {tol:.3g}: {e.why}) {where}")
+                prec = max(6, sum(c.isdigit() for c in text) + 1)
+                log(f"STALE  {label}, measured {value:.{prec}g} (tol {tol:.3g}: {e.why}) {where}")
                 stale += 1
     log(f"{stale} stale figure(s), {len(problems)} anchor problem(s)")
     return 1 if stale or problems else 0
