@@ -960,6 +960,18 @@ MEASUREMENTS.update(
         "steering_torque_zero": Measurement("equations.steering_torque = 0 (brentq)", steering_torque_zero),
         "demo": Measurement("bikebot demo --out TMP", demo),
         "f8_paper_sensors": _sim("--scenario", "figure8", "--sensors", "paper"),
+        "circle6_ideal_30": _sim(
+            "--scenario",
+            "circle",
+            "--radius",
+            "6",
+            "--speed",
+            "2.1",
+            "--duration",
+            "30",
+            "--sensors",
+            "ideal",
+        ),
     }
 )
 
@@ -1039,6 +1051,32 @@ _BW = lambda b: f"circle C, servo {b} rad/s"  # noqa: E731
 _TIMING = "a timing on the shared, loaded 2-core machine: it moves with the load"
 
 REGISTRY += [
+    # docs/theorem1.md: the one circle run
+    Quote(
+        "docs/theorem1.md",
+        "the L1 bound on the roll error is 0.0013 deg against a measured 0.00075 deg",
+        "circle6_ideal_30",
+        ("theorem1_roll_bound_deg", "theorem1_roll_error_sup_deg"),
+    ),
+    Quote(
+        "docs/theorem1.md",
+        "an L1 bound of 0.028 m against a measured 0.027 m",
+        "circle6_ideal_30",
+        ("theorem1_l1_bound_m", "theorem1_measured_sup_m"),
+    ),
+    Quote(
+        "docs/theorem1.md",
+        "Theorem 1's derived bound of 3.8 m, and 749 m for (B3) as printed",
+        "circle6_ideal_30",
+        (None, "theorem1_bound_m", "theorem1_bound_paper_m"),
+    ),
+    Excluded(
+        "docs/theorem1.md",
+        "bikebot compare --scenario all --seeds 10 --duration 40 --speed 2.1 --sensors paper "
+        "--out out/compare",
+        "the table of bounds against the runs: 100 runs of 40 s (docs/gyro.md's comparison); "
+        "its own command re-measures it",
+    ),
     # docs/linearization.md: the gyro's upright regulation
     Quote(
         "docs/linearization.md", "**-3 1/s, the pivot centering**", "gyro_linearization", ("centering", None)
