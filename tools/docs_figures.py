@@ -960,6 +960,31 @@ MEASUREMENTS.update(
         "steering_torque_zero": Measurement("equations.steering_torque = 0 (brentq)", steering_torque_zero),
         "demo": Measurement("bikebot demo --out TMP", demo),
         "f8_paper_sensors": _sim("--scenario", "figure8", "--sensors", "paper"),
+        "stationary_paper_seed1_15": _sim(
+            "--scenario",
+            "stationary",
+            "--sensors",
+            "paper",
+            "--seed",
+            "1",
+            "--set",
+            "omega_s=314.16",
+            "--set",
+            "orbit_amplitude_deg=1.5",
+            "--duration",
+            "30",
+        ),
+        "switching_2x_v21": _sim("--scenario", "switching", "--speed", "2.1", "--set", "omega_s=314.16"),
+        "switching_2x_return": _sim(
+            "--scenario",
+            "switching",
+            "--speed",
+            "2",
+            "--set",
+            "omega_s=314.16",
+            "--set",
+            "switch.transition_steer=return",
+        ),
         "circle6_ideal_30": _sim(
             "--scenario",
             "circle",
@@ -1051,6 +1076,49 @@ _BW = lambda b: f"circle C, servo {b} rad/s"  # noqa: E731
 _TIMING = "a timing on the shared, loaded 2-core machine: it moves with the load"
 
 REGISTRY += [
+    # docs/gyro.md: the noise section's single runs
+    Quote(
+        "docs/gyro.md",
+        "+-44 deg and 1.3 rad/s^2 and holds (with the noise its pivot still reaches 68 deg, seed 1)",
+        "stationary_paper_seed1_15",
+        (None, None, "pivot_max_deg", None),
+        1.0,
+        _T2,
+    ),
+    Quote(
+        "docs/gyro.md",
+        "(18.29 / 37.37 / 42.37 s at 2 m/s,",
+        "switching_2x",
+        ("switch0_t", "switch1_t", "switch2_t", None),
+        0.005,
+        _EVENT,
+    ),
+    Quote(
+        "docs/gyro.md",
+        "18.21 / 37.66 / 42.66 s at 2.1 m/s)",
+        "switching_2x_v21",
+        ("switch0_t", "switch1_t", "switch2_t", None),
+        0.005,
+        _EVENT,
+    ),
+    Quote(
+        "docs/gyro.md",
+        "the second stationary phase reaches 1.79 deg, |E - E_d| / E_d 0.45,",
+        "switching_2x_return",
+        ("orbit_amplitude_deg", "orbit_energy_error"),
+    ),
+    Quote(
+        "docs/gyro.md",
+        "against 1.96 deg and 0.28 above)",
+        "switching_2x",
+        ("orbit_amplitude_deg", "orbit_energy_error"),
+    ),
+    Excluded(
+        "docs/gyro.md",
+        "| stationary | 2 deg (default) | - | 7 | 0.53-0.98 |",
+        "the falls under paper-like sensors: 7 settings x 8 seeds of 30-57 s, a campaign (its config is in "
+        "the doc); tests/test_gyro_noise.py runs the fast versions",
+    ),
     # docs/theorem1.md: the one circle run
     Quote(
         "docs/theorem1.md",
