@@ -1350,8 +1350,8 @@ REGISTRY += [
         "the bike falls (at 2.1 and 3.9 s)",
         "whipple_compare",
         _wk(_BW(2), "whipple", "fell_at_s") + _wk(_BW(3), "whipple", "fell_at_s"),
-        0.005,
-        _EVENT,
+        "digits",
+        "event times of deterministic runs, rounded by the doc to 0.1 s (the table gives them to 10 ms)",
     ),
     Quote(
         "docs/whipple.md",
