@@ -1119,6 +1119,41 @@ REGISTRY += [
         "the falls under paper-like sensors: 7 settings x 8 seeds of 30-57 s, a campaign (its config is in "
         "the doc); tests/test_gyro_noise.py runs the fast versions",
     ),
+    # docs/rider.md: the prose on the table's runs
+    Quote(
+        "docs/rider.md",
+        "mean |phi_b - phi_b^e| 0.36 deg, mean |phi_h - phi_h^e| 0.10 deg (passive trunk)",
+        "rider_r6_passive",
+        ("rider_roll_error_mean_deg", "rider_trunk_error_mean_deg"),
+    ),
+    Quote(
+        "docs/rider.md",
+        "0.04 deg (trunk by Eq. 10). The maxima",
+        "rider_r6_eic",
+        ("rider_trunk_error_mean_deg", None),
+    ),
+    Quote(
+        "docs/rider.md",
+        "(0.142 against 0.134 m mean)",
+        "rider_r6_passive",
+        ("rider_position_error_mean_m", "riderless_position_error_mean_m"),
+    ),
+    Quote(
+        "docs/rider.md",
+        "the bike falls at 10.35 s in both models",
+        "rider_r3_passive",
+        ("riderless_fell_at_s",),
+        ("digits", "1%"),
+        _FALL,
+    ),
+    Quote(
+        "docs/rider.md",
+        "(20 s, mean error 0.384 m) but the bike with rider still falls at 10.47 s (10.48 s",
+        "rider_r3_steer60",
+        (None, "riderless_position_error_mean_m", "rider_fell_at_s", None),
+        ("digits", "1%"),
+        _FALL,
+    ),
     # docs/theorem1.md: the one circle run
     Quote(
         "docs/theorem1.md",
