@@ -95,3 +95,25 @@ def test_a_quoted_bound_fails_only_when_exceeded(df, monkeypatch):
     # a run that did not fall has no fall time: stale, not passed
     monkeypatch.setitem(df.MEASUREMENTS, "fake", df.Measurement("fake", lambda: {"fell_at_s": None}))
     assert df.check(log=lines.append) == 1
+
+
+def test_the_demo_parser_reads_the_summary_the_readme_shows(df):
+    """The demo's figures are parsed from its output: on the README's copy of
+    that output (and the flywheel line in the demo's format) every figure
+    the README quotes from the summary is read back as quoted."""
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("`make demo` (`bikebot demo --out out`) prints, for example:")[1].split("```")[1]
+    flywheel = (
+        "== 2. switching (Fig. 11), flywheel at 314.2 rad/s (11.31 N m s; Table 1: 5.65; "
+        "the 2 deg orbit needs 10.70)"
+    )
+    got = df.parse_demo(flywheel + "\n" + block)
+    summary = [
+        e for e in df.REGISTRY if isinstance(e, df.Quote) and e.measure == "demo" and e.anchor[:1] in 's"'
+    ]
+    assert len(summary) == 2
+    for quote in summary:
+        for text, key in zip(df._numbers(quote.anchor), quote.keys, strict=True):
+            if key is not None:
+                assert got[key] == float(text), (key, text)
+    assert got["switch2_v"] == 0.0 and got["H"] == 11.31 and "fall_time_s" not in got

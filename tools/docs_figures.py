@@ -890,7 +890,14 @@ def demo() -> dict:
         if proc.returncode != 0:
             raise RuntimeError(f"bikebot demo exited {proc.returncode}: {proc.stderr.strip()}")
         fall = json.loads((Path(tmp) / "open_loop_fall.json").read_text())["metrics"]
-    text = proc.stdout
+    return parse_demo(proc.stdout, fall)
+
+
+def parse_demo(text: str, fall: dict | None = None) -> dict:
+    """The figures of ``bikebot demo``'s output ``text`` (its flywheel line and
+    summary) and, given, of its ``open_loop_fall.json`` metrics ``fall``.
+    Line breaks count as spaces (the README shows the summary wrapped)."""
+    text = _norm(text)
     pick = lambda pattern: float(re.search(pattern, text).group(1))  # noqa: E731
     out = {
         "omega_s": pick(r"flywheel at ([\d.]+) rad/s"),
@@ -900,10 +907,11 @@ def demo() -> dict:
         "pivot_max_deg": pick(r"pivot max ([\d.]+) deg"),
         "f8_mean_m": pick(r"under C-bar: [^;]*; position error mean ([\d.]+) m"),
         "f8_max_m": pick(r"under C-bar: .*, max ([\d.]+) m after"),
-        "fall_time_s": fall["fall_time_s"],
-        "predicted_fall_time_s": fall["predicted_fall_time_s"],
-        "lam_neg": -fall["roll_eigenvalue_per_s"],
     }
+    if fall is not None:
+        out["fall_time_s"] = fall["fall_time_s"]
+        out["predicted_fall_time_s"] = fall["predicted_fall_time_s"]
+        out["lam_neg"] = -fall["roll_eigenvalue_per_s"]
     switches = re.findall(r"(\w+)->(\w+) at ([\d.]+) s \(([\d.]+) m/s\)", text)
     for i, (_, _, t, v) in enumerate(switches):
         out[f"switch{i}_t"], out[f"switch{i}_v"] = float(t), float(v)
