@@ -28,6 +28,10 @@ def test_every_anchor_is_found_once_with_one_key_per_quoted_number(df):
 def test_the_registry_covers_the_docs_the_issue_names(df):
     quoted = {e.doc for e in df.REGISTRY if isinstance(e, df.Quote)}
     assert {"docs/gyro.md", "docs/roa.md", "docs/tracking.md"} <= quoted
+    # and the docs with run figures registered since (issue 16, second round)
+    assert {"docs/whipple.md", "docs/gains.md", "docs/equations.md", "README.md"} <= quoted
+    excluded = {e.doc for e in df.REGISTRY if isinstance(e, df.Excluded)}
+    assert "docs/distributed.md" in excluded  # its figures are timings only
     for e in df.REGISTRY:
         assert e.why.strip(), e  # every tolerance and every exclusion says why
 
@@ -77,3 +81,39 @@ def test_bad_doc_option_exits_2_with_one_line(df, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--doc" in err[0] and "docs/nope.md" in err[0]
+
+
+def test_a_quoted_bound_fails_only_when_exceeded(df, monkeypatch):
+    quote = df.Quote("docs/gains.md", "the bike falls within 2 s of a 0.3 m offset start", "fake",
+                     ("fell_at_s", None), "upper", "a bound")  # fmt: skip
+    monkeypatch.setattr(df, "REGISTRY", [quote])
+    lines = []
+    for value, status in ((1.55, 0), (2.0, 0), (2.01, 1)):
+        monkeypatch.setitem(df.MEASUREMENTS, "fake", df.Measurement("fake", lambda v=value: {"fell_at_s": v}))
+        assert df.check(log=lines.append) == status, value
+    assert lines[-2].startswith("STALE") and "2.01" in lines[-2]
+    # a run that did not fall has no fall time: stale, not passed
+    monkeypatch.setitem(df.MEASUREMENTS, "fake", df.Measurement("fake", lambda: {"fell_at_s": None}))
+    assert df.check(log=lines.append) == 1
+
+
+def test_the_demo_parser_reads_the_summary_the_readme_shows(df):
+    """The demo's figures are parsed from its output: on the README's copy of
+    that output (and the flywheel line in the demo's format) every figure
+    the README quotes from the summary is read back as quoted."""
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("`make demo` (`bikebot demo --out out`) prints, for example:")[1].split("```")[1]
+    flywheel = (
+        "== 2. switching (Fig. 11), flywheel at 314.2 rad/s (11.31 N m s; Table 1: 5.65; "
+        "the 2 deg orbit needs 10.70)"
+    )
+    got = df.parse_demo(flywheel + "\n" + block)
+    summary = [
+        e for e in df.REGISTRY if isinstance(e, df.Quote) and e.measure == "demo" and e.anchor[:1] in 's"'
+    ]
+    assert len(summary) == 2
+    for quote in summary:
+        for text, key in zip(df._numbers(quote.anchor), quote.keys, strict=True):
+            if key is not None:
+                assert got[key] == float(text), (key, text)
+    assert got["switch2_v"] == 0.0 and got["H"] == 11.31 and "fall_time_s" not in got
