@@ -244,3 +244,24 @@ def test_sigint_ends_roa_with_130_and_one_line(tmp_path, delay_s):
     interrupting.interrupt(proc)
     assert not (out / "roa.json").exists()  # it did not pretend to finish
     assert not list((out / "items").glob(".*.tmp"))
+
+
+def test_the_command_modules_load_after_the_ctrl_c_handler_is_in_place():
+    """A Ctrl-C before main() installs its handler ends in Python's own
+    traceback; so importing the CLI (what the console script does before
+    calling main) must load no command module, numpy, yaml or Drake: those
+    imports happen inside main, where a Ctrl-C gives the one line."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, bikebot_drake.cli as cli; "
+        "top = ('numpy', 'yaml', 'pydrake', 'matplotlib', 'dask'); "
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in top"
+        " or m.startswith('bikebot_drake.') and m != 'bikebot_drake.cli'); "
+        "assert not heavy, heavy; "
+        "cli.parser(); "
+        "assert 'bikebot_drake.cli.analysis' in sys.modules and 'numpy' in sys.modules"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr

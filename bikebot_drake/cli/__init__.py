@@ -21,32 +21,60 @@ the command had finished.
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import signal
 import sys
 
 from bikebot_drake import __version__
-from bikebot_drake.cli import analysis, demo, handover, render, simulate
-from bikebot_drake.cli._common import CliError
+
+
+def _lazy(module: str, name: str):
+    """``bikebot_drake.cli.<module>.<name>``, imported when first called.
+    The command modules (numpy, yaml, the package) are imported by
+    :func:`main` after its Ctrl-C handler is in place, so that a Ctrl-C
+    during those imports ends the command with its one line too; before
+    that, only the interpreter's start and this module's few lines run."""
+
+    def call(*args, **kwargs):
+        return getattr(importlib.import_module(f"bikebot_drake.cli.{module}"), name)(*args, **kwargs)
+
+    call.__name__ = call.__qualname__ = name
+    call.__doc__ = f"bikebot_drake.cli.{module}.{name}, imported on first call."
+    return call
+
 
 #: command -> (function adding its parser to the subparsers, function running it)
 COMMANDS = {
-    "demo": (demo.add_demo, demo.demo),
-    "open-loop": (simulate.add_open_loop, simulate.open_loop),
-    "simulate": (simulate.add_simulate, simulate.simulate),
-    "animate": (simulate.add_animate, simulate.animate),
-    "study": (analysis.add_study, analysis.study),
-    "compare": (analysis.add_compare, analysis.compare),
-    "gains": (analysis.add_gains, analysis.gains),
-    "linearize": (analysis.add_linearize, analysis.linearize),
-    "eigs": (analysis.add_eigs, analysis.eigs),
-    "orbit-feasibility": (analysis.add_orbit_feasibility, analysis.orbit_feasibility),
-    "roa": (analysis.add_roa, analysis.roa),
-    "handover": (handover.add_handover, handover.handover),
-    "campaign": (analysis.add_campaign, analysis.campaign),
-    "params": (analysis.add_params, analysis.params),
-    "diagram": (render.add_diagram, render.diagram),
+    command: (_lazy(module, add), _lazy(module, run))
+    for command, module, add, run in (
+        ("demo", "demo", "add_demo", "demo"),
+        ("open-loop", "simulate", "add_open_loop", "open_loop"),
+        ("simulate", "simulate", "add_simulate", "simulate"),
+        ("animate", "simulate", "add_animate", "animate"),
+        ("study", "analysis", "add_study", "study"),
+        ("compare", "analysis", "add_compare", "compare"),
+        ("gains", "analysis", "add_gains", "gains"),
+        ("linearize", "analysis", "add_linearize", "linearize"),
+        ("eigs", "analysis", "add_eigs", "eigs"),
+        ("orbit-feasibility", "analysis", "add_orbit_feasibility", "orbit_feasibility"),
+        ("roa", "analysis", "add_roa", "roa"),
+        ("handover", "handover", "add_handover", "handover"),
+        ("campaign", "analysis", "add_campaign", "campaign"),
+        ("params", "analysis", "add_params", "params"),
+        ("diagram", "render", "add_diagram", "diagram"),
+    )
 }
+
+
+def __getattr__(name):
+    # CliError lives in _common (numpy and the package's config): imported on first use
+    if name == "CliError":
+        from bikebot_drake.cli._common import CliError
+
+        return CliError
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: Exit status of a command ended by Ctrl-C (128 + SIGINT), as a shell reports it.
 EXIT_INTERRUPTED = 130
@@ -136,6 +164,8 @@ def _on_sigint(signum, frame):
 
 
 def _main(argv) -> int:
+    from bikebot_drake.cli._common import CliError
+
     try:
         args = parser().parse_args(argv)
     except UsageError as e:
