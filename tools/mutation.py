@@ -64,6 +64,7 @@ TESTS: dict[str, list[str]] = {
     "bikebot_drake/controllers/eic.py": ["tests/test_mutants_eic.py"],
     "bikebot_drake/loop/integrator.py": ["tests/test_mutants_integrator.py"],
     "bikebot_drake/loop/run.py": ["tests/test_mutants_run.py"],
+    "bikebot_drake/loop/build.py": ["tests/test_mutants_build.py"],
     "bikebot_drake/loop/faults.py": [
         "tests/test_mutants_faults.py",
         "tests/test_distributed.py::test_the_fault_systems_act_as_named",
