@@ -130,6 +130,8 @@ def test_save_and_load_give_back_the_result(tmp_path):
         np.testing.assert_array_equal(back.series[k], r.series[k])
     record = json.loads(paths["json"].read_text())
     assert record["kind"] == "SimulationConfig" and record["metrics"] == r.metrics
+    r.save(tmp_path / "a" / "b")  # into an existing directory: overwritten
+    assert Result.load(tmp_path / "a" / "b").metrics == r.metrics
     o = run(config=OpenLoopConfig(duration=0.05))
     o.save(tmp_path / "o")
     assert Result.load(tmp_path / "o").config == o.config
@@ -143,7 +145,7 @@ def _hand_built():
     t = np.array([0.0, 1.0])
     series = {
         "state": np.array([[3.0, 0.0], [4.0, 1.0], [7.0, 8.0]]),
-        "reference": np.array([[0.0, 0.0], [0.0, 1.0], [9.0, 9.0]]),
+        "reference": np.array([[-1.0, 1.0], [1.0, 1.0], [9.0, 9.0]]),
     }
     names = {"state": ["x", "y", "roll"], "reference": ["x_d", "y_d", "roll"], "gyro": ["pivot"]}
     return Result(None, t, series, names, {})
@@ -152,7 +154,7 @@ def _hand_built():
 def test_get_reads_the_first_group_that_names_the_signal():
     r = _hand_built()
     np.testing.assert_array_equal(r.get("roll"), [7.0, 8.0])  # state first
-    np.testing.assert_array_equal(r.get("y_d"), [0.0, 1.0])
+    np.testing.assert_array_equal(r.get("y_d"), [1.0, 1.0])
     with pytest.raises(KeyError) as info:
         r.get("pivot")  # named, but its group was not logged
     assert "'pivot'" in str(info.value) and "x_d" in str(info.value)
@@ -161,4 +163,19 @@ def test_get_reads_the_first_group_that_names_the_signal():
 
 
 def test_position_error_is_the_planar_distance():
-    np.testing.assert_allclose(_hand_built().position_error(), [5.0, 0.0])  # 3-4-5, then on it
+    # (3, 4) - (-1, 1) = (4, 3): a 3-4-5 triangle; then (0, 1) - (1, 1)
+    np.testing.assert_allclose(_hand_built().position_error(), [5.0, 1.0])
+
+
+def test_the_faults_reach_the_diagram():
+    """An actuation delay: the logged actuation (after the faults) starts at
+    zero and holds the undelayed run's first sample later."""
+    from bikebot_drake.loop.faults import Faults
+
+    cfg = SimulationConfig(duration=0.05)
+    plain, late = run(config=cfg), run(config=cfg, faults=Faults(delay=0.02))
+    u, v = plain.series["actuation"], late.series["actuation"]
+    assert np.any(u[:, 0] != 0) and np.all(v[:, 0] == 0)
+    first = np.flatnonzero(np.any(v != 0, axis=0))[0]
+    assert 0.02 <= late.t[first] <= 0.03 + 1e-12
+    np.testing.assert_array_equal(v[:, first], u[:, 0])
