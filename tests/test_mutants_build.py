@@ -279,3 +279,72 @@ def test_wrong_configs_and_faults_are_type_errors():
     with pytest.raises(TypeError, match="not WhippleConfig"):
         build_diagram(WhippleConfig(scenario="circle"), Faults(delay=0.01))
     build_diagram(OpenLoopConfig(), Faults())  # no fault is no fault, for any kind
+
+
+def _changed(params):
+    return dataclasses.replace(params, m_b=1.1 * params.m_b, h_b=0.9 * params.h_b)
+
+
+def test_the_configs_params_gains_and_start_reach_every_system():
+    from bikebot_drake.sensors import Sensors
+
+    base = SimulationConfig()
+    gains = dataclasses.replace(
+        base.gains, **{f.name: 1.5 * getattr(base.gains, f.name) for f in dataclasses.fields(base.gains)[:2]}
+    )
+    cfg = SimulationConfig(
+        scenario="circle", duration=1.0, sensors="paper", seed=2, params=_changed(base.params), gains=gains
+    )
+    for faults in (Faults(gps_dropout=1.0), Faults(gust_impulse=0.5)):
+        d, h = build_diagram(cfg, faults)
+        assert h["plant"].params == cfg.params != base.params
+        assert h["controller"].law.params == cfg.params and h["controller"].law.gains == gains != base.gains
+        ctx = d.CreateDefaultContext()
+        x0 = cfg.initial_state()
+        # the sensors start from the scenario's state: as one built on it alone
+        alone = Sensors(h["sensors"].config, 2, x0)
+        got = h["sensors"].GetOutputPort("measured_state").Eval(h["sensors"].GetMyContextFromRoot(ctx))
+        want = alone.GetOutputPort("measured_state").Eval(alone.CreateDefaultContext())
+        np.testing.assert_array_equal(got, want)
+        if faults.gps_dropout:  # the fix held when lost starts at the scenario's x, y
+            gps = d.GetSubsystemByName("gps_dropout")
+            held = gps.GetMyContextFromRoot(ctx).get_discrete_state_vector().CopyToVector()
+            np.testing.assert_array_equal(held, x0[[STATE_NAMES.index("x"), STATE_NAMES.index("y")]])
+
+
+def test_the_whipple_and_rider_systems_get_the_configs_settings():
+    w = WhippleConfig(scenario="circle", duration=1.0)
+    d, h = build_diagram(w)
+    model = w.model()
+    assert h["plant"].params == model.params
+    servo = h["servo"].law
+    assert servo.servo == w.servo and servo.steer_max == w.params.steer_max
+    ctx = d.CreateDefaultContext()
+    x = h["plant"].GetMyContextFromRoot(ctx).get_continuous_state_vector().CopyToVector()
+    np.testing.assert_array_equal(x, w.initial_state())
+    for trunk, law_trunk in (("eic", "eic"), ("passive", "measured")):
+        r = RiderConfig(
+            radius=3.0, speed=2.0, trunk=trunk, duration=1.0, params=_changed(RiderConfig().params)
+        )
+        d, h = build_diagram(r)
+        assert {"trajectory", "controller", "plant", "trunk_driver", "loggers"} == set(h)
+        assert h["trajectory"] is d.GetSubsystemByName("trajectory")
+        assert h["plant"] is d.GetSubsystemByName("plant")
+        assert h["controller"] is d.GetSubsystemByName("rider_eic_controller")
+        law = h["controller"].law
+        assert (law.params, law.gains, law.trunk, h["controller"].period) == (
+            r.params,
+            r.gains,
+            law_trunk,
+            r.period,
+        )
+        ctx = d.CreateDefaultContext()
+        x = h["plant"].GetMyContextFromRoot(ctx).get_continuous_state_vector().CopyToVector()
+        np.testing.assert_array_equal(x, r.initial_state())
+        assert np.any(x != 0)
+
+
+def test_the_open_loop_systems_are_named():
+    d, h = build_diagram(OpenLoopConfig(actuation=(0.0, 1.0, 0.0), params=_changed(OpenLoopConfig().params)))
+    assert h["plant"] is d.GetSubsystemByName("plant") and h["actuation"] is d.GetSubsystemByName("actuation")
+    assert h["plant"].params == _changed(OpenLoopConfig().params)
