@@ -348,3 +348,39 @@ def test_the_open_loop_systems_are_named():
     d, h = build_diagram(OpenLoopConfig(actuation=(0.0, 1.0, 0.0), params=_changed(OpenLoopConfig().params)))
     assert h["plant"] is d.GetSubsystemByName("plant") and h["actuation"] is d.GetSubsystemByName("actuation")
     assert h["plant"].params == _changed(OpenLoopConfig().params)
+
+
+def _update_period(system) -> float:
+    return system.GetUniquePeriodicDiscreteUpdateAttribute().period_sec()
+
+
+def test_the_gyro_loop_gets_the_configs_gains_orbit_switch_and_period():
+    base = SimulationConfig()
+    orbit = dataclasses.replace(base.orbit, kappa_1=1.0, kappa_2=1.0)
+    switch = dataclasses.replace(base.switch, v1=1.05 * base.switch.v1)
+    gains = dataclasses.replace(base.gains, a0=1.3 * base.gains.a0)
+    cfg = SimulationConfig(scenario="switching", duration=1.0, period=0.02, orbit=orbit, switch=switch)
+    d, h = build_diagram(cfg.replace(gains=gains), Faults(gps_dropout=1.0))
+    g = h["gyro"].law
+    assert (g.orbit, g.switch, g.gains) == (orbit, switch, gains)
+    assert h["supervisor"].law.config == switch and h["supervisor"].period == 0.02
+    assert h["supervisor"].law.initial_mode == STATIONARY
+    assert _update_period(d.GetSubsystemByName("gps_dropout")) == 0.02
+
+
+def test_the_loggers_sample_at_the_log_period():
+    from pydrake.systems.analysis import Simulator
+
+    cfg = OpenLoopConfig(roll0=0.0, duration=1.0, log_period=0.02)
+    d, h = build_diagram(cfg)
+    sim = Simulator(d)
+    sim.AdvanceTo(0.1)
+    times = h["loggers"]["state"].FindLog(sim.get_context()).sample_times()
+    np.testing.assert_allclose(times, np.arange(6) * 0.02, atol=1e-12)
+
+
+def test_noise_scale_without_paper_sensors_names_the_option():
+    with pytest.raises(
+        ValueError, match=r"^Faults\.noise_scale scales the paper sensors' noise; the run has"
+    ):
+        build_diagram(SimulationConfig(scenario="circle", duration=1.0), Faults(noise_scale=2.0))
