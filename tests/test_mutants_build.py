@@ -213,13 +213,14 @@ def test_plant_disturbances_feed_the_disturbed_plant():
     np.testing.assert_array_equal(x, cfg.initial_state())
 
 
-def test_noise_scale_scales_every_paper_sigma_and_needs_paper_sensors():
+@pytest.mark.parametrize("scale", [2.0, 3.0])
+def test_noise_scale_scales_every_paper_sigma_and_needs_paper_sensors(scale):
     cfg = SimulationConfig(scenario="circle", duration=1.0, sensors="paper")
-    _, h = build_diagram(cfg, Faults(noise_scale=3.0))
+    _, h = build_diagram(cfg, Faults(noise_scale=scale))
     base = cfg.sensor_config
     for f in dataclasses.fields(base):
         got = getattr(h["sensors"].config, f.name)
-        want = getattr(base, f.name) * (3.0 if f.name.endswith("_sigma") else 1.0)
+        want = getattr(base, f.name) * (scale if f.name.endswith("_sigma") else 1.0)
         assert got == pytest.approx(want), f.name
     with pytest.raises(ValueError, match="noise_scale.*ideal sensors"):
         build_diagram(cfg.replace(sensors="ideal"), Faults(noise_scale=3.0))
@@ -323,8 +324,15 @@ def test_the_whipple_and_rider_systems_get_the_configs_settings():
     x = h["plant"].GetMyContextFromRoot(ctx).get_continuous_state_vector().CopyToVector()
     np.testing.assert_array_equal(x, w.initial_state())
     for trunk, law_trunk in (("eic", "eic"), ("passive", "measured")):
+        base = RiderConfig()
         r = RiderConfig(
-            radius=3.0, speed=2.0, trunk=trunk, duration=1.0, params=_changed(RiderConfig().params)
+            radius=3.0,
+            speed=2.0,
+            trunk=trunk,
+            duration=1.0,
+            period=0.02,
+            params=_changed(base.params),
+            gains=dataclasses.replace(base.gains, a0=1.3 * base.gains.a0),
         )
         d, h = build_diagram(r)
         assert {"trajectory", "controller", "plant", "trunk_driver", "loggers"} == set(h)
@@ -332,6 +340,7 @@ def test_the_whipple_and_rider_systems_get_the_configs_settings():
         assert h["plant"] is d.GetSubsystemByName("plant")
         assert h["controller"] is d.GetSubsystemByName("rider_eic_controller")
         law = h["controller"].law
+        assert h["plant"].params == r.params != base.params and r.gains != base.gains
         assert (law.params, law.gains, law.trunk, h["controller"].period) == (
             r.params,
             r.gains,
