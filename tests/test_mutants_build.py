@@ -314,12 +314,19 @@ def test_the_configs_params_gains_and_start_reach_every_system():
 
 
 def test_the_whipple_and_rider_systems_get_the_configs_settings():
-    w = WhippleConfig(scenario="circle", duration=1.0)
+    base = WhippleConfig(scenario="circle", duration=1.0)
+    w = base.replace(
+        params=dataclasses.replace(base.params, steer_max=math.radians(35.0)),
+        servo=dataclasses.replace(base.servo, bandwidth=30.0),
+    )
     d, h = build_diagram(w)
     model = w.model()
     assert h["plant"].params == model.params
     servo = h["servo"].law
-    assert servo.servo == w.servo and servo.steer_max == w.params.steer_max
+    assert servo.servo == w.servo != base.servo
+    assert servo.steer_max == pytest.approx(math.radians(35.0))
+    np.testing.assert_array_equal(servo.initial_memory(), w.servo_initial_memory())
+    assert np.any(w.servo_initial_memory() != 0)
     ctx = d.CreateDefaultContext()
     x = h["plant"].GetMyContextFromRoot(ctx).get_continuous_state_vector().CopyToVector()
     np.testing.assert_array_equal(x, w.initial_state())
