@@ -400,3 +400,18 @@ def test_noise_scale_without_paper_sensors_names_the_option():
         ValueError, match=r"^Faults\.noise_scale scales the paper sensors' noise; the run has"
     ):
         build_diagram(SimulationConfig(scenario="circle", duration=1.0), Faults(noise_scale=2.0))
+
+
+def test_a_replayed_trunk_torque_adds_the_series_to_the_law(tmp_path):
+    csv = tmp_path / "tau.csv"
+    csv.write_text("t,tau_h\n0.0,1.5\n2.0,1.5\n")
+    passive = RiderConfig(radius=3.0, speed=2.0, trunk="passive", duration=1.0)
+    taus = {}
+    for cfg in (passive, dataclasses.replace(passive, trunk="replay", series_csv=str(csv))):
+        d, h = build_diagram(cfg)
+        ctx = d.CreateDefaultContext()
+        driver = h["trunk_driver"]
+        taus[cfg.trunk] = driver.GetOutputPort("trunk_torque").Eval(driver.GetMyContextFromRoot(ctx))[0]
+        assert (driver.series is None) == (cfg.trunk == "passive")
+        assert h["controller"].law.trunk == "measured"
+    assert taus["replay"] - taus["passive"] == pytest.approx(1.5, abs=1e-12)
