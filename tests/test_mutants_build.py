@@ -172,12 +172,15 @@ def test_actuator_faults_delay_limit_and_stick_in_that_order():
     assert w[("actuation_log", "data")] == ("stuck_pivot", "actuation")
     delay = d.GetSubsystemByName("actuation_delay")
     assert isinstance(delay, DiscreteTimeDelay)
-    # three periods of delay: a step at t = 0 reappears at 0.03 s, not before
+    # three periods of delay for the held actuation = a line of 2 steps of 0.01 s
+    # (Faults.delay_line; the held signal's exact 0.03 s shift in closed loop is
+    # test_mutants_faults.py's): alone, a fixed input appears after 2 steps, not before
+    assert faults.delay_line(cfg.period) == (0.01, 2)
     sim = Simulator(delay)
     delay.get_input_port().FixValue(sim.get_mutable_context(), [1.0, 2.0, 3.0])
-    sim.AdvanceTo(0.025)
+    sim.AdvanceTo(0.015)
     np.testing.assert_array_equal(delay.get_output_port().Eval(sim.get_context()), 0.0)
-    sim.AdvanceTo(0.035)
+    sim.AdvanceTo(0.025)
     np.testing.assert_array_equal(delay.get_output_port().Eval(sim.get_context()), [1.0, 2.0, 3.0])
     sat = d.GetSubsystemByName("steer_rate_limit")
     ctx = sat.CreateDefaultContext()
