@@ -45,6 +45,17 @@ def _eic_diag(u_psi_int, u_psi_ext):
     return np.array([d[k] for k in DIAGNOSTIC_NAMES])
 
 
+def _moving_inputs() -> dict:
+    """The law's input ports in moving mode, at MOVING_X with EIC_U applied."""
+    return {
+        "state": MOVING_X,
+        "reference": np.zeros(10),
+        "eic_actuation": EIC_U,
+        "eic_diagnostics": _eic_diag(0, 0),
+        "mode": np.array([MOVING, 0.0, 0.0]),
+    }
+
+
 def _yaw_accel_by_hand(p, v, a, phi, dphi, roll, droll):
     """psi'' of Eq. (1) differentiated (READING-NOTES, "Kinematics")."""
     return (
@@ -125,13 +136,7 @@ def test_continuous_ideal_pivot_is_the_command_within_eq_21():
 def test_continuous_servo_applies_its_state_and_its_rate_is_clipped():
     law = GyroLaw(P, moving_law="C", period=None, k_center=50.0, pivot_time_constant=0.01)
     assert law.continuous_memory is True and law.lag_horizon == 0.01
-    inputs = {
-        "state": MOVING_X,
-        "reference": np.zeros(10),
-        "eic_actuation": EIC_U,
-        "eic_diagnostics": _eic_diag(0, 0),
-        "mode": np.array([MOVING, 0.0, 0.0]),
-    }
+    inputs = _moving_inputs()
     out, memory = law(3.0, inputs, np.array([0.3]))
     assert out["actuation"][2] == 0.3 and memory[0] == 0.3  # the state, unchanged by the call
     lo, hi = pivot_rate_bounds(P, 0.2)
@@ -193,13 +198,7 @@ def test_steering_rate_is_clipped_and_stopped():
 def test_call_starts_from_a_pivot_at_rest_and_remembers_the_applied_rate():
     law = GyroLaw(P, moving_law="C", k_center=50.0)
     step = P.gamma_w_max * law.period
-    inputs = {
-        "state": MOVING_X,
-        "reference": np.zeros(10),
-        "eic_actuation": EIC_U,
-        "eic_diagnostics": _eic_diag(0, 0),
-        "mode": np.array([MOVING, 0.0, 0.0]),
-    }
+    inputs = _moving_inputs()
     prev = np.array([-3 * step])
     out, memory = law(0.0049, inputs, prev)  # within the first half period: from rest
     assert out["actuation"][2] == pytest.approx(-step) and memory[0] == out["actuation"][2]
@@ -277,13 +276,7 @@ def test_continuous_transition_ramp_floors_the_time_left_at_10_ms():
 
 def test_the_first_sample_from_a_pivot_at_rest_is_finite():
     law = GyroLaw(P, moving_law="C")
-    inputs = {
-        "state": MOVING_X,
-        "reference": np.zeros(10),
-        "eic_actuation": EIC_U,
-        "eic_diagnostics": _eic_diag(0, 0),
-        "mode": np.array([MOVING, 0.0, 0.0]),
-    }
+    inputs = _moving_inputs()
     out, memory = law(1e-6, inputs, np.zeros(1))
     assert np.all(np.isfinite(out["actuation"])) and np.isfinite(memory[0])
     assert out["actuation"][2] == pytest.approx(-P.gamma_w_max * law.period)  # one step toward -0.2
@@ -291,13 +284,7 @@ def test_the_first_sample_from_a_pivot_at_rest_is_finite():
 
 def test_the_ideal_continuous_pivot_keeps_no_memory():
     law = GyroLaw(P, moving_law="C", period=None, pivot_servo=False)
-    inputs = {
-        "state": MOVING_X,
-        "reference": np.zeros(10),
-        "eic_actuation": EIC_U,
-        "eic_diagnostics": _eic_diag(0, 0),
-        "mode": np.array([MOVING, 0.0, 0.0]),
-    }
+    inputs = _moving_inputs()
     out, memory = law(3.0, inputs, np.zeros(1))
     assert out["actuation"][2] == pytest.approx(-0.2) and memory[0] == 0.0
 
