@@ -270,3 +270,95 @@ def test_laws_with_a_compiled_path_pickle_without_it(monkeypatch):
     assert rider._compiled
     b, _ = pickle.loads(pickle.dumps(rider))(0.0, inputs, np.zeros(3))
     assert all(_close(a[k], b[k]) == 0.0 for k in a)
+
+
+# ---------------------------------------------------------------------------
+# The switch supervisor (controllers/supervisor_compiled.py)
+# ---------------------------------------------------------------------------
+
+
+def _random_switch(rng):
+    """A SwitchConfig with random thresholds (either order of v1*, v2*), a
+    band and a transition time that are sometimes 0."""
+    v1, v2 = rng.uniform(0.3, 3.0, 2)
+    band = rng.choice([0.0, rng.uniform(0.0, 0.3)])
+    transition = rng.choice([0.0, rng.uniform(0.1, 6.0)])
+    return SwitchConfig(v1=v1, v2=v2, band=band, transition=transition)
+
+
+def _switch_samples(rng, cfg, n):
+    """n (t, memory, state) samples: random speeds and speeds exactly on
+    each threshold of the band hysteresis (and one ulp either side), the
+    three modes with and without arming, timers exactly at the transition
+    time and random."""
+    top = max(cfg.v1, cfg.v2) + cfg.band
+    edges = np.array([cfg.v1, cfg.v2, cfg.v2 + cfg.band, cfg.v1 - cfg.band, top])
+    edges = np.concatenate([edges, np.nextafter(edges, 0.0), np.nextafter(edges, 9.0)])
+    samples = []
+    for _ in range(n):
+        t = rng.uniform(0.0, 30.0)
+        since = t - rng.choice([cfg.transition, rng.uniform(0.0, 2.0 * cfg.transition + 1.0)])
+        memory = np.array([float(rng.integers(0, 3)), since, float(rng.integers(0, 2))])
+        x = rng.normal(size=9)
+        x[3] = rng.choice([rng.uniform(0.0, 3.5), rng.choice(edges)])
+        samples.append((t, memory, x))
+    return samples
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_compiled_supervisor_step_equals_step(backend, monkeypatch):
+    """The compiled step gives exactly the generic step's mode, time stamp
+    and arming (no tolerance: they are selections), at random speeds,
+    modes, timers and configurations incl. the band; and the generic
+    step on a batch of the samples agrees column by column."""
+    from bikebot_drake.controllers.supervisor import SupervisorLaw
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    rng = np.random.default_rng(41)
+    seen = set()
+    for _ in range(3):
+        law = SupervisorLaw(_random_switch(rng))
+        fast = law._compiled = None
+        samples = _switch_samples(rng, law.config, 200)
+        for t, memory, x in samples:
+            fast = law._float_step(t, memory, x)
+            new, since, armed = law.step(t, memory, x)
+            assert fast.tolist() == [float(new), float(since), float(armed)]
+            seen.add((int(memory[0]), int(new), bool(armed)))
+        assert law._compiled.fn.backend == ("python" if backend == "python" else "numba")
+        t, memory, x = (np.stack(c, axis=-1) for c in zip(*samples, strict=True))
+        new, since, armed = law.step(t, memory, x)
+        cols = np.array([law._float_step(*s) for s in samples])
+        np.testing.assert_array_equal(cols, np.stack([new, since, armed], axis=-1))
+    # every switch the rule can make (none from stationary to transition or
+    # from moving to stationary), armed and not where the mode allows it
+    assert {(m, n) for m, n, _ in seen} == {(0, 0), (0, 1), (1, 1), (1, 2), (2, 0), (2, 1), (2, 2)}
+    assert {(0, 1, True), (0, 1, False), (1, 1, True), (1, 1, False), (2, 1, True)} <= seen
+
+
+def test_supervisor_samples_fall_back_to_the_generic_path(monkeypatch):
+    """Compiling off, a non-finite input or a batch runs the generic step;
+    a float sample runs compiled, and the law pickles without it."""
+    import pickle
+
+    from bikebot_drake.controllers.supervisor import SupervisorLaw
+
+    rng = np.random.default_rng(43)
+    cfg = _random_switch(rng)
+    t, memory, x = _switch_samples(rng, cfg, 1)[0]
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    off = SupervisorLaw(cfg)
+    assert off._float_step(t, memory, x) is None and off._compiled is False
+    monkeypatch.setenv("BIKEBOT_COMPILE", "auto")
+    on = SupervisorLaw(cfg)
+    out, mem = on(t, {"state": x}, memory)
+    assert on._compiled and out["mode"] is mem
+    np.testing.assert_array_equal(mem, off(t, {"state": x}, memory)[1])
+    bad = x.copy()
+    bad[3] = math.nan
+    assert on._float_step(t, memory, bad) is None
+    assert on(t, {"state": bad}, memory)[1][0] == off(t, {"state": bad}, memory)[1][0]
+    assert on._float_step(t, memory, np.stack([x, x], axis=-1)) is None
+    copy = pickle.loads(pickle.dumps(on))
+    assert copy._compiled is None
+    np.testing.assert_array_equal(copy(t, {"state": x}, memory)[1], mem)

@@ -8,7 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.containers import namedview
 
+from bikebot_drake._math import where
+from bikebot_drake.controllers.eic import _is_float_vector
 from bikebot_drake.controllers.law import Law, check_period, law_system
+from bikebot_drake.controllers.supervisor_compiled import compiled_supervisor
 from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
 
 #: Modes, as the values of the "mode" output.
@@ -94,22 +97,33 @@ def next_mode(mode, speed, time_in_mode, armed, cfg: SwitchConfig):
     same problem at the start (stationary -> moving above v1*, straight
     back below it on the next noisy sample), so it fires below v1* - band.
     """
-    mode = np.round(np.asarray(mode)).astype(int)
-    speed, armed = np.asarray(speed, float), np.asarray(armed, bool)
+    mode, speed, armed = np.round(np.asarray(mode, float)), np.asarray(speed, float), np.asarray(armed, bool)
+    new_mode, new_armed = switch_rule(mode, speed, time_in_mode, armed, cfg)
+    return np.asarray(new_mode).astype(int)[()], np.asarray(new_armed, bool)[()]
+
+
+def switch_rule(mode, speed, time_in_mode, armed, cfg: SwitchConfig):
+    """The rule of :func:`next_mode` on a rounded ``mode`` and a boolean
+    ``armed``, written with :func:`~bikebot_drake._math.where` only, so the
+    same source runs on numpy (scalars and batches) and on the compiled
+    path's traced values (:mod:`.supervisor_compiled`). Returns (mode,
+    armed) as selections: ints and bools on numpy, traced values there.
+    ``a & b`` is ``where(a, b, False)``, ``a | b`` is ``where(a, True, b)``."""
     # stationary
     start = speed > cfg.v1
     arm = speed > cfg.v2 + cfg.band
-    st_mode, st_armed = np.where(start, MOVING, STATIONARY), start & arm
+    st_mode, st_armed = where(start, MOVING, STATIONARY), where(start, arm, False)
     # moving: below v1* the steering balance is not trusted, armed or not
-    mv_armed = armed | arm
-    back = (mv_armed & (speed < cfg.v2)) | (speed < cfg.v1 - cfg.band)
-    mv_mode, mv_armed = np.where(back, TRANSITION, MOVING), mv_armed & ~back
+    mv_armed = where(armed, True, arm)
+    back = where(where(mv_armed, speed < cfg.v2, False), True, speed < cfg.v1 - cfg.band)
+    mv_mode, mv_armed = where(back, TRANSITION, MOVING), where(back, False, mv_armed)
     # transition
     resume = speed > max(cfg.v1, cfg.v2) + cfg.band
-    tr_mode = np.where(resume, MOVING, np.where(time_in_mode >= cfg.transition, STATIONARY, TRANSITION))
-    new_mode = np.where(mode == STATIONARY, st_mode, np.where(mode == MOVING, mv_mode, tr_mode))
-    new_armed = np.where(mode == STATIONARY, st_armed, np.where(mode == MOVING, mv_armed, resume))
-    return new_mode[()], new_armed[()]
+    tr_mode = where(resume, MOVING, where(time_in_mode >= cfg.transition, STATIONARY, TRANSITION))
+    is_st, is_mv = mode == STATIONARY, mode == MOVING
+    new_mode = where(is_st, st_mode, where(is_mv, mv_mode, tr_mode))
+    new_armed = where(is_st, st_armed, where(is_mv, mv_armed, resume))
+    return new_mode, new_armed
 
 
 class SupervisorLaw(Law):
@@ -137,18 +151,50 @@ class SupervisorLaw(Law):
                 f"SwitchSupervisor.initial_mode must be one of {sorted(MODE_NAMES)}, got {initial_mode!r}"
             )
         self.initial_mode = initial_mode
+        self._compiled = None  # the compiled float path, built on the first float call
 
     def initial_memory(self) -> np.ndarray:
         return np.array([float(self.initial_mode), 0.0, 0.0])
 
-    def __call__(self, time, inputs, memory):
+    def step(self, time, memory, state):
+        """(mode, since, armed) after one sample at ``time`` (s), from the
+        memory (:data:`MODE_VECTOR_NAMES`) and the state: generic over
+        floats, batches and the compiled path's traced values (armed as a
+        bool selection)."""
         m = ModeVector(memory)
-        mode, since, armed = m.mode, m.since, m.armed
-        speed = BikebotState(inputs["state"]).speed
-        new, armed = next_mode(mode, speed, time - since, armed > 0.5, self.config)
-        since = np.where(new != np.round(mode), time, since)
-        memory = np.array([np.asarray(new, float), since + 0 * speed, np.asarray(armed, float)])
-        return {"mode": memory}, memory
+        mode = np.round(m.mode)
+        new, armed = switch_rule(mode, BikebotState(state).speed, time - m.since, m.armed > 0.5, self.config)
+        return new, where(new != mode, time, m.since), armed
+
+    def __call__(self, time, inputs, memory):
+        state = inputs["state"]
+        fast = self._float_step(time, memory, state)
+        if fast is None:
+            new, since, armed = self.step(time, memory, state)
+            speed = BikebotState(state).speed
+            fast = np.array([np.asarray(new, float), since + 0 * speed, np.asarray(armed, float)])
+        return {"mode": fast}, fast
+
+    def _float_step(self, time, memory, state):
+        """:meth:`step` as the memory vector on the compiled path
+        (:mod:`.supervisor_compiled`) when the time is a float and the
+        memory and state float vectors (a Drake float sample), or None where
+        the generic path runs: compiling off, batches, non-finite inputs."""
+        if not (
+            type(time) in (float, np.float64)
+            and _is_float_vector(memory, len(MODE_VECTOR_NAMES))
+            and _is_float_vector(state, len(STATE_NAMES))
+        ):
+            return None
+        if self._compiled is None:
+            self._compiled = compiled_supervisor(self) or False
+        if not self._compiled:
+            return None
+        return self._compiled(time, memory, state)
+
+    def __getstate__(self):
+        # the compiled function is a cache, rebuilt on the first float call
+        return {**self.__dict__, "_compiled": None}
 
 
 def _switch_supervisor(
