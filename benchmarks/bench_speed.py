@@ -108,13 +108,26 @@ def gyro_update(repeat: int) -> float:
     return _per_call(lambda: law(0.5, inputs, memory), repeat)
 
 
-def supervisor_update(repeat: int) -> float:
-    """CPU s of one SupervisorLaw sample (generic: not compiled)."""
+def supervisor_update(repeat: int, compiled: bool = True) -> float:
+    """CPU s of one SupervisorLaw sample on float inputs (the stationary
+    mode at rest, no switch), compiled or generic (the generic one with the
+    law's compiled function switched off, so that only the law differs)."""
     from bikebot_drake.controllers.supervisor import SupervisorLaw
 
-    law, inputs = SupervisorLaw(), _gyro_inputs()[1]
+    law, inputs = SupervisorLaw(), {"state": _gyro_inputs()[1]["state"]}
+    if not compiled:
+        law._compiled = False  # the generic step on this law only
     memory = law.initial_memory()
-    return _per_call(lambda: law(0.5, {"state": inputs["state"]}, memory), repeat)
+    return _per_call(lambda: law(0.5, inputs, memory), repeat)
+
+
+def part_supervisor(n_law: int) -> None:
+    """The supervisor's update compiled and generic, in the same run."""
+    fast, slow = supervisor_update(n_law) * 1e6, supervisor_update(n_law, compiled=False) * 1e6
+    print(
+        f"supervisor update (SupervisorLaw, float): compiled {fast:.2f} us, generic {slow:.2f} us, "
+        f"generic/compiled {slow / fast:.1f}x"
+    )
 
 
 def gyro_scenario(scenario: str, repeats: int = 2) -> tuple[float, float]:
@@ -183,7 +196,7 @@ def plain_loop(duration: float) -> float:
 def part_gyro(n_law: int) -> None:
     """The gyro law's update compiled and generic (the generic one with the
     law's compiled function switched off, so that only the law differs),
-    the supervisor's (generic), and the CPU real-time factor of the
+    the supervisor's (both), and the CPU real-time factor of the
     stationary and switching runs (run with PYTHONPATH at another commit
     for the before/after: there the gyro law is generic)."""
 
@@ -198,7 +211,7 @@ def part_gyro(n_law: int) -> None:
         f"controller update (GyroLaw, float, stationary): compiled {fast:.2f} us, generic {slow:.2f} us, "
         f"generic/compiled {slow / fast:.1f}x; target <= 50 us (compiled is {fast / 50:.2f}x the target)"
     )
-    print(f"supervisor update (SupervisorLaw, float, generic): {supervisor_update(n_law) * 1e6:.2f} us")
+    part_supervisor(n_law)
     for scenario in ("stationary", "switching"):
         cpu, rtf = gyro_scenario(scenario)
         print(f"{scenario} (demo flywheel): RTF {rtf:.1f} by CPU ({cpu:.2f} s CPU, the faster of 2 runs)")
@@ -252,7 +265,8 @@ def main(argv=None):
         "--parts",
         default="eic,gyro,rider,figure8",
         help="comma-separated: eic (plant derivative, EIC update), gyro (gyro and supervisor "
-        "updates, the stationary and switching runs' RTF), rider (its EIC update, its run's RTF), "
+        "updates, the stationary and switching runs' RTF), supervisor (its update alone), "
+        "rider (its EIC update, its run's RTF), "
         "figure8 (the '8' and the plain loop)",
     )
     args = ap.parse_args(argv)
@@ -264,6 +278,8 @@ def main(argv=None):
     n_law = max(args.repeat // 10, 20)
     if "gyro" in parts:
         part_gyro(n_law)
+    elif "supervisor" in parts:
+        part_supervisor(n_law)
     if "rider" in parts:
         part_rider(n_law)
     if "eic" not in parts:
