@@ -3,6 +3,7 @@
 set is the filled orbit of Eq. (30) on J_t(0), the switch set the box, the
 options' errors one line each (docs/testing.md, scores)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -104,3 +105,136 @@ def test_bad_criteria_raise_one_line(kwargs, match):
 def test_the_edges_of_the_criteria_are_allowed():
     SwitchCriteria(orbit_amplitude=0.0, margin_roll=0.0, switch_roll=0.0, switch_rate=0.0, orbit_b=0.0)
     SwitchCriteria(torque_ratio=1e-6, steer_limit=1.5)
+
+
+def _tau_s(v, steer):
+    """tau_s of Sec. 3.4 at zero roll typed in (docs of eq.steering_torque, l_t kept)."""
+    return P.m_b * math.tan(steer) / P.l * (P.h_b * math.cos(P.eps) * v**2 - P.g * P.l_t * P.l_b)
+
+
+CAP = P.I_z * P.omega_s * P.u_w_max  # I_z omega_s u_w^max, Sec. 3.4
+
+
+def test_the_steering_torque_curve_holds_at_zero_speed():
+    tau = steering_torque_curve(P, np.array([0.0, 1.5]), math.radians(20.0))
+    np.testing.assert_allclose(
+        tau, [_tau_s(0.0, math.radians(20.0)), _tau_s(1.5, math.radians(20.0))], rtol=1e-12
+    )
+
+
+def test_a_crossing_just_below_v_max_is_found():
+    """tau_s(v_max) exceeds the target by 0.5 N m: the crossing exists, just below v_max."""
+    steer = math.radians(20.0)
+    ratio = (_tau_s(P.v_max, steer) - 0.5) / CAP
+    v = capacity_crossing_speed(P, steer, ratio)
+    assert v < P.v_max
+    assert _tau_s(v, steer) == pytest.approx(ratio * CAP, rel=1e-9)
+    # and one 0.5 N m beyond what v_max reaches is none
+    assert math.isnan(capacity_crossing_speed(P, steer, (_tau_s(P.v_max, steer) + 0.5) / CAP))
+
+
+class _Box:
+    """A region of attraction that is the box |roll| <= r, |rate| <= w (RoaResult.contains' contract)."""
+
+    def __init__(self, r, w):
+        self.r, self.w = r, w
+
+    def contains(self, roll, rate):
+        return (np.abs(np.asarray(roll)) <= self.r) & (np.abs(np.asarray(rate)) <= self.w)
+
+
+def _orbit_extent(crit):
+    """Largest |roll| and |rate| of the stationary set: the outer orbit of Eq. (30) on J_t(0)."""
+    A = crit.orbit_amplitude + crit.margin_roll
+    w = crit.orbit_b * P.m_b * P.h_b / J_T
+    return A, math.sqrt(2 * w * (1 - math.cos(A)))
+
+
+def test_choose_switch_speeds_reports_every_field_by_its_criterion():
+    from bikebot_drake.analysis.switching_speeds import choose_switch_speeds
+
+    crit = SwitchCriteria(
+        orbit_amplitude=math.radians(1.0),
+        margin_roll=math.radians(0.5),
+        switch_roll=math.radians(0.4),
+        switch_rate=math.radians(0.8),
+        steer_limit=math.radians(25.0),
+        torque_ratio=0.8,
+    )
+    A, rate = _orbit_extent(crit)
+    big, small = _Box(1.1 * A, 1.1 * rate), _Box(0.9 * A, 1.1 * rate)
+    # 0.5: no EIC; 0.9: inside; 1.3: too small; 1.7, 2.1: inside -> v1* = 1.7
+    regions = {2.1: big, 0.5: None, 1.7: big, 0.9: big, 1.3: small}
+    gyro = _Box(crit.switch_roll, crit.switch_rate)  # the switch box exactly, edges included
+    out = choose_switch_speeds(P, regions, gyro, crit)
+    assert out["v1_star_mps"] == 1.7
+    assert out["stationary_set_inside_eic_region"] == {
+        "0.5": False,
+        "0.9": True,
+        "1.3": False,
+        "1.7": True,
+        "2.1": True,
+    }
+    assert list(out["stationary_set_inside_eic_region"]) == ["0.5", "0.9", "1.3", "1.7", "2.1"]
+    assert _tau_s(out["v2_star_mps"], crit.steer_limit) == pytest.approx(0.8 * CAP, rel=1e-9)
+    assert out["capacity_crossing_mps"] == out["v2_star_mps"]
+    assert out["gyro_capacity_Nm"] == pytest.approx(CAP, rel=1e-12)
+    assert out["switch_state_inside_gyro_region"] is True
+    assert out["v1_criterion"] == pytest.approx(
+        {"stationary_set_amplitude_deg": 1.5, "orbit_amplitude_deg": 1.0, "margin_deg": 0.5}, rel=1e-12
+    )
+    assert out["v2_criterion"] == pytest.approx(
+        {
+            "torque_ratio": 0.8,
+            "steer_limit_deg": 25.0,
+            "steering_torque_at_v2_Nm": 0.8 * CAP,
+            "switch_roll_deg": 0.4,
+            "switch_rate_deg_s": 0.8,
+        },
+        rel=1e-12,
+    )
+    # every grid speed inside: v1* is the lowest one
+    assert choose_switch_speeds(P, {0.9: big, 1.3: big}, gyro, crit)["v1_star_mps"] == 0.9
+    # the highest speed outside: no v1*
+    assert choose_switch_speeds(P, {0.9: big, 1.3: small}, gyro, crit)["v1_star_mps"] is None
+
+
+@pytest.mark.parametrize(
+    "gyro",
+    [
+        None,
+        _Box(0.5 * math.radians(0.4), math.radians(0.8)),  # part of the switch box's roll outside
+        _Box(math.radians(0.4), 0.5 * math.radians(0.8)),  # part of its rate outside
+    ],
+)
+def test_no_v2_when_the_switch_box_leaves_the_gyro_region(gyro):
+    from bikebot_drake.analysis.switching_speeds import choose_switch_speeds
+
+    crit = SwitchCriteria(switch_roll=math.radians(0.4), switch_rate=math.radians(0.8))
+    out = choose_switch_speeds(P, {1.0: _Box(1.0, 1.0)}, gyro, crit)
+    assert out["switch_state_inside_gyro_region"] is False
+    assert out["v2_star_mps"] is None
+    # the crossing itself is still reported
+    assert _tau_s(out["capacity_crossing_mps"], crit.steer_limit) == pytest.approx(CAP, rel=1e-9)
+
+
+def test_no_crossing_is_reported_as_none_even_inside_the_gyro_region():
+    from bikebot_drake.analysis.switching_speeds import choose_switch_speeds
+
+    steer = math.radians(5.0)
+    crit = SwitchCriteria(steer_limit=steer, torque_ratio=(_tau_s(P.v_max, steer) + 1.0) / CAP)
+    out = choose_switch_speeds(P, {1.0: _Box(1.0, 1.0)}, _Box(1.0, 1.0), crit)
+    assert out["switch_state_inside_gyro_region"] is True
+    assert out["capacity_crossing_mps"] is None and out["v2_star_mps"] is None
+
+
+def test_v1_against_margin_reports_its_margins_in_degrees():
+    from bikebot_drake.analysis.switching_speeds import v1_against_margin
+
+    crit = SwitchCriteria(orbit_amplitude=math.radians(1.0))
+    margins = np.radians([0.0, 0.25, 2.0])
+    A_big, rate_big = _orbit_extent(dataclasses.replace(crit, margin_roll=margins[1]))
+    rows = v1_against_margin(P, {1.0: _Box(1.01 * A_big, 1.01 * rate_big)}, crit, margins)
+    assert [r["margin_deg"] for r in rows] == pytest.approx([0.0, 0.25, 2.0], abs=1e-9)
+    assert [r["stationary_set_amplitude_deg"] for r in rows] == pytest.approx([1.0, 1.25, 3.0], abs=1e-9)
+    assert [r["v1_star_mps"] for r in rows] == [1.0, 1.0, None]
