@@ -179,3 +179,44 @@ def test_rest_stands_at_its_start_facing_its_heading():
         "accel": 0.0,
         "yaw_rate": 0.0,
     }
+
+
+@pytest.fixture
+def fresh_python_compile(monkeypatch):
+    """An empty compile cache, python backend: the compilation runs in this
+    test (an earlier one in the process, e.g. mutmut's forked stats run,
+    would otherwise serve it and hide the code under test)."""
+    from bikebot_drake.trajectories import library
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    monkeypatch.setattr(library, "_COMPILED", {})
+    return library
+
+
+def test_compiled_reference_built_afresh_is_the_numpy_reference(fresh_python_compile):
+    library = fresh_python_compile
+    ts = np.random.default_rng(7).uniform(-30.0, 120.0, 60)
+    for traj in [
+        Circle(radius=6.0, speed=2.1),
+        Circle(radius=4.0, speed=1.3, turn=-1),
+        FigureEight(radius=5.0, speed=1.7),
+        FigureEight(radius=8.0, speed=2.4),
+    ]:
+        fn, values = traj.compiled_reference()
+        np.testing.assert_array_equal(
+            values, [float(getattr(traj, n)) for n in library._numeric_fields(traj)]
+        )
+        compiled = np.array([fn((t,), values) for t in ts]).T
+        want = traj.reference_vector(ts)
+        np.testing.assert_allclose(compiled, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+    # one compilation per class and backend, reused for every radius and speed
+    assert len(library._COMPILED) == 2
+    assert Circle(radius=9.0).compiled_reference()[0] is Circle().compiled_reference()[0]
+
+
+def test_compiled_reference_is_none_when_off_or_not_compiling(fresh_python_compile, monkeypatch):
+    library = fresh_python_compile
+    assert Line().compiled_reference() is None and Rest().compiled_reference() is None
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    assert Circle().compiled_reference() is None
+    assert library._COMPILED == {}
