@@ -220,3 +220,32 @@ def test_compiled_reference_is_none_when_off_or_not_compiling(fresh_python_compi
     monkeypatch.setenv("BIKEBOT_COMPILE", "off")
     assert Circle().compiled_reference() is None
     assert library._COMPILED == {}
+
+
+def _gerono_radii():
+    """The tightest turning radius / R of X = 2 sin th, Y = sin 2th on a fine
+    grid, and the radius / R where the lateral acceleration v^2 kappa peaks."""
+    th = np.linspace(0.0, 2 * np.pi, 200001)
+    vx, vy, ax, ay = 2 * np.cos(th), 2 * np.cos(2 * th), -2 * np.sin(th), -4 * np.sin(2 * th)
+    v = np.hypot(vx, vy)
+    kappa = np.abs(vx * ay - vy * ax) / v**3
+    return 1 / kappa.max(), 1 / kappa[np.argmax(v**2 * kappa)]
+
+
+def test_the_smooth_eights_tightest_turn_alone_can_exceed_the_steering_stop():
+    """The tightest turn (0.4175 R) is a little tighter than the turn of the
+    largest lateral acceleration (0.4196 R): a radius R between the two
+    limits passes the lean check at the second and fails the steering
+    check at the first, named as the tightest turn."""
+    r_min, r_lat = _gerono_radii()
+    assert r_min < r_lat
+    r_stop = P.l / (math.cos(P.eps) * math.tan(P.steer_max))  # steering at steer_max
+    R = 0.5 * (r_stop / r_lat + r_stop / r_min)
+    with pytest.raises(
+        ValueError, match=r"^SmoothFigureEight \(radius is a shape scale; the tightest turn"
+    ) as e:
+        SmoothFigureEight(radius=R, speed=0.5)
+    radius = float(str(e.value).split("turning radius ")[1].split(" m")[0])
+    assert radius == pytest.approx(r_min * R, rel=1e-4)
+    assert "beyond BikebotParams.steer_max" in str(e.value)
+    SmoothFigureEight(radius=1.01 * r_stop / r_min, speed=0.5)  # just wide enough
