@@ -238,3 +238,15 @@ def test_v1_against_margin_reports_its_margins_in_degrees():
     assert [r["margin_deg"] for r in rows] == pytest.approx([0.0, 0.25, 2.0], abs=1e-9)
     assert [r["stationary_set_amplitude_deg"] for r in rows] == pytest.approx([1.0, 1.25, 3.0], abs=1e-9)
     assert [r["v1_star_mps"] for r in rows] == [1.0, 1.0, None]
+
+
+def test_a_crossing_just_above_the_trail_sign_change_on_a_tall_bike():
+    """tau_s = m_b tan(phi) / l (h_b cos(eps) v^2 - g l_t l_b) solved for v by
+    hand, on a bike with h_b cos(eps) > 1 m and a tiny ratio: the crossing
+    lies just above the speed where tau_s changes sign, the bisection's
+    lower end."""
+    p = P.replace(h_b=1.6, eps=0.0)
+    steer, ratio = math.radians(20.0), 0.01
+    cap = ratio * p.I_z * p.omega_s * p.u_w_max
+    want = math.sqrt((cap * p.l / (p.m_b * math.tan(steer)) + p.g * p.l_t * p.l_b) / p.h_b)
+    assert capacity_crossing_speed(p, steer, ratio) == pytest.approx(want, rel=1e-9)
