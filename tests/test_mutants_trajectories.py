@@ -17,6 +17,7 @@ from bikebot_drake.trajectories.library import (
     Rest,
     SmoothFigureEight,
     SpeedProfileLine,
+    Trajectory,
 )
 
 P = BikebotParams()
@@ -249,3 +250,71 @@ def test_the_smooth_eights_tightest_turn_alone_can_exceed_the_steering_stop():
     assert radius == pytest.approx(r_min * R, rel=1e-4)
     assert "beyond BikebotParams.steer_max" in str(e.value)
     SmoothFigureEight(radius=1.01 * r_stop / r_min, speed=0.5)  # just wide enough
+
+
+def test_speed_steering_and_lean_exactly_at_their_limits_are_allowed():
+    """_check_envelope raises only beyond a limit (its docstring), not at it."""
+    Line(speed=P.v_max)
+    # a radius whose steering angle atan(l / (R cos eps)) is steer_max to the last bit
+    r = P.l / (math.tan(P.steer_max) * math.cos(P.eps))
+    near, lo, hi = [r], r, r
+    for _ in range(4):
+        lo, hi = np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+        near += [lo, hi]
+    exact = [x for x in near if math.atan(P.l / (x * math.cos(P.eps))) == P.steer_max]
+    assert exact, "no radius within 4 ulp gives steer_max exactly"
+    Circle(radius=float(exact[0]), speed=0.5)
+    # a speed whose steady lean atan(v^2 / (g R)) on R = 2 m is roll_fall to the last bit
+    v = math.sqrt(P.g * 2.0 * math.tan(P.roll_fall))
+    assert math.atan(v**2 / (P.g * 2.0)) == P.roll_fall
+    Circle(radius=2.0, speed=v)
+    with pytest.raises(ValueError, match="beyond BikebotParams.roll_fall"):
+        Circle(radius=2.0, speed=1.001 * v)
+
+
+@pytest.mark.parametrize("traj", [Circle(), FigureEight()], ids=["circle", "eight"])
+def test_the_compiling_trajectories_take_times_as_a_list(traj):
+    ts = [0.0, 3.5, 20.0]
+    np.testing.assert_array_equal(traj.derivatives(ts), traj.derivatives(np.array(ts)))
+    assert traj.derivatives(ts).shape == (5, 2, 3)
+
+
+class _Given(Trajectory):
+    """A trajectory whose derivatives are given: the base class's initial_state."""
+
+    duration = 1.0
+
+    def __init__(self, velocity, accel):
+        self.d = np.zeros((5, 2))
+        self.d[0] = (1.0, 2.0)
+        self.d[1], self.d[2] = velocity, accel
+
+    def derivatives(self, t):
+        return self.d + 0 * np.asarray(t)
+
+
+@pytest.mark.parametrize(
+    "velocity, accel",
+    [
+        ((2.0, 0.0), (0.0, 0.0)),
+        ((0.0, 1.5), (0.0, 0.0)),
+        ((0.0, 1.5), (-0.3, 0.0)),
+        ((-1.0, 0.0), (0.0, 0.4)),
+    ],
+)
+def test_the_base_initial_state_moves_exactly_when_the_velocity_is_not_zero(velocity, accel):
+    """Velocity along one axis only, the acceleration zero along it: the
+    speed is |r'|, the yaw its direction, the yaw rate (r' x r'') / |r'|^2."""
+    s = _Given(velocity, accel).initial_state()
+    vx, vy = velocity
+    speed = math.hypot(vx, vy)
+    assert (s["x"], s["y"]) == (1.0, 2.0)
+    assert s["speed"] == pytest.approx(speed, rel=1e-12)
+    assert s["yaw"] == pytest.approx(math.atan2(vy, vx), abs=1e-12)
+    assert s["accel"] == pytest.approx((vx * accel[0] + vy * accel[1]) / speed, abs=1e-12)
+    assert s["yaw_rate"] == pytest.approx((vx * accel[1] - vy * accel[0]) / speed**2, abs=1e-12)
+
+
+def test_the_base_initial_state_at_rest_is_all_zeros_but_the_position():
+    s = _Given((0.0, 0.0), (0.7, -0.2)).initial_state()
+    assert s == {"x": 1.0, "y": 2.0, "yaw": 0.0, "speed": 0.0, "accel": 0.0, "yaw_rate": 0.0}
