@@ -318,3 +318,18 @@ def test_the_base_initial_state_moves_exactly_when_the_velocity_is_not_zero(velo
 def test_the_base_initial_state_at_rest_is_all_zeros_but_the_position():
     s = _Given((0.0, 0.0), (0.7, -0.2)).initial_state()
     assert s == {"x": 1.0, "y": 2.0, "yaw": 0.0, "speed": 0.0, "accel": 0.0, "yaw_rate": 0.0}
+
+
+def test_each_backend_gets_its_own_compilation(fresh_python_compile, monkeypatch):
+    """The cache is per class and backend: switching BIKEBOT_COMPILE (python, auto =
+    numba) in a process compiles again rather than serving the other backend's function
+    (compile_traced stands in, so numba never runs here)."""
+    library = fresh_python_compile
+    made = []
+    monkeypatch.setattr(library._compile, "compile_traced", lambda *a, **k: made.append(object()) or made[-1])
+    first = Circle().compiled_reference()[0]
+    pytest.importorskip("numba")
+    monkeypatch.setenv("BIKEBOT_COMPILE", "auto")  # numba, installed
+    second = Circle().compiled_reference()[0]
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    assert second is not first and Circle().compiled_reference()[0] is first and len(made) == 2
