@@ -333,3 +333,26 @@ def test_each_backend_gets_its_own_compilation(fresh_python_compile, monkeypatch
     second = Circle().compiled_reference()[0]
     monkeypatch.setenv("BIKEBOT_COMPILE", "python")
     assert second is not first and Circle().compiled_reference()[0] is first and len(made) == 2
+
+
+def test_a_slow_smooth_eight_fits_a_bike_slower_than_1_mps():
+    """Peak speed 1.46 x 0.3 m/s < v_max = 0.9 m/s: nothing in the envelope
+    is exceeded (the tightest-turn check is a steering check, at no speed)."""
+    SmoothFigureEight(radius=6.0, speed=0.3, params=P.replace(v_max=0.9))
+    with pytest.raises(ValueError, match=r"peak speed = .* exceeds BikebotParams.v_max = 0.9 m/s"):
+        SmoothFigureEight(radius=6.0, speed=0.7, params=P.replace(v_max=0.9))
+
+
+def test_the_speed_profile_starts_at_rest_at_its_start_by_default():
+    """initial_state() is the state at t = 0 (its signature), still at rest
+    even when the rest lasts only 0.5 s."""
+    line = SpeedProfileLine(t_rest=0.5, heading=0.3, start=(1.0, -1.0))
+    assert line.initial_state() == {
+        "x": 1.0,
+        "y": -1.0,
+        "yaw": 0.3,
+        "speed": 0.0,
+        "accel": 0.0,
+        "yaw_rate": 0.0,
+    }
+    assert line.initial_state(1.0)["speed"] > 0  # half a second into the ramp
