@@ -17,6 +17,7 @@ from bikebot_drake.trajectories.library import (
     Rest,
     SmoothFigureEight,
     SpeedProfileLine,
+    Trajectory,
 )
 
 P = BikebotParams()
@@ -179,3 +180,179 @@ def test_rest_stands_at_its_start_facing_its_heading():
         "accel": 0.0,
         "yaw_rate": 0.0,
     }
+
+
+@pytest.fixture
+def fresh_python_compile(monkeypatch):
+    """An empty compile cache, python backend: the compilation runs in this
+    test (an earlier one in the process, e.g. mutmut's forked stats run,
+    would otherwise serve it and hide the code under test)."""
+    from bikebot_drake.trajectories import library
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    monkeypatch.setattr(library, "_COMPILED", {})
+    return library
+
+
+def test_compiled_reference_built_afresh_is_the_numpy_reference(fresh_python_compile):
+    library = fresh_python_compile
+    ts = np.random.default_rng(7).uniform(-30.0, 120.0, 60)
+    for traj in [
+        Circle(radius=6.0, speed=2.1),
+        Circle(radius=4.0, speed=1.3, turn=-1),
+        FigureEight(radius=5.0, speed=1.7),
+        FigureEight(radius=8.0, speed=2.4),
+    ]:
+        fn, values = traj.compiled_reference()
+        np.testing.assert_array_equal(
+            values, [float(getattr(traj, n)) for n in library._numeric_fields(traj)]
+        )
+        compiled = np.array([fn((t,), values) for t in ts]).T
+        want = traj.reference_vector(ts)
+        np.testing.assert_allclose(compiled, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+    # one compilation per class and backend, reused for every radius and speed
+    assert len(library._COMPILED) == 2
+    assert Circle(radius=9.0).compiled_reference()[0] is Circle().compiled_reference()[0]
+
+
+def test_compiled_reference_is_none_when_off_or_not_compiling(fresh_python_compile, monkeypatch):
+    library = fresh_python_compile
+    assert Line().compiled_reference() is None and Rest().compiled_reference() is None
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    assert Circle().compiled_reference() is None
+    assert library._COMPILED == {}
+
+
+def _gerono_radii():
+    """The tightest turning radius / R of X = 2 sin th, Y = sin 2th on a fine
+    grid, and the radius / R where the lateral acceleration v^2 kappa peaks."""
+    th = np.linspace(0.0, 2 * np.pi, 200001)
+    vx, vy, ax, ay = 2 * np.cos(th), 2 * np.cos(2 * th), -2 * np.sin(th), -4 * np.sin(2 * th)
+    v = np.hypot(vx, vy)
+    kappa = np.abs(vx * ay - vy * ax) / v**3
+    return 1 / kappa.max(), 1 / kappa[np.argmax(v**2 * kappa)]
+
+
+def test_the_smooth_eights_tightest_turn_alone_can_exceed_the_steering_stop():
+    """The tightest turn (0.4175 R) is a little tighter than the turn of the
+    largest lateral acceleration (0.4196 R): a radius R between the two
+    limits passes the lean check at the second and fails the steering
+    check at the first, named as the tightest turn."""
+    r_min, r_lat = _gerono_radii()
+    assert r_min < r_lat
+    r_stop = P.l / (math.cos(P.eps) * math.tan(P.steer_max))  # steering at steer_max
+    R = 0.5 * (r_stop / r_lat + r_stop / r_min)
+    with pytest.raises(
+        ValueError, match=r"^SmoothFigureEight \(radius is a shape scale; the tightest turn"
+    ) as e:
+        SmoothFigureEight(radius=R, speed=0.5)
+    radius = float(str(e.value).split("turning radius ")[1].split(" m")[0])
+    assert radius == pytest.approx(r_min * R, rel=1e-4)
+    assert "beyond BikebotParams.steer_max" in str(e.value)
+    SmoothFigureEight(radius=1.01 * r_stop / r_min, speed=0.5)  # just wide enough
+
+
+def test_speed_steering_and_lean_exactly_at_their_limits_are_allowed():
+    """_check_envelope raises only beyond a limit (its docstring), not at it."""
+    Line(speed=P.v_max)
+    # a radius whose steering angle atan(l / (R cos eps)) is steer_max to the last bit
+    r = P.l / (math.tan(P.steer_max) * math.cos(P.eps))
+    near, lo, hi = [r], r, r
+    for _ in range(4):
+        lo, hi = np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+        near += [lo, hi]
+    exact = [x for x in near if math.atan(P.l / (x * math.cos(P.eps))) == P.steer_max]
+    assert exact, "no radius within 4 ulp gives steer_max exactly"
+    Circle(radius=float(exact[0]), speed=0.5)
+    # a speed whose steady lean atan(v^2 / (g R)) on R = 2 m is roll_fall to the last bit
+    v = math.sqrt(P.g * 2.0 * math.tan(P.roll_fall))
+    assert math.atan(v**2 / (P.g * 2.0)) == P.roll_fall
+    Circle(radius=2.0, speed=v)
+    with pytest.raises(ValueError, match="beyond BikebotParams.roll_fall"):
+        Circle(radius=2.0, speed=1.001 * v)
+
+
+@pytest.mark.parametrize("traj", [Circle(), FigureEight()], ids=["circle", "eight"])
+def test_the_compiling_trajectories_take_times_as_a_list(traj):
+    ts = [0.0, 3.5, 20.0]
+    np.testing.assert_array_equal(traj.derivatives(ts), traj.derivatives(np.array(ts)))
+    assert traj.derivatives(ts).shape == (5, 2, 3)
+
+
+class _Given(Trajectory):
+    """A trajectory whose derivatives are given: the base class's initial_state."""
+
+    duration = 1.0
+
+    def __init__(self, velocity, accel):
+        self.d = np.zeros((5, 2))
+        self.d[0] = (1.0, 2.0)
+        self.d[1], self.d[2] = velocity, accel
+
+    def derivatives(self, t):
+        return self.d + 0 * np.asarray(t)
+
+
+@pytest.mark.parametrize(
+    "velocity, accel",
+    [
+        ((2.0, 0.0), (0.0, 0.0)),
+        ((0.0, 1.5), (0.0, 0.0)),
+        ((0.0, 1.5), (-0.3, 0.0)),
+        ((-1.0, 0.0), (0.0, 0.4)),
+    ],
+)
+def test_the_base_initial_state_moves_exactly_when_the_velocity_is_not_zero(velocity, accel):
+    """Velocity along one axis only, the acceleration zero along it: the
+    speed is |r'|, the yaw its direction, the yaw rate (r' x r'') / |r'|^2."""
+    s = _Given(velocity, accel).initial_state()
+    vx, vy = velocity
+    speed = math.hypot(vx, vy)
+    assert (s["x"], s["y"]) == (1.0, 2.0)
+    assert s["speed"] == pytest.approx(speed, rel=1e-12)
+    assert s["yaw"] == pytest.approx(math.atan2(vy, vx), abs=1e-12)
+    assert s["accel"] == pytest.approx((vx * accel[0] + vy * accel[1]) / speed, abs=1e-12)
+    assert s["yaw_rate"] == pytest.approx((vx * accel[1] - vy * accel[0]) / speed**2, abs=1e-12)
+
+
+def test_the_base_initial_state_at_rest_is_all_zeros_but_the_position():
+    s = _Given((0.0, 0.0), (0.7, -0.2)).initial_state()
+    assert s == {"x": 1.0, "y": 2.0, "yaw": 0.0, "speed": 0.0, "accel": 0.0, "yaw_rate": 0.0}
+
+
+def test_each_backend_gets_its_own_compilation(fresh_python_compile, monkeypatch):
+    """The cache is per class and backend: switching BIKEBOT_COMPILE (python, auto =
+    numba) in a process compiles again rather than serving the other backend's function
+    (compile_traced stands in, so numba never runs here)."""
+    library = fresh_python_compile
+    made = []
+    monkeypatch.setattr(library._compile, "compile_traced", lambda *a, **k: made.append(object()) or made[-1])
+    first = Circle().compiled_reference()[0]
+    pytest.importorskip("numba")
+    monkeypatch.setenv("BIKEBOT_COMPILE", "auto")  # numba, installed
+    second = Circle().compiled_reference()[0]
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    assert second is not first and Circle().compiled_reference()[0] is first and len(made) == 2
+
+
+def test_a_slow_smooth_eight_fits_a_bike_slower_than_1_mps():
+    """Peak speed 1.46 x 0.3 m/s < v_max = 0.9 m/s: nothing in the envelope
+    is exceeded (the tightest-turn check is a steering check, at no speed)."""
+    SmoothFigureEight(radius=6.0, speed=0.3, params=P.replace(v_max=0.9))
+    with pytest.raises(ValueError, match=r"peak speed = .* exceeds BikebotParams.v_max = 0.9 m/s"):
+        SmoothFigureEight(radius=6.0, speed=0.7, params=P.replace(v_max=0.9))
+
+
+def test_the_speed_profile_starts_at_rest_at_its_start_by_default():
+    """initial_state() is the state at t = 0 (its signature), still at rest
+    even when the rest lasts only 0.5 s."""
+    line = SpeedProfileLine(t_rest=0.5, heading=0.3, start=(1.0, -1.0))
+    assert line.initial_state() == {
+        "x": 1.0,
+        "y": -1.0,
+        "yaw": 0.3,
+        "speed": 0.0,
+        "accel": 0.0,
+        "yaw_rate": 0.0,
+    }
+    assert line.initial_state(1.0)["speed"] > 0  # half a second into the ramp
