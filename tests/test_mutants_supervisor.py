@@ -221,3 +221,24 @@ def test_the_drake_supervisor_uses_its_config_and_initial_mode():
         sim = Simulator(b.Build())
         sim.AdvanceTo(0.005)
         assert sup.get_output_port().Eval(sup.GetMyContextFromRoot(sim.get_context()))[0] == expected
+
+
+def test_switch_config_takes_both_transition_steerings_and_refuses_others_by_name():
+    assert SwitchConfig(transition_steer="return").transition_steer == "return"
+    assert SwitchConfig(transition_steer="ramp").transition_steer == "ramp"
+    with pytest.raises(
+        ValueError, match=r"^SwitchConfig\.transition_steer must be 'return' or 'ramp', got 'RETURN'$"
+    ):
+        SwitchConfig(transition_steer="RETURN")
+
+
+@pytest.mark.parametrize("band", [-0.01, math.nan, math.inf, "0.05", None])
+def test_switch_config_refuses_a_band_that_is_not_a_finite_speed_above_zero(band):
+    with pytest.raises(
+        ValueError, match=rf"^SwitchConfig\.band must be a finite number >= 0 m/s, got {band!r}$"
+    ):
+        SwitchConfig(band=band)
+
+
+def test_switch_config_takes_a_zero_band():
+    assert SwitchConfig(band=0).band == 0

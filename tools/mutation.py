@@ -33,6 +33,8 @@ TESTS: dict[str, list[str]] = {
     "bikebot_drake/sensors.py": ["tests/test_sensors.py", "tests/test_mutants_sensors.py"],
     "bikebot_drake/controllers/supervisor.py": [
         "tests/test_mutants_supervisor.py",
+        "tests/test_compile_laws.py::test_compiled_supervisor_step_equals_step",
+        "tests/test_compile_laws.py::test_supervisor_samples_fall_back_to_the_generic_path",
     ],
     "bikebot_drake/controllers/gyro_laws.py": [
         "tests/test_gyro_laws.py",
