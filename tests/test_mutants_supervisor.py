@@ -242,3 +242,13 @@ def test_switch_config_refuses_a_band_that_is_not_a_finite_speed_above_zero(band
 
 def test_switch_config_takes_a_zero_band():
     assert SwitchConfig(band=0).band == 0
+
+
+def test_a_batch_at_standstill_keeps_finite_memory_through_the_generic_path():
+    """Batches take the generic path of SupervisorLaw.__call__ (floats run
+    compiled): at standstill the mode and the time of the last switch stay
+    what they were, finite, in every column."""
+    law = SupervisorLaw(SwitchConfig(), STATIONARY)
+    out, memory = law(1.0, {"state": np.zeros((len(STATE_NAMES), 3))}, np.zeros((3, 3)))
+    np.testing.assert_array_equal(memory, np.zeros((3, 3)))
+    np.testing.assert_array_equal(out["mode"], memory)
