@@ -363,3 +363,29 @@ def test_eigs_on_the_cluster_equal_the_in_process_sweep_and_resume_from_the_stor
     assert len(stamps) == 4  # one item per loop and kind
     again = eig_sweep(**kw, scheduler="no-such-scheduler-is-contacted", store_dir=tmp_path)
     assert again.stable == there.stable and {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+
+def test_a_workers_error_log_stays_off_the_terminal():
+    """The local cluster's workers write to the stderr they inherited, which
+    the Ctrl-C handler of the command cannot point elsewhere; a worker's
+    "distributed" ERROR log (a heartbeat to a scheduler that has gone, with
+    its traceback: seen once after Ctrl-C in CI) must not reach it, while a
+    CRITICAL one still does."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import logging\n"
+        "from bikebot_drake.sweeps.engine import dask_client\n"
+        "def emit():\n"
+        "    import logging\n"
+        "    logging.getLogger('distributed.worker').error('AN ERROR LINE')\n"
+        "    logging.getLogger('distributed.worker').critical('A CRITICAL LINE')\n"
+        "    return 1\n"
+        "if __name__ == '__main__':\n"
+        "    with dask_client(workers=1, announce=lambda line: None) as client:\n"
+        "        assert client.submit(emit).result() == 1\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    assert "AN ERROR LINE" not in done.stderr and "A CRITICAL LINE" in done.stderr, done.stderr

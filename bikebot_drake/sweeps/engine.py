@@ -58,7 +58,13 @@ def dask_client(*, workers: int = 2, scheduler: str | None = None, announce: Cal
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address="127.0.0.1:0",  # a free port: several sweeps may run at once
-                silence_logs=logging.ERROR,
+                # the workers' own "distributed" log: CRITICAL only. Their
+                # ERROR lines are comm failures at shutdown (a heartbeat to a
+                # scheduler that has closed, with its traceback), written to
+                # the stderr they inherited, which the Ctrl-C handler of this
+                # process cannot silence (a task's own error reaches the
+                # client through its future).
+                silence_logs=logging.CRITICAL,
             )
             client = Client(cluster)
             where = f"local cluster of {workers} worker process{'es' * (workers != 1)}"
