@@ -15,7 +15,7 @@ from bikebot_drake.controllers.eic_laws import (
     _value,
     eic_control,
 )
-from bikebot_drake.controllers.law import Law, check_period, law_system
+from bikebot_drake.controllers.law import Law, check_period, is_float_vector, law_system
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, STATE_NAMES, BikebotState
 from bikebot_drake.trajectories.source import REFERENCE_NAMES
@@ -94,7 +94,7 @@ class EicLaw(Law):
 
     def __call__(self, time, inputs, memory):
         x, ref = inputs["state"], inputs["reference"]
-        if _is_float_vector(x, 9) and _is_float_vector(ref, 10) and _is_float_vector(memory, 2):
+        if is_float_vector(x, 9) and is_float_vector(ref, 10) and is_float_vector(memory, 2):
             fast = self._float_call(time, x, ref, memory)
             if fast is not None:
                 return fast
@@ -123,10 +123,6 @@ class EicLaw(Law):
             [where(slow, m.roll_e_guess + zero, diag["roll_e"]), where(slow, m.warm + zero, 1.0 + zero)]
         )
         return {"actuation": u, "diagnostics": d}, new
-
-
-def _is_float_vector(v, n: int) -> bool:
-    return type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
 
 
 def _eic_controller(params=None, gains=None, period=PAPER_PERIOD, v_min=V_MIN, on_low_speed="raise"):

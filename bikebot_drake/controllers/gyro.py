@@ -11,7 +11,7 @@ from pydrake.common.containers import namedview
 
 from bikebot_drake._compile import CompiledDomainError
 from bikebot_drake._math import clip_symmetric, where
-from bikebot_drake.controllers.eic import EicDiagnostics, _is_float_vector
+from bikebot_drake.controllers.eic import EicDiagnostics
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, _value
 from bikebot_drake.controllers.gyro_compiled import compiled_gyro
 from bikebot_drake.controllers.gyro_laws import (
@@ -27,7 +27,7 @@ from bikebot_drake.controllers.gyro_laws import (
     stationary_command,
     steer_return_rate,
 )
-from bikebot_drake.controllers.law import Law, check_period, law_system
+from bikebot_drake.controllers.law import Law, check_period, is_float_vector, law_system
 from bikebot_drake.controllers.supervisor import (
     MODE_VECTOR_NAMES,
     MOVING,
@@ -246,7 +246,7 @@ class GyroLaw(Law):
         vectors, scalars = args[:4], args[4:]
         sizes = (9, 10, 3, len(DIAGNOSTIC_NAMES))
         if not (
-            all(_is_float_vector(v, n) for v, n in zip(vectors, sizes, strict=True))
+            all(is_float_vector(v, n) for v, n in zip(vectors, sizes, strict=True))
             and all(type(a) in (float, np.float64) for a in scalars)
         ):
             return None

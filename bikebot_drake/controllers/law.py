@@ -95,6 +95,13 @@ def check_period(owner: str, period, allow_none: bool = True) -> None:
         raise ValueError(f"{owner}.period must be {allowed}, got {period!r}")
 
 
+def is_float_vector(v, n: int) -> bool:
+    """Whether ``v`` is one float sample of a port of size ``n`` (a float64
+    numpy vector of shape (n,)): what a law's compiled path takes; batches,
+    AutoDiffXd and symbolic inputs run the generic path."""
+    return type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
+
+
 @TemplateSystem.define("SampledLaw_", T_list=(float, AutoDiffXd))
 def SampledLaw_(T):
     class Impl(LeafSystem_[T]):

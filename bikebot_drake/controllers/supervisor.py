@@ -9,8 +9,7 @@ import numpy as np
 from pydrake.common.containers import namedview
 
 from bikebot_drake._math import where
-from bikebot_drake.controllers.eic import _is_float_vector
-from bikebot_drake.controllers.law import Law, check_period, law_system
+from bikebot_drake.controllers.law import Law, check_period, is_float_vector, law_system
 from bikebot_drake.controllers.supervisor_compiled import compiled_supervisor
 from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
 
@@ -182,8 +181,8 @@ class SupervisorLaw(Law):
         the generic path runs: compiling off, batches, non-finite inputs."""
         if not (
             type(time) in (float, np.float64)
-            and _is_float_vector(memory, len(MODE_VECTOR_NAMES))
-            and _is_float_vector(state, len(STATE_NAMES))
+            and is_float_vector(memory, len(MODE_VECTOR_NAMES))
+            and is_float_vector(state, len(STATE_NAMES))
         ):
             return None
         if self._compiled is None:

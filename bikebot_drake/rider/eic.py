@@ -41,7 +41,7 @@ from bikebot_drake.controllers.eic_laws import (
     external_flow_jets,
     external_state,
 )
-from bikebot_drake.controllers.law import Law, check_period, law_system
+from bikebot_drake.controllers.law import Law, check_period, is_float_vector, law_system
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.rider import equations as req
@@ -370,8 +370,8 @@ class RiderEicLaw(Law):
         from bikebot_drake.rider.eic_compiled import compiled_rider_eic
 
         x, ref, tau = inputs["state"], inputs["reference"], inputs["trunk_torque"]
-        floats = all(type(a) is np.ndarray and a.dtype == np.float64 for a in (x, ref, tau))
-        if not (floats and x.shape == (len(STATE_NAMES),) and ref.shape == (10,) and x[3] >= self.v_min):
+        floats = is_float_vector(x, len(STATE_NAMES)) and is_float_vector(ref, 10)
+        if not (floats and type(tau) is np.ndarray and tau.dtype == np.float64 and x[3] >= self.v_min):
             return None
         if self._compiled is None:
             self._compiled = compiled_rider_eic(self.params, self.gains, self.trunk) or False
