@@ -3,8 +3,10 @@ exported HTML plays offline in headless Chromium (rendered pixels, no
 console errors)."""
 
 import math
+import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
@@ -155,8 +157,28 @@ PROBE = """<script>
 </script>"""
 
 
-def _screenshot(html_path: Path, png: Path, size=(800, 600)) -> str:
-    """Load the page offline in headless Chromium; return its log."""
+def _screenshot(html_path: Path, png: Path, size=(800, 600), attempts=3, timeout=45.0) -> str:
+    """Load the page offline in headless Chromium; return its log.
+
+    Headless Chromium now and then never ends its virtual-time budget on the
+    Meshcat page and hangs after the page has loaded, with no screenshot
+    written: 1 of 100 direct runs here (the other 99 took 2-7 s), and 2 of
+    about 40 test runs, one of them in CI. Such a hang is the browser's, not
+    the page's (the same page renders on the next try), so a hung browser is
+    killed with its whole process group and started again with a fresh
+    profile, up to ``attempts`` times; a run that ends, well or badly, is
+    never retried.
+    """
+    for attempt in range(attempts):
+        try:
+            return _screenshot_once(html_path, png, size, timeout)
+        except subprocess.TimeoutExpired:
+            if attempt == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+def _screenshot_once(html_path: Path, png: Path, size, timeout: float) -> str:
     with tempfile.TemporaryDirectory() as profile:
         cmd = [
             CHROMIUM,
@@ -179,9 +201,17 @@ def _screenshot(html_path: Path, png: Path, size=(800, 600)) -> str:
             "--virtual-time-budget=4000",
             html_path.as_uri(),
         ]
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0, done.stderr[-2000:]
-    return done.stderr
+        process = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        )
+        try:
+            _, stderr = process.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)  # the browser and its renderer and GPU processes
+            process.communicate()
+            raise
+    assert process.returncode == 0, stderr[-2000:]
+    return stderr
 
 
 def _load(html: str, tmp_path: Path, size=(800, 600)):
