@@ -172,8 +172,10 @@ def derive():
     speeds = [u2, u3, u5, u1, u4, u6]
     # The pivot's angular acceleration is left out (module docstring).
     drop = {u_w.diff(): 0}
-    M = km.mass_matrix.subs(drop)
-    F = km.forcing.subs(drop)
+    # xreplace, not subs: the same trees here (tests/test_whipple.py's
+    # regeneration compares the text), without subs's search of every sub-tree.
+    M = km.mass_matrix.xreplace(drop)
+    F = km.forcing.xreplace(drop)
     # Coordinates and speeds become plain symbols for printing.
     plain = {x: sp.Symbol(n) for x, n in zip((q2, q4, q5, phi_w), COORDINATE_NAMES, strict=True)}
     plain.update({x: sp.Symbol(n) for x, n in zip(speeds, SPEED_NAMES, strict=True)})
@@ -182,9 +184,9 @@ def derive():
     yaw = sp.Symbol("yaw")
     # Plain symbols for q' and u' never remain (kd eliminated them); q1 is ignorable.
     out = {
-        "M": M.xreplace(plain).subs(q1, yaw),
-        "F": F.xreplace(plain).subs(q1, yaw),
-        "holonomic": sp.Matrix(coord_con).xreplace(plain).subs(q1, yaw),
+        "M": M.xreplace(plain).xreplace({q1: yaw}),
+        "F": F.xreplace(plain).xreplace({q1: yaw}),
+        "holonomic": sp.Matrix(coord_con).xreplace(plain).xreplace({q1: yaw}),
     }
     for name, expr in out.items():
         if yaw in expr.free_symbols:
@@ -198,11 +200,71 @@ def _printer():
     return NumPyPrinter({"allow_unknown_functions": False})
 
 
+def _factor_terms_memo():
+    """sympy's ``factor_terms`` (default flags), as ``sp.cse(..., optimizations="basic")``
+    applies it before eliminating, with every sub-expression's result kept.
+
+    The same recursion as sympy 1.12-1.14's (``exprtools.factor_terms``'s
+    ``do``), which is a pure function of its sub-expression: Kane's M and F
+    repeat their 1568 distinct sub-expressions 283123 times, and sympy
+    factors each occurrence again (about 20 s of the generation's 28 s of
+    CPU). Anything but a Pow, a Function, an Add or a Mul goes to sympy's own
+    ``factor_terms``. The output is sympy's: tests/test_whipple.py's
+    regeneration compares the text with whipple_generated.py.
+    """
+    from sympy.core.exprtools import _keep_coeff, gcd_terms
+
+    memo: dict = {}
+
+    def do(expr):
+        if not isinstance(expr, sp.Basic) or expr.is_Atom:
+            return sp.factor_terms(expr)
+        hit = memo.get(expr)
+        if hit is not None:
+            return hit
+        if expr.is_Pow or expr.is_Function:
+            args = expr.args
+            new = tuple(do(a) for a in args)
+            out = expr if new == args else expr.func(*new)
+        elif isinstance(expr, (sp.Add, sp.Mul)):
+            cont, p = expr.as_content_primitive(radical=False, clear=False)
+            if p.is_Add:
+                terms = [do(a) for a in sp.Add.make_args(p)]
+                if not any(a.as_coeff_Mul()[0].extract_multiplicatively(-1) is None for a in terms):
+                    cont = -cont
+                    terms = [-a for a in terms]
+                special = {}
+                for i, a in enumerate(terms):
+                    _, e = a.as_base_exp()
+                    if e.is_Mul and e != sp.Mul(*e.args):
+                        terms[i] = sp.Dummy()
+                        special[terms[i]] = a
+                p = gcd_terms(sp.Add._from_args(terms), isprimitive=True, clear=False, fraction=False)
+                p = p.xreplace(special)
+            elif p.args:
+                p = p.func(*[do(a) for a in p.args])
+            out = _keep_coeff(cont, p, clear=False, sign=True)
+        else:
+            out = sp.factor_terms(expr)
+        memo[expr] = out
+        return out
+
+    return do
+
+
+def _cse(exprs: list):
+    """``sp.cse(exprs, optimizations="basic")``, its factor_terms memoized."""
+    from sympy.simplify import cse_opts
+
+    basic = [(cse_opts.sub_pre, cse_opts.sub_post), (_factor_terms_memo(), None)]
+    return sp.cse(exprs, symbols=sp.numbered_symbols("x"), optimizations=basic)
+
+
 def _function(name: str, doc: str, args: str, exprs: dict[str, sp.Matrix]) -> list[str]:
     """One generated function: unpack ``k`` and the state, cse, return arrays."""
     flat = [e for m in exprs.values() for e in m]
     used = set().union(*(e.free_symbols for e in flat))
-    replacements, reduced = sp.cse(flat, symbols=sp.numbered_symbols("x"), optimizations="basic")
+    replacements, reduced = _cse(flat)
     pr = _printer()
     lines = [f"def {name}({args}):", f'    """{doc}"""']
     for n in GEOMETRIC_NAMES:
