@@ -292,8 +292,16 @@ def test_compare_writes_side_by_side_figures_of_the_same_start(tmp_path):
     from bikebot_drake.scenarios.compare import compare_c_cbar
 
     base = SimulationConfig(transient=2.0)
+    # its two runs in this process: the rows and the figure do not depend on the engine, and
+    # `bikebot compare` completing on a local cluster of its own is test_cli_exit_status.py's
     rows = compare_c_cbar(
-        speed=2.6, duration=6.0, sensors="ideal", base=base, figure_dir=tmp_path, cases=(("circle", 4.0),)
+        speed=2.6,
+        duration=6.0,
+        sensors="ideal",
+        base=base,
+        figure_dir=tmp_path,
+        cases=(("circle", 4.0),),
+        scheduler="in-process",
     )
     (row,) = rows
     assert row["C"]["pivot_max_deg"] == 0.0  # C keeps the pivot centred
