@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -188,7 +189,7 @@ def _check_loop(p: BikebotParams, speed, controller: str, v_min: float) -> None:
         )
 
 
-@TemplateSystem.define("LineErrorLoop_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("LineErrorLoop_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def LineErrorLoop_(T):
     class Impl(LeafSystem_[T]):
         """A loop of LOOP_CONTROLLERS in tracking-error coordinates of a

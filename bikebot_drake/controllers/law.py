@@ -102,7 +102,7 @@ def is_float_vector(v, n: int) -> bool:
     return type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
 
 
-@TemplateSystem.define("SampledLaw_", T_list=(float, AutoDiffXd))
+@TemplateSystem.define("SampledLaw_", T_list=(float, AutoDiffXd), scope=sys.modules[__name__])
 def SampledLaw_(T):
     class Impl(LeafSystem_[T]):
         """A pure :class:`Law` as a Drake LeafSystem.

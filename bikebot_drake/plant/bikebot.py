@@ -9,6 +9,8 @@ Drake.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem_
@@ -137,7 +139,7 @@ DisturbedBikebotPlant_ = model_system(
 DisturbedBikebotPlant = DisturbedBikebotPlant_[None]
 
 
-@TemplateSystem.define("BikebotSignals_")
+@TemplateSystem.define("BikebotSignals_", scope=sys.modules[__name__])
 def BikebotSignals_(T):
     class Impl(LeafSystem_[T]):
         """Derived signals that depend on state and actuation, for live logging.

@@ -144,7 +144,7 @@ def _compiled_dynamics(model_type: type, backend: str, params):
     return _COMPILED[key]
 
 
-@TemplateSystem.define("PlantSystem_")
+@TemplateSystem.define("PlantSystem_", scope=sys.modules[__name__])
 def PlantSystem_(T):
     class Impl(LeafSystem_[T]):
         """Any :class:`Model` as a Drake system.

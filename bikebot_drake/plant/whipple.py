@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -484,7 +485,7 @@ def _compiled(what: str, backend: str):
     return _COMPILED[key]
 
 
-@TemplateSystem.define("WhipplePlant_")
+@TemplateSystem.define("WhipplePlant_", scope=sys.modules[__name__])
 def WhipplePlant_(T):
     class Impl(PlantSystem_[T]):
         """:class:`WhippleModel` as a Drake system (:class:`PlantSystem_`):
