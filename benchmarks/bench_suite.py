@@ -3,6 +3,7 @@
 
     .venv/bin/python benchmarks/bench_suite.py imports [--root OTHER_CHECKOUT]
     .venv/bin/python benchmarks/bench_suite.py agreement [--speed 1.2]
+    .venv/bin/python benchmarks/bench_suite.py derivation [--root OTHER_CHECKOUT]
 
 ``imports``: every module of the package imported alone in a fresh
 interpreter, as tests/test_layers.py does; prints the total CPU of those
@@ -11,8 +12,13 @@ and, with --root, for another one timed in the same run, and their ratio.
 ``agreement``: tests/test_roa.py's batch-vs-Drake agreement case at --speed
 (15 x 15 grid, 2 s horizon) with the Drake runs in this process (jobs=1)
 and on a 2-worker local Dask cluster (jobs=2); prints the CPU of each, this
-process and its children included, and their ratio. Asserts nothing; on a
-loaded machine compare the ratios, not the seconds.
+process and its children included, and their ratio.
+``derivation``: tests/test_whipple.py's regeneration of the Whipple
+equations (``whipple_derivation.derive()`` then ``generate()``, sympy) in a
+fresh interpreter, for this checkout and, with --root, another one timed
+in the same run: the CPU of each step, whether the text equals that
+checkout's whipple_generated.py byte for byte, and the ratio.
+Asserts nothing; on a loaded machine compare the ratios, not the seconds.
 """
 
 from __future__ import annotations
@@ -59,10 +65,32 @@ def imports_cpu(root: Path) -> tuple[int, float]:
     return len(mods), _children_cpu() - c0
 
 
+_DERIVATION = """
+import time
+t0 = time.process_time()
+from bikebot_drake.plant import whipple_derivation as w
+w.derive()
+t1 = time.process_time()
+text = w.generate()
+t2 = time.process_time()
+print(t1 - t0, t2 - t1, text == w.GENERATED.read_text())
+"""
+
+
+def derivation_cpu(root: Path) -> tuple[float, float, bool]:
+    """(derive CPU s, generate CPU s, byte-identical) of ``root``'s derivation."""
+    env = dict(os.environ, PYTHONPATH=str(root))
+    out = subprocess.run(
+        [sys.executable, "-c", _DERIVATION], env=env, cwd=root, capture_output=True, text=True, check=True
+    )
+    derive, generate, same = out.stdout.split()
+    return float(derive), float(generate), same == "True"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=("imports", "agreement"))
-    ap.add_argument("--root", type=Path, help="imports: another checkout to time in the same run")
+    ap.add_argument("what", choices=("imports", "agreement", "derivation"))
+    ap.add_argument("--root", type=Path, help="imports, derivation: another checkout to time in the same run")
     ap.add_argument("--speed", type=float, default=1.2, help="agreement: m/s (0 for the gyro at standstill)")
     args = ap.parse_args(argv)
     if args.what == "imports":
@@ -72,6 +100,18 @@ def main(argv=None):
             n2, there = imports_cpu(args.root.resolve())
             print(f"{args.root}: {n2} modules imported alone, {there:.1f} s CPU ({there / n2:.2f} s each)")
             print(f"ratio here / there: {here / there:.2f}")
+        return
+    if args.what == "derivation":
+        totals = []
+        for root in [ROOT] + ([args.root.resolve()] if args.root is not None else []):
+            d, g, same = derivation_cpu(root)
+            totals.append(d + g)
+            print(
+                f"{root}: derive {d:.1f} s + generate {g:.1f} s = {d + g:.1f} s CPU; "
+                f"byte-identical to its whipple_generated.py: {same}"
+            )
+        if len(totals) == 2:
+            print(f"ratio here / there: {totals[0] / totals[1]:.2f}")
         return
     from bikebot_drake.analysis import roa
 
