@@ -96,26 +96,160 @@ def study_items(
     return items
 
 
-def run_item(payload: dict) -> dict:
-    """Compute one item (a task: its config arrives as data, ``{"config":
-    RoaConfig data, "check": n, "certify": bool}``); returns its result."""
-    cfg = RoaConfig.from_dict(payload["config"])
-    check, certify = payload["check"], payload["certify"]
-    out = {"roa": sampled_roa(cfg).to_dict(), "agreement": None, "certificate": None}
-    if check > 0:
-        out["agreement"] = agreement(cfg, check, seed=int(round(cfg.speed * 1000)))
-    if certify:
-        from bikebot_drake.analysis.sos import certify_item
+#: What ``model`` of :class:`SosSettings` certifies: the EIC loop's Taylor model with its
+#: rigorous remainder (a certificate of the continuous loop), or the least-squares fit
+#: (no error bound: not a certificate).
+SOS_MODELS = ("taylor", "fitted")
+SOS_FORMS = ("quartic", "quadratic", "V")
 
-        # certify: True, or a dict of certify_item's options (samples, iterations)
-        out["certificate"] = certify_item(cfg, **(certify if isinstance(certify, dict) else {}))
+
+@dataclasses.dataclass(frozen=True)
+class SosSettings:
+    """Every setting of an item's SOS certificate (``bikebot roa --sos``), as
+    data: it travels to the worker in the task's payload and is part of the
+    item's store key, so a resumed run never reuses a certificate made under
+    other settings.
+
+    Args:
+        model: "taylor" (default): :func:`~bikebot_drake.analysis.sos.rigorous_eic_certificate`,
+            the Taylor model of the loop's own law code with a rigorous remainder bound;
+            "fitted": :func:`~bikebot_drake.analysis.sos.certify_item` on a least-squares fit,
+            which is not a certificate of the loop (labelled so in the JSON).
+        samples: states (>= 1) sampled inside each certified set and run on the true
+            100 Hz loop.
+        iterations: V steps (>= 0) of the bilinear alternation; None: 0 for "taylor"
+            (the Lyapunov P, the best measured, docs/roa.md), 1 for "fitted".
+        seed: of the Taylor directions and the validation samples.
+        remainder_form: "quartic", "quadratic" or "V" (:func:`~bikebot_drake.analysis.sos.rigorous_margin_step`).
+        extra_orders: (>= 0) the remainder through the Taylor polynomial of degree 3 + k.
+        level_max: (> 0, of V = z'Pz normalised on the Taylor cubic) the largest level tried.
+        scenario: "fitted" only: states of the full-state scenario estimate (0: none).
+    """
+
+    model: str = "taylor"
+    samples: int = 10_000
+    iterations: int | None = None
+    seed: int = 0
+    remainder_form: str = "quartic"
+    extra_orders: int = 2
+    level_max: float = 1.0
+    scenario: int = 0
+
+    def __post_init__(self):
+        def bad(option, value, why):
+            raise ValueError(f"--sos-{option} {value!r}: {why}")
+
+        if self.model not in SOS_MODELS:
+            bad("model", self.model, f"must be one of {', '.join(SOS_MODELS)}")
+        if not (isinstance(self.samples, int) and self.samples >= 1):
+            bad("samples", self.samples, "must be an integer >= 1 (states)")
+        if self.iterations is not None and not (isinstance(self.iterations, int) and self.iterations >= 0):
+            bad("iterations", self.iterations, "must be an integer >= 0 (V steps)")
+        if self.remainder_form not in SOS_FORMS:
+            bad("remainder-form", self.remainder_form, f"must be one of {', '.join(SOS_FORMS)}")
+        if not (isinstance(self.extra_orders, int) and 0 <= self.extra_orders <= 6):
+            bad("extra-orders", self.extra_orders, "must be an integer from 0 to 6 (Taylor orders)")
+        if not (isinstance(self.level_max, (int, float)) and math.isfinite(self.level_max) and self.level_max > 0):
+            bad("level-max", self.level_max, "must be a finite number > 0 (level of V)")
+        if not (isinstance(self.scenario, int) and self.scenario >= 0):
+            bad("scenario", self.scenario, "must be an integer >= 0 (states)")
+        if self.scenario and self.model != "fitted":
+            bad("scenario", self.scenario, "applies to --sos-model fitted only")
+
+    @property
+    def v_steps(self) -> int:
+        return (0 if self.model == "taylor" else 1) if self.iterations is None else self.iterations
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def sos_settings(certify) -> SosSettings | None:
+    """None (no certificate), or the SosSettings of ``certify``: True, a
+    SosSettings, or a dict of its fields."""
+    if certify is False or certify is None:
+        return None
+    if certify is True:
+        return SosSettings()
+    if isinstance(certify, SosSettings):
+        return certify
+    return SosSettings(**certify)
+
+
+def _slice_boundary(P, level: float, scale, ij, n: int = 73) -> list:
+    """The slice {z'Pz <= level, other states 0} in (deg, deg/s) as a closed polygon."""
+    S = np.asarray(P, float)[np.ix_(ij, ij)]
+    th = np.linspace(0, 2 * np.pi, n)
+    c = np.array([np.cos(th), np.sin(th)])
+    r = np.sqrt(level / np.einsum("im,ij,jm->m", c, S, c))
+    return np.degrees(np.array([scale[ij[0]] * r * c[0], scale[ij[1]] * r * c[1]])).tolist()
+
+
+def certify_study_item(cfg: RoaConfig, settings: SosSettings, region: RoaResult) -> dict:
+    """The SOS certificate of one item under ``settings``, with the fields
+    the study's JSON and figures read: model_kind, is_certificate,
+    certified_roll_halfwidth_deg, certified_roll_rate_halfwidth_deg_s,
+    certified_area_deg2_per_s, certified_area_fraction (of ``region``'s
+    sampled area), certificate_seconds, validation_failures,
+    validation_samples, the remainder settings, boundary_deg (the certified
+    slice, for the figure) and rho (the certified level; None unless the
+    certificate holds and no validation state failed)."""
+    from bikebot_drake.analysis import sos
+
+    if settings.model == "fitted":
+        out = sos.certify_item(cfg, samples=settings.samples, seed=settings.seed, iterations=settings.v_steps,
+                               region=region, scenario=settings.scenario)  # fmt: skip
+        out.update(model_kind="fitted", is_certificate=False,
+                   note="NOT A CERTIFICATE: a least-squares fit of the loop with no error bound; "
+                        "the default --sos-model taylor certifies the loop itself")  # fmt: skip
+        return out
+    if cfg.controller == "gyro":
+        from bikebot_drake.analysis import sos_gyro
+
+        return sos_gyro.gyro_study_certificate(cfg, samples=settings.samples, seed=settings.seed, region=region)
+    out = sos.rigorous_eic_certificate(
+        cfg, iterations=settings.v_steps, samples=settings.samples, seed=settings.seed, region=region,
+        level_max=settings.level_max, form=settings.remainder_form, extra_orders=settings.extra_orders,
+    )  # fmt: skip
+    out.update(model_kind="taylor+remainder", is_certificate=True, remainder_form=settings.remainder_form,
+               remainder_extra_orders=settings.extra_orders, level_max=settings.level_max,
+               v_steps=settings.v_steps)  # fmt: skip
+    ok = out.get("certified") and out.get("validation_failures") == 0
+    out["rho"] = float(out["level"]) if ok else None
+    if out.get("certified"):
+        ij, scale, s = (6, 7), np.asarray(out["scale"]), float(out["level"])
+        S = np.asarray(out["P"])[np.ix_(ij, ij)]
+        out["certified_area_deg2_per_s"] = (
+            math.pi * s / math.sqrt(np.linalg.det(S)) * math.degrees(scale[6]) * math.degrees(scale[7])
+        )
+        out["boundary_deg"] = _slice_boundary(out["P"], s, scale, ij)
+    else:
+        out.setdefault("certified_roll_halfwidth_deg", None)
+        out.setdefault("certified_area_fraction", None)
+        out.setdefault("validation_failures", None)
+        out.setdefault("validation_samples", None)
     return out
 
 
-def _item_config(cfg: RoaConfig, check: int, certify: bool) -> dict:
+def run_item(payload: dict) -> dict:
+    """Compute one item (a task: its config arrives as data, ``{"config":
+    RoaConfig data, "check": n, "certify": False or SosSettings data}``);
+    returns its result."""
+    cfg = RoaConfig.from_dict(payload["config"])
+    check, settings = payload["check"], sos_settings(payload["certify"])
+    region = sampled_roa(cfg)
+    out = {"roa": region.to_dict(), "agreement": None, "certificate": None}
+    if check > 0:
+        out["agreement"] = agreement(cfg, check, seed=int(round(cfg.speed * 1000)))
+    if settings is not None:
+        out["certificate"] = certify_study_item(cfg, settings, region)
+    return out
+
+
+def _item_config(cfg: RoaConfig, check: int, certify: SosSettings | None) -> dict:
     """What an item's result depends on: the region's config, the number of
-    agreement checks and whether it is certified."""
-    return {"roa": cfg.to_dict(), "check": check, "certify": certify}
+    agreement checks and every setting of its certificate (False: none)."""
+    return {"roa": cfg.to_dict(), "check": check, "certify": False if certify is None else certify.to_dict()}
 
 
 def _check_result(grid: int):
@@ -143,12 +277,13 @@ def run_roa_study(
     scheduler: str | None = None,
     fresh: bool = False,
     check: int = 2,
-    certify: bool = False,
+    certify: bool | dict | SosSettings = False,
     criteria: SwitchCriteria | None = None,
     params: BikebotParams | None = None,
     progress: bool = True,
     figures: bool = True,
     announce=print,
+    report=None,
 ) -> dict:
     """Run (or resume) the study and return its summary (also what
     ``--json`` writes).
@@ -165,11 +300,13 @@ def run_roa_study(
         fresh: ignore the stored items.
         check: random initial conditions per item also run through the Drake
             Simulator for the batch-versus-Drake agreement (0: none).
-        certify: attempt the SOS certificate of each item (docs/roa.md):
-            True, or a dict of :func:`~bikebot_drake.analysis.sos.certify_item`'s
-            options (``samples``, ``iterations``).
+        certify: the SOS certificate of each item (docs/roa.md): False (none),
+            True (the default :class:`SosSettings`), a SosSettings or a dict of
+            its fields.
         criteria: SwitchCriteria of v1*/v2*.
         announce: gets the line naming the cluster and its dashboard.
+        report: called with one line per item as its result arrives (the
+            certificate's figures when there is one); None: no lines.
 
     Raises:
         KeyboardInterrupt: Ctrl-C, after storing every finished item and
@@ -185,6 +322,7 @@ def run_roa_study(
         raise ValueError(f"--check must be >= 0, got {check!r}")
     crit = SwitchCriteria() if criteria is None else criteria
     p = BikebotParams() if params is None else params
+    certify = sos_settings(certify)
     items = study_items(speeds, grid=grid, horizon=horizon, params=p)
     out = Path(out_dir)
     store = ResultStore(out / "items", fresh=fresh)
@@ -195,15 +333,20 @@ def run_roa_study(
         cfg = by_key[key]
         store.put(key, _item_config(cfg, check, certify), result)
         records[item_key(cfg)] = {"key": item_key(cfg), "config": cfg.to_dict(), **result}
+        if report is not None:
+            report(item_line(cfg, result))
 
     for key, cfg in by_key.items():
         rec = store.get(key, _item_config(cfg, check, certify), check=_check_result(grid))
         if rec is not None:
             records[item_key(cfg)] = {"key": item_key(cfg), "config": cfg.to_dict(), **rec["result"]}
+            if report is not None:
+                report(item_line(cfg, rec["result"]) + " (stored)")
     todo = [(k, c) for k, c in by_key.items() if item_key(c) not in records]
     # Largest batches first, so the last task is short.
     todo.sort(key=lambda kc: kc[1].controller != "eic")
-    payloads = [(k, {"config": c.to_dict(), "check": check, "certify": certify}) for k, c in todo]
+    sent = False if certify is None else certify.to_dict()
+    payloads = [(k, {"config": c.to_dict(), "check": check, "certify": sent}) for k, c in todo]
     try:
         run_tasks(
             run_item, payloads, on_result=keep, workers=jobs, scheduler=scheduler, total=len(items),
@@ -280,13 +423,37 @@ def summarize(speeds, items, records: dict, crit: SwitchCriteria, p: BikebotPara
     }
 
 
+def item_line(cfg: RoaConfig, result: dict) -> str:
+    """One line on a finished item: its sampled area, and its certificate's
+    figures (or why there is none)."""
+    what = "EIC" if cfg.controller == "eic" else "gyro"
+    line = f"roa: {what} at {cfg.speed:g} m/s: sampled area {result['roa']['area_deg2_per_s']:.4g} deg x deg/s"
+    cert = result.get("certificate")
+    if not cert:
+        return line
+    kind = cert.get("model_kind", "?")
+    label = "" if cert.get("is_certificate") else " (NOT A CERTIFICATE: fitted model)"
+    if cert.get("certified_roll_halfwidth_deg") is None:
+        why = cert.get("note") or "no certified level"
+        return f"{line}; SOS [{kind}]{label}: none ({why}), {cert.get('certificate_seconds', 0):.0f} s"
+    frac = cert.get("certified_area_fraction")
+    return (
+        f"{line}; SOS [{kind}]{label}: roll half-width {cert['certified_roll_halfwidth_deg']:.3g} deg, "
+        f"area fraction {'n/a' if frac is None else f'{frac:.2g}'}, validation failures "
+        f"{cert.get('validation_failures')}/{cert.get('validation_samples')}, "
+        f"certificate {cert.get('certificate_seconds', 0):.0f} s"
+    )
+
+
 def _item_row(rec: dict) -> dict:
     cert = rec.get("certificate") or {}
     a = rec.get("agreement")
+    rigorous = cert.get("is_certificate", False)
     return {
         "area_deg2_per_s": rec["roa"]["area_deg2_per_s"],
         "fraction_of_grid": rec["roa"]["fraction"],
-        "certified_rho": cert.get("rho"),
+        "certified_rho": cert.get("rho") if rigorous else None,
+        **({"fitted_rho_not_a_certificate": cert.get("rho")} if cert and not rigorous else {}),
         "certificate": {k: v for k, v in cert.items() if k != "rho"} or None,
         "agreement": None if a is None else {"n": a["n"], "agree": a["agree"], "fraction": a["fraction"]},
     }

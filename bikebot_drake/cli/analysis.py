@@ -359,14 +359,47 @@ def add_roa(sub):
     )
     add_engine_options(ro, workers_flag="--jobs")
     ro.add_argument("--check", type=int, default=2, help="initial states per speed rerun in Drake (0: none)")
-    ro.add_argument("--sos", action="store_true", help="also compute SOS certificates (docs/roa.md)")
+    ro.add_argument(
+        "--sos",
+        action="store_true",
+        help="also certify each item's region by SOS (docs/roa.md, SOS certificates)",
+    )
+    ro.add_argument(
+        "--sos-model",
+        default="taylor",
+        help="--sos: taylor (default: the loop's own law code as a Taylor model with a rigorous remainder, "
+        "a certificate of the continuous loop) or fitted (a least-squares fit: NOT a certificate)",
+    )
     ro.add_argument("--sos-samples", type=int, default=10_000, help="--sos: states simulated inside each set")
-    ro.add_argument("--sos-iterations", type=int, default=1, help="--sos: V steps of the alternation")
+    ro.add_argument(
+        "--sos-iterations",
+        type=int,
+        default=None,
+        help="--sos: V steps of the alternation (default 0 for taylor, 1 for fitted)",
+    )
+    ro.add_argument("--sos-seed", type=int, default=0, help="--sos: seed of the Taylor directions and samples")
+    ro.add_argument(
+        "--sos-remainder-form",
+        default="quartic",
+        help="--sos taylor: the remainder's SOS term, quartic (default), quadratic or V",
+    )
+    ro.add_argument(
+        "--sos-extra-orders",
+        type=int,
+        default=2,
+        help="--sos taylor: bound the remainder through the Taylor polynomial of degree 3 + N (0 to 6)",
+    )
+    ro.add_argument(
+        "--sos-level-max",
+        type=float,
+        default=1.0,
+        help="--sos taylor: largest level of V (normalised on the Taylor cubic, 1) tried",
+    )
     ro.add_argument(
         "--sos-scenario",
         type=int,
         default=0,
-        help="--sos: states of the full-state scenario estimate (0: none)",
+        help="--sos fitted: states of the full-state scenario estimate (0: none)",
     )
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
     ro.add_argument("--switch-roll-deg", type=float, default=0.5, help="v2*: switch state's roll box (deg)")
@@ -402,13 +435,18 @@ def roa(args) -> int:
         torque_ratio=args.torque_ratio,
     )
     p = params_from(args)
-    if args.sos and (args.sos_samples < 1 or args.sos_iterations < 0):
-        raise CliError("--sos-samples must be >= 1 and --sos-iterations >= 0")
-    if args.sos and args.sos_scenario < 0:
-        raise CliError(f"--sos-scenario must be >= 0 states, got {args.sos_scenario}")
-    certify = {"samples": args.sos_samples, "iterations": args.sos_iterations} if args.sos else False
-    if args.sos and args.sos_scenario:  # only when asked, so earlier stored certificates keep their keys
-        certify["scenario"] = args.sos_scenario
+    certify = False
+    if args.sos:
+        from bikebot_drake.analysis.roa_study import SosSettings
+
+        try:
+            certify = SosSettings(
+                model=args.sos_model, samples=args.sos_samples, iterations=args.sos_iterations,
+                seed=args.sos_seed, remainder_form=args.sos_remainder_form,
+                extra_orders=args.sos_extra_orders, level_max=args.sos_level_max, scenario=args.sos_scenario,
+            )  # fmt: skip
+        except ValueError as e:
+            raise CliError(str(e)) from None
     out = Path(args.out)
     if args.model == "whipple":
         return _whipple_roa(args, speeds, crit, p, out)
@@ -416,12 +454,13 @@ def roa(args) -> int:
     args.horizon = 10.0 if args.horizon is None else args.horizon
     save_run_config(
         out / "config.yaml", speeds=[float(v) for v in speeds], grid=args.grid, horizon=args.horizon,
-        check=args.check, sos=certify, criteria=crit, params=p,
+        check=args.check, sos=certify.to_dict() if certify else False, criteria=crit, params=p,
     )  # fmt: skip
     s = roa_study.run_roa_study(
         out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.workers,
         scheduler=args.scheduler, fresh=args.fresh, check=args.check, certify=certify, criteria=crit,
         params=p, progress=sys.stderr.isatty(),
+        report=(lambda line: print(line, file=sys.stderr, flush=True)) if args.sos else None,
     )  # fmt: skip
     json_path = Path(args.json or out / "roa.json")
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")

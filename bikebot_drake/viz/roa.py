@@ -101,6 +101,49 @@ def plot_maps(roas: list[RoaResult], certificates: list | None = None):
     return fig
 
 
+def plot_certificate(roa: RoaResult, cert: dict):
+    """One item's sampled region (recovered green, not red) in the (roll,
+    roll rate) slice with its SOS set: the whole slice, and a zoom to the
+    set. A fitted model's set is drawn dashed and labelled not a certificate."""
+    fig, axs = plt.subplots(1, 2, figsize=(9.6, 4.2))
+    rigorous = bool(cert.get("is_certificate"))
+    b = cert.get("boundary_deg")
+    kind = cert.get("model_kind", "?")
+    label = f"certified set ({kind})" if rigorous else f"{kind} model's set: NOT A CERTIFICATE"
+    for k, ax in enumerate(axs):
+        ax.pcolormesh(
+            np.degrees(roa.rolls), np.degrees(roa.roll_rates), roa.recovered.astype(float),
+            cmap="RdYlGn", vmin=0, vmax=1, shading="nearest", rasterized=True, alpha=0.8,
+        )  # fmt: skip
+        if b is not None:
+            b = np.asarray(b)
+            ax.fill(b[0], b[1], color="k" if rigorous else "none", alpha=0.25 if rigorous else 1.0)
+            ax.plot(b[0], b[1], "k-" if rigorous else "k--", lw=1.2, label=label if k == 0 else None)
+            if k == 1:
+                wr, ww = np.abs(b[0]).max(), np.abs(b[1]).max()
+                ax.set_xlim(-3 * wr, 3 * wr)
+                ax.set_ylim(-3 * ww, 3 * ww)
+        ax.set_xlabel("roll (deg)")
+        ax.set_ylabel("roll rate (deg/s)")
+        ax.grid(alpha=0.3)
+    what = "EIC" if roa.config.controller == "eic" else "gyro"
+    axs[0].set_title(f"{what}, v = {roa.config.speed:g} m/s: sampled region, {roa.area_deg2_per_s:.4g} deg x deg/s",
+                     fontsize=9)  # fmt: skip
+    if b is None:
+        axs[1].set_title(f"no certified set ({cert.get('note', 'none found')})"[:90], fontsize=8)
+    else:
+        frac = cert.get("certified_area_fraction")
+        axs[1].set_title(
+            f"zoom: roll half-width {cert.get('certified_roll_halfwidth_deg', float('nan')):.3g} deg, "
+            f"area fraction {frac:.2g}" if frac is not None else "zoom", fontsize=9,
+        )  # fmt: skip
+        axs[0].plot([], [], " ", label=f"validation: {cert.get('validation_failures')} failures / "
+                                       f"{cert.get('validation_samples')} states, 100 Hz loop")  # fmt: skip
+        legend_below(axs[0], ncol=1, fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
 def save_study_figures(fig_dir, summary: dict, records: dict, p: BikebotParams) -> list:
     """Save the area-against-speed figure, the maps and Fig. 4; return paths."""
     paths = []
@@ -108,6 +151,11 @@ def save_study_figures(fig_dir, summary: dict, records: dict, p: BikebotParams) 
     recs = sorted(records.values(), key=lambda r: (r["config"]["controller"] != "gyro", r["config"]["speed"]))
     roas = [RoaResult.from_dict(r["roa"]) for r in recs]
     paths += save_figure(plot_maps(roas, [r.get("certificate") for r in recs]), f"{fig_dir}/roa_maps")
+    for r, roa in zip(recs, roas, strict=True):
+        if r.get("certificate"):
+            c = r["config"]
+            stem = f"sos_{c['controller']}_{c['speed']:.2f}mps".replace(".", "_")  # no dot: save_figure's suffix
+            paths += save_figure(plot_certificate(roa, r["certificate"]), f"{fig_dir}/{stem}")
     paths += save_figure(
         plot_fig4(p, v1=summary.get("v1_star_mps"), v2=summary.get("v2_star_mps")),
         f"{fig_dir}/fig4_steering_torque",
