@@ -120,7 +120,8 @@ class SosSettings:
         iterations: V steps (>= 0) of the bilinear alternation; None: 0 for "taylor"
             (the Lyapunov P, the best measured, docs/roa.md), 1 for "fitted".
         seed: of the Taylor directions and the validation samples.
-        remainder_form: "quartic", "quadratic" or "V" (:func:`~bikebot_drake.analysis.sos.rigorous_margin_step`).
+        remainder_form: "quartic", "quadratic" or "V", the remainder's SOS term
+            (:func:`~bikebot_drake.analysis.sos.rigorous_margin_step`).
         extra_orders: (>= 0) the remainder through the Taylor polynomial of degree 3 + k.
         level_max: (> 0, of V = z'Pz normalised on the Taylor cubic) the largest level tried.
         scenario: "fitted" only: states of the full-state scenario estimate (0: none).
@@ -149,7 +150,9 @@ class SosSettings:
             bad("remainder-form", self.remainder_form, f"must be one of {', '.join(SOS_FORMS)}")
         if not (isinstance(self.extra_orders, int) and 0 <= self.extra_orders <= 6):
             bad("extra-orders", self.extra_orders, "must be an integer from 0 to 6 (Taylor orders)")
-        if not (isinstance(self.level_max, (int, float)) and math.isfinite(self.level_max) and self.level_max > 0):
+        if not (
+            isinstance(self.level_max, (int, float)) and math.isfinite(self.level_max) and self.level_max > 0
+        ):
             bad("level-max", self.level_max, "must be a finite number > 0 (level of V)")
         if not (isinstance(self.scenario, int) and self.scenario >= 0):
             bad("scenario", self.scenario, "must be an integer >= 0 (states)")
@@ -206,7 +209,9 @@ def certify_study_item(cfg: RoaConfig, settings: SosSettings, region: RoaResult)
     if cfg.controller == "gyro":
         from bikebot_drake.analysis import sos_gyro
 
-        return sos_gyro.gyro_study_certificate(cfg, samples=settings.samples, seed=settings.seed, region=region)
+        return sos_gyro.gyro_study_certificate(
+            cfg, samples=settings.samples, seed=settings.seed, region=region
+        )
     out = sos.rigorous_eic_certificate(
         cfg, iterations=settings.v_steps, samples=settings.samples, seed=settings.seed, region=region,
         level_max=settings.level_max, form=settings.remainder_form, extra_orders=settings.extra_orders,
@@ -223,6 +228,8 @@ def certify_study_item(cfg: RoaConfig, settings: SosSettings, region: RoaResult)
             math.pi * s / math.sqrt(np.linalg.det(S)) * math.degrees(scale[6]) * math.degrees(scale[7])
         )
         out["boundary_deg"] = _slice_boundary(out["P"], s, scale, ij)
+        a = region.area_deg2_per_s
+        out["certified_area_fraction"] = out["certified_area_deg2_per_s"] / a if a > 0 else None
     else:
         out.setdefault("certified_roll_halfwidth_deg", None)
         out.setdefault("certified_area_fraction", None)
@@ -427,7 +434,9 @@ def item_line(cfg: RoaConfig, result: dict) -> str:
     """One line on a finished item: its sampled area, and its certificate's
     figures (or why there is none)."""
     what = "EIC" if cfg.controller == "eic" else "gyro"
-    line = f"roa: {what} at {cfg.speed:g} m/s: sampled area {result['roa']['area_deg2_per_s']:.4g} deg x deg/s"
+    line = (
+        f"roa: {what} at {cfg.speed:g} m/s: sampled area {result['roa']['area_deg2_per_s']:.4g} deg x deg/s"
+    )
     cert = result.get("certificate")
     if not cert:
         return line

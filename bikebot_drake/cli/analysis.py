@@ -377,7 +377,9 @@ def add_roa(sub):
         default=None,
         help="--sos: V steps of the alternation (default 0 for taylor, 1 for fitted)",
     )
-    ro.add_argument("--sos-seed", type=int, default=0, help="--sos: seed of the Taylor directions and samples")
+    ro.add_argument(
+        "--sos-seed", type=int, default=0, help="--sos: seed of the Taylor directions and samples"
+    )
     ro.add_argument(
         "--sos-remainder-form",
         default="quartic",

@@ -127,8 +127,8 @@ def plot_certificate(roa: RoaResult, cert: dict):
         ax.set_ylabel("roll rate (deg/s)")
         ax.grid(alpha=0.3)
     what = "EIC" if roa.config.controller == "eic" else "gyro"
-    axs[0].set_title(f"{what}, v = {roa.config.speed:g} m/s: sampled region, {roa.area_deg2_per_s:.4g} deg x deg/s",
-                     fontsize=9)  # fmt: skip
+    area = f"{roa.area_deg2_per_s:.4g} deg x deg/s"
+    axs[0].set_title(f"{what}, v = {roa.config.speed:g} m/s: sampled region, {area}", fontsize=9)
     if b is None:
         axs[1].set_title(f"no certified set ({cert.get('note', 'none found')})"[:90], fontsize=8)
     else:
@@ -154,7 +154,9 @@ def save_study_figures(fig_dir, summary: dict, records: dict, p: BikebotParams) 
     for r, roa in zip(recs, roas, strict=True):
         if r.get("certificate"):
             c = r["config"]
-            stem = f"sos_{c['controller']}_{c['speed']:.2f}mps".replace(".", "_")  # no dot: save_figure's suffix
+            stem = f"sos_{c['controller']}_{c['speed']:.2f}mps".replace(
+                ".", "_"
+            )  # no dot: save_figure's suffix
             paths += save_figure(plot_certificate(roa, r["certificate"]), f"{fig_dir}/{stem}")
     paths += save_figure(
         plot_fig4(p, v1=summary.get("v1_star_mps"), v2=summary.get("v2_star_mps")),
