@@ -56,8 +56,10 @@ from pydrake.symbolic import Polynomial, Variables
 from bikebot_drake.analysis import sos
 
 #: Defaults of the box: roll half-width (deg) and |s| (rad) of the pivot error.
-ROLL_HALFWIDTH_DEG = 0.3
-PIVOT_ERROR_MAX = 0.03
+ROLL_HALFWIDTH_DEG = 0.1
+PIVOT_ERROR_MAX = 0.01
+#: c_0 / c tried, in order, for the annulus: the smallest that holds is kept.
+INNER_FRACTIONS = (0.1, 0.05, 0.02, 0.01)
 
 
 def gyro_box_field(cfg, *, roll_halfwidth: float, pivot_error_max: float):
@@ -239,7 +241,7 @@ def sample_set(coef, mons, level: float, m: int, rng) -> np.ndarray:
 
 
 def gyro_certificate(cfg, *, roll_halfwidth_deg: float = ROLL_HALFWIDTH_DEG,
-                     pivot_error_max: float = PIVOT_ERROR_MAX, inner_fraction: float = 1e-2,
+                     pivot_error_max: float = PIVOT_ERROR_MAX, inner_fractions=INNER_FRACTIONS,
                      extra_orders: int = 2, samples: int = 10_000, seed: int = 0,
                      log=None) -> dict:  # fmt: skip
     """The certificate of the module's docstring for the gyro loop of ``cfg``
@@ -253,7 +255,9 @@ def gyro_certificate(cfg, *, roll_halfwidth_deg: float = ROLL_HALFWIDTH_DEG,
             half-width is omega_0 r.
         pivot_error_max: s_max (rad), the box's half-width in the pivot error
             s = pivot + L roll_rate.
-        inner_fraction: c_0 / c, the inner set of the annulus.
+        inner_fractions: the c_0 / c tried in order (each a set of 8 SDPs);
+            the search stops at the first that fails and keeps the last that
+            held.
         extra_orders: the remainder through the Taylor polynomial of degree 3 + k.
 
     Returns:
@@ -293,14 +297,19 @@ def gyro_certificate(cfg, *, roll_halfwidth_deg: float = ROLL_HALFWIDTH_DEG,
     cV, mons = found
     face = face_minimum(cV, mons)
     level = 0.999 * face
-    inner = inner_fraction * level
-    eps = annulus_certificate(T, M, cV, mons, level=level, inner=inner) if face > 0 else -math.inf
+    inner, eps, trials = None, -math.inf, []
+    for frac in inner_fractions if face > 0 else ():
+        e = annulus_certificate(T, M, cV, mons, level=level, inner=frac * level)
+        trials.append({"inner_fraction": frac, "eps": e})
+        if log:
+            log(trials[-1])
+        if not e > 0:
+            break
+        inner, eps = frac * level, e
     out.update(V_coefficients=cV.tolist(), V_monomials=[list(m) for m in mons], face_minimum=face,
-               level=level, inner=inner, eps=eps)  # fmt: skip
-    if log:
-        log({"face": face, "level": level, "eps": eps, "M": M.tolist()})
-    if not eps > 0:
-        out["note"] = f"the annulus condition failed (eps = {eps:.3g})"
+               level=level, inner=inner, eps=eps, annulus_trials=trials)  # fmt: skip
+    if inner is None:
+        out["note"] = f"the annulus condition failed (eps = {trials[0]['eps'] if trials else -math.inf:.3g})"
         return _done(out, wall, cpu)
     out["certified"] = True
     out["convergence_time_bound_s"] = (level - inner) / eps
