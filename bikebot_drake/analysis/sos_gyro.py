@@ -358,11 +358,11 @@ def _done(out, wall, cpu):
     return out
 
 
-def gyro_study_certificate(cfg, *, samples: int = 10_000, seed: int = 0, region=None) -> dict:
+def gyro_study_certificate(cfg, *, samples: int = 10_000, seed: int = 0, region=None, **kwargs) -> dict:
     """The gyro item's certificate for ``bikebot roa --sos``
     (:func:`gyro_certificate` with its defaults), with its area fraction of
-    the sampled region ``region``."""
-    out = gyro_certificate(cfg, samples=samples, seed=seed)
+    the sampled region ``region``; ``kwargs`` go to gyro_certificate."""
+    out = gyro_certificate(cfg, samples=samples, seed=seed, **kwargs)
     a = None if region is None else region.area_deg2_per_s
     if out.get("certified_area_deg2_per_s") is not None and a:
         out["certified_area_fraction"] = out["certified_area_deg2_per_s"] / a
