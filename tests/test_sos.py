@@ -110,8 +110,9 @@ def test_samples_lie_in_the_ellipsoid():
 
 @pytest.mark.slow
 def test_roa_sos_writes_validated_certificates(tmp_path):
-    """`bikebot roa --sos` at one speed, with no V step and few validation
-    samples (the small configuration): the EIC certificate's set is
+    """`bikebot roa --sos --sos-model fitted` at one speed, with no V step
+    and few validation samples (the small configuration): the fitted
+    model's set, labelled not a certificate, is
     nonempty, its steering-rate command bound is below the limit, every
     state sampled inside recovers on the true 100 Hz loop, and the
     scenario estimate's level is not below the certified one."""
@@ -122,7 +123,8 @@ def test_roa_sos_writes_validated_certificates(tmp_path):
     out = tmp_path / "roa"
     rc = cli.main(
         ["roa", "--speeds", "2.0", "--grid", "5", "--horizon", "2", "--check", "0", "--jobs", "1",
-         "--scheduler", "in-process", "--sos", "--sos-iterations", "0", "--sos-samples", "100",
+         "--scheduler", "in-process", "--sos", "--sos-model", "fitted", "--sos-iterations", "0",
+         "--sos-samples", "100",
          "--sos-scenario", "100",
          "--out", str(out), "--json", str(tmp_path / "roa.json")]
     )  # fmt: skip
@@ -130,7 +132,8 @@ def test_roa_sos_writes_validated_certificates(tmp_path):
     summary = json.loads((tmp_path / "roa.json").read_text())
     (row,) = summary["speeds"]
     cert = row["certificate"]
-    assert row["certified_rho"] == 1.0
+    assert row["certified_rho"] is None and row["fitted_rho_not_a_certificate"] == 1.0
+    assert cert["model_kind"] == "fitted" and cert["is_certificate"] is False
     assert cert["validation_samples"] == 100 and cert["validation_failures"] == 0
     assert cert["certified_roll_halfwidth_deg"] > 0.05
     assert 0 < cert["certified_area_fraction"] < 1
