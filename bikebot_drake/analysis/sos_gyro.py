@@ -343,7 +343,7 @@ def gyro_certificate(cfg, *, roll_halfwidth_deg: float = ROLL_HALFWIDTH_DEG,
     X = field.to_state(W)
     x0 = sos._plant_states(cfg, X)
     res = simulate_batch(cfg, x0)
-    Wend = field.to_w(res.final[[6, 7, 8]])
+    Wend = field.to_w(res.final_state[[6, 7, 8]])
     left = ~((V_values(cV, mons, Wend) <= level) & np.all(np.abs(Wend) <= 1, axis=0))
     out.update(validation_samples=int(W.shape[1]), validation_failures=int((~res.recovered | left).sum()),
                validation_not_recovered=int((~res.recovered).sum()), left_set=int(left.sum()))  # fmt: skip
