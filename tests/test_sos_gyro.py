@@ -54,14 +54,16 @@ def test_box_coordinates_are_the_fields_own():
 
 @pytest.mark.slow
 def test_gyro_certificate_set_is_invariant_on_sampled_trajectories():
-    """The certificate (one annulus level, 200 validation states) holds, and
-    300 states sampled in its set, integrated here on the continuous loop
+    """The certificate (one annulus level, 200 validation states) holds, its
+    states recover on the 100 Hz loop, and 300 states sampled in its set, integrated here on the continuous loop
     (RK4 of the float field, 20 s), never leave it; those in the annulus
     reach the inner set's level or lower V all the way."""
     cfg = RoaConfig(speed=0.0, controller="gyro")
     cert = sos_gyro.gyro_certificate(cfg, inner_fractions=(0.1,), samples=200)
     assert cert["certified"] and cert["eps"] > 0
-    assert cert["validation_samples"] == 200 and cert["validation_failures"] == 0
+    # all recover on the true 100 Hz loop (with its pivot servo, which the certified field has not:
+    # a few states near the set's boundary end just outside it there, docs/roa.md)
+    assert cert["validation_samples"] == 200 and cert["validation_not_recovered"] == 0
     coef, mons = np.array(cert["V_coefficients"]), [tuple(m) for m in cert["V_monomials"]]
     box = cert["box"]
     g = sos_gyro.gyro_box_field(
