@@ -55,9 +55,9 @@ def test_box_coordinates_are_the_fields_own():
 @pytest.mark.slow
 def test_gyro_certificate_set_is_invariant_on_sampled_trajectories():
     """The certificate (one annulus level, 200 validation states) holds, its
-    states recover on the 100 Hz loop, and 300 states sampled in its set, integrated here on the continuous loop
-    (RK4 of the float field, 20 s), never leave it; those in the annulus
-    reach the inner set's level or lower V all the way."""
+    states recover on the 100 Hz loop, and 300 states sampled in its set,
+    integrated here on the continuous loop (RK4 of the float field, 20 s),
+    never leave it and end with V at most max(V(0), the inner level)."""
     cfg = RoaConfig(speed=0.0, controller="gyro")
     cert = sos_gyro.gyro_certificate(cfg, inner_fractions=(0.1,), samples=200)
     assert cert["certified"] and cert["eps"] > 0
