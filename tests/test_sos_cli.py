@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from bikebot_drake.analysis import roa_study, sos
+from bikebot_drake.analysis import roa_study, sos, sos_gyro
 from bikebot_drake.analysis.roa import RoaConfig, RoaResult
 from bikebot_drake.analysis.roa_study import SosSettings
 
@@ -61,9 +61,17 @@ def _fake_certificate(calls):
     return fake
 
 
+def _no_gyro_certificate(cfg, **kwargs):
+    """A stand-in for the gyro's certificate (minutes): a record of none."""
+    return {"model_kind": "taylor+remainder", "is_certificate": True, "certified": False, "rho": None,
+            "note": "stand-in", "certified_roll_halfwidth_deg": None, "certified_area_fraction": None,
+            "validation_failures": None, "validation_samples": None, "certificate_seconds": 0.0}  # fmt: skip
+
+
 def test_store_never_reuses_a_certificate_made_under_other_settings(tmp_path, monkeypatch):
     calls = []
     monkeypatch.setattr(sos, "rigorous_eic_certificate", _fake_certificate(calls))
+    monkeypatch.setattr(sos_gyro, "gyro_study_certificate", _no_gyro_certificate)
     run = lambda s: roa_study.run_roa_study(  # noqa: E731
         tmp_path,
         speeds=[2.0],
@@ -106,6 +114,7 @@ def test_certificate_fields_are_consistent_with_the_set(tmp_path, monkeypatch, c
     from bikebot_drake import cli
 
     monkeypatch.setattr(sos, "rigorous_eic_certificate", _fake_certificate([]))
+    monkeypatch.setattr(sos_gyro, "gyro_study_certificate", _no_gyro_certificate)
     out = tmp_path / "roa"
     rc = cli.main(
         [*_ROA, "--sos", "--sos-samples", "50", "--out", str(out), "--json", str(tmp_path / "r.json")]
