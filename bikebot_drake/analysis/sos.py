@@ -38,7 +38,7 @@ the line (:func:`eic_line_field`: the law's own code on jets, the balance
 equilibrium continued on the state jets by :func:`_jets.taylor_root` and
 enclosed by :func:`interval_bem_root`); :func:`rigorous_eic_certificate` is
 its certificate and validation. :func:`certify_item` (``bikebot roa
---sos``) still certifies the fitted model. :func:`scenario_level` is the
+--sos --sos-model fitted``) certifies the fitted model, not a certificate. :func:`scenario_level` is the
 statistical estimate on the full state beside the certificate.
 """
 
