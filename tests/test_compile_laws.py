@@ -9,6 +9,7 @@ AutoDiffXd, compiling off), with the same typed errors."""
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -75,13 +76,16 @@ def _close(a, b):
 )
 def test_compiled_gyro_control_agrees_with_control(backend, moving_law, period, servo, monkeypatch):
     monkeypatch.setenv("BIKEBOT_COMPILE", backend)
-    rng = np.random.default_rng(hash((moving_law, period, servo)) % 2**32)
+    # a seed fixed across processes (hash() of a str is salted per process)
+    rng = np.random.default_rng(zlib.crc32(repr((moving_law, period, servo)).encode()))
     for _ in range(2):  # two random gain sets
         law = _random_law(rng, moving_law, period, servo)
         fast = compiled_gyro(law)
         assert fast.fn.backend == ("python" if backend == "python" else "numba")
         worst, compared = 0.0, 0
-        for _ in range(60):
+        for _ in range(300):  # until 40 states compared: half the draws are at standstill
+            if compared == 40:
+                break
             args = _random_args(rng)
             with np.errstate(all="ignore"):
                 u, d = law.control(*args)
@@ -93,7 +97,7 @@ def test_compiled_gyro_control_agrees_with_control(backend, moving_law, period, 
             assert out is not None  # finite inputs give compiled outputs
             worst = max(worst, _close(out[0], u), _close(out[1], d))
             compared += 1
-        assert compared >= 20 and worst < 1e-10
+        assert compared == 40 and worst < 1e-10
 
 
 def test_the_modes_and_branches_are_all_exercised():
