@@ -158,3 +158,107 @@ def test_higher_order_remainder_bound_holds_on_a_mixed_field():
     Z = np.random.default_rng(14).uniform(-1, 1, (3, 4000)) * h[:, None]
     err = np.abs(np.array(field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
     assert np.all(err <= M[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-12)
+
+
+def test_remainder_weights_are_the_am_gm_split_by_hand_and_never_above_the_max_norm_bound():
+    """f = (x^2 y^2, x^5): through degree 5 the terms above the cubic are
+    the field itself, so the interval part is 0 and the weights are those of
+    |x^2 y^2| <= (x^4 h_y^2/h_x^2 + y^4 h_x^2/h_y^2) / 2 and |x^5| <= h x^4
+    (AM-GM by hand, in w = z / h); each weight is at most the max-norm
+    bound of :func:`higher_order_remainder_bound`, and the bound holds at
+    sampled points of the box."""
+    field = lambda z: [z[0] ** 2 * z[1] ** 2, z[0] ** 5]  # noqa: E731
+    h = np.array([0.4, 0.7])
+    higher = sos.taylor_polynomials(field, 2, 5)[:2]
+    C = sos.remainder_weights(field, 2, h, 3, higher)
+    hx, hy = h
+    want = np.array([[hx**2 * hy**2 / 2, hx**2 * hy**2 / 2], [hx**5, 0.0]])
+    np.testing.assert_allclose(C, want, rtol=1e-9, atol=1e-14)  # the Taylor solve rounds to 1e-16
+    M = sos.higher_order_remainder_bound(field, 2, h, 3, higher)
+    assert np.all(C <= M[:, None] * (1 + 1e-12))
+    W = np.random.default_rng(15).uniform(-1, 1, (2, 2000))
+    Z = W * h[:, None]
+    err = np.abs(np.array(field(list(Z))))  # T3 = 0
+    assert np.all(err <= C @ W**4 + 1e-15)
+
+
+def test_remainder_weights_hold_on_a_mixed_field():
+    """The per-coordinate bound sum_j C_ij (z_j/h_j)^4 holds at 4000 random
+    points of the box for a field of sin, cos, tan, atan and a division,
+    with an interval part (M_D > 0) charged to every coordinate."""
+
+    def field(z):
+        x, y, w = z
+        return [
+            y * np.cos(x) + np.arctan(x * w),
+            -np.sin(x) - y + x * y * w,
+            np.tan(w) * (1 + y) / (2 + x) - w,
+        ]
+
+    h = np.array([0.4, 0.5, 0.3])
+    exps, coef, _ = sos.taylor_polynomials(field, 3, 3)
+    higher = sos.taylor_polynomials(field, 3, 5)[:2]
+    C = sos.remainder_weights(field, 3, h, 3, higher)
+    M = sos.higher_order_remainder_bound(field, 3, h, 3, higher)
+    assert np.all(C <= M[:, None] * (1 + 1e-12)) and np.all(C.min(axis=1) > 0)
+    Z = np.random.default_rng(16).uniform(-1, 1, (3, 4000)) * h[:, None]
+    err = np.abs(np.array(field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
+    assert np.all(err <= C @ (Z / h[:, None]) ** 4 + 1e-12)
+
+
+def _tri(z):
+    """A damped pendulum driven by a third, decaying state."""
+    x, y, w = z
+    return [y, -np.sin(x) - y + 0.5 * w * x, -2.0 * w + x * y]
+
+
+def test_per_coordinate_remainder_never_certifies_less_and_the_set_holds():
+    """On _tri, with the remainder through degree 5: the per-coordinate term
+    (weights) certifies at least the level of the max-norm term (its
+    coefficients are no larger, so its SOS program is no harder), and
+    dV/dt of the true field is negative at 2000 states of that set."""
+    A = sos.taylor_polynomials(_tri, 3, 1)[1]
+    P = sos.quadratic_lyapunov(A)
+    taylor = sos.taylor_polynomials(_tri, 3, 3)
+    higher = sos.taylor_polynomials(_tri, 3, 5)[:2]
+    kw = dict(level_max=100.0, form="quartic", extra_orders=2, taylor=taylor, higher=higher)
+    plain = sos.rigorous_level(_tri, 3, P, **kw)
+    split = sos.rigorous_level(_tri, 3, P, weights=True, **kw)
+    assert split["level"] >= plain["level"] > 0 and split["eps"] > 0
+    Z = sos._sample_ellipsoid(P, split["level"], 2000, np.random.default_rng(17))
+    F = np.array(_tri(list(Z)))
+    assert np.all(2 * np.einsum("im,ij,jm->m", Z, P, F) < 0)
+
+
+def test_rigorous_V_step_never_loses_the_certified_level():
+    """The alternation with the remainder in both steps, on _tri in the
+    (x, y) slice: every step that is kept is re-certified (its level >= 1
+    for V normalised at the previous set), the slice never shrinks, the
+    returned P passes an independent margin check on its own box, and
+    dV/dt of the true field is negative at 2000 states inside it. A
+    margin check on a box that does not contain the set is refused."""
+    A = sos.taylor_polynomials(_tri, 3, 1)[1]
+    P = sos.quadratic_lyapunov(A)
+    taylor = sos.taylor_polynomials(_tri, 3, 3)
+    higher = sos.taylor_polynomials(_tri, 3, 5)[:2]
+    s0 = sos.rigorous_level(_tri, 3, P, level_max=100.0, form="quartic", extra_orders=2, weights=True,
+                            taylor=taylor, higher=higher)["level"]  # fmt: skip
+    out = sos.rigorous_optimise_V(_tri, 3, P, (0, 1), level=s0, higher=higher, taylor=taylor, iterations=2,
+                                  inflate=1.2)  # fmt: skip
+    w0 = min(sos.slice_halfwidths(P, s0, (0, 1)))
+    widths = [w0] + [min(h["halfwidths"]) for h in out["history"][1:] if h["certified"]]
+    assert all(b >= a * (1 - 1e-9) for a, b in zip(widths, widths[1:], strict=False))
+    Pb = np.array(out["P"])
+    assert min(sos.slice_halfwidths(Pb, 1.0, (0, 1))) >= w0 * (1 - 1e-9)
+    h = np.sqrt(np.diag(np.linalg.inv(Pb)))
+    C = sos.remainder_weights(_tri, 3, h, 3, higher)
+    prog = sos.MathematicalProgram()
+    z = list(prog.NewIndeterminates(3, "z"))
+    f = [sos.to_polynomial(taylor[0], taylor[1][i], z) for i in range(3)]
+    eps, _, _ = sos.rigorous_margin_step(f, z, Pb, 1.0, C, form="quartic")
+    assert eps > 0
+    Z = sos._sample_ellipsoid(Pb, 1.0, 2000, np.random.default_rng(18))
+    F = np.array(_tri(list(Z)))
+    assert np.all(2 * np.einsum("im,ij,jm->m", Z, Pb, F) < 0)
+    with pytest.raises(ValueError, match="do not contain"):
+        sos.rigorous_margin_step(f, z, Pb, 1.0, C, form="quartic", halfwidths=0.5 * h)

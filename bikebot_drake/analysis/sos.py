@@ -177,7 +177,8 @@ def multiplier_step(f, z, P: np.ndarray, *, lam_degree: int = 2, solver=None):
     return float(result.GetSolution(eps)), result.GetSolution(lam)
 
 
-def reshape_V(f, z, lam, slice_index, *, eps: float, limits=(), solver=None):
+def reshape_V(f, z, lam, slice_index, *, eps: float, limits=(), solver=None, robust=None, box=None,
+              diag_max=None):  # fmt: skip
     """The V step of the alternation: with the multiplier ``lam`` of
     :func:`multiplier_step` fixed, the quadratic V = z'Pz whose set
     {V <= 1} is the largest in the slice ``slice_index`` (two state
@@ -193,6 +194,13 @@ def reshape_V(f, z, lam, slice_index, *, eps: float, limits=(), solver=None):
 
     Args:
         limits: (c_k Polynomial, b_k, (sigma_plus, sigma_minus) Polynomials).
+        robust: a Polynomial subtracted in the first condition (the remainder
+            term of :func:`rigorous_margin_step`, fixed: it must not depend
+            on P, see ``box`` and ``diag_max``).
+        box: halfwidths h_i of the box {V <= 1} must lie in ([[P, e_i],
+            [e_i', h_i^2]] PSD; default 1, the model's box).
+        diag_max: bounds P_ii <= diag_max_i (so a remainder term computed
+            with sqrt(diag_max) for |d_i V| <= 2 sqrt(P_ii) stays valid).
 
     Returns:
         P (n, n), or None if the program fails.
@@ -206,11 +214,15 @@ def reshape_V(f, z, lam, slice_index, *, eps: float, limits=(), solver=None):
     prog.AddBoundingBoxConstraint(-1e6, 1e6, Pv[np.triu_indices(n)])
     V = Polynomial(sum(Pv[i, j] * z[i] * z[j] for i in range(n) for j in range(n)), zs)
     zz = sum(Polynomial(zi * zi, zs) for zi in z)
-    prog.AddSosConstraint(-_vdot(V, f, z) - lam * (1 - V) - eps * zz)
+    first = -_vdot(V, f, z) - lam * (1 - V) - eps * zz
+    prog.AddSosConstraint(first if robust is None else first - robust)
+    hb = np.ones(n) if box is None else np.asarray(box, float)
     for i in range(n):
         e = np.zeros((n, 1))
         e[i] = 1.0
-        prog.AddPositiveSemidefiniteConstraint(np.block([[Pv, e], [e.T, np.ones((1, 1))]]))
+        prog.AddPositiveSemidefiniteConstraint(np.block([[Pv, e], [e.T, np.full((1, 1), hb[i] ** 2)]]))
+        if diag_max is not None:
+            prog.AddLinearConstraint(Pv[i, i] <= float(diag_max[i]))
     for c, b, (sp, sm) in limits:
         prog.AddSosConstraint(b - c - sp * (1 - V))
         prog.AddSosConstraint(b + c - sm * (1 - V))
@@ -1167,6 +1179,31 @@ def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3, *, max_bo
     return M
 
 
+def _remainder_parts(field, n: int, halfwidths, degree: int, higher, **kwargs):
+    """The two parts of f - T_d = (T_D - T_d) + (f - T_D) on the box |z_j| <= h_j
+    (:func:`higher_order_remainder_bound`), with w = z / h:
+
+    - per monomial a_alpha z^alpha of degree k in d+1..D, |w^alpha| <= sum_j
+      (alpha_j / k) |w_j|^(d+1) on the box (|w_j| <= 1 lowers each exponent
+      to (d+1) alpha_j / k, then the weighted AM-GM inequality), so
+      |T_D - T_d| <= sum_j W_ij |w_j|^(d+1) with W_ij = sum_alpha |a_alpha| h^alpha alpha_j / k;
+      sum_j W_ij is the sum |a_alpha| h^alpha of the max-norm bound;
+    - |f - T_D| <= M_D ||w||_inf^(D+1), the interval jet of order D + 1.
+
+    Returns:
+        (W (components, n), M_D (components,)), both rounded outward.
+    """
+    exps, coef = higher
+    D = max(sum(e) for e in exps)
+    h = np.asarray(halfwidths, float)
+    top = [k for k, e in enumerate(exps) if sum(e) > degree]
+    hp = np.array([np.prod(h ** np.array(exps[k])) for k in top])
+    share = np.array([np.array(exps[k], float) / sum(exps[k]) for k in top])  # (monomials, n)
+    W = (np.abs(np.asarray(coef)[:, top]) * hp) @ share
+    # outward for the float sums: a relative 1e-12 is far above their rounding
+    return W * (1 + 1e-12), taylor_remainder_bound(field, n, h, D, **kwargs)
+
+
 def higher_order_remainder_bound(field, n: int, halfwidths, degree: int, higher, **kwargs) -> np.ndarray:
     """M_i as :func:`taylor_remainder_bound` gives (|f_i - T_i| <= M_i
     ||z/h||_inf^(d+1) on the box, T of degree d = ``degree``), from a
@@ -1188,14 +1225,23 @@ def higher_order_remainder_bound(field, n: int, halfwidths, degree: int, higher,
             ``field`` to degree D > degree.
         kwargs: for the :func:`taylor_remainder_bound` of order D + 1.
     """
-    exps, coef = higher
-    D = max(sum(e) for e in exps)
-    h = np.asarray(halfwidths, float)
-    top = [k for k, e in enumerate(exps) if sum(e) > degree]
-    hp = np.array([np.prod(h ** np.array(exps[k])) for k in top])
-    mid = np.abs(np.asarray(coef)[:, top]) @ hp
-    # outward for the float sum: a relative 1e-12 is far above its rounding
-    return mid * (1 + 1e-12) + taylor_remainder_bound(field, n, h, D, **kwargs)
+    W, M_D = _remainder_parts(field, n, halfwidths, degree, higher, **kwargs)
+    return W.sum(axis=1) * (1 + 1e-12) + M_D
+
+
+def remainder_weights(field, n: int, halfwidths, degree: int, higher, **kwargs) -> np.ndarray:
+    """C (components, n) with |f_i(z) - T_i(z)| <= sum_j C_ij (z_j / h_j)^(d+1)
+    for every z in the box |z_j| <= h_j (d = ``degree``, d + 1 even): the
+    per-coordinate form of :func:`higher_order_remainder_bound`. Each
+    monomial of T_D - T_d is charged to the coordinates it contains, in
+    proportion to their exponents (:func:`_remainder_parts`), and the
+    interval part M_D to every coordinate (||w||_inf^(d+1) <= sum_j w_j^(d+1)).
+    So C_ij <= M_i (the max-norm bound) for every j, and a coordinate that
+    the higher terms barely involve (a thin axis of the box) gets only its
+    own share, instead of all of M_i over h_j^(d+1) in the SOS term.
+    """
+    W, M_D = _remainder_parts(field, n, halfwidths, degree, higher, **kwargs)
+    return W + M_D[:, None]
 
 
 def marginal_lyapunov(A: np.ndarray, solver=None) -> np.ndarray | None:
@@ -1222,7 +1268,8 @@ def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
 
 
 def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2,
-                         form: str = "quadratic", solver=None):  # fmt: skip
+                         form: str = "quadratic", solver=None, halfwidths=None,
+                         return_multiplier: bool = False):  # fmt: skip
     """The multiplier step for the true field f + r, |r_i| <= M_i ||z/h||_inf^(d+1):
     h the halfwidths of the box around {z'Pz <= level}, and on the set
 
@@ -1247,12 +1294,37 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     everywhere; quartic at 0 too, without the 1 / h_i^4 coefficients that a
     thin box axis puts into the quartic form.
 
+    A 2-D ``M`` (components, n) is the per-coordinate bound of
+    :func:`remainder_weights`, |r_i| <= sum_j M_ij (z_j/h_j)^4: with
+    ``form="quartic"`` the term is sum_j K_j (z_j/h_j)^4, K_j = 2 sqrt(level)
+    sum_i sqrt(P_ii) M_ij (each K_j <= the K of the max-norm M); other forms
+    take its row sums (|r_i| <= (sum_j M_ij) ||w||_inf^4 on the box).
+
+    Args:
+        halfwidths: the box the remainder ``M`` was bounded on, if larger
+            than the set's own bounding box (it must contain the set).
+        return_multiplier: also return the multiplier lambda (a Polynomial;
+            None if the program fails).
+
     Returns:
-        (eps, K, halfwidths): eps = -inf if the program fails.
+        (eps, K, halfwidths), and lambda if asked: eps = -inf if the program
+        fails; K an array (one per coordinate) for a 2-D ``M``.
     """
     zs = Variables(z)
     h = np.sqrt(level * np.diag(np.linalg.inv(P)))
-    K = 2.0 * math.sqrt(level) * float(np.sum(np.sqrt(np.diag(P)) * M))
+    if halfwidths is not None:
+        hb = np.asarray(halfwidths, float)
+        if np.any(hb < h * (1 - 1e-12)):
+            raise ValueError(f"halfwidths {hb.tolist()} do not contain the set's box {h.tolist()}")
+        h = hb
+    M = np.asarray(M, float)
+    per_coordinate = M.ndim == 2 and form == "quartic" and power == 2
+    if M.ndim == 2 and not per_coordinate:
+        M = M.sum(axis=1)
+    if per_coordinate:
+        K = 2.0 * math.sqrt(level) * (np.sqrt(np.diag(P)) @ M)
+    else:
+        K = 2.0 * math.sqrt(level) * float(np.sum(np.sqrt(np.diag(P)) * M))
     prog = MathematicalProgram()
     prog.AddIndeterminates(z)
     V = _quadratic(P, z, zs)
@@ -1260,6 +1332,8 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     ww = sum(Polynomial(zi * zi / hi**2, zs) for zi, hi in zip(z, h, strict=True))
     if power == 4:
         robust, zz = K * ww * ww, zz * zz
+    elif per_coordinate:
+        robust = sum(Polynomial(Kj * zi**4 / hi**4, zs) for Kj, zi, hi in zip(K, z, h, strict=True))
     elif form == "quartic":
         robust = K * sum(Polynomial(zi**4 / hi**4, zs) for zi, hi in zip(z, h, strict=True))
     elif form == "V":
@@ -1273,12 +1347,15 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     prog.AddLinearCost(-eps)
     result = (solver or _solver()).Solve(prog)
     eps_v = float(result.GetSolution(eps)) if result.is_success() else -math.inf
+    if return_multiplier:
+        return eps_v, K, h, (result.GetSolution(lam) if result.is_success() else None)
     return eps_v, K, h
 
 
 def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
                    remainder: bool = True, power: int = 2, form: str = "quadratic", max_boxes: int = 1,
-                   extra_orders: int = 0, log=None) -> dict:  # fmt: skip
+                   extra_orders: int = 0, log=None, weights: bool = False, taylor=None, higher=None,
+                   level_known: float | None = None) -> dict:  # fmt: skip
     """The largest level s (to ``tol``, relative, by bisection) at which the
     Taylor model of ``field`` with its rigorous remainder certifies
     {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
@@ -1287,14 +1364,28 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
     of the field, for comparison. ``extra_orders`` = k > 0 bounds the
     remainder through the Taylor polynomial of degree d + k
     (:func:`higher_order_remainder_bound`), a much tighter bound for a long
-    chain of operations such as the EIC law.
+    chain of operations such as the EIC law; with ``weights`` (and
+    ``form="quartic"``) in its per-coordinate form (:func:`remainder_weights`).
+
+    Args:
+        taylor: (exps, coef, residual) of :func:`taylor_polynomials` of degree
+            ``degree``, if already computed (it is the same for every P).
+        higher: (exps, coef) of degree ``degree + extra_orders``, likewise.
+        level_known: a level already certified for this P (e.g. by the V
+            step's program): the search goes up from it to ``level_max``
+            instead of down from ``level_max``, and never returns less.
 
     Returns:
-        a dict: level (0.0 if none), eps and K at it, the remainder bounds M,
-        the Taylor model (exps, coef) and its solve residual, the trials.
+        a dict: level (0.0 if none), eps and K at it, the remainder bounds M
+        (max-norm form, per component) and with ``weights`` C (per
+        coordinate), the Taylor model (exps, coef) and its solve residual,
+        the trials.
     """
-    exps, coef, resid = taylor_polynomials(field, n, degree)
-    higher = taylor_polynomials(field, n, degree + extra_orders)[:2] if extra_orders > 0 else None
+    exps, coef, resid = taylor if taylor is not None else taylor_polynomials(field, n, degree)
+    if higher is None and extra_orders > 0:
+        higher = taylor_polynomials(field, n, degree + extra_orders)[:2]
+    if extra_orders <= 0:
+        higher = None
     prog = MathematicalProgram()
     z = list(prog.NewIndeterminates(n, "z"))
     f = [to_polynomial(exps, coef[i], z) for i in range(n)]
@@ -1302,46 +1393,173 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
 
     def bound(h):
         if not remainder:
-            return np.zeros(n)
+            return np.zeros(len(coef)), None
         if higher is None:
-            return taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes)
-        return higher_order_remainder_bound(field, n, h, degree, higher, max_boxes=max_boxes)
+            return taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes), None
+        W, M_D = _remainder_parts(field, n, h, degree, higher, max_boxes=max_boxes)
+        M = W.sum(axis=1) * (1 + 1e-12) + M_D
+        return M, (W + M_D[:, None] if weights else None)
 
     def ok(s):
         h = np.sqrt(s * np.diag(np.linalg.inv(P)))
         try:
-            M = bound(h)
+            M, C = bound(h)
         except UndecidedGuardError as e:
             trials.append({"level": s, "eps": -math.inf, "note": str(e)})
             return False, None
-        eps, K, _ = rigorous_margin_step(f, z, P, s, M[:n], power=power, form=form)
-        trials.append({"level": s, "eps": eps, "K": K, "M": M.tolist()})
+        eps, K, _ = rigorous_margin_step(f, z, P, s, (M if C is None else C)[:n], power=power, form=form)
+        trials.append({"level": s, "eps": eps, "K": np.asarray(K).tolist(), "M": M.tolist()})
         if log:
             log(trials[-1])
-        return eps > 0, (eps, K, M)
+        return eps > 0, (eps, K, M, C)
 
     lo, hi, best = 0.0, float(level_max), None
-    good, info = ok(hi)
-    if good:
-        lo, best = hi, info
-    else:
-        s = hi
-        for _ in range(40):  # find a certified level from above, by factors of 4
-            s /= 4.0
-            good, info = ok(s)
-            if good:
-                lo, best = s, info
-                break
-            hi = s
-        while best is not None and hi - lo > tol * lo:
-            mid = math.sqrt(lo * hi)
-            good, info = ok(mid)
-            lo, hi, best = (mid, hi, info) if good else (lo, mid, best)
+    if level_known is not None and level_known > 0:
+        good, info = ok(float(level_known))
+        if good:
+            lo, best = float(level_known), info
+    if best is None:
+        good, info = ok(hi)
+        if good:
+            lo, best = hi, info
+        else:
+            s = hi
+            for _ in range(40):  # find a certified level from above, by factors of 4
+                s /= 4.0
+                good, info = ok(s)
+                if good:
+                    lo, best = s, info
+                    break
+                hi = s
+    while best is not None and hi - lo > tol * lo:
+        mid = math.sqrt(lo * hi)
+        good, info = ok(mid)
+        lo, hi, best = (mid, hi, info) if good else (lo, mid, best)
     out = {"level": lo if best else 0.0, "taylor_exponents": exps, "taylor_coefficients": coef,
            "taylor_solve_residual": resid, "trials": trials}  # fmt: skip
     if best:
-        out.update(eps=best[0], K=best[1], M=best[2].tolist())
+        out.update(eps=best[0], K=np.asarray(best[1]).tolist(), M=best[2].tolist())
+        if best[3] is not None:
+            out["C"] = best[3].tolist()
     return out
+
+
+def rigorous_optimise_V(field, n: int, P: np.ndarray, slice_index, *, level: float, higher, taylor=None,
+                        iterations: int = 1, inflate: float = 1.0, limit=None, degree: int = 3,
+                        eps_fraction: float = 0.5, level_max_factor: float = 2.0, tol: float = 0.05,
+                        rtol: float = 0.02, log=None) -> dict:  # fmt: skip
+    """The alternation of :func:`optimise_quadratic_V` with the remainder in
+    both steps, so V is shaped to the set that survives the remainder (not
+    to the Taylor cubic alone). From P certified at ``level`` (by
+    :func:`rigorous_level` with ``weights``), each V step:
+
+    1. normalises V = z'Pz / level (certified at 1) and fixes the box h =
+       ``inflate`` x the set's bounding box; the per-coordinate remainder C
+       on h (:func:`remainder_weights`), the multiplier lambda and the
+       margin eps of :func:`rigorous_margin_step` on h;
+    2. with lambda, h, C and the remainder term's K_j fixed, finds the P
+       with the largest slice (:func:`reshape_V`): {V <= 1} inside h, P_ii
+       at most its old value (so |d_i V| <= 2 sqrt(P_ii) and K_j hold),
+       margin ``eps_fraction`` x eps, and, with ``limit`` = (component k,
+       b), the command's cubic plus its remainder on h at most b on the
+       set (its S-procedure multipliers fixed). The old P satisfies all of
+       it, so the program is feasible;
+    3. re-certifies the new P by :func:`rigorous_level` (weights, the
+       remainder re-bounded on the new set's own box, from level 1 up to
+       ``level_max_factor``) and the limit on that set; it is kept only if
+       certified and its slice is larger.
+
+    So no step loses a certified level: a new P that fails the re-check is
+    dropped and the last certified one returned. Stops after
+    ``iterations`` V steps or when the slice's smaller extent grows by less
+    than ``rtol``.
+
+    Args:
+        higher: (exps, coef) of :func:`taylor_polynomials` of degree > ``degree``.
+        taylor: (exps, coef, residual) of degree ``degree`` (computed if None).
+
+    Returns:
+        a dict: P (of the best, certified at ``level``), level, eps, K, M
+        and C of its certificate, the limit's bound on the set, and per step
+        the history (halfwidths, level, eps, certified, the reason a step
+        stopped).
+    """
+    exps, coef, resid = taylor if taylor is not None else taylor_polynomials(field, n, degree)
+    taylor = (exps, coef, resid)
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(n, "z"))
+    zs = Variables(z)
+    f = [to_polynomial(exps, coef[i], z) for i in range(n)]
+    cmd = to_polynomial(exps, coef[limit[0]], z) if limit is not None else None
+
+    def limit_bound(Pn, M_k):
+        if cmd is None:
+            return None, None, None
+        hi, s_hi = bound_on_set(cmd, z, Pn, 1.0)
+        lo, s_lo = bound_on_set(-cmd, z, Pn, 1.0)
+        return max(hi, lo) + float(M_k), s_hi, s_lo
+
+    best = {"P": np.asarray(P, float) / level, "level": 1.0}
+    w0 = slice_halfwidths(best["P"], 1.0, slice_index)
+    history = [{"step": 0, "halfwidths": list(w0), "level_of_given_P": level, "certified": True}]
+    if log:
+        log(history[-1])
+    for k in range(1, iterations + 1):
+        Pn = best["P"]
+        tight = np.sqrt(np.diag(np.linalg.inv(Pn)))
+        step = {"step": k}
+        for grow in [inflate, 1.0] if inflate > 1.0 else [1.0]:
+            h = grow * tight
+            C = remainder_weights(field, n, h, degree, higher)
+            eps, K, _, lam = rigorous_margin_step(f, z, Pn, 1.0, C[:n], form="quartic", halfwidths=h,
+                                                  return_multiplier=True)  # fmt: skip
+            M_box = C.sum(axis=1)  # a max-norm bound on h
+            b_cmd, s_hi, s_lo = limit_bound(Pn, M_box[limit[0]]) if limit is not None else (None, None, None)
+            if eps > 0 and (limit is None or b_cmd <= limit[1]):
+                break
+        step.update(inflate=grow, eps_old_on_box=eps, limit_bound_old_on_box=b_cmd)
+        if not (eps > 0 and (limit is None or b_cmd <= limit[1])):
+            step.update(certified=False, stopped="the old P has no margin on the box")
+            history.append(step)
+            break
+        robust = sum(Polynomial(Kj * zi**4 / hi**4, zs) for Kj, zi, hi in zip(K, z, h, strict=True))
+        lim = []
+        if limit is not None:
+            lim = [(cmd, limit[1] - float(M_box[limit[0]]), (s_hi, s_lo))]
+        Pnew = reshape_V(f, z, lam, slice_index, eps=eps_fraction * eps, limits=lim, robust=robust, box=h,
+                         diag_max=np.diag(Pn))  # fmt: skip
+        if Pnew is None:
+            step.update(certified=False, stopped="V step failed")
+            history.append(step)
+            break
+        extra = max(sum(e) for e in higher[0]) - degree
+        rig = rigorous_level(field, n, Pnew, level_max=level_max_factor, degree=degree, tol=tol,
+                             form="quartic", extra_orders=extra, weights=True, taylor=taylor, higher=higher,
+                             level_known=1.0, log=log)  # fmt: skip
+        s_new = rig["level"]
+        step.update(level=s_new, trials=len(rig["trials"]))
+        ok = s_new > 0
+        if ok and limit is not None:
+            b_new, _, _ = limit_bound(Pnew / s_new, rig["M"][limit[0]])
+            step["limit_bound"] = b_new
+            ok = b_new <= limit[1]
+        w = slice_halfwidths(Pnew, s_new, slice_index) if s_new > 0 else (0.0, 0.0)
+        step.update(halfwidths=list(w), certified=bool(ok), eps=rig.get("eps"))
+        history.append(step)
+        if log:
+            log(step)
+        if not ok:
+            step["stopped"] = "the new P is not certified (dropped)"
+            break
+        grew = min(w) > (1 + rtol) * min(slice_halfwidths(Pn, 1.0, slice_index))
+        if min(w) > min(slice_halfwidths(Pn, 1.0, slice_index)):
+            best = {"P": Pnew / s_new, "level": 1.0, "eps": rig["eps"], "K": rig["K"], "M": rig["M"],
+                    "C": rig.get("C"), "limit_bound": step.get("limit_bound")}  # fmt: skip
+        if not grew:
+            break
+    best["history"] = history
+    best["P"] = best["P"].tolist()
+    return best
 
 
 # ---------------------------------------------------------------------------
