@@ -97,6 +97,11 @@ def test_eic_taylor_model_is_the_law_and_its_remainder_holds():
     Z = np.random.default_rng(12).uniform(-1, 1, (8, 500)) * h[:, None]
     err = np.abs(fun(Z) - sos.evaluate_polynomials(exps, coef, Z))
     assert np.all(err <= M[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-12)
+    # the steering direction split at 0, each half with its own base box hull(0, W): inside the
+    # unsplit bound (interval evaluation is monotone in the boxes), and a bound still
+    M_split = sos.taylor_remainder_bound(field, 8, h, 3, direction_split=((5,), 1))
+    assert np.all(M_split <= M * (1 + 1e-12)) and M_split[5] < M[5]
+    assert np.all(err <= M_split[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-12)
     # on half the box the bound is at most 1/16 of it: the 4th coefficient is homogeneous of
     # degree 4 in the direction, and interval evaluation is monotone in the base box
     M_half = sos.taylor_remainder_bound(field, 8, h / 2, 3)
@@ -204,6 +209,10 @@ def test_remainder_weights_hold_on_a_mixed_field():
     Z = np.random.default_rng(16).uniform(-1, 1, (3, 4000)) * h[:, None]
     err = np.abs(np.array(field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
     assert np.all(err <= C @ (Z / h[:, None]) ** 4 + 1e-12)
+    # every direction split (2 x 4 pieces): inside the unsplit weights, and still a bound
+    Cs = sos.remainder_weights(field, 3, h, 3, higher, direction_split=((0, 2), 2))
+    assert np.all(Cs <= C * (1 + 1e-12))
+    assert np.all(err <= Cs @ (Z / h[:, None]) ** 4 + 1e-12)
 
 
 def _tri(z):

@@ -1115,7 +1115,8 @@ def taylor_polynomials(field, n: int, degree: int = 3, seed: int = 0):
 
 
 def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3, *, max_boxes: int = 1,
-                           weights=None, stats: dict | None = None) -> np.ndarray:  # fmt: skip
+                           weights=None, stats: dict | None = None,
+                           direction_split=None) -> np.ndarray:  # fmt: skip
     """M_i with |f_i(z) - T_i(z)| <= M_i max_j |z_j / h_j|^(degree + 1) for
     every z in the box |z_j| <= h_j, T the Taylor polynomial of
     :func:`taylor_polynomials`.
@@ -1136,21 +1137,57 @@ def taylor_remainder_bound(field, n: int, halfwidths, degree: int = 3, *, max_bo
     interval evaluation over-estimates the values a guard compares (the
     dependency problem), and it does so less on smaller pieces.
 
+    The direction box may be split too (``direction_split``): the point xi
+    of Lagrange's form is theta z, theta in [0, 1], so for the directions z
+    in a piece W of the box the base point lies in hull(0, W), not in the
+    whole box. Each piece W is evaluated with its own base box hull(0, W)
+    (split further on undecided guards as above); by homogeneity of the
+    coefficient in z (z = ||z/h||_inf w, w on the box's boundary, and
+    theta ||z/h|| w in hull(0, W)) the largest bound over the pieces is M.
+    On the EIC loop the dependency problem sits in the steering coordinate
+    (docs/roa.md): splitting its direction at 0 halves that coordinate of
+    the base box and cuts the order-6 bound 2.3-fold.
+
     Args:
         stats: if given, receives "boxes" (pieces evaluated).
+        direction_split: (coordinates, N): each coordinate's direction
+            interval [-h_j, h_j] cut into 2N equal pieces (N = 1: at 0),
+            every combination evaluated ((2N)^len(coordinates) pieces).
 
     Raises:
         UndecidedGuardError: a branch of the field is not fixed on a piece
             and ``max_boxes`` pieces do not settle it.
     """
+    h = np.array([float(x) for x in halfwidths])
+    if direction_split is None:
+        return _remainder_on_piece(field, n, h, [(-hi, hi) for hi in h], degree, max_boxes, weights, stats)
+    coords, N = direction_split
+    edges = [np.linspace(-h[j], h[j], 2 * int(N) + 1) for j in coords]
+    M, total = None, 0
+    for ks in itertools.product(range(2 * int(N)), repeat=len(coords)):
+        d = [(-hi, hi) for hi in h]
+        for j, k, e in zip(coords, ks, edges, strict=True):
+            d[j] = (float(e[k]), float(e[k + 1]))
+        st = {}
+        Mk = _remainder_on_piece(field, n, h, d, degree, max_boxes, weights, st)
+        total += st["boxes"]
+        M = Mk if M is None else np.maximum(M, Mk)
+    if stats is not None:
+        stats["boxes"] = total
+    return M
+
+
+def _remainder_on_piece(field, n, h, direction, degree, max_boxes, weights, stats):
+    """The bound of :func:`taylor_remainder_bound` for the directions in the
+    box ``direction`` ((lo, hi) per coordinate, inside |z_j| <= h_j), base
+    points in hull(0, direction), split on undecided guards."""
     from bikebot_drake._jets import coefficient
 
-    h = np.array([float(x) for x in halfwidths])
     w = np.ones(n) if weights is None else np.asarray(weights, float)
-    full = [Interval(-hi, hi) for hi in h]
+    full = [Interval(*d) for d in direction]
     zero = Interval(0.0)
     M = None
-    pending, evaluated = [[(-hi, hi) for hi in h]], 0
+    pending, evaluated = [[(min(0.0, lo), max(0.0, hi)) for lo, hi in direction]], 0
     while pending:
         piece = pending.pop()
         evaluated += 1
@@ -1355,7 +1392,7 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
 def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: int = 3, tol: float = 0.02,
                    remainder: bool = True, power: int = 2, form: str = "quadratic", max_boxes: int = 1,
                    extra_orders: int = 0, log=None, weights: bool = False, taylor=None, higher=None,
-                   level_known: float | None = None) -> dict:  # fmt: skip
+                   level_known: float | None = None, direction_split=None) -> dict:  # fmt: skip
     """The largest level s (to ``tol``, relative, by bisection) at which the
     Taylor model of ``field`` with its rigorous remainder certifies
     {z'Pz <= s} (:func:`rigorous_margin_step`), the remainder bounded on the
@@ -1374,6 +1411,8 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
         level_known: a level already certified for this P (e.g. by the V
             step's program): the search goes up from it to ``level_max``
             instead of down from ``level_max``, and never returns less.
+        direction_split: of :func:`taylor_remainder_bound` (the interval
+            remainder's direction box split, each piece with its own base box).
 
     Returns:
         a dict: level (0.0 if none), eps and K at it, the remainder bounds M
@@ -1395,8 +1434,11 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
         if not remainder:
             return np.zeros(len(coef)), None
         if higher is None:
-            return taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes), None
-        W, M_D = _remainder_parts(field, n, h, degree, higher, max_boxes=max_boxes)
+            return taylor_remainder_bound(field, n, h, degree, max_boxes=max_boxes,
+                                          direction_split=direction_split), None  # fmt: skip
+        W, M_D = _remainder_parts(
+            field, n, h, degree, higher, max_boxes=max_boxes, direction_split=direction_split
+        )
         M = W.sum(axis=1) * (1 + 1e-12) + M_D
         return M, (W + M_D[:, None] if weights else None)
 
@@ -1447,7 +1489,7 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
 def rigorous_optimise_V(field, n: int, P: np.ndarray, slice_index, *, level: float, higher, taylor=None,
                         iterations: int = 1, inflate: float = 1.0, limit=None, degree: int = 3,
                         eps_fraction: float = 0.5, level_max_factor: float = 2.0, tol: float = 0.05,
-                        rtol: float = 0.02, log=None) -> dict:  # fmt: skip
+                        rtol: float = 0.02, log=None, direction_split=None) -> dict:  # fmt: skip
     """The alternation of :func:`optimise_quadratic_V` with the remainder in
     both steps, so V is shaped to the set that survives the remainder (not
     to the Taylor cubic alone). From P certified at ``level`` (by
@@ -1510,7 +1552,7 @@ def rigorous_optimise_V(field, n: int, P: np.ndarray, slice_index, *, level: flo
         step = {"step": k}
         for grow in [inflate, 1.0] if inflate > 1.0 else [1.0]:
             h = grow * tight
-            C = remainder_weights(field, n, h, degree, higher)
+            C = remainder_weights(field, n, h, degree, higher, direction_split=direction_split)
             eps, K, _, lam = rigorous_margin_step(f, z, Pn, 1.0, C[:n], form="quartic", halfwidths=h,
                                                   return_multiplier=True)  # fmt: skip
             M_box = C.sum(axis=1)  # a max-norm bound on h
@@ -1535,7 +1577,7 @@ def rigorous_optimise_V(field, n: int, P: np.ndarray, slice_index, *, level: flo
         extra = max(sum(e) for e in higher[0]) - degree
         rig = rigorous_level(field, n, Pnew, level_max=level_max_factor, degree=degree, tol=tol,
                              form="quartic", extra_orders=extra, weights=True, taylor=taylor, higher=higher,
-                             level_known=1.0, log=log)  # fmt: skip
+                             level_known=1.0, log=log, direction_split=direction_split)  # fmt: skip
         s_new = rig["level"]
         step.update(level=s_new, trials=len(rig["trials"]))
         ok = s_new > 0
@@ -1703,7 +1745,9 @@ def eic_line_field(cfg):
 
 def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000, seed: int = 0, region=None,
                              P=None, level_max: float = 1.0, form: str = "quartic", extra_orders: int = 2,
-                             log=None) -> dict:  # fmt: skip
+                             log=None, weights: bool = False, rigorous_iterations: int = 0,
+                             inflate: float = 1.0, taylor=None, higher=None,
+                             direction_split=None) -> dict:  # fmt: skip
     """A certificate of the continuous EIC loop itself (not a fit) on the
     line at ``cfg.speed``, and its validation on the true 100 Hz loop.
 
@@ -1730,6 +1774,16 @@ def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000,
         form: the remainder term of :func:`rigorous_margin_step`.
         extra_orders: of :func:`rigorous_level` (the remainder through the
             Taylor polynomial of degree 3 + extra_orders).
+        weights: the per-coordinate remainder (:func:`remainder_weights`;
+            ``form="quartic"``, ``extra_orders`` > 0).
+        rigorous_iterations: V steps with the remainder in both steps
+            (:func:`rigorous_optimise_V`, box ``inflate`` x the set's) after
+            step 3; each kept P is re-certified, so the level never drops.
+        direction_split: of :func:`taylor_remainder_bound`, e.g. ((5,), 1):
+            the steering coordinate's direction split at 0.
+        taylor, higher: the Taylor models of degree 3 and 3 + extra_orders
+            of :func:`taylor_polynomials`, if already computed for this cfg
+            (the degree-5 one costs about 50 s of CPU).
 
     What is not covered: the 100 Hz hold (the validation is the evidence
     for it), the rounding of the Taylor coefficients (1e-15 relative) and
@@ -1750,7 +1804,9 @@ def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000,
     p = cfg.params
     field, scale = eic_line_field(cfg)
     n, ij = 8, (6, 7)
-    exps, coef, resid = taylor_polynomials(field, n, 3, seed=seed)
+    exps, coef, resid = taylor if taylor is not None else taylor_polynomials(field, n, 3, seed=seed)
+    if higher is None and extra_orders > 0:
+        higher = taylor_polynomials(field, n, 3 + extra_orders)[:2]
     prog = MathematicalProgram()
     z = list(prog.NewIndeterminates(n, "z"))
     f = [to_polynomial(exps, coef[i], z) for i in range(n)]
@@ -1764,14 +1820,30 @@ def rigorous_eic_certificate(cfg, *, iterations: int = 1, samples: int = 10_000,
     if P is None:  # the Taylor cubic has no level for the Lyapunov P: try it from 1e-2 down
         P, level_max = P0, 1e-2
     P = np.asarray(P, float)
-    rig = rigorous_level(field, n, P, level_max=level_max, form=form, extra_orders=extra_orders, log=log)
+    rig = rigorous_level(field, n, P, level_max=level_max, form=form, extra_orders=extra_orders, log=log,
+                         weights=weights, taylor=(exps, coef, resid), higher=higher,
+                         direction_split=direction_split)  # fmt: skip
     s = rig["level"]
+    rigorous_history = []
+    if rigorous_iterations > 0 and s > 0 and extra_orders > 0:
+        opt = rigorous_optimise_V(field, n, P, ij, level=s, higher=higher, taylor=(exps, coef, resid),
+                                  iterations=rigorous_iterations, inflate=inflate,
+                                  limit=(n, p.steer_rate_max), log=log,
+                                  direction_split=direction_split)  # fmt: skip
+        rigorous_history = opt["history"]
+        if "eps" in opt:  # a V step was kept: its P, certified at level 1
+            P, s = np.array(opt["P"]), 1.0
+            rig = {"level": 1.0, "eps": opt["eps"], "K": opt["K"], "M": opt["M"],
+                   "trials": rig["trials"]}  # fmt: skip
     out = {"model": "EIC loop, 8 states, Taylor degree 3 at 0, interval remainder bound (jets of the law)",
            "taylor_solve_residual": resid, "history": history,
            "rigorous_trials": rig["trials"], "level": s, "certified": False,
            "linear_eigenvalues": [[float(e.real), float(e.imag)] for e in np.linalg.eigvals(A)],
            "P": P.tolist(), "scale": scale.tolist(), "remainder_form": form,
-           "remainder_extra_orders": extra_orders}  # fmt: skip
+           "remainder_extra_orders": extra_orders, "remainder_weights": weights,
+           "remainder_direction_split": None if direction_split is None else [list(direction_split[0]),
+                                                                               direction_split[1]],
+           "rigorous_history": rigorous_history}  # fmt: skip
     if s > 0:
         M = np.array(rig["M"])
         hi, _ = bound_on_set(cmd, z, P, s)
