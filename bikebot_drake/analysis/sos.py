@@ -37,7 +37,10 @@ gyro's standstill loop (:func:`gyro_standstill_field`) and the EIC loop on
 the line (:func:`eic_line_field`: the law's own code on jets, the balance
 equilibrium continued on the state jets by :func:`_jets.taylor_root` and
 enclosed by :func:`interval_bem_root`); :func:`rigorous_eic_certificate` is
-its certificate and validation. :func:`certify_item` (``bikebot roa
+its certificate and validation; :func:`remainder_weights` (the remainder
+per coordinate), the split direction box of :func:`taylor_remainder_bound`
+and :func:`rigorous_optimise_V` (the V step with the remainder) tighten
+it. :func:`certify_item` (``bikebot roa
 --sos``) still certifies the fitted model. :func:`scenario_level` is the
 statistical estimate on the full state beside the certificate.
 """
