@@ -31,6 +31,14 @@ _ROA = ["roa", "--speeds", "2.0", "--grid", "3", "--horizon", "0.5", "--check", 
         (["--sos-scenario", "-5"], "--sos-scenario"),
         (["--sos-scenario", "100"], "--sos-scenario"),  # the scenario estimate is of the fitted model only
         (["--sos-samples", "many"], "--sos-samples"),
+        (["--sos-weights", "yes"], "--sos-weights"),
+        (["--sos-weights", "on", "--sos-remainder-form", "V"], "--sos-weights"),  # quartic only
+        (["--sos-weights", "on", "--sos-extra-orders", "0"], "--sos-weights"),  # needs T5 - T3
+        (["--sos-split", "pitch:1"], "--sos-split"),
+        (["--sos-split", "steer"], "--sos-split"),
+        (["--sos-split", "steer:0"], "--sos-split"),
+        (["--sos-split", "steer,steer:1"], "--sos-split"),
+        (["--sos-split", "steer:x"], "--sos-split"),
     ],
 )
 def test_bad_sos_options_exit_2_naming_the_option(args, option, capsys, tmp_path):
@@ -47,8 +55,11 @@ def _fake_certificate(calls):
     """A stand-in for rigorous_eic_certificate (seconds instead of minutes):
     records its settings and returns a set of the right shape."""
 
-    def fake(cfg, *, iterations, samples, seed, region, level_max, form, extra_orders):
-        calls.append({"speed": cfg.speed, "extra_orders": extra_orders, "form": form, "samples": samples})
+    def fake(
+        cfg, *, iterations, samples, seed, region, level_max, form, extra_orders, weights, direction_split
+    ):
+        calls.append({"speed": cfg.speed, "extra_orders": extra_orders, "form": form, "samples": samples,
+                      "weights": weights, "direction_split": direction_split})  # fmt: skip
         scale = np.array([0.3, 0.3, 0.17, 0.6, 0.5, 0.17, math.radians(5), math.radians(20)])
         P = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 4.0, 1.0])
         P[6, 7] = P[7, 6] = 1.0
@@ -92,7 +103,9 @@ def test_store_never_reuses_a_certificate_made_under_other_settings(tmp_path, mo
     assert len(calls) == 1
     for changed in (SosSettings(samples=50, extra_orders=1), SosSettings(samples=50, remainder_form="V"),
                     SosSettings(samples=60), SosSettings(samples=50, level_max=0.5),
-                    SosSettings(samples=50, iterations=1), SosSettings(samples=50, seed=3)):  # fmt: skip
+                    SosSettings(samples=50, iterations=1), SosSettings(samples=50, seed=3),
+                    SosSettings(samples=50, weights="off"), SosSettings(samples=50, split="steer:1"),
+                    SosSettings(samples=50, split="none")):  # fmt: skip
         n = len(calls)
         s = run(changed)
         assert len(calls) == n + 1, changed  # recomputed, not reused
@@ -102,7 +115,30 @@ def test_store_never_reuses_a_certificate_made_under_other_settings(tmp_path, mo
     n = len(calls)
     run(base)  # back to the first settings: its own stored item again
     assert len(calls) == n
-    assert len(list((tmp_path / "items").glob("eic_*.json"))) == 7
+    assert len(list((tmp_path / "items").glob("eic_*.json"))) == 10
+
+
+def test_the_remainder_settings_reach_the_certificate(tmp_path, monkeypatch):
+    """The default is the measured best recipe of docs/roa.md (row 9: weights
+    and the yaw, speed, acceleration and steering directions cut at 0);
+    --sos-weights auto drops the weights where they do not apply."""
+    calls = []
+    monkeypatch.setattr(sos, "rigorous_eic_certificate", _fake_certificate(calls))
+    monkeypatch.setattr(sos_gyro, "gyro_study_certificate", _no_gyro_certificate)
+    cases = (SosSettings(samples=5), SosSettings(samples=5, remainder_form="V"),
+             SosSettings(samples=5, extra_orders=0), SosSettings(samples=5, weights="off", split="none"),
+             SosSettings(samples=5, split="cross,roll_rate:2"))  # fmt: skip
+    for i, settings in enumerate(cases):
+        roa_study.run_roa_study(tmp_path / str(i), speeds=[2.0], grid=3, horizon=0.5, jobs=1,
+                                scheduler="in-process", check=0, certify=settings, progress=False,
+                                figures=False, announce=lambda _: None)  # fmt: skip
+    assert [(c["weights"], c["direction_split"]) for c in calls] == [
+        (True, ((2, 3, 4, 5), 1)),
+        (False, ((2, 3, 4, 5), 1)),
+        (False, ((2, 3, 4, 5), 1)),
+        (False, None),
+        (True, ((1, 7), 2)),
+    ]
 
 
 def test_certificate_fields_are_consistent_with_the_set(tmp_path, monkeypatch, capsys):

@@ -101,6 +101,9 @@ def study_items(
 #: (no error bound: not a certificate).
 SOS_MODELS = ("taylor", "fitted")
 SOS_FORMS = ("quartic", "quadratic", "V")
+#: The EIC certificate's error coordinates (:func:`~bikebot_drake.analysis.sos.eic_line_field`):
+#: along- and cross-track error, yaw, speed error, acceleration, steering, roll, roll rate.
+SOS_COORDINATES = ("along", "cross", "yaw", "speed", "accel", "steer", "roll", "roll_rate")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +128,13 @@ class SosSettings:
         extra_orders: (>= 0) the remainder through the Taylor polynomial of degree 3 + k.
         level_max: (> 0, of V = z'Pz normalised on the Taylor cubic) the largest level tried.
         scenario: "fitted" only: states of the full-state scenario estimate (0: none).
+        weights: "auto" (default: on where it applies, the quartic form with
+            extra_orders > 0), "on" or "off": the remainder split per coordinate
+            (:func:`~bikebot_drake.analysis.sos.remainder_weights`).
+        split: the interval remainder's direction box cut at 0 in these
+            coordinates of the error (``"yaw,speed,accel,steer:1"``, the default:
+            each of them cut into 2 x 1 pieces, 16 pieces in all; ``"none"``). Names
+            from :data:`SOS_COORDINATES`; docs/roa.md (rows 7 and 9) measures them.
     """
 
     model: str = "taylor"
@@ -135,6 +145,8 @@ class SosSettings:
     extra_orders: int = 2
     level_max: float = 1.0
     scenario: int = 0
+    weights: str = "auto"
+    split: str = "yaw,speed,accel,steer:1"
 
     def __post_init__(self):
         def bad(option, value, why):
@@ -158,6 +170,41 @@ class SosSettings:
             bad("scenario", self.scenario, "must be an integer >= 0 (states)")
         if self.scenario and self.model != "fitted":
             bad("scenario", self.scenario, "applies to --sos-model fitted only")
+        if self.weights not in ("auto", "on", "off"):
+            bad("weights", self.weights, "must be one of auto, on, off")
+        if self.weights == "on" and not (self.remainder_form == "quartic" and self.extra_orders > 0):
+            bad(
+                "weights",
+                self.weights,
+                "applies to --sos-remainder-form quartic with --sos-extra-orders >= 1",
+            )
+        self.direction_split  # noqa: B018 (parses --sos-split, raising its one-line error)
+
+    @property
+    def use_weights(self) -> bool:
+        applies = self.remainder_form == "quartic" and self.extra_orders > 0
+        return self.weights == "on" or (self.weights == "auto" and applies)
+
+    @property
+    def direction_split(self):
+        """``split`` as :func:`~bikebot_drake.analysis.sos.taylor_remainder_bound`
+        takes it: ((coordinate indices), N), or None."""
+        text = self.split.strip() if isinstance(self.split, str) else None
+        if text == "none":
+            return None
+        names_ = ", ".join(SOS_COORDINATES)
+        why = f"must be NAMES:N, NAMES a comma list of {names_} and N an integer 1 to 4, or none"
+        names, sep, count = (text or "").partition(":")
+        coords = [c.strip() for c in names.split(",")] if sep else []
+        if not coords or any(c not in SOS_COORDINATES for c in coords) or len(set(coords)) != len(coords):
+            raise ValueError(f"--sos-split {self.split!r}: {why}")
+        try:
+            n = int(count)
+        except ValueError:
+            n = 0
+        if not 1 <= n <= 4:
+            raise ValueError(f"--sos-split {self.split!r}: {why}")
+        return tuple(SOS_COORDINATES.index(c) for c in coords), n
 
     @property
     def v_steps(self) -> int:
@@ -215,6 +262,7 @@ def certify_study_item(cfg: RoaConfig, settings: SosSettings, region: RoaResult)
     out = sos.rigorous_eic_certificate(
         cfg, iterations=settings.v_steps, samples=settings.samples, seed=settings.seed, region=region,
         level_max=settings.level_max, form=settings.remainder_form, extra_orders=settings.extra_orders,
+        weights=settings.use_weights, direction_split=settings.direction_split,
     )  # fmt: skip
     out.update(model_kind="taylor+remainder", is_certificate=True, remainder_form=settings.remainder_form,
                remainder_extra_orders=settings.extra_orders, level_max=settings.level_max,

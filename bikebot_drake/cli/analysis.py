@@ -398,6 +398,19 @@ def add_roa(sub):
         help="--sos taylor: largest level of V (normalised on the Taylor cubic, 1) tried",
     )
     ro.add_argument(
+        "--sos-weights",
+        default="auto",
+        help="--sos taylor: the remainder split per coordinate: auto (default: on with the quartic form and "
+        "--sos-extra-orders >= 1), on or off",
+    )
+    ro.add_argument(
+        "--sos-split",
+        default="yaw,speed,accel,steer:1",
+        help="--sos taylor: cut the interval remainder's direction box at 0 in these error coordinates, "
+        "NAMES:N (N: 2N pieces each; names along, cross, yaw, speed, accel, steer, roll, roll_rate), "
+        "or none (default yaw,speed,accel,steer:1, 16 pieces)",
+    )
+    ro.add_argument(
         "--sos-scenario",
         type=int,
         default=0,
@@ -446,6 +459,7 @@ def roa(args) -> int:
                 model=args.sos_model, samples=args.sos_samples, iterations=args.sos_iterations,
                 seed=args.sos_seed, remainder_form=args.sos_remainder_form,
                 extra_orders=args.sos_extra_orders, level_max=args.sos_level_max, scenario=args.sos_scenario,
+                weights=args.sos_weights, split=args.sos_split,
             )  # fmt: skip
         except ValueError as e:
             raise CliError(str(e)) from None
