@@ -9,7 +9,7 @@ reproducible bit for bit and independent of how the simulator steps.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -62,6 +62,13 @@ class SensorConfig:
                 f"SensorConfig.gps_period = {self.gps_period:g} s must be a multiple of "
                 f"period = {self.period:g} s"
             )
+
+    def at_period(self, period: float) -> SensorConfig:
+        """These sensors in a loop sampled every ``period`` s: the IMU and
+        encoders at that period, the GPS every ``gps_period``, or every
+        sample when the period is longer. A ValueError when ``gps_period``
+        is not then a whole number of periods."""
+        return replace(self, period=period, gps_period=max(self.gps_period, period))
 
     def sigmas(self) -> np.ndarray:
         """Noise standard deviation of each state component (STATE_NAMES order)."""

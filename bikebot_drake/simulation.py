@@ -131,6 +131,17 @@ class SimulationConfig(config_io.Record):
             raise ValueError("SimulationConfig.perturbation and transient must be >= 0")
         if self.period is not None and not (math.isfinite(self.period) and self.period > 0):
             raise ValueError(f"SimulationConfig.period must be None or > 0 s, got {self.period!r}")
+        if self.sensors == "paper" and self.period is not None:
+            try:
+                self.sensor_config.at_period(self.period)
+            except ValueError:
+                g = self.sensor_config.gps_period
+                raise ValueError(
+                    f"SimulationConfig.period = {self.period:g} s (--period) must divide the paper sensors' "
+                    f"GPS period sensor_config.gps_period = {g:g} s or be at least that long: e.g. "
+                    f"{g:g}, {g / 2:g}, {g / 5:g} or {g / 10:g} s, or any period >= {g:g} s (a GPS fix "
+                    "every sample); or set sensor_config.gps_period to a multiple of the period"
+                ) from None
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"SimulationConfig.seed must be an integer >= 0, got {self.seed!r}")
         self.trajectory()  # validates radius and speed against the bike

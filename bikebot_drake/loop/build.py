@@ -166,9 +166,7 @@ def _riderless(builder, config: SimulationConfig, faults: Faults) -> tuple[dict,
     if config.sensors == "paper":
         sensor_cfg = config.sensor_config
         if config.period is not None:
-            sensor_cfg = dataclasses.replace(
-                sensor_cfg, period=config.period, gps_period=max(sensor_cfg.gps_period, config.period)
-            )
+            sensor_cfg = sensor_cfg.at_period(config.period)  # checked by SimulationConfig
         if faults.noise_scale != 1.0:
             sensor_cfg = dataclasses.replace(
                 sensor_cfg,
