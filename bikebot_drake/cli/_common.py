@@ -213,6 +213,29 @@ def check_transient(cfg, given: bool = True, option: str = "--transient") -> Non
         )
 
 
+def path_in_json(path, json_path) -> str:
+    """How a JSON written to ``json_path`` names a file it refers to (a
+    figure): relative to the JSON's own folder, so that the JSON names no
+    absolute path (a temporary or home folder) and stays right when the
+    folder is copied or moved with it (docs/figures/)."""
+    return Path(os.path.relpath(Path(path).resolve(), Path(json_path).resolve().parent)).as_posix()
+
+
+def figures_relative(record, json_path):
+    """A copy of ``record`` whose figure paths (string values of keys ending
+    in "figure", at any depth) are :func:`path_in_json` for ``json_path``."""
+    if isinstance(record, dict):
+        return {
+            k: path_in_json(v, json_path)
+            if k.endswith("figure") and isinstance(v, str)
+            else figures_relative(v, json_path)
+            for k, v in record.items()
+        }
+    if isinstance(record, list):
+        return [figures_relative(v, json_path) for v in record]
+    return record
+
+
 def write_json(path, text: str) -> None:
     """Write ``--json FILE`` (its folder created)."""
     path = Path(path)

@@ -15,6 +15,7 @@ from bikebot_drake.cli._common import (
     add_params_options,
     check_transient,
     check_writable,
+    figures_relative,
     params_from,
     positive,
     positive_int_type,
@@ -603,7 +604,7 @@ def compare(args) -> int:
     )
     json_path = Path(args.json or out / "compare_c_cbar.json")
     json_path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
+    write_atomic(json_path, json.dumps(figures_relative(summary, json_path), indent=2) + "\n")
     (out / "compare_c_cbar.md").write_text(cmp.markdown_table(rows))
     print(cmp.markdown_table(rows))
     wrote = [
@@ -617,7 +618,8 @@ def compare(args) -> int:
         sweep = cmp.factor_sweep(cases=cases, seeds=seeds, speed=base.speed, duration=base.duration,
                                  sensors=base.sensors, base=base, **engine)  # fmt: skip
         sweep["figure"] = str(save_figure(plot_factor_sweep(sweep), out / "compare_factors")[0])
-        write_atomic(out / "compare_factors.json", json.dumps(sweep, indent=2) + "\n")
+        factors_json = out / "compare_factors.json"
+        write_atomic(factors_json, json.dumps(figures_relative(sweep, factors_json), indent=2) + "\n")
         print(cmp.factor_table(sweep))
         wrote += [str(out / "compare_factors.json"), sweep["figure"]]
     print("wrote " + ", ".join(wrote) + " (figures also .pdf, .svg)")
@@ -703,7 +705,7 @@ def campaign(args) -> int:
     json_path = Path(args.json or out / f"campaign_{args.fault.replace(':', '_')}.json")
     s["figure"] = str(save_figure(plot_campaign(s), json_path.with_suffix(""))[0])  # beside the JSON
     json_path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(json_path, json.dumps(s, indent=2) + "\n")
+    write_atomic(json_path, json.dumps(figures_relative(s, json_path), indent=2) + "\n")
     for r in s["results"]:
         lo, hi = r["ci95"]
         print(f"{r['fault']} = {r['value']:g}: {r['successes']}/{r['runs']} ok, "

@@ -13,6 +13,7 @@ from bikebot_drake.cli._common import (
     add_params_options,
     build_config,
     check_writable,
+    figures_relative,
     positive,
     positive_int_type,
     save_run_config,
@@ -96,7 +97,7 @@ def handover(args) -> int:
     study["figure"] = str(save_figure(plot_handover_regions(study), out / "handover_roa")[0])
     json_path = Path(args.json or out / "handover.json")
     json_path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(json_path, json.dumps(study, indent=2) + "\n")
+    write_atomic(json_path, json.dumps(figures_relative(study, json_path), indent=2) + "\n")
     print(f"gyro region at standstill, I_z omega_s = {study['momentum_N_m_s']:.3f} N m s (deg x deg/s):")
     for r in study["regions"]:
         print(f"  pivot {r['pivot_deg']:+6.1f} deg, held rate {r['pivot_rate_rad_s']:+5.2f} rad/s: "
