@@ -117,3 +117,74 @@ def test_the_demo_parser_reads_the_summary_the_readme_shows(df):
             if key is not None:
                 assert got[key] == float(text), (key, text)
     assert got["switch2_v"] == 0.0 and got["H"] == 11.31 and "fall_time_s" not in got
+
+
+def test_the_third_round_registers_robustness_linearization_cbar_and_testing(df):
+    quoted = {e.doc for e in df.REGISTRY if isinstance(e, df.Quote)}
+    assert {"docs/robustness.md", "docs/linearization.md", "docs/testing.md"} <= quoted
+    cbar = [e for e in df.REGISTRY if isinstance(e, df.Quote) and e.measure == "cbar_linearization"]
+    assert any("-13.7 +- 4.2j" in e.anchor for e in cbar)
+
+
+def test_each_campaign_row_key_sits_on_a_number_of_its_kind(df):
+    """The campaign rows' keys are laid out by _campaign_row: on the doc's
+    own rows every "k/n" key falls on a count, every interval key on a
+    number in [0, 1] with lo <= hi, every mean on a number below its peak,
+    and "survives up to" on one of the row's values (a misaligned layout
+    with the right count would compare a CI with a mean)."""
+    rows = [e for e in df.REGISTRY if isinstance(e, df.Quote) and e.measure.startswith("camp_")]
+    assert len(rows) >= 15
+    for e in rows:
+        got = {k: float(t) for t, k in zip(df._numbers(e.anchor), e.keys, strict=True) if k is not None}
+        runs = 1 if e.measure == "camp_spin_stat" else 8
+        for k, v in got.items():
+            kind, _, value = k.partition("_")
+            if kind == "runs":
+                assert v == runs, (e.anchor, k)
+            elif kind == "ok":
+                assert v == int(v) and 0 <= v <= runs, (e.anchor, k)
+            elif kind in ("lo", "hi"):
+                assert 0 <= v <= 1, (e.anchor, k)
+                assert got.get("lo_" + value, 0) <= got.get("hi_" + value, 1)
+            elif kind == "mean" and "peak_" + value in got:
+                assert v < got["peak_" + value], (e.anchor, k)
+        if "survives_up_to" in got and e.measure != "camp_spin_stat":
+            values = [float(t) for t in df._numbers(e.anchor.split("|")[2])]
+            assert got["survives_up_to"] in values, e.anchor
+
+
+def test_the_campaign_measurement_reads_the_json_the_command_writes(df, monkeypatch):
+    import json
+    import subprocess
+
+    def fake_cli(*args):
+        results = [
+            {"value": 20.0, "runs": 8, "successes": 8, "ci95": [0.68, 1.0],
+             "position_error_mean_m": 0.75, "position_error_max_m": 1.2},
+            {"value": 22.5, "runs": 8, "successes": 0, "ci95": [0.0, 0.32],
+             "position_error_mean_m": None, "position_error_max_m": None},
+        ]  # fmt: skip
+        Path(args[args.index("--json") + 1]).write_text(
+            json.dumps({"results": results, "survives_up_to": 20.0})
+        )
+        assert "--scheduler" in args and args[args.index("--scheduler") + 1] == "in-process"
+        return subprocess.CompletedProcess(args, 0, "", "")
+
+    monkeypatch.setattr(df, "_cli", fake_cli)
+    m = df.campaign("--fault", "gust", "--values", "20,22.5")
+    assert (m["ok_20"], m["runs_20"], m["mean_20"], m["peak_20"]) == (8, 8, 0.75, 1.2)
+    assert (m["ok_22.5"], m["lo_22.5"], m["hi_22.5"], m["mean_22.5"]) == (0, 0.0, 0.32, None)
+    assert m["survives_up_to"] == 20.0 and m["first_fall"] == 22.5
+    monkeypatch.setattr(df, "_cli", lambda *a: subprocess.CompletedProcess(a, 2, "", "error: --values"))
+    with pytest.raises(RuntimeError, match="exited 2: error: --values"):
+        df.campaign("--fault", "gust", "--values", "x")
+
+
+def test_registry_counts_count_keys_that_are_not_none(df, monkeypatch):
+    monkeypatch.setattr(
+        df,
+        "REGISTRY",
+        [df.Quote("a.md", "1 2 3", "m", ("x", None, "y")), df.Quote("a.md", "4", "m", ("z",)),
+         df.Excluded("a.md", "5", "why")],
+    )  # fmt: skip
+    assert df.registry_counts() == {"quotes": 2, "numbers": 3, "exclusions": 1}

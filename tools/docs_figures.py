@@ -1597,6 +1597,432 @@ REGISTRY += [
     ),
 ]
 
+# -- docs/robustness.md: the campaigns, re-run one or two values at a time ------
+
+
+def campaign(*args: str) -> dict:
+    """``bikebot campaign ARGS --json`` into a fresh store, in this process
+    (``--scheduler in-process``). Per value v (as ``f"{v:g}"``): ``ok_v``
+    (runs that survived), ``runs_v``, ``lo_v`` / ``hi_v`` (the Wilson 95 %
+    interval), ``mean_v`` / ``peak_v`` (the survivors' mean and peak position
+    error, m; None without survivors); and ``survives_up_to`` and
+    ``first_fall`` (the first value, in the order given, with a fall)."""
+    with tempfile.TemporaryDirectory(prefix="docs_figures_") as tmp:
+        json_path = Path(tmp) / "c.json"
+        proc = _cli("campaign", *args, "--out", tmp, "--json", str(json_path), "--scheduler", "in-process")
+        if proc.returncode != 0:
+            raise RuntimeError(
+                f"bikebot campaign {' '.join(args)} exited {proc.returncode}: {proc.stderr.strip()}"
+            )
+        data = json.loads(json_path.read_text())
+    m = {"survives_up_to": data["survives_up_to"], "first_fall": None}
+    for r in data["results"]:
+        v = f"{r['value']:g}"
+        m.update({f"ok_{v}": r["successes"], f"runs_{v}": r["runs"], f"lo_{v}": r["ci95"][0],
+                  f"hi_{v}": r["ci95"][1], f"mean_{v}": r["position_error_mean_m"],
+                  f"peak_{v}": r["position_error_max_m"]})  # fmt: skip
+        if m["first_fall"] is None and r["successes"] < r["runs"]:
+            m["first_fall"] = r["value"]
+    return m
+
+
+#: The R = 6 m "8" of docs/robustness.md's campaigns.
+E8 = ("--scenario", "figure8", "--radius", "6", "--speed", "2.1", "--duration", "30", "--sensors", "paper")
+
+
+def _camp(fault, values, *extra, runs=8):
+    args = ("--fault", fault, "--values", values, "--runs", str(runs), *extra)
+    return Measurement("bikebot campaign " + " ".join(args), functools.partial(campaign, *args))
+
+
+MEASUREMENTS.update(
+    {
+        "camp_base_C": _camp("delay", "0", *E8),
+        "camp_base_Cbar": _camp("delay", "0", *E8, "--controller", "Cbar"),
+        "camp_gust_C": _camp("gust", "20,22.5", *E8),
+        "camp_gust_Cbar": _camp("gust", "20,22.5", *E8, "--controller", "Cbar"),
+        "camp_spin_Cbar": _camp("spindown", "0.3", *E8, "--controller", "Cbar"),
+        "camp_delay": _camp("delay", "0.0275,0.03", *E8),
+        "camp_srl": _camp("steer_rate_limit", "0.8", *E8),
+        "camp_bias": _camp("roll_bias", "3", *E8),
+        "camp_gps": _camp("gps_dropout", "3", *E8),
+        "camp_noise": _camp("noise", "3", *E8),
+        "camp_Jb": _camp("mismatch:J_b", "0.8", *E8),
+        "camp_hb": _camp("mismatch:h_b", "1.2", *E8),
+        "camp_pivot": _camp("pivot_stuck", "2", *E8, "--controller", "Cbar"),
+        "camp_l_C": _camp("mismatch:l", "0.8", *E8),
+        # ideal sensors: every seed is the same run (the doc), so one run per value
+        "camp_spin_stat": _camp(
+            "spindown",
+            "10000,3000",
+            "--scenario",
+            "stationary",
+            "--duration",
+            "30",
+            "--sensors",
+            "ideal",
+            "--controller",
+            "Cbar",
+            "--set",
+            "omega_s=314.16",
+            runs=1,
+        ),  # fmt: skip
+    }
+)
+
+
+def _campaign_row(values, measured, survivors, *, up_to=False, each=False):
+    """The keys of a row of docs/robustness.md's campaign tables, in the
+    order of its numbers: the values (settings, not figures), "k/n" per value
+    (once for "8/8 each"), the Wilson interval per value (not in the "each"
+    tables), the survivors' means, then their peaks, then "survives up to"
+    (``up_to``: the measured values decide it). A value not in ``measured``
+    is not re-measured (None)."""
+    key = lambda name, v: f"{name}_{v:g}" if v in measured else None  # noqa: E731
+    keys = [None] * len(values)
+    if each:
+        first = next((v for v in values if v in measured), None)
+        keys += [key("ok", first) if first is not None else None, key("runs", first) if first else None]
+    else:
+        for v in values:
+            keys += [key("ok", v), key("runs", v)]
+        for v in values:
+            keys += [key("lo", v), key("hi", v)]
+    keys += [key("mean", v) for v in survivors] + [key("peak", v) for v in survivors]
+    if not each:
+        keys.append("survives_up_to" if up_to else None)
+    return tuple(keys)
+
+
+_CAMP = (
+    "seeded runs (seeds 0-7), deterministic: the doc rounds to the digits shown; only the values the "
+    "command re-runs are checked, the others of the row are not re-measured here (its whole command, "
+    "above in the doc, takes tens of minutes)"
+)
+_UP_TO = "; 'survives up to' is checked where the re-run values straddle the boundary"
+_CAMP_EXCLUDED = (
+    "not re-measured by this tool: {n} runs of 30 s ({why}); the row's command in the doc re-measures it "
+    "into a store (a rerun reads the runs back)"
+)
+_MM_VALUES = {"": (0.8, 0.9, 1.1, 1.2), "wide": (0.5, 0.6, 0.7, 1.3, 1.4, 1.5)}
+
+REGISTRY += [
+    Quote(
+        "docs/robustness.md",
+        "| `gust` (N m s), C | 5, 10, 20, 22.5, 25, 27.5, 30, 40 | 8/8, 8/8, 8/8, 0/8, 0/8, 0/8, 0/8, 0/8 | "
+        "0.68-1.00, 0.68-1.00, 0.68-1.00, 0.00-0.32, 0.00-0.32, 0.00-0.32, 0.00-0.32, 0.00-0.32 | "
+        "0.197, 0.316, 0.753, -, -, -, -, - / 0.58, 0.64, 1.21, -, -, -, -, - | 20.0 |",
+        "camp_gust_C",
+        _campaign_row((5, 10, 20, 22.5, 25, 27.5, 30, 40), (20, 22.5), (5, 10, 20), up_to=True),
+        why=_CAMP + _UP_TO,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `gust` (N m s), C-bar | 5, 10, 20, 30, 40 | 8/8, 8/8, 8/8, 0/8, 0/8 | 0.68-1.00, 0.68-1.00, "
+        "0.68-1.00, 0.00-0.32, 0.00-0.32 | 0.176, 0.279, 0.627, -, - / 0.52, 0.58, 0.95, -, - | 20.0 |",
+        "camp_gust_Cbar",
+        _campaign_row((5, 10, 20, 30, 40), (20,), (5, 10, 20)),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `gust` (N m s), C-bar, near the boundary | 20, 22.5, 25, 27.5, 30 | 8/8, 1/8, 0/8, 0/8, 0/8 | "
+        "0.68-1.00, 0.02-0.47, 0.00-0.32, 0.00-0.32, 0.00-0.32 | 0.627, 0.803, -, -, - / 0.95, 1.26, -, -, - "
+        "| 20.0 |",
+        "camp_gust_Cbar",
+        _campaign_row((20, 22.5, 25, 27.5, 30), (20, 22.5), (20, 22.5), up_to=True),
+        why=_CAMP + _UP_TO,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `spindown` (tau, s), C-bar | 30, 10, 3, 1, 0.3 | 8/8, 8/8, 8/8, 8/8, 8/8 | 0.68-1.00, 0.68-1.00, "
+        "0.68-1.00, 0.68-1.00, 0.68-1.00 | 0.143, 0.151, 0.157, 0.158, 0.158 / 0.52, 0.55, 0.57, 0.57, 0.57 "
+        "| 0.3 |",
+        "camp_spin_Cbar",
+        _campaign_row((30, 10, 3, 1, 0.3), (0.3,), (30, 10, 3, 1, 0.3)),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `delay` (s) | 0, 0.01, 0.0125, 0.015, 0.0175, 0.02, 0.0225, 0.025, 0.0275, 0.03, 0.035, 0.04, "
+        "0.05 "
+        "| 8/8, 8/8, 8/8, 8/8, 8/8, 8/8, 8/8, 8/8, 8/8, 7/8, 0/8, 0/8, 0/8 | 0.68-1.00 at each of 0-0.0275, "
+        "0.53-0.98, 0.00-0.32, 0.00-0.32, 0.00-0.32 | 0.147, 0.150, 0.150, 0.148, 0.145, 0.142, 0.140, "
+        "0.146, 0.348, 0.545, -, -, - / 0.54, 0.56, 0.56, 0.55, 0.53, 0.52, 0.50, 0.51, 0.61, 1.53, -, -, - "
+        "| 0.0275 |",
+        "camp_delay",
+        (
+            *[None] * 13,  # the values
+            *[None] * 16,
+            "ok_0.0275",
+            "runs_0.0275",
+            "ok_0.03",
+            "runs_0.03",
+            *[None] * 6,
+            # "0.68-1.00 at each of 0-0.0275", then 0.03's interval, then 35-50 ms (not re-run)
+            "lo_0.0275",
+            "hi_0.0275",
+            None,
+            None,
+            "lo_0.03",
+            "hi_0.03",
+            *[None] * 6,
+            *[None] * 8,
+            "mean_0.0275",
+            "mean_0.03",
+            *[None] * 8,
+            "peak_0.0275",
+            "peak_0.03",
+            "survives_up_to",
+        ),  # fmt: skip
+        why=_CAMP + _UP_TO,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `steer_rate_limit` | 0.95, 0.9, 0.8 | 8/8, 8/8, 8/8 | 0.68-1.00, 0.68-1.00, 0.68-1.00 | "
+        "0.146, 0.145, 0.138 / 0.53, 0.53, 0.49 | 0.8 |",
+        "camp_srl",
+        _campaign_row((0.95, 0.9, 0.8), (0.8,), (0.95, 0.9, 0.8)),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `roll_bias` (deg) | 1, 2, 3 | 8/8, 8/8, 8/8 | 0.68-1.00, 0.68-1.00, 0.68-1.00 | "
+        "0.606, 1.312, 2.024 / 0.73, 1.48, 2.24 | 3.0 |",
+        "camp_bias",
+        _campaign_row((1, 2, 3), (3,), (1, 2, 3)),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `gps_dropout` (s) | 1, 3 | 8/8, 8/8 | 0.68-1.00, 0.68-1.00 | 0.161, 0.465 / 0.54, 2.95 | 3.0 |",
+        "camp_gps",
+        _campaign_row((1, 3), (3,), (1, 3)),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `noise` | 3 | 8/8 | 0.68-1.00 | 0.149 / 0.54 | 3.0 |",
+        "camp_noise",
+        _campaign_row((3,), (3,), (3,), up_to=True),
+        why=_CAMP + "; the row's one value is re-run whole",
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `mismatch:J_b` | 0.8, 1.2 | 8/8, 8/8 | 0.68-1.00, 0.68-1.00 | 0.146, 0.147 / 0.54, 0.54 | 1.2 |",
+        "camp_Jb",
+        _campaign_row((0.8, 1.2), (0.8,), (0.8, 1.2)),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `mismatch:h_b` | 0.8, 1.2 | 8/8, 8/8 | 0.68-1.00, 0.68-1.00 | 0.153, 0.151 / 0.52, 0.55 | 1.2 |",
+        "camp_hb",
+        _campaign_row((0.8, 1.2), (1.2,), (0.8, 1.2)),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `pivot_stuck` (s), C-bar | 2 | 8/8 | 0.68-1.00 | 0.148 / 0.54 | 2.0 |",
+        "camp_pivot",
+        _campaign_row((2,), (2,), (2,), up_to=True),
+        why=_CAMP + "; the row's one value is re-run whole",
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| none (`delay` = 0), C | - | 8/8 | 0.147 / 0.54 |",
+        "camp_base_C",
+        (None, None, "ok_0", "runs_0", "mean_0", "peak_0"),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| none (`delay` = 0), C-bar | - | 8/8 | 0.136 / 0.49 |",
+        "camp_base_Cbar",
+        (None, None, "ok_0", "runs_0", "mean_0", "peak_0"),
+        why=_CAMP,
+    ),
+    Quote("docs/robustness.md", "Fault-free: C 0.147 m,", "camp_base_C", ("mean_0",), why=_CAMP),
+    Quote(
+        "docs/robustness.md",
+        "C-bar 0.136 m mean position error (8/8 each)",
+        "camp_base_Cbar",
+        ("mean_0", "ok_0", "runs_0"),
+        why=_CAMP,
+    ),
+    Quote(
+        "docs/robustness.md",
+        "| `mismatch:l`, C | 0.8, 0.9, 1.1, 1.2 | 8/8 each | 0.191, 0.164, 0.136, 0.131 / 0.55, 0.54, 0.54, "
+        "0.54 |",
+        "camp_l_C",
+        _campaign_row((0.8, 0.9, 1.1, 1.2), (0.8,), (0.8, 0.9, 1.1, 1.2), each=True),
+        why=_CAMP + "; '8/8 each' is checked on the value re-run",
+    ),
+    Quote(
+        "docs/robustness.md",
+        "it survives tau = 10000 s and falls at tau = 3000 s",
+        "camp_spin_stat",
+        ("survives_up_to", "first_fall"),
+        why="the campaign's survives_up_to and its first value with a fall, one deterministic run per value "
+        "(ideal sensors: every seed is the same run)",
+    ),
+    Excluded(
+        "docs/robustness.md",
+        "time, 28.66, 15.96, 11.00 and 9.79 s), so these intervals overstate what",
+        "the stationary falls' times: a campaign's JSON keeps no fall time; `bikebot simulate --scenario "
+        "stationary --sensors ideal --controller Cbar --set omega_s=314.16` with the spin-down gives them "
+        "(the snippet in the doc), not registered this round",
+    ),
+    *(
+        Excluded(
+            "docs/robustness.md",
+            f"| `mismatch:{p}`, {label} | {', '.join(f'{v:g}' for v in _MM_VALUES[rng])} | 8/8 each |",
+            _CAMP_EXCLUDED.format(
+                n=8 * len(_MM_VALUES[rng]),
+                why="8 runs per value; the rows of this table agree to 0.7 cm within +-20 % (the doc), "
+                "and `mismatch:l`, C is re-measured at 0.8 as their representative",
+            ),
+        )
+        for rng in _MM_VALUES
+        for label in ("C", "C-bar")
+        for p in ("m_b", "l", "l_t", "I_z", "omega_s")
+        if (p, label, rng) != ("l", "C", "")
+    ),
+    *(
+        Excluded(
+            "docs/robustness.md",
+            row,
+            'the first round\'s table on the R = 4 m "8" (20 s, 4 runs per value): its delay rows were run '
+            "before the delay's correction (the values run are not today's), and its other rows were "
+            "superseded by the 8-run R = 6 m campaigns, re-measured above; its commands are in the doc",
+        )
+        for row in (
+            "| none | - | 4 | 0.200 / 0.63 |",
+            "| `delay` (corrected; run as 10-50 ms) |",
+            "| `delay`, ideal sensors (run as 10-30 ms) |",
+            "| `delay`, on the line (run as 0-30 ms) |",
+            "| `steer_rate_limit` | 0.95, 0.9, 0.8, 0.7, 0.5, 0.3 |",
+            "| `mismatch:J_b` | 0.8, 0.9, 1.1, 1.2 | 4 each |",
+            "| `mismatch:h_b` | 0.8, 1.2 | 4 each |",
+            "| `roll_bias` | 0.5, 1, 2, 3 deg |",
+            "| `gps_dropout` | 0.5, 1, 2, 3 s |",
+            "| `noise` | x2, x3 |",
+            "| `pivot_stuck` (C-bar; without it 0.178 / 0.58) |",
+        )
+    ),
+]
+
+# -- docs/linearization.md: C-bar ---------------------------------------------
+
+
+def cbar_linearization() -> dict:
+    """C-bar on the line: with eps_d = 0 the roll pair at 100 Hz (the mode of
+    largest |imag|; the same at 0.6, 2.1 and 4 m/s, so taken at 2.1) and the
+    linear range at 2.1 m/s, continuous and at 100 Hz; with Table 1's
+    eps_d = 2 rad/s^2 the smallest and largest linear range over 0.7-4 m/s
+    (deg of initial roll, ``linear_range``'s ``roll_max_rad`` of the limit
+    that binds first)."""
+    from bikebot_drake.analysis import eigs
+    from bikebot_drake.params import BikebotParams
+
+    def record(p, v, period):
+        return eigs.linearization_record(p, speed=v, controller="Cbar", period=period)
+
+    def binds_deg(rec):
+        rng = rec["linear_range"]
+        return math.degrees(rng["roll_max_rad"][rng["binding"]])
+
+    p0 = BikebotParams().replace(eps_d=0.0)
+    sampled = record(p0, 2.1, 0.01)
+    pair = max((complex(re, im) for re, im in sampled["eigenvalues"]), key=lambda z: abs(z.imag))
+    ranges = [binds_deg(record(BikebotParams(), v, None)) for v in (0.7, 1.2, 2.1, 4.0)]
+    return {
+        "pair_re_s": pair.real,
+        "pair_im_s": abs(pair.imag),
+        "range0_c_deg": binds_deg(record(p0, 2.1, None)),
+        "range0_s_deg": binds_deg(sampled),
+        "range_min_deg": min(ranges),
+        "range_max_deg": max(ranges),
+    }
+
+
+MEASUREMENTS["cbar_linearization"] = Measurement(
+    "bikebot linearize --controller Cbar --speed V [--eps-d 0] [--period 0.01] (linearization_record)",
+    cbar_linearization,
+)
+
+REGISTRY += [
+    Quote(
+        "docs/linearization.md",
+        "At 100 Hz the roll pair moves to -13.7 +- 4.2j.",
+        "cbar_linearization",
+        (None, "pair_re_s", "pair_im_s"),
+        why=_LIN_ROW,
+    ),
+    Quote(
+        "docs/linearization.md",
+        "| C-bar (eps_d = 2), 0.7 to 4 m/s | |d_0| reaches eps_d: the gyro switches on and C-bar stops being "
+        "C | 0.19 to 0.22 deg |",
+        "cbar_linearization",
+        (None, None, None, "range_min_deg", "range_max_deg"),
+        why="the linear range at 0.7, 1.2, 2.1 and 4 m/s (deterministic); the doc rounds to the digits shown",
+    ),
+    Quote(
+        "docs/linearization.md",
+        "| C-bar, eps_d = 0, 2.1 m/s | pivot acceleration 6 rad/s^2 | 0.018 deg (0.004 deg at 100 Hz) |",
+        "cbar_linearization",
+        (None, None, None, "range0_c_deg", "range0_s_deg", None),
+        why="the linear range of a linearization (deterministic); the doc rounds to the digits shown",
+    ),
+]
+
+# -- docs/testing.md ------------------------------------------------------------
+
+
+def registry_counts() -> dict:
+    """The registry's own size, as docs/testing.md counts it: quotes, quoted
+    numbers with a key (not None) and exclusions."""
+    quotes = [e for e in REGISTRY if isinstance(e, Quote)]
+    return {
+        "quotes": len(quotes),
+        "numbers": sum(k is not None for q in quotes for k in q.keys),
+        "exclusions": sum(isinstance(e, Excluded) for e in REGISTRY),
+    }
+
+
+MEASUREMENTS["registry_counts"] = Measurement("tools/docs_figures.py's REGISTRY", registry_counts)
+
+_SUITE_RUN = (
+    "a figure of a run of the whole suite ({what}); `make coverage` / `make test` re-measure it "
+    "(1-1.5 h under coverage here, minutes without), not this tool"
+)
+REGISTRY += [
+    Quote(
+        "docs/testing.md",
+        "Registered (168 quotes, 657 numbers, 50 exclusions; counted with the registry's keys",
+        "registry_counts",
+        ("quotes", "numbers", "exclusions"),
+        why="counted from the registry itself: exact",
+    ),
+    Excluded("docs/testing.md", "**Coverage:", _SUITE_RUN.format(what="coverage.py's total and its table")),
+    Excluded(
+        "docs/testing.md",
+        "wall 1331 s, CPU 563 s user + 29 s sys",
+        _TIMING + "; a run of the whole suite on 2 workers",
+    ),
+    Excluded(
+        "docs/testing.md",
+        "docs/whipple.md 53 s, README.md 66 s",
+        _TIMING + "; the CPU of this tool's own runs",
+    ),
+    Excluded(
+        "docs/testing.md",
+        "**Mutation scores**",
+        "mutmut's scores: each a mutmut run of 1-9 min per module here (`make mutation MODULE=...`), "
+        "hundreds of mutants against the module's fast tests, not cheap to re-run from this tool",
+    ),
+]
+
 # -- checking -----------------------------------------------------------------
 
 
