@@ -97,9 +97,11 @@ docs-figures: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python tools/docs_figures.py $(if $(DOC),--doc $(DOC))
 
 # Line coverage of the package with subprocesses (CLI, notebooks) counted; prints the total.
+# On TEST_WORKERS pytest-xdist workers as `make test`: coverage.py's subprocess patch
+# (pyproject.toml) starts coverage in each worker and in every Python they start.
 coverage: $(STAMP)
 	rm -rf out/coverage && mkdir -p out/coverage
-	MPLBACKEND=Agg $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider
+	MPLBACKEND=Agg $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider $(PARALLEL)
 	$(BIN)/python -m coverage combine -q
 	$(BIN)/python -m coverage report
 	@echo "total coverage: $$($(BIN)/python -m coverage report --format=total)%"
