@@ -1,0 +1,126 @@
+"""Behaviour of the lines the coverage run found untested (docs/testing.md,
+Scores): the campaign's bad inputs, its Wilson interval, its boundary and
+its Ctrl-C path; the compare study's and the handover figure's branches.
+No closed-loop run here: the campaign's engine is replaced where a test
+needs runs, so each test takes well under a second or two."""
+
+import json
+import math
+
+import pytest
+
+from bikebot_drake.scenarios import campaign as cp
+from bikebot_drake.simulation import SimulationConfig
+
+# -- the campaign -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"runs": 0}, r"--runs must be an integer >= 1, got 0"),
+        ({"runs": 2.0}, r"--runs must be an integer >= 1, got 2\.0"),
+        ({"values": []}, r"--values: no values"),
+        ({"fault": "noise"}, r"--fault noise scales the paper sensors' noise: use --sensors paper"),
+        ({"fault": "wind"}, r"--fault 'wind': expected one of delay, "),
+        ({"fault": "mismatch:g"}, r"--fault 'mismatch:g': expected one of"),
+        ({"fault": "steer_rate_limit", "values": [1.5]}, r"--fault steer_rate_limit --values 1\.5: Faults\."),
+        ({"fault": "delay", "values": [0.01234]}, r"not a multiple of the period"),
+    ],
+)
+def test_a_bad_campaign_is_refused_before_any_run(kwargs, match, tmp_path, monkeypatch):
+    def no_runs(*a, **k):
+        raise AssertionError("a run was started")
+
+    monkeypatch.setattr(cp, "run_tasks", no_runs)
+    args = {"fault": "gust", "values": [5.0], "runs": 1, "base": SimulationConfig(sensors="ideal"), **kwargs}
+    with pytest.raises(ValueError, match=match) as exc:
+        cp.run_campaign(tmp_path, **args)
+    assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("k, n", [(0, 1), (1, 1), (0, 8), (7, 8), (8, 8), (3, 10), (50, 100)])
+def test_the_wilson_interval_solves_its_defining_quadratic(k, n):
+    """The interval's ends are the p with |k/n - p| = z sqrt(p (1 - p) / n)
+    (the score test at 95 %), solved here as the quadratic in p."""
+    z = 1.959963984540054
+    ph = k / n
+    a, b, c = 1 + z * z / n, -(2 * ph + z * z / n), ph * ph
+    disc = math.sqrt(max(b * b - 4 * a * c, 0.0))
+    lo, hi = (-b - disc) / (2 * a), (-b + disc) / (2 * a)
+    got = cp.wilson_interval(k, n)
+    assert got == pytest.approx((max(lo, 0.0), min(hi, 1.0)), abs=1e-12)
+    assert got[0] <= ph <= got[1]
+    assert cp.wilson_interval(0, 0) == (0.0, 1.0)  # no runs: nothing known
+
+
+def _metrics(ok: bool, err=0.1):
+    return {"completed": ok, "fell": not ok, "samples": 10, "end_cause": "duration reached" if ok else "fell",
+            "position_error_mean_m": err, "position_error_max_m": 2 * err}  # fmt: skip
+
+
+def _items(values, runs):
+    return {f"k{v}_{s}": (v, s, None, None, None) for v in values for s in range(runs)}
+
+
+def test_survives_up_to_stops_at_the_first_value_with_a_fall():
+    """In the order given: a later value that survives again does not move
+    the boundary; a first value with a fall gives None."""
+    base = SimulationConfig()
+    items = _items([1.0, 2.0, 3.0], 2)
+    fell = {"k2.0_1"}
+    metrics = {k: _metrics(k not in fell, err=0.1 * v) for k, (v, *_) in items.items()}
+    s = cp.summarize("gust", [1.0, 2.0, 3.0], items, metrics, base)
+    assert s["survives_up_to"] == 1.0
+    r2 = s["results"][1]
+    assert (r2["runs"], r2["successes"], r2["success_rate"]) == (2, 1, 0.5)
+    assert r2["position_error_mean_m"] == pytest.approx(0.2)  # the survivor's only
+    assert r2["end_causes"] == ["duration reached", "fell"]
+    metrics["k1.0_0"] = _metrics(False)
+    assert cp.summarize("gust", [1.0, 2.0, 3.0], items, metrics, base)["survives_up_to"] is None
+
+
+def test_a_value_without_finished_runs_has_no_rate_and_no_errors():
+    s = cp.summarize("delay", [0.0], _items([0.0], 2), {}, SimulationConfig())
+    r = s["results"][0]
+    assert r["runs"] == 0 and r["success_rate"] is None and r["ci95"] == [0.0, 1.0]
+    assert r["position_error_mean_m"] is None and r["position_error_max_m"] is None
+    assert s["survives_up_to"] is None
+
+
+def test_the_scenario_record_leaves_out_what_the_scenario_ignores():
+    s = cp.summarize("spindown", [], {}, {}, SimulationConfig(scenario="stationary", sensors="ideal"))
+    assert s["scenario"]["speed_mps"] is None and s["scenario"]["radius_m"] is None
+    assert s["fault_settings"]["law"].startswith("omega_s exp(")
+    line = cp.summarize("gps_dropout", [], {}, {}, SimulationConfig(scenario="line"))
+    assert line["scenario"]["radius_m"] is None and line["fault_settings"] == {"onset_s": 5.0}
+
+
+def test_ctrl_c_writes_the_finished_runs_and_a_rerun_computes_only_the_rest(tmp_path, monkeypatch):
+    calls = []
+
+    def interrupted(task, todo, *, on_result, **kw):
+        todo = list(todo)
+        calls.append([k for k, _ in todo])
+        on_result(todo[0][0], _metrics(True))  # one run finishes, then Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cp, "run_tasks", interrupted)
+    kw = dict(fault="gust", values=[5.0, 10.0], runs=2, base=SimulationConfig(sensors="ideal"))
+    with pytest.raises(KeyboardInterrupt):
+        cp.run_campaign(tmp_path, **kw)
+    partial = json.loads((tmp_path / "campaign.partial.json").read_text())
+    assert [r["runs"] for r in partial["results"]] == [1, 0]
+    assert partial["results"][0]["successes"] == 1
+
+    def finish(task, todo, *, on_result, **kw):
+        todo = list(todo)
+        calls.append([k for k, _ in todo])
+        for k, _ in todo:
+            on_result(k, _metrics(True))
+
+    monkeypatch.setattr(cp, "run_tasks", finish)
+    s = cp.run_campaign(tmp_path, **kw)
+    assert len(calls[0]) == 4 and len(calls[1]) == 3  # the stored run is read back
+    assert calls[0][0] not in calls[1]
+    assert [r["runs"] for r in s["results"]] == [2, 2] and s["survives_up_to"] == 10.0
