@@ -124,3 +124,90 @@ def test_ctrl_c_writes_the_finished_runs_and_a_rerun_computes_only_the_rest(tmp_
     assert len(calls[0]) == 4 and len(calls[1]) == 3  # the stored run is read back
     assert calls[0][0] not in calls[1]
     assert [r["runs"] for r in s["results"]] == [2, 2] and s["survives_up_to"] == 10.0
+
+
+# -- the figures of the switching speeds and the hand-over --------------------
+
+
+def _switching_summary(v2_star):
+    return {
+        "v1_star_vs_margin": [{"margin_deg": m, "v1_star_mps": v}
+                              for m, v in ((0.0, 0.8), (1.0, 1.2), (2.0, None), (3.0, None))],
+        "v1_criterion": {"margin_deg": 1.0, "orbit_amplitude_deg": 2.0},
+        "paper_v1_star_mps": 1.2,
+        "v2_criterion": {"torque_ratio": 1.0},
+        "paper_v2_star_mps": 1.9,
+        "v2_star_mps": v2_star,
+        "v2_star_vs_ratio": [{"steer_limit_deg": 20.0, "torque_ratio": r, "v2_mps": v}
+                             for r, v in ((0.5, 1.39), (1.0, 1.9), (2.0, None))],
+    }  # fmt: skip
+
+
+def test_the_switching_figure_marks_margins_without_v1_and_a_missing_v2():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bikebot_drake.viz.switching_speeds import plot_switching_criteria
+
+    a, b = plot_switching_criteria(_switching_summary(None)).axes
+    none = [ln for ln in a.get_lines() if ln.get_label() == "no grid speed qualifies"]
+    assert len(none) == 1
+    assert list(none[0].get_xdata()) == [2.0, 3.0] and list(none[0].get_ydata()) == [0.0, 0.0]
+    assert list(a.get_lines()[0].get_ydata()) == [0.8, 1.2]  # the step: the speeds that exist
+    curve = next(ln for ln in b.get_lines() if "20 deg" in ln.get_label())
+    assert list(curve.get_xdata()) == [0.5, 1.0]  # the ratio without a crossing is left out
+    assert not [ln for ln in b.get_lines() if ln.get_label().startswith("v2* =")]
+    assert any("v2* = none" in t.get_text() for t in b.texts)
+    assert [t.get_text() for t in b.get_xticklabels()] == ["0.5", "1", "2"]
+
+    a, b = plot_switching_criteria(_switching_summary(1.9)).axes
+    star = [ln for ln in b.get_lines() if ln.get_label() == "v2* = 1.90 m/s"]
+    assert len(star) == 1 and list(star[0].get_xydata()[0]) == [1.0, 1.9]
+    assert not any("v2* = none" in t.get_text() for t in b.texts)
+
+
+def test_the_handover_figure_puts_each_state_on_its_nearest_panel():
+    """A panel per (held pivot rate, pivot angle); a hand-over state on the
+    panel nearest its own pivot angle and rate, a dot or square when it
+    recovers and a cross when not; mode changes the gyro does not take over
+    are not drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import numpy as np
+
+    from bikebot_drake.viz.switching_speeds import plot_handover_regions
+
+    grid = np.zeros((3, 3), int)
+    grid[1, 1] = 1
+    regions = [{"pivot_deg": pd, "pivot_rate_rad_s": pr, "area_deg2_per_s": 30.0 + pd + pr,
+                "fraction": 0.1, "recovered": grid.tolist()}
+               for pr in (0.0, 0.5) for pd in (-20.0, 0.0)]  # fmt: skip
+
+    def state(kind, roll, pivot, rate, recovers=None):
+        a, b = kind.split("->")
+        s = {"from": a, "to": b, "roll_deg": roll, "roll_rate_deg_s": -roll, "pivot_deg": pivot,
+             "pivot_rate_rad_s": rate}  # fmt: skip
+        return s if recovers is None else {**s, "recovers": recovers}
+
+    study = {
+        "regions": regions, "rolls_deg": [-1.0, 0.0, 1.0], "roll_rates_deg_s": [-1.0, 0.0, 1.0],
+        "momentum_N_m_s": 11.31, "horizon_s": 10.0,
+        "runs": {"C": {"handovers": [state("stationary->moving", 0.1, 0.0, 0.0),
+                                     state("moving->transition", 0.2, 15.0, 0.4, True),
+                                     state("transition->stationary", 0.3, -18.0, 0.1, False)]}},
+    }  # fmt: skip
+    fig = plot_handover_regions(study)
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert len(panels) == 4
+    by_title = {ax.get_title().split("\n")[0]: ax for ax in panels}
+    assert set(by_title) == {f"pivot {pd:+g} deg, {pr:+g} rad/s" for pd in (-20, 0) for pr in (0, 0.5)}
+    assert "area 10.5 deg x deg/s" in by_title["pivot -20 deg, +0.5 rad/s"].get_title()
+
+    def drawn(ax):
+        return [(ln.get_xdata()[0], ln.get_marker()) for ln in ax.get_lines() if len(ln.get_xdata()) == 1]
+
+    assert drawn(by_title["pivot +0 deg, +0.5 rad/s"]) == [(0.2, "o")]  # 15 deg, 0.4 rad/s: nearest
+    assert drawn(by_title["pivot -20 deg, +0 rad/s"]) == [(0.3, "x")]  # does not recover
+    assert drawn(by_title["pivot +0 deg, +0 rad/s"]) == []  # stationary->moving: not the gyro's
+    assert len(fig.legends) == 1 and len(fig.legends[0].get_texts()) == 2
