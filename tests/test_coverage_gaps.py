@@ -211,3 +211,95 @@ def test_the_handover_figure_puts_each_state_on_its_nearest_panel():
     assert drawn(by_title["pivot -20 deg, +0 rad/s"]) == [(0.3, "x")]  # does not recover
     assert drawn(by_title["pivot +0 deg, +0 rad/s"]) == []  # stationary->moving: not the gyro's
     assert len(fig.legends) == 1 and len(fig.legends[0].get_texts()) == 2
+
+
+# -- the C against C-bar comparison -------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "ci, said",
+    [
+        ([-0.2, -0.01], "C-bar smaller"),
+        ([0.01, 0.2], "C-bar larger"),
+        ([-0.1, 0.1], "no difference resolved"),
+        ([-0.1, 0.0], "no difference resolved"),  # 0 inside the closed interval
+        ([math.nan, math.nan], "not resolved (fewer than 2 pairs)"),
+        ([None, 0.1], "not resolved (fewer than 2 pairs)"),
+        (None, "not resolved (fewer than 2 pairs)"),
+    ],
+)
+def test_the_verdict_follows_the_interval(ci, said):
+    from bikebot_drake.scenarios.compare import verdict
+
+    assert verdict({"ci95": ci}) == said
+
+
+def test_an_unknown_factor_is_refused_before_any_run(monkeypatch):
+    from bikebot_drake.scenarios import compare as cmp
+
+    monkeypatch.setattr(cmp, "compare_c_cbar", lambda **k: pytest.fail("a run was started"))
+    with pytest.raises(ValueError, match=r"factor 'wind=2': expected one of paper, gamma_w_max=100"):
+        cmp.factor_sweep(factors=("paper", "wind=2"))
+
+
+def test_each_factor_changes_only_its_setting():
+    from bikebot_drake.scenarios import compare as cmp
+
+    base = SimulationConfig(sensors="paper")
+    for name, (_, change) in cmp.FACTORS.items():
+        cfg, sensors = cmp._apply_factor(base, "paper", change)
+        diff = {
+            f
+            for f in ("omega_s", "eps_d", "gamma_w_max")
+            if getattr(cfg.params, f) != getattr(base.params, f)
+        }
+        want = {"paper": set(), "gamma_w_max=100": {"gamma_w_max"}, "eps_d=0": {"eps_d"},
+                "sensors=ideal": set(), "omega_s=2x": {"omega_s"}}[name]  # fmt: skip
+        assert diff == want, name
+        assert sensors == ("ideal" if name == "sensors=ideal" else "paper")
+    doubled, _ = cmp._apply_factor(base, "paper", cmp.FACTORS["omega_s=2x"][1])
+    assert doubled.params.omega_s == 2 * base.params.omega_s  # a factor on the flywheel's spin, not a value
+    assert cmp._apply_factor(base, "paper", cmp.FACTORS["gamma_w_max=100"][1])[0].params.gamma_w_max == 100.0
+
+
+def test_a_stored_run_whose_series_and_times_differ_is_rejected():
+    from bikebot_drake.scenarios.compare import _check
+
+    good = {"numbers": {"end_cause": "fell"}, "metrics": {"end_cause": "fell"}, "t": [0.0, 0.01],
+            "series": {"state": [[0.0, 0.1]] * 9}}  # fmt: skip
+    _check(good)
+    _check({**good, "t": [], "series": {}})  # kept without series (keep_series=False)
+    with pytest.raises(ValueError, match="the series and the times differ in length"):
+        _check({**good, "t": [0.0]})
+    with pytest.raises(KeyError):
+        _check({"numbers": {}, "metrics": {"end_cause": "fell"}, "t": [], "series": {}})
+
+
+def _side(cause, ie=None, peak=None):
+    return {"integrated_error_m_s": ie, "peak_error_m": peak, "end_cause": cause,
+            "gyro_active_fraction": 0.25, "pivot_max_deg": 12.0}  # fmt: skip
+
+
+def test_the_table_says_why_a_case_is_not_compared():
+    from bikebot_drake.scenarios.compare import markdown_table
+
+    every_seed_fell = {
+        "scenario": "figure8", "radius_m": 4.0, "speed_mps": 2.6, "C": _side("fell"), "Cbar": _side("fell"),
+        "n_pairs": 0, "seeds": [0, 1], "integrated_error_C": None, "integrated_error_Cbar": None,
+        "peak_error_C": None, "peak_error_Cbar": None, "ci95": None, "relative_change": None,
+        "not_compared": [{"seed": 0, "C": "fell", "Cbar": "duration reached"}], "gyro_active_fraction": None,
+    }  # fmt: skip
+    one_seed = {
+        "scenario": "line", "radius_m": None, "speed_mps": 2.1, "C": _side("fell"),
+        "Cbar": _side("duration reached", 1.0, 0.2), "cbar_smaller_integrated": None,
+        "cbar_smaller_peak": None,
+    }  # fmt: skip
+    compared = {**one_seed, "C": _side("duration reached", 2.0, 0.3), "cbar_smaller_integrated": True,
+                "cbar_smaller_peak": False}  # fmt: skip
+    lines = markdown_table([every_seed_fell, one_seed, compared]).splitlines()[2:]
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in lines]
+    assert cells[0][3] == "0/2" and cells[0][6] == "-" and cells[0][10] == "-"
+    assert cells[0][9] == "not comparable (every seed: C fell, C-bar duration reached)"
+    assert cells[1][1] == "-" and cells[1][9] == "not comparable (C: fell; C-bar: duration reached)"
+    assert cells[1][4] == "-" and cells[1][5] == "1.0000" and cells[1][10] == "25 %"
+    assert cells[2][9] == "integrated yes, peak no" and cells[2][11] == "12.0"
