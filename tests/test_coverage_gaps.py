@@ -303,3 +303,62 @@ def test_the_table_says_why_a_case_is_not_compared():
     assert cells[1][1] == "-" and cells[1][9] == "not comparable (C: fell; C-bar: duration reached)"
     assert cells[1][4] == "-" and cells[1][5] == "1.0000" and cells[1][10] == "25 %"
     assert cells[2][9] == "integrated yes, peak no" and cells[2][11] == "12.0"
+
+
+def test_a_mismatch_value_is_the_controllers_scale_of_that_parameter():
+    f = cp.faults_of("mismatch:l", 0.8)
+    assert (f.mismatch_param, f.mismatch_scale) == ("l", 0.8)
+    assert f.controller_params(SimulationConfig().params).l == pytest.approx(
+        0.8 * SimulationConfig().params.l
+    )
+
+
+def test_a_comparison_without_seeds_is_refused():
+    from bikebot_drake.scenarios.compare import compare_c_cbar
+
+    with pytest.raises(ValueError, match="seeds: no seeds"):
+        compare_c_cbar(seeds=[], cases=(("line", 6.0),))
+
+
+# -- the hand-over study ------------------------------------------------------
+
+
+class _SwitchingRun:
+    """A logged switching run (stationary -> moving -> transition ->
+    stationary): upright and at rest at the first gyro hand-over, 25 deg
+    over at the second, far outside the gyro's region."""
+
+    def __init__(self):
+        import numpy as np
+
+        self.t = np.arange(8) * 0.01
+        self.metrics = {"end_cause": "duration reached"}
+        self.s = {
+            "mode": np.array([0, 0, 1, 1, 2, 2, 0, 0], float),
+            "speed": np.zeros(8), "steer": np.zeros(8),
+            "roll": np.radians([0, 0, 0, 0, 0, 0, 25, 25]), "roll_rate": np.zeros(8),
+            "pivot": np.zeros(8), "pivot_rate": np.zeros(8),
+        }  # fmt: skip
+
+    def get(self, name):
+        return self.s[name]
+
+
+def test_the_study_runs_each_gyro_handover_through_the_region_criterion(monkeypatch):
+    import bikebot_drake.loop.run as loop_run
+    from bikebot_drake.analysis import handover as ho
+    from bikebot_drake.analysis import roa
+
+    params = SimulationConfig().params.replace(omega_s=314.16)
+    cfg = roa.RoaConfig(speed=0.0, controller="gyro", grid=3, horizon=1.0, params=params)
+    sim = SimulationConfig(scenario="switching", speed=2.1, controller="Cbar", params=params, seed=3)
+    monkeypatch.setattr(loop_run, "run", lambda config: _SwitchingRun())
+    study = ho.handover_study(cfg, {"run": sim}, pivots_deg=(0.0,), pivot_rates=(0.0,))
+    rec = study["runs"]["run"]
+    assert (rec["controller"], rec["seed"], rec["omega_s_rad_s"], rec["end_cause"]) == (
+        "Cbar", 3, 314.16, "duration reached")  # fmt: skip
+    kinds = [(h["from"], h["to"], h.get("recovers")) for h in rec["handovers"]]
+    # the gyro takes over at the last two; upright at rest recovers, 25 deg over does not
+    assert kinds == [("stationary", "moving", None), ("moving", "transition", True),
+                     ("transition", "stationary", False)]  # fmt: skip
+    assert len(study["regions"]) == 1 and study["momentum_N_m_s"] == pytest.approx(params.I_z * 314.16)
