@@ -33,9 +33,12 @@ def _simulator(cfg: IntegratorConfig, period=None) -> Simulator:
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
-def test_every_scheme_reaches_the_simulator_as_configured(scheme):
+def test_every_scheme_reaches_the_simulator_as_configured(scheme, recwarn):
     cfg = IntegratorConfig(scheme=scheme, accuracy=1e-4, max_step_size=0.03)
     back = ExtractSimulatorConfig(_simulator(cfg, period=0.01))
+    # error control asked of a fixed-step scheme is said in one warning
+    warned = [str(w.message) for w in recwarn if "no error estimate" in str(w.message)]
+    assert len(warned) == (1 if scheme == "runge_kutta2" else 0)
     assert back.integration_scheme == scheme
     assert back.max_step_size == 0.03  # the explicit step wins over the period
     assert back.target_realtime_rate == 0.0  # as fast as possible
