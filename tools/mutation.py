@@ -95,6 +95,13 @@ TESTS: dict[str, list[str]] = {
     "bikebot_drake/loop/integrator.py": ["tests/test_mutants_integrator.py"],
     "bikebot_drake/loop/run.py": ["tests/test_mutants_run.py"],
     "bikebot_drake/loop/build.py": ["tests/test_mutants_build.py"],
+    "bikebot_drake/analysis/roa.py": [
+        "tests/test_mutants_roa.py",
+        "tests/test_roa_criterion.py",
+        "tests/test_roa.py::test_sweep_calls_the_diagrams_law",
+        "tests/test_roa.py::test_batch_step_splits_at_the_stop_as_the_plant_moves",
+        "tests/test_roa.py::test_eic_region_is_mirror_symmetric_and_holds_the_origin",
+    ],
     "bikebot_drake/loop/faults.py": [
         "tests/test_mutants_faults.py",
         "tests/test_distributed.py::test_the_fault_systems_act_as_named",
