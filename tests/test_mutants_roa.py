@@ -9,6 +9,7 @@ short (0.3-0.5 s): each test takes a second or less."""
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -456,9 +457,12 @@ def test_contains_looks_up_the_nearest_grid_point_and_is_false_outside(region):
     got = region.contains(np.array([rolls[0], rolls[2]]), np.array([rates[2], rates[0]]))
     np.testing.assert_array_equal(got, [region.recovered[2, 0], region.recovered[0, 2]])
     assert region.contains(np.zeros((2, 2)), 0.0).shape == (2, 2)
+    assert region.contains(0.0, 0.0).dtype == bool
 
 
 def test_a_region_survives_json(region):
+    d = region.to_dict()
+    assert {type(v) for row in d["recovered"] for v in row} == {int}  # 0/1 in the file
     back = roa.RoaResult.from_dict(json.loads(json.dumps(region.to_dict())))
     assert back.config == region.config
     np.testing.assert_array_equal(back.rolls, region.rolls)
@@ -489,7 +493,15 @@ def test_agreement_counts_what_the_batch_and_drake_say(monkeypatch):
     assert a["fraction"] == a["agree"] / 4
     assert a["recovered"] == batch.recovered.sum() and a["saturated"] == batch.saturated.sum()
     assert a["saturated"] > 0
-    assert a["batch_s_per_ic"] >= 0 and a["drake_s_per_ic"] >= 0
+    # the per-state times share out the call's own time (an invariant, not a speed target)
+    t = time.perf_counter()
+    b = roa.agreement(cfg, 3, seed=3)
+    wall = time.perf_counter() - t
+    assert 0 < 3 * (b["batch_s_per_ic"] + b["drake_s_per_ic"]) <= wall
+    assert b["batch_s_per_ic"] > 0 and b["drake_s_per_ic"] > 0
+    # no states: nothing disagrees
+    none = roa.agreement(cfg, 0)
+    assert (none["n"], none["agree"], none["fraction"], none["disagreements"]) == (0, 0, 1.0, [])
     # every grid point once when n reaches the grid's size
     assert roa.agreement(cfg.replace(horizon=0.05), 100)["n"] == 9
     # a disagreement names the point and both answers: make Drake say the opposite
@@ -509,3 +521,17 @@ def test_drake_chunk_classifies_each_state_of_the_payload():
     x0 = _states(cfg, [(25, 60), (0.3, 0.5)])
     got = roa.drake_chunk({"roa": cfg.to_dict(), "x0": x0.T.tolist()})
     assert got == [roa.simulate_drake(cfg, x0[:, j])["recovered"] for j in range(2)] == [False, True]
+
+
+def test_agreement_on_the_engine_equals_the_one_process_run():
+    """The engine's path (chunks of 8 states through drake_chunk, here on the
+    in-process engine) gives the same counts and disagreements as the loop
+    in this process; 9 states make two chunks, the second of one state."""
+    cfg = roa.RoaConfig(
+        speed=2.0, grid=3, horizon=0.3, roll_max=D(25.0), roll_rate_max=D(60.0), roll_tol=D(3.0)
+    )
+    here = roa.agreement(cfg, 9)
+    engine = roa.agreement(cfg, 9, scheduler="in-process")
+    for key in ("n", "agree", "fraction", "saturated", "recovered", "disagreements"):
+        assert engine[key] == here[key], key
+    assert here["n"] == 9 and 0 < here["recovered"] < 9
