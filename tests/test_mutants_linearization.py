@@ -1,0 +1,96 @@
+"""Fast tests of analysis/linearization.py's helpers, part of the module's
+mutation-testing selection with tests/test_linearize.py (docs/testing.md,
+scores): the line's reference against the trajectory library's, the laws
+each loop calls, the AutoDiff Jacobian against derivatives by hand, and the
+gain map's orientation against single linearizations."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd
+
+from bikebot_drake.analysis import linearization as lin
+from bikebot_drake.controllers import EicGains
+from bikebot_drake.controllers.eic import EicLaw
+from bikebot_drake.controllers.gyro import GyroLaw
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.plant import equations as eq
+from bikebot_drake.trajectories import Line, Rest
+
+P = BikebotParams()
+G = EicGains()
+
+
+@pytest.mark.parametrize("speed", [0.6, 2.1, 4.0])
+def test_the_line_reference_is_the_library_line_at_t0(speed):
+    np.testing.assert_allclose(lin.line_reference(speed), Line(speed=speed).reference_vector(0.0), atol=1e-15)
+    z = lin.line_equilibrium(speed)
+    assert z.shape == (len(lin.ERROR_STATE_NAMES),) == (9,)
+    assert z[lin.ERROR_STATE_NAMES.index("speed")] == speed and np.count_nonzero(z) == 1
+
+
+def test_the_standstill_reference_is_rest_at_the_origin():
+    np.testing.assert_allclose(lin.line_reference(0.0), Rest().reference_vector(0.0), atol=1e-15)
+
+
+def test_error_dynamics_is_the_plant_seen_from_the_moving_frame():
+    rng = np.random.default_rng(4)
+    z = rng.uniform(-0.3, 0.3, 9)
+    z[3] = 2.0
+    u = rng.uniform(-1, 1, 3)
+    f = eq.plant_dynamics(P, z, u)
+    e = lin.error_dynamics(P, z, u, 1.5)
+    assert e.shape == (9,)
+    assert e[0] == pytest.approx(f[0] - 1.5, abs=1e-14)
+    np.testing.assert_array_equal(e[1:], f[1:])
+
+
+@pytest.mark.parametrize("speed, controller", [(2.1, "C"), (1.2, "Cbar"), (0.0, "gyro"), (0.0, "open")])
+def test_the_line_is_an_equilibrium_of_every_loop(speed, controller):
+    z = lin.line_equilibrium(speed)
+    u = lin.loop_actuation(P, G, z, speed, controller)
+    np.testing.assert_allclose(np.asarray(u, float), 0.0, atol=1e-12)
+    np.testing.assert_allclose(lin.error_dynamics(P, z, u, speed), 0.0, atol=1e-12)
+
+
+def test_each_loop_calls_the_diagrams_laws_continuous_time_with_an_ideal_pivot():
+    lin.loop_laws.cache_clear()  # built here, not taken from a cache filled before
+    assert lin.loop_laws(P, G, "open") == (None, None)
+    eic, gyro = lin.loop_laws(P, G, "C", v_min=0.7)
+    assert type(eic) is EicLaw and gyro is None and eic.v_min == 0.7 and eic.gains == G
+    eic, gyro = lin.loop_laws(P, G, "Cbar", k_steer=3.0)
+    assert type(eic) is EicLaw and type(gyro) is GyroLaw
+    assert (gyro.moving_law, gyro.period, gyro.pivot_servo, gyro.k_steer) == ("Cbar", None, False, 3.0)
+    eic, gyro = lin.loop_laws(P, G, "gyro")
+    assert eic is None and type(gyro) is GyroLaw
+    assert (gyro.period, gyro.pivot_servo, gyro.orbit) == (None, False, lin.UPRIGHT)
+    assert lin.UPRIGHT.amplitude == 0.0
+    orbit = lin.OrbitGains(amplitude=math.radians(1.0))
+    assert lin.loop_laws(P, G, "gyro", orbit)[1].orbit == orbit
+    assert lin.loop_laws(P, G, "gyro") is lin.loop_laws(P, G, "gyro")  # built once
+
+
+def test_the_jacobian_is_the_derivatives_by_hand_and_zero_for_constants():
+    def f(x):
+        return [x[0] * x[1], np.sin(x[2]) + 3 * x[0], AutoDiffXd(2.0)]
+
+    x0 = np.array([0.5, -2.0, 0.3])
+    J = lin._jacobian(f, x0)
+    want = [[-2.0, 0.5, 0.0], [3.0, 0.0, math.cos(0.3)], [0.0, 0.0, 0.0]]
+    np.testing.assert_allclose(J, want, rtol=1e-15, atol=0)
+    assert lin._jacobian(f, [0.5, -2, 0]).dtype == float  # integer points too
+
+
+def test_the_gain_map_holds_each_linearization_at_a1_row_and_a0_column():
+    a0s, a1s = [54.0, 720.0], [7.5, 25.0, 100.0]
+    out = lin.gain_stability_map(a0s, a1s, speed=2.1, period=0.01, params=P, base_gains=G)
+    assert out.shape == (3, 2) and out.dtype == bool
+    for i, a1 in enumerate(a1s):
+        for j, a0 in enumerate(a0s):
+            want = lin.linearize_line(P, G.replace(a0=a0, a1=a1), speed=2.1, period=0.01).stable
+            assert out[i, j] == want
+    assert out.any() and not out.all() and out[:, 0].tolist() != out[:, 1].tolist()
+    # continuous-time too, with the defaults of the bike and the other gains
+    cont = lin.gain_stability_map([180.0], [25.0, 7.5], speed=2.1, period=None)
+    assert cont.tolist() == [[lin.linearize_line(speed=2.1).stable], [False]]
