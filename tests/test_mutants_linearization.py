@@ -94,3 +94,55 @@ def test_the_gain_map_holds_each_linearization_at_a1_row_and_a0_column():
     # continuous-time too, with the defaults of the bike and the other gains
     cont = lin.gain_stability_map([180.0], [25.0, 7.5], speed=2.1, period=None)
     assert cont.tolist() == [[lin.linearize_line(speed=2.1).stable], [False]]
+
+
+class _Affine:
+    def __init__(self, A, B):
+        self._A, self._B = A, B
+
+    def A(self):
+        return self._A
+
+    def B(self):
+        return self._B
+
+
+def test_the_kink_takes_the_mean_of_both_sides_and_refuses_a_corner(monkeypatch):
+    """C-bar with eps_d = 0 is linearized from FirstOrderTaylorApproximation
+    at +-KINK_STEP of roll. A stand-in whose Jacobian varies linearly with
+    the roll through the kink: the mean of the two sides is its value at the
+    kink; one whose sides differ by more than 1e-4 of its scale is a corner,
+    refused with a one-line error."""
+    M, N = np.full((9, 9), 3.0), np.full((9, 3), 0.5)
+    d = np.eye(9) * 1e-6
+
+    def smooth(loop, context):
+        roll = context.get_continuous_state_vector().CopyToVector()[6]
+        return _Affine(M + roll / lin.KINK_STEP * d, N + roll / lin.KINK_STEP * 1e-7)
+
+    loop = lin.LineErrorLoop(P.replace(eps_d=0.0), G, 1.2, "Cbar", disturbance_input=True)
+    monkeypatch.setattr(lin, "FirstOrderTaylorApproximation", smooth)
+    A, B, method = lin._loop_AB(loop, 1.2, True)
+    np.testing.assert_allclose(A, M, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(B, N, rtol=0, atol=1e-15)
+    assert method == "Taylor, both sides of the kink"
+
+    def corner(loop, context):
+        roll = context.get_continuous_state_vector().CopyToVector()[6]
+        return _Affine(M + np.sign(roll) * 1e-3, N)
+
+    monkeypatch.setattr(lin, "FirstOrderTaylorApproximation", corner)
+    with pytest.raises(RuntimeError) as info:
+        lin._loop_AB(loop, 1.2, True)
+    assert str(info.value) == (
+        "C-bar with eps_d = 0: the Jacobians on the two sides of d_0 = 0 differ by 0.002; "
+        "the loop is not differentiable at the equilibrium"
+    )
+
+    # 1e-4 of the scale is the limit: sides 2 * 2.9e-4 apart on entries of 3 pass
+    def near(loop, context):
+        roll = context.get_continuous_state_vector().CopyToVector()[6]
+        return _Affine(M + np.sign(roll) * 1.45e-4, N)
+
+    monkeypatch.setattr(lin, "FirstOrderTaylorApproximation", near)
+    lin._loop_AB(loop, 1.2, True)
