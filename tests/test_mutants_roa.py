@@ -535,3 +535,33 @@ def test_agreement_on_the_engine_equals_the_one_process_run():
     for key in ("n", "agree", "fraction", "saturated", "recovered", "disagreements"):
         assert engine[key] == here[key], key
     assert here["n"] == 9 and 0 < here["recovered"] < 9
+
+
+def test_a_whipple_release_starts_from_the_released_state():
+    """simulate_drake(model="whipple"): the Whipple bicycle released at the
+    state's roll, roll rate, steer, pivot and speed; over 20 ms it moves
+    as the kinematic plant released there does (roll, pivot, distance), and
+    its released steer is its own (a release at zero steer ends elsewhere)."""
+    cfg = roa.RoaConfig(speed=2.0, horizon=0.02)
+    x0 = _states(cfg, [(3.0, 10.0)])[:, 0]
+    x0[5], x0[8] = 0.05, 0.1  # steer, pivot
+    w = roa.simulate_drake(cfg, x0, "whipple")
+    b = roa.simulate_drake(cfg, x0)
+    xw, xb = w["final_state"], b["final_state"]
+    assert xw.shape == (9,) and not (w["fell"] or w["failed"] or w["recovered"])
+    assert abs(xw[6] - x0[6]) > 2e-3  # the roll moved ...
+    assert xw[6] == pytest.approx(xb[6], abs=5e-4)  # ... as the kinematic plant's did
+    assert xw[7] == pytest.approx(xb[7], abs=0.02) and xw[7] > 0.5 * x0[7]
+    assert xw[8] == pytest.approx(x0[8], abs=1e-6) and xw[3] == pytest.approx(2.0, abs=0.01)
+    assert xw[0] == pytest.approx(2.0 * 0.02, rel=0.01)
+    assert w["target"] != 0.0  # the EIC's phi_b^e of the Whipple run's last sample
+    straight = x0.copy()
+    straight[5] = 0.0
+    assert abs(roa.simulate_drake(cfg, straight, "whipple")["final_state"][5] - xw[5]) > 0.01
+
+
+def test_the_region_times_itself_within_the_call():
+    cfg = roa.RoaConfig(speed=2.0, grid=3, horizon=0.05)
+    t = time.perf_counter()
+    res = roa.sampled_roa(cfg)
+    assert 0 < res.wall_s <= time.perf_counter() - t  # an invariant, not a speed target
