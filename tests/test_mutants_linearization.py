@@ -146,3 +146,37 @@ def test_the_kink_takes_the_mean_of_both_sides_and_refuses_a_corner(monkeypatch)
 
     monkeypatch.setattr(lin, "FirstOrderTaylorApproximation", near)
     lin._loop_AB(loop, 1.2, True)
+
+
+@pytest.mark.parametrize(
+    "params, gains, controller, speed, options",
+    [
+        (P.replace(eps_d=0.0), EicGains(a0=150.0, a1=22.0), "Cbar", 1.2, {}),  # the kink's K
+        (P, G, "gyro", 0.0, {"k_steer": 3.0}),
+        (P, G, "C", 0.4, {"v_min": 0.3}),
+    ],
+    ids=["cbar-kink", "gyro-k_steer", "C-v_min"],
+)
+def test_the_gain_closes_the_open_loop_into_the_linearized_one(params, gains, controller, speed, options):
+    """A (Drake's Linearize, or the kink's Taylor mean) = A_open + B K, K the
+    AutoDiff gain of the same law, on non-default bikes, gains and options."""
+    L = lin.linearize_line(params, gains, speed=speed, controller=controller, **options)
+    A_open = lin.linearize_line(params, gains, speed=speed, controller="open").A
+    np.testing.assert_allclose(L.A, A_open + L.B @ L.K, rtol=1e-7, atol=1e-7 * np.abs(L.A).max())
+    assert np.abs(L.K).max() > 1.0
+
+
+def test_the_speed_and_v_min_limits_are_allowed_and_the_error_says_why():
+    assert lin.linearize_line(P, speed=P.v_max, controller="open").speed == P.v_max
+    assert lin.linearize_line(P, speed=lin.V_MIN).controller == "C"  # the default loop
+    with pytest.raises(ValueError) as info:
+        lin.linearize_line(P, speed=0.3, controller="Cbar", v_min=0.45)
+    assert str(info.value) == (
+        "speed 0.3 m/s is below controller Cbar's minimum v_min = 0.45 m/s "
+        "(the external law of Eq. 7 is singular at standstill)"
+    )
+
+
+def test_a_loop_without_moving_modes_has_no_growth():
+    assert lin._growth(np.zeros(3, complex), np.ones(3, bool)) == 0.0
+    assert lin._growth(np.array([-1.0, 0.0, -3.0 + 2j]), np.array([False, True, False])) == -1.0

@@ -565,3 +565,13 @@ def test_the_region_times_itself_within_the_call():
     t = time.perf_counter()
     res = roa.sampled_roa(cfg)
     assert 0 < res.wall_s <= time.perf_counter() - t  # an invariant, not a speed target
+
+
+def test_a_non_finite_release_fails_in_drake_as_in_the_batch():
+    cfg = roa.RoaConfig(speed=2.0, horizon=0.1)
+    x0 = _states(cfg, [(1.0, 0.0)])
+    x0[7, 0] = math.nan
+    r = roa.simulate_drake(cfg, x0[:, 0])
+    out = roa.simulate_batch(cfg, x0, compiled=False)
+    assert r["failed"] and out.failed[0]
+    assert not (r["fell"] or r["recovered"] or out.fell[0] or out.recovered[0])
