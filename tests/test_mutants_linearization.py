@@ -180,3 +180,16 @@ def test_the_speed_and_v_min_limits_are_allowed_and_the_error_says_why():
 def test_a_loop_without_moving_modes_has_no_growth():
     assert lin._growth(np.zeros(3, complex), np.ones(3, bool)) == 0.0
     assert lin._growth(np.array([-1.0, 0.0, -3.0 + 2j]), np.array([False, True, False])) == -1.0
+
+
+def test_stability_needs_every_mode_that_is_not_the_idle_pivot_to_decay():
+    """docs/linearization.md: the upright regulation is neutral, never
+    asymptotically stable (its neutral modes are not the pivot's); C just
+    below its stability boundary grows slowly (0 < Re < 1) and is unstable."""
+    gyro = lin.linearize_line(P, speed=0.0, controller="gyro")
+    assert gyro.neutral >= 1 and gyro.max_growth < 1e-9 and not gyro.stable
+    slow = lin.linearize_line(P, speed=0.6, controller="C")
+    assert 0 < slow.max_growth < 1 and not slow.stable
+    fast = lin.linearize_line(P, speed=2.1, controller="C")
+    assert fast.stable and fast.max_growth < 0 and fast.neutral == 1  # C's idle pivot
+    assert (fast.speed, fast.controller, fast.period) == (2.1, "C", None)
