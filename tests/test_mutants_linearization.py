@@ -193,3 +193,43 @@ def test_stability_needs_every_mode_that_is_not_the_idle_pivot_to_decay():
     fast = lin.linearize_line(P, speed=2.1, controller="C")
     assert fast.stable and fast.max_growth < 0 and fast.neutral == 1  # C's idle pivot
     assert (fast.speed, fast.controller, fast.period) == (2.1, "C", None)
+
+
+def test_sampled_stability_is_every_mode_but_the_idle_pivot_inside_the_unit_circle():
+    fast = lin.linearize_line(P, speed=2.1, controller="C", period=0.01)
+    assert fast.stable is True and fast.neutral == 1  # C's idle pivot at z = 1
+    assert (fast.speed, fast.controller, fast.period) == (2.1, "C", 0.01)
+    slow = lin.linearize_line(P, speed=0.6, controller="C", period=0.01)
+    assert 1 < np.abs(slow.z_eigenvalues).max() < 2 and slow.stable is False
+    # the upright regulation at 100 Hz is neutral (e_y and yaw), not stable
+    gyro = lin.linearize_line(P, speed=0.0, controller="gyro", period=0.01)
+    assert gyro.neutral >= 2 and gyro.stable is False
+
+
+def test_the_half_period_prediction_keeps_the_sampled_orbit_nearly_neutral():
+    """The continuous upright regulation's orbit pair is neutral (+-j w). At
+    100 Hz the held pivot rate pumps it (growth > 0); predicted half a period
+    ahead, what is left is a fifth of that or less, of either sign."""
+    lagging = lin.linearize_line(P, speed=0.0, controller="gyro", period=0.01, predict_lag=False)
+    predicted = lin.linearize_line(P, speed=0.0, controller="gyro", period=0.01)
+    assert lagging.max_growth > 0
+    assert abs(predicted.max_growth) < 0.2 * lagging.max_growth
+
+
+def test_a_sampled_loop_on_another_bike_is_its_nonlinear_one_step_map():
+    """As test_linearize.py's one-step test, on a bike and gains other than
+    the defaults: integrate the plant over one period under the held
+    actuation of the law at the sample and difference the map."""
+    from scipy.integrate import solve_ivp
+
+    p, g, speed, T = P.replace(h_b=0.7, m_b=60.0), EicGains(a0=150.0, a1=22.0), 1.8, 0.02
+    L = lin.linearize_line(p, g, speed=speed, controller="C", period=T)
+
+    def step(z):
+        u = lin.loop_actuation(p, g, z, speed, "C")
+        sol = solve_ivp(lambda t, y: lin.error_dynamics(p, y, u, speed), (0, T), z, rtol=1e-12, atol=1e-13)
+        return sol.y[:, -1]
+
+    z0, h = lin.line_equilibrium(speed), 1e-5
+    J = np.column_stack([(step(z0 + h * e) - step(z0 - h * e)) / (2 * h) for e in np.eye(9)])
+    np.testing.assert_allclose(L.A_d, J, atol=1e-6)
