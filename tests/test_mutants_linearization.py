@@ -198,7 +198,9 @@ def test_stability_needs_every_mode_that_is_not_the_idle_pivot_to_decay():
 def test_sampled_stability_is_every_mode_but_the_idle_pivot_inside_the_unit_circle():
     fast = lin.linearize_line(P, speed=2.1, controller="C", period=0.01)
     assert fast.stable is True and fast.neutral == 1  # C's idle pivot at z = 1
-    assert (fast.speed, fast.controller, fast.period) == (2.1, "C", 0.01)
+    assert (fast.speed, fast.controller, fast.period, fast.method) == (2.1, "C", 0.01, "Linearize")
+    kink = lin.linearize_line(P.replace(eps_d=0.0), speed=2.1, controller="Cbar", period=0.01)
+    assert kink.method == "Taylor, both sides of the kink" and kink.stable is True
     slow = lin.linearize_line(P, speed=0.6, controller="C", period=0.01)
     assert 1 < np.abs(slow.z_eigenvalues).max() < 2 and slow.stable is False
     # the upright regulation at 100 Hz is neutral (e_y and yaw), not stable
