@@ -575,3 +575,29 @@ def test_a_non_finite_release_fails_in_drake_as_in_the_batch():
     out = roa.simulate_batch(cfg, x0, compiled=False)
     assert r["failed"] and out.failed[0]
     assert not (r["fell"] or r["recovered"] or out.fell[0] or out.recovered[0])
+
+
+def test_drake_measures_the_roll_from_the_target_and_never_recovers_a_fall():
+    # released at 20 deg: at T = 0.3 s the roll is still far from phi_b^e, on
+    # the other side of upright from it (so |roll + target| would pass)
+    cfg = roa.RoaConfig(speed=2.0, horizon=0.3, roll_tol=D(10.0), rate_tol=D(200.0))
+    r = roa.simulate_drake(cfg, _states(cfg, [(20.0, 0.0)])[:, 0])
+    roll, target = r["final_state"][6], r["target"]
+    assert not (r["fell"] or r["failed"])
+    assert abs(roll + target) < cfg.roll_tol < abs(roll - target)  # the premise
+    assert not r["recovered"]
+    # a fall, with tolerances that any end state meets
+    loose = roa.RoaConfig(controller="gyro", speed=0.0, horizon=3.0, roll_tol=D(89.0), rate_tol=D(1e4))
+    r = roa.simulate_drake(loose, _states(loose, [(20.0, 0.0)])[:, 0])
+    assert r["fell"] and not r["failed"] and not r["recovered"]
+
+
+def test_drake_config_carries_the_regions_bike_and_gains():
+    p, g = P.replace(m_b=60.0), roa.EicGains(a0=150.0, a1=22.0)
+    for cfg in (
+        roa.RoaConfig(speed=1.5, horizon=2.5, period=0.02, params=p, gains=g),
+        roa.RoaConfig(controller="gyro", speed=0.0, horizon=2.5, period=0.02, params=p, gains=g),
+    ):
+        for model in roa.DRAKE_MODELS:
+            sim = roa.drake_config(cfg, model)
+            assert (sim.params, sim.gains, sim.period, sim.duration, sim.transient) == (p, g, 0.02, 2.5, 0.0)
