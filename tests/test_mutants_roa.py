@@ -601,3 +601,16 @@ def test_drake_config_carries_the_regions_bike_and_gains():
         for model in roa.DRAKE_MODELS:
             sim = roa.drake_config(cfg, model)
             assert (sim.params, sim.gains, sim.period, sim.duration, sim.transient) == (p, g, 0.02, 2.5, 0.0)
+
+
+def test_the_batch_runs_the_regions_bike_gains_orbit_and_period():
+    p, g = P.replace(m_b=60.0), roa.EicGains(a0=150.0, a1=22.0)
+    eic = roa.RoaConfig(speed=2.0, params=p, gains=g)
+    law = roa.loop_laws(eic)
+    assert (law.params, law.gains) == (p, g)
+    orbit = roa.OrbitGains(amplitude=0.0, b=2.0)
+    gyro = roa.RoaConfig(controller="gyro", speed=0.0, params=p, gains=g, orbit=orbit, period=0.02)
+    law = roa.loop_laws(gyro)
+    assert (law.params, law.gains, law.orbit, law.period) == (p, g, orbit, 0.02)
+    for cfg in (eic, gyro):
+        assert roa.trajectory(cfg).params == p
