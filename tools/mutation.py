@@ -120,6 +120,16 @@ TESTS: dict[str, list[str]] = {
         "tests/test_linearize.py::test_linearize_cli_json_round_trip",
         "tests/test_linearize.py::test_linearization_record_of_the_standstill",
     ],
+    # the eigs tests of test_linearize.py without the `bikebot eigs` command test (75 s)
+    "bikebot_drake/analysis/eigs.py": [
+        "tests/test_linearize.py::test_linear_range_scales_and_names_the_binding_limit",
+        "tests/test_linearize.py::test_bad_speed_ranges_raise",
+        "tests/test_linearize.py::test_speed_range_includes_its_end",
+        "tests/test_linearize.py::test_linearization_record_of_the_standstill",
+        "tests/test_linearize.py::test_sweep_skips_steering_loops_below_v_min",
+        "tests/test_linearize.py::test_bad_cli_input_exits_2_with_one_line",
+        "tests/test_linearize.py::test_linearize_cli_json_round_trip",
+    ],
     "bikebot_drake/loop/faults.py": [
         "tests/test_mutants_faults.py",
         "tests/test_distributed.py::test_the_fault_systems_act_as_named",
