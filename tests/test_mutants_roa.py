@@ -46,6 +46,20 @@ def test_axis_defaults_follow_the_controller_and_explicit_values_stay():
     assert roa.RoaConfig(speed=2.0).replace(grid=5).grid == 5
 
 
+def test_a_change_of_controller_by_replace_takes_the_new_controllers_axis_defaults():
+    # RoaConfig().replace(controller="gyro") kept the EIC's 30 deg, 90 deg/s
+    # (found by the mutation round): __post_init__ fills only None fields
+    made = roa.RoaConfig(controller="gyro", speed=0.0)
+    replaced = roa.RoaConfig(speed=2.0).replace(controller="gyro", speed=0.0)
+    assert (replaced.roll_max, replaced.roll_rate_max) == (made.roll_max, made.roll_rate_max)
+    back = replaced.replace(controller="eic", speed=2.0)
+    assert (back.roll_max, back.roll_rate_max) == pytest.approx((D(30.0), D(90.0)), rel=1e-15)
+    # a half-width the user set, given now or before, stays
+    assert roa.RoaConfig(speed=2.0).replace(controller="gyro", speed=0.0, roll_max=0.2).roll_max == 0.2
+    mine = roa.RoaConfig(speed=2.0, roll_rate_max=0.7).replace(controller="gyro", speed=0.0)
+    assert mine.roll_rate_max == 0.7 and mine.roll_max == made.roll_max
+
+
 BAD = [
     (dict(controller="pid"), "RoaConfig.controller must be one of ('eic', 'gyro'), got 'pid'"),
     (dict(grid=2), "RoaConfig.grid must be an integer >= 3, got 2"),

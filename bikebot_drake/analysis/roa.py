@@ -134,6 +134,16 @@ class RoaConfig(config_io.Record):
             )
 
     def replace(self, **changes) -> RoaConfig:
+        """A copy with ``changes``. A change of controller also changes an axis
+        half-width that was the old controller's default (and is not given)
+        to the new one's: ``RoaConfig().replace(controller="gyro", speed=0)``
+        has the gyro's axes, as ``RoaConfig(controller="gyro", speed=0)``."""
+        new = changes.get("controller", self.controller)
+        if new != self.controller and self.controller in CONTROLLERS:
+            old_i = CONTROLLERS.index(self.controller)
+            for name, defaults in _AXIS_DEFAULTS.items():
+                if name not in changes and getattr(self, name) == defaults[old_i]:
+                    changes[name] = None
         return dataclasses.replace(self, **changes)
 
     def axes(self) -> tuple[np.ndarray, np.ndarray]:
