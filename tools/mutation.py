@@ -99,6 +99,23 @@ TESTS: dict[str, list[str]] = {
         "tests/test_mutants_faults.py",
         "tests/test_distributed.py::test_the_fault_systems_act_as_named",
     ],
+    "bikebot_drake/controllers/supervisor_compiled.py": [
+        "tests/test_mutants_supervisor_compiled.py",
+        "tests/test_compile_laws.py::test_compiled_supervisor_step_equals_step",
+        "tests/test_compile_laws.py::test_supervisor_samples_fall_back_to_the_generic_path",
+    ],
+    "bikebot_drake/controllers/gyro_compiled.py": [
+        "tests/test_mutants_gyro_compiled.py",
+        "tests/test_compile_laws.py::test_compiled_gyro_control_agrees_with_control",
+        "tests/test_compile_laws.py::test_gyro_law_samples_run_compiled_and_match_the_generic_path",
+        "tests/test_compile_laws.py::test_non_finite_batched_and_autodiff_inputs_take_the_generic_path",
+    ],
+    "bikebot_drake/controllers/eic_compiled.py": [
+        "tests/test_mutants_eic_compiled.py",
+        "tests/test_compile.py::test_compiled_eic_law_agrees_with_eic_control",
+        "tests/test_compile.py::test_compiled_bem_residual_and_newton_agree",
+        "tests/test_compile.py::test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
