@@ -116,6 +116,21 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile.py::test_compiled_bem_residual_and_newton_agree",
         "tests/test_compile.py::test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors",
     ],
+    # the CLI's exit paths: in-process main([...]) only (a subprocess per mutant is too slow);
+    # test_cli_exit_status.py's completed and fallen commands run figures and clusters: left out
+    "bikebot_drake/cli/__init__.py": [
+        "tests/test_mutants_cli.py",
+        "tests/test_cli_exit_status.py::test_every_command_is_in_the_tables",
+        "tests/test_cli_exit_status.py::test_bad_input_exits_2_with_one_line",
+        "tests/test_cli_exit_status.py::test_ctrl_c_in_any_command_exits_130_with_one_line",
+        "tests/test_cli.py::test_main_exits_2_with_one_line_naming_the_key",
+    ],
+    "bikebot_drake/cli/simulate.py": [
+        "tests/test_mutants_cli_simulate.py",
+        "tests/test_cli_exit_status.py::test_bad_input_exits_2_with_one_line",
+        "tests/test_cli.py::test_main_exits_2_with_one_line_naming_the_key",
+        "tests/test_cli.py::test_simulate_help_lists_out_and_no_positional",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]

@@ -1,0 +1,365 @@
+"""``bikebot simulate``, ``open-loop`` and ``animate`` (cli/simulate.py)
+run in-process on short runs with the figures stubbed out (the plots are
+viz/'s, tested there): the exit status follows the run (0 completed, 1
+fell), the printed summary says what result.json holds, each option reaches
+its config field in its unit, and each misplaced option is one line naming
+it. Fast, so that mutation testing of the module can select them
+(tools/mutation.py); tests/test_cli_exit_status.py runs the commands with
+their figures."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bikebot_drake import config
+from bikebot_drake.cli import main, parser
+from bikebot_drake.cli import simulate as sim
+from bikebot_drake.scenarios.open_loop import OpenLoopConfig
+from bikebot_drake.simulation import SimulationConfig
+from bikebot_drake.whipple_simulation import WhippleConfig
+
+
+@pytest.fixture
+def no_figures(monkeypatch):
+    """Every figure the three commands draw: not drawn, its paths named."""
+    import bikebot_drake.viz.animation as va
+    import bikebot_drake.viz.common as vc
+    import bikebot_drake.viz.gyro as vg
+    import bikebot_drake.viz.open_loop as vo
+    import bikebot_drake.viz.rider as vr
+    import bikebot_drake.viz.tracking as vt
+
+    def save_figure(fig, stem):
+        assert fig == "figure"
+        return [Path(f"{stem}.{ext}") for ext in ("png", "pdf", "svg")]
+
+    monkeypatch.setattr(vc, "save_figure", save_figure)
+    for module, name in ((vt, "plot_tracking"), (vg, "plot_gyro_run"), (vo, "plot_open_loop")):
+        monkeypatch.setattr(module, name, lambda result: "figure")
+    monkeypatch.setattr(vr, "plot_rider_comparison", lambda rider, bike: "figure")
+
+    def write_html(result, path, fps=30.0):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(f'<html><script src="https://cdn.example/x.js"></script>{fps} {len(result.t)}</html>')
+        return path
+
+    monkeypatch.setattr(va, "write_html", write_html)
+
+
+def _args(*argv):
+    return parser().parse_args(list(argv))
+
+
+def _metrics(out):
+    return json.loads((Path(out) / "result.json").read_text())["metrics"]
+
+
+RUNS = {
+    "line": ["--scenario", "line", "--duration", "1", "--transient", "0.5"],
+    "circle": [
+        "--scenario",
+        "circle",
+        "--radius",
+        "5",
+        "--speed",
+        "1.8",
+        "--duration",
+        "1",
+        "--transient",
+        "0.4",
+    ],
+    "fall": ["--scenario", "line", "--duration", "3", "--transient", "0", "--set", "a0=5"],
+    "stationary": ["--scenario", "stationary", "--duration", "1", "--transient", "0"],
+    "whipple": ["--model", "whipple", "--scenario", "line", "--duration", "1", "--transient", "0.5"],
+}
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_simulate_exits_with_the_run_and_prints_what_it_saved(name, no_figures, tmp_path, capsys):
+    out, js = tmp_path / "run", tmp_path / "j" / "r.json"
+    status = main(["simulate", *RUNS[name], "--out", str(out), "--json", str(js)])
+    m = _metrics(out)
+    assert status == (0 if m["completed"] else 1) and m["completed"] == (name != "fall")
+    assert json.loads(js.read_text()) == json.loads((out / "result.json").read_text())
+    cfg = config.load(SimulationConfig if name != "whipple" else WhippleConfig, out / "config.yaml")
+    lines = capsys.readouterr().out.splitlines()
+    shape = {"circle": "circle R=5 m v=1.8 m/s", "stationary": "stationary"}.get(name, "line v=2.1 m/s")
+    assert re.fullmatch(
+        rf"{shape}: {m['end_cause']} at t = {m['sim_time_s']:.2f} s \(real-time factor \d+\.\d\)", lines[0]
+    ), lines[0]
+    assert float(lines[0].split("factor ")[1][:-1]) == pytest.approx(m["real_time_factor"], abs=0.051)
+    text = "\n".join(lines)
+    if name == "stationary":
+        assert "position error" not in text
+    else:
+        after = next(ln for ln in lines if "position error" in ln)
+        numbers = [float(v) for v in re.findall(r"-?\d+\.\d+", after.split(": ", 1)[1])]
+        keys = ["position_error_mean_m", "position_error_std_m", "position_error_max_m", "roll_error_max_deg"]
+        want = [m[k] for k in keys] + [m["steer_max_deg"]]
+        digits = [4, 4, 4, 3, 1]
+        assert after.startswith(f"after {cfg.transient:g} s: position error mean ")
+        assert numbers == [round(w, d) for w, d in zip(want, digits, strict=True)]
+        assert "m, std" in after and "m; roll error max" in after and "deg; steering max" in after
+    if name == "whipple":
+        peak = next(ln for ln in lines if ln.startswith("Whipple (bikebot): steer torque peak "))
+        assert f"{m['steer_torque_peak_Nm']:.2f} N m (demand {m['steer_torque_demand_peak_Nm']:.2f})" in peak
+        sat = next(ln for ln in lines if "saturated" in ln)
+        assert sat.startswith(
+            f"after {cfg.transient:g} s: steer torque max {m['steer_torque_max_Nm']:.2f} N m"
+        )
+        assert f"{100 * m['steer_torque_saturated_fraction']:.1f} % of samples" in sat
+        assert f"servo error max {m['steer_servo_error_max_deg']:.2f} deg" in sat
+        assert sat.endswith(f"rear torque max {m['rear_torque_max_Nm']:.2f} N m")
+    else:
+        assert "Whipple" not in text and "steer torque" not in text
+    first = "gyro" if cfg.uses_gyro else "tracking"
+    assert lines[-1] == f"wrote {out / first}.png (also .pdf, .svg), {out}/series.npz, {out}/result.json"
+    if cfg.uses_gyro:
+        gyro = next(ln for ln in lines if ln.startswith("switches: "))
+        amp = m["orbit_amplitude_deg"]
+        assert gyro.startswith("switches: none; " if not m["switches"] else "switches: ")
+        assert f"; pivot max {m['pivot_max_deg']:.1f} deg; orbit amplitude " in gyro
+        assert gyro.endswith(
+            ("-" if amp is None else f"{amp:.2f} deg") if m["orbit_energy_error"] is None else ""
+        )
+        notes = [ln for ln in lines if ln.startswith("note: ")]
+        assert [f"note: {p}" for p in m["orbit_problems"]] == notes[: len(m["orbit_problems"])]
+        assert len(set(notes)) == len(notes)  # each once
+    else:
+        assert not any(ln.startswith(("switches", "note")) for ln in lines)
+    assert "path following" not in text
+
+
+def test_path_following_prints_its_time_lost(no_figures, tmp_path, capsys):
+    out = tmp_path / "pf"
+    argv = ["simulate", "--scenario", "circle", "--duration", "1", "--transient", "0.5", "--path-following"]
+    assert main([*argv, "--out", str(out)]) == 0
+    m = _metrics(out)
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("path following: "))
+    assert line == (
+        f"path following: time lost {m['time_lost_s']:.2f} s against the nominal schedule (nominal time "
+        f"reached {m['nominal_time_reached_s']:.2f} s); slowest progress rate {m['progress_rate_min']:.3f}"
+    )
+
+
+def test_each_option_reaches_its_field_in_its_unit():
+    cfg = sim.simulation_config(
+        _args("simulate", "--scenario", "figure8", "--radius", "7", "--speed", "1.6", "--duration", "9",
+              "--controller", "Cbar", "--sensors", "paper", "--seed", "4", "--period", "0.02",
+              "--transient", "2", "--roll0-deg", "3", "--path-following")
+    )  # fmt: skip
+    assert (cfg.scenario, cfg.radius, cfg.speed, cfg.duration) == ("figure8", 7.0, 1.6, 9.0)
+    assert (cfg.controller, cfg.sensors, cfg.seed, cfg.period, cfg.transient) == (
+        "Cbar",
+        "paper",
+        4,
+        0.02,
+        2.0,
+    )
+    assert cfg.roll0 == pytest.approx(math.radians(3)) and cfg.path_following.enabled
+    default = sim.simulation_config(_args("simulate"))
+    assert default == SimulationConfig()  # unset options keep the defaults
+    assert sim.simulation_config(_args("simulate", "--period", "none")).period is None
+    w = sim.simulation_config(
+        _args("simulate", "--model", "whipple", "--bicycle", "benchmark", "--speed", "4")
+    )
+    assert isinstance(w, WhippleConfig) and (w.bicycle, w.speed) == ("benchmark", 4.0)
+    r = sim.rider_config(_args("simulate", "--model", "rider"))
+    assert (r.radius, r.speed, r.duration) == (6.0, 2.1, 60.0)
+    r = sim.rider_config(_args("simulate", "--model", "rider", "--scenario", "figure8", "--radius", "4",
+                               "--speed", "1.9", "--duration", "5", "--trunk", "eic", "--period", "0.02",
+                               "--transient", "1"))  # fmt: skip
+    got = (r.radius, r.speed, r.duration, r.trunk, r.period, r.transient)
+    assert got == (4.0, 1.9, 5.0, "eic", 0.02, 1.0)
+
+
+def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
+    from bikebot_drake.rider.scenarios import RiderConfig
+
+    path = tmp_path / "r.yaml"
+    config.save(RiderConfig(radius=3.5, duration=12.0), path)
+    r = sim.rider_config(_args("simulate", "--model", "rider", "--config", str(path), "--speed", "1.7"))
+    assert (r.radius, r.duration, r.speed) == (3.5, 12.0, 1.7)
+
+
+@pytest.mark.parametrize(
+    "argv, line",
+    [
+        (["simulate", "--trunk", "eic"], "--trunk applies to --model rider only"),
+        (["simulate", "--trunk-series", "t.csv"], "--trunk-series applies to --model rider only"),
+        (
+            ["simulate", "--bicycle", "benchmark"],
+            "--bicycle applies to --model whipple only, got --bicycle benchmark",
+        ),
+        (
+            ["simulate", "--model", "rider", "--scenario", "line"],
+            "--model rider runs the '8' only (--scenario figure8), got --scenario line",
+        ),
+        (["simulate", "--model", "rider", "--bicycle", "bikebot"], "--bicycle applies to --model bike only"),
+        (["simulate", "--model", "rider", "--controller", "C"], "--controller applies to --model bike only"),
+        (["simulate", "--model", "rider", "--sensors", "ideal"], "--sensors applies to --model bike only"),
+        (["simulate", "--model", "rider", "--seed", "0"], "--seed applies to --model bike only"),
+        (["simulate", "--model", "rider", "--roll0-deg", "1"], "--roll0-deg applies to --model bike only"),
+        (
+            ["simulate", "--model", "rider", "--path-following"],
+            "--path-following applies to --model bike only",
+        ),
+        (
+            ["simulate", "--model", "rider", "--meshcat"],
+            "--meshcat shows the riderless bike only (--model bike)",
+        ),
+        (
+            ["simulate", "--model", "whipple", "--meshcat"],
+            "--meshcat shows the kinematic bike (--model bike), not --model whipple",
+        ),
+        (
+            ["simulate", "--duration", "5"],
+            "--transient 10 s (the default; set it with --transient) must be "
+            "shorter than --duration 5 s: the metrics are taken after the transient",
+        ),
+        (
+            ["simulate", "--model", "rider", "--duration", "5", "--transient", "6"],
+            "--transient 6 s must be shorter than --duration 5 s",
+        ),
+        (
+            ["simulate", "--model", "rider", "--trunk", "replay", "--trunk-series", "MISSING"],
+            "--trunk-series: no such file",
+        ),
+        (
+            ["simulate", "--model", "rider", "--trunk", "replay", "--trunk-series", "BINARY"],
+            "--trunk-series: BINARY: not UTF-8 text (byte 0xff at offset 0)",
+        ),
+        (
+            ["simulate", "--model", "rider", "--trunk", "replay", "--trunk-series", "BAD"],
+            "--trunk-series: BAD line 3, column 1 (t_s): 'zero' is not a number",
+        ),
+        (["animate", "--fps", "0"], "--fps must be between 1 and 240 frames/s, got 0"),
+        (["animate", "--model", "rider"], "animate shows the riderless bike only (--model bike)"),
+        (
+            ["animate", "--result", "NODIR"],
+            "--result: no saved run in 'NODIR' (expected result.json, series.npz)",
+        ),
+        (["animate", "--trunk", "eic"], "--trunk applies to --model rider only"),
+    ],
+)
+def test_a_misplaced_option_exits_2_naming_it(argv, line, tmp_path, capsys):
+    files = {"MISSING": tmp_path / "missing.csv", "BINARY": tmp_path / "b.csv", "BAD": tmp_path / "bad.csv"}
+    files["BINARY"].write_bytes(b"\xff\xfe\x00")
+    files["BAD"].write_text("t_s,tau_h_Nm\n0,1\nzero,2\n")
+    files["NODIR"] = tmp_path / "nothing"
+    argv = [str(files[a]) if a in files else a for a in argv]
+    line = "".join(str(files[p]) if p in files else p for p in re.split(r"(MISSING|BINARY|BAD|NODIR)", line))
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith(f"bikebot {argv[0]}: error: {line}"), err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("series.npz"))
+
+
+def test_a_trunk_series_loads_from_its_csv(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text("t_s,tau_h_Nm\n0,1.5\n1,-0.5\n")
+    series = sim.trunk_series(str(path))
+    assert np.allclose(series.t, [0.0, 1.0]) and np.allclose(series.tau, [1.5, -0.5])
+
+
+@pytest.mark.parametrize("rider_completed", [True, False])
+def test_the_rider_command_exits_with_the_rider_run(
+    rider_completed, no_figures, tmp_path, capsys, monkeypatch
+):
+    """The status follows the rider's run, not the riderless comparison's."""
+    import bikebot_drake.rider.scenarios as rs
+
+    def metrics(completed, cause):
+        return {
+            "end_cause": cause,
+            "sim_time_s": 2.345,
+            "completed": completed,
+            "position_error_mean_m": 0.1234,
+            "position_error_max_m": 0.5678,
+            "roll_error_max_deg": 1.234,
+            "roll_error_mean_deg": 0.567,
+            "trunk_error_max_deg": 2.345,
+            "trunk_error_mean_deg": 0.789,
+        }
+
+    seen = {}
+
+    def scenario(cfg, out, compare=True):
+        seen.update(cfg=cfg, out=Path(out), compare=compare)
+        (Path(out) / "rider_result.json").write_text('{"rider": 1}')
+        rider = metrics(rider_completed, "duration reached" if rider_completed else "fell")
+        return {"rider": rider, "riderless": metrics(not rider_completed, "x") if compare else None,
+                "paths": [Path(out) / "rider_eight.png", Path(out) / "rider_result.json"]}  # fmt: skip
+
+    monkeypatch.setattr(rs, "run_rider_scenario", scenario)
+    out, js = tmp_path / "rider", tmp_path / "r.json"
+    argv = ["simulate", "--model", "rider", "--duration", "3", "--transient", "1", "--out", str(out)]
+    assert main([*argv, "--json", str(js)]) == (0 if rider_completed else 1)
+    assert seen["compare"] and seen["out"] == out and seen["cfg"].duration == 3.0
+    assert json.loads(js.read_text()) == {"rider": 1}
+    assert config.load(rs.RiderConfig, out / "config.yaml") == seen["cfg"]
+    lines = capsys.readouterr().out.splitlines()
+    cause = "duration reached" if rider_completed else "fell"
+    assert lines[0] == (
+        f"rider: {cause} at t = 2.35 s; position error mean 0.123 m, max 0.568 m; roll - BEM max 1.23 deg, "
+        "mean 0.57 deg; trunk - BEM max 2.35 deg, mean 0.79 deg"
+    )
+    assert lines[1].startswith("riderless: ") and "trunk" not in lines[1]
+    assert lines[-1] == f"wrote {out}/rider_eight.png (also .pdf, .svg), {out}/rider_result.json"
+    assert main([*argv, "--no-compare"]) == (0 if rider_completed else 1)
+    assert not seen["compare"]
+    assert not any(ln.startswith("riderless") for ln in capsys.readouterr().out.splitlines())
+
+
+def test_open_loop_maps_its_options_and_prints_the_fall(no_figures, tmp_path, capsys):
+    out, js = tmp_path / "ol", tmp_path / "ol.json"
+    argv = ["open-loop", "--roll0-deg", "2", "--speed", "0.5", "--steer-deg", "4", "--duration", "2"]
+    assert main([*argv, "--out", str(out), "--json", str(js)]) == 0
+    saved = json.loads((out / "open_loop_fall.json").read_text())
+    assert json.loads(js.read_text()) == saved
+    cfg = config.load(OpenLoopConfig, out / "open_loop_fall.config.yaml")
+    assert cfg.roll0 == pytest.approx(math.radians(2)) and cfg.steer0 == pytest.approx(math.radians(4))
+    assert (cfg.speed0, cfg.duration) == (0.5, 2.0)
+    m = saved["metrics"]
+    lines = capsys.readouterr().out.splitlines()
+    assert m["fell"]
+    pred = m["predicted_fall_time_s"]
+    extra = f" (linearised prediction {pred:.3f} s)" if pred is not None else ""
+    assert lines[0] == f"open loop: released at 2 deg, fell at t = {m['fall_time_s']:.3f} s{extra}"
+    assert lines[1] == f"roll eigenvalues at upright standstill: +-{m['roll_eigenvalue_per_s']:.3f} 1/s"
+    assert lines[2].startswith(f"wrote {out}/open_loop_fall.png (also .pdf, .svg), {out}/open_loop_fall.npz")
+    # upright at release: it does not fall within the duration
+    assert main(["open-loop", "--roll0-deg", "0", "--duration", "0.5", "--out", str(out)]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("open loop: did not fall within 0.5 s (")
+
+
+def test_animate_runs_as_simulate_does_and_exits_with_the_run(no_figures, tmp_path, capsys):
+    page = tmp_path / "anim.html"
+    argv = ["animate", "--scenario", "line", "--duration", "3", "--transient", "0", "--set", "a0=5"]
+    assert main([*argv, "--fps", "12", "--out", str(page)]) == 1  # it fell, and the page is written
+    data = tmp_path / "anim_data"
+    m = _metrics(data)
+    assert m["fell"]
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("line v=2.1 m/s: fell at t = ")
+    size = page.stat().st_size / 1e6
+    from bikebot_drake.loop.run import Result
+
+    result = Result.load(data)
+    assert out[-2] == f"wrote {page} ({size:.1f} MB, {result.t[-1]:.1f} s of motion)"
+    assert out[-1] == "note: the page loads https://cdn.example/x.js from the network"
+    assert page.read_text().endswith(f"12.0 {len(result.t)}</html>")
+    # a saved run: animated as it is, no simulation, status 0
+    again = tmp_path / "again.html"
+    assert main(["animate", "--result", str(data), "--out", str(again)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and lines[0].startswith(f"wrote {again} (")
+    assert again.read_text().endswith(f"30.0 {len(result.t)}</html>")
