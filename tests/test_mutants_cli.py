@@ -103,39 +103,103 @@ def test_another_exception_is_not_hidden(monkeypatch):
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+def _open_fds():
+    return sorted(os.listdir("/proc/self/fd"))
+
+
 def test_a_real_sigint_ends_the_command_with_130_and_its_one_line(monkeypatch, capfd):
     """SIGINT while the command runs: fd 2 goes to /dev/null (whatever else
-    the command writes there is lost), the one line goes to the stderr kept
-    aside, and fd 2 and Python's handler come back after."""
+    the command writes to stderr is lost, its own "interrupted" print too),
+    the one line goes to the stderr kept aside, and fd 2, Python's handler
+    and the process's open files are as before."""
+    import sys
+
     during = {}
 
     def run(args):
         during["handler"] = signal.getsignal(signal.SIGINT)
-        os.kill(os.getpid(), signal.SIGINT)
-        for _ in range(10**6):  # the handler runs between bytecodes
-            pass
-        raise AssertionError("SIGINT did not interrupt the command")
-
-    def after_sigint_writes(args):
         try:
-            run(args)
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10**6):  # the handler runs between bytecodes
+                pass
+            raise AssertionError("SIGINT did not interrupt the command")
         finally:
             os.write(2, b"noise after the Ctrl-C\n")  # fd 2: /dev/null by now
 
-    _stand_in(monkeypatch, "eigs", after_sigint_writes)
+    _stand_in(monkeypatch, "eigs", run)
+    # sys.stderr on fd 2 itself, as in a terminal (capfd's own would bypass fd 2)
+    monkeypatch.setattr(sys, "stderr", open(2, "w", closefd=False))  # noqa: SIM115
     capfd.readouterr()
+    fds = _open_fds()
     assert main(["eigs"]) == EXIT_INTERRUPTED
     assert during["handler"] is cli._on_sigint
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert _open_fds() == fds
     os.write(2, b"fd 2 is back\n")
     err = capfd.readouterr().err
-    assert "noise" not in err
-    assert err.count("bikebot eigs: interrupted; finished results are kept\n") >= 1
-    assert err.endswith("fd 2 is back\n")
-    assert cli._run_state["stderr"] is not None  # kept for main's line, and closed: fd 2 restored
+    assert err == "bikebot eigs: interrupted; finished results are kept\nfd 2 is back\n"
     # a second command in the same process starts afresh
     _stand_in(monkeypatch, "eigs", lambda args: 0)
-    assert main(["eigs"]) == 0 and cli._run_state["stderr"] is None
+    assert main(["eigs"]) == 0 and cli._run_state == {"stderr": None, "command": "eigs"}
+
+
+def test_a_sigint_before_the_command_is_known_names_only_bikebot(monkeypatch, capfd):
+    """Ctrl-C while the parsers are built (the command modules' imports)."""
+    import sys
+
+    _stand_in(monkeypatch, "eigs", lambda args: 0)
+    assert main(["eigs"]) == 0  # a finished command before: its name is not kept
+
+    def add(sub):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10**6):
+            pass
+
+    monkeypatch.setitem(cli.COMMANDS, "params", (add, lambda args: 0))
+    monkeypatch.setattr(sys, "stderr", open(2, "w", closefd=False))  # noqa: SIM115
+    capfd.readouterr()
+    assert main(["eigs"]) == EXIT_INTERRUPTED
+    assert capfd.readouterr().err == "bikebot: interrupted; finished results are kept\n"
+
+
+@pytest.mark.parametrize("status", [0, 1, 2, EXIT_INTERRUPTED])
+def test_the_console_script_exits_with_the_status_and_at_once_after_ctrl_c(status, monkeypatch):
+    """``entry``: sys.exit(status); after Ctrl-C, os._exit(130) once the
+    children are reaped, with stderr on /dev/null from then on."""
+    import multiprocessing.util
+
+    calls = []
+
+    class ExitedError(Exception):
+        pass
+
+    def fake_exit(code):
+        calls.append(("os._exit", code, os.path.realpath("/proc/self/fd/2")))
+        raise ExitedError
+
+    monkeypatch.setattr(cli, "main", lambda _exiting=False: calls.append(("main", _exiting)) or status)
+    monkeypatch.setattr(os, "_exit", fake_exit)
+    monkeypatch.setattr(multiprocessing.util, "_exit_function", lambda: calls.append(("reaped",)))
+    saved = os.dup(2)
+    try:
+        with pytest.raises(ExitedError if status == EXIT_INTERRUPTED else SystemExit) as info:
+            cli.entry()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    if status == EXIT_INTERRUPTED:
+        assert calls == [("main", True), ("reaped",), ("os._exit", 130, os.devnull)]
+    else:
+        assert info.value.code == status and calls == [("main", True)]
+
+
+def test_a_lazy_command_imports_its_module_and_forwards_the_arguments():
+    call = cli._lazy("_common", "positive")
+    assert call.__name__ == call.__qualname__ == "positive"
+    assert call.__doc__ == "bikebot_drake.cli._common.positive, imported on first call."
+    assert call("2.5", "--speed", what="a number") == 2.5
+    with pytest.raises(cli.CliError, match="--speed: 'x' is not a number"):
+        call("x", "--speed", what="a number")
 
 
 def test_with_sigint_ignored_the_handler_is_left_alone(monkeypatch, capsys):
