@@ -153,6 +153,19 @@ TESTS: dict[str, list[str]] = {
         "tests/test_whipple.py::test_bikebot_mapping_keeps_table_1_totals",
         "tests/test_whipple.py::test_kinematic_limit_lean_row",
     ],
+    "bikebot_drake/rider/eic_compiled.py": [
+        "tests/test_mutants_rider_eic_compiled.py",
+        "tests/test_compile_laws.py::test_compiled_rider_eic_agrees_with_rider_eic_control",
+        "tests/test_compile_laws.py::test_rider_law_samples_run_compiled_and_keep_the_generic_errors",
+    ],
+    # test_rider_equations.py without its sympy Lagrangian fixture's tests
+    "bikebot_drake/rider/plant.py": [
+        "tests/test_rider_equations.py::test_vanishing_trunk_mass_gives_bikebot_plant_roll_equation",
+        "tests/test_rider_equations.py::test_passive_double_pendulum_conserves_energy_to_integrator_tolerance",
+        "tests/test_rider_equations.py::test_rider_plant_converts_and_has_no_feedthrough",
+        "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
+        "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
