@@ -138,17 +138,15 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile.py::test_compiled_disturbed_plant_agrees_with_the_equations",
         "tests/test_compile.py::test_disturbed_plant_system_reads_both_inputs",
     ],
-    # test_whipple.py without its sympy re-derivation (minutes) and its CLI and sweep runs
+    # test_whipple.py without its sympy re-derivation (minutes), its CLI and sweep runs and the
+    # eigenvalue and bisection tests (seconds each, for each of the ~850 mutants)
     "bikebot_drake/plant/whipple.py": [
         "tests/test_mutants_whipple.py",
         "tests/test_whipple_compile.py",
         "tests/test_whipple.py::test_benchmark_matrices_match_published",
-        "tests/test_whipple.py::test_eigenvalues_match_table_2",
-        "tests/test_whipple.py::test_weave_and_capsize_speeds",
         "tests/test_whipple.py::test_jacobian_matches_drake_taylor_approximation",
         "tests/test_whipple.py::test_plant_system_properties",
         "tests/test_whipple.py::test_batched_matches_scalar",
-        "tests/test_whipple.py::test_pitch_solves_contact_and_speed_is_kinematic",
         "tests/test_whipple.py::test_flywheel_roll_torque_sign",
         "tests/test_whipple.py::test_bikebot_mapping_keeps_table_1_totals",
         "tests/test_whipple.py::test_kinematic_limit_lean_row",
