@@ -237,6 +237,10 @@ def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
             "--trunk-series: BINARY: not UTF-8 text (byte 0xff at offset 0)",
         ),
         (
+            ["simulate", "--model", "rider", "--trunk", "replay", "--trunk-series", "BACKWARDS"],
+            "--trunk-series: BACKWARDS: ",
+        ),
+        (
             ["simulate", "--model", "rider", "--trunk", "replay", "--trunk-series", "BAD"],
             "--trunk-series: BAD line 3, column 1 (t_s): 'zero' is not a number",
         ),
@@ -254,8 +258,12 @@ def test_a_misplaced_option_exits_2_naming_it(argv, line, tmp_path, capsys):
     files["BINARY"].write_bytes(b"\xff\xfe\x00")
     files["BAD"].write_text("t_s,tau_h_Nm\n0,1\nzero,2\n")
     files["NODIR"] = tmp_path / "nothing"
+    files["BACKWARDS"] = tmp_path / "backwards.csv"
+    files["BACKWARDS"].write_text("t_s,tau_h_Nm\n0,1\n2,2\n1,3\n")
     argv = [str(files[a]) if a in files else a for a in argv]
-    line = "".join(str(files[p]) if p in files else p for p in re.split(r"(MISSING|BINARY|BAD|NODIR)", line))
+    line = "".join(
+        str(files[p]) if p in files else p for p in re.split(r"(MISSING|BINARY|BACKWARDS|BAD|NODIR)", line)
+    )
     assert main([*argv, "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"bikebot {argv[0]}: error: {line}"), err
@@ -296,7 +304,8 @@ def test_the_rider_command_exits_with_the_rider_run(
         (Path(out) / "rider_result.json").write_text('{"rider": 1}')
         rider = metrics(rider_completed, "duration reached" if rider_completed else "fell")
         return {"rider": rider, "riderless": metrics(not rider_completed, "x") if compare else None,
-                "paths": [Path(out) / "rider_eight.png", Path(out) / "rider_result.json"]}  # fmt: skip
+                "paths": [Path(out) / f"rider_eight.{e}" for e in ("png", "pdf", "svg")]
+                + [Path(out) / "rider_result.json"]}  # fmt: skip
 
     monkeypatch.setattr(rs, "run_rider_scenario", scenario)
     out, js = tmp_path / "rider", tmp_path / "r.json"
@@ -313,6 +322,9 @@ def test_the_rider_command_exits_with_the_rider_run(
     )
     assert lines[1].startswith("riderless: ") and "trunk" not in lines[1]
     assert lines[-1] == f"wrote {out}/rider_eight.png (also .pdf, .svg), {out}/rider_result.json"
+    seen.clear()
+    assert main([*argv, "--json", "/proc/no-such-dir/r.json"]) == 2 and seen == {}  # refused before the run
+    assert "--json: cannot write '/proc/no-such-dir/r.json'" in capsys.readouterr().err
     assert main([*argv, "--no-compare"]) == (0 if rider_completed else 1)
     assert not seen["compare"]
     assert not any(ln.startswith("riderless") for ln in capsys.readouterr().out.splitlines())
