@@ -164,3 +164,43 @@ def test_the_model_takes_bikebot_params_or_whipple_params_only():
     assert WhippleModel().params == benchmark()
     with pytest.raises(TypeError, match="WhippleModel\\(params\\) needs a WhippleParams, got dict"):
         WhippleModel({"w": 1.0})
+
+
+def test_the_bikebot_mapping_makes_the_assumptions_its_docstring_states():
+    """bikebot()'s docstring: 26-inch wheels (r = 0.33 m), a 5 kg rear wheel
+    with its hub motor and a 2 kg front wheel, axial inertias (2/3) m r^2
+    and diametral half of that, the benchmark's front frame (mass 4 kg, its
+    inertias) with its mass centre 0.12 m behind the front contact at
+    0.75 m height, IBzz = 2 kg m^2, IByy = IBxx + IBzz, IBxz = 0; Table 1's
+    g, flywheel and fall angle kept."""
+    b = benchmark()
+    for p in (BikebotParams(), BikebotParams().replace(l=1.1, g=9.7, roll_fall=0.6, I_z=0.05, omega_s=200.0)):
+        wp = bikebot(p)
+        assert (wp.rR, wp.rF, wp.mR, wp.mF, wp.mH) == (0.33, 0.33, 5.0, 2.0, 4.0)
+        assert wp.IRyy == pytest.approx(2 / 3 * 5.0 * 0.33**2, rel=1e-12)
+        assert wp.IFyy == pytest.approx(2 / 3 * 2.0 * 0.33**2, rel=1e-12)
+        assert (wp.IRxx, wp.IFxx) == pytest.approx((wp.IRyy / 2, wp.IFyy / 2), rel=1e-12)
+        assert (wp.xH, wp.zH) == pytest.approx((p.l - 0.12, -0.75), rel=1e-12)
+        assert (wp.IHxx, wp.IHyy, wp.IHzz, wp.IHxz) == (b.IHxx, b.IHyy, b.IHzz, b.IHxz)
+        assert (wp.IBzz, wp.IBxz) == (2.0, 0.0) and wp.IByy == pytest.approx(wp.IBxx + 2.0, rel=1e-12)
+        assert (wp.g, wp.roll_fall, wp.I_z, wp.omega_s) == (p.g, p.roll_fall, p.I_z, p.omega_s)
+
+
+def test_the_rear_body_may_carry_any_positive_roll_inertia():
+    """J_b just above what wheels and fork carry leaves the rear body a small
+    positive roll inertia; at or below it the mapping refuses."""
+    p = BikebotParams()
+    carried = p.J_b - bikebot(p).IBxx
+    assert bikebot(p.replace(J_b=carried + 0.5)).IBxx == pytest.approx(0.5, abs=1e-9)
+    with pytest.raises(
+        ValueError, match=r"bikebot\(\): J_b = .* kg m\^2 is below what wheels and fork carry"
+    ):
+        bikebot(p.replace(J_b=carried - 1e-6))
+
+
+def test_measured_at_standstill_is_finite():
+    model = WhippleModel(bikebot())
+    x = model.upright_state(0.0, roll=0.05)
+    for accel in (None, 0.3):
+        m = model.measured(x, accel=accel)
+        assert np.all(np.isfinite(m)) and m[BIKEBOT_STATE_NAMES.index("accel")] == (accel or 0.0)
