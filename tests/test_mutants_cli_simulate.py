@@ -225,6 +225,10 @@ def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
             "shorter than --duration 5 s: the metrics are taken after the transient",
         ),
         (
+            ["simulate", "--model", "rider", "--duration", "5"],
+            "--transient 10 s (the default; set it with --transient) must be shorter than --duration 5 s",
+        ),
+        (
             ["simulate", "--model", "rider", "--duration", "5", "--transient", "6"],
             "--transient 6 s must be shorter than --duration 5 s",
         ),
@@ -347,6 +351,20 @@ def test_open_loop_maps_its_options_and_prints_the_fall(no_figures, tmp_path, ca
     assert lines[0] == f"open loop: released at 2 deg, fell at t = {m['fall_time_s']:.3f} s{extra}"
     assert lines[1] == f"roll eigenvalues at upright standstill: +-{m['roll_eigenvalue_per_s']:.3f} 1/s"
     assert lines[2].startswith(f"wrote {out}/open_loop_fall.png (also .pdf, .svg), {out}/open_loop_fall.npz")
+    # released at standstill: the linearised fall time is printed beside the simulated one
+    argv = ["open-loop", "--roll0-deg", "2", "--duration", "2", "--set", "params.J_b=3", "--out", str(out)]
+    assert main(argv) == 0
+    saved = json.loads((out / "open_loop_fall.json").read_text())
+    m = saved["metrics"]
+    assert saved["config"]["params"]["J_b"] == 3.0 and m["predicted_fall_time_s"] is not None
+    assert capsys.readouterr().out.splitlines()[0] == (
+        f"open loop: released at 2 deg, fell at t = {m['fall_time_s']:.3f} s "
+        f"(linearised prediction {m['predicted_fall_time_s']:.3f} s)"
+    )
+    # an unwritable --json is refused before the run
+    bad = tmp_path / "never"
+    assert main(["open-loop", "--json", "/proc/no-such-dir/o.json", "--out", str(bad)]) == 2
+    assert not bad.exists() and "--json: cannot write" in capsys.readouterr().err
     # upright at release: it does not fall within the duration
     assert main(["open-loop", "--roll0-deg", "0", "--duration", "0.5", "--out", str(out)]) == 0
     first = capsys.readouterr().out.splitlines()[0]
