@@ -204,3 +204,20 @@ def test_measured_at_standstill_is_finite():
     for accel in (None, 0.3):
         m = model.measured(x, accel=accel)
         assert np.all(np.isfinite(m)) and m[BIKEBOT_STATE_NAMES.index("accel")] == (accel or 0.0)
+
+
+def test_a_finite_float_state_takes_the_compiled_derived_output(monkeypatch):
+    """The float fast path is taken when its finite flag says so; only a
+    non-finite state goes to the generic ``_derived``."""
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    model = WhippleModel(bikebot())
+    x = model.upright_state(2.0, roll=0.1, steer=0.05)
+    want = model._derived(x)
+    generic = []
+    monkeypatch.setattr(model, "_derived", lambda state: generic.append(state) or want)
+    np.testing.assert_allclose(model.derived(x), want, rtol=1e-10)
+    assert generic == []
+    bad = x.copy()
+    bad[8] = math.inf
+    model.derived(bad)
+    assert len(generic) == 1
