@@ -171,6 +171,8 @@ def test_each_option_reaches_its_field_in_its_unit():
         _args("simulate", "--model", "whipple", "--bicycle", "benchmark", "--speed", "4")
     )
     assert isinstance(w, WhippleConfig) and (w.bicycle, w.speed) == ("benchmark", 4.0)
+    w = sim.simulation_config(_args("simulate", "--model", "whipple", "--set", "a0=150", "--set", "I_z=0.05"))
+    assert (w.gains.a0, w.params.I_z) == (150.0, 0.05)  # --set reaches the Whipple run too
     r = sim.rider_config(_args("simulate", "--model", "rider"))
     assert (r.radius, r.speed, r.duration) == (6.0, 2.1, 60.0)
     r = sim.rider_config(_args("simulate", "--model", "rider", "--scenario", "figure8", "--radius", "4",
@@ -223,6 +225,10 @@ def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
             ["simulate", "--duration", "5"],
             "--transient 10 s (the default; set it with --transient) must be "
             "shorter than --duration 5 s: the metrics are taken after the transient",
+        ),
+        (
+            ["simulate", "--duration", "5", "--transient", "5"],
+            "--transient 5 s must be shorter than --duration 5 s",
         ),
         (
             ["simulate", "--model", "rider", "--duration", "5"],
