@@ -221,3 +221,25 @@ def test_a_finite_float_state_takes_the_compiled_derived_output(monkeypatch):
     bad[8] = math.inf
     model.derived(bad)
     assert len(generic) == 1
+
+
+def test_the_compiled_dynamics_flag_a_non_finite_state_or_actuation(monkeypatch):
+    """The compiled function's finite check covers the state and the
+    actuation (PlantSystem_ then takes the generic path, which names the
+    entry); a finite sample passes it."""
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    monkeypatch.setattr(whipple, "_COMPILED", {})
+    model = WhippleModel(bikebot())
+    fn, k = model.compiled_dynamics()
+    x, a = model.upright_state(2.0, roll=0.1), np.array([0.5, -0.2, 0.1])
+    out = np.empty(len(STATE_NAMES))
+    assert fn(x, a, k, out) == 1.0
+    for which, index in (("x", 7), ("actuation", 1)):
+        bx, ba = x.copy(), a.copy()
+        (bx if which == "x" else ba)[index] = math.nan
+        assert fn(bx, ba, k, out) != 1.0, which
+
+
+def test_bikebot_params_are_mapped_as_given():
+    p = BikebotParams().replace(l=1.2, J_b=3.0, I_z=0.05)
+    assert WhippleModel(p).params == bikebot(p) != bikebot()
