@@ -156,6 +156,12 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile_laws.py::test_compiled_rider_eic_agrees_with_rider_eic_control",
         "tests/test_compile_laws.py::test_rider_law_samples_run_compiled_and_keep_the_generic_errors",
     ],
+    "bikebot_drake/rider/trunk.py": [
+        "tests/test_rider_trunk.py",
+        "tests/test_mutants_rider_trunk.py",
+        "tests/test_rider_cli.py::test_rider_cli_bad_trunk_series",
+        "tests/test_mutants_cli_simulate.py::test_a_trunk_series_loads_from_its_csv",
+    ],
     # test_rider_equations.py without its sympy Lagrangian fixture's tests
     "bikebot_drake/rider/plant.py": [
         "tests/test_rider_equations.py::test_vanishing_trunk_mass_gives_bikebot_plant_roll_equation",
