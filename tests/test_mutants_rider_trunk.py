@@ -54,13 +54,19 @@ def test_series_messages_name_the_sample_and_time():
     e = "TrunkTorqueSeries: "
     cases = [
         (([0, 1, 2], [0.0, 1.0]), "TrunkTorqueSeries: t and tau must be 1-D of equal length, got (3,), (2,)"),
-        (([[0, 1], [2, 3]], [[0, 1], [2, 3]]), e + "t and tau must be 1-D of equal length, got (2, 2), (2, 2)"),
+        (
+            ([[0, 1], [2, 3]], [[0, 1], [2, 3]]),
+            e + "t and tau must be 1-D of equal length, got (2, 2), (2, 2)",
+        ),
         (([0.0], [1.0]), "TrunkTorqueSeries: needs at least 2 samples, got 1"),
         (([0, 1, 2], [0.0, math.inf, 1.0]), e + "tau[1] is inf (t = 1 s): NaN or infinite sample"),
         (([0, math.nan, 2], [0.0, math.nan, 1.0]), "TrunkTorqueSeries: t[1] is nan: NaN or infinite sample"),
-        (([0, 1, 0.5, 2], [0.0] * 4), e + "time base not strictly increasing at sample 2 (t = 1 s then 0.5 s)"),
+        (
+            ([0, 1, 0.5, 2], [0.0] * 4),
+            e + "time base not strictly increasing at sample 2 (t = 1 s then 0.5 s)",
+        ),
         (([0, 1, 2, 30], [0.0] * 4), "TrunkTorqueSeries: gap of 28 s after t = 2 s exceeds max_gap = 5 s"),
-    ]  # fmt: skip
+    ]
     for (t, tau), message in cases:
         with pytest.raises(ValueError) as info:
             TrunkTorqueSeries(t, tau)
