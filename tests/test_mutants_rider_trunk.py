@@ -136,3 +136,6 @@ def test_the_driver_with_a_law_alone_or_a_series_alone():
     soft = TrunkTorqueDriver(P, TrunkLaw(k_p=1.0, k_d=0.0), series)  # a soft law with a replay is allowed
     assert _eval(soft, 4.0, 0.5, 0.0) == pytest.approx(4.0 - 0.5)
     assert TrunkTorqueDriver(P, law).HasDirectFeedthrough(0, 0)
+    with pytest.raises(ValueError) as info:
+        TrunkTorqueDriver(P)
+    assert str(info.value) == "TrunkTorqueDriver needs a law, a series, or both"
