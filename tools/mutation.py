@@ -162,6 +162,16 @@ TESTS: dict[str, list[str]] = {
         "tests/test_rider_cli.py::test_rider_cli_bad_trunk_series",
         "tests/test_mutants_cli_simulate.py::test_a_trunk_series_loads_from_its_csv",
     ],
+    "bikebot_drake/rider/equations.py": [
+        "tests/test_rider_stops.py",
+        "tests/test_independent_references.py",
+        "tests/test_rider_equations.py::test_vanishing_trunk_mass_gives_bikebot_plant_roll_equation",
+        "tests/test_rider_equations.py::test_energy_function_is_the_lagrangian_energy_at_standstill",
+        "tests/test_rider_equations.py::test_passive_double_pendulum_conserves_energy_to_integrator_tolerance",
+        "tests/test_rider_equations.py::test_rider_plant_converts_and_has_no_feedthrough",
+        "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
+        "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
+    ],
     # test_rider_equations.py without its sympy Lagrangian fixture's tests
     "bikebot_drake/rider/plant.py": [
         "tests/test_rider_equations.py::test_vanishing_trunk_mass_gives_bikebot_plant_roll_equation",
