@@ -134,6 +134,87 @@ TESTS: dict[str, list[str]] = {
         "tests/test_mutants_faults.py",
         "tests/test_distributed.py::test_the_fault_systems_act_as_named",
     ],
+    "bikebot_drake/controllers/supervisor_compiled.py": [
+        "tests/test_mutants_supervisor_compiled.py",
+        "tests/test_compile_laws.py::test_compiled_supervisor_step_equals_step",
+        "tests/test_compile_laws.py::test_supervisor_samples_fall_back_to_the_generic_path",
+    ],
+    "bikebot_drake/controllers/gyro_compiled.py": [
+        "tests/test_mutants_gyro_compiled.py",
+        "tests/test_compile_laws.py::test_compiled_gyro_control_agrees_with_control",
+        "tests/test_compile_laws.py::test_gyro_law_samples_run_compiled_and_match_the_generic_path",
+        "tests/test_compile_laws.py::test_non_finite_batched_and_autodiff_inputs_take_the_generic_path",
+    ],
+    "bikebot_drake/controllers/eic_compiled.py": [
+        "tests/test_mutants_eic_compiled.py",
+        "tests/test_compile.py::test_compiled_eic_law_agrees_with_eic_control",
+        "tests/test_compile.py::test_compiled_bem_residual_and_newton_agree",
+        "tests/test_compile.py::test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors",
+    ],
+    # the CLI's exit paths: in-process main([...]) only (a subprocess per mutant is too slow);
+    # test_cli_exit_status.py's completed and fallen commands run figures and clusters: left out
+    "bikebot_drake/cli/__init__.py": [
+        "tests/test_mutants_cli.py",
+        "tests/test_cli_exit_status.py::test_every_command_is_in_the_tables",
+        "tests/test_cli_exit_status.py::test_bad_input_exits_2_with_one_line",
+        "tests/test_cli_exit_status.py::test_ctrl_c_in_any_command_exits_130_with_one_line",
+        "tests/test_cli.py::test_main_exits_2_with_one_line_naming_the_key",
+    ],
+    "bikebot_drake/cli/simulate.py": [
+        "tests/test_mutants_cli_simulate.py",
+        "tests/test_cli_exit_status.py::test_bad_input_exits_2_with_one_line",
+        "tests/test_cli.py::test_main_exits_2_with_one_line_naming_the_key",
+        "tests/test_cli.py::test_simulate_help_lists_out_and_no_positional",
+    ],
+    "bikebot_drake/plant/bikebot.py": [
+        "tests/test_plant.py",
+        "tests/test_mutants_model.py",
+        "tests/test_mutants_bikebot.py",
+        "tests/test_compile.py::test_compiled_disturbed_plant_agrees_with_the_equations",
+        "tests/test_compile.py::test_disturbed_plant_system_reads_both_inputs",
+    ],
+    # test_whipple.py without its sympy re-derivation (minutes), its CLI and sweep runs and the
+    # eigenvalue and bisection tests (seconds each, for each of the ~850 mutants)
+    "bikebot_drake/plant/whipple.py": [
+        "tests/test_mutants_whipple.py",
+        "tests/test_whipple_compile.py",
+        "tests/test_whipple.py::test_benchmark_matrices_match_published",
+        "tests/test_whipple.py::test_jacobian_matches_drake_taylor_approximation",
+        "tests/test_whipple.py::test_plant_system_properties",
+        "tests/test_whipple.py::test_batched_matches_scalar",
+        "tests/test_whipple.py::test_flywheel_roll_torque_sign",
+        "tests/test_whipple.py::test_bikebot_mapping_keeps_table_1_totals",
+        "tests/test_whipple.py::test_kinematic_limit_lean_row",
+    ],
+    "bikebot_drake/rider/eic_compiled.py": [
+        "tests/test_mutants_rider_eic_compiled.py",
+        "tests/test_compile_laws.py::test_compiled_rider_eic_agrees_with_rider_eic_control",
+        "tests/test_compile_laws.py::test_rider_law_samples_run_compiled_and_keep_the_generic_errors",
+    ],
+    "bikebot_drake/rider/trunk.py": [
+        "tests/test_rider_trunk.py",
+        "tests/test_mutants_rider_trunk.py",
+        "tests/test_rider_cli.py::test_rider_cli_bad_trunk_series",
+        "tests/test_mutants_cli_simulate.py::test_a_trunk_series_loads_from_its_csv",
+    ],
+    "bikebot_drake/rider/equations.py": [
+        "tests/test_rider_stops.py",
+        "tests/test_independent_references.py",
+        "tests/test_rider_equations.py::test_vanishing_trunk_mass_gives_bikebot_plant_roll_equation",
+        "tests/test_rider_equations.py::test_energy_function_is_the_lagrangian_energy_at_standstill",
+        "tests/test_rider_equations.py::test_passive_double_pendulum_conserves_energy_to_integrator_tolerance",
+        "tests/test_rider_equations.py::test_rider_plant_converts_and_has_no_feedthrough",
+        "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
+        "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
+    ],
+    # test_rider_equations.py without its sympy Lagrangian fixture's tests
+    "bikebot_drake/rider/plant.py": [
+        "tests/test_rider_equations.py::test_vanishing_trunk_mass_gives_bikebot_plant_roll_equation",
+        "tests/test_rider_equations.py::test_passive_double_pendulum_conserves_energy_to_integrator_tolerance",
+        "tests/test_rider_equations.py::test_rider_plant_converts_and_has_no_feedthrough",
+        "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
+        "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
