@@ -152,7 +152,7 @@ def test_path_following_prints_its_time_lost(no_figures, tmp_path, capsys):
 def test_each_option_reaches_its_field_in_its_unit():
     cfg = sim.simulation_config(
         _args("simulate", "--scenario", "figure8", "--radius", "7", "--speed", "1.6", "--duration", "9",
-              "--controller", "Cbar", "--sensors", "paper", "--seed", "4", "--period", "0.02",
+              "--controller", "Cbar", "--sensors", "paper", "--seed", "4", "--period", "0.025",
               "--transient", "2", "--roll0-deg", "3", "--path-following")
     )  # fmt: skip
     assert (cfg.scenario, cfg.radius, cfg.speed, cfg.duration) == ("figure8", 7.0, 1.6, 9.0)
@@ -160,7 +160,7 @@ def test_each_option_reaches_its_field_in_its_unit():
         "Cbar",
         "paper",
         4,
-        0.02,
+        0.025,
         2.0,
     )
     assert cfg.roll0 == pytest.approx(math.radians(3)) and cfg.path_following.enabled
