@@ -145,23 +145,27 @@ def test_higher_order_remainder_of_sine_is_the_next_lagrange_term(h):
     assert M < math.sin(h) * h**4 / 24
 
 
+def _mixed_field(z):
+    """A field of sin, cos, tan, atan and a division on 3 states."""
+    x, y, w = z
+    return [
+        y * np.cos(x) + np.arctan(x * w),
+        -np.sin(x) - y + x * y * w,
+        np.tan(w) * (1 + y) / (2 + x) - w,
+    ]
+
+
 def test_higher_order_remainder_bound_holds_on_a_mixed_field():
     """Through degree 5, the bound of |f - T3| still holds at 4000 random
     points of the box for a field of sin, cos, tan, atan and a division."""
 
-    def field(z):
-        x, y, w = z
-        return [
-            y * np.cos(x) + np.arctan(x * w),
-            -np.sin(x) - y + x * y * w,
-            np.tan(w) * (1 + y) / (2 + x) - w,
-        ]
-
     h = np.array([0.4, 0.5, 0.3])
-    exps, coef, _ = sos.taylor_polynomials(field, 3, 3)
-    M = sos.higher_order_remainder_bound(field, 3, h, 3, sos.taylor_polynomials(field, 3, 5)[:2])
+    exps, coef, _ = sos.taylor_polynomials(_mixed_field, 3, 3)
+    M = sos.higher_order_remainder_bound(
+        _mixed_field, 3, h, 3, sos.taylor_polynomials(_mixed_field, 3, 5)[:2]
+    )
     Z = np.random.default_rng(14).uniform(-1, 1, (3, 4000)) * h[:, None]
-    err = np.abs(np.array(field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
+    err = np.abs(np.array(_mixed_field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
     assert np.all(err <= M[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-12)
 
 
@@ -192,25 +196,17 @@ def test_remainder_weights_hold_on_a_mixed_field():
     points of the box for a field of sin, cos, tan, atan and a division,
     with an interval part (M_D > 0) charged to every coordinate."""
 
-    def field(z):
-        x, y, w = z
-        return [
-            y * np.cos(x) + np.arctan(x * w),
-            -np.sin(x) - y + x * y * w,
-            np.tan(w) * (1 + y) / (2 + x) - w,
-        ]
-
     h = np.array([0.4, 0.5, 0.3])
-    exps, coef, _ = sos.taylor_polynomials(field, 3, 3)
-    higher = sos.taylor_polynomials(field, 3, 5)[:2]
-    C = sos.remainder_weights(field, 3, h, 3, higher)
-    M = sos.higher_order_remainder_bound(field, 3, h, 3, higher)
+    exps, coef, _ = sos.taylor_polynomials(_mixed_field, 3, 3)
+    higher = sos.taylor_polynomials(_mixed_field, 3, 5)[:2]
+    C = sos.remainder_weights(_mixed_field, 3, h, 3, higher)
+    M = sos.higher_order_remainder_bound(_mixed_field, 3, h, 3, higher)
     assert np.all(C <= M[:, None] * (1 + 1e-12)) and np.all(C.min(axis=1) > 0)
     Z = np.random.default_rng(16).uniform(-1, 1, (3, 4000)) * h[:, None]
-    err = np.abs(np.array(field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
+    err = np.abs(np.array(_mixed_field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
     assert np.all(err <= C @ (Z / h[:, None]) ** 4 + 1e-12)
     # every direction split (2 x 4 pieces): inside the unsplit weights, and still a bound
-    Cs = sos.remainder_weights(field, 3, h, 3, higher, direction_split=((0, 2), 2))
+    Cs = sos.remainder_weights(_mixed_field, 3, h, 3, higher, direction_split=((0, 2), 2))
     assert np.all(Cs <= C * (1 + 1e-12))
     assert np.all(err <= Cs @ (Z / h[:, None]) ** 4 + 1e-12)
 
