@@ -2,6 +2,7 @@
 value named, and the SimulatorConfig it gives takes the step the docstring
 promises (the one set, else the controller period, else 0.1 s)."""
 
+import contextlib
 import math
 
 import pytest
@@ -38,7 +39,9 @@ def test_every_listed_scheme_is_one_drake_knows(scheme):
     from pydrake.systems.analysis import GetIntegrationSchemes
 
     assert scheme in GetIntegrationSchemes()
-    assert IntegratorConfig(scheme=scheme).simulator_config().integration_scheme == scheme
+    fixed_step = scheme == "runge_kutta2"  # the default error control cannot be honoured: one warning
+    with pytest.warns(UserWarning, match="no error estimate") if fixed_step else contextlib.nullcontext():
+        assert IntegratorConfig(scheme=scheme).simulator_config().integration_scheme == scheme
 
 
 def test_the_step_is_the_one_set_else_the_period_else_a_tenth_of_a_second():
