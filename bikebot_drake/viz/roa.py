@@ -139,7 +139,10 @@ def plot_certificate(roa: RoaResult, cert: dict):
         )  # fmt: skip
         axs[0].plot([], [], " ", label=f"validation: {cert.get('validation_failures')} failures / "
                                        f"{cert.get('validation_samples')} states, 100 Hz loop")  # fmt: skip
-        legend_below(axs[0], ncol=1, fontsize=7)
+    cmap = plt.get_cmap("RdYlGn")
+    for value, what in ((1.0, "sampled: recovered"), (0.0, "sampled: fell or not converged at T")):
+        axs[0].fill([], [], color=cmap(value), alpha=0.8, label=what)
+    legend_below(axs[0], ncol=2, fontsize=7)
     fig.tight_layout()
     return fig
 
