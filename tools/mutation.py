@@ -198,6 +198,7 @@ TESTS: dict[str, list[str]] = {
         "tests/test_mutants_cli_simulate.py::test_a_trunk_series_loads_from_its_csv",
     ],
     "bikebot_drake/rider/equations.py": [
+        "tests/test_mutants_rider_equations.py",
         "tests/test_rider_stops.py",
         "tests/test_independent_references.py",
         "tests/test_rider_equations.py::test_vanishing_trunk_mass_gives_bikebot_plant_roll_equation",
