@@ -205,6 +205,21 @@ def test_the_energy_is_the_reference_kinetic_plus_potential():
         assert req.energy(P, x) == pytest.approx(E, rel=1e-8)
 
 
+def test_mass_matrix_is_positive_definite_also_where_the_coupling_vanishes():
+    # M is a kinetic-energy matrix: symmetric and positive definite at every
+    # configuration, including the trunk angle cos(phi_h) = -h_h / h_s where the
+    # coupling M12 is exactly 0.0 in floating point (M is then diagonal, M22 the
+    # trunk alone about the seat, m_h h_h^2: it must stay finite there).
+    special = np.arccos(-P.h_h / P.h_s)
+    trunks = np.concatenate([[special, -special], np.linspace(-np.pi, np.pi, 9)])
+    M = req.mass_matrix(P, 0.2 + 0 * trunks, trunks, 0.3 + 0 * trunks)
+    for k in range(trunks.size):
+        Mk = M[:, :, k]
+        assert np.all(np.isfinite(Mk)) and Mk[0, 1] == Mk[1, 0]
+        assert np.all(np.linalg.eigvalsh(Mk) > 0)
+    assert M[0, 1, 0] == 0.0 and M[1, 1, 0] == pytest.approx(P.m_h * P.h_h**2, rel=1e-15)
+
+
 def test_solve2_inverts_a_stack_of_matrices():
     rng = np.random.default_rng(3)
     A = rng.uniform(-2, 2, (2, 2, 5)) + 3 * np.eye(2)[:, :, None]
