@@ -122,6 +122,7 @@ TESTS: dict[str, list[str]] = {
     ],
     # the eigs tests of test_linearize.py without the `bikebot eigs` command test (75 s)
     "bikebot_drake/analysis/eigs.py": [
+        "tests/test_mutants_eigs.py",
         "tests/test_linearize.py::test_linear_range_scales_and_names_the_binding_limit",
         "tests/test_linearize.py::test_bad_speed_ranges_raise",
         "tests/test_linearize.py::test_speed_range_includes_its_end",

@@ -329,9 +329,17 @@ def eig_column(payload: dict) -> dict:
 
 
 def _check_column(result) -> None:
-    n = len(result["stable"])
-    if not (len(result["eigenvalues"]) == len(result["growth"]) == n):
-        raise ValueError("eigenvalue, stability and growth lists differ in length")
+    """Refuse a stored column whose lists differ in length or that lacks its
+    boundary (a record eig_sweep would otherwise fail on half-way)."""
+    lengths = {key: len(result[key]) for key in ("eigenvalues", "stable", "growth")}
+    if len(set(lengths.values())) != 1:
+        raise ValueError(
+            "eigenvalues, stable and growth differ in length (one entry per speed each): "
+            + ", ".join(f"{k} has {n}" for k, n in lengths.items())
+        )
+    boundary = result["boundary"]
+    if boundary is not None and not (isinstance(boundary, (int, float)) and math.isfinite(boundary)):
+        raise ValueError(f"boundary must be None or a speed in m/s, got {boundary!r}")
 
 
 def eig_sweep(
@@ -428,7 +436,21 @@ def sweep_record(sweep: EigSweep) -> dict:
 
 
 def write_sweep(sweep: EigSweep, out_dir) -> dict:
-    """Write eigs.json and eigs.csv (one row per eigenvalue) to ``out_dir``."""
+    """Write eigs.json and eigs.csv (one row per eigenvalue) to ``out_dir``.
+
+    Raises:
+        ValueError: a loop's eigenvalue or stability list is not one entry per
+            speed (checked before anything is written).
+    """
+    n = len(sweep.speeds)
+    for name, kinds in sweep.eigenvalues.items():
+        for kind, per_speed in kinds.items():
+            got = (len(per_speed), len(sweep.stable[name][kind]))
+            if got != (n, n):
+                raise ValueError(
+                    f"sweep {name} {kind}: {got[0]} eigenvalue sets and {got[1]} stability flags "
+                    f"for {n} speeds"
+                )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "eigs.json", "csv": out / "eigs.csv"}
