@@ -22,11 +22,12 @@ from bikebot_drake.analysis.eigs import (
     _check_column,
     eig_column,
     eig_sweep,
+    linear_range,
     linearization_record,
     sweep_record,
     write_sweep,
 )
-from bikebot_drake.analysis.linearization import linearize_line
+from bikebot_drake.analysis.linearization import ERROR_STATE_NAMES, linearize_line
 from bikebot_drake.controllers import EicGains
 from bikebot_drake.params import BikebotParams
 
@@ -364,3 +365,41 @@ def test_a_sampled_record_is_the_linearization_with_its_units_and_range():
     assert json.loads(json.dumps(rec)) == rec
     cont = linearization_record(P2, G2, speed=2.1, controller="C", period=None)
     assert cont["eigenvalue_units"] == "1/s" and cont["z_eigenvalues"] is None and cont["A_d"] is None
+
+
+# --------------------------------------------------------------- linear range
+
+
+@pytest.mark.parametrize("controller", ["gyro", "C"])
+def test_the_sampled_linear_range_tends_to_the_continuous_one_as_the_period_shrinks(controller):
+    # two integrations: the matrix exponential on a 0.2 ms grid, the sampled-data recursion
+    cont = linear_range(linearize_line(P2, G2, speed=2.1, controller=controller), P2, G2)
+    samp = linear_range(linearize_line(P2, G2, speed=2.1, controller=controller, period=5e-4), P2, G2)
+    assert set(cont.peaks) == set(samp.peaks) == {"steer", "steer_rate", "pivot", "pivot_rate", "pivot_accel"}
+    for key in ("steer", "steer_rate", "pivot", "pivot_rate"):
+        assert samp.peaks[key] == pytest.approx(cont.peaks[key], rel=2e-2, abs=1e-9), key
+    lim = cont.limits
+    assert lim["pivot_rate"] > 0 and lim["pivot"] == P2.phi_w_max and lim["pivot_accel"] == P2.gamma_w_max
+    assert lim["steer"] == P2.steer_max and lim["steer_rate"] == P2.steer_rate_max and "d_0" not in lim
+    if controller == "gyro":
+        assert (
+            cont.peaks["steer"] == cont.peaks["steer_rate"] == 0.0
+        )  # the gyro loop leaves the steering idle
+        assert cont.roll_max["steer"] == math.inf and cont.peaks["pivot"] > 0
+        # the sampled pivot acceleration counts the held rate's first step from 0, |u_0| / T,
+        # which the continuous K_pivot A z leaves out
+        roll = ERROR_STATE_NAMES.index("roll")
+        u0 = abs(linearize_line(P2, G2, speed=2.1, controller="gyro").K[2, roll])
+        assert samp.peaks["pivot_accel"] >= 0.5 * u0 / 5e-4 > 10 * cont.peaks["pivot_accel"]
+    else:
+        assert cont.peaks["pivot"] == cont.peaks["pivot_accel"] == 0.0 and cont.peaks["steer"] > 0
+    assert cont.horizon == 5.0 and cont.binding == min(cont.roll_max, key=cont.roll_max.get)
+
+
+def test_a_shorter_horizon_sees_no_larger_peaks():
+    lin = linearize_line(P2, G2, speed=2.1, controller="gyro")
+    long, short = linear_range(lin, P2, G2, horizon=5.0), linear_range(lin, P2, G2, horizon=0.05)
+    assert short.horizon == 0.05
+    for key, peak in short.peaks.items():
+        assert peak <= long.peaks[key] * (1 + 1e-12)
+    assert short.peaks["pivot"] < long.peaks["pivot"]  # the pivot has not swung far in 50 ms
