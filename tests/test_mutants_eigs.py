@@ -29,6 +29,7 @@ from bikebot_drake.analysis.eigs import (
 )
 from bikebot_drake.analysis.linearization import ERROR_STATE_NAMES, linearize_line
 from bikebot_drake.controllers import EicGains
+from bikebot_drake.controllers.gyro_laws import OrbitGains
 from bikebot_drake.params import BikebotParams
 
 P = BikebotParams()
@@ -225,7 +226,7 @@ def test_a_sweep_gathers_its_columns_and_a_store_gives_them_back(tmp_path, monke
     # another period is another sampled column (the continuous one is the same and read
     # back); fresh recomputes; a misshapen file is recomputed
     eig_sweep([0.3, 1.0], P2, G2, period=0.01, loops=loops[:1], store_dir=tmp_path)
-    assert calls == ["C"]
+    assert calls == ["C"] and len(list(tmp_path.glob("eigs_C_sampled-*.json"))) == 2  # one file each
     calls.clear()
     eig_sweep([0.3, 1.0], P2, G2, period=0.02, loops=loops[:1], store_dir=tmp_path, fresh=True)
     assert calls == ["C", "C"]
@@ -332,9 +333,10 @@ def test_write_sweep_writes_the_record_and_one_csv_row_per_eigenvalue(tmp_path):
 def test_write_sweep_refuses_a_list_that_is_not_one_entry_per_speed_before_writing(tmp_path, which):
     sw = _hand_sweep()
     getattr(sw, which)["C"]["sampled"] = getattr(sw, which)["C"]["sampled"][:1]
-    with pytest.raises(
-        ValueError, match=r"sweep C sampled: \d eigenvalue sets and \d stability flags for 2 speeds"
-    ):
+    got = (
+        "1 eigenvalue sets and 2 stability" if which == "eigenvalues" else "2 eigenvalue sets and 1 stability"
+    )
+    with pytest.raises(ValueError, match=rf"^sweep C sampled: {got} flags for 2 speeds$"):
         write_sweep(sw, tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
@@ -403,3 +405,46 @@ def test_a_shorter_horizon_sees_no_larger_peaks():
     for key, peak in short.peaks.items():
         assert peak <= long.peaks[key] * (1 + 1e-12)
     assert short.peaks["pivot"] < long.peaks["pivot"]  # the pivot has not swung far in 50 ms
+
+
+def test_a_record_passes_every_option_to_the_linearization_and_its_range():
+    p3 = P2.replace(steer_rate_max=4.0, eps_d=1.5, gamma_w_max=5.0)
+    # the orbit gains and k_steer (the steering brought to zero) reach the gyro loop, v_min lets
+    # C-bar run below 0.5 m/s
+    orbit = OrbitGains(b=3.0, energy_rate=2.0, centering_rate=0.7)
+    cases = [
+        ({"controller": "gyro", "speed": 1.0, "period": None, "orbit": orbit}, {"orbit": orbit}),
+        ({"controller": "gyro", "speed": 1.0, "period": None, "k_steer": 7.0}, {"k_steer": 7.0}),
+        ({"controller": "Cbar", "speed": 0.4, "period": 0.01, "v_min": 0.3}, {"v_min": 0.3}),
+    ]
+    for kwargs, extra in cases:
+        rec = linearization_record(p3, G2, **kwargs)
+        lin = linearize_line(p3, G2, **kwargs)
+        np.testing.assert_allclose(rec["A"], lin.A, atol=1e-12)
+        if "v_min" not in extra:  # (without it, C-bar refuses 0.4 m/s)
+            default = linearize_line(p3, G2, **{k: v for k, v in kwargs.items() if k not in extra})
+            assert not np.allclose(lin.A, default.A)
+        rng = linear_range(lin, p3, G2, v_min=kwargs.get("v_min", eigs.V_MIN))
+        assert rec["linear_range"]["limits"] == rng.limits
+        assert rec["linear_range"]["peaks_per_rad_roll"] == (
+            None if rng.peaks is None else pytest.approx(rng.peaks)
+        )
+    rec = linearization_record(p3, G2, speed=2.1, controller="Cbar", period=None)
+    lim = rec["linear_range"]["limits"]
+    assert lim["steer_rate"] == 4.0 and lim["d_0"] == 1.5 and lim["pivot_accel"] == 5.0
+    # C-bar's d_0 row is the EIC law's with these gains, not the default ones
+    lin = linearize_line(p3, G2, speed=2.1, controller="Cbar")
+    assert rec["linear_range"]["peaks_per_rad_roll"] == pytest.approx(linear_range(lin, p3, G2).peaks)
+    other = linear_range(lin, p3, EicGains())
+    assert other.peaks["d_0"] != pytest.approx(rec["linear_range"]["peaks_per_rad_roll"]["d_0"])
+    assert "dz/dt = A z + B w" in rec["A_note"] and "additive actuation disturbance" in rec["A_note"]
+
+
+def test_the_defaults_are_the_default_bike_gains_and_period():
+    assert linearization_record(None, None, speed=1.0, controller="C", period=None) == linearization_record(
+        BikebotParams(), EicGains(), speed=1.0, controller="C", period=None
+    )
+    sw = eig_sweep([0, 1], loops=(("open", "open", None),))
+    assert sw.period == 0.01 and sw.speeds.dtype == float
+    want = eig_column(_payload("open", 0.01, [0.0, 1.0], p=P, g=EicGains()))
+    assert sw.stable["open"]["sampled"] == want["stable"] and sw.growth["open"]["sampled"] == want["growth"]
