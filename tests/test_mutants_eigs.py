@@ -24,6 +24,7 @@ from bikebot_drake.analysis.eigs import (
     eig_sweep,
     linear_range,
     linearization_record,
+    parse_speed_range,
     sweep_record,
     write_sweep,
 )
@@ -97,6 +98,9 @@ def test_a_column_uses_the_payloads_bike_gains_and_v_min():
     # a lower v_min lets C run at 0.3 m/s; the open loop runs at every speed
     assert eig_column(_payload("C", None, [0.3], v_min=0.2))["eigenvalues"][0] is not None
     assert eig_column(_payload("open", None, [0.0], v_min=0.5))["stable"] == [False]
+    assert (
+        eig_column(_payload("C", None, [0.5], v_min=0.5))["eigenvalues"][0] is not None
+    )  # v_min itself runs
 
 
 def test_a_columns_eps_d_override_reaches_the_loop():
@@ -110,6 +114,9 @@ def test_a_columns_eps_d_override_reaches_the_loop():
         [complex(*e) for e in kink["eigenvalues"][0]], _sorted(lin0.eigenvalues), atol=1e-9
     )
     assert not np.allclose(kink["eigenvalues"], c["eigenvalues"], atol=1e-6)
+    # the gyro keeps C-bar without a dead band stable where C is not: no boundary
+    col = eig_column(_payload("Cbar", None, [0.55, 1.5], eps_d=0.0, p=P2))
+    assert col["stable"] == [True, True] and col["boundary"] is None
 
 
 # ------------------------------------------------------------------- boundary
@@ -194,13 +201,19 @@ def test_a_sweep_gathers_its_columns_and_a_store_gives_them_back(tmp_path, monke
     monkeypatch.setattr(eigs, "eig_column", lambda payload: calls.append(payload["loop"][0]) or real(payload))
     ticks = []
     sw = eig_sweep(
-        [0.3, 1.0], P2, G2, period=0.02, loops=loops, store_dir=tmp_path, progress=lambda: ticks.append(1)
+        [0.3, 0.6, 1.0],
+        P2,
+        G2,
+        period=0.02,
+        loops=loops,
+        store_dir=tmp_path,
+        progress=lambda: ticks.append(1),
     )
-    assert sorted(calls) == ["C", "C", "gyro", "gyro"] and len(ticks) == 2 * 2 * 2
-    assert sw.period == 0.02 and sw.v_min == eigs.V_MIN and sw.speeds.tolist() == [0.3, 1.0]
+    assert sorted(calls) == ["C", "C", "gyro", "gyro"] and len(ticks) == 2 * 2 * 3
+    assert sw.period == 0.02 and sw.v_min == eigs.V_MIN and sw.speeds.tolist() == [0.3, 0.6, 1.0]
     for name, controller, _ in loops:
         for kind, T in (("continuous", None), ("sampled", 0.02)):
-            col = real(_payload(controller, T, [0.3, 1.0], v_min=eigs.V_MIN))
+            col = real(_payload(controller, T, [0.3, 0.6, 1.0], v_min=eigs.V_MIN))
             assert sw.stable[name][kind] == col["stable"] and sw.growth[name][kind] == col["growth"]
             assert sw.boundaries[name][kind] == col["boundary"]
             for got, want in zip(sw.eigenvalues[name][kind], col["eigenvalues"], strict=True):
@@ -216,26 +229,32 @@ def test_a_sweep_gathers_its_columns_and_a_store_gives_them_back(tmp_path, monke
     # a rerun reads every column back, and still fills its progress bar
     calls.clear(), ticks.clear()
     again = eig_sweep(
-        [0.3, 1.0], P2, G2, period=0.02, loops=loops, store_dir=tmp_path, progress=lambda: ticks.append(1)
+        [0.3, 0.6, 1.0],
+        P2,
+        G2,
+        period=0.02,
+        loops=loops,
+        store_dir=tmp_path,
+        progress=lambda: ticks.append(1),
     )
-    assert calls == [] and len(ticks) == 8
+    assert calls == [] and len(ticks) == 12
     assert again.stable == sw.stable and again.boundaries == sw.boundaries
     np.testing.assert_array_equal(
         again.eigenvalues["gyro"]["sampled"][1], sw.eigenvalues["gyro"]["sampled"][1]
     )
     # another period is another sampled column (the continuous one is the same and read
     # back); fresh recomputes; a misshapen file is recomputed
-    eig_sweep([0.3, 1.0], P2, G2, period=0.01, loops=loops[:1], store_dir=tmp_path)
+    eig_sweep([0.3, 0.6, 1.0], P2, G2, period=0.01, loops=loops[:1], store_dir=tmp_path)
     assert calls == ["C"] and len(list(tmp_path.glob("eigs_C_sampled-*.json"))) == 2  # one file each
     calls.clear()
-    eig_sweep([0.3, 1.0], P2, G2, period=0.02, loops=loops[:1], store_dir=tmp_path, fresh=True)
+    eig_sweep([0.3, 0.6, 1.0], P2, G2, period=0.02, loops=loops[:1], store_dir=tmp_path, fresh=True)
     assert calls == ["C", "C"]
     calls.clear()
     path = next(tmp_path.glob("eigs_C_continuous-*.json"))
     rec = json.loads(path.read_text())
     rec["result"]["growth"] = rec["result"]["growth"][:1]
     path.write_text(json.dumps(rec))
-    eig_sweep([0.3, 1.0], P2, G2, period=0.02, loops=loops[:1], store_dir=tmp_path)
+    eig_sweep([0.3, 0.6, 1.0], P2, G2, period=0.02, loops=loops[:1], store_dir=tmp_path)
     assert calls == ["C"]
 
 
@@ -408,7 +427,7 @@ def test_a_shorter_horizon_sees_no_larger_peaks():
 
 
 def test_a_record_passes_every_option_to_the_linearization_and_its_range():
-    p3 = P2.replace(steer_rate_max=4.0, eps_d=1.5, gamma_w_max=5.0)
+    p3 = P2.replace(steer_rate_max=4.0, eps_d=0.5, gamma_w_max=5.0)
     # the orbit gains and k_steer (the steering brought to zero) reach the gyro loop, v_min lets
     # C-bar run below 0.5 m/s
     orbit = OrbitGains(b=3.0, energy_rate=2.0, centering_rate=0.7)
@@ -431,7 +450,7 @@ def test_a_record_passes_every_option_to_the_linearization_and_its_range():
         )
     rec = linearization_record(p3, G2, speed=2.1, controller="Cbar", period=None)
     lim = rec["linear_range"]["limits"]
-    assert lim["steer_rate"] == 4.0 and lim["d_0"] == 1.5 and lim["pivot_accel"] == 5.0
+    assert lim["steer_rate"] == 4.0 and lim["d_0"] == 0.5 and lim["pivot_accel"] == 5.0
     # C-bar's d_0 row is the EIC law's with these gains, not the default ones
     lin = linearize_line(p3, G2, speed=2.1, controller="Cbar")
     assert rec["linear_range"]["peaks_per_rad_roll"] == pytest.approx(linear_range(lin, p3, G2).peaks)
@@ -440,11 +459,30 @@ def test_a_record_passes_every_option_to_the_linearization_and_its_range():
     assert "dz/dt = A z + B w" in rec["A_note"] and "additive actuation disturbance" in rec["A_note"]
 
 
-def test_the_defaults_are_the_default_bike_gains_and_period():
+def test_the_defaults_are_the_default_bike_gains_and_period(capsys):
     assert linearization_record(None, None, speed=1.0, controller="C", period=None) == linearization_record(
         BikebotParams(), EicGains(), speed=1.0, controller="C", period=None
     )
     sw = eig_sweep([0, 1], loops=(("open", "open", None),))
     assert sw.period == 0.01 and sw.speeds.dtype == float
+    assert capsys.readouterr().err == ""  # no progress bar of its own: callers pass progress()
     want = eig_column(_payload("open", 0.01, [0.0, 1.0], p=P, g=EicGains()))
     assert sw.stable["open"]["sampled"] == want["stable"] and sw.growth["open"]["sampled"] == want["growth"]
+
+
+def test_cbar_without_a_dead_band_has_no_d_0_limit():
+    rec = linearization_record(P2.replace(eps_d=0.0), G2, speed=2.1, controller="Cbar", period=None)
+    assert (
+        "d_0" not in rec["linear_range"]["limits"] and "d_0" not in rec["linear_range"]["peaks_per_rad_roll"]
+    )
+
+
+@pytest.mark.parametrize("text", ["1:2", "nan", "1:inf:0.1", "1:2:3:4"])
+def test_a_speed_range_that_is_not_three_finite_numbers_is_refused(text):
+    with pytest.raises(ValueError, match=rf"^speed range {text!r} is not start:stop:step in m/s$"):
+        parse_speed_range(text)
+
+
+def test_a_speed_range_may_start_at_standstill():
+    assert parse_speed_range("0:1:0.5").tolist() == [0.0, 0.5, 1.0]
+    assert parse_speed_range("0").tolist() == [0.0]
