@@ -30,7 +30,7 @@ from bikebot_drake.analysis.eigs import (
 )
 from bikebot_drake.analysis.linearization import ERROR_STATE_NAMES, linearize_line
 from bikebot_drake.controllers import EicGains
-from bikebot_drake.controllers.gyro_laws import OrbitGains
+from bikebot_drake.controllers.gyro_laws import OrbitGains, pivot_rate_upper_bound
 from bikebot_drake.params import BikebotParams
 
 P = BikebotParams()
@@ -400,7 +400,13 @@ def test_the_sampled_linear_range_tends_to_the_continuous_one_as_the_period_shri
     for key in ("steer", "steer_rate", "pivot", "pivot_rate"):
         assert samp.peaks[key] == pytest.approx(cont.peaks[key], rel=2e-2, abs=1e-9), key
     lim = cont.limits
-    assert lim["pivot_rate"] > 0 and lim["pivot"] == P2.phi_w_max and lim["pivot_accel"] == P2.gamma_w_max
+    # f_wc^+(0) of Eq. (21): the pivot centred, where the bound is symmetric
+    assert lim["pivot_rate"] == pytest.approx(pivot_rate_upper_bound(P2, 0.0))
+    assert (
+        lim["pivot_rate"] > pivot_rate_upper_bound(P2, 1.0)
+        and lim["pivot"] == P2.phi_w_max
+        and lim["pivot_accel"] == P2.gamma_w_max
+    )
     assert lim["steer"] == P2.steer_max and lim["steer_rate"] == P2.steer_rate_max and "d_0" not in lim
     if controller == "gyro":
         assert (
