@@ -462,6 +462,12 @@ def test_a_record_passes_every_option_to_the_linearization_and_its_range():
     assert rec["linear_range"]["peaks_per_rad_roll"] == pytest.approx(linear_range(lin, p3, G2).peaks)
     other = linear_range(lin, p3, EicGains())
     assert other.peaks["d_0"] != pytest.approx(rec["linear_range"]["peaks_per_rad_roll"]["d_0"])
+    # and the bike's (a default bike's law gives another d_0 row)
+    assert linear_range(lin, P.replace(eps_d=0.5), G2).peaks["d_0"] != pytest.approx(other.peaks["d_0"])
+    assert linear_range(lin, P.replace(eps_d=0.5), G2).peaks["d_0"] != pytest.approx(
+        rec["linear_range"]["peaks_per_rad_roll"]["d_0"]
+    )
+    assert rec["A_note"].startswith("continuous-time closed loop dz/dt = A z + B w")
     assert "dz/dt = A z + B w" in rec["A_note"] and "additive actuation disturbance" in rec["A_note"]
 
 
@@ -492,3 +498,25 @@ def test_a_speed_range_that_is_not_three_finite_numbers_is_refused(text):
 def test_a_speed_range_may_start_at_standstill():
     assert parse_speed_range("0:1:0.5").tolist() == [0.0, 0.5, 1.0]
     assert parse_speed_range("0").tolist() == [0.0]
+
+
+def test_the_linear_range_peaks_are_those_of_an_independent_integration_per_radian():
+    from scipy.integrate import solve_ivp
+
+    lin = linearize_line(P2, G2, speed=2.1, controller="gyro")
+    r = linear_range(lin, horizon=2.0)  # the defaults: Table 1's bike and gains
+    assert r.limits == linear_range(lin, BikebotParams(), EicGains(), horizon=2.0).limits
+    z0 = np.zeros(9)
+    z0[ERROR_STATE_NAMES.index("roll")] = 1.0  # one radian of initial roll
+    sol = solve_ivp(lambda t, z: lin.A @ z, (0.0, 2.0), z0, rtol=1e-10, atol=1e-12, dense_output=True)
+    Z = sol.sol(np.linspace(0.0, 2.0, 20001)).T
+    assert r.peaks["pivot"] == pytest.approx(np.abs(Z[:, ERROR_STATE_NAMES.index("pivot")]).max(), rel=1e-6)
+    assert r.peaks["pivot_rate"] == pytest.approx(np.abs(Z @ lin.K[2]).max(), rel=1e-6)
+
+
+def test_an_unstable_loop_has_no_range_but_keeps_its_horizon_and_limits():
+    lin = linearize_line(P, speed=0.6, controller="C")  # just below C's boundary: slow growth
+    assert not lin.stable and 1e-9 < lin.max_growth < 1.0
+    r = linear_range(lin, P, horizon=3.0)
+    assert r.peaks is None and r.roll_max is None and r.binding is None
+    assert r.horizon == 3.0 and r.limits["steer"] == P.steer_max and r.limits["pivot_accel"] == P.gamma_w_max
