@@ -168,7 +168,8 @@ def test_a_well_formed_column_passes_the_check():
     [
         (
             {"eigenvalues": [[]], "stable": [True, True], "growth": [1.0, 1.0], "boundary": None},
-            "eigenvalues has 1",
+            r"^eigenvalues, stable and growth differ in length \(one entry per speed each\): "
+            r"eigenvalues has 1, stable has 2, growth has 2$",
         ),
         ({"eigenvalues": [[], []], "stable": [True], "growth": [1.0, 1.0], "boundary": None}, "stable has 1"),
         (
@@ -504,6 +505,8 @@ def test_the_linear_range_peaks_are_those_of_an_independent_integration_per_radi
     from scipy.integrate import solve_ivp
 
     lin = linearize_line(P2, G2, speed=2.1, controller="gyro")
+    cbar = linearize_line(P, speed=2.1, controller="Cbar")  # its d_0 row reads the gains
+    assert linear_range(cbar).peaks == linear_range(cbar, P, EicGains()).peaks
     r = linear_range(lin, horizon=2.0)  # the defaults: Table 1's bike and gains
     assert r.limits == linear_range(lin, BikebotParams(), EicGains(), horizon=2.0).limits
     z0 = np.zeros(9)
