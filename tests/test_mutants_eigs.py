@@ -201,15 +201,12 @@ def test_a_sweep_gathers_its_columns_and_a_store_gives_them_back(tmp_path, monke
     real = eigs.eig_column
     monkeypatch.setattr(eigs, "eig_column", lambda payload: calls.append(payload["loop"][0]) or real(payload))
     ticks = []
-    sw = eig_sweep(
-        [0.3, 0.6, 1.0],
-        P2,
-        G2,
-        period=0.02,
-        loops=loops,
-        store_dir=tmp_path,
-        progress=lambda: ticks.append(1),
-    )
+
+    def sweep():  # the same sweep, twice: the second from the store
+        return eig_sweep([0.3, 0.6, 1.0], P2, G2, period=0.02, loops=loops, store_dir=tmp_path,
+                         progress=lambda: ticks.append(1))  # fmt: skip
+
+    sw = sweep()
     assert sorted(calls) == ["C", "C", "gyro", "gyro"] and len(ticks) == 2 * 2 * 3
     assert sw.period == 0.02 and sw.v_min == eigs.V_MIN and sw.speeds.tolist() == [0.3, 0.6, 1.0]
     for name, controller, _ in loops:
@@ -229,15 +226,7 @@ def test_a_sweep_gathers_its_columns_and_a_store_gives_them_back(tmp_path, monke
     assert len(list(tmp_path.glob("eigs_*.json"))) == 4
     # a rerun reads every column back, and still fills its progress bar
     calls.clear(), ticks.clear()
-    again = eig_sweep(
-        [0.3, 0.6, 1.0],
-        P2,
-        G2,
-        period=0.02,
-        loops=loops,
-        store_dir=tmp_path,
-        progress=lambda: ticks.append(1),
-    )
+    again = sweep()
     assert calls == [] and len(ticks) == 12
     assert again.stable == sw.stable and again.boundaries == sw.boundaries
     np.testing.assert_array_equal(
