@@ -8,6 +8,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -406,6 +407,32 @@ def test_cli_simulate_meshcat_records_the_run_into_the_out_folder(tmp_path, caps
     added = (tmp_path / "longer" / "meshcat.html").stat().st_size - page.stat().st_size
     assert added > 1.0 * 30 * len(an.ANIMATED) * 7 * 4  # 1 s more at 30 frames/s, 7 float32 a pose
     assert main(["simulate", "--model", "rider", "--meshcat", "--out", str(tmp_path / "r")]) == 2
+
+
+# After `simulate --meshcat` in a process, Python's cyclic collector runs on
+# another thread (as a Dask client's event loop did in CI: the process
+# aborted in Drake's ~Meshcat, "IsThread(main_thread_id_) failed").
+_COLLECT_ELSEWHERE = """
+import gc, sys, threading
+from bikebot_drake.cli import main
+gc.disable()  # no collection on this thread but the command's own
+code = main(["simulate", "--scenario", "line", "--duration", "0.5", "--speed", "1.5", "--transient", "0",
+             "--meshcat", "--out", sys.argv[1]])
+worker = threading.Thread(target=gc.collect)
+worker.start()
+worker.join()
+print("collected", code)
+"""
+
+
+def test_simulate_meshcat_leaves_no_meshcat_for_another_thread_to_destroy(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    done = subprocess.run(
+        [sys.executable, "-c", _COLLECT_ELSEWHERE, str(tmp_path)],
+        capture_output=True, text=True, env=env, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-1500:]  # -6 (SIGABRT) before the fix
+    assert done.stdout.splitlines()[-1] == "collected 0"
 
 
 def test_cli_simulates_with_simulate_options_then_animates(tmp_path):

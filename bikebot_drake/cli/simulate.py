@@ -388,7 +388,22 @@ def simulate_in_meshcat(config, out: Path, json_path=None, wait_s: float = 30.0)
     ``wait_s`` for one when the terminal is interactive; otherwise the run
     goes at full speed), then recorded for the viewer's Animations control
     and saved as ``out/meshcat.html``; interactively, the server stays
-    until Enter. Returns run_simulation's status."""
+    until Enter. Returns run_simulation's status.
+
+    The Meshcat is destroyed here, on the thread that made it, before
+    returning: the run leaves it in a reference cycle, and Drake aborts the
+    process when a Meshcat is destroyed on another thread (which Python's
+    cyclic collector may pick, e.g. a Dask client's event loop later in the
+    same process)."""
+    import gc
+
+    try:
+        return _simulate_in_meshcat(config, out, json_path, wait_s)
+    finally:
+        gc.collect()  # the cycle that holds the Meshcat, collected on this thread
+
+
+def _simulate_in_meshcat(config, out: Path, json_path, wait_s: float) -> int:
     import sys
     import time
 
