@@ -227,8 +227,7 @@ def annulus_certificate(T, M, coef, mons, *, level: float, inner: float, solver=
 
 def V_values(coef, mons, W: np.ndarray) -> np.ndarray:
     """V at the points W (3, m)."""
-    W = np.asarray(W, float)
-    return sum(c * W[0] ** m[0] * W[1] ** m[1] * W[2] ** m[2] for c, m in zip(coef, mons, strict=True))
+    return sos.evaluate_polynomials(mons, np.asarray(coef, float)[None, :], np.asarray(W, float))[0]
 
 
 def sample_set(coef, mons, level: float, m: int, rng) -> np.ndarray:
