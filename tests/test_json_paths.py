@@ -90,3 +90,23 @@ def test_compare_and_its_factor_sweep_write_no_absolute_path(tmp_path, monkeypat
 def test_the_docs_json_copies_name_no_absolute_path(path):
     for s in _strings(json.loads(path.read_text())):
         assert not os.path.isabs(s), f"{path.name}: {s}"
+
+
+# The figures a docs JSON names that were not copied into docs/figures/ with
+# it (docs/gyro.md says which were): the comparison's per-scenario panels.
+NOT_COPIED = {
+    "compare_c_cbar.json": {
+        "compare_line.png",
+        "compare_circle_R4.png",
+        "compare_circle_R6.png",
+        "compare_figure8_R6.png",
+    }
+}
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "docs" / "figures").glob("*.json")), ids=lambda p: p.name)
+def test_the_docs_json_copies_name_their_figures_from_their_own_folder(path):
+    # a figure named from the folder the command ran in ("docs/figures/x.png",
+    # "out/compare/x.png") is wrong once the JSON sits in docs/figures/
+    missing = {f for f in _figures(json.loads(path.read_text())) if f and not (path.parent / f).is_file()}
+    assert missing == NOT_COPIED.get(path.name, set()), f"{path.name}: {sorted(missing)}"
