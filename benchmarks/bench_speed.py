@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import os
 import statistics
 import time
@@ -217,6 +218,53 @@ def part_gyro(n_law: int) -> None:
         print(f"{scenario} (demo flywheel): RTF {rtf:.1f} by CPU ({cpu:.2f} s CPU, the faster of 2 runs)")
 
 
+def reference_sample(repeat: int, compiled: bool = True) -> float:
+    """CPU s of one TrajectorySource output of the switching run's speed
+    profile (in its ramp up), compiled or generic (the source's compiled
+    function switched off)."""
+    from bikebot_drake.trajectories import SpeedProfileLine, TrajectorySource
+
+    source = TrajectorySource(SpeedProfileLine(speed=2.0))
+    context = source.CreateDefaultContext()
+    port = source.get_output_port()
+    if not compiled:
+        source._fast = False  # the generic reference_vector on this source only
+    times = itertools.cycle(np.linspace(15.0, 21.0, 997))
+
+    def sample():
+        context.SetTime(next(times))  # a new time: the port's cache is out of date
+        port.Eval(context)
+
+    return _per_call(sample, repeat)
+
+
+def part_reference(n_law: int) -> None:
+    """The speed profile's reference sample compiled and generic, and the
+    switching run (demo flywheel, 57 s) with the profile compiled and with
+    it generic (``SpeedProfileLine.compiles`` off), in the same run. With
+    PYTHONPATH at a commit where the profile does not compile, both are the
+    generic profile of that commit."""
+    from bikebot_drake.trajectories import SpeedProfileLine
+
+    fast, slow = reference_sample(n_law) * 1e6, reference_sample(n_law, compiled=False) * 1e6
+    print(
+        f"reference sample (SpeedProfileLine, TrajectorySource): compiled {fast:.2f} us, "
+        f"generic {slow:.2f} us, generic/compiled {slow / fast:.1f}x"
+    )
+    cpu_fast, rtf_fast = gyro_scenario("switching")
+    compiles = SpeedProfileLine.compiles
+    SpeedProfileLine.compiles = False
+    try:
+        cpu_slow, rtf_slow = gyro_scenario("switching")
+    finally:
+        SpeedProfileLine.compiles = compiles
+    print(
+        f"switching (demo flywheel, 57 s): profile compiled RTF {rtf_fast:.1f} by CPU ({cpu_fast:.2f} s), "
+        f"profile generic RTF {rtf_slow:.1f} ({cpu_slow:.2f} s), generic/compiled {cpu_slow / cpu_fast:.2f}x "
+        "(each the faster of 2 runs)"
+    )
+
+
 def part_rider(n_law: int) -> None:
     """The rider's EIC law update compiled and generic (the generic one
     with the law's compiled function switched off) at the first sample of
@@ -266,7 +314,8 @@ def main(argv=None):
         default="eic,gyro,rider,figure8",
         help="comma-separated: eic (plant derivative, EIC update), gyro (gyro and supervisor "
         "updates, the stationary and switching runs' RTF), supervisor (its update alone), "
-        "rider (its EIC update, its run's RTF), "
+        "rider (its EIC update, its run's RTF), reference (the speed profile's sample and the "
+        "switching run, the profile compiled and generic), "
         "figure8 (the '8' and the plain loop)",
     )
     args = ap.parse_args(argv)
@@ -282,6 +331,8 @@ def main(argv=None):
         part_supervisor(n_law)
     if "rider" in parts:
         part_rider(n_law)
+    if "reference" in parts:
+        part_reference(n_law)
     if "eic" not in parts:
         rows = []
     else:

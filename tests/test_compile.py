@@ -299,20 +299,53 @@ def test_a_python_branch_on_a_traced_value_says_where_to_go():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_compiled_references_agree_with_the_trajectories(backend, monkeypatch):
-    from bikebot_drake.trajectories import Circle, FigureEight, TrajectorySource
+    from bikebot_drake.trajectories import Circle, FigureEight, SpeedProfileLine, TrajectorySource
 
     monkeypatch.setenv("BIKEBOT_COMPILE", backend)
     ts = np.random.default_rng(4).uniform(-50.0, 200.0, 300)  # both halves of the "8", and t < 0
     # one compilation per class serves every radius and speed (they are arguments)
-    for traj in [FigureEight(radius=6.0, speed=2.1), FigureEight(radius=4, speed=1.3), Circle(turn=-1)]:
+    profiles = [
+        SpeedProfileLine(),
+        SpeedProfileLine(
+            speed=1.3, t_rest=2.0, t_accel=3.0, t_cruise=0.5, t_decel=7.0, heading=0.7, start=(1, -2)
+        ),
+    ]
+    for traj in [
+        FigureEight(radius=6.0, speed=2.1),
+        FigureEight(radius=4, speed=1.3),
+        Circle(turn=-1),
+        *profiles,
+    ]:
         fn, values = traj.compiled_reference()
         compiled = np.array([fn((t,), values) for t in ts]).T
         assert _close(compiled, traj.reference_vector(ts)) < 1e-10
+    # the profile's phase boundaries (and one ulp before each), and its start and heading: at rest
+    # after the profile it stands V (ta / 2 + tc + td / 2) = 1.3 (1.5 + 0.5 + 3.5) m from its start
+    line = profiles[1]
+    fn, values = line.compiled_reference()
+    bounds = np.cumsum([line.t_rest, line.t_accel, line.t_cruise, line.t_decel])
+    for t in [*bounds, *np.nextafter(bounds, -np.inf)]:
+        assert _close(fn((t,), values), line.reference_vector(t)) < 1e-10
+    end = [1.0 + 7.15 * math.cos(0.7), -2.0 + 7.15 * math.sin(0.7)]
+    assert _close(fn((100.0,), values), [*end, *np.zeros(8)]) < 1e-12
     source = TrajectorySource(FigureEight())
     context = source.CreateDefaultContext()
     context.SetTime(40.0)  # in the second (left) circle
     fast = source.get_output_port().Eval(context)
     assert source._fast and _close(fast, FigureEight().reference_vector(40.0)) < 1e-10
+
+
+def test_the_smoothsteps_horner_rule_is_numpys_polynomial():
+    """The speed profile's smoothstep (its integral and derivatives), written
+    traceably, gives numpy Polynomial's values bit for bit."""
+    from bikebot_drake.trajectories.library import _smoothstep
+
+    tau = np.concatenate([np.random.default_rng(8).uniform(-0.5, 1.5, 500), [0.0, 0.5, 1.0]])
+    S = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
+    for k in (-1, 0, 1, 2, 3):
+        want = (S.integ() if k < 0 else S.deriv(k))(tau)
+        assert np.array_equal(_smoothstep(tau, k), want) and _smoothstep(float(tau[7]), k) == want[7]
+    assert _smoothstep(1.0, -1) == 0.5 and _smoothstep(1.0, 0) == 1.0  # the ramp's distance and speed
 
 
 def test_traced_modulo_follows_numpy():

@@ -84,21 +84,34 @@ def _circle(t, radius, speed, turn):
 _COMPILED: dict = {}
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _numeric_fields(traj) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(traj) if _is_number(getattr(traj, f.name)))
+
+
+def _tuple_fields(traj) -> tuple[tuple[str, int], ...]:
+    """(name, length) of the fields that are tuples of numbers (``start``)."""
     return tuple(
-        f.name
+        (f.name, len(v))
         for f in dataclasses.fields(traj)
-        if isinstance(getattr(traj, f.name), (int, float)) and not isinstance(getattr(traj, f.name), bool)
+        if isinstance(v := getattr(traj, f.name), tuple) and all(_is_number(e) for e in v)
     )
 
 
-def _compiled_reference(kind: type, backend: str, names: tuple[str, ...]):
-    key = (kind, backend, names)
+def _compiled_reference(kind: type, backend: str, names: tuple[str, ...], tuples=()):
+    key = (kind, backend, names, tuples)
     if key not in _COMPILED:
         tape = _compile.Tape()
         tracer = object.__new__(kind)  # a trajectory whose numbers are traced inputs
-        for name, value in zip(names, tape.inputs("traj", len(names)), strict=True):
-            object.__setattr__(tracer, name, value)
+        width = len(names) + sum(n for _, n in tuples)
+        values = list(tape.inputs("traj", width))
+        for name in names:
+            object.__setattr__(tracer, name, values.pop(0))
+        for name, n in tuples:
+            object.__setattr__(tracer, name, tuple(values.pop(0) for _ in range(n)))
         (t,) = tape.inputs("t", 1)
         ref = tracer.reference_vector(t)
         _COMPILED[key] = _compile.compile_traced(f"{kind.__name__}_reference", tape, ["t", "traj"], list(ref))
@@ -126,13 +139,16 @@ class Trajectory:
         """(f, values) with ``f((t,), values)`` the tuple
         :meth:`reference_vector` (t) on floats, compiled
         (:mod:`bikebot_drake._compile`), or None when the trajectory does not
-        compile or BIKEBOT_COMPILE=off. The numeric fields are arguments, so
+        compile or BIKEBOT_COMPILE=off. The numeric fields (and after them
+        the entries of tuples of numbers, such as ``start``) are arguments, so
         one compilation per class and backend serves every radius and speed."""
         if not (self.compiles and _compile.enabled()):
             return None
-        names = _numeric_fields(self)
-        fn = _compiled_reference(type(self), _compile.backend(), names)
-        return fn, np.array([float(getattr(self, n)) for n in names])
+        names, tuples = _numeric_fields(self), _tuple_fields(self)
+        fn = _compiled_reference(type(self), _compile.backend(), names, tuples)
+        values = [float(getattr(self, n)) for n in names]
+        values += [float(e) for n, _ in tuples for e in getattr(self, n)]
+        return fn, np.array(values)
 
     def position(self, t) -> np.ndarray:
         """r_d(t) (m), shape (2, ...)."""
@@ -334,13 +350,43 @@ class SmoothFigureEight(Trajectory):
         return out
 
 
+#: S(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7, the C^3 smoothstep.
+_SMOOTHSTEP = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
+_SMOOTHSTEP_COEFFICIENTS: dict[int, tuple[float, ...]] = {}
+
+
 def _smoothstep(tau, k: int):
     """k-th derivative (k = -1: integral from 0) of the C^3 smoothstep
     S(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7 on [0, 1], whose first
-    three derivatives vanish at both ends."""
-    poly = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
-    poly = poly.integ() if k < 0 else poly.deriv(k)
-    return poly(tau)
+    three derivatives vanish at both ends. The coefficients come from numpy's
+    ``Polynomial.integ`` / ``deriv`` once per k; the value is Horner's rule
+    in the order of numpy's ``polyval`` (the same floats), written on any
+    scalar type so that a traced ``tau`` compiles."""
+    c = _SMOOTHSTEP_COEFFICIENTS.get(k)
+    if c is None:
+        poly = _SMOOTHSTEP.integ() if k < 0 else _SMOOTHSTEP.deriv(k)
+        c = _SMOOTHSTEP_COEFFICIENTS[k] = tuple(float(a) for a in poly.coef)
+    value = c[-1] + tau * 0
+    for a in c[-2::-1]:
+        value = a + value * tau
+    return value
+
+
+def _direction(heading):
+    """(cos, sin) of a heading (rad): ``math``'s on floats, recorded when traced."""
+    if getattr(heading, "traced", False):
+        return np.cos(heading), np.sin(heading)
+    return math.cos(heading), math.sin(heading)
+
+
+def _by_phase(t, bounds, values):
+    """values[i] where bounds[i - 1] <= t < bounds[i] (values[0] before
+    bounds[0] and for NaN, values[-1] from bounds[-1] on), for increasing
+    bounds: ``np.select`` over the phases, written with ``where``."""
+    out = values[0]
+    for bound, value in zip(bounds, values[1:], strict=True):
+        out = where(t >= bound, value, out)
+    return out
 
 
 @dataclass(frozen=True)
@@ -382,56 +428,53 @@ class SpeedProfileLine(Trajectory):
     def duration(self) -> float:
         return self.t_rest + self.t_accel + self.t_cruise + self.t_decel + self.t_rest_end
 
+    compiles = True
+
     def arc(self, t) -> np.ndarray:
-        """Distance along the line s(t) and its derivatives 1..4, shape (5, ...)."""
-        t = np.asarray(t, dtype=float)
+        """Distance along the line s(t) and its derivatives 1..4, shape (5, ...).
+        Traceable (``where``, no item assignment), so the line compiles."""
+        t = _time(t)
         V = self.speed
         t1 = self.t_rest
         t2 = t1 + self.t_accel
         t3 = t2 + self.t_cruise
         t4 = t3 + self.t_decel
+        bounds = (t1, t2, t3, t4)
         ta, td = self.t_accel, self.t_decel
         s2 = V * ta * 0.5  # distance covered by the ramp up
         s3 = s2 + V * self.t_cruise
-        tau_a = np.clip((t - t1) / ta, 0.0, 1.0)
-        tau_d = np.clip((t - t3) / td, 0.0, 1.0)
-        up = (t >= t1) & (t < t2)
-        cruise = (t >= t2) & (t < t3)
-        down = (t >= t3) & (t < t4)
-        after = t >= t4
-        out = np.zeros((ORDERS,) + t.shape)
-        out[0] = np.select(
-            [up, cruise, down, after],
-            [
-                V * ta * _smoothstep(tau_a, -1),
-                s2 + V * (t - t2),
-                s3 + V * td * (tau_d - _smoothstep(tau_d, -1)),
-                s3 + V * td * 0.5,
-            ],
-            0.0,
-        )
-        out[1] = np.select(
-            [up, cruise, down], [V * _smoothstep(tau_a, 0), V + 0 * t, V * (1 - _smoothstep(tau_d, 0))], 0.0
-        )
+        tau_a = np.minimum(np.maximum((t - t1) / ta, 0.0), 1.0)
+        tau_d = np.minimum(np.maximum((t - t3) / td, 0.0), 1.0)
+        rows = [
+            _by_phase(
+                t,
+                bounds,
+                (
+                    0.0,
+                    V * ta * _smoothstep(tau_a, -1),
+                    s2 + V * (t - t2),
+                    s3 + V * td * (tau_d - _smoothstep(tau_d, -1)),
+                    s3 + V * td * 0.5,
+                ),
+            ),
+            _by_phase(
+                t, bounds, (0.0, V * _smoothstep(tau_a, 0), V + 0 * t, V * (1 - _smoothstep(tau_d, 0)), 0.0)
+            ),
+        ]
         for k in (2, 3, 4):
-            out[k] = np.select(
-                [up, down],
-                [
-                    V * _smoothstep(tau_a, k - 1) / ta ** (k - 1),
-                    -V * _smoothstep(tau_d, k - 1) / td ** (k - 1),
-                ],
-                0.0,
-            )
-        return out
+            up = V * _smoothstep(tau_a, k - 1) / ta ** (k - 1)
+            down = -V * _smoothstep(tau_d, k - 1) / td ** (k - 1)
+            rows.append(_by_phase(t, bounds, (0.0, up, 0.0, down, 0.0)))
+        return stack(rows)
 
     def derivatives(self, t):
         s = self.arc(t)
-        e = (math.cos(self.heading), math.sin(self.heading))
-        out = np.empty((ORDERS, 2) + s.shape[1:])
-        for i in range(2):
-            out[:, i] = s * e[i]
-            out[0, i] += self.start[i]
-        return out
+        e = _direction(self.heading)
+        rows = []
+        for k in range(ORDERS):
+            xy = [s[k] * e[i] for i in range(2)]
+            rows.append(stack([xy[i] + self.start[i] for i in range(2)] if k == 0 else xy))
+        return stack(rows)
 
     def initial_state(self, t: float = 0.0) -> dict:
         state = super().initial_state(t)
