@@ -74,6 +74,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from scipy.linalg import expm
 
 from bikebot_drake._math import stack
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.controllers.eic import EicLaw
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, V_MIN, EicGains
 from bikebot_drake.controllers.gyro import GyroLaw
@@ -256,7 +257,8 @@ def LineErrorLoop_(T):
     return Impl
 
 
-LineErrorLoop = LineErrorLoop_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    LineErrorLoop = LineErrorLoop_[None]
 
 
 @dataclass

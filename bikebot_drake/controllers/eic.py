@@ -7,6 +7,7 @@ from pydrake.common.containers import namedview
 
 from bikebot_drake._compile import CompiledDomainError
 from bikebot_drake._math import where
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.controllers.eic_compiled import compiled_eic
 from bikebot_drake.controllers.eic_laws import (
     DIAGNOSTIC_NAMES,
@@ -146,4 +147,5 @@ def _eic_controller(params=None, gains=None, period=PAPER_PERIOD, v_min=V_MIN, o
 
 
 EicController_ = law_system("EicController_", _eic_controller)
-EicController = EicController_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    EicController = EicController_[None]

@@ -11,6 +11,7 @@ from pydrake.common.containers import namedview
 
 from bikebot_drake._compile import CompiledDomainError
 from bikebot_drake._math import clip_symmetric, where
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.controllers.eic import EicDiagnostics
 from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES, EicGains, _value
 from bikebot_drake.controllers.gyro_compiled import compiled_gyro
@@ -291,4 +292,5 @@ def _gyro_controller(*args, **kwargs):
 
 
 GyroBalancerController_ = law_system("GyroBalancerController_", _gyro_controller)
-GyroBalancerController = GyroBalancerController_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    GyroBalancerController = GyroBalancerController_[None]

@@ -32,6 +32,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from bikebot_drake._templates import quick_scope_lookup
+
 
 class NonFiniteOutputError(RuntimeError):
     """A law produced NaN or infinity: the run stops there instead of
@@ -227,7 +229,8 @@ def SampledLaw_(T):
     return Impl
 
 
-SampledLaw = SampledLaw_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    SampledLaw = SampledLaw_[None]
 
 
 def law_system(name: str, make, T_list=(float, AutoDiffXd)):

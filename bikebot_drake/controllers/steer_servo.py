@@ -37,6 +37,7 @@ from pydrake.common.containers import namedview
 
 from bikebot_drake import _compile
 from bikebot_drake._math import clip_symmetric, stack
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.controllers.law import Law, law_system
 from bikebot_drake.params import check_positive
 from bikebot_drake.plant import equations as eq
@@ -322,4 +323,5 @@ def _whipple_servo(model, servo=None, steer_max=None, initial_memory=None):
 
 
 WhippleServo_ = law_system("WhippleServo_", _whipple_servo)
-WhippleServo = WhippleServo_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    WhippleServo = WhippleServo_[None]

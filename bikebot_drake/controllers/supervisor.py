@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.common.containers import namedview
 
 from bikebot_drake._math import where
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.controllers.law import Law, check_period, is_float_vector, law_system
 from bikebot_drake.controllers.supervisor_compiled import compiled_supervisor
 from bikebot_drake.plant.bikebot import STATE_NAMES, BikebotState
@@ -212,4 +213,5 @@ def _switch_supervisor(
 
 
 SwitchSupervisor_ = law_system("SwitchSupervisor_", _switch_supervisor, T_list=(float,))
-SwitchSupervisor = SwitchSupervisor_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    SwitchSupervisor = SwitchSupervisor_[None]

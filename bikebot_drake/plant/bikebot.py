@@ -17,6 +17,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake._math import errstate_for, stack
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
 from bikebot_drake.plant.model import Model, model_system
@@ -102,7 +103,8 @@ BikebotPlant_ = model_system(
         initial_state: the default state (zeros if None).
     """,
 )
-BikebotPlant = BikebotPlant_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    BikebotPlant = BikebotPlant_[None]
 
 
 class DisturbedRiderlessModel(RiderlessModel):
@@ -136,7 +138,8 @@ DisturbedBikebotPlant_ = model_system(
         initial_state: the default state (zeros if None).
     """,
 )
-DisturbedBikebotPlant = DisturbedBikebotPlant_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    DisturbedBikebotPlant = DisturbedBikebotPlant_[None]
 
 
 @TemplateSystem.define("BikebotSignals_", scope=sys.modules[__name__])
@@ -181,4 +184,5 @@ def BikebotSignals_(T):
     return Impl
 
 
-BikebotSignals = BikebotSignals_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    BikebotSignals = BikebotSignals_[None]

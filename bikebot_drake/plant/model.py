@@ -23,6 +23,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake import _compile
 from bikebot_drake._math import errstate_for
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.params import BikebotParams
 
 
@@ -224,7 +225,8 @@ def PlantSystem_(T):
     return Impl
 
 
-PlantSystem = PlantSystem_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    PlantSystem = PlantSystem_[None]
 
 
 def model_system(name: str, model_type: type, doc: str | None = None):

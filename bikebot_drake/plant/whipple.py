@@ -29,6 +29,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from bikebot_drake import _compile
 from bikebot_drake._math import stack
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import whipple_generated as gen
 from bikebot_drake.plant.bikebot import STATE_NAMES as BIKEBOT_STATE_NAMES
@@ -507,4 +508,5 @@ def WhipplePlant_(T):
     return Impl
 
 
-WhipplePlant = WhipplePlant_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    WhipplePlant = WhipplePlant_[None]

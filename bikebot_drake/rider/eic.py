@@ -33,6 +33,7 @@ import numpy as np
 
 from bikebot_drake._jets import constant, taylor_root
 from bikebot_drake._math import stack
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.controllers.eic_laws import (
     V_MIN,
     EicError,
@@ -414,4 +415,5 @@ def _rider_eic_controller(params=None, gains=None, trunk="eic", period=0.01, v_m
 
 
 RiderEicController_ = law_system("RiderEicController_", _rider_eic_controller, T_list=(float,))
-RiderEicController = RiderEicController_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    RiderEicController = RiderEicController_[None]

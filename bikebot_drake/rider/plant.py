@@ -6,6 +6,7 @@ wires them into Drake, mirroring :class:`~bikebot_drake.plant.BikebotPlant`.
 
 from __future__ import annotations
 
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, ACTUATION_UNITS
 from bikebot_drake.plant.model import Model, model_system
 from bikebot_drake.rider import equations as req
@@ -61,4 +62,5 @@ BikebotRiderPlant_ = model_system(
         initial_state: the default state (zeros if None).
     """,
 )
-BikebotRiderPlant = BikebotRiderPlant_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    BikebotRiderPlant = BikebotRiderPlant_[None]
