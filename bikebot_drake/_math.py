@@ -30,6 +30,9 @@ def _is_traced(cond) -> bool:
     return arr.dtype == object and arr.size > 0 and getattr(arr.flat[0], "traced", False)
 
 
+_BOOLS = (bool, np.bool_)
+
+
 def where(cond, a, b):
     """Elementwise ``a if cond else b``.
 
@@ -39,7 +42,9 @@ def where(cond, a, b):
     it is traced for the compiled path (:mod:`bikebot_drake._compile`). A 0-d result is returned as a
     scalar.
     """
-    if _is_formula(cond):
+    if type(cond) in _BOOLS or (type(cond) is np.ndarray and cond.dtype == np.bool_):
+        out = np.where(cond, a, b)  # the common case first: no Formula or traced value to look for
+    elif _is_formula(cond):
         out = np.vectorize(if_then_else, otypes=[object])(cond, a, b)
     elif _is_traced(cond):  # bikebot_drake._compile's recording scalar
         out = np.vectorize(lambda c, x, y: c.select(x, y), otypes=[object])(cond, a, b)
@@ -52,6 +57,8 @@ def stack(rows) -> np.ndarray:
     """Stack scalar or same-shaped array rows along a new first axis, keeping
     object dtype for AutoDiffXd/Expression entries."""
     rows = [np.asarray(r) for r in rows]
+    if rows and all(r.dtype.kind in "fbiu" and r.shape == rows[0].shape for r in rows):
+        return np.array(rows, dtype=float)  # one shape, no objects: the same floats in one call
     shape = np.broadcast_shapes(*(r.shape for r in rows))
     dtype = object if any(r.dtype == object for r in rows) else float
     out = np.empty((len(rows),) + shape, dtype=dtype)
