@@ -226,8 +226,15 @@ def test_compiled_eic_law_agrees_with_eic_control(backend, monkeypatch):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_compiled_bem_residual_and_newton_agree(backend, monkeypatch):
+    from bikebot_drake._math import FLOAT_OPS
     from bikebot_drake.controllers.eic_compiled import compiled_eic
-    from bikebot_drake.controllers.eic_laws import BEM_RELATIVE_TOLERANCE, EicGains, bem_residual, solve_bem
+    from bikebot_drake.controllers.eic_laws import (
+        BEM_RELATIVE_TOLERANCE,
+        EicGains,
+        _newton,
+        bem_residual,
+        solve_bem,
+    )
 
     monkeypatch.setenv("BIKEBOT_COMPILE", backend)
     law = compiled_eic(P, EicGains())
@@ -247,6 +254,15 @@ def test_compiled_bem_residual_and_newton_agree(backend, monkeypatch):
         assert type(fast) is float
         assert abs(fast - root) < 1e-10
         assert abs(bem_residual(P, fast, v, w, u, pw)) < BEM_RELATIVE_TOLERANCE * P.m_b * P.g * P.h_b
+        if law.newton is not None:  # numba: the loop compiled, from the law's start and from far ones
+            looped = solve_bem(P, v, w, u, pw, residual=law.residual, newton=law.newton)
+            assert type(looped) is float and abs(looped - root) < 1e-10
+            for x0 in (math.atan(v * w / P.g), roll, rng.uniform(-1.6, 1.6)):
+                x, F = law.newton(x0, v, w, u, pw)
+                x_py, F_py = _newton(law.residual, x0, (v, w, u, pw), P, FLOAT_OPS)
+                assert abs(x - x_py) < 1e-10 and abs(F - F_py) < 1e-10 * (1 + abs(F_py))
+    # numba compiles the loop; the generated Python (no numba) runs it in Python
+    assert (law.newton is not None) == (_compile.backend() == "numba")
 
 
 def test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors(monkeypatch):

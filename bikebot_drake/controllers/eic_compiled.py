@@ -6,7 +6,10 @@ the riderless subsystem) is three compiled pieces and the one Newton loop:
 1. ``root_args(state, reference)``: the arguments of Eq. (13) at tau = 0,
    (v, psi', u_psi^ext, phi_w), and a finite flag for the inputs;
 2. :func:`~.eic_laws.solve_bem` on floats, its Newton loop calling
-   ``residual``, :func:`~.eic_laws.bem_residual` compiled;
+   ``residual``, :func:`~.eic_laws.bem_residual` compiled; with numba the
+   loop itself is compiled too (``newton``: :func:`~.eic_laws._newton`'s
+   own text rewritten by :func:`bikebot_drake._compile.ops_loop_source`,
+   one call a sample instead of seven residual calls from Python);
 3. ``at_root(state, reference, phi_0)``: the actuation and the diagnostics
    of :func:`~.eic_laws.eic_output` given the root.
 
@@ -26,6 +29,7 @@ from bikebot_drake.controllers.eic_laws import (
     DIAGNOSTIC_NAMES,
     RIDERLESS,
     EicGains,
+    _newton,
     bem_residual,
     eic_output,
     solve_bem,
@@ -33,6 +37,7 @@ from bikebot_drake.controllers.eic_laws import (
 from bikebot_drake.params import BikebotParams
 
 _CACHE: dict = {}
+_NEWTON: dict = {}  # the compiled Newton loop's module (numba)
 
 
 def _build(backend: str):
@@ -58,6 +63,34 @@ def _build(backend: str):
     return root_args, at_root, residual, p_names, g_names
 
 
+def _newton_source(residual, p_names) -> str:
+    """The module that runs :func:`~.eic_laws._newton` compiled on floats:
+    the compiled residual's source, :data:`~bikebot_drake._compile.FLOAT_OPS_SOURCE`,
+    the loop's own text (:func:`~bikebot_drake._compile.ops_loop_source`)
+    calling the residual, and ``bem_newton(x0, v, w, u, pw, p)``, which
+    calls the loop with solve_bem's arguments (one float each)."""
+    return "\n\n".join(
+        [
+            "import math\n",
+            residual.source,
+            _compile.FLOAT_OPS_SOURCE,
+            _compile.ops_loop_source(_newton, "bem_newton_loop", p_names, {"residual": "_bem_res"}),
+            "def _bem_res(r, v, w, u, pw, p):\n    return bem_residual((r, v, w, u, pw), p)[0]\n",
+            "def bem_newton(x0, v, w, u, pw, p):\n    return bem_newton_loop(x0, (v, w, u, pw, p), p)\n",
+        ]
+    )
+
+
+def _newton_module(pieces):
+    """The compiled Newton loop's module (numba only), once per process."""
+    if not _NEWTON:
+        residual, p_names = pieces[2], pieces[3]
+        source = _newton_source(residual, p_names)
+        entries = [line[4:].split("(")[0] for line in source.splitlines() if line.startswith("def ")]
+        _NEWTON["module"] = _compile.compile_module("eic_newton", source, entries)
+    return _NEWTON["module"]
+
+
 class CompiledEic:
     """Controller C on floats, compiled: ``self(state, reference, guess,
     time)`` -> (actuation tuple, diagnostics tuple in DIAGNOSTIC_NAMES
@@ -71,12 +104,18 @@ class CompiledEic:
         self.g_values = _compile.record_values(gains, g_names)
         pv = self.p_values
         self.residual = lambda roll, v, w, u, pw: residual((roll, v, w, u, pw), pv)[0]
+        self.newton = None
+        if residual.backend == "numba":
+            loop = _newton_module(pieces).bem_newton
+            self.newton = lambda x0, v, w, u, pw: loop(x0, v, w, u, pw, pv)
 
     def __call__(self, state, reference, guess, time):
         finite, v, w, u, pw = self.root_args(state, reference, self.g_values, self.p_values)
         if finite != 1.0:
             return None
-        phi_0 = solve_bem(self.p, v, w, u, pw, guess=guess, time=time, residual=self.residual)
+        phi_0 = solve_bem(
+            self.p, v, w, u, pw, guess=guess, time=time, residual=self.residual, newton=self.newton
+        )
         out = self.at_root(state, reference, (phi_0,), self.g_values, self.p_values)
         return out[:3], out[3:]
 

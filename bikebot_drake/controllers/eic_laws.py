@@ -250,7 +250,9 @@ def _bracket_root(f, guess):
     return min(roots, key=lambda r: abs(r - guess))
 
 
-def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None, time=None, residual=None):
+def solve_bem(
+    p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None, time=None, residual=None, newton=None
+):
     """phi_b^e (rad) solving Eq. (13), elementwise over batches.
 
     Newton's method from ``guess`` (default: the first-order lean
@@ -268,14 +270,18 @@ def solve_bem(p: BikebotParams, speed, yaw_rate_, yaw_accel_, pivot, guess=None,
     calls it with Python floats and ``residual``, :func:`bem_residual`
     compiled (``residual(roll, speed, yaw_rate, yaw_accel, pivot)``): the
     same Newton loop then runs on floats (:data:`~bikebot_drake._math.FLOAT_OPS`).
+    With ``newton`` too (``newton(x0, speed, yaw_rate, yaw_accel, pivot) ->
+    (x, F)``: :func:`_newton`'s own text compiled by numba with that residual,
+    :func:`bikebot_drake._compile.ops_loop_source`) the loop runs compiled;
+    the start and the acceptance test stay here.
 
     Raises:
         BemInfeasibleError: no root in (-pi/2, pi/2) for some element.
     """
     args = (speed, yaw_rate_, yaw_accel_, pivot)
-    if residual is not None and all(type(a) is float for a in args):
+    if (residual is not None or newton is not None) and all(type(a) is float for a in args):
         x0 = math.atan(speed * yaw_rate_ / p.g) if guess is None else float(guess)
-        x, F = _newton(residual, x0, args, p, FLOAT_OPS)
+        x, F = newton(x0, *args) if newton is not None else _newton(residual, x0, args, p, FLOAT_OPS)
         if abs(F) < BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b:
             return x
         return solve_bem(p, *args, guess=guess, time=time)  # bracketing, in numpy
