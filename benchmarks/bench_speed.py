@@ -80,6 +80,49 @@ def controller_update(repeat: int) -> float:
     return _per_call(lambda: law(0.0, inputs, memory), repeat)
 
 
+def controller_update_python_newton(repeat: int) -> float:
+    """controller_update with the BEM Newton loop run in Python on floats
+    (the law's compiled loop switched off; before 2026-12-15 the only way)."""
+    from bikebot_drake.controllers.eic import EicLaw
+    from bikebot_drake.simulation import SimulationConfig
+
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1)
+    x0 = cfg.initial_state()
+    inputs = {"state": x0, "reference": cfg.trajectory().reference_vector(0.0)}
+    law = EicLaw()
+    memory = np.array([x0[6], 1.0])
+    law(0.0, inputs, memory)  # builds law._compiled
+    law._compiled.newton = None
+    return _per_call(lambda: law(0.0, inputs, memory), repeat)
+
+
+def part_generic(repeat: int) -> None:
+    """The generic (numpy) path, where ``_math.where`` and ``stack`` are
+    called per operation: one GyroLaw.control on a 300-wide batch (the
+    gyro certificate's field) and the generic RoA batch of the gyro (41 x 41,
+    2 s). Run with PYTHONPATH at another commit for a before/after."""
+    from bikebot_drake.analysis import roa
+
+    law, inputs = _gyro_inputs()
+    rng = np.random.default_rng(0)
+    n = 300
+    x = np.repeat(inputs["state"][:, None], n, axis=1) + rng.normal(0, 0.02, (9, n))
+    ref = np.repeat(inputs["reference"][:, None], n, axis=1)
+    ctl = law.control
+    eic_u, eic_d = np.zeros((3, n)), np.zeros((len(inputs["eic_diagnostics"]), n))
+    mode = np.zeros(n)  # STATIONARY
+    zeros = np.zeros(n)
+    per = _per_call(lambda: ctl(x, ref, eic_u, eic_d, mode, zeros, zeros, zeros), max(repeat // 10, 5))
+    cfg = roa.RoaConfig(speed=0.0, controller="gyro", grid=41, horizon=2.0)
+    x0 = roa.initial_states(cfg, *cfg.grid_states())
+    t0 = time.process_time()
+    roa.simulate_batch(cfg, x0, compiled=False)
+    batch = time.process_time() - t0
+    print(
+        f"generic: GyroLaw.control on {n} states {per * 1e6:.0f} us; gyro RoA batch 41x41, 2 s: {batch:.2f} s"
+    )
+
+
 def _gyro_inputs():
     """A GyroLaw (the demo's flywheel, C-bar) and the float inputs of one
     stationary sample: released at 2 deg, the pivot off centre."""
@@ -293,15 +336,28 @@ def part_rider(n_law: int) -> None:
         f"controller update (RiderEicLaw, float): compiled {fast:.2f} us, generic {slow:.2f} us, "
         f"generic/compiled {slow / fast:.1f}x; target <= 50 us (compiled is {fast / 50:.2f}x the target)"
     )
-    best = None
-    for _ in range(2):
-        t0 = time.process_time()
-        run(config=cfg)
-        cpu = time.process_time() - t0
-        best = cpu if best is None else min(best, cpu)
+    from bikebot_drake.rider.plant import RiderModel
+
+    def best_run():
+        best = None
+        for _ in range(2):
+            t0 = time.process_time()
+            run(config=cfg)
+            cpu = time.process_time() - t0
+            best = cpu if best is None else min(best, cpu)
+        return best
+
+    best = best_run()
+    compiles = RiderModel.compiles
+    RiderModel.compiles = False  # the rider's plant generic, the rest as it is
+    try:
+        generic_plant = best_run()
+    finally:
+        RiderModel.compiles = compiles
     print(
         f"rider run (Eq. 10 trunk, 10 s): RTF {10.0 / best:.1f} by CPU ({best:.2f} s CPU, "
-        "the faster of 2 runs)"
+        f"the faster of 2 runs); with the rider's plant generic {generic_plant:.2f} s CPU "
+        f"(ratio {generic_plant / best:.2f}x)"
     )
 
 
@@ -315,7 +371,8 @@ def main(argv=None):
         help="comma-separated: eic (plant derivative, EIC update), gyro (gyro and supervisor "
         "updates, the stationary and switching runs' RTF), supervisor (its update alone), "
         "rider (its EIC update, its run's RTF), reference (the speed profile's sample and the "
-        "switching run, the profile compiled and generic), "
+        "switching run, the profile compiled and generic), generic (a batched GyroLaw.control and "
+        "the gyro's generic RoA batch), "
         "figure8 (the '8' and the plain loop)",
     )
     args = ap.parse_args(argv)
@@ -333,6 +390,8 @@ def main(argv=None):
         part_rider(n_law)
     if "reference" in parts:
         part_reference(n_law)
+    if "generic" in parts:
+        part_generic(n_law)
     if "eic" not in parts:
         rows = []
     else:
@@ -340,6 +399,12 @@ def main(argv=None):
             ("plant derivative from Drake", lambda: plant_derivative(args.repeat), 1e6, "us", 10.0),
             ("controller update (EicLaw, float)", lambda: controller_update(n_law), 1e6, "us", 50.0),
         ]
+        fast = _with_backend("auto", lambda: controller_update(n_law))
+        loop = _with_backend("auto", lambda: controller_update_python_newton(n_law))
+        print(
+            f"controller update (EicLaw, float): Newton loop compiled {fast * 1e6:.2f} us, "
+            f"in Python {loop * 1e6:.2f} us, ratio {loop / fast:.2f}x"
+        )
     for name, fn, scale, unit, target in rows:
         fast = _with_backend("auto", fn) * scale
         slow = _with_backend("off", fn) * scale
