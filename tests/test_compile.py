@@ -168,6 +168,49 @@ def test_plant_system_gives_the_same_derivatives_compiled_or_not(backend, monkey
     assert _close(fast, slow) < 1e-10
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_riders_plant_compiles_and_agrees_with_its_equations(backend, monkeypatch):
+    """RiderModel's dynamics (Eq. 3 with the trunk, both input ports)
+    compiled against the generic function, for two parameter sets (the
+    parameters are arguments of one compilation), and in its Drake system
+    with the path on and off."""
+    from bikebot_drake.rider import equations as req
+    from bikebot_drake.rider.plant import BikebotRiderPlant, RiderModel
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    rng = np.random.default_rng(11)
+    heavy = P.replace(m_h=50.0, h_h=0.5, m_b=30.0, J_b=2.0)
+    fns = []
+    for params in (P, heavy):
+        fn, values = RiderModel(params).compiled_dynamics()
+        fns.append(fn)
+        for _ in range(40):
+            x = rng.uniform(-1.0, 1.0, 11)
+            x[3] = rng.uniform(0.0, 4.0)
+            u, tau = rng.uniform(-3.0, 3.0, 3), rng.uniform(-20.0, 20.0, 1)
+            out = np.empty(11)
+            assert fn(x, u, tau, values, out) == 1.0
+            assert _close(out, req.plant_dynamics(params, x, u, tau[0])) < 1e-10
+    assert fns[0] is fns[1]
+
+    def derivatives(setting):
+        monkeypatch.setenv("BIKEBOT_COMPILE", setting)
+        plant = BikebotRiderPlant(heavy)
+        context = plant.CreateDefaultContext()
+        rows = []
+        for seed in range(10):
+            r = np.random.default_rng(seed)
+            context.SetContinuousState(r.uniform(-0.5, 0.5, 11))
+            plant.GetInputPort("actuation").FixValue(context, r.uniform(-2.0, 2.0, 3))
+            plant.GetInputPort("trunk_torque").FixValue(context, r.uniform(-10.0, 10.0, 1))
+            rows.append(plant.EvalTimeDerivatives(context).CopyToVector())
+        return np.array(rows), plant
+
+    (fast, plant), (slow, generic) = derivatives(backend), derivatives("off")
+    assert plant._fast and generic._fast is False
+    assert _close(fast, slow) < 1e-10
+
+
 @pytest.mark.parametrize("backend", ["auto", "off"])
 def test_non_finite_state_or_input_raises_on_either_path(backend, monkeypatch):
     monkeypatch.setenv("BIKEBOT_COMPILE", backend)

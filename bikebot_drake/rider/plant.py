@@ -43,6 +43,10 @@ class RiderModel(Model):
     state_names, state_units = STATE_NAMES, STATE_UNITS
     inputs = {"actuation": ACTUATION_NAMES, "trunk_torque": ("trunk_torque",)}
     input_units = {"actuation": ACTUATION_UNITS, "trunk_torque": ("N m",)}
+    #: Eq. (3)'s closed forms trace (no branch on a value, every parameter a
+    #: traced input): PlantSystem_ runs them compiled on floats
+    #: (tests/test_compile.py holds the two paths to 1e-10).
+    compiles = True
 
     def check(self, params):
         req.check_rider(params)
