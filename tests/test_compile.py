@@ -387,6 +387,12 @@ def test_compiled_references_agree_with_the_trajectories(backend, monkeypatch):
         assert _close(fn((t,), values), line.reference_vector(t)) < 1e-10
     end = [1.0 + 7.15 * math.cos(0.7), -2.0 + 7.15 * math.sin(0.7)]
     assert _close(fn((100.0,), values), [*end, *np.zeros(8)]) < 1e-12
+    for start in ([1.0, -2.0], np.array([1.0, -2.0])):  # a start given as a list or an array is traced too
+        other = SpeedProfileLine(
+            **{**{k: getattr(line, k) for k in ("speed", "t_rest", "t_accel")}, "start": start}
+        )
+        f, v = other.compiled_reference()
+        assert _close(f((100.0,), v)[:2], other.position(100.0)) < 1e-12 and other.position(100.0)[0] > 1.0
     source = TrajectorySource(FigureEight())
     context = source.CreateDefaultContext()
     context.SetTime(40.0)  # in the second (left) circle

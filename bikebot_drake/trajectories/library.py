@@ -85,7 +85,7 @@ _COMPILED: dict = {}
 
 
 def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
 def _numeric_fields(traj) -> tuple[str, ...]:
@@ -93,11 +93,14 @@ def _numeric_fields(traj) -> tuple[str, ...]:
 
 
 def _tuple_fields(traj) -> tuple[tuple[str, int], ...]:
-    """(name, length) of the fields that are tuples of numbers (``start``)."""
+    """(name, length) of the fields that are sequences of numbers (``start``:
+    a tuple, a list or a 1-d array), traced entry by entry."""
     return tuple(
         (f.name, len(v))
         for f in dataclasses.fields(traj)
-        if isinstance(v := getattr(traj, f.name), tuple) and all(_is_number(e) for e in v)
+        if isinstance(v := getattr(traj, f.name), (tuple, list, np.ndarray))
+        and np.ndim(v) == 1
+        and all(_is_number(e) for e in v)
     )
 
 
