@@ -168,6 +168,49 @@ def test_plant_system_gives_the_same_derivatives_compiled_or_not(backend, monkey
     assert _close(fast, slow) < 1e-10
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_riders_plant_compiles_and_agrees_with_its_equations(backend, monkeypatch):
+    """RiderModel's dynamics (Eq. 3 with the trunk, both input ports)
+    compiled against the generic function, for two parameter sets (the
+    parameters are arguments of one compilation), and in its Drake system
+    with the path on and off."""
+    from bikebot_drake.rider import equations as req
+    from bikebot_drake.rider.plant import BikebotRiderPlant, RiderModel
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    rng = np.random.default_rng(11)
+    heavy = P.replace(m_h=50.0, h_h=0.5, m_b=30.0, J_b=2.0)
+    fns = []
+    for params in (P, heavy):
+        fn, values = RiderModel(params).compiled_dynamics()
+        fns.append(fn)
+        for _ in range(40):
+            x = rng.uniform(-1.0, 1.0, 11)
+            x[3] = rng.uniform(0.0, 4.0)
+            u, tau = rng.uniform(-3.0, 3.0, 3), rng.uniform(-20.0, 20.0, 1)
+            out = np.empty(11)
+            assert fn(x, u, tau, values, out) == 1.0
+            assert _close(out, req.plant_dynamics(params, x, u, tau[0])) < 1e-10
+    assert fns[0] is fns[1]
+
+    def derivatives(setting):
+        monkeypatch.setenv("BIKEBOT_COMPILE", setting)
+        plant = BikebotRiderPlant(heavy)
+        context = plant.CreateDefaultContext()
+        rows = []
+        for seed in range(10):
+            r = np.random.default_rng(seed)
+            context.SetContinuousState(r.uniform(-0.5, 0.5, 11))
+            plant.GetInputPort("actuation").FixValue(context, r.uniform(-2.0, 2.0, 3))
+            plant.GetInputPort("trunk_torque").FixValue(context, r.uniform(-10.0, 10.0, 1))
+            rows.append(plant.EvalTimeDerivatives(context).CopyToVector())
+        return np.array(rows), plant
+
+    (fast, plant), (slow, generic) = derivatives(backend), derivatives("off")
+    assert plant._fast and generic._fast is False
+    assert _close(fast, slow) < 1e-10
+
+
 @pytest.mark.parametrize("backend", ["auto", "off"])
 def test_non_finite_state_or_input_raises_on_either_path(backend, monkeypatch):
     monkeypatch.setenv("BIKEBOT_COMPILE", backend)
@@ -226,8 +269,15 @@ def test_compiled_eic_law_agrees_with_eic_control(backend, monkeypatch):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_compiled_bem_residual_and_newton_agree(backend, monkeypatch):
+    from bikebot_drake._math import FLOAT_OPS
     from bikebot_drake.controllers.eic_compiled import compiled_eic
-    from bikebot_drake.controllers.eic_laws import BEM_RELATIVE_TOLERANCE, EicGains, bem_residual, solve_bem
+    from bikebot_drake.controllers.eic_laws import (
+        BEM_RELATIVE_TOLERANCE,
+        EicGains,
+        _newton,
+        bem_residual,
+        solve_bem,
+    )
 
     monkeypatch.setenv("BIKEBOT_COMPILE", backend)
     law = compiled_eic(P, EicGains())
@@ -247,6 +297,15 @@ def test_compiled_bem_residual_and_newton_agree(backend, monkeypatch):
         assert type(fast) is float
         assert abs(fast - root) < 1e-10
         assert abs(bem_residual(P, fast, v, w, u, pw)) < BEM_RELATIVE_TOLERANCE * P.m_b * P.g * P.h_b
+        if law.newton is not None:  # numba: the loop compiled, from the law's start and from far ones
+            looped = solve_bem(P, v, w, u, pw, residual=law.residual, newton=law.newton)
+            assert type(looped) is float and abs(looped - root) < 1e-10
+            for x0 in (math.atan(v * w / P.g), roll, rng.uniform(-1.6, 1.6)):
+                x, F = law.newton(x0, v, w, u, pw)
+                x_py, F_py = _newton(law.residual, x0, (v, w, u, pw), P, FLOAT_OPS)
+                assert abs(x - x_py) < 1e-10 and abs(F - F_py) < 1e-10 * (1 + abs(F_py))
+    # numba compiles the loop; the generated Python (no numba) runs it in Python
+    assert (law.newton is not None) == (_compile.backend() == "numba")
 
 
 def test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors(monkeypatch):
@@ -299,20 +358,59 @@ def test_a_python_branch_on_a_traced_value_says_where_to_go():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_compiled_references_agree_with_the_trajectories(backend, monkeypatch):
-    from bikebot_drake.trajectories import Circle, FigureEight, TrajectorySource
+    from bikebot_drake.trajectories import Circle, FigureEight, SpeedProfileLine, TrajectorySource
 
     monkeypatch.setenv("BIKEBOT_COMPILE", backend)
     ts = np.random.default_rng(4).uniform(-50.0, 200.0, 300)  # both halves of the "8", and t < 0
     # one compilation per class serves every radius and speed (they are arguments)
-    for traj in [FigureEight(radius=6.0, speed=2.1), FigureEight(radius=4, speed=1.3), Circle(turn=-1)]:
+    profiles = [
+        SpeedProfileLine(),
+        SpeedProfileLine(
+            speed=1.3, t_rest=2.0, t_accel=3.0, t_cruise=0.5, t_decel=7.0, heading=0.7, start=(1, -2)
+        ),
+    ]
+    for traj in [
+        FigureEight(radius=6.0, speed=2.1),
+        FigureEight(radius=4, speed=1.3),
+        Circle(turn=-1),
+        *profiles,
+    ]:
         fn, values = traj.compiled_reference()
         compiled = np.array([fn((t,), values) for t in ts]).T
         assert _close(compiled, traj.reference_vector(ts)) < 1e-10
+    # the profile's phase boundaries (and one ulp before each), and its start and heading: at rest
+    # after the profile it stands V (ta / 2 + tc + td / 2) = 1.3 (1.5 + 0.5 + 3.5) m from its start
+    line = profiles[1]
+    fn, values = line.compiled_reference()
+    bounds = np.cumsum([line.t_rest, line.t_accel, line.t_cruise, line.t_decel])
+    for t in [*bounds, *np.nextafter(bounds, -np.inf)]:
+        assert _close(fn((t,), values), line.reference_vector(t)) < 1e-10
+    end = [1.0 + 7.15 * math.cos(0.7), -2.0 + 7.15 * math.sin(0.7)]
+    assert _close(fn((100.0,), values), [*end, *np.zeros(8)]) < 1e-12
+    for start in ([1.0, -2.0], np.array([1.0, -2.0])):  # a start given as a list or an array is traced too
+        other = SpeedProfileLine(
+            **{**{k: getattr(line, k) for k in ("speed", "t_rest", "t_accel")}, "start": start}
+        )
+        f, v = other.compiled_reference()
+        assert _close(f((100.0,), v)[:2], other.position(100.0)) < 1e-12 and other.position(100.0)[0] > 1.0
     source = TrajectorySource(FigureEight())
     context = source.CreateDefaultContext()
     context.SetTime(40.0)  # in the second (left) circle
     fast = source.get_output_port().Eval(context)
     assert source._fast and _close(fast, FigureEight().reference_vector(40.0)) < 1e-10
+
+
+def test_the_smoothsteps_horner_rule_is_numpys_polynomial():
+    """The speed profile's smoothstep (its integral and derivatives), written
+    traceably, gives numpy Polynomial's values bit for bit."""
+    from bikebot_drake.trajectories.library import _smoothstep
+
+    tau = np.concatenate([np.random.default_rng(8).uniform(-0.5, 1.5, 500), [0.0, 0.5, 1.0]])
+    S = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
+    for k in (-1, 0, 1, 2, 3):
+        want = (S.integ() if k < 0 else S.deriv(k))(tau)
+        assert np.array_equal(_smoothstep(tau, k), want) and _smoothstep(float(tau[7]), k) == want[7]
+    assert _smoothstep(1.0, -1) == 0.5 and _smoothstep(1.0, 0) == 1.0  # the ramp's distance and speed
 
 
 def test_traced_modulo_follows_numpy():

@@ -6,6 +6,7 @@ wires them into Drake, mirroring :class:`~bikebot_drake.plant.BikebotPlant`.
 
 from __future__ import annotations
 
+from bikebot_drake._templates import quick_scope_lookup
 from bikebot_drake.plant.bikebot import ACTUATION_NAMES, ACTUATION_UNITS
 from bikebot_drake.plant.model import Model, model_system
 from bikebot_drake.rider import equations as req
@@ -42,6 +43,10 @@ class RiderModel(Model):
     state_names, state_units = STATE_NAMES, STATE_UNITS
     inputs = {"actuation": ACTUATION_NAMES, "trunk_torque": ("trunk_torque",)}
     input_units = {"actuation": ACTUATION_UNITS, "trunk_torque": ("N m",)}
+    #: Eq. (3)'s closed forms trace (no branch on a value, every parameter a
+    #: traced input): PlantSystem_ runs them compiled on floats
+    #: (tests/test_compile.py holds the two paths to 1e-10).
+    compiles = True
 
     def check(self, params):
         req.check_rider(params)
@@ -61,4 +66,5 @@ BikebotRiderPlant_ = model_system(
         initial_state: the default state (zeros if None).
     """,
 )
-BikebotRiderPlant = BikebotRiderPlant_[None]
+with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
+    BikebotRiderPlant = BikebotRiderPlant_[None]
