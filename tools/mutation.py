@@ -217,6 +217,11 @@ TESTS: dict[str, list[str]] = {
         "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
         "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
     ],
+    "bikebot_drake/sweeps/store.py": [
+        "tests/test_mutants_store.py",
+        "tests/test_distributed.py::test_a_misshapen_item_is_recomputed_with_a_note",
+        "tests/test_distributed.py::test_the_store_keys_on_the_whole_config_and_the_model_version",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
