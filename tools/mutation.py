@@ -222,6 +222,9 @@ TESTS: dict[str, list[str]] = {
         "tests/test_distributed.py::test_a_misshapen_item_is_recomputed_with_a_note",
         "tests/test_distributed.py::test_the_store_keys_on_the_whole_config_and_the_model_version",
     ],
+    # the engine against a stand-in `distributed` module: a real LocalCluster per mutant is
+    # too slow; test_distributed.py's cluster tests stay in the full suite
+    "bikebot_drake/sweeps/engine.py": ["tests/test_mutants_engine.py"],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
