@@ -254,6 +254,10 @@ def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
             ["simulate", "--model", "rider", "--trunk", "replay", "--trunk-series", "BAD"],
             "--trunk-series: BAD line 3, column 1 (t_s): 'zero' is not a number",
         ),
+        (
+            ["simulate", "--model", "rider", "--period", "none"],
+            "--period: the rider model runs sampled only (a number of seconds), got 'none'",
+        ),
         (["animate", "--fps", "0"], "--fps must be between 1 and 240 frames/s, got 0"),
         (["animate", "--model", "rider"], "animate shows the riderless bike only (--model bike)"),
         (

@@ -7,6 +7,7 @@ import warnings
 from pathlib import Path
 
 from bikebot_drake.cli._common import (
+    NULL,
     CliError,
     add_params_options,
     build_config,
@@ -210,6 +211,11 @@ def rider_config(args):
     ):
         if value is not None:
             raise CliError(f"{option} applies to --model bike only")
+    period = period_arg(args.period)
+    if period is NULL:  # RiderConfig.period is a number: the rider's laws run sampled only
+        raise CliError(
+            f"--period: the rider model runs sampled only (a number of seconds), got {args.period!r}"
+        )
     base = None if args.config else RiderConfig(**RIDER_CLI_DEFAULTS)
     fields = {
         "radius": args.radius,
@@ -217,7 +223,7 @@ def rider_config(args):
         "duration": args.duration,
         "trunk": args.trunk,
         "series_csv": args.trunk_series,
-        "period": period_arg(args.period),
+        "period": period,
         "transient": args.transient,
     }
     cfg = build_config(RiderConfig, args, base=base, fields=fields)
