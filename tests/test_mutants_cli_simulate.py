@@ -258,6 +258,14 @@ def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
             ["simulate", "--model", "rider", "--period", "none"],
             "--period: the rider model runs sampled only (a number of seconds), got 'none'",
         ),
+        (  # the file would never be read: refused, even a bad one, before any run
+            ["simulate", "--model", "rider", "--trunk", "eic", "--trunk-series", "BAD"],
+            "--trunk-series is replayed with --trunk replay only, got --trunk eic",
+        ),
+        (
+            ["simulate", "--model", "rider", "--trunk-series", "BAD"],
+            "--trunk-series is replayed with --trunk replay only, got --trunk passive",
+        ),
         (["animate", "--fps", "0"], "--fps must be between 1 and 240 frames/s, got 0"),
         (["animate", "--model", "rider"], "animate shows the riderless bike only (--model bike)"),
         (

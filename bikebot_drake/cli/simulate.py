@@ -131,7 +131,9 @@ def add_run_options(parser) -> None:
         "replayed (with the PD law)",
     )
     parser.add_argument(
-        "--trunk-series", metavar="CSV", help="trunk torque to replay: t_s,tau_h_Nm with a header"
+        "--trunk-series",
+        metavar="CSV",
+        help="with --trunk replay: the trunk torque, t_s,tau_h_Nm with a header",
     )
     parser.add_argument("--no-compare", action="store_true", help="rider model: skip the riderless run of C")
     parser.add_argument(
@@ -228,6 +230,8 @@ def rider_config(args):
     }
     cfg = build_config(RiderConfig, args, base=base, fields=fields)
     check_transient(cfg, given=args.transient is not None)
+    if args.trunk_series is not None and cfg.trunk != "replay":  # the file would never be read
+        raise CliError(f"--trunk-series is replayed with --trunk replay only, got --trunk {cfg.trunk}")
     if cfg.trunk == "replay" and cfg.series_csv:
         trunk_series(cfg.series_csv)  # a bad file is named now, before the riderless run
     return cfg
