@@ -411,3 +411,272 @@ def test_animate_runs_as_simulate_does_and_exits_with_the_run(no_figures, tmp_pa
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 2 and lines[0].startswith(f"wrote {again} (")
     assert again.read_text().endswith(f"30.0 {len(result.t)}</html>")
+
+
+# -- the parsers, the progress bar, the dispatch and the Meshcat run, without a simulation
+
+
+def _sub(name):
+    return next(a for a in parser()._actions if a.dest == "command").choices[name]
+
+
+def _options(name):
+    return {a.option_strings[-1]: a for a in _sub(name)._actions if a.option_strings and a.dest != "help"}
+
+
+def test_the_run_options_offer_what_the_configs_accept():
+    from bikebot_drake.rider.scenarios import TRUNK_DRIVES
+    from bikebot_drake.simulation import CONTROLLERS, SCENARIOS, SENSOR_MODES
+    from bikebot_drake.whipple_simulation import BICYCLES
+
+    for cmd in ("simulate", "animate"):
+        opts = _options(cmd)
+        choices = {k: sorted(a.choices) for k, a in opts.items() if a.choices is not None}
+        assert choices == {
+            "--scenario": sorted(SCENARIOS),
+            "--controller": sorted(CONTROLLERS),
+            "--sensors": sorted(SENSOR_MODES),
+            "--model": ["bike", "rider", "whipple"],
+            "--bicycle": sorted(BICYCLES),
+            "--trunk": sorted(TRUNK_DRIVES),
+        }
+        ns = _args(cmd, "--radius", "7", "--speed", "1.5", "--duration", "9", "--seed", "3",
+                   "--transient", "2", "--roll0-deg", "1.5", "--period", "0.02", "--no-compare",
+                   "--path-following", "--json", "j.json", "--config", "c.yaml", "--trunk-series", "t.csv",
+                   "--set", "a0=1", "--set", "b=2", "--params", "p.yaml")  # fmt: skip
+        got = (ns.radius, ns.speed, ns.duration, ns.seed, ns.transient, ns.roll0_deg)
+        assert got == (7.0, 1.5, 9.0, 3, 2.0, 1.5) and isinstance(ns.radius, float) and type(ns.seed) is int
+        assert (ns.period, ns.no_compare, ns.path_following, ns.json, ns.config) == (
+            "0.02",  # read by period_arg: a number or 'none'
+            True,
+            True,
+            "j.json",
+            "c.yaml",
+        )
+        assert (ns.trunk_series, ns.set, ns.params) == ("t.csv", ["a0=1", "b=2"], "p.yaml")
+
+
+def test_unset_run_options_are_none_so_the_config_decides():
+    run = ["config", "scenario", "radius", "speed", "duration", "controller", "sensors", "seed", "period"]
+    run += ["transient", "roll0_deg", "bicycle", "trunk", "trunk_series", "path_following", "json"]
+    run += ["set", "params"]
+    for cmd, own in (
+        ("simulate", {"out": "out/simulate", "meshcat": False}),
+        ("animate", {"out": "out/run.html", "result": None, "fps": 30.0}),
+    ):
+        ns = vars(_args(cmd))
+        assert {k: ns[k] for k in run} == dict.fromkeys(run)
+        assert (ns["model"], ns["no_compare"], ns["command"]) == ("bike", False, cmd)
+        assert {k: ns[k] for k in own} == own
+    assert _args("simulate", "--meshcat").meshcat is True
+    ns = vars(_args("open-loop"))
+    assert ns == {"command": "open-loop", "config": None, "roll0_deg": None, "speed": None,
+                  "steer_deg": None, "duration": None, "out": "out", "json": None, "set": None,
+                  "params": None}  # fmt: skip
+    ns = _args("open-loop", "--roll0-deg", "2", "--speed", "0.5", "--steer-deg", "-4", "--duration", "2.5")
+    assert (ns.roll0_deg, ns.speed, ns.steer_deg, ns.duration) == (2.0, 0.5, -4.0, 2.5)
+    assert isinstance(ns.steer_deg, float) and _args("animate", "--fps", "12").fps == 12.0
+
+
+def test_the_defaults_the_help_states_are_the_ones_used():
+    """Each "(default X)" of a help text against the config default it
+    describes (SimulationConfig, OpenLoopConfig, the rider's CLI defaults,
+    argparse's own)."""
+    s, o = SimulationConfig(), OpenLoopConfig()
+    want = {
+        "simulate": {
+            "--scenario": s.scenario,
+            "--radius": s.radius,
+            "--speed": s.speed,
+            "--duration": s.duration,
+            "--sensors": s.sensors,
+            "--seed": s.seed,
+            "--period": s.period,
+            "--transient": s.transient,
+            "--roll0-deg": math.degrees(s.roll0),
+            "--out": "out/simulate",
+        },
+        "open-loop": {
+            "--roll0-deg": math.degrees(o.roll0),
+            "--speed": o.speed0,
+            "--steer-deg": math.degrees(o.steer0),
+            "--duration": o.duration,
+            "--out": "out/",
+        },
+    }
+    want["animate"] = {**want["simulate"], "--out": "out/run.html", "--fps": 30.0}
+    assert sim.RIDER_CLI_DEFAULTS == {"radius": s.radius, "speed": s.speed, "duration": s.duration}
+    for cmd, expected in want.items():
+        stated = {}
+        for opt, action in _options(cmd).items():
+            assert action.help, f"{cmd} {opt} has no help"
+            found = re.search(r"(?:^|\(|; )default (-?[\w./]+)", action.help)
+            if found:
+                stated[opt] = found.group(1)
+        for opt, value in expected.items():
+            text = stated.pop(opt)
+            assert (float(text) == pytest.approx(value)) if isinstance(value, float) else text == str(value)
+        assert stated == {}, stated  # no stated default left unchecked
+    assert "C (Eq. 15, the default)" in _options("simulate")["--controller"].help and s.controller == "C"
+
+
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["simulate", "--radius", "six"], "--radius"),
+        (["simulate", "--seed", "1.5"], "--seed"),
+        (["simulate", "--scenario", "oval"], "--scenario"),
+        (["simulate", "--model", "car"], "--model"),
+        (["animate", "--fps", "fast"], "--fps"),
+        (["open-loop", "--steer-deg", "x"], "--steer-deg"),
+        (["simulate", "--meshcat", "yes"], "unrecognized arguments: yes"),
+    ],
+)
+def test_a_bad_option_value_is_a_usage_error_naming_it(argv, option, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert option in err.splitlines()[-1]
+
+
+def test_each_add_function_returns_the_parser_it_added():
+    import argparse
+
+    for name, add in (
+        ("open-loop", sim.add_open_loop),
+        ("simulate", sim.add_simulate),
+        ("animate", sim.add_animate),
+    ):
+        sub = argparse.ArgumentParser().add_subparsers()
+        assert add(sub) is sub.choices[name]
+
+
+class _Run:
+    run_duration = 12.3456
+
+
+def test_the_progress_bar_counts_simulated_seconds_in_whole_steps(capsys):
+    bar, update = sim._progress_bar(_Run(), "circle")
+    with bar:
+        assert (bar.total, bar.desc, bar.unit, bar.leave) == (12.346, "circle", "sim s", False)
+        for t, n in ((0.4, 0), (0.99, 0), (1.0, 1.0), (1.5, 1.0), (2.2, 2.2), (12.0, 12.0), (12.346, 12.346)):
+            update(t)
+            assert bar.n == pytest.approx(n), t
+        assert "/12 s simulated [" in str(bar)
+    assert "circle: 0/12 s simulated [" in capsys.readouterr().err  # the format, on stderr
+
+
+@pytest.fixture
+def stand_ins(monkeypatch):
+    """simulate's targets replaced: records which ran with what."""
+    calls = []
+    monkeypatch.setattr(
+        sim, "run_simulation", lambda c, o, j=None, **kw: calls.append(("run", c, o, j, kw)) or 5
+    )
+    monkeypatch.setattr(
+        sim, "simulate_in_meshcat", lambda c, o, j=None: calls.append(("meshcat", c, o, j)) or 6
+    )
+    monkeypatch.setattr(
+        sim, "run_rider", lambda c, o, j=None, **kw: calls.append(("rider", c, o, j, kw)) or 7
+    )
+    return calls
+
+
+def test_simulate_dispatches_on_model_and_meshcat(stand_ins, tmp_path):
+    assert sim.simulate(_args("simulate", "--speed", "1.7", "--out", "o", "--json", "j")) == 5
+    (call,) = stand_ins
+    assert call[0] == "run" and call[1].speed == 1.7 and call[2:] == ("o", "j", {})
+    stand_ins.clear()
+    assert sim.simulate(_args("simulate", "--meshcat", "--out", "m")) == 6
+    assert stand_ins[0][0] == "meshcat" and stand_ins[0][2] == Path("m") and stand_ins[0][3] is None
+    stand_ins.clear()
+    args = _args("simulate", "--model", "rider", "--duration", "4", "--transient", "1", "--out", "r")
+    assert sim.simulate(args) == 7
+    assert stand_ins[0][0] == "rider" and stand_ins[0][1].duration == 4.0
+    assert stand_ins[0][2:] == ("r", None, {"compare": True})
+    stand_ins.clear()
+    assert sim.simulate(_args("simulate", "--model", "rider", "--no-compare", "--out", "r")) == 7
+    assert stand_ins[0][4] == {"compare": False}
+    stand_ins.clear()
+    assert sim.simulate(_args("simulate", "--model", "whipple", "--out", "w"))
+    assert stand_ins[0][0] == "run" and isinstance(stand_ins[0][1], WhippleConfig)
+
+
+class _Meshcat:
+    made = []
+
+    def __init__(self, connections=0):
+        self.connections = connections
+        _Meshcat.made.append(self)
+
+    def web_url(self):
+        return "http://localhost:7000"
+
+    def GetNumActiveConnections(self):
+        return self.connections
+
+    def StaticHtml(self):
+        return "<html>recorded</html>"
+
+
+@pytest.mark.parametrize("interactive, connected", [(False, False), (True, False), (True, True)])
+def test_the_meshcat_run_shows_records_and_frees_its_server(
+    interactive, connected, monkeypatch, tmp_path, capsys
+):
+    import builtins
+    import gc
+    import sys
+    import time
+
+    import pydrake.geometry
+
+    import bikebot_drake.loop.run as lr
+    import bikebot_drake.viz.animation as va
+
+    _Meshcat.made = []
+    monkeypatch.setattr(pydrake.geometry, "Meshcat", lambda: _Meshcat(1 if connected else 0))
+    monkeypatch.setattr(sys, "stdin", type("Tty", (), {"isatty": lambda self: interactive})())
+    sleeps, asked, seen = [], [], {}
+    clock = iter(range(0, 100000, 1))
+    monkeypatch.setattr(time, "monotonic", lambda: next(clock) * 0.1)
+    monkeypatch.setattr(time, "sleep", sleeps.append)
+    monkeypatch.setattr(builtins, "input", lambda prompt: asked.append(prompt) or "")
+    monkeypatch.setattr(va, "LiveView", lambda meshcat, config: ("view", meshcat, config))
+    monkeypatch.setattr(lr.Result, "load", staticmethod(lambda out: ("result", out)))
+    monkeypatch.setattr(va, "animate", lambda result, meshcat: seen.update(animated=(result, meshcat)))
+    collected = []
+    monkeypatch.setattr(gc, "collect", lambda: collected.append(len(seen)))
+
+    def run_simulation(config, out, json_path=None, *, observe=None):
+        seen.update(run=(config, out, json_path, observe))
+        return 1
+
+    monkeypatch.setattr(sim, "run_simulation", run_simulation)
+    cfg = SimulationConfig()
+    assert sim.simulate_in_meshcat(cfg, tmp_path, "j.json", wait_s=2.0) == 1  # run_simulation's status
+    (meshcat,) = _Meshcat.made
+    # non-interactive: no wait; interactive: up to wait_s for a browser, in 0.1 s sleeps
+    assert sleeps == ([0.1] * 19 if interactive and not connected else [])
+    view = ("view", meshcat, cfg) if connected else None
+    assert seen["run"] == (cfg, tmp_path, "j.json", view)
+    assert seen["animated"] == (("result", tmp_path), meshcat)  # the saved run, recorded in that server
+    assert (tmp_path / "meshcat.html").read_text() == "<html>recorded</html>"
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "Meshcat at http://localhost:7000: open it to watch the run"
+    assert out[-1] == f"wrote {tmp_path / 'meshcat.html'} (the recorded run, plays offline)"
+    assert asked == (["Meshcat server running; press Enter to stop it "] if interactive else [])
+    assert collected == [2]  # the cycle collected here, after the run, before returning
+
+
+def test_the_meshcat_server_is_collected_also_when_the_run_fails(monkeypatch, tmp_path):
+    import gc
+
+    collected = []
+    monkeypatch.setattr(gc, "collect", lambda: collected.append(1))
+
+    def fails(config, out, json_path, wait_s):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sim, "_simulate_in_meshcat", fails)
+    with pytest.raises(KeyboardInterrupt):
+        sim.simulate_in_meshcat(SimulationConfig(), tmp_path)
+    assert collected == [1]
