@@ -680,3 +680,215 @@ def test_the_meshcat_server_is_collected_also_when_the_run_fails(monkeypatch, tm
     with pytest.raises(KeyboardInterrupt):
         sim.simulate_in_meshcat(SimulationConfig(), tmp_path)
     assert collected == [1]
+
+
+class _Result:
+    """What run() returns, as far as run_simulation reads it."""
+
+    def __init__(self, metrics, t=(0.0, 2.5)):
+        self.metrics, self.t = metrics, np.asarray(t)
+
+    def save(self, out):
+        out = Path(out)
+        (out / "result.json").write_text(json.dumps({"metrics": self.metrics}))
+        return {"json": out / "result.json", "series": out / "series.npz"}
+
+
+BASE = {
+    "end_cause": "duration reached",
+    "sim_time_s": 3.456,
+    "real_time_factor": 12.34,
+    "completed": True,
+    "position_error_mean_m": 0.01234,
+    "position_error_std_m": 0.005,
+    "position_error_max_m": 0.03,
+    "roll_error_max_deg": 0.5,
+    "steer_max_deg": 12.34,
+}
+GYRO = {
+    "switches": [
+        {"from": "stationary", "to": "moving", "time_s": 1.234, "speed_mps": 0.456},
+        {"from": "moving", "to": "stationary", "time_s": 2.5, "speed_mps": 0.1},
+    ],
+    "pivot_max_deg": 12.34,
+    "orbit_amplitude_deg": 1.234,
+    "orbit_energy_error": 0.0123,
+    "orbit_problems": ["the orbit is too wide"],
+}
+
+
+@pytest.fixture
+def fake_run(monkeypatch):
+    """run() replaced: returns _Result(metrics) after the warnings asked for."""
+    import warnings
+
+    import bikebot_drake.loop.run as lr
+
+    calls = []
+    fake_run = type("FakeRun", (), {})()
+    fake_run.calls, fake_run.metrics, fake_run.warn = calls, dict(BASE), []
+
+    def run_with_warnings(config, progress=None, observe=None):
+        calls.append({"config": config, "progress": progress, "observe": observe})
+        for text in fake_run.warn:
+            warnings.warn(text, stacklevel=1)
+        if progress is not None:
+            progress(config.run_duration)
+        return _Result(fake_run.metrics)
+
+    monkeypatch.setattr(lr, "run", run_with_warnings)
+    return fake_run
+
+
+def test_a_tracking_summary_says_what_the_metrics_hold(fake_run, no_figures, tmp_path, capsys):
+    cfg = SimulationConfig(scenario="circle", radius=5.0, speed=1.8, duration=1.0, transient=0.4)
+    out, js = tmp_path / "o", tmp_path / "j" / "r.json"
+    observe = object()
+    assert sim.run_simulation(cfg, out, js, observe=observe) == 0
+    (call,) = fake_run.calls
+    assert call == {"config": cfg, "progress": None, "observe": observe}
+    assert config.load(SimulationConfig, out / "config.yaml") == cfg
+    assert js.read_text() == (out / "result.json").read_text()
+    assert capsys.readouterr().out.splitlines() == [
+        "circle R=5 m v=1.8 m/s: duration reached at t = 3.46 s (real-time factor 12.3)",
+        "after 0.4 s: position error mean 0.0123 m, std 0.0050 m, max 0.0300 m; roll error max 0.500 deg; "
+        "steering max 12.3 deg",
+        f"wrote {out}/tracking.png (also .pdf, .svg), {out}/series.npz, {out}/result.json",
+    ]
+    # a run that did not complete exits 1; a line has no radius; no position error, no line for it
+    fake_run.metrics = {**BASE, "completed": False, "end_cause": "fell", "position_error_mean_m": None}
+    assert sim.run_simulation(SimulationConfig(scenario="line", duration=1.0, transient=0.4), out) == 1
+    assert capsys.readouterr().out.splitlines()[:-1] == [
+        "line v=2.1 m/s: fell at t = 3.46 s (real-time factor 12.3)"
+    ]
+
+
+def test_an_unwritable_json_is_refused_before_the_run(fake_run, no_figures, tmp_path):
+    from bikebot_drake.cli import CliError
+
+    with pytest.raises(CliError, match="--json"):
+        sim.run_simulation(SimulationConfig(), tmp_path / "o", "/proc/no-such-dir/r.json")
+    assert fake_run.calls == [] and not (tmp_path / "o").exists()
+
+
+def test_a_gyro_summary_lists_switches_orbit_and_each_note_once(fake_run, no_figures, tmp_path, capsys):
+    cfg = SimulationConfig(scenario="stationary", duration=1.0, transient=0.0)
+    fake_run.metrics = {**BASE, **GYRO}
+    fake_run.warn = ["orbit check: the orbit is too wide (2 deg)", "the period is coarse"]
+    out = tmp_path / "g"
+    assert sim.run_simulation(cfg, out, progress="stationary") == 0
+    (call,) = fake_run.calls
+    assert callable(call["progress"]) and call["observe"] is None
+    assert capsys.readouterr().out.splitlines() == [
+        "stationary: duration reached at t = 3.46 s (real-time factor 12.3)",  # no speed, no errors
+        "switches: stationary->moving at 1.23 s (0.46 m/s), moving->stationary at 2.50 s (0.10 m/s); "
+        "pivot max 12.3 deg; orbit amplitude 1.23 deg, |E - E_d| / E_d 0.012",
+        "note: the orbit is too wide",
+        "note: the period is coarse",  # the warning already given as an orbit problem is not repeated
+        f"wrote {out}/gyro.png (also .pdf, .svg), {out}/series.npz, {out}/result.json",
+    ]
+    fake_run.metrics = {
+        **BASE,
+        **GYRO,
+        "switches": [],
+        "orbit_amplitude_deg": None,
+        "orbit_energy_error": None,
+        "orbit_problems": [],
+    }
+    fake_run.warn = []
+    assert sim.run_simulation(cfg, out) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1] == "switches: none; pivot max 12.3 deg; orbit amplitude -" and len(lines) == 3
+    # controller Cbar on a tracking scenario: both figures, the gyro's first
+    cbar = SimulationConfig(scenario="line", controller="Cbar", duration=1.0, transient=0.4)
+    assert sim.run_simulation(cbar, out) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith(f"wrote {out}/gyro.png ")
+
+
+def test_a_whipple_summary_adds_its_torques(fake_run, no_figures, tmp_path, capsys):
+    cfg = WhippleConfig(scenario="line", duration=1.0, transient=0.4)
+    torques = {
+        "model": "whipple",
+        "bicycle": "bikebot",
+        "steer_torque_peak_Nm": 1.234,
+        "steer_torque_demand_peak_Nm": 2.345,
+        "steer_torque_max_Nm": 1.111,
+        "steer_torque_saturated_fraction": 0.01234,
+        "steer_servo_error_max_deg": 0.567,
+        "rear_torque_max_Nm": 3.456,
+    }
+    fake_run.metrics = {**BASE, **torques}
+    assert sim.run_simulation(cfg, tmp_path) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1:3] == [
+        "Whipple (bikebot): steer torque peak 1.23 N m (demand 2.35)",
+        "after 0.4 s: steer torque max 1.11 N m, saturated 1.2 % of samples; servo error max 0.57 deg; "
+        "rear torque max 3.46 N m",
+    ]
+    fake_run.metrics = {**BASE, **torques, "steer_torque_max_Nm": None}  # no samples after the transient
+    assert sim.run_simulation(cfg, tmp_path) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("Whipple (bikebot)") and not any("saturated" in ln for ln in lines)
+
+
+def test_a_path_following_summary_gives_the_time_lost(fake_run, no_figures, tmp_path, capsys):
+    import dataclasses
+
+    cfg = SimulationConfig(scenario="circle", duration=1.0, transient=0.4)
+    cfg = dataclasses.replace(cfg, path_following=dataclasses.replace(cfg.path_following, enabled=True))
+    fake_run.metrics = {
+        **BASE,
+        "time_lost_s": 0.123,
+        "nominal_time_reached_s": 0.877,
+        "progress_rate_min": 0.4567,
+    }
+    assert sim.run_simulation(cfg, tmp_path) == 0
+    assert capsys.readouterr().out.splitlines()[2] == (
+        "path following: time lost 0.12 s against the nominal schedule (nominal time reached 0.88 s); "
+        "slowest progress rate 0.457"
+    )
+
+
+def test_animate_simulates_beside_the_page_or_reads_a_saved_run(no_figures, monkeypatch, tmp_path, capsys):
+    import bikebot_drake.loop.run as lr
+    import bikebot_drake.viz.animation as va
+
+    runs, loads = [], []
+    monkeypatch.setattr(sim, "run_simulation", lambda c, o, j=None: runs.append((c, o, j)) or 1)
+    monkeypatch.setattr(
+        lr.Result, "load", staticmethod(lambda d: loads.append(Path(d)) or _Result({}, (0, 4.25)))
+    )
+    page = tmp_path / "a" / "page.html"
+    argv = ["animate", "--scenario", "line", "--duration", "2", "--transient", "1", "--json", "j.json"]
+    assert main([*argv, "--out", str(page)]) == 1  # the run's status
+    ((cfg, data, js),) = runs
+    assert (cfg.scenario, cfg.duration, data, js) == ("line", 2.0, tmp_path / "a" / "page_data", "j.json")
+    assert loads == [data]
+    out = capsys.readouterr().out.splitlines()
+    assert out == [
+        f"wrote {page} ({page.stat().st_size / 1e6:.1f} MB, 4.2 s of motion)",
+        "note: the page loads https://cdn.example/x.js from the network",
+    ]
+    # a saved run: no simulation, status 0; a page with nothing remote gets no note
+    saved = tmp_path / "saved"
+    saved.mkdir()
+    (saved / "result.json").write_text("{}")
+    monkeypatch.setattr(
+        va, "write_html", lambda result, path, fps: Path(path).write_text("<html/>") and Path(path)
+    )
+    runs.clear()
+    assert main(["animate", "--result", str(saved), "--out", str(tmp_path / "b.html")]) == 0
+    assert runs == [] and loads[-1] == saved
+    assert capsys.readouterr().out.splitlines() == [f"wrote {tmp_path / 'b.html'} (0.0 MB, 4.2 s of motion)"]
+    # a folder without result.json, a bad fps, another model: refused before anything runs
+    assert main(["animate", "--result", str(tmp_path / "a"), "--out", str(tmp_path / "c.html")]) == 2
+    assert main(["animate", "--fps", "500", "--out", str(tmp_path / "c.html")]) == 2
+    assert main(["animate", "--model", "whipple", "--out", str(tmp_path / "c.html")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == (
+        f"bikebot animate: error: --result: no saved run in {str(tmp_path / 'a')!r} "
+        "(expected result.json, series.npz)"
+    )
+    assert err[1].startswith("bikebot animate: error: --fps must be between 1 and 240")
+    assert err[2] == "bikebot animate: error: animate shows the riderless bike only (--model bike)"
+    assert runs == [] and not (tmp_path / "c.html").exists()
