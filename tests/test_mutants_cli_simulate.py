@@ -548,6 +548,30 @@ def test_each_add_function_returns_the_parser_it_added():
     ):
         sub = argparse.ArgumentParser().add_subparsers()
         assert add(sub) is sub.choices[name]
+        assert sub._choices_actions[0].help  # its line in `bikebot --help`
+
+
+#: The SI unit each quantity's help names (the project's rule: units on every quantity)
+UNITS = {
+    "--radius": "m",
+    "--speed": "m/s",
+    "--duration": "s",
+    "--transient": "s",
+    "--period": "s",
+    "--roll0-deg": "deg",
+    "--steer-deg": "deg",
+    "--fps": "s",
+}
+
+
+def test_the_help_of_each_quantity_names_its_unit():
+    for cmd in ("open-loop", "simulate", "animate"):
+        for opt, action in _options(cmd).items():
+            if opt in UNITS:
+                unit = re.escape(UNITS[opt])
+                assert re.search(rf"(^|[ ,(]){unit}([ ,;)]|$)", action.help), (cmd, opt, action.help)
+            elif action.type is float:
+                pytest.fail(f"{cmd} {opt}: a quantity without a unit in UNITS")
 
 
 class _Run:
