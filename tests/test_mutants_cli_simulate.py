@@ -578,15 +578,43 @@ class _Run:
     run_duration = 12.3456
 
 
-def test_the_progress_bar_counts_simulated_seconds_in_whole_steps(capsys):
+class _Bar:
+    """tqdm, recorded: no real bar (its monitor thread made mutmut's forked
+    runs of these tests spin until their CPU limit, docs/testing.md)."""
+
+    def __init__(self, total=None, desc=None, unit="it", leave=True, bar_format=None):
+        self.total, self.desc, self.unit, self.leave, self.bar_format = total, desc, unit, leave, bar_format
+        self.n = 0
+        self.closed = False
+
+    def update(self, n=1):
+        self.n += n
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.closed = True
+
+
+@pytest.fixture
+def fake_tqdm(monkeypatch):
+    import tqdm
+
+    monkeypatch.setattr(tqdm, "tqdm", _Bar)
+
+
+def test_the_progress_bar_counts_simulated_seconds_in_whole_steps(fake_tqdm):
+    from tqdm.std import tqdm as real  # the class itself, not the patched name
+
     bar, update = sim._progress_bar(_Run(), "circle")
-    with bar:
-        assert (bar.total, bar.desc, bar.unit, bar.leave) == (12.346, "circle", "sim s", False)
-        for t, n in ((0.4, 0), (0.99, 0), (1.0, 1.0), (1.5, 1.0), (2.2, 2.2), (12.0, 12.0), (12.346, 12.346)):
-            update(t)
-            assert bar.n == pytest.approx(n), t
-        assert "/12 s simulated [" in str(bar)
-    assert "circle: 0/12 s simulated [" in capsys.readouterr().err  # the format, on stderr
+    assert (bar.total, bar.desc, bar.unit, bar.leave) == (12.346, "circle", "sim s", False)
+    for t, n in ((0.4, 0), (0.99, 0), (1.0, 1.0), (1.5, 1.0), (2.2, 2.2), (12.0, 12.0), (12.346, 12.346)):
+        update(t)
+        assert bar.n == pytest.approx(n), t
+    # what the bar shows, through tqdm's own formatter
+    shown = real.format_meter(n=5.4, total=12.346, elapsed=3, prefix="circle", bar_format=bar.bar_format)
+    assert shown == "circle: 5/12 s simulated [00:03<00:03]"
 
 
 @pytest.fixture
@@ -795,14 +823,17 @@ def test_an_unwritable_json_is_refused_before_the_run(fake_run, no_figures, tmp_
     assert fake_run.calls == [] and not (tmp_path / "o").exists()
 
 
-def test_a_gyro_summary_lists_switches_orbit_and_each_note_once(fake_run, no_figures, tmp_path, capsys):
+def test_a_gyro_summary_lists_switches_orbit_and_each_note_once(
+    fake_run, fake_tqdm, no_figures, tmp_path, capsys
+):
     cfg = SimulationConfig(scenario="stationary", duration=1.0, transient=0.0)
     fake_run.metrics = {**BASE, **GYRO}
     fake_run.warn = ["orbit check: the orbit is too wide (2 deg)", "the period is coarse"]
     out = tmp_path / "g"
-    assert sim.run_simulation(cfg, out, progress="stationary") == 0
+    observe = object()
+    assert sim.run_simulation(cfg, out, progress="stationary", observe=observe) == 0
     (call,) = fake_run.calls
-    assert callable(call["progress"]) and call["observe"] is None
+    assert callable(call["progress"]) and call["observe"] is observe  # the bar and the live view
     assert capsys.readouterr().out.splitlines() == [
         "stationary: duration reached at t = 3.46 s (real-time factor 12.3)",  # no speed, no errors
         "switches: stationary->moving at 1.23 s (0.46 m/s), moving->stationary at 2.50 s (0.10 m/s); "
