@@ -41,7 +41,7 @@ def no_figures(monkeypatch):
 
     monkeypatch.setattr(vc, "save_figure", save_figure)
     for module, name in ((vt, "plot_tracking"), (vg, "plot_gyro_run"), (vo, "plot_open_loop")):
-        monkeypatch.setattr(module, name, lambda result: "figure")
+        monkeypatch.setattr(module, name, lambda result: "figure" if hasattr(result, "metrics") else None)
     monkeypatch.setattr(vr, "plot_rider_comparison", lambda rider, bike: "figure")
 
     def write_html(result, path, fps=30.0):
@@ -586,6 +586,7 @@ class _Bar:
         self.total, self.desc, self.unit, self.leave, self.bar_format = total, desc, unit, leave, bar_format
         self.n = 0
         self.closed = False
+        _Bar.made.append(self)
 
     def update(self, n=1):
         self.n += n
@@ -601,7 +602,9 @@ class _Bar:
 def fake_tqdm(monkeypatch):
     import tqdm
 
+    _Bar.made = []
     monkeypatch.setattr(tqdm, "tqdm", _Bar)
+    return _Bar.made
 
 
 def test_the_progress_bar_counts_simulated_seconds_in_whole_steps(fake_tqdm):
@@ -807,6 +810,10 @@ def test_a_tracking_summary_says_what_the_metrics_hold(fake_run, no_figures, tmp
         "steering max 12.3 deg",
         f"wrote {out}/tracking.png (also .pdf, .svg), {out}/series.npz, {out}/result.json",
     ]
+    for scenario in ("figure8", "figure8-smooth"):  # the curved references give their radius
+        eight = SimulationConfig(scenario=scenario, radius=6.5, speed=1.8, duration=1.0, transient=0.4)
+        assert sim.run_simulation(eight, out) == 0
+        assert capsys.readouterr().out.startswith(f"{scenario} R=6.5 m v=1.8 m/s: duration reached at t = ")
     # a run that did not complete exits 1; a line has no radius; no position error, no line for it
     fake_run.metrics = {**BASE, "completed": False, "end_cause": "fell", "position_error_mean_m": None}
     assert sim.run_simulation(SimulationConfig(scenario="line", duration=1.0, transient=0.4), out) == 1
@@ -834,6 +841,7 @@ def test_a_gyro_summary_lists_switches_orbit_and_each_note_once(
     assert sim.run_simulation(cfg, out, progress="stationary", observe=observe) == 0
     (call,) = fake_run.calls
     assert callable(call["progress"]) and call["observe"] is observe  # the bar and the live view
+    assert [(b.desc, b.n, b.closed) for b in fake_tqdm] == [("stationary", cfg.run_duration, True)]
     assert capsys.readouterr().out.splitlines() == [
         "stationary: duration reached at t = 3.46 s (real-time factor 12.3)",  # no speed, no errors
         "switches: stationary->moving at 1.23 s (0.46 m/s), moving->stationary at 2.50 s (0.10 m/s); "
@@ -868,7 +876,7 @@ def test_a_whipple_summary_adds_its_torques(fake_run, no_figures, tmp_path, caps
         "steer_torque_peak_Nm": 1.234,
         "steer_torque_demand_peak_Nm": 2.345,
         "steer_torque_max_Nm": 1.111,
-        "steer_torque_saturated_fraction": 0.01234,
+        "steer_torque_saturated_fraction": 0.123,
         "steer_servo_error_max_deg": 0.567,
         "rear_torque_max_Nm": 3.456,
     }
@@ -877,7 +885,7 @@ def test_a_whipple_summary_adds_its_torques(fake_run, no_figures, tmp_path, caps
     lines = capsys.readouterr().out.splitlines()
     assert lines[1:3] == [
         "Whipple (bikebot): steer torque peak 1.23 N m (demand 2.35)",
-        "after 0.4 s: steer torque max 1.11 N m, saturated 1.2 % of samples; servo error max 0.57 deg; "
+        "after 0.4 s: steer torque max 1.11 N m, saturated 12.3 % of samples; servo error max 0.57 deg; "
         "rear torque max 3.46 N m",
     ]
     fake_run.metrics = {**BASE, **torques, "steer_torque_max_Nm": None}  # no samples after the transient
@@ -911,7 +919,7 @@ def test_animate_simulates_beside_the_page_or_reads_a_saved_run(no_figures, monk
     runs, loads = [], []
     monkeypatch.setattr(sim, "run_simulation", lambda c, o, j=None: runs.append((c, o, j)) or 1)
     monkeypatch.setattr(
-        lr.Result, "load", staticmethod(lambda d: loads.append(Path(d)) or _Result({}, (0, 4.25)))
+        lr.Result, "load", staticmethod(lambda d: loads.append(Path(d)) or _Result({}, (0, 1.0, 4.25)))
     )
     page = tmp_path / "a" / "page.html"
     argv = ["animate", "--scenario", "line", "--duration", "2", "--transient", "1", "--json", "j.json"]
@@ -924,17 +932,25 @@ def test_animate_simulates_beside_the_page_or_reads_a_saved_run(no_figures, monk
         f"wrote {page} ({page.stat().st_size / 1e6:.1f} MB, 4.2 s of motion)",
         "note: the page loads https://cdn.example/x.js from the network",
     ]
-    # a saved run: no simulation, status 0; a page with nothing remote gets no note
+    assert page.read_text().endswith("30.0 3</html>")  # the default fps, the run's samples
+    # a saved run: no simulation, status 0
     saved = tmp_path / "saved"
     saved.mkdir()
     (saved / "result.json").write_text("{}")
-    monkeypatch.setattr(
-        va, "write_html", lambda result, path, fps: Path(path).write_text("<html/>") and Path(path)
-    )
+
+    def big_page(result, path, fps):  # 1.05e6 bytes: 1.1 MB, as a MB is 1e6 bytes
+        text = '<script src="http://a.example/1.js"></script><img src="https://b.example/2.png">'
+        Path(path).write_text(text + " " * (1_050_000 - len(text)))
+        return Path(path)
+
+    monkeypatch.setattr(va, "write_html", big_page)
     runs.clear()
     assert main(["animate", "--result", str(saved), "--out", str(tmp_path / "b.html")]) == 0
     assert runs == [] and loads[-1] == saved
-    assert capsys.readouterr().out.splitlines() == [f"wrote {tmp_path / 'b.html'} (0.0 MB, 4.2 s of motion)"]
+    assert capsys.readouterr().out.splitlines() == [
+        f"wrote {tmp_path / 'b.html'} (1.1 MB, 4.2 s of motion)",
+        "note: the page loads http://a.example/1.js, https://b.example/2.png from the network",
+    ]
     # a folder without result.json, a bad fps, another model: refused before anything runs
     assert main(["animate", "--result", str(tmp_path / "a"), "--out", str(tmp_path / "c.html")]) == 2
     assert main(["animate", "--fps", "500", "--out", str(tmp_path / "c.html")]) == 2
