@@ -641,16 +641,20 @@ def test_simulate_dispatches_on_model_and_meshcat(stand_ins, tmp_path):
     (call,) = stand_ins
     assert call[0] == "run" and call[1].speed == 1.7 and call[2:] == ("o", "j", {})
     stand_ins.clear()
-    assert sim.simulate(_args("simulate", "--meshcat", "--out", "m")) == 6
-    assert stand_ins[0][0] == "meshcat" and stand_ins[0][2] == Path("m") and stand_ins[0][3] is None
+    assert sim.simulate(_args("simulate", "--meshcat", "--speed", "1.6", "--out", "m", "--json", "j")) == 6
+    assert (
+        stand_ins[0][0] == "meshcat" and stand_ins[0][1].speed == 1.6 and stand_ins[0][2:] == (Path("m"), "j")
+    )
     stand_ins.clear()
     args = _args("simulate", "--model", "rider", "--duration", "4", "--transient", "1", "--out", "r")
     assert sim.simulate(args) == 7
     assert stand_ins[0][0] == "rider" and stand_ins[0][1].duration == 4.0
     assert stand_ins[0][2:] == ("r", None, {"compare": True})
     stand_ins.clear()
-    assert sim.simulate(_args("simulate", "--model", "rider", "--no-compare", "--out", "r")) == 7
-    assert stand_ins[0][4] == {"compare": False}
+    assert (
+        sim.simulate(_args("simulate", "--model", "rider", "--no-compare", "--set", "log_period=0.05")) == 7
+    )
+    assert stand_ins[0][4] == {"compare": False} and stand_ins[0][1].log_period == 0.05  # --set reaches it
     stand_ins.clear()
     assert sim.simulate(_args("simulate", "--model", "whipple", "--out", "w"))
     assert stand_ins[0][0] == "run" and isinstance(stand_ins[0][1], WhippleConfig)
