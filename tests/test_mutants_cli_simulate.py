@@ -41,7 +41,7 @@ def no_figures(monkeypatch):
 
     monkeypatch.setattr(vc, "save_figure", save_figure)
     for module, name in ((vt, "plot_tracking"), (vg, "plot_gyro_run"), (vo, "plot_open_loop")):
-        monkeypatch.setattr(module, name, lambda result: "figure")
+        monkeypatch.setattr(module, name, lambda result: "figure" if hasattr(result, "metrics") else None)
     monkeypatch.setattr(vr, "plot_rider_comparison", lambda rider, bike: "figure")
 
     def write_html(result, path, fps=30.0):
@@ -254,6 +254,18 @@ def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
             ["simulate", "--model", "rider", "--trunk", "replay", "--trunk-series", "BAD"],
             "--trunk-series: BAD line 3, column 1 (t_s): 'zero' is not a number",
         ),
+        (
+            ["simulate", "--model", "rider", "--period", "none"],
+            "--period: the rider model runs sampled only (a number of seconds), got 'none'",
+        ),
+        (  # the file would never be read: refused, even a bad one, before any run
+            ["simulate", "--model", "rider", "--trunk", "eic", "--trunk-series", "BAD"],
+            "--trunk-series is replayed with --trunk replay only, got --trunk eic",
+        ),
+        (
+            ["simulate", "--model", "rider", "--trunk-series", "BAD"],
+            "--trunk-series is replayed with --trunk replay only, got --trunk passive",
+        ),
         (["animate", "--fps", "0"], "--fps must be between 1 and 240 frames/s, got 0"),
         (["animate", "--model", "rider"], "animate shows the riderless bike only (--model bike)"),
         (
@@ -399,3 +411,559 @@ def test_animate_runs_as_simulate_does_and_exits_with_the_run(no_figures, tmp_pa
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 2 and lines[0].startswith(f"wrote {again} (")
     assert again.read_text().endswith(f"30.0 {len(result.t)}</html>")
+
+
+# -- the parsers, the progress bar, the dispatch and the Meshcat run, without a simulation
+
+
+def _sub(name):
+    return next(a for a in parser()._actions if a.dest == "command").choices[name]
+
+
+def _options(name):
+    return {a.option_strings[-1]: a for a in _sub(name)._actions if a.option_strings and a.dest != "help"}
+
+
+def test_the_run_options_offer_what_the_configs_accept():
+    from bikebot_drake.rider.scenarios import TRUNK_DRIVES
+    from bikebot_drake.simulation import CONTROLLERS, SCENARIOS, SENSOR_MODES
+    from bikebot_drake.whipple_simulation import BICYCLES
+
+    for cmd in ("simulate", "animate"):
+        opts = _options(cmd)
+        choices = {k: sorted(a.choices) for k, a in opts.items() if a.choices is not None}
+        assert choices == {
+            "--scenario": sorted(SCENARIOS),
+            "--controller": sorted(CONTROLLERS),
+            "--sensors": sorted(SENSOR_MODES),
+            "--model": ["bike", "rider", "whipple"],
+            "--bicycle": sorted(BICYCLES),
+            "--trunk": sorted(TRUNK_DRIVES),
+        }
+        ns = _args(cmd, "--radius", "7", "--speed", "1.5", "--duration", "9", "--seed", "3",
+                   "--transient", "2", "--roll0-deg", "1.5", "--period", "0.02", "--no-compare",
+                   "--path-following", "--json", "j.json", "--config", "c.yaml", "--trunk-series", "t.csv",
+                   "--set", "a0=1", "--set", "b=2", "--params", "p.yaml")  # fmt: skip
+        got = (ns.radius, ns.speed, ns.duration, ns.seed, ns.transient, ns.roll0_deg)
+        assert got == (7.0, 1.5, 9.0, 3, 2.0, 1.5) and isinstance(ns.radius, float) and type(ns.seed) is int
+        assert (ns.period, ns.no_compare, ns.path_following, ns.json, ns.config) == (
+            "0.02",  # read by period_arg: a number or 'none'
+            True,
+            True,
+            "j.json",
+            "c.yaml",
+        )
+        assert (ns.trunk_series, ns.set, ns.params) == ("t.csv", ["a0=1", "b=2"], "p.yaml")
+
+
+def test_unset_run_options_are_none_so_the_config_decides():
+    run = ["config", "scenario", "radius", "speed", "duration", "controller", "sensors", "seed", "period"]
+    run += ["transient", "roll0_deg", "bicycle", "trunk", "trunk_series", "path_following", "json"]
+    run += ["set", "params"]
+    for cmd, own in (
+        ("simulate", {"out": "out/simulate", "meshcat": False}),
+        ("animate", {"out": "out/run.html", "result": None, "fps": 30.0}),
+    ):
+        ns = vars(_args(cmd))
+        assert {k: ns[k] for k in run} == dict.fromkeys(run)
+        assert (ns["model"], ns["no_compare"], ns["command"]) == ("bike", False, cmd)
+        assert {k: ns[k] for k in own} == own
+    assert _args("simulate", "--meshcat").meshcat is True
+    ns = vars(_args("open-loop"))
+    assert ns == {"command": "open-loop", "config": None, "roll0_deg": None, "speed": None,
+                  "steer_deg": None, "duration": None, "out": "out", "json": None, "set": None,
+                  "params": None}  # fmt: skip
+    ns = _args("open-loop", "--roll0-deg", "2", "--speed", "0.5", "--steer-deg", "-4", "--duration", "2.5")
+    assert (ns.roll0_deg, ns.speed, ns.steer_deg, ns.duration) == (2.0, 0.5, -4.0, 2.5)
+    assert isinstance(ns.steer_deg, float) and _args("animate", "--fps", "12").fps == 12.0
+
+
+def test_the_defaults_the_help_states_are_the_ones_used():
+    """Each "(default X)" of a help text against the config default it
+    describes (SimulationConfig, OpenLoopConfig, the rider's CLI defaults,
+    argparse's own)."""
+    s, o = SimulationConfig(), OpenLoopConfig()
+    want = {
+        "simulate": {
+            "--scenario": s.scenario,
+            "--radius": s.radius,
+            "--speed": s.speed,
+            "--duration": s.duration,
+            "--sensors": s.sensors,
+            "--seed": s.seed,
+            "--period": s.period,
+            "--transient": s.transient,
+            "--roll0-deg": math.degrees(s.roll0),
+            "--out": "out/simulate",
+        },
+        "open-loop": {
+            "--roll0-deg": math.degrees(o.roll0),
+            "--speed": o.speed0,
+            "--steer-deg": math.degrees(o.steer0),
+            "--duration": o.duration,
+            "--out": "out/",
+        },
+    }
+    want["animate"] = {**want["simulate"], "--out": "out/run.html", "--fps": 30.0}
+    assert sim.RIDER_CLI_DEFAULTS == {"radius": s.radius, "speed": s.speed, "duration": s.duration}
+    for cmd, expected in want.items():
+        stated = {}
+        for opt, action in _options(cmd).items():
+            assert action.help, f"{cmd} {opt} has no help"
+            found = re.search(r"(?:^|\(|; )default (-?[\w./]+)", action.help)
+            if found:
+                stated[opt] = found.group(1)
+        for opt, value in expected.items():
+            text = stated.pop(opt)
+            assert (float(text) == pytest.approx(value)) if isinstance(value, float) else text == str(value)
+        assert stated == {}, stated  # no stated default left unchecked
+    assert "C (Eq. 15, the default)" in _options("simulate")["--controller"].help and s.controller == "C"
+
+
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["simulate", "--radius", "six"], "--radius"),
+        (["simulate", "--seed", "1.5"], "--seed"),
+        (["simulate", "--scenario", "oval"], "--scenario"),
+        (["simulate", "--model", "car"], "--model"),
+        (["animate", "--fps", "fast"], "--fps"),
+        (["open-loop", "--steer-deg", "x"], "--steer-deg"),
+        (["simulate", "--meshcat", "yes"], "unrecognized arguments: yes"),
+    ],
+)
+def test_a_bad_option_value_is_a_usage_error_naming_it(argv, option, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert option in err.splitlines()[-1]
+
+
+def test_each_add_function_returns_the_parser_it_added():
+    import argparse
+
+    for name, add in (
+        ("open-loop", sim.add_open_loop),
+        ("simulate", sim.add_simulate),
+        ("animate", sim.add_animate),
+    ):
+        sub = argparse.ArgumentParser().add_subparsers()
+        assert add(sub) is sub.choices[name]
+        assert sub._choices_actions[0].help  # its line in `bikebot --help`
+
+
+#: The SI unit each quantity's help names (the project's rule: units on every quantity)
+UNITS = {
+    "--radius": "m",
+    "--speed": "m/s",
+    "--duration": "s",
+    "--transient": "s",
+    "--period": "s",
+    "--roll0-deg": "deg",
+    "--steer-deg": "deg",
+    "--fps": "s",
+}
+
+
+def test_the_help_of_each_quantity_names_its_unit():
+    for cmd in ("open-loop", "simulate", "animate"):
+        for opt, action in _options(cmd).items():
+            if opt in UNITS:
+                unit = re.escape(UNITS[opt])
+                assert re.search(rf"(^|[ ,(]){unit}([ ,;)]|$)", action.help), (cmd, opt, action.help)
+            elif action.type is float:
+                pytest.fail(f"{cmd} {opt}: a quantity without a unit in UNITS")
+
+
+class _Run:
+    run_duration = 12.3456
+
+
+class _Bar:
+    """tqdm, recorded: no real bar (its monitor thread made mutmut's forked
+    runs of these tests spin until their CPU limit, docs/testing.md)."""
+
+    def __init__(self, total=None, desc=None, unit="it", leave=True, bar_format=None):
+        self.total, self.desc, self.unit, self.leave, self.bar_format = total, desc, unit, leave, bar_format
+        self.n = 0
+        self.closed = False
+        _Bar.made.append(self)
+
+    def update(self, n=1):
+        self.n += n
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.closed = True
+
+
+@pytest.fixture
+def fake_tqdm(monkeypatch):
+    import tqdm
+
+    _Bar.made = []
+    monkeypatch.setattr(tqdm, "tqdm", _Bar)
+    return _Bar.made
+
+
+def test_the_progress_bar_counts_simulated_seconds_in_whole_steps(fake_tqdm):
+    from tqdm.std import tqdm as real  # the class itself, not the patched name
+
+    bar, update = sim._progress_bar(_Run(), "circle")
+    assert (bar.total, bar.desc, bar.unit, bar.leave) == (12.346, "circle", "sim s", False)
+    for t, n in ((0.4, 0), (0.99, 0), (1.0, 1.0), (1.5, 1.0), (2.2, 2.2), (12.0, 12.0), (12.346, 12.346)):
+        update(t)
+        assert bar.n == pytest.approx(n), t
+    # what the bar shows, through tqdm's own formatter
+    shown = real.format_meter(n=5.4, total=12.346, elapsed=3, prefix="circle", bar_format=bar.bar_format)
+    assert shown == "circle: 5/12 s simulated [00:03<00:03]"
+
+
+@pytest.fixture
+def stand_ins(monkeypatch):
+    """simulate's targets replaced: records which ran with what."""
+    calls = []
+    monkeypatch.setattr(
+        sim, "run_simulation", lambda c, o, j=None, **kw: calls.append(("run", c, o, j, kw)) or 5
+    )
+    monkeypatch.setattr(
+        sim, "simulate_in_meshcat", lambda c, o, j=None: calls.append(("meshcat", c, o, j)) or 6
+    )
+    monkeypatch.setattr(
+        sim, "run_rider", lambda c, o, j=None, **kw: calls.append(("rider", c, o, j, kw)) or 7
+    )
+    return calls
+
+
+def test_simulate_dispatches_on_model_and_meshcat(stand_ins, tmp_path):
+    assert sim.simulate(_args("simulate", "--speed", "1.7", "--out", "o", "--json", "j")) == 5
+    (call,) = stand_ins
+    assert call[0] == "run" and call[1].speed == 1.7 and call[2:] == ("o", "j", {})
+    stand_ins.clear()
+    assert sim.simulate(_args("simulate", "--meshcat", "--speed", "1.6", "--out", "m", "--json", "j")) == 6
+    assert (
+        stand_ins[0][0] == "meshcat" and stand_ins[0][1].speed == 1.6 and stand_ins[0][2:] == (Path("m"), "j")
+    )
+    stand_ins.clear()
+    args = _args("simulate", "--model", "rider", "--duration", "4", "--transient", "1", "--out", "r")
+    assert sim.simulate(args) == 7
+    assert stand_ins[0][0] == "rider" and stand_ins[0][1].duration == 4.0
+    assert stand_ins[0][2:] == ("r", None, {"compare": True})
+    stand_ins.clear()
+    assert (
+        sim.simulate(_args("simulate", "--model", "rider", "--no-compare", "--set", "log_period=0.05")) == 7
+    )
+    assert stand_ins[0][4] == {"compare": False} and stand_ins[0][1].log_period == 0.05  # --set reaches it
+    stand_ins.clear()
+    assert sim.simulate(_args("simulate", "--model", "whipple", "--out", "w"))
+    assert stand_ins[0][0] == "run" and isinstance(stand_ins[0][1], WhippleConfig)
+
+
+class _Meshcat:
+    made = []
+
+    def __init__(self, connections=0):
+        self.connections = connections
+        _Meshcat.made.append(self)
+
+    def web_url(self):
+        return "http://localhost:7000"
+
+    def GetNumActiveConnections(self):
+        return self.connections
+
+    def StaticHtml(self):
+        return "<html>recorded</html>"
+
+
+@pytest.mark.parametrize("interactive, connected", [(False, False), (True, False), (True, True)])
+def test_the_meshcat_run_shows_records_and_frees_its_server(
+    interactive, connected, monkeypatch, tmp_path, capsys
+):
+    import builtins
+    import gc
+    import sys
+    import time
+
+    import pydrake.geometry
+
+    import bikebot_drake.loop.run as lr
+    import bikebot_drake.viz.animation as va
+
+    _Meshcat.made = []
+    monkeypatch.setattr(pydrake.geometry, "Meshcat", lambda: _Meshcat(1 if connected else 0))
+    monkeypatch.setattr(sys, "stdin", type("Tty", (), {"isatty": lambda self: interactive})())
+    sleeps, asked, seen = [], [], {}
+    clock = iter(range(0, 100000, 1))
+    monkeypatch.setattr(time, "monotonic", lambda: next(clock) * 0.1)
+    monkeypatch.setattr(time, "sleep", sleeps.append)
+    monkeypatch.setattr(builtins, "input", lambda prompt: asked.append(prompt) or "")
+    monkeypatch.setattr(va, "LiveView", lambda meshcat, config: ("view", meshcat, config))
+    monkeypatch.setattr(lr.Result, "load", staticmethod(lambda out: ("result", out)))
+    monkeypatch.setattr(va, "animate", lambda result, meshcat: seen.update(animated=(result, meshcat)))
+    collected = []
+    monkeypatch.setattr(gc, "collect", lambda: collected.append(len(seen)))
+
+    def run_simulation(config, out, json_path=None, *, observe=None):
+        seen.update(run=(config, out, json_path, observe))
+        return 1
+
+    monkeypatch.setattr(sim, "run_simulation", run_simulation)
+    cfg = SimulationConfig()
+    assert sim.simulate_in_meshcat(cfg, tmp_path, "j.json", wait_s=2.0) == 1  # run_simulation's status
+    (meshcat,) = _Meshcat.made
+    # non-interactive: no wait; interactive: up to wait_s for a browser, in 0.1 s sleeps
+    assert sleeps == ([0.1] * 19 if interactive and not connected else [])
+    view = ("view", meshcat, cfg) if connected else None
+    assert seen["run"] == (cfg, tmp_path, "j.json", view)
+    assert seen["animated"] == (("result", tmp_path), meshcat)  # the saved run, recorded in that server
+    assert (tmp_path / "meshcat.html").read_text() == "<html>recorded</html>"
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "Meshcat at http://localhost:7000: open it to watch the run"
+    assert out[-1] == f"wrote {tmp_path / 'meshcat.html'} (the recorded run, plays offline)"
+    assert asked == (["Meshcat server running; press Enter to stop it "] if interactive else [])
+    assert collected == [2]  # the cycle collected here, after the run, before returning
+
+
+def test_the_meshcat_server_is_collected_also_when_the_run_fails(monkeypatch, tmp_path):
+    import gc
+
+    collected = []
+    monkeypatch.setattr(gc, "collect", lambda: collected.append(1))
+
+    def fails(config, out, json_path, wait_s):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sim, "_simulate_in_meshcat", fails)
+    with pytest.raises(KeyboardInterrupt):
+        sim.simulate_in_meshcat(SimulationConfig(), tmp_path)
+    assert collected == [1]
+
+
+class _Result:
+    """What run() returns, as far as run_simulation reads it."""
+
+    def __init__(self, metrics, t=(0.0, 2.5)):
+        self.metrics, self.t = metrics, np.asarray(t)
+
+    def save(self, out):
+        out = Path(out)
+        (out / "result.json").write_text(json.dumps({"metrics": self.metrics}))
+        return {"json": out / "result.json", "series": out / "series.npz"}
+
+
+BASE = {
+    "end_cause": "duration reached",
+    "sim_time_s": 3.456,
+    "real_time_factor": 12.34,
+    "completed": True,
+    "position_error_mean_m": 0.01234,
+    "position_error_std_m": 0.005,
+    "position_error_max_m": 0.03,
+    "roll_error_max_deg": 0.5,
+    "steer_max_deg": 12.34,
+}
+GYRO = {
+    "switches": [
+        {"from": "stationary", "to": "moving", "time_s": 1.234, "speed_mps": 0.456},
+        {"from": "moving", "to": "stationary", "time_s": 2.5, "speed_mps": 0.1},
+    ],
+    "pivot_max_deg": 12.34,
+    "orbit_amplitude_deg": 1.234,
+    "orbit_energy_error": 0.0123,
+    "orbit_problems": ["the orbit is too wide"],
+}
+
+
+@pytest.fixture
+def fake_run(monkeypatch):
+    """run() replaced: returns _Result(metrics) after the warnings asked for."""
+    import warnings
+
+    import bikebot_drake.loop.run as lr
+
+    calls = []
+    fake_run = type("FakeRun", (), {})()
+    fake_run.calls, fake_run.metrics, fake_run.warn = calls, dict(BASE), []
+
+    def run_with_warnings(config, progress=None, observe=None):
+        calls.append({"config": config, "progress": progress, "observe": observe})
+        for text in fake_run.warn:
+            warnings.warn(text, stacklevel=1)
+        if progress is not None:
+            progress(config.run_duration)
+        return _Result(fake_run.metrics)
+
+    monkeypatch.setattr(lr, "run", run_with_warnings)
+    return fake_run
+
+
+def test_a_tracking_summary_says_what_the_metrics_hold(fake_run, no_figures, tmp_path, capsys):
+    cfg = SimulationConfig(scenario="circle", radius=5.0, speed=1.8, duration=1.0, transient=0.4)
+    out, js = tmp_path / "o", tmp_path / "j" / "r.json"
+    observe = object()
+    assert sim.run_simulation(cfg, out, js, observe=observe) == 0
+    (call,) = fake_run.calls
+    assert call == {"config": cfg, "progress": None, "observe": observe}
+    assert config.load(SimulationConfig, out / "config.yaml") == cfg
+    assert js.read_text() == (out / "result.json").read_text()
+    assert capsys.readouterr().out.splitlines() == [
+        "circle R=5 m v=1.8 m/s: duration reached at t = 3.46 s (real-time factor 12.3)",
+        "after 0.4 s: position error mean 0.0123 m, std 0.0050 m, max 0.0300 m; roll error max 0.500 deg; "
+        "steering max 12.3 deg",
+        f"wrote {out}/tracking.png (also .pdf, .svg), {out}/series.npz, {out}/result.json",
+    ]
+    for scenario in ("figure8", "figure8-smooth"):  # the curved references give their radius
+        eight = SimulationConfig(scenario=scenario, radius=6.5, speed=1.8, duration=1.0, transient=0.4)
+        assert sim.run_simulation(eight, out) == 0
+        assert capsys.readouterr().out.startswith(f"{scenario} R=6.5 m v=1.8 m/s: duration reached at t = ")
+    # a run that did not complete exits 1; a line has no radius; no position error, no line for it
+    fake_run.metrics = {**BASE, "completed": False, "end_cause": "fell", "position_error_mean_m": None}
+    assert sim.run_simulation(SimulationConfig(scenario="line", duration=1.0, transient=0.4), out) == 1
+    assert capsys.readouterr().out.splitlines()[:-1] == [
+        "line v=2.1 m/s: fell at t = 3.46 s (real-time factor 12.3)"
+    ]
+
+
+def test_an_unwritable_json_is_refused_before_the_run(fake_run, no_figures, tmp_path):
+    from bikebot_drake.cli import CliError
+
+    with pytest.raises(CliError, match="--json"):
+        sim.run_simulation(SimulationConfig(), tmp_path / "o", "/proc/no-such-dir/r.json")
+    assert fake_run.calls == [] and not (tmp_path / "o").exists()
+
+
+def test_a_gyro_summary_lists_switches_orbit_and_each_note_once(
+    fake_run, fake_tqdm, no_figures, tmp_path, capsys
+):
+    cfg = SimulationConfig(scenario="stationary", duration=1.0, transient=0.0)
+    fake_run.metrics = {**BASE, **GYRO}
+    fake_run.warn = ["orbit check: the orbit is too wide (2 deg)", "the period is coarse"]
+    out = tmp_path / "g"
+    observe = object()
+    assert sim.run_simulation(cfg, out, progress="stationary", observe=observe) == 0
+    (call,) = fake_run.calls
+    assert callable(call["progress"]) and call["observe"] is observe  # the bar and the live view
+    assert [(b.desc, b.n, b.closed) for b in fake_tqdm] == [("stationary", cfg.run_duration, True)]
+    assert capsys.readouterr().out.splitlines() == [
+        "stationary: duration reached at t = 3.46 s (real-time factor 12.3)",  # no speed, no errors
+        "switches: stationary->moving at 1.23 s (0.46 m/s), moving->stationary at 2.50 s (0.10 m/s); "
+        "pivot max 12.3 deg; orbit amplitude 1.23 deg, |E - E_d| / E_d 0.012",
+        "note: the orbit is too wide",
+        "note: the period is coarse",  # the warning already given as an orbit problem is not repeated
+        f"wrote {out}/gyro.png (also .pdf, .svg), {out}/series.npz, {out}/result.json",
+    ]
+    fake_run.metrics = {
+        **BASE,
+        **GYRO,
+        "switches": [],
+        "orbit_amplitude_deg": None,
+        "orbit_energy_error": None,
+        "orbit_problems": [],
+    }
+    fake_run.warn = []
+    assert sim.run_simulation(cfg, out) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1] == "switches: none; pivot max 12.3 deg; orbit amplitude -" and len(lines) == 3
+    # controller Cbar on a tracking scenario: both figures, the gyro's first
+    cbar = SimulationConfig(scenario="line", controller="Cbar", duration=1.0, transient=0.4)
+    assert sim.run_simulation(cbar, out) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith(f"wrote {out}/gyro.png ")
+
+
+def test_a_whipple_summary_adds_its_torques(fake_run, no_figures, tmp_path, capsys):
+    cfg = WhippleConfig(scenario="line", duration=1.0, transient=0.4)
+    torques = {
+        "model": "whipple",
+        "bicycle": "bikebot",
+        "steer_torque_peak_Nm": 1.234,
+        "steer_torque_demand_peak_Nm": 2.345,
+        "steer_torque_max_Nm": 1.111,
+        "steer_torque_saturated_fraction": 0.123,
+        "steer_servo_error_max_deg": 0.567,
+        "rear_torque_max_Nm": 3.456,
+    }
+    fake_run.metrics = {**BASE, **torques}
+    assert sim.run_simulation(cfg, tmp_path) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1:3] == [
+        "Whipple (bikebot): steer torque peak 1.23 N m (demand 2.35)",
+        "after 0.4 s: steer torque max 1.11 N m, saturated 12.3 % of samples; servo error max 0.57 deg; "
+        "rear torque max 3.46 N m",
+    ]
+    fake_run.metrics = {**BASE, **torques, "steer_torque_max_Nm": None}  # no samples after the transient
+    assert sim.run_simulation(cfg, tmp_path) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("Whipple (bikebot)") and not any("saturated" in ln for ln in lines)
+
+
+def test_a_path_following_summary_gives_the_time_lost(fake_run, no_figures, tmp_path, capsys):
+    import dataclasses
+
+    cfg = SimulationConfig(scenario="circle", duration=1.0, transient=0.4)
+    cfg = dataclasses.replace(cfg, path_following=dataclasses.replace(cfg.path_following, enabled=True))
+    fake_run.metrics = {
+        **BASE,
+        "time_lost_s": 0.123,
+        "nominal_time_reached_s": 0.877,
+        "progress_rate_min": 0.4567,
+    }
+    assert sim.run_simulation(cfg, tmp_path) == 0
+    assert capsys.readouterr().out.splitlines()[2] == (
+        "path following: time lost 0.12 s against the nominal schedule (nominal time reached 0.88 s); "
+        "slowest progress rate 0.457"
+    )
+
+
+def test_animate_simulates_beside_the_page_or_reads_a_saved_run(no_figures, monkeypatch, tmp_path, capsys):
+    import bikebot_drake.loop.run as lr
+    import bikebot_drake.viz.animation as va
+
+    runs, loads = [], []
+    monkeypatch.setattr(sim, "run_simulation", lambda c, o, j=None: runs.append((c, o, j)) or 1)
+    monkeypatch.setattr(
+        lr.Result, "load", staticmethod(lambda d: loads.append(Path(d)) or _Result({}, (0, 1.0, 4.25)))
+    )
+    page = tmp_path / "a" / "page.html"
+    argv = ["animate", "--scenario", "line", "--duration", "2", "--transient", "1", "--json", "j.json"]
+    assert main([*argv, "--out", str(page)]) == 1  # the run's status
+    ((cfg, data, js),) = runs
+    assert (cfg.scenario, cfg.duration, data, js) == ("line", 2.0, tmp_path / "a" / "page_data", "j.json")
+    assert loads == [data]
+    out = capsys.readouterr().out.splitlines()
+    assert out == [
+        f"wrote {page} ({page.stat().st_size / 1e6:.1f} MB, 4.2 s of motion)",
+        "note: the page loads https://cdn.example/x.js from the network",
+    ]
+    assert page.read_text().endswith("30.0 3</html>")  # the default fps, the run's samples
+    # a saved run: no simulation, status 0
+    saved = tmp_path / "saved"
+    saved.mkdir()
+    (saved / "result.json").write_text("{}")
+
+    def big_page(result, path, fps):  # 1.05e6 bytes: 1.1 MB, as a MB is 1e6 bytes
+        text = '<script src="http://a.example/1.js"></script><img src="https://b.example/2.png">'
+        Path(path).write_text(text + " " * (1_050_000 - len(text)))
+        return Path(path)
+
+    monkeypatch.setattr(va, "write_html", big_page)
+    runs.clear()
+    assert main(["animate", "--result", str(saved), "--out", str(tmp_path / "b.html")]) == 0
+    assert runs == [] and loads[-1] == saved
+    assert capsys.readouterr().out.splitlines() == [
+        f"wrote {tmp_path / 'b.html'} (1.1 MB, 4.2 s of motion)",
+        "note: the page loads http://a.example/1.js, https://b.example/2.png from the network",
+    ]
+    # a folder without result.json, a bad fps, another model: refused before anything runs
+    assert main(["animate", "--result", str(tmp_path / "a"), "--out", str(tmp_path / "c.html")]) == 2
+    assert main(["animate", "--fps", "500", "--out", str(tmp_path / "c.html")]) == 2
+    assert main(["animate", "--model", "whipple", "--out", str(tmp_path / "c.html")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == (
+        f"bikebot animate: error: --result: no saved run in {str(tmp_path / 'a')!r} "
+        "(expected result.json, series.npz)"
+    )
+    assert err[1].startswith("bikebot animate: error: --fps must be between 1 and 240")
+    assert err[2] == "bikebot animate: error: animate shows the riderless bike only (--model bike)"
+    assert runs == [] and not (tmp_path / "c.html").exists()

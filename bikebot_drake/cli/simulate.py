@@ -7,6 +7,7 @@ import warnings
 from pathlib import Path
 
 from bikebot_drake.cli._common import (
+    NULL,
     CliError,
     add_params_options,
     build_config,
@@ -130,7 +131,9 @@ def add_run_options(parser) -> None:
         "replayed (with the PD law)",
     )
     parser.add_argument(
-        "--trunk-series", metavar="CSV", help="trunk torque to replay: t_s,tau_h_Nm with a header"
+        "--trunk-series",
+        metavar="CSV",
+        help="with --trunk replay: the trunk torque, t_s,tau_h_Nm with a header",
     )
     parser.add_argument("--no-compare", action="store_true", help="rider model: skip the riderless run of C")
     parser.add_argument(
@@ -210,6 +213,11 @@ def rider_config(args):
     ):
         if value is not None:
             raise CliError(f"{option} applies to --model bike only")
+    period = period_arg(args.period)
+    if period is NULL:  # RiderConfig.period is a number: the rider's laws run sampled only
+        raise CliError(
+            f"--period: the rider model runs sampled only (a number of seconds), got {args.period!r}"
+        )
     base = None if args.config else RiderConfig(**RIDER_CLI_DEFAULTS)
     fields = {
         "radius": args.radius,
@@ -217,11 +225,13 @@ def rider_config(args):
         "duration": args.duration,
         "trunk": args.trunk,
         "series_csv": args.trunk_series,
-        "period": period_arg(args.period),
+        "period": period,
         "transient": args.transient,
     }
     cfg = build_config(RiderConfig, args, base=base, fields=fields)
     check_transient(cfg, given=args.transient is not None)
+    if args.trunk_series is not None and cfg.trunk != "replay":  # the file would never be read
+        raise CliError(f"--trunk-series is replayed with --trunk replay only, got --trunk {cfg.trunk}")
     if cfg.trunk == "replay" and cfg.series_csv:
         trunk_series(cfg.series_csv)  # a bad file is named now, before the riderless run
     return cfg
