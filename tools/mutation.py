@@ -217,6 +217,25 @@ TESTS: dict[str, list[str]] = {
         "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
         "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
     ],
+    # test_sos.py without its `roa --sos` run (slow), its CLI and figure tests; test_sos_cli.py's
+    # command runs (3-14 s each) left out
+    "bikebot_drake/analysis/sos.py": [
+        "tests/test_mutants_sos.py",
+        "tests/test_sos_eic.py",
+        "tests/test_sos.py::test_level_step_finds_the_known_interval",
+        "tests/test_sos.py::test_alternation_keeps_the_van_der_pol_certificate_and_it_holds",
+        "tests/test_sos.py::test_bound_on_set_is_an_upper_bound_close_to_the_sampled_maximum",
+        "tests/test_sos.py::test_samples_lie_in_the_ellipsoid",
+        "tests/test_sos.py::test_interval_operations_enclose_every_point_value",
+        "tests/test_sos.py::test_taylor_polynomials_are_the_series_by_hand",
+        "tests/test_sos.py::test_remainder_bound_bounds_the_true_field_and_is_not_vacuous",
+        "tests/test_sos.py::test_remainder_refuses_a_branch_undecided_on_the_box",
+        "tests/test_sos.py::test_rigorous_certificate_of_the_damped_pendulum_holds_for_the_true_field",
+        "tests/test_sos.py::test_scenario_level_stops_at_the_first_failure_and_bounds_the_rest",
+        "tests/test_sos.py::test_gyro_law_taylor_model_agrees_with_the_float_loop_and_its_remainder_holds",
+        "tests/test_sos.py::test_remainder_bound_of_sine_is_the_lagrange_bound_by_hand",
+        "tests/test_sos.py::test_rate_field_is_the_lyapunov_rate_and_zero_at_the_gyro_orbits_turning_points",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]

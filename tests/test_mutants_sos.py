@@ -1,0 +1,517 @@
+"""Small, fast cases for analysis/sos.py where the other fast tests leave
+mutants alive (docs/testing.md, Scores): the interval arithmetic against
+exact endpoints (tight, not only enclosing), the comparisons against the
+corner rule written out here, poison and jets, dual numbers against
+derivatives by hand, polynomial evaluation against numpy, the remainder
+bound failing where a term is dropped, and tiny SDPs whose answers are
+known in closed form (a linear 2-state loop)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from pydrake.solvers import MathematicalProgram
+from pydrake.symbolic import Polynomial, Variables
+
+from bikebot_drake._jets import Jet, coefficient
+from bikebot_drake._math import where
+from bikebot_drake.analysis import sos
+
+Iv = sos.Interval
+ULP = 4 * np.finfo(float).eps  # a few ulps of slack, relative
+
+
+def _tight(out, lo, hi, rel=ULP, floor=1e-300):
+    """out encloses [lo, hi] and is wider by at most ``rel`` of its largest end
+    (a few ulps for + - * /, the libm slack for the functions)."""
+    assert isinstance(out, Iv), out
+    assert out.lo <= lo and hi <= out.hi, (out, lo, hi)
+    s = rel * max(abs(lo), abs(hi)) + floor
+    assert out.lo >= lo - s and out.hi <= hi + s, (out, lo, hi)
+
+
+# ---------------------------------------------------------------------------
+# Interval
+# ---------------------------------------------------------------------------
+
+
+def test_interval_construction_points_and_refusal():
+    p = Iv(3)
+    assert (p.lo, p.hi) == (3.0, 3.0) and isinstance(p.lo, float)
+    q = Iv(1.0, 1.0)  # a point interval given both ends
+    assert (q.lo, q.hi) == (1.0, 1.0)
+    with pytest.raises(ValueError, match=r"lo <= hi, got \[2, 1\]"):
+        Iv(2, 1)
+    with pytest.raises(ValueError):
+        Iv(float("nan"), 1.0)
+    r = eval(repr(Iv(-0.5, 2.25)), {"Interval": Iv})
+    assert (r.lo, r.hi) == (-0.5, 2.25)
+    assert Iv(-3.0, 2.0).mag == 3.0 and Iv(-1.0, 2.0).mag == 2.0 and Iv(-4.0, -2.0).mag == 4.0
+    X = Iv(1.0, 2.0)
+    assert +X is X
+    n = -X
+    assert (n.lo, n.hi) == (-2.0, -1.0)
+
+
+def _exact(op, a, b):
+    """The exact range of op over [a0, a1] x [b0, b1] (rational corners: +, -, * and / are monotone
+    in each argument on boxes where the divisor keeps its sign)."""
+    vals = [op(Fraction(x), Fraction(y)) for x in a for y in b]
+    return float(min(vals)), float(max(vals))
+
+
+@pytest.mark.parametrize("a", [(1.0, 2.0), (-3.0, 0.5), (-2.5, -0.25), (0.1, 0.3)])
+@pytest.mark.parametrize("b", [(3.0, 5.0), (-1.5, -0.5), (0.2, 0.7)])
+def test_interval_arithmetic_is_the_exact_range_widened_by_ulps(a, b):
+    X, Y = Iv(*a), Iv(*b)
+    ops = {
+        "add": (lambda x, y: x + y),
+        "sub": (lambda x, y: x - y),
+        "mul": (lambda x, y: x * y),
+        "div": (lambda x, y: x / y),
+    }
+    for name, op in ops.items():
+        _tight(op(X, Y), *_exact(op, a, b))
+        # a float on either side is a point interval (the reflected operators)
+        for s in (0.75, 2, np.float64(-1.25), np.int64(3)):
+            _tight(op(X, s), *_exact(op, a, (float(s), float(s))))
+            if name != "div" or a[0] * a[1] > 0:
+                _tight(op(s, X), *_exact(op, (float(s), float(s)), a))
+    # the ends are rounded outward: 0.1 + 0.2 is not a float, so the result is strictly wider
+    s = Iv(0.1) + Iv(0.2)
+    assert s.lo < 0.1 + 0.2 < s.hi or s.lo < s.hi
+    assert s.lo < s.hi
+
+
+def test_division_by_an_interval_holding_zero_is_poison():
+    for den in (Iv(0.0, 1.0), Iv(-1.0, 0.0), Iv(-1.0, 1.0), Iv(0.0)):
+        assert Iv(1.0, 2.0) / den is sos._POISON
+        assert 1.0 / den is sos._POISON
+    assert 1.0 / Iv(2.0, 4.0) != sos._POISON
+
+
+@pytest.mark.parametrize(
+    "a, k, want",
+    [
+        ((-2.0, 1.0), 2, (0.0, 4.0)),
+        ((-1.0, 3.0), 2, (0.0, 9.0)),
+        ((-2.0, -1.0), 2, (1.0, 4.0)),
+        ((1.0, 2.0), 3, (1.0, 8.0)),
+        ((-2.0, -1.0), 3, (-8.0, -1.0)),
+        ((-2.0, 1.5), 3, (-8.0, 3.375)),
+        ((0.0, 2.0), 2, (0.0, 4.0)),
+        ((-3.0, 2.0), 4, (0.0, 81.0)),
+        ((2.0, 3.0), 0, (1.0, 1.0)),
+        ((-3.0, 2.0), 1, (-3.0, 2.0)),
+    ],
+)
+def test_interval_powers_are_the_exact_range(a, k, want):
+    _tight(Iv(*a) ** k, *want)
+    _tight(Iv(*a) ** np.int64(k), *want)
+
+
+def test_the_zeroth_power_of_an_interval_across_zero_encloses_one():
+    """x^0 = 1, but an interval across 0 takes the even-power branch, [0, 1]:
+    an enclosure, not the tight [1, 1] (noted in docs/testing.md)."""
+    out = Iv(-3.0, 2.0) ** 0
+    assert out.lo <= 1.0 <= out.hi <= 1.0 + ULP
+
+
+@pytest.mark.parametrize("k", [-1, 1.5, 2.0])
+def test_interval_refuses_non_integer_or_negative_powers(k):
+    with pytest.raises(TypeError, match=rf"Interval \*\* {k!r}"):
+        _ = Iv(1.0, 2.0) ** k
+
+
+def _true_range(fn, lo, hi):
+    """The range of fn over [lo, hi] from a dense grid plus the extrema of sin and cos
+    (the points pi/2 + k pi, k pi) that fall inside."""
+    x = np.linspace(lo, hi, 20001)
+    ext = [k * math.pi / 2 for k in range(-20, 21) if lo <= k * math.pi / 2 <= hi]
+    v = np.concatenate([fn(x), fn(np.array(ext, float))])
+    return v.min(), v.max()
+
+
+def test_sin_and_cos_of_intervals_are_their_ranges():
+    """Over random intervals of widths up to 7 (some across one or two
+    extrema): the enclosure holds the range and is no wider than the libm
+    slack; an extremum inside gives exactly +-1, never beyond."""
+    rng = np.random.default_rng(20)
+    for _ in range(400):
+        lo = rng.uniform(-10, 10)
+        hi = lo + rng.uniform(0, 7)
+        for out, fn in ((Iv(lo, hi).sin(), np.sin), (Iv(lo, hi).cos(), np.cos)):
+            tmin, tmax = _true_range(fn, lo, hi)
+            assert out.lo <= tmin and tmax <= out.hi
+            assert out.lo >= tmin - 1e-8 and out.hi <= tmax + 1e-8
+            assert -1.0 <= out.lo and out.hi <= 1.0
+    assert Iv(1.0, 2.0).sin().hi == 1.0 and Iv(3.0, 3.5).cos().lo == -1.0
+    assert Iv(4.0, 5.0).sin().lo == -1.0 and Iv(-0.5, 0.5).cos().hi == 1.0
+    full = Iv(0.0, 2 * math.pi).sin()
+    assert (full.lo, full.hi) == (-1.0, 1.0)
+    z = Iv(0.0).sin()  # at the endpoints themselves: sin(0) is 0, to the last bit
+    assert z.lo <= 0.0 <= z.hi and max(-z.lo, z.hi) < 1e-290
+    s = Iv(0.1, 0.2).sin()  # widened by the libm slack, not more
+    assert s.lo < math.sin(0.1) and s.hi > math.sin(0.2)
+    assert s.lo > math.sin(0.1) * (1 - 2.0**-30) and s.hi < math.sin(0.2) * (1 + 2.0**-30)
+
+
+def test_tan_arctan_arctan2_and_sqrt_of_intervals_are_their_ranges():
+    _tight(Iv(0.1, 0.3).tan(), math.tan(0.1), math.tan(0.3), rel=1e-9)
+    _tight(Iv(-0.4, 0.2).arctan(), math.atan(-0.4), math.atan(0.2), rel=1e-9)
+    _tight(np.arctan(Iv(-2.0, 3.0)), math.atan(-2.0), math.atan(3.0), rel=1e-9)
+    # arctan2(y, x) for x > 0: atan(y / x) over the box, its corners
+    out = Iv(1.0, 2.0).arctan2(Iv(2.0, 4.0))
+    _tight(out, math.atan2(1.0, 4.0), math.atan2(2.0, 2.0), rel=1e-9)
+    _tight(Iv(-1.0, 1.0).arctan2(2.0), math.atan2(-1.0, 2.0), math.atan2(1.0, 2.0), rel=1e-9)
+    for x in (Iv(0.0, 1.0), Iv(-1.0, 1.0), 0.0, -1.0):
+        assert Iv(1.0, 2.0).arctan2(x) is sos._POISON
+    _tight(Iv(0.0, 4.0).sqrt(), 0.0, 2.0, rel=1e-9)
+    _tight(np.sqrt(Iv(2.25, 9.0)), 1.5, 3.0, rel=1e-9)
+    assert Iv(-1e-12, 4.0).sqrt() is sos._POISON
+
+
+def _corner_rule(a, b, op):
+    """True if op holds for every pair of points, False if it fails for every
+    pair, None if neither (op is monotone, so the four corners decide)."""
+    held = [op(x, y) for x in (a.lo, a.hi) for y in (b.lo, b.hi)]
+    return True if all(held) else (False if not any(held) else None)
+
+
+def test_comparisons_decide_only_what_holds_on_the_whole_box():
+    import operator
+
+    ends = [0.0, 1.0, 2.0, 3.0]
+    boxes = [Iv(lo, hi) for lo, hi in itertools.combinations_with_replacement(ends, 2)]
+    ops = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
+    for a, b in itertools.product(boxes, boxes):
+        for sym, op in ops.items():
+            want = _corner_rule(a, b, op)
+            if want is None:
+                with pytest.raises(sos.UndecidedGuardError, match="undecided on the box"):
+                    op(a, b)
+            else:
+                assert op(a, b) is want, (a, sym, b)
+    # a float on the right is a point
+    assert (Iv(0.0, 1.0) <= 1.0) is True and (Iv(0.0, 1.0) > 1.0) is False
+    with pytest.raises(sos.UndecidedGuardError, match="<="):
+        _ = Iv(0.0, 1.0) <= 0.5
+
+
+def test_abs_of_intervals():
+    for a, want in [((1.0, 2.0), (1.0, 2.0)), ((-2.0, -1.0), (1.0, 2.0)), ((-1.0, 2.0), (0.0, 2.0)),
+                    ((-3.0, 1.0), (0.0, 3.0)), ((0.0, 0.5), (0.0, 0.5)), ((-0.5, 0.0), (0.0, 0.5))]:  # fmt: skip
+        out = abs(Iv(*a))
+        assert (out.lo, out.hi) == want, a
+        out = np.abs(np.array([Iv(*a)], dtype=object))[0]  # numpy's ufunc calls .absolute
+        assert (out.lo, out.hi) == want, a
+
+
+def test_poison_absorbs_every_operation_and_an_interval_defers_to_it():
+    P = sos._POISON
+    X = Iv(1.0, 2.0)
+    for out in (X + P, P + X, X - P, P - X, X * P, P * X, X / P, P / X, 1.0 - P, 2.0 * P, P**2,
+                -P, +P, abs(P), np.sin(P), np.cos(P), np.tan(P), np.arctan(P), np.sqrt(P)):  # fmt: skip
+        assert out is P
+    assert repr(P) == "POISON" and P.traced is False
+    for meth in ("__add__", "__sub__", "__rsub__", "__mul__", "__truediv__", "__rtruediv__"):
+        assert getattr(X, meth)(P) is NotImplemented, meth
+        assert getattr(X, meth)(Jet((1.0, 2.0))) is NotImplemented, meth
+    # a jet with an interval coefficient: the jet does the arithmetic
+    j = X + Jet((1.0, 2.0))
+    assert isinstance(j, Jet)
+    _tight(j.c[0], 2.0, 3.0)
+
+
+# ---------------------------------------------------------------------------
+# Guards, BranchJet, duals
+# ---------------------------------------------------------------------------
+
+
+def test_separated_of_intervals_floats_arrays_and_poison():
+    sep = sos._separated
+    assert sep(Iv(2.0, 3.0), 1.0) == 1 and sep(1.0, Iv(2.0, 3.0)) == -1
+    assert sep(Iv(1.0, 3.0), 1.0) == 0 and sep(Iv(0.0, 1.0), 1.0) == 0  # touching: not strict
+    assert sep(Iv(-1.0, -0.5), Iv(0.0, 1.0)) == -1
+    assert sep(np.array([2.0, 3.0]), 1.0) == 1 and sep(np.array([-2.0, -3.0]), 0.0) == -1
+    assert sep(np.array([0.0, 2.0]), 1.0) == 0 and sep(np.array([1.0, 2.0]), 1.0) == 0
+    assert sep(2.0, 1.0) == 1 and sep(sos._POISON, 0.0) == 0 and sep(0.0, sos._POISON) == 0
+
+
+def _bj(*c):
+    return sos.BranchJet(tuple(c))
+
+
+def test_branch_jet_guards_pick_a_branch_or_poison_it():
+    a, b = _bj(1.0, 2.0, 3.0), _bj(-1.0, 0.5, 0.25, 0.125)
+    assert where(_bj(1.0, 5.0) > 0.5, a, b) is a and where(_bj(1.0, 5.0) < 0.5, a, b) is b
+    assert where(_bj(0.0, 5.0) >= 0.5, a, b) is b and where(_bj(0.0, 5.0) <= 0.5, a, b) is a
+    g = _bj(Iv(0.0, 1.0), 1.0) > 0.5  # undecided on the box
+    assert g.value is None and g.traced is True
+    out = g.select(a, b)
+    assert isinstance(out, sos.BranchJet) and len(out.c) == 4 and all(x is sos._POISON for x in out.c)
+    assert g.select(1.0, 2.0) is sos._POISON
+    assert sos._Guard(1, (1,)).value is True and sos._Guard(-1, (1,)).value is False
+    assert sos._c0(a) == 1.0 and sos._c0(2.5) == 2.5
+
+
+def test_branch_jet_abs_and_ufuncs():
+    p = _bj(2.0, -1.0, 0.5)
+    assert abs(p) is p and np.abs(p) is p
+    m = abs(_bj(-2.0, -1.0, 0.5))
+    np.testing.assert_array_equal(m.c, [2.0, 1.0, -0.5])
+    u = abs(_bj(Iv(-1.0, 1.0), 1.0, 0.0))
+    assert len(u.c) == 3 and all(x is sos._POISON for x in u.c)
+    s = np.sin(_bj(0.0, 1.0, 0.0, 0.0))  # Jet's own ufuncs: sin t = t - t^3/6
+    np.testing.assert_allclose([coefficient(s, k, 1) for k in range(4)], [0.0, 1.0, 0.0, -1 / 6], atol=1e-16)
+    assert sos.BranchJet.level == 1 and sos.BranchJet.traced is True and issubclass(sos.BranchJet, Jet)
+
+
+def test_dual_numbers_give_the_derivative_by_hand():
+    """f(x) = (3 x^2 - x) / (x + 2) + 5 - x sin x cos x - (1 - x)^3 at x = 0.7,
+    its derivative written out by hand."""
+    D = sos._Dual
+    x0 = 0.7
+    x = D(x0, 1.0)
+    f = (3 * x**2 - x) / (x + 2) + 5 - x * np.sin(x) * np.cos(x) - (1 - x) ** 3 + x / 4.0
+    f0 = (3 * x0**2 - x0) / (x0 + 2) + 5 - x0 * math.sin(x0) * math.cos(x0) - (1 - x0) ** 3 + x0 / 4
+    df = (
+        ((6 * x0 - 1) * (x0 + 2) - (3 * x0**2 - x0)) / (x0 + 2) ** 2
+        - (math.sin(x0) * math.cos(x0) + x0 * math.cos(2 * x0))
+        + 3 * (1 - x0) ** 2
+        + 0.25
+    )
+    assert f.a == pytest.approx(f0, rel=1e-14) and f.b == pytest.approx(df, rel=1e-13)
+    y = D(2.0, 0.5) - D(0.5, 3.0)
+    assert (y.a, y.b) == (1.5, -2.5)
+    one = x**0
+    assert one == 1.0
+    with pytest.raises(TypeError, match="_Dual"):
+        _ = x**-1
+    with pytest.raises(TypeError, match="_Dual"):
+        _ = x**0.5
+
+
+def test_rate_field_with_a_scale_is_the_chain_rule_against_differences():
+    """V(x) at x = s z with z' = F(z): dV/dt = grad V(s z) . (s F(z)); central
+    differences of V along the flow agree."""
+    s = np.array([2.0, 0.5])
+
+    def F(z):
+        x, y = z
+        return [y - x * y, -np.sin(x) - 0.3 * y]
+
+    def V(a, b):
+        return a * a + a * b + np.cos(a) * b**2 / (2.0 + b)
+
+    g = sos.rate_field(F, V, s)
+    Z = np.random.default_rng(21).uniform(-1, 1, (2, 20))
+    got = g(list(Z))[0]
+    d = 1e-6
+    Fz = np.array(F(list(Z)))
+    Xp, Xm = s[:, None] * (Z + d * Fz), s[:, None] * (Z - d * Fz)
+    want = (V(*Xp) - V(*Xm)) / (2 * d)
+    np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-9)
+    g1 = sos.rate_field(F, V)  # no scale: x = z
+    want1 = (V(*(Z + d * Fz)) - V(*(Z - d * Fz))) / (2 * d)
+    np.testing.assert_allclose(g1(list(Z))[0], want1, rtol=1e-7, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------
+# Polynomials and Taylor models
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n, d", [(1, 3), (2, 3), (3, 2), (3, 4)])
+def test_exponents_are_every_monomial_of_degree_1_to_d_once_in_degree_order(n, d):
+    exps = sos._exponents(n, d)
+    want = {e for e in itertools.product(range(d + 1), repeat=n) if 1 <= sum(e) <= d}
+    assert len(exps) == len(set(exps)) == len(want) == math.comb(n + d, d) - 1
+    assert set(exps) == want
+    assert [sum(e) for e in exps] == sorted(sum(e) for e in exps)
+    assert sos._homogeneous_exponents(n, d) == [e for e in exps if sum(e) == d]
+
+
+def test_evaluate_and_to_polynomial_agree_with_numpy():
+    rng = np.random.default_rng(22)
+    exps = sos._exponents(2, 3)
+    coef = rng.standard_normal((2, len(exps)))
+    coef[1, 3] = 1e-13  # below to_polynomial's cut: dropped
+    Z = rng.uniform(-1, 1, (2, 30))
+    x, y = Z
+    want = np.array([sum(c * x ** e[0] * y ** e[1] for c, e in zip(row, exps)) for row in coef])
+    got = sos.evaluate_polynomials(exps, coef, Z)
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-14)
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    for i in range(2):
+        p = sos.to_polynomial(exps, coef[i], z)
+        for k in range(5):
+            env = {z[0]: Z[0, k], z[1]: Z[1, k]}
+            assert p.Evaluate(env) == pytest.approx(want[i, k] - (i == 1) * 1e-13 * x[k] ** 3, abs=1e-12)
+    mono = sos.to_polynomial(exps, coef[1], z).monomial_to_coefficient_map()
+    assert len(mono) == len(exps) - 1
+
+
+def test_fit_polynomials_recovers_a_cubic_exactly_and_keeps_its_sample_count():
+    exps = sos._exponents(2, 3)
+    true = np.random.default_rng(23).standard_normal((2, len(exps)))
+
+    def fun(Z):
+        return sos.evaluate_polynomials(exps, true, Z)
+
+    e, c, r = sos.fit_polynomials(fun, 2, 3, seed=4)
+    assert e == exps
+    np.testing.assert_allclose(c, true, atol=1e-10)
+    assert np.all(r < 1e-10)
+    # a quartic term is not in the model: the residual sees it
+    e, c, r = sos.fit_polynomials(lambda Z: Z[0] ** 4 + Z[1], 2, 3, samples=200)
+    assert r[0] > 0.1
+    calls = []
+    sos.fit_polynomials(lambda Z: calls.append(Z.shape) or Z[0], 2, 3)
+    assert calls == [(2, 12 * len(exps))]
+    sos.fit_polynomials(lambda Z: calls.append(Z.shape) or Z[0], 2, 3, samples=50)
+    assert calls[-1] == (2, 50)
+
+
+def test_taylor_polynomials_do_not_depend_on_the_random_directions():
+    def field(z):
+        x, y = z
+        return [np.sin(x + 2 * y) * np.cos(y), x * y / (1 + x) - y**3]
+
+    e1, c1, r1 = sos.taylor_polynomials(field, 2, 3, seed=0)
+    e2, c2, r2 = sos.taylor_polynomials(field, 2, 3, seed=11)
+    np.testing.assert_allclose(c1, c2, atol=1e-12)
+    assert r1 < 1e-10 and r2 < 1e-10
+    e, c, _ = sos.taylor_polynomials(field, 2, 2)
+    assert e == sos._exponents(2, 2)
+    np.testing.assert_allclose(c, c1[:, : len(e)], atol=1e-12)
+
+
+def test_taylor_polynomials_refuse_a_guard_at_the_origin():
+    def field(z):
+        x, y = z
+        return [y, where(x > 0.0, -x, -2 * x)]
+
+    with pytest.raises(sos.UndecidedGuardError, match="component 1"):
+        sos.taylor_polynomials(field, 2, 3)
+
+
+def _quad_field(z):
+    """Terms of degrees 1, 4, 5 and sin: the remainder after the cubic is known."""
+    x, y = z
+    return [y + x**4, -x - 0.5 * y + x * y**4 + np.sin(x) - x]
+
+
+def test_remainder_bound_is_the_exact_coefficient_sum_for_polynomials():
+    """On the box |z_j| <= h_j with w = z/h: |x^4| <= h_x^4 ||w||^4 and
+    |x y^4| <= h_x h_y^4 ||w||^5 <= ... as the order-4 Lagrange coefficient
+    over the box (Taylor of degree 3: the 4th coefficient of f along theta z
+    at theta in [0, 1]); the bound holds at sampled points and fails for
+    component 0 if the x^4 term is left out of the field the bound is
+    computed on."""
+    h = np.array([0.5, 0.8])
+    exps, coef, _ = sos.taylor_polynomials(_quad_field, 2, 3)
+    M = sos.taylor_remainder_bound(_quad_field, 2, h, 3)
+    assert M[0] == pytest.approx(h[0] ** 4, rel=1e-12)  # x^4: exactly its own coefficient
+    Z = np.random.default_rng(24).uniform(-1, 1, (2, 3000)) * h[:, None]
+    err = np.abs(np.array(_quad_field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
+    bound = M[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4
+    assert np.all(err <= bound + 1e-15)
+    dropped = sos.taylor_remainder_bound(lambda z: [z[1], _quad_field(z)[1]], 2, h, 3)
+    assert np.any(err[0] > dropped[0] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-15)
+
+
+def test_direction_split_bounds_hold_count_their_pieces_and_never_exceed_the_whole():
+    h = np.array([0.5, 0.8])
+    M = sos.taylor_remainder_bound(_quad_field, 2, h, 3)
+    for coords, N in [((0,), 1), ((1,), 2), ((0, 1), 1)]:
+        st = {}
+        Ms = sos.taylor_remainder_bound(_quad_field, 2, h, 3, direction_split=(coords, N), stats=st)
+        assert st["boxes"] == (2 * N) ** len(coords)
+        assert np.all(Ms <= M * (1 + 1e-12))
+        assert Ms[0] == pytest.approx(h[0] ** 4, rel=1e-12)  # x^4's maximum is on the box's edge
+    st = {}
+    sos.taylor_remainder_bound(_quad_field, 2, h, 3, stats=st)
+    assert st["boxes"] == 1
+
+
+def test_split_on_a_guard_goes_along_the_heaviest_coordinate_and_counts_its_pieces():
+    """A guard that interval arithmetic leaves open by the dependency problem
+    (x - x over |x| <= 0.5 is [-1, 1], undecided against -0.6) is settled by
+    cutting x once (x - x over each half is [-0.5, 0.5]): three pieces with
+    x weighted; too few pieces refuse, naming how many were evaluated; with
+    y weighted, y is cut instead, which never settles it."""
+
+    def field(z):
+        x, y = z
+        return [y, where(x - x > -0.6, -x, -2 * x) - y]
+
+    h = [0.5, 0.5]
+    with pytest.raises(sos.UndecidedGuardError, match=r"\(1 pieces evaluated\)"):
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=2)
+    st = {}
+    M = sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1.0, 1e-3], stats=st)
+    assert np.all(M < 1e-300) and st["boxes"] == 3
+    st = {}
+    sos.taylor_remainder_bound(field, 2, h, max_boxes=3, stats=st)  # unweighted: the first coordinate
+    assert st["boxes"] == 3
+    with pytest.raises(sos.UndecidedGuardError):
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1e-3, 1.0])
+
+
+# ---------------------------------------------------------------------------
+# Ellipsoids and small SDPs with known answers
+# ---------------------------------------------------------------------------
+
+
+def _ellipse_edge(P, level, i, j, m=40001):
+    th = np.linspace(0, 2 * np.pi, m)
+    u = np.array([np.cos(th), np.sin(th)])
+    S = P[np.ix_([i, j], [i, j])]
+    return u * np.sqrt(level / np.einsum("im,ij,jm->m", u, S, u))
+
+
+def test_box_level_and_slice_halfwidths_against_the_sampled_ellipse():
+    P = np.array([[2.0, 0.6, 0.1], [0.6, 1.0, -0.2], [0.1, -0.2, 0.5]])
+    L = sos._box_level(P)
+    # the set touches the box: max |z_i| over {z'Pz <= L} is sqrt(L (P^-1)_ii) <= 1, one of them 1
+    ext = np.sqrt(L * np.diag(np.linalg.inv(P)))
+    assert ext.max() == pytest.approx(1.0, rel=1e-12) and np.all(ext <= 1 + 1e-12)
+    edge = _ellipse_edge(P, 0.7, 0, 2)
+    wi, wj = sos.slice_halfwidths(P, 0.7, (0, 2))
+    assert wi == pytest.approx(np.abs(edge[0]).max(), rel=1e-6)
+    assert wj == pytest.approx(np.abs(edge[1]).max(), rel=1e-6)
+    assert wi != pytest.approx(wj, rel=1e-3)
+
+
+def test_sampled_ellipsoid_is_uniform_in_volume():
+    """A uniform sample of an n-ball has P(V <= level r^2) = r^n: checked at
+    r = 1/2 on 6000 points (binomial standard error 0.006)."""
+    P = np.array([[3.0, 1.0, 0.0], [1.0, 2.0, 0.5], [0.0, 0.5, 1.0]])
+    Z = sos._sample_ellipsoid(P, 0.5, 6000, np.random.default_rng(25))
+    v = np.einsum("im,ij,jm->m", Z, P, Z)
+    assert np.mean(v <= 0.5 * 0.25) == pytest.approx(0.125, abs=0.03)
+    assert np.mean(v <= 0.5 * 0.81) == pytest.approx(0.729, abs=0.03)
+    # and in every direction alike: the mean is 0
+    assert np.all(np.abs(Z.mean(axis=1)) < 0.05)
+
+
+def test_quadratic_lyapunov_solves_the_lyapunov_equation():
+    A = np.array([[0.0, 1.0, 0.0], [-2.0, -0.5, 0.3], [0.1, 0.0, -1.0]])
+    P = sos.quadratic_lyapunov(A)
+    np.testing.assert_allclose(A.T @ P + P @ A, -np.eye(3), atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(0.5 * (P + P.T)) > 0)
+
+
+def test_marginal_lyapunov_of_a_center_is_the_identity_and_none_when_unstable():
+    """A rotation z' = [[0, w], [-w, 0]] z keeps z'z: P = I is the least-trace
+    P >= I with A'P + PA <= 0; an unstable A has none."""
+    P = sos.marginal_lyapunov(np.array([[0.0, 2.0], [-2.0, 0.0]]))
+    np.testing.assert_allclose(P, np.eye(2), atol=1e-5)
+    np.testing.assert_array_equal(P, P.T)
+    assert sos.marginal_lyapunov(np.array([[0.5, 0.0], [0.0, -1.0]])) is None
