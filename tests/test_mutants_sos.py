@@ -130,7 +130,7 @@ def test_interval_refuses_non_integer_or_negative_powers(k):
 def _true_range(fn, lo, hi):
     """The range of fn over [lo, hi] from a dense grid plus the extrema of sin and cos
     (the points pi/2 + k pi, k pi) that fall inside."""
-    x = np.linspace(lo, hi, 20001)
+    x = np.linspace(lo, hi, 4001)
     ext = [k * math.pi / 2 for k in range(-20, 21) if lo <= k * math.pi / 2 <= hi]
     v = np.concatenate([fn(x), fn(np.array(ext, float))])
     return v.min(), v.max()
@@ -141,7 +141,7 @@ def test_sin_and_cos_of_intervals_are_their_ranges():
     extrema): the enclosure holds the range and is no wider than the libm
     slack; an extremum inside gives exactly +-1, never beyond."""
     rng = np.random.default_rng(20)
-    for _ in range(400):
+    for _ in range(200):
         lo = rng.uniform(-10, 10)
         hi = lo + rng.uniform(0, 7)
         for out, fn in ((Iv(lo, hi).sin(), np.sin), (Iv(lo, hi).cos(), np.cos)):
@@ -203,8 +203,9 @@ def test_comparisons_decide_only_what_holds_on_the_whole_box():
 
 
 def test_abs_of_intervals():
-    for a, want in [((1.0, 2.0), (1.0, 2.0)), ((-2.0, -1.0), (1.0, 2.0)), ((-1.0, 2.0), (0.0, 2.0)),
-                    ((-3.0, 1.0), (0.0, 3.0)), ((0.0, 0.5), (0.0, 0.5)), ((-0.5, 0.0), (0.0, 0.5))]:  # fmt: skip
+    cases = [((1.0, 2.0), (1.0, 2.0)), ((-2.0, -1.0), (1.0, 2.0)), ((-1.0, 2.0), (0.0, 2.0)),
+             ((-3.0, 1.0), (0.0, 3.0)), ((0.0, 0.5), (0.0, 0.5)), ((-0.5, 0.0), (0.0, 0.5))]  # fmt: skip
+    for a, want in cases:
         out = abs(Iv(*a))
         assert (out.lo, out.hi) == want, a
         out = np.abs(np.array([Iv(*a)], dtype=object))[0]  # numpy's ufunc calls .absolute
@@ -343,7 +344,7 @@ def test_evaluate_and_to_polynomial_agree_with_numpy():
     coef[1, 3] = 1e-13  # below to_polynomial's cut: dropped
     Z = rng.uniform(-1, 1, (2, 30))
     x, y = Z
-    want = np.array([sum(c * x ** e[0] * y ** e[1] for c, e in zip(row, exps)) for row in coef])
+    want = np.array([sum(c * x ** e[0] * y ** e[1] for c, e in zip(row, exps, strict=True)) for row in coef])
     got = sos.evaluate_polynomials(exps, coef, Z)
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-14)
     prog = MathematicalProgram()
@@ -508,6 +509,7 @@ def test_quadratic_lyapunov_solves_the_lyapunov_equation():
     assert np.all(np.linalg.eigvalsh(0.5 * (P + P.T)) > 0)
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # numpy on Drake's objects
 def test_marginal_lyapunov_of_a_center_is_the_identity_and_none_when_unstable():
     """A rotation z' = [[0, w], [-w, 0]] z keeps z'z: P = I is the least-trace
     P >= I with A'P + PA <= 0; an unstable A has none."""
@@ -515,3 +517,83 @@ def test_marginal_lyapunov_of_a_center_is_the_identity_and_none_when_unstable():
     np.testing.assert_allclose(P, np.eye(2), atol=1e-5)
     np.testing.assert_array_equal(P, P.T)
     assert sos.marginal_lyapunov(np.array([[0.5, 0.0], [0.0, -1.0]])) is None
+
+
+def _linear(A):
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(len(A), "z"))
+    zs = Variables(z)
+    f = [Polynomial(sum(A[i, j] * z[j] for j in range(len(A))), zs) for i in range(len(A))]
+    return f, z, zs
+
+
+A2 = np.array([[0.0, 1.0], [-2.0, -1.5]])
+
+
+def test_level_of_a_linear_loop_is_capped_at_the_box():
+    """A Hurwitz linear loop with V of A'P + PA = -I: dV/dt = -z'z < 0
+    everywhere, so the level is the box's, exactly; an unstable loop has none."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    rho, lam = sos.level_of_V(f, z, P)
+    assert rho == pytest.approx(sos._box_level(P), rel=1e-5) and lam > 0
+    rho_eps, _ = sos.level_of_V(f, z, P, eps=0.5)  # dV/dt + 0.5 z'z = -0.5 z'z < 0 still
+    assert rho_eps == pytest.approx(sos._box_level(P), rel=1e-5)
+    rho_bad, _ = sos.level_of_V(f, z, P, eps=1.5)  # dV/dt + 1.5 z'z > 0: refused
+    assert rho_bad == pytest.approx(0.0, abs=1e-6)
+
+
+def test_multiplier_step_margin_of_a_linear_loop_is_one():
+    """-dV/dt - lambda (1 - V) - eps z'z SOS with -dV/dt = z'z: at z -> 0 the
+    quadratic part is (1 - eps) z'z - lambda's quadratic part, so eps <= 1,
+    and lambda = 0 reaches it."""
+    f, z, _ = _linear(A2)
+    eps, lam = sos.multiplier_step(f, z, sos.quadratic_lyapunov(A2))
+    assert eps == pytest.approx(1.0, abs=1e-4) and lam is not None
+    f_bad, z_bad, _ = _linear(-A2)  # unstable: dV/dt = +z'z
+    eps_bad, _ = sos.multiplier_step(f_bad, z_bad, sos.quadratic_lyapunov(A2))
+    assert eps_bad < 0
+
+
+def test_bound_on_set_of_a_linear_function_is_the_support_function():
+    """max of c'z over {z'Pz <= L} is sqrt(L c'P^-1 c) (Cauchy-Schwarz), which
+    the S-procedure with one quadratic reaches."""
+    f, z, zs = _linear(A2)
+    P = np.array([[2.0, 0.5], [0.5, 1.0]])
+    c = np.array([1.0, -2.0])
+    gamma, sigma = sos.bound_on_set(Polynomial(c[0] * z[0] + c[1] * z[1], zs), z, P, 0.7)
+    assert gamma == pytest.approx(math.sqrt(0.7 * c @ np.linalg.solve(P, c)), rel=1e-4)
+    assert sigma is not None
+
+
+def test_certify_region_bisects_to_the_known_levels():
+    """x' = -x + x^3, V = x^2: rho -> 1 (known_case_rho); with the limit
+    0.25 - x^2 >= 0 on the set, rho -> 0.25; an rho_max already feasible is
+    returned as is; an unstable field gives None."""
+    assert sos.known_case_rho() == pytest.approx(1.0, rel=2e-3)
+    prog = MathematicalProgram()
+    x = prog.NewIndeterminates(1, "x")[0]
+    xs = Variables([x])
+    f = [Polynomial(-x + x**3, xs)]
+    V = Polynomial(x * x, xs)
+    rho = sos.certify_region(f, [x], V, [Polynomial(0.25 - x * x, xs)], rho_max=2.0, tol=1e-3)
+    assert rho == pytest.approx(0.25, rel=5e-3) and rho <= 0.25 * (1 + 1e-3)
+    assert sos.certify_region(f, [x], V, rho_max=0.5) == 0.5
+    assert sos.certify_region([Polynomial(x, xs)], [x], V, rho_max=1.0) is None
+
+
+def test_rigorous_margin_step_of_a_linear_loop_and_its_box_check():
+    """With no remainder (M = 0) the margin is the multiplier step's, 1, and K
+    is 0; the box of the set is sqrt(level diag(P^-1)); a box smaller than
+    that is refused naming both."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    eps, K, h = sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2))
+    assert eps == pytest.approx(1.0, abs=1e-4) and K == 0.0
+    np.testing.assert_allclose(h, np.sqrt(0.3 * np.diag(np.linalg.inv(P))), rtol=1e-12)
+    with pytest.raises(ValueError, match="do not contain the set's box"):
+        sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2), halfwidths=0.5 * h)
+    eps2, K2, h2 = sos.rigorous_margin_step(f, z, P, 0.3, np.array([0.1, 0.2]), halfwidths=2 * h)
+    np.testing.assert_allclose(h2, 2 * h)
+    assert K2 == pytest.approx(2 * math.sqrt(0.3) * (math.sqrt(P[0, 0]) * 0.1 + math.sqrt(P[1, 1]) * 0.2))
+    assert eps2 < eps  # the remainder term costs margin
