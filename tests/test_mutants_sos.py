@@ -272,6 +272,37 @@ def test_branch_jet_abs_and_ufuncs():
     assert sos.BranchJet.level == 1 and sos.BranchJet.traced is True and issubclass(sos.BranchJet, Jet)
 
 
+def test_a_branch_jet_class_built_afresh_compares_takes_abs_and_nests_as_the_modules(monkeypatch):
+    """_branch_jet_class builds BranchJet at import; built again here, so that
+    its own code is what the test runs: the comparisons give guards by the
+    value at t = 0 (-1, 0, +1 as _separated says), abs picks the sign or
+    poisons, other ufuncs are the Jet's, and it nests at level 1, traced."""
+    B = sos._branch_jet_class()
+    assert B is not sos.BranchJet
+    monkeypatch.setattr(
+        sos, "BranchJet", B
+    )  # what _c0 and _Guard look for and issubclass(B, Jet) and B.__slots__ == ()
+    assert B.level == 1 and B.traced is True and "BranchJet" == B.__name__ and "t = 0" in B.__doc__
+    x = B((1.0, 2.0, 0.0))
+    assert (x > 0.5).value is True and (x >= 0.5).value is True and (x < 0.5).value is False
+    assert (x <= 0.5).value is False and (x < 1.5).value is True and (x > 1.5).value is False
+    assert (x <= 1.5).value is True and (x >= 1.5).value is False
+    assert (x > 1.0).value is None and (x < 1.0).value is None  # not strictly on either side
+    u = B((Iv(0.0, 2.0), 1.0))
+    assert (u > 1.0).value is None and (u < 3.0).value is True
+    assert abs(x) is x and np.absolute(x) is x
+    m = np.absolute(B((-1.0, 2.0, -3.0)))
+    assert type(m) is B and [float(c) for c in m.c] == [1.0, -2.0, 3.0]
+    p = abs(B((Iv(-1.0, 1.0), 1.0)))
+    assert len(p.c) == 2 and all(c is sos._POISON for c in p.c)
+    e = np.sin(B((0.0, 1.0, 0.0)))
+    np.testing.assert_allclose([float(coefficient(e, k, 1)) for k in range(3)], [0.0, 1.0, 0.0])
+    # nested: a level-0 jet takes it as a constant coefficient
+    inner = Jet((B((2.0, 1.0)), 1.0))
+    out = inner * inner
+    np.testing.assert_allclose([float(c) for c in coefficient(out, 0).c], [4.0, 4.0])
+
+
 def test_dual_numbers_give_the_derivative_by_hand():
     """f(x) = (3 x^2 - x) / (x + 2) + 5 - x sin x cos x - (1 - x)^3 at x = 0.7,
     its derivative written out by hand."""
