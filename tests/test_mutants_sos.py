@@ -628,3 +628,104 @@ def test_rigorous_margin_step_of_a_linear_loop_and_its_box_check():
     np.testing.assert_allclose(h2, 2 * h)
     assert K2 == pytest.approx(2 * math.sqrt(0.3) * (math.sqrt(P[0, 0]) * 0.1 + math.sqrt(P[1, 1]) * 0.2))
     assert eps2 < eps  # the remainder term costs margin
+
+
+def _cubic_damped():
+    """x' = -x^3 + y, y' = -x - y^3: V = x^2 + y^2 has dV/dt = -2 (x^4 + y^4),
+    zero to second order at 0 (its linear part is a center)."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    x, y = z
+    return [Polynomial(-(x**3) + y, zs), Polynomial(-x - y**3, zs)], z
+
+
+def test_quartic_margin_of_a_center_with_cubic_damping_is_one():
+    """power=4 asks -dV/dt - eps (z'z)^2 SOS: 2 (x^4 + y^4) - eps (x^2 + y^2)^2
+    is a nonnegative form exactly for eps <= 1 (the Gram matrix in x^2, y^2
+    is [[2 - eps, -eps], [-eps, 2 - eps]]); the quadratic margin (power 2)
+    finds none, the decay being quartic; a remainder term lowers the margin."""
+    f, z = _cubic_damped()
+    P = np.eye(2)
+    eps4, K4, _ = sos.rigorous_margin_step(f, z, P, 0.5, np.zeros(2), power=4)
+    assert eps4 == pytest.approx(1.0, abs=1e-3) and K4 == 0.0
+    eps2, _, _ = sos.rigorous_margin_step(f, z, P, 0.5, np.zeros(2))
+    assert eps2 < 1e-3  # 0 up to the solver's tolerance
+    eps4m, K, h = sos.rigorous_margin_step(f, z, P, 0.5, np.array([0.05, 0.05]), power=4)
+    assert 0 < eps4m < eps4 - 0.01 and K > 0
+    lam = sos.rigorous_margin_step(f, z, P, 0.5, np.zeros(2), power=4, return_multiplier=True)[3]
+    assert lam is not None
+
+
+def test_reshape_V_keeps_every_constraint_it_is_given():
+    """The V step on the linear loop, checked with the closed forms: the set
+    {z'Pz <= 1} inside the box (sqrt((P^-1)_ii) <= h_i), a limit |z_0| <= b with
+    the multipliers sigma = b / 2 (for which the S-procedure is exactly
+    sqrt((P^-1)_00) <= b), P_ii <= diag_max, and dV/dt <= -eps z'z (the
+    eigenvalues of A'P + PA); each one binds when it is the tightest."""
+    f, z, zs = _linear(A2)
+    zero = Polynomial(0.0, zs)
+    eps = 1e-3
+
+    def check(P, box=(1.0, 1.0)):
+        Pi = np.linalg.inv(P)
+        assert np.all(np.sqrt(np.diag(Pi)) <= np.array(box) * (1 + 1e-5))
+        assert np.linalg.eigvalsh(A2.T @ P + P @ A2).max() <= -eps * (1 - 1e-4)
+        return Pi
+
+    Pi = check(sos.reshape_V(f, z, zero, (0, 1), eps=eps))
+    assert np.sqrt(np.diag(Pi)).max() == pytest.approx(1.0, rel=1e-4)  # the box binds
+    Pi = check(sos.reshape_V(f, z, zero, (0, 1), eps=eps, box=[0.5, 2.0]), box=(0.5, 2.0))
+    assert math.sqrt(Pi[0, 0]) == pytest.approx(0.5, rel=1e-4)
+    c = Polynomial(z[0], zs)
+    half = Polynomial(0.15, zs)
+    Pi = check(sos.reshape_V(f, z, zero, (0, 1), eps=eps, limits=[(c, 0.3, (half, half))]))
+    assert math.sqrt(Pi[0, 0]) == pytest.approx(0.3, rel=1e-3)
+    P = sos.reshape_V(f, z, zero, (0, 1), eps=eps, diag_max=[5.0, 5.0])
+    check(P)
+    assert np.all(np.diag(P) <= 5.0 * (1 + 1e-6))
+    # an impossible margin: no P
+    assert sos.reshape_V(f, z, zero, (0, 1), eps=eps, diag_max=[1e-4, 1e-4]) is None
+    # a robust term subtracted: the margin it takes must come from P
+    P = sos.reshape_V(f, z, zero, (0, 1), eps=eps, robust=Polynomial(0.5 * z[0] ** 2 + 0.5 * z[1] ** 2, zs))
+    assert np.linalg.eigvalsh(A2.T @ P + P @ A2).max() <= -(eps + 0.5) * (1 - 1e-4)
+
+
+def test_alternation_with_a_limit_keeps_it_and_refuses_one_the_first_set_breaks():
+    """optimise_quadratic_V on the linear loop with |z_0| <= b: every step
+    kept has the limit's SOS bound <= b, and the set keeps it; a limit the
+    first set already breaks ends the alternation with no P."""
+    f, z, zs = _linear(A2)
+    P0 = sos.quadratic_lyapunov(A2)
+    c = Polynomial(z[0], zs)
+    P, hist = sos.optimise_quadratic_V(f, z, P0, (0, 1), iterations=2, limits=[(c, 0.6)])
+    assert P is not None and all(h["limit_bounds"][0] <= 0.6 + 1e-6 for h in hist if h["certified"])
+    assert math.sqrt(np.linalg.inv(P)[0, 0]) <= 0.6 * (1 + 1e-4)
+    logged = []
+    P, hist = sos.optimise_quadratic_V(f, z, P0, (0, 1), limits=[(c, 0.01)], log=logged.append)
+    assert P is None and hist == logged and hist[0]["certified"] is False
+    assert hist[0]["limit_bounds"][0] > 0.01
+    f_bad, z_bad, _ = _linear(-A2)
+    P, hist = sos.optimise_quadratic_V(f_bad, z_bad, P0, (0, 1))
+    assert P is None and not any(h["certified"] for h in hist)
+
+
+def test_rigorous_level_of_a_polynomial_field_is_its_taylor_level_and_a_known_level_is_kept():
+    """A cubic field is its own Taylor polynomial (remainder 0 over any box):
+    the level with the remainder equals the one without; a level_known is
+    where the search starts, and never lost."""
+
+    def field(z):
+        x, y = z
+        return [y, -x - y + x**3]
+
+    P = sos.quadratic_lyapunov(np.array([[0.0, 1.0], [-1.0, -1.0]]))
+    a = sos.rigorous_level(field, 2, P, level_max=10.0, tol=0.03)
+    b = sos.rigorous_level(field, 2, P, level_max=10.0, tol=0.03, remainder=False)
+    assert 0 < a["level"] < 10.0 and a["level"] == pytest.approx(b["level"], rel=1e-9)
+    assert max(a["M"]) < 1e-12
+    # x^3 = x at the saddles x = +-1: the set stays off them
+    assert np.array([1.0, 0.0]) @ P @ np.array([1.0, 0.0]) > a["level"]
+    k = sos.rigorous_level(field, 2, P, level_max=10.0, tol=0.03, level_known=0.5 * a["level"])
+    assert k["level"] >= 0.5 * a["level"] and k["trials"][0]["level"] == 0.5 * a["level"]
+    assert k["level"] == pytest.approx(a["level"], rel=0.03)
