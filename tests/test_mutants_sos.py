@@ -278,10 +278,9 @@ def test_a_branch_jet_class_built_afresh_compares_takes_abs_and_nests_as_the_mod
     value at t = 0 (-1, 0, +1 as _separated says), abs picks the sign or
     poisons, other ufuncs are the Jet's, and it nests at level 1, traced."""
     B = sos._branch_jet_class()
-    assert B is not sos.BranchJet
-    monkeypatch.setattr(
-        sos, "BranchJet", B
-    )  # what _c0 and _Guard look for and issubclass(B, Jet) and B.__slots__ == ()
+    assert B is not sos.BranchJet and issubclass(B, Jet) and B.__slots__ == ()
+    assert not hasattr(B((1.0,)), "__dict__")  # slots all the way: a jet per operation stays small
+    monkeypatch.setattr(sos, "BranchJet", B)  # what _c0 and _Guard look for
     assert B.level == 1 and B.traced is True and "BranchJet" == B.__name__ and "t = 0" in B.__doc__
     x = B((1.0, 2.0, 0.0))
     assert (x > 0.5).value is True and (x >= 0.5).value is True and (x < 0.5).value is False
@@ -543,10 +542,17 @@ def test_quadratic_lyapunov_solves_the_lyapunov_equation():
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # numpy on Drake's objects
 def test_marginal_lyapunov_of_a_center_is_the_identity_and_none_when_unstable():
     """A rotation z' = [[0, w], [-w, 0]] z keeps z'z: P = I is the least-trace
-    P >= I with A'P + PA <= 0; an unstable A has none."""
+    P >= I with A'P + PA <= 0; a center coupled to a decaying mode needs more
+    than I (and A'P + PA = 0 is not reachable: the sign of the condition
+    matters); an unstable A has none."""
     P = sos.marginal_lyapunov(np.array([[0.0, 2.0], [-2.0, 0.0]]))
     np.testing.assert_allclose(P, np.eye(2), atol=1e-5)
     np.testing.assert_array_equal(P, P.T)
+    # a center beside a decaying mode (3 states): P >= I and A'P + PA <= 0 hold
+    A = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.5], [0.0, 0.0, -1.0]])
+    P = sos.marginal_lyapunov(A)
+    assert P.shape == (3, 3) and np.linalg.eigvalsh(P).min() >= 1 - 1e-6
+    assert np.linalg.eigvalsh(A.T @ P + P @ A).max() <= 1e-6
     assert sos.marginal_lyapunov(np.array([[0.5, 0.0], [0.0, -1.0]])) is None
 
 
