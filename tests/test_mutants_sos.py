@@ -204,7 +204,8 @@ def test_comparisons_decide_only_what_holds_on_the_whole_box():
 
 def test_abs_of_intervals():
     cases = [((1.0, 2.0), (1.0, 2.0)), ((-2.0, -1.0), (1.0, 2.0)), ((-1.0, 2.0), (0.0, 2.0)),
-             ((-3.0, 1.0), (0.0, 3.0)), ((0.0, 0.5), (0.0, 0.5)), ((-0.5, 0.0), (0.0, 0.5))]  # fmt: skip
+             ((-3.0, 1.0), (0.0, 3.0)), ((0.0, 0.5), (0.0, 0.5)), ((-0.5, 0.0), (0.0, 0.5)),
+             ((0.25, 0.5), (0.25, 0.5)), ((-0.5, -0.25), (0.25, 0.5)), ((-0.5, 0.25), (0.0, 0.5))]  # noqa: E501  # fmt: skip
     for a, want in cases:
         out = abs(Iv(*a))
         assert (out.lo, out.hi) == want, a
@@ -403,10 +404,32 @@ def test_fit_polynomials_recovers_a_cubic_exactly_and_keeps_its_sample_count():
     e, c, r = sos.fit_polynomials(lambda Z: Z[0] ** 4 + Z[1], 2, 3, samples=200)
     assert r[0] > 0.1
     calls = []
-    sos.fit_polynomials(lambda Z: calls.append(Z.shape) or Z[0], 2, 3)
-    assert calls == [(2, 12 * len(exps))]
-    sos.fit_polynomials(lambda Z: calls.append(Z.shape) or Z[0], 2, 3, samples=50)
-    assert calls[-1] == (2, 50)
+    sos.fit_polynomials(lambda Z: calls.append(Z) or Z[0], 2, 3)
+    assert calls[0].shape == (2, 12 * len(exps))
+    # the samples fill the box |z_i| <= 1 and no more
+    assert (
+        np.abs(calls[0]).max() <= 1
+        and np.all(calls[0].min(axis=1) < -0.9)
+        and np.all(calls[0].max(axis=1) > 0.9)
+    )
+    sos.fit_polynomials(lambda Z: calls.append(Z) or Z[0], 2, 3, samples=50)
+    assert calls[-1].shape == (2, 50)
+
+
+def test_fit_polynomials_defaults_are_a_reproducible_cubic():
+    """Without degree and seed: the cubic model on the samples of seed 0,
+    the same on every call; another seed fits a non-polynomial function on
+    other samples."""
+
+    def fun(Z):
+        return np.array([np.sin(2 * Z[0]) * np.cos(Z[1]), np.exp(Z[0] * Z[1])])
+
+    e, c, r = sos.fit_polynomials(fun, 2)
+    assert e == sos._exponents(2, 3)
+    e0, c0, r0 = sos.fit_polynomials(fun, 2, 3, seed=0)
+    np.testing.assert_array_equal(c, c0)
+    np.testing.assert_array_equal(sos.fit_polynomials(fun, 2)[1], c)
+    assert np.abs(sos.fit_polynomials(fun, 2, seed=1)[1] - c).max() > 1e-6
 
 
 def test_taylor_polynomials_do_not_depend_on_the_random_directions():
