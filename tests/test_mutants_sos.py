@@ -639,6 +639,11 @@ def test_certify_region_bisects_to_the_known_levels():
     rho = sos.certify_region(f, [x], V, [Polynomial(0.25 - x * x, xs)], rho_max=2.0, tol=1e-3)
     assert rho == pytest.approx(0.25, rel=5e-3) and rho <= 0.25 * (1 + 1e-3)
     assert sos.certify_region(f, [x], V, rho_max=0.5) == 0.5
+    # the default tolerance (1e-4, relative) and the margin eps: -dV/dt - eps x^2 = (2 - eps) x^2 - 2 x^4
+    # is >= 0 on {x^2 <= rho} exactly for rho <= 1 - eps / 2
+    rho = sos.certify_region(f, [x], V, [Polynomial(0.25 - x * x, xs)], rho_max=2.0)
+    assert rho == pytest.approx(0.25, rel=1e-3)
+    assert sos.certify_region(f, [x], V, rho_max=2.0, eps=0.5, tol=1e-3) == pytest.approx(0.75, rel=3e-3)
     assert sos.certify_region([Polynomial(x, xs)], [x], V, rho_max=1.0) is None
 
 
