@@ -763,3 +763,39 @@ def test_rigorous_level_of_a_polynomial_field_is_its_taylor_level_and_a_known_le
     k = sos.rigorous_level(field, 2, P, level_max=10.0, tol=0.03, level_known=0.5 * a["level"])
     assert k["level"] >= 0.5 * a["level"] and k["trials"][0]["level"] == 0.5 * a["level"]
     assert k["level"] == pytest.approx(a["level"], rel=0.03)
+
+
+def test_higher_order_parts_are_the_coefficients_by_hand_rounded_outward_and_pass_their_options():
+    """f = (x^2 y^2, x^5) through degree 5: the terms above the cubic are f
+    itself, so the interval part is 0 and M is the max-norm sum by hand,
+    (h_x^2 h_y^2, h_x^5); both M and the weights C are at or above their exact
+    values (rounded outward, by 1e-12), never below; the options reach the
+    interval bound (its stats, a direction split); halfwidths as a list of ints."""
+    field = lambda z: [z[0] ** 2 * z[1] ** 2, z[0] ** 5]  # noqa: E731
+    h = np.array([0.4, 0.7])
+    higher = sos.taylor_polynomials(field, 2, 5)[:2]
+    hx, hy = h
+    exact_M = np.array([hx**2 * hy**2, hx**5])
+    st = {}
+    M = sos.higher_order_remainder_bound(field, 2, h, 3, higher, stats=st)
+    assert st["boxes"] == 1
+    np.testing.assert_allclose(M, exact_M, rtol=1e-9)
+    assert np.all(M >= exact_M * (1 + 1e-13))
+    exact_C = np.array([[hx**2 * hy**2 / 2, hx**2 * hy**2 / 2], [hx**5, 0.0]])
+    st = {}
+    C = sos.remainder_weights(field, 2, h, 3, higher, stats=st, direction_split=((0,), 1))
+    assert st["boxes"] == 2
+    assert np.all(C[exact_C > 0] >= exact_C[exact_C > 0] * (1 + 1e-13))
+    np.testing.assert_allclose(C, exact_C, rtol=1e-9, atol=1e-14)
+    # integer halfwidths: the box |x| <= 1, |y| <= 2 (no integer arithmetic in h^alpha)
+    Mi = sos.higher_order_remainder_bound(field, 2, [1, 2], 3, higher)
+    np.testing.assert_allclose(Mi, [4.0, 1.0], rtol=1e-9)
+    Ci = sos.remainder_weights(field, 2, [1, 2], 3, higher)
+    np.testing.assert_allclose(Ci, [[2.0, 2.0], [1.0, 0.0]], rtol=1e-9, atol=1e-12)  # the solve rounds
+
+
+def test_an_undecided_strict_comparison_names_its_operator():
+    with pytest.raises(sos.UndecidedGuardError, match=r"\) < Interval"):
+        _ = Iv(0.0, 1.0) < 0.5
+    with pytest.raises(sos.UndecidedGuardError, match=r"\) <= Interval"):
+        _ = Iv(0.0, 1.0) >= 0.5
