@@ -168,6 +168,7 @@ def test_tan_arctan_arctan2_and_sqrt_of_intervals_are_their_ranges():
     out = Iv(1.0, 2.0).arctan2(Iv(2.0, 4.0))
     _tight(out, math.atan2(1.0, 4.0), math.atan2(2.0, 2.0), rel=1e-9)
     _tight(Iv(-1.0, 1.0).arctan2(2.0), math.atan2(-1.0, 2.0), math.atan2(1.0, 2.0), rel=1e-9)
+    _tight(Iv(0.2, 0.4).arctan2(Iv(0.5, 0.8)), math.atan2(0.2, 0.8), math.atan2(0.4, 0.5), rel=1e-9)
     for x in (Iv(0.0, 1.0), Iv(-1.0, 1.0), 0.0, -1.0):
         assert Iv(1.0, 2.0).arctan2(x) is sos._POISON
     _tight(Iv(0.0, 4.0).sqrt(), 0.0, 2.0, rel=1e-9)
