@@ -602,6 +602,8 @@ def test_level_of_a_linear_loop_is_capped_at_the_box():
     assert rho_eps == pytest.approx(sos._box_level(P), rel=1e-5)
     rho_bad, _ = sos.level_of_V(f, z, P, eps=1.5)  # dV/dt + 1.5 z'z > 0: refused
     assert rho_bad == pytest.approx(0.0, abs=1e-6)
+    # an indefinite P: (z'z) (V - rho) is SOS for no rho >= 0, the program fails, (0, 0)
+    assert sos.level_of_V(f, z, np.diag([1.0, -1.0])) == (0.0, 0.0)
 
 
 def test_multiplier_step_margin_of_a_linear_loop_is_one():
