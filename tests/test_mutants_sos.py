@@ -442,6 +442,8 @@ def test_taylor_polynomials_do_not_depend_on_the_random_directions():
     e2, c2, r2 = sos.taylor_polynomials(field, 2, 3, seed=11)
     np.testing.assert_allclose(c1, c2, atol=1e-12)
     assert r1 < 1e-10 and r2 < 1e-10
+    e, c, _ = sos.taylor_polynomials(field, 2)  # the default degree is the cubic
+    assert e == sos._exponents(2, 3)
     e, c, _ = sos.taylor_polynomials(field, 2, 2)
     assert e == sos._exponents(2, 2)
     np.testing.assert_allclose(c, c1[:, : len(e)], atol=1e-12)
