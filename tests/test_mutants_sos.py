@@ -649,6 +649,9 @@ def test_certify_region_bisects_to_the_known_levels():
     rho = sos.certify_region(f, [x], V, [Polynomial(0.25 - x * x, xs)], rho_max=2.0)
     assert rho == pytest.approx(0.25, rel=1e-3)
     assert sos.certify_region(f, [x], V, rho_max=2.0, eps=0.5, tol=1e-3) == pytest.approx(0.75, rel=3e-3)
+    # a limit of degree 6, 0.25^3 - x^6 >= 0 (again |x| <= 0.5): its multiplier needs degree 4 to meet x^6
+    g6 = Polynomial(0.25**3 - x**6, xs)
+    assert sos.certify_region(f, [x], V, [g6], rho_max=2.0, tol=1e-3) == pytest.approx(0.25, rel=5e-3)
     assert sos.certify_region([Polynomial(x, xs)], [x], V, rho_max=1.0) is None
 
 
