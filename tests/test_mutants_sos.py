@@ -807,3 +807,21 @@ def test_an_undecided_strict_comparison_names_its_operator():
         _ = Iv(0.0, 1.0) < 0.5
     with pytest.raises(sos.UndecidedGuardError, match=r"\) <= Interval"):
         _ = Iv(0.0, 1.0) >= 0.5
+
+
+def test_direction_split_takes_the_largest_piece_over_the_whole_box_by_hand():
+    """For x^4 +- x^5 the t^4 coefficient along xi + t z is z^4 (1 +- 5 xi):
+    with the direction of x cut at 0, the piece W = [0, h] has base points in
+    [0, h], the piece [-h, 0] in [-h, 0], so the bound is h^4 (1 + 5 h) from
+    the piece on the side where 1 +- 5 xi grows, the other piece giving
+    h^4 max(1, |1 - 5 h|); y's direction (not cut) spans all of [-h, h]."""
+    h = 0.5
+
+    def field(z):
+        x, y = z
+        return [x**4 + x**5, y**4 - y**5, x**4 - x**5]
+
+    st = {}
+    M = sos.taylor_remainder_bound(field, 2, [h, h], 3, direction_split=((0,), 1), stats=st)
+    np.testing.assert_allclose(M, h**4 * (1 + 5 * h) * np.ones(3), rtol=1e-12)
+    assert st["boxes"] == 2
