@@ -1,0 +1,827 @@
+"""Small, fast cases for analysis/sos.py where the other fast tests leave
+mutants alive (docs/testing.md, Scores): the interval arithmetic against
+exact endpoints (tight, not only enclosing), the comparisons against the
+corner rule written out here, poison and jets, dual numbers against
+derivatives by hand, polynomial evaluation against numpy, the remainder
+bound failing where a term is dropped, and tiny SDPs whose answers are
+known in closed form (a linear 2-state loop)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from pydrake.solvers import MathematicalProgram
+from pydrake.symbolic import Polynomial, Variables
+
+from bikebot_drake._jets import Jet, coefficient
+from bikebot_drake._math import where
+from bikebot_drake.analysis import sos
+
+Iv = sos.Interval
+ULP = 4 * np.finfo(float).eps  # a few ulps of slack, relative
+
+
+def _tight(out, lo, hi, rel=ULP, floor=1e-300):
+    """out encloses [lo, hi] and is wider by at most ``rel`` of its largest end
+    (a few ulps for + - * /, the libm slack for the functions)."""
+    assert isinstance(out, Iv), out
+    assert out.lo <= lo and hi <= out.hi, (out, lo, hi)
+    s = rel * max(abs(lo), abs(hi)) + floor
+    assert out.lo >= lo - s and out.hi <= hi + s, (out, lo, hi)
+
+
+# ---------------------------------------------------------------------------
+# Interval
+# ---------------------------------------------------------------------------
+
+
+def test_interval_construction_points_and_refusal():
+    p = Iv(3)
+    assert (p.lo, p.hi) == (3.0, 3.0) and isinstance(p.lo, float)
+    q = Iv(1.0, 1.0)  # a point interval given both ends
+    assert (q.lo, q.hi) == (1.0, 1.0)
+    with pytest.raises(ValueError, match=r"lo <= hi, got \[2, 1\]"):
+        Iv(2, 1)
+    with pytest.raises(ValueError):
+        Iv(float("nan"), 1.0)
+    r = eval(repr(Iv(-0.5, 2.25)), {"Interval": Iv})
+    assert (r.lo, r.hi) == (-0.5, 2.25)
+    assert Iv(-3.0, 2.0).mag == 3.0 and Iv(-1.0, 2.0).mag == 2.0 and Iv(-4.0, -2.0).mag == 4.0
+    X = Iv(1.0, 2.0)
+    assert +X is X
+    n = -X
+    assert (n.lo, n.hi) == (-2.0, -1.0)
+
+
+def _exact(op, a, b):
+    """The exact range of op over [a0, a1] x [b0, b1] (rational corners: +, -, * and / are monotone
+    in each argument on boxes where the divisor keeps its sign)."""
+    vals = [op(Fraction(x), Fraction(y)) for x in a for y in b]
+    return float(min(vals)), float(max(vals))
+
+
+@pytest.mark.parametrize("a", [(1.0, 2.0), (-3.0, 0.5), (-2.5, -0.25), (0.1, 0.3)])
+@pytest.mark.parametrize("b", [(3.0, 5.0), (-1.5, -0.5), (0.2, 0.7)])
+def test_interval_arithmetic_is_the_exact_range_widened_by_ulps(a, b):
+    X, Y = Iv(*a), Iv(*b)
+    ops = {
+        "add": (lambda x, y: x + y),
+        "sub": (lambda x, y: x - y),
+        "mul": (lambda x, y: x * y),
+        "div": (lambda x, y: x / y),
+    }
+    for name, op in ops.items():
+        _tight(op(X, Y), *_exact(op, a, b))
+        # a float on either side is a point interval (the reflected operators)
+        for s in (0.75, 2, np.float64(-1.25), np.int64(3)):
+            _tight(op(X, s), *_exact(op, a, (float(s), float(s))))
+            if name != "div" or a[0] * a[1] > 0:
+                _tight(op(s, X), *_exact(op, (float(s), float(s)), a))
+    # the ends are rounded outward: 0.1 + 0.2 is not a float, so the result is strictly wider
+    s = Iv(0.1) + Iv(0.2)
+    assert s.lo < 0.1 + 0.2 < s.hi or s.lo < s.hi
+    assert s.lo < s.hi
+
+
+def test_division_by_an_interval_holding_zero_is_poison():
+    for den in (Iv(0.0, 1.0), Iv(-1.0, 0.0), Iv(-1.0, 1.0), Iv(0.0)):
+        assert Iv(1.0, 2.0) / den is sos._POISON
+        assert 1.0 / den is sos._POISON
+    assert 1.0 / Iv(2.0, 4.0) != sos._POISON
+
+
+@pytest.mark.parametrize(
+    "a, k, want",
+    [
+        ((-2.0, 1.0), 2, (0.0, 4.0)),
+        ((-1.0, 3.0), 2, (0.0, 9.0)),
+        ((-2.0, -1.0), 2, (1.0, 4.0)),
+        ((1.0, 2.0), 3, (1.0, 8.0)),
+        ((-2.0, -1.0), 3, (-8.0, -1.0)),
+        ((-2.0, 1.5), 3, (-8.0, 3.375)),
+        ((0.0, 2.0), 2, (0.0, 4.0)),
+        ((-3.0, 2.0), 4, (0.0, 81.0)),
+        ((2.0, 3.0), 0, (1.0, 1.0)),
+        ((-3.0, 2.0), 1, (-3.0, 2.0)),
+    ],
+)
+def test_interval_powers_are_the_exact_range(a, k, want):
+    _tight(Iv(*a) ** k, *want)
+    _tight(Iv(*a) ** np.int64(k), *want)
+
+
+def test_the_zeroth_power_of_an_interval_across_zero_encloses_one():
+    """x^0 = 1, but an interval across 0 takes the even-power branch, [0, 1]:
+    an enclosure, not the tight [1, 1] (noted in docs/testing.md)."""
+    out = Iv(-3.0, 2.0) ** 0
+    assert out.lo <= 1.0 <= out.hi <= 1.0 + ULP
+
+
+@pytest.mark.parametrize("k", [-1, 1.5, 2.0])
+def test_interval_refuses_non_integer_or_negative_powers(k):
+    with pytest.raises(TypeError, match=rf"Interval \*\* {k!r}"):
+        _ = Iv(1.0, 2.0) ** k
+
+
+def _true_range(fn, lo, hi):
+    """The range of fn over [lo, hi] from a dense grid plus the extrema of sin and cos
+    (the points pi/2 + k pi, k pi) that fall inside."""
+    x = np.linspace(lo, hi, 4001)
+    ext = [k * math.pi / 2 for k in range(-20, 21) if lo <= k * math.pi / 2 <= hi]
+    v = np.concatenate([fn(x), fn(np.array(ext, float))])
+    return v.min(), v.max()
+
+
+def test_sin_and_cos_of_intervals_are_their_ranges():
+    """Over random intervals of widths up to 7 (some across one or two
+    extrema): the enclosure holds the range and is no wider than the libm
+    slack; an extremum inside gives exactly +-1, never beyond."""
+    rng = np.random.default_rng(20)
+    for _ in range(200):
+        lo = rng.uniform(-10, 10)
+        hi = lo + rng.uniform(0, 7)
+        for out, fn in ((Iv(lo, hi).sin(), np.sin), (Iv(lo, hi).cos(), np.cos)):
+            tmin, tmax = _true_range(fn, lo, hi)
+            assert out.lo <= tmin and tmax <= out.hi
+            assert out.lo >= tmin - 1e-8 and out.hi <= tmax + 1e-8
+            assert -1.0 <= out.lo and out.hi <= 1.0
+    assert Iv(1.0, 2.0).sin().hi == 1.0 and Iv(3.0, 3.5).cos().lo == -1.0
+    assert Iv(4.0, 5.0).sin().lo == -1.0 and Iv(-0.5, 0.5).cos().hi == 1.0
+    full = Iv(0.0, 2 * math.pi).sin()
+    assert (full.lo, full.hi) == (-1.0, 1.0)
+    z = Iv(0.0).sin()  # at the endpoints themselves: sin(0) is 0, to the last bit
+    assert z.lo <= 0.0 <= z.hi and max(-z.lo, z.hi) < 1e-290
+    s = Iv(0.1, 0.2).sin()  # widened by the libm slack, not more
+    assert s.lo < math.sin(0.1) and s.hi > math.sin(0.2)
+    assert s.lo > math.sin(0.1) * (1 - 2.0**-30) and s.hi < math.sin(0.2) * (1 + 2.0**-30)
+
+
+def test_tan_arctan_arctan2_and_sqrt_of_intervals_are_their_ranges():
+    _tight(Iv(0.1, 0.3).tan(), math.tan(0.1), math.tan(0.3), rel=1e-9)
+    _tight(Iv(-0.4, 0.2).arctan(), math.atan(-0.4), math.atan(0.2), rel=1e-9)
+    _tight(np.arctan(Iv(-2.0, 3.0)), math.atan(-2.0), math.atan(3.0), rel=1e-9)
+    # arctan2(y, x) for x > 0: atan(y / x) over the box, its corners
+    out = Iv(1.0, 2.0).arctan2(Iv(2.0, 4.0))
+    _tight(out, math.atan2(1.0, 4.0), math.atan2(2.0, 2.0), rel=1e-9)
+    _tight(Iv(-1.0, 1.0).arctan2(2.0), math.atan2(-1.0, 2.0), math.atan2(1.0, 2.0), rel=1e-9)
+    _tight(Iv(0.2, 0.4).arctan2(Iv(0.5, 0.8)), math.atan2(0.2, 0.8), math.atan2(0.4, 0.5), rel=1e-9)
+    for x in (Iv(0.0, 1.0), Iv(-1.0, 1.0), 0.0, -1.0):
+        assert Iv(1.0, 2.0).arctan2(x) is sos._POISON
+    _tight(Iv(0.0, 4.0).sqrt(), 0.0, 2.0, rel=1e-9)
+    _tight(np.sqrt(Iv(2.25, 9.0)), 1.5, 3.0, rel=1e-9)
+    assert Iv(-1e-12, 4.0).sqrt() is sos._POISON
+
+
+def _corner_rule(a, b, op):
+    """True if op holds for every pair of points, False if it fails for every
+    pair, None if neither (op is monotone, so the four corners decide)."""
+    held = [op(x, y) for x in (a.lo, a.hi) for y in (b.lo, b.hi)]
+    return True if all(held) else (False if not any(held) else None)
+
+
+def test_comparisons_decide_only_what_holds_on_the_whole_box():
+    import operator
+
+    ends = [0.0, 1.0, 2.0, 3.0]
+    boxes = [Iv(lo, hi) for lo, hi in itertools.combinations_with_replacement(ends, 2)]
+    ops = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
+    for a, b in itertools.product(boxes, boxes):
+        for sym, op in ops.items():
+            want = _corner_rule(a, b, op)
+            if want is None:
+                with pytest.raises(sos.UndecidedGuardError, match="undecided on the box"):
+                    op(a, b)
+            else:
+                assert op(a, b) is want, (a, sym, b)
+    # a float on the right is a point
+    assert (Iv(0.0, 1.0) <= 1.0) is True and (Iv(0.0, 1.0) > 1.0) is False
+    with pytest.raises(sos.UndecidedGuardError, match="<="):
+        _ = Iv(0.0, 1.0) <= 0.5
+
+
+def test_abs_of_intervals():
+    cases = [((1.0, 2.0), (1.0, 2.0)), ((-2.0, -1.0), (1.0, 2.0)), ((-1.0, 2.0), (0.0, 2.0)),
+             ((-3.0, 1.0), (0.0, 3.0)), ((0.0, 0.5), (0.0, 0.5)), ((-0.5, 0.0), (0.0, 0.5)),
+             ((0.25, 0.5), (0.25, 0.5)), ((-0.5, -0.25), (0.25, 0.5)), ((-0.5, 0.25), (0.0, 0.5))]  # noqa: E501  # fmt: skip
+    for a, want in cases:
+        out = abs(Iv(*a))
+        assert (out.lo, out.hi) == want, a
+        out = np.abs(np.array([Iv(*a)], dtype=object))[0]  # numpy's ufunc calls .absolute
+        assert (out.lo, out.hi) == want, a
+
+
+def test_poison_absorbs_every_operation_and_an_interval_defers_to_it():
+    P = sos._POISON
+    X = Iv(1.0, 2.0)
+    for out in (X + P, P + X, X - P, P - X, X * P, P * X, X / P, P / X, 1.0 - P, 2.0 * P, P**2,
+                -P, +P, abs(P), np.sin(P), np.cos(P), np.tan(P), np.arctan(P), np.sqrt(P)):  # fmt: skip
+        assert out is P
+    assert repr(P) == "POISON" and P.traced is False
+    for meth in ("__add__", "__sub__", "__rsub__", "__mul__", "__truediv__", "__rtruediv__"):
+        assert getattr(X, meth)(P) is NotImplemented, meth
+        assert getattr(X, meth)(Jet((1.0, 2.0))) is NotImplemented, meth
+    # a jet with an interval coefficient: the jet does the arithmetic
+    j = X + Jet((1.0, 2.0))
+    assert isinstance(j, Jet)
+    _tight(j.c[0], 2.0, 3.0)
+
+
+# ---------------------------------------------------------------------------
+# Guards, BranchJet, duals
+# ---------------------------------------------------------------------------
+
+
+def test_separated_of_intervals_floats_arrays_and_poison():
+    sep = sos._separated
+    assert sep(Iv(2.0, 3.0), 1.0) == 1 and sep(1.0, Iv(2.0, 3.0)) == -1
+    assert sep(Iv(1.0, 3.0), 1.0) == 0 and sep(Iv(0.0, 1.0), 1.0) == 0  # touching: not strict
+    assert sep(Iv(-1.0, -0.5), Iv(0.0, 1.0)) == -1
+    assert sep(np.array([2.0, 3.0]), 1.0) == 1 and sep(np.array([-2.0, -3.0]), 0.0) == -1
+    assert sep(np.array([0.0, 2.0]), 1.0) == 0 and sep(np.array([1.0, 2.0]), 1.0) == 0
+    assert sep(2.0, 1.0) == 1 and sep(sos._POISON, 0.0) == 0 and sep(0.0, sos._POISON) == 0
+
+
+def _bj(*c):
+    return sos.BranchJet(tuple(c))
+
+
+def test_branch_jet_guards_pick_a_branch_or_poison_it():
+    a, b = _bj(1.0, 2.0, 3.0), _bj(-1.0, 0.5, 0.25, 0.125)
+    assert where(_bj(1.0, 5.0) > 0.5, a, b) is a and where(_bj(1.0, 5.0) < 0.5, a, b) is b
+    assert where(_bj(0.0, 5.0) >= 0.5, a, b) is b and where(_bj(0.0, 5.0) <= 0.5, a, b) is a
+    g = _bj(Iv(0.0, 1.0), 1.0) > 0.5  # undecided on the box
+    assert g.value is None and g.traced is True
+    out = g.select(a, b)
+    assert isinstance(out, sos.BranchJet) and len(out.c) == 4 and all(x is sos._POISON for x in out.c)
+    assert g.select(1.0, 2.0) is sos._POISON
+    assert sos._Guard(1, (1,)).value is True and sos._Guard(-1, (1,)).value is False
+    assert sos._c0(a) == 1.0 and sos._c0(2.5) == 2.5
+
+
+def test_branch_jet_abs_and_ufuncs():
+    p = _bj(2.0, -1.0, 0.5)
+    assert abs(p) is p and np.abs(p) is p
+    m = abs(_bj(-2.0, -1.0, 0.5))
+    np.testing.assert_array_equal(m.c, [2.0, 1.0, -0.5])
+    u = abs(_bj(Iv(-1.0, 1.0), 1.0, 0.0))
+    assert len(u.c) == 3 and all(x is sos._POISON for x in u.c)
+    s = np.sin(_bj(0.0, 1.0, 0.0, 0.0))  # Jet's own ufuncs: sin t = t - t^3/6
+    np.testing.assert_allclose([coefficient(s, k, 1) for k in range(4)], [0.0, 1.0, 0.0, -1 / 6], atol=1e-16)
+    assert sos.BranchJet.level == 1 and sos.BranchJet.traced is True and issubclass(sos.BranchJet, Jet)
+
+
+def test_a_branch_jet_class_built_afresh_compares_takes_abs_and_nests_as_the_modules(monkeypatch):
+    """_branch_jet_class builds BranchJet at import; built again here, so that
+    its own code is what the test runs: the comparisons give guards by the
+    value at t = 0 (-1, 0, +1 as _separated says), abs picks the sign or
+    poisons, other ufuncs are the Jet's, and it nests at level 1, traced."""
+    B = sos._branch_jet_class()
+    assert B is not sos.BranchJet and issubclass(B, Jet) and B.__slots__ == ()
+    assert not hasattr(B((1.0,)), "__dict__")  # slots all the way: a jet per operation stays small
+    monkeypatch.setattr(sos, "BranchJet", B)  # what _c0 and _Guard look for
+    assert B.level == 1 and B.traced is True and "BranchJet" == B.__name__ and "t = 0" in B.__doc__
+    x = B((1.0, 2.0, 0.0))
+    assert (x > 0.5).value is True and (x >= 0.5).value is True and (x < 0.5).value is False
+    assert (x <= 0.5).value is False and (x < 1.5).value is True and (x > 1.5).value is False
+    assert (x <= 1.5).value is True and (x >= 1.5).value is False
+    assert (x > 1.0).value is None and (x < 1.0).value is None  # not strictly on either side
+    u = B((Iv(0.0, 2.0), 1.0))
+    assert (u > 1.0).value is None and (u < 3.0).value is True
+    assert abs(x) is x and np.absolute(x) is x
+    m = np.absolute(B((-1.0, 2.0, -3.0)))
+    assert type(m) is B and [float(c) for c in m.c] == [1.0, -2.0, 3.0]
+    p = abs(B((Iv(-1.0, 1.0), 1.0)))
+    assert len(p.c) == 2 and all(c is sos._POISON for c in p.c)
+    e = np.sin(B((0.0, 1.0, 0.0)))
+    np.testing.assert_allclose([float(coefficient(e, k, 1)) for k in range(3)], [0.0, 1.0, 0.0])
+    # nested: a level-0 jet takes it as a constant coefficient
+    inner = Jet((B((2.0, 1.0)), 1.0))
+    out = inner * inner
+    np.testing.assert_allclose([float(c) for c in coefficient(out, 0).c], [4.0, 4.0])
+
+
+def test_dual_numbers_give_the_derivative_by_hand():
+    """f(x) = (3 x^2 - x) / (x + 2) + 5 - x sin x cos x - (1 - x)^3 at x = 0.7,
+    its derivative written out by hand."""
+    D = sos._Dual
+    x0 = 0.7
+    x = D(x0, 1.0)
+    f = (3 * x**2 - x) / (x + 2) + 5 - x * np.sin(x) * np.cos(x) - (1 - x) ** 3 + x / 4.0
+    f0 = (3 * x0**2 - x0) / (x0 + 2) + 5 - x0 * math.sin(x0) * math.cos(x0) - (1 - x0) ** 3 + x0 / 4
+    df = (
+        ((6 * x0 - 1) * (x0 + 2) - (3 * x0**2 - x0)) / (x0 + 2) ** 2
+        - (math.sin(x0) * math.cos(x0) + x0 * math.cos(2 * x0))
+        + 3 * (1 - x0) ** 2
+        + 0.25
+    )
+    assert f.a == pytest.approx(f0, rel=1e-14) and f.b == pytest.approx(df, rel=1e-13)
+    y = D(2.0, 0.5) - D(0.5, 3.0)
+    assert (y.a, y.b) == (1.5, -2.5)
+    one = x**0
+    assert one == 1.0
+    with pytest.raises(TypeError, match="_Dual"):
+        _ = x**-1
+    with pytest.raises(TypeError, match="_Dual"):
+        _ = x**0.5
+
+
+def test_rate_field_with_a_scale_is_the_chain_rule_against_differences():
+    """V(x) at x = s z with z' = F(z): dV/dt = grad V(s z) . (s F(z)); central
+    differences of V along the flow agree."""
+    s = np.array([2.0, 0.5])
+
+    def F(z):
+        x, y = z
+        return [y - x * y, -np.sin(x) - 0.3 * y]
+
+    def V(a, b):
+        return a * a + a * b + np.cos(a) * b**2 / (2.0 + b)
+
+    g = sos.rate_field(F, V, s)
+    Z = np.random.default_rng(21).uniform(-1, 1, (2, 20))
+    got = g(list(Z))[0]
+    d = 1e-6
+    Fz = np.array(F(list(Z)))
+    Xp, Xm = s[:, None] * (Z + d * Fz), s[:, None] * (Z - d * Fz)
+    want = (V(*Xp) - V(*Xm)) / (2 * d)
+    np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-9)
+    g1 = sos.rate_field(F, V)  # no scale: x = z
+    want1 = (V(*(Z + d * Fz)) - V(*(Z - d * Fz))) / (2 * d)
+    np.testing.assert_allclose(g1(list(Z))[0], want1, rtol=1e-7, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------
+# Polynomials and Taylor models
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n, d", [(1, 3), (2, 3), (3, 2), (3, 4)])
+def test_exponents_are_every_monomial_of_degree_1_to_d_once_in_degree_order(n, d):
+    exps = sos._exponents(n, d)
+    want = {e for e in itertools.product(range(d + 1), repeat=n) if 1 <= sum(e) <= d}
+    assert len(exps) == len(set(exps)) == len(want) == math.comb(n + d, d) - 1
+    assert set(exps) == want
+    assert [sum(e) for e in exps] == sorted(sum(e) for e in exps)
+    assert sos._homogeneous_exponents(n, d) == [e for e in exps if sum(e) == d]
+
+
+def test_evaluate_and_to_polynomial_agree_with_numpy():
+    rng = np.random.default_rng(22)
+    exps = sos._exponents(2, 3)
+    coef = rng.standard_normal((2, len(exps)))
+    coef[1, 3] = 1e-13  # below to_polynomial's cut: dropped
+    Z = rng.uniform(-1, 1, (2, 30))
+    x, y = Z
+    want = np.array([sum(c * x ** e[0] * y ** e[1] for c, e in zip(row, exps, strict=True)) for row in coef])
+    got = sos.evaluate_polynomials(exps, coef, Z)
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-14)
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    for i in range(2):
+        p = sos.to_polynomial(exps, coef[i], z)
+        for k in range(5):
+            env = {z[0]: Z[0, k], z[1]: Z[1, k]}
+            assert p.Evaluate(env) == pytest.approx(want[i, k] - (i == 1) * 1e-13 * x[k] ** 3, abs=1e-12)
+    mono = sos.to_polynomial(exps, coef[1], z).monomial_to_coefficient_map()
+    assert len(mono) == len(exps) - 1
+
+
+def test_fit_polynomials_recovers_a_cubic_exactly_and_keeps_its_sample_count():
+    exps = sos._exponents(2, 3)
+    true = np.random.default_rng(23).standard_normal((2, len(exps)))
+
+    def fun(Z):
+        return sos.evaluate_polynomials(exps, true, Z)
+
+    e, c, r = sos.fit_polynomials(fun, 2, 3, seed=4)
+    assert e == exps
+    np.testing.assert_allclose(c, true, atol=1e-10)
+    assert np.all(r < 1e-10)
+    # a quartic term is not in the model: the residual sees it
+    e, c, r = sos.fit_polynomials(lambda Z: Z[0] ** 4 + Z[1], 2, 3, samples=200)
+    assert r[0] > 0.1
+    calls = []
+    sos.fit_polynomials(lambda Z: calls.append(Z) or Z[0], 2, 3)
+    assert calls[0].shape == (2, 12 * len(exps))
+    # the samples fill the box |z_i| <= 1 and no more
+    assert (
+        np.abs(calls[0]).max() <= 1
+        and np.all(calls[0].min(axis=1) < -0.9)
+        and np.all(calls[0].max(axis=1) > 0.9)
+    )
+    sos.fit_polynomials(lambda Z: calls.append(Z) or Z[0], 2, 3, samples=50)
+    assert calls[-1].shape == (2, 50)
+
+
+def test_fit_polynomials_defaults_are_a_reproducible_cubic():
+    """Without degree and seed: the cubic model on the samples of seed 0,
+    the same on every call; another seed fits a non-polynomial function on
+    other samples."""
+
+    def fun(Z):
+        return np.array([np.sin(2 * Z[0]) * np.cos(Z[1]), np.exp(Z[0] * Z[1])])
+
+    e, c, r = sos.fit_polynomials(fun, 2)
+    assert e == sos._exponents(2, 3)
+    e0, c0, r0 = sos.fit_polynomials(fun, 2, 3, seed=0)
+    np.testing.assert_array_equal(c, c0)
+    np.testing.assert_array_equal(sos.fit_polynomials(fun, 2)[1], c)
+    assert np.abs(sos.fit_polynomials(fun, 2, seed=1)[1] - c).max() > 1e-6
+
+
+def test_taylor_polynomials_do_not_depend_on_the_random_directions():
+    def field(z):
+        x, y = z
+        return [np.sin(x + 2 * y) * np.cos(y), x * y / (1 + x) - y**3]
+
+    e1, c1, r1 = sos.taylor_polynomials(field, 2, 3, seed=0)
+    e2, c2, r2 = sos.taylor_polynomials(field, 2, 3, seed=11)
+    np.testing.assert_allclose(c1, c2, atol=1e-12)
+    assert r1 < 1e-10 and r2 < 1e-10
+    e, c, _ = sos.taylor_polynomials(field, 2)  # the default degree is the cubic
+    assert e == sos._exponents(2, 3)
+    e, c, _ = sos.taylor_polynomials(field, 2, 2)
+    assert e == sos._exponents(2, 2)
+    np.testing.assert_allclose(c, c1[:, : len(e)], atol=1e-12)
+
+
+def test_taylor_polynomials_refuse_a_guard_at_the_origin():
+    def field(z):
+        x, y = z
+        return [y, where(x > 0.0, -x, -2 * x)]
+
+    with pytest.raises(sos.UndecidedGuardError, match="component 1"):
+        sos.taylor_polynomials(field, 2, 3)
+
+
+def _quad_field(z):
+    """Terms of degrees 1, 4, 5 and sin: the remainder after the cubic is known."""
+    x, y = z
+    return [y + x**4, -x - 0.5 * y + x * y**4 + np.sin(x) - x]
+
+
+def test_remainder_bound_is_the_exact_coefficient_sum_for_polynomials():
+    """On the box |z_j| <= h_j with w = z/h: |x^4| <= h_x^4 ||w||^4 and
+    |x y^4| <= h_x h_y^4 ||w||^5 <= ... as the order-4 Lagrange coefficient
+    over the box (Taylor of degree 3: the 4th coefficient of f along theta z
+    at theta in [0, 1]); the bound holds at sampled points and fails for
+    component 0 if the x^4 term is left out of the field the bound is
+    computed on."""
+    h = np.array([0.5, 0.8])
+    exps, coef, _ = sos.taylor_polynomials(_quad_field, 2, 3)
+    M = sos.taylor_remainder_bound(_quad_field, 2, h, 3)
+    assert M[0] == pytest.approx(h[0] ** 4, rel=1e-12)  # x^4: exactly its own coefficient
+    Z = np.random.default_rng(24).uniform(-1, 1, (2, 3000)) * h[:, None]
+    err = np.abs(np.array(_quad_field(list(Z))) - sos.evaluate_polynomials(exps, coef, Z))
+    bound = M[:, None] * np.abs(Z / h[:, None]).max(axis=0) ** 4
+    assert np.all(err <= bound + 1e-15)
+    dropped = sos.taylor_remainder_bound(lambda z: [z[1], _quad_field(z)[1]], 2, h, 3)
+    assert np.any(err[0] > dropped[0] * np.abs(Z / h[:, None]).max(axis=0) ** 4 + 1e-15)
+
+
+def test_direction_split_bounds_hold_count_their_pieces_and_never_exceed_the_whole():
+    h = np.array([0.5, 0.8])
+    M = sos.taylor_remainder_bound(_quad_field, 2, h, 3)
+    for coords, N in [((0,), 1), ((1,), 2), ((0, 1), 1)]:
+        st = {}
+        Ms = sos.taylor_remainder_bound(_quad_field, 2, h, 3, direction_split=(coords, N), stats=st)
+        assert st["boxes"] == (2 * N) ** len(coords)
+        assert np.all(Ms <= M * (1 + 1e-12))
+        assert Ms[0] == pytest.approx(h[0] ** 4, rel=1e-12)  # x^4's maximum is on the box's edge
+    st = {}
+    sos.taylor_remainder_bound(_quad_field, 2, h, 3, stats=st)
+    assert st["boxes"] == 1
+
+
+def test_split_on_a_guard_goes_along_the_heaviest_coordinate_and_counts_its_pieces():
+    """A guard that interval arithmetic leaves open by the dependency problem
+    (x - x over |x| <= 0.5 is [-1, 1], undecided against -0.6) is settled by
+    cutting x once (x - x over each half is [-0.5, 0.5]): three pieces with
+    x weighted; too few pieces refuse, naming how many were evaluated; with
+    y weighted, y is cut instead, which never settles it."""
+
+    def field(z):
+        x, y = z
+        return [y, where(x - x > -0.6, -x, -2 * x) - y]
+
+    h = [0.5, 0.5]
+    with pytest.raises(sos.UndecidedGuardError, match=r"\(1 pieces evaluated\)"):
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=2)
+    st = {}
+    M = sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1.0, 1e-3], stats=st)
+    assert np.all(M < 1e-300) and st["boxes"] == 3
+    st = {}
+    sos.taylor_remainder_bound(field, 2, h, max_boxes=3, stats=st)  # unweighted: the first coordinate
+    assert st["boxes"] == 3
+    with pytest.raises(sos.UndecidedGuardError):
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1e-3, 1.0])
+
+
+# ---------------------------------------------------------------------------
+# Ellipsoids and small SDPs with known answers
+# ---------------------------------------------------------------------------
+
+
+def _ellipse_edge(P, level, i, j, m=40001):
+    th = np.linspace(0, 2 * np.pi, m)
+    u = np.array([np.cos(th), np.sin(th)])
+    S = P[np.ix_([i, j], [i, j])]
+    return u * np.sqrt(level / np.einsum("im,ij,jm->m", u, S, u))
+
+
+def test_box_level_and_slice_halfwidths_against_the_sampled_ellipse():
+    P = np.array([[2.0, 0.6, 0.1], [0.6, 1.0, -0.2], [0.1, -0.2, 0.5]])
+    L = sos._box_level(P)
+    # the set touches the box: max |z_i| over {z'Pz <= L} is sqrt(L (P^-1)_ii) <= 1, one of them 1
+    ext = np.sqrt(L * np.diag(np.linalg.inv(P)))
+    assert ext.max() == pytest.approx(1.0, rel=1e-12) and np.all(ext <= 1 + 1e-12)
+    edge = _ellipse_edge(P, 0.7, 0, 2)
+    wi, wj = sos.slice_halfwidths(P, 0.7, (0, 2))
+    assert wi == pytest.approx(np.abs(edge[0]).max(), rel=1e-6)
+    assert wj == pytest.approx(np.abs(edge[1]).max(), rel=1e-6)
+    assert wi != pytest.approx(wj, rel=1e-3)
+
+
+def test_sampled_ellipsoid_is_uniform_in_volume():
+    """A uniform sample of an n-ball has P(V <= level r^2) = r^n: checked at
+    r = 1/2 on 6000 points (binomial standard error 0.006)."""
+    P = np.array([[3.0, 1.0, 0.0], [1.0, 2.0, 0.5], [0.0, 0.5, 1.0]])
+    Z = sos._sample_ellipsoid(P, 0.5, 6000, np.random.default_rng(25))
+    v = np.einsum("im,ij,jm->m", Z, P, Z)
+    assert np.mean(v <= 0.5 * 0.25) == pytest.approx(0.125, abs=0.03)
+    assert np.mean(v <= 0.5 * 0.81) == pytest.approx(0.729, abs=0.03)
+    # and in every direction alike: the mean is 0
+    assert np.all(np.abs(Z.mean(axis=1)) < 0.05)
+
+
+def test_quadratic_lyapunov_solves_the_lyapunov_equation():
+    A = np.array([[0.0, 1.0, 0.0], [-2.0, -0.5, 0.3], [0.1, 0.0, -1.0]])
+    P = sos.quadratic_lyapunov(A)
+    np.testing.assert_allclose(A.T @ P + P @ A, -np.eye(3), atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(0.5 * (P + P.T)) > 0)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # numpy on Drake's objects
+def test_marginal_lyapunov_of_a_center_is_the_identity_and_none_when_unstable():
+    """A rotation z' = [[0, w], [-w, 0]] z keeps z'z: P = I is the least-trace
+    P >= I with A'P + PA <= 0; a center coupled to a decaying mode needs more
+    than I (and A'P + PA = 0 is not reachable: the sign of the condition
+    matters); an unstable A has none."""
+    P = sos.marginal_lyapunov(np.array([[0.0, 2.0], [-2.0, 0.0]]))
+    np.testing.assert_allclose(P, np.eye(2), atol=1e-5)
+    np.testing.assert_array_equal(P, P.T)
+    # a center beside a decaying mode (3 states): P >= I and A'P + PA <= 0 hold
+    A = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.5], [0.0, 0.0, -1.0]])
+    P = sos.marginal_lyapunov(A)
+    assert P.shape == (3, 3) and np.linalg.eigvalsh(P).min() >= 1 - 1e-6
+    assert np.linalg.eigvalsh(A.T @ P + P @ A).max() <= 1e-6
+    assert sos.marginal_lyapunov(np.array([[0.5, 0.0], [0.0, -1.0]])) is None
+
+
+def _linear(A):
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(len(A), "z"))
+    zs = Variables(z)
+    f = [Polynomial(sum(A[i, j] * z[j] for j in range(len(A))), zs) for i in range(len(A))]
+    return f, z, zs
+
+
+A2 = np.array([[0.0, 1.0], [-2.0, -1.5]])
+
+
+def test_level_of_a_linear_loop_is_capped_at_the_box():
+    """A Hurwitz linear loop with V of A'P + PA = -I: dV/dt = -z'z < 0
+    everywhere, so the level is the box's, exactly; an unstable loop has none."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    rho, lam = sos.level_of_V(f, z, P)
+    assert rho == pytest.approx(sos._box_level(P), rel=1e-5) and lam > 0
+    rho_eps, _ = sos.level_of_V(f, z, P, eps=0.5)  # dV/dt + 0.5 z'z = -0.5 z'z < 0 still
+    assert rho_eps == pytest.approx(sos._box_level(P), rel=1e-5)
+    rho_bad, _ = sos.level_of_V(f, z, P, eps=1.5)  # dV/dt + 1.5 z'z > 0: refused
+    assert rho_bad == pytest.approx(0.0, abs=1e-6)
+    # an indefinite P: (z'z) (V - rho) is SOS for no rho >= 0, the program fails, (0, 0)
+    assert sos.level_of_V(f, z, np.diag([1.0, -1.0])) == (0.0, 0.0)
+
+
+def test_multiplier_step_margin_of_a_linear_loop_is_one():
+    """-dV/dt - lambda (1 - V) - eps z'z SOS with -dV/dt = z'z: at z -> 0 the
+    quadratic part is (1 - eps) z'z - lambda's quadratic part, so eps <= 1,
+    and lambda = 0 reaches it."""
+    f, z, _ = _linear(A2)
+    eps, lam = sos.multiplier_step(f, z, sos.quadratic_lyapunov(A2))
+    assert eps == pytest.approx(1.0, abs=1e-4) and lam is not None
+    f_bad, z_bad, _ = _linear(-A2)  # unstable: dV/dt = +z'z
+    eps_bad, _ = sos.multiplier_step(f_bad, z_bad, sos.quadratic_lyapunov(A2))
+    assert eps_bad < 0
+
+
+def test_bound_on_set_of_a_linear_function_is_the_support_function():
+    """max of c'z over {z'Pz <= L} is sqrt(L c'P^-1 c) (Cauchy-Schwarz), which
+    the S-procedure with one quadratic reaches."""
+    f, z, zs = _linear(A2)
+    P = np.array([[2.0, 0.5], [0.5, 1.0]])
+    c = np.array([1.0, -2.0])
+    gamma, sigma = sos.bound_on_set(Polynomial(c[0] * z[0] + c[1] * z[1], zs), z, P, 0.7)
+    assert gamma == pytest.approx(math.sqrt(0.7 * c @ np.linalg.solve(P, c)), rel=1e-4)
+    assert sigma is not None
+
+
+def test_certify_region_bisects_to_the_known_levels():
+    """x' = -x + x^3, V = x^2: rho -> 1 (known_case_rho); with the limit
+    0.25 - x^2 >= 0 on the set, rho -> 0.25; an rho_max already feasible is
+    returned as is; an unstable field gives None."""
+    assert sos.known_case_rho() == pytest.approx(1.0, rel=2e-3)
+    prog = MathematicalProgram()
+    x = prog.NewIndeterminates(1, "x")[0]
+    xs = Variables([x])
+    f = [Polynomial(-x + x**3, xs)]
+    V = Polynomial(x * x, xs)
+    rho = sos.certify_region(f, [x], V, [Polynomial(0.25 - x * x, xs)], rho_max=2.0, tol=1e-3)
+    assert rho == pytest.approx(0.25, rel=5e-3) and rho <= 0.25 * (1 + 1e-3)
+    assert sos.certify_region(f, [x], V, rho_max=0.5) == 0.5
+    # the default tolerance (1e-4, relative) and the margin eps: -dV/dt - eps x^2 = (2 - eps) x^2 - 2 x^4
+    # is >= 0 on {x^2 <= rho} exactly for rho <= 1 - eps / 2
+    rho = sos.certify_region(f, [x], V, [Polynomial(0.25 - x * x, xs)], rho_max=2.0)
+    assert rho == pytest.approx(0.25, rel=1e-3)
+    assert sos.certify_region(f, [x], V, rho_max=2.0, eps=0.5, tol=1e-3) == pytest.approx(0.75, rel=3e-3)
+    # a limit of degree 6, 0.25^3 - x^6 >= 0 (again |x| <= 0.5): its multiplier needs degree 4 to meet x^6
+    g6 = Polynomial(0.25**3 - x**6, xs)
+    assert sos.certify_region(f, [x], V, [g6], rho_max=2.0, tol=1e-3) == pytest.approx(0.25, rel=5e-3)
+    assert sos.certify_region([Polynomial(x, xs)], [x], V, rho_max=1.0) is None
+
+
+def test_rigorous_margin_step_of_a_linear_loop_and_its_box_check():
+    """With no remainder (M = 0) the margin is the multiplier step's, 1, and K
+    is 0; the box of the set is sqrt(level diag(P^-1)); a box smaller than
+    that is refused naming both."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    eps, K, h = sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2))
+    assert eps == pytest.approx(1.0, abs=1e-4) and K == 0.0
+    np.testing.assert_allclose(h, np.sqrt(0.3 * np.diag(np.linalg.inv(P))), rtol=1e-12)
+    with pytest.raises(ValueError, match="do not contain the set's box"):
+        sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2), halfwidths=0.5 * h)
+    eps2, K2, h2 = sos.rigorous_margin_step(f, z, P, 0.3, np.array([0.1, 0.2]), halfwidths=2 * h)
+    np.testing.assert_allclose(h2, 2 * h)
+    assert K2 == pytest.approx(2 * math.sqrt(0.3) * (math.sqrt(P[0, 0]) * 0.1 + math.sqrt(P[1, 1]) * 0.2))
+    assert eps2 < eps  # the remainder term costs margin
+
+
+def _cubic_damped():
+    """x' = -x^3 + y, y' = -x - y^3: V = x^2 + y^2 has dV/dt = -2 (x^4 + y^4),
+    zero to second order at 0 (its linear part is a center)."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    x, y = z
+    return [Polynomial(-(x**3) + y, zs), Polynomial(-x - y**3, zs)], z
+
+
+def test_quartic_margin_of_a_center_with_cubic_damping_is_one():
+    """power=4 asks -dV/dt - eps (z'z)^2 SOS: 2 (x^4 + y^4) - eps (x^2 + y^2)^2
+    is a nonnegative form exactly for eps <= 1 (the Gram matrix in x^2, y^2
+    is [[2 - eps, -eps], [-eps, 2 - eps]]); the quadratic margin (power 2)
+    finds none, the decay being quartic; a remainder term lowers the margin."""
+    f, z = _cubic_damped()
+    P = np.eye(2)
+    eps4, K4, _ = sos.rigorous_margin_step(f, z, P, 0.5, np.zeros(2), power=4)
+    assert eps4 == pytest.approx(1.0, abs=1e-3) and K4 == 0.0
+    eps2, _, _ = sos.rigorous_margin_step(f, z, P, 0.5, np.zeros(2))
+    assert eps2 < 1e-3  # 0 up to the solver's tolerance
+    eps4m, K, h = sos.rigorous_margin_step(f, z, P, 0.5, np.array([0.05, 0.05]), power=4)
+    assert 0 < eps4m < eps4 - 0.01 and K > 0
+    lam = sos.rigorous_margin_step(f, z, P, 0.5, np.zeros(2), power=4, return_multiplier=True)[3]
+    assert lam is not None
+
+
+def test_reshape_V_keeps_every_constraint_it_is_given():
+    """The V step on the linear loop, checked with the closed forms: the set
+    {z'Pz <= 1} inside the box (sqrt((P^-1)_ii) <= h_i), a limit |z_0| <= b with
+    the multipliers sigma = b / 2 (for which the S-procedure is exactly
+    sqrt((P^-1)_00) <= b), P_ii <= diag_max, and dV/dt <= -eps z'z (the
+    eigenvalues of A'P + PA); each one binds when it is the tightest."""
+    f, z, zs = _linear(A2)
+    zero = Polynomial(0.0, zs)
+    eps = 1e-3
+
+    def check(P, box=(1.0, 1.0)):
+        Pi = np.linalg.inv(P)
+        assert np.all(np.sqrt(np.diag(Pi)) <= np.array(box) * (1 + 1e-5))
+        assert np.linalg.eigvalsh(A2.T @ P + P @ A2).max() <= -eps * (1 - 1e-4)
+        return Pi
+
+    Pi = check(sos.reshape_V(f, z, zero, (0, 1), eps=eps))
+    assert np.sqrt(np.diag(Pi)).max() == pytest.approx(1.0, rel=1e-4)  # the box binds
+    Pi = check(sos.reshape_V(f, z, zero, (0, 1), eps=eps, box=[0.5, 2.0]), box=(0.5, 2.0))
+    assert math.sqrt(Pi[0, 0]) == pytest.approx(0.5, rel=1e-4)
+    c = Polynomial(z[0], zs)
+    half = Polynomial(0.15, zs)
+    Pi = check(sos.reshape_V(f, z, zero, (0, 1), eps=eps, limits=[(c, 0.3, (half, half))]))
+    assert math.sqrt(Pi[0, 0]) == pytest.approx(0.3, rel=1e-3)
+    P = sos.reshape_V(f, z, zero, (0, 1), eps=eps, diag_max=[5.0, 5.0])
+    check(P)
+    assert np.all(np.diag(P) <= 5.0 * (1 + 1e-6))
+    # an impossible margin: no P
+    assert sos.reshape_V(f, z, zero, (0, 1), eps=eps, diag_max=[1e-4, 1e-4]) is None
+    # a robust term subtracted: the margin it takes must come from P
+    P = sos.reshape_V(f, z, zero, (0, 1), eps=eps, robust=Polynomial(0.5 * z[0] ** 2 + 0.5 * z[1] ** 2, zs))
+    assert np.linalg.eigvalsh(A2.T @ P + P @ A2).max() <= -(eps + 0.5) * (1 - 1e-4)
+
+
+def test_alternation_with_a_limit_keeps_it_and_refuses_one_the_first_set_breaks():
+    """optimise_quadratic_V on the linear loop with |z_0| <= b: every step
+    kept has the limit's SOS bound <= b, and the set keeps it; a limit the
+    first set already breaks ends the alternation with no P."""
+    f, z, zs = _linear(A2)
+    P0 = sos.quadratic_lyapunov(A2)
+    c = Polynomial(z[0], zs)
+    P, hist = sos.optimise_quadratic_V(f, z, P0, (0, 1), iterations=2, limits=[(c, 0.6)])
+    assert P is not None and all(h["limit_bounds"][0] <= 0.6 + 1e-6 for h in hist if h["certified"])
+    assert math.sqrt(np.linalg.inv(P)[0, 0]) <= 0.6 * (1 + 1e-4)
+    logged = []
+    P, hist = sos.optimise_quadratic_V(f, z, P0, (0, 1), limits=[(c, 0.01)], log=logged.append)
+    assert P is None and hist == logged and hist[0]["certified"] is False
+    assert hist[0]["limit_bounds"][0] > 0.01
+    f_bad, z_bad, _ = _linear(-A2)
+    P, hist = sos.optimise_quadratic_V(f_bad, z_bad, P0, (0, 1))
+    assert P is None and not any(h["certified"] for h in hist)
+
+
+def test_rigorous_level_of_a_polynomial_field_is_its_taylor_level_and_a_known_level_is_kept():
+    """A cubic field is its own Taylor polynomial (remainder 0 over any box):
+    the level with the remainder equals the one without; a level_known is
+    where the search starts, and never lost."""
+
+    def field(z):
+        x, y = z
+        return [y, -x - y + x**3]
+
+    P = sos.quadratic_lyapunov(np.array([[0.0, 1.0], [-1.0, -1.0]]))
+    a = sos.rigorous_level(field, 2, P, level_max=10.0, tol=0.03)
+    b = sos.rigorous_level(field, 2, P, level_max=10.0, tol=0.03, remainder=False)
+    assert 0 < a["level"] < 10.0 and a["level"] == pytest.approx(b["level"], rel=1e-9)
+    assert max(a["M"]) < 1e-12
+    # x^3 = x at the saddles x = +-1: the set stays off them
+    assert np.array([1.0, 0.0]) @ P @ np.array([1.0, 0.0]) > a["level"]
+    k = sos.rigorous_level(field, 2, P, level_max=10.0, tol=0.03, level_known=0.5 * a["level"])
+    assert k["level"] >= 0.5 * a["level"] and k["trials"][0]["level"] == 0.5 * a["level"]
+    assert k["level"] == pytest.approx(a["level"], rel=0.03)
+
+
+def test_higher_order_parts_are_the_coefficients_by_hand_rounded_outward_and_pass_their_options():
+    """f = (x^2 y^2, x^5) through degree 5: the terms above the cubic are f
+    itself, so the interval part is 0 and M is the max-norm sum by hand,
+    (h_x^2 h_y^2, h_x^5); both M and the weights C are at or above their exact
+    values (rounded outward, by 1e-12), never below; the options reach the
+    interval bound (its stats, a direction split); halfwidths as a list of ints."""
+    field = lambda z: [z[0] ** 2 * z[1] ** 2, z[0] ** 5]  # noqa: E731
+    h = np.array([0.4, 0.7])
+    higher = sos.taylor_polynomials(field, 2, 5)[:2]
+    hx, hy = h
+    exact_M = np.array([hx**2 * hy**2, hx**5])
+    st = {}
+    M = sos.higher_order_remainder_bound(field, 2, h, 3, higher, stats=st)
+    assert st["boxes"] == 1
+    np.testing.assert_allclose(M, exact_M, rtol=1e-9)
+    assert np.all(M >= exact_M * (1 + 1e-13))
+    exact_C = np.array([[hx**2 * hy**2 / 2, hx**2 * hy**2 / 2], [hx**5, 0.0]])
+    st = {}
+    C = sos.remainder_weights(field, 2, h, 3, higher, stats=st, direction_split=((0,), 1))
+    assert st["boxes"] == 2
+    assert np.all(C[exact_C > 0] >= exact_C[exact_C > 0] * (1 + 1e-13))
+    np.testing.assert_allclose(C, exact_C, rtol=1e-9, atol=1e-14)
+    # integer halfwidths: the box |x| <= 1, |y| <= 2 (no integer arithmetic in h^alpha)
+    Mi = sos.higher_order_remainder_bound(field, 2, [1, 2], 3, higher)
+    np.testing.assert_allclose(Mi, [4.0, 1.0], rtol=1e-9)
+    Ci = sos.remainder_weights(field, 2, [1, 2], 3, higher)
+    np.testing.assert_allclose(Ci, [[2.0, 2.0], [1.0, 0.0]], rtol=1e-9, atol=1e-12)  # the solve rounds
+
+
+def test_an_undecided_strict_comparison_names_its_operator():
+    with pytest.raises(sos.UndecidedGuardError, match=r"\) < Interval"):
+        _ = Iv(0.0, 1.0) < 0.5
+    with pytest.raises(sos.UndecidedGuardError, match=r"\) <= Interval"):
+        _ = Iv(0.0, 1.0) >= 0.5
+
+
+def test_direction_split_takes_the_largest_piece_over_the_whole_box_by_hand():
+    """For x^4 +- x^5 the t^4 coefficient along xi + t z is z^4 (1 +- 5 xi):
+    with the direction of x cut at 0, the piece W = [0, h] has base points in
+    [0, h], the piece [-h, 0] in [-h, 0], so the bound is h^4 (1 + 5 h) from
+    the piece on the side where 1 +- 5 xi grows, the other piece giving
+    h^4 max(1, |1 - 5 h|); y's direction (not cut) spans all of [-h, h]."""
+    h = 0.5
+
+    def field(z):
+        x, y = z
+        return [x**4 + x**5, y**4 - y**5, x**4 - x**5]
+
+    st = {}
+    M = sos.taylor_remainder_bound(field, 2, [h, h], 3, direction_split=((0,), 1), stats=st)
+    np.testing.assert_allclose(M, h**4 * (1 + 5 * h) * np.ones(3), rtol=1e-12)
+    assert st["boxes"] == 2
