@@ -217,6 +217,23 @@ TESTS: dict[str, list[str]] = {
         "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
         "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
     ],
+    # test_rider_eic.py without its closed-loop runs on the "8" (3 s simulated each)
+    "bikebot_drake/rider/eic.py": [
+        "tests/test_mutants_rider_eic.py",
+        "tests/test_rider_eic.py::test_bem_roots_satisfy_eq_9",
+        "tests/test_rider_eic.py::test_bem_matches_riderless_bem_when_the_trunk_vanishes",
+        "tests/test_rider_eic.py::test_relaxed_trunk_in_a_steady_turn_leans_with_the_apparent_gravity",
+        "tests/test_rider_eic.py::test_infeasible_bem_raises_a_clear_error",
+        "tests/test_rider_eic.py::test_bem_rejects_nan",
+        "tests/test_rider_eic.py::test_internal_law_makes_q_accel_equal_v_int",
+        "tests/test_rider_eic.py::test_directional_derivatives_vanish_on_a_steady_turn_and_not_off_it",
+        "tests/test_rider_eic.py::test_controller_law_bad_input",
+        "tests/test_rider_eic.py::test_controller_refuses_a_heavy_rider_and_a_bad_mode",
+        "tests/test_bem_derivatives.py::test_rider_exact_derivatives_equal_extrapolated_central_differences",
+        "tests/test_compile_laws.py::test_rider_law_samples_run_compiled_and_keep_the_generic_errors",
+    ],
+    # no simulation: run and the figure are stubbed (the closed loops are test_rider_eic.py's)
+    "bikebot_drake/rider/scenarios.py": ["tests/test_mutants_rider_scenarios.py"],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
