@@ -234,6 +234,9 @@ TESTS: dict[str, list[str]] = {
     ],
     # no simulation: run and the figure are stubbed (the closed loops are test_rider_eic.py's)
     "bikebot_drake/rider/scenarios.py": ["tests/test_mutants_rider_scenarios.py"],
+    # the derivation from a cold cache (split and equations_of_motion are memoized and not
+    # mutated: mutmut skips decorated functions); about 2.5 s of sympy a mutant
+    "bikebot_drake/rider/derivation.py": ["tests/test_mutants_rider_derivation.py"],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]

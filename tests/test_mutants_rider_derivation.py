@@ -1,0 +1,106 @@
+"""rider/derivation.py re-derived from a cold cache: the sympy Lagrangian's
+M, B and C + G against rider/equations.py's hand-written closed forms at
+random states and yaw, and its Jacobi integral conserved along the motion at
+speed in a steady turn and equal to rider/equations.py's energy at standstill.
+
+``split`` and ``equations_of_motion`` are memoized (``functools.lru_cache``),
+and mutmut forks each mutant's run from a process that has already run the
+derivation (docs/testing.md, Scores); the fixture empties both caches first,
+so a changed position, energy or substitution shows. The fresh derivation
+stays in the cache, where test_rider_equations.py's fixture and
+test_independent_references.py find it (in the suite this file comes first,
+so the derivation is not done twice)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+sp = pytest.importorskip("sympy")
+
+from bikebot_drake.params import BikebotParams  # noqa: E402
+from bikebot_drake.plant import equations as eq  # noqa: E402
+from bikebot_drake.rider import derivation as d  # noqa: E402
+from bikebot_drake.rider import equations as req  # noqa: E402
+
+#: no flywheel: the derivation has none (BikebotRiderPlant adds it as BikebotPlant does)
+P = BikebotParams().replace(I_z=0.0, m_h=35.0, l_s=0.12, h_h=0.45)
+ARGS = (d.qb, d.qh, d.qbd, d.qhd, d.v, d.w, d.steer, d.yaw)
+
+
+@pytest.fixture(scope="module")
+def derived():
+    d.equations_of_motion.cache_clear()
+    d.split.cache_clear()
+    M, C, G, B = d.split()
+    h = d.jacobi_integral()
+    # the parameters as arguments: lambdify is 20x cheaper than subs on these trees
+    args = ARGS + tuple(d.PARAM_SYMBOLS.values())
+    values = tuple(getattr(P, name) for name in d.PARAM_SYMBOLS)
+    f, h = sp.lambdify(args, [M, C, G, B], "numpy"), sp.lambdify(args, h, "numpy")
+    return (lambda *a: f(*a, *values)), (lambda *a: h(*a, *values))
+
+
+def _parts(f, *args):
+    return [np.array(a, dtype=float) for a in f(*args)]
+
+
+def _sample(rng):
+    """(speed, steer, roll, trunk, roll rate, trunk rate, yaw)."""
+    return (
+        rng.uniform(0.5, 4.0),
+        rng.uniform(-0.5, 0.5),
+        rng.uniform(-0.6, 0.6),
+        rng.uniform(-0.6, 0.6),
+        rng.uniform(-1, 1),
+        rng.uniform(-1, 1),
+        rng.uniform(-np.pi, np.pi),
+    )
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_lagrangian_gives_the_closed_forms_of_eq_3(derived, seed):
+    f, _ = derived
+    speed, steer, roll, trunk, rb, rh, yaw = _sample(np.random.default_rng(seed))
+    w = float(eq.yaw_rate(P, speed, steer, roll))
+    M, C, G, B = _parts(f, roll, trunk, rb, rh, speed, w, steer, yaw)
+    scale = P.m_b * P.g * P.h_b
+    np.testing.assert_allclose(M, req.mass_matrix(P, roll, trunk, 0.0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(B, req.input_matrix(P, roll, trunk), rtol=0, atol=1e-12 * scale)
+    D = req.drift(P, speed, steer, roll, trunk, rb, rh, 0.0)
+    np.testing.assert_allclose(-(C + G).ravel(), D, rtol=0, atol=1e-12 * scale)
+    # G is the part free of every rate: C vanishes with the rates and the speed
+    _, C0, G0, _ = _parts(f, roll, trunk, 0.0, 0.0, 0.0, 0.0, steer, yaw)
+    np.testing.assert_allclose(C0, 0.0, atol=1e-12 * scale)
+    np.testing.assert_allclose(G0, G, rtol=1e-12)
+    # and the yaw drops out
+    np.testing.assert_allclose(_parts(f, roll, trunk, rb, rh, speed, w, steer, yaw + 1.0)[2], G, rtol=1e-12)
+
+
+def test_the_jacobi_integral_is_conserved_in_a_steady_turn(derived):
+    # constant v, psi' and steering, no torque (u = 0): the Lagrangian is time-invariant,
+    # so h = q' dL/dq' - L is constant along q'' = -M^-1 (C + G)
+    f, h = derived
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        speed, steer, roll, trunk, rb, rh, yaw = _sample(rng)
+        w = rng.uniform(-0.8, 0.8)
+        M, C, G, _ = _parts(f, roll, trunk, rb, rh, speed, w, steer, yaw)
+        qdd = np.linalg.solve(M, -(C + G).ravel())
+        x, xd = np.array([roll, trunk, rb, rh]), np.array([rb, rh, *qdd])
+        dt = 1e-5
+        rate = (h(*(x + dt * xd), speed, w, steer, yaw) - h(*(x - dt * xd), speed, w, steer, yaw)) / (2 * dt)
+        power = np.abs(xd[:2] @ (C + G).ravel()) + np.abs(xd[2:] @ M @ xd[:2])  # of each part
+        assert abs(rate) < 1e-7 * power, (rate, power)
+        # at speed it is not the energy of the roll motion alone
+        assert abs(h(*x, speed, w, steer, yaw) - h(*x, 0.0, 0.0, steer, yaw)) > 1e-3
+
+
+def test_the_jacobi_integral_at_standstill_is_the_energy(derived):
+    _, h = derived
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        _, steer, roll, trunk, rb, rh, yaw = _sample(rng)
+        x = np.zeros(11)
+        x[5], x[6], x[7], x[9], x[10] = steer, roll, rb, trunk, rh
+        assert h(roll, trunk, rb, rh, 0.0, 0.0, steer, yaw) == pytest.approx(req.energy(P, x), rel=1e-12)
