@@ -32,7 +32,10 @@ BASE = RiderConfig(radius=4.0, speed=1.8, duration=2.0)
     "change, match",
     [
         (dict(trunk="limp"), r"RiderConfig\.trunk must be one of \('passive', 'eic', 'replay'\), got 'limp'"),
-        (dict(trunk="replay"), r"RiderConfig\.series_csv: trunk 'replay' needs a trunk torque series"),
+        (
+            dict(trunk="replay"),
+            r"^RiderConfig\.series_csv: trunk 'replay' needs a trunk torque series \(CSV\)$",
+        ),
         (dict(trunk="replay", series_csv=""), r"RiderConfig\.series_csv: trunk 'replay' needs"),
         (dict(period=0.0), r"RiderConfig\.period must be > 0 s, got 0\.0"),
         (dict(period=-0.01), r"RiderConfig\.period must be > 0 s, got -0\.01"),
@@ -48,6 +51,14 @@ BASE = RiderConfig(radius=4.0, speed=1.8, duration=2.0)
 def test_a_bad_config_is_refused_naming_the_field_and_value(change, match):
     with pytest.raises(ValueError, match=match):
         dataclasses.replace(BASE, **change)
+
+
+def test_the_eight_is_checked_against_the_configs_bike():
+    # 1.8 m/s is within the default bike's v_max, not within this one's
+    with pytest.raises(
+        ValueError, match=r"FigureEight\.speed = 1\.8 m/s exceeds BikebotParams\.v_max = 1\.5"
+    ):
+        dataclasses.replace(BASE, params=BASE.params.replace(v_max=1.5))
 
 
 def test_a_rider_the_model_cannot_hold_is_refused():
@@ -233,11 +244,12 @@ def test_the_riderless_run_is_controller_c_on_the_same_eight(monkeypatch):
 
 @pytest.mark.parametrize("compare", [True, False])
 def test_run_rider_scenario_writes_the_series_and_the_summary(compare, monkeypatch, tmp_path):
+    # compare is True by default: the riderless run of C on the same "8" too
     seen = {}
     _stub_runs(monkeypatch, seen)
     out = tmp_path / "a" / "b"  # made, parents too
     c = dataclasses.replace(BASE, trunk="eic")
-    got = rs.run_rider_scenario(c, str(out), compare=compare)
+    got = rs.run_rider_scenario(c, str(out), **({} if compare else {"compare": False}))
     kinds = [type(x).__name__ for x in seen["configs"]]
     assert kinds == (["RiderConfig", "SimulationConfig"] if compare else ["RiderConfig"])
     assert seen["configs"][0] is c
@@ -258,3 +270,6 @@ def test_run_rider_scenario_writes_the_series_and_the_summary(compare, monkeypat
         np.testing.assert_array_equal(z["t"], rider.t)
         for g in SERIES:
             np.testing.assert_array_equal(z[g], rider.series[g])
+    # a second run into the same folder replaces the files
+    rs.run_rider_scenario(dataclasses.replace(c, radius=5.0), out, compare=False)
+    assert json.loads((out / "rider_result.json").read_text())["config"]["radius"] == 5.0

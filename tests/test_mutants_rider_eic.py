@@ -1,0 +1,216 @@
+"""rider/eic.py's law around the BEM: which trunk torque each mode reads, Eq.
+(10)'s promise through the whole law (the plant's q'' is v^int), the time of
+an infeasible equilibrium on every path, and RiderEicLaw / RiderEicController:
+defaults, the warm start from the memory on the generic and the compiled
+path, the inputs that must take the generic path, pickling and the period.
+
+No simulation: each test evaluates the law a few times at one state near the
+rider's steady turn (test_rider_eic.py runs the closed loop)."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from bikebot_drake._jets import constant
+from bikebot_drake.controllers.eic_laws import V_MIN, EicGains, external_flow_jets, external_state
+from bikebot_drake.params import BikebotParams
+from bikebot_drake.rider import eic as reic
+from bikebot_drake.rider import eic_compiled
+from bikebot_drake.rider import equations as req
+from bikebot_drake.rider.eic import (
+    DIAGNOSTIC_NAMES,
+    RiderBemInfeasibleError,
+    RiderEicController,
+    RiderEicLaw,
+    bem_residual,
+    rider_eic_control,
+    solve_bem,
+)
+from bikebot_drake.rider.scenarios import RiderConfig
+
+P = BikebotParams()
+G = EicGains()
+CFG = RiderConfig(radius=6.0, speed=2.1, start_offset=0.2)
+REF = CFG.trajectory().reference_vector(0.0)
+
+
+def _state():
+    """Near the steady turn's BEM, off it in every angle and rate (little
+    enough that the steering rate stays inside its limit)."""
+    x = CFG.initial_state()
+    x[6] += 0.006
+    x[7], x[9], x[10] = 0.015, x[9] - 0.01, -0.012
+    return x
+
+
+def _v_int(x, d, gains=G):
+    """v^int of Eq. (10) from the diagnostics' q_e and its derivatives."""
+    k = {n: d[n] for n in DIAGNOSTIC_NAMES}
+    q, qd = np.array([x[6], x[9]]), np.array([x[7], x[10]])
+    q_e = np.array([k["roll_e"], k["trunk_e"]])
+    dq_e = np.array([k["roll_e_rate"], k["trunk_e_rate"]])
+    ddq_e = np.array([k["roll_e_accel"], k["trunk_e_accel"]])
+    return ddq_e - gains.a1 * (qd - dq_e) - gains.a0 * (q - q_e)
+
+
+def test_the_eic_mode_ignores_the_trunk_torque_the_measured_mode_uses_it():
+    x = _state()
+    u0, tau0, d0 = rider_eic_control(P, G, x, REF, trunk="eic", trunk_torque=0.0)
+    u5, tau5, d5 = rider_eic_control(P, G, x, REF, trunk="eic", trunk_torque=5.0)
+    np.testing.assert_array_equal(u5, u0)
+    assert tau5 == tau0 and d5 == d0
+    um, taum, dm = rider_eic_control(P, G, x, REF, trunk="measured", trunk_torque=5.0)
+    assert taum == 5.0 and dm["trunk_torque"] == 5.0
+    # the BEM holds 5 N m on the trunk: q_e moves, and each solves Eq. (9) with its torque
+    assert abs(dm["trunk_e"] - d0["trunk_e"]) > 1e-3
+    speed, _, _, w, _, u_psi = (constant(j) for j in external_flow_jets(G, external_state(P, x), REF))
+    tol = 1e-9 * P.m_b * P.g * P.h_b
+    for d, tau in ((d0, 0.0), (dm, 5.0)):
+        F = bem_residual(P, d["roll_e"], d["trunk_e"], speed, w, u_psi, tau, x[8])
+        assert np.all(np.abs(F) < tol), (tau, F)
+
+
+@pytest.mark.parametrize("trunk", ["eic", "measured"])
+def test_the_plant_under_the_law_accelerates_q_as_v_int(trunk):
+    # Eq. (10): q'' = v^int exactly (both rows with Eq. 10's tau_h; the roll row with a
+    # measured tau_h, which the law passes through), at a state where nothing saturates
+    x = _state()
+    tau = 3.0 if trunk == "measured" else 0.0
+    u, tau_h, d = rider_eic_control(P, G, x, REF, trunk=trunk, trunk_torque=tau)
+    assert d["saturated"] == 0.0
+    v = _v_int(x, d)
+    qdd = req.roll_accels(P, x, u, tau_h)
+    if trunk == "eic":
+        np.testing.assert_allclose(qdd, v, rtol=1e-9, atol=1e-9)
+        assert tau_h != 0.0
+    else:
+        assert tau_h == 3.0
+        assert qdd[0] == pytest.approx(v[0], abs=1e-9)
+        assert abs(qdd[1] - v[1]) > 1e-3  # the trunk follows its torque, not v^int
+
+
+def test_an_infeasible_equilibrium_names_its_time_on_every_path(monkeypatch):
+    x = _state()
+    with pytest.raises(RiderBemInfeasibleError, match=r"^t = 2\.500 s: no bikebot-rider") as e:
+        solve_bem(P, 2.0, 0.0, 0.0, 900.0, 0.0, time=2.5)
+    assert e.value.time == 2.5 and e.value.trunk_torque == 900.0
+    with pytest.raises(RiderBemInfeasibleError, match=r"^t = 1\.250 s") as e:
+        rider_eic_control(P, G, x, REF, trunk="measured", trunk_torque=900.0, time=1.25)
+    assert e.value.time == 1.25
+    inputs = {"state": x, "reference": REF, "trunk_torque": np.array([900.0])}
+    for backend in ("off", "python"):
+        monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+        law = RiderEicLaw(P, G, trunk="measured")
+        with pytest.raises(RiderBemInfeasibleError, match=r"^t = 0\.750 s") as e:
+            law(0.75, inputs, np.zeros(3))
+        assert e.value.time == 0.75, backend
+
+
+def test_the_law_keeps_its_arguments_and_defaults():
+    law = RiderEicLaw()
+    assert (law.params, law.gains, law.trunk, law.v_min) == (BikebotParams(), EicGains(), "eic", V_MIN)
+    p, g = P.replace(m_h=40.0), EicGains(a0=150.0, a1=25.0)
+    law = RiderEicLaw(p, g, "measured", 1.5)
+    assert (law.params, law.gains, law.trunk, law.v_min) == (p, g, "measured", 1.5)
+    with pytest.raises(ValueError, match=r"RiderEicController\.trunk must be one of \('eic', 'measured'\)"):
+        RiderEicLaw(trunk="passive")
+    with pytest.raises(ValueError, match=r"^rider_eic_control: trunk must be one of .* got 'passive'"):
+        reic.RiderInternal("passive")
+
+
+def _recording(monkeypatch, module):
+    """Replace ``module.solve_bem`` by one that records each call's guess."""
+    seen = []
+    real = module.solve_bem
+
+    def solve(*a, guess=None, **k):
+        seen.append(None if guess is None else np.array(guess, float))
+        return real(*a, guess=guess, **k)
+
+    monkeypatch.setattr(module, "solve_bem", solve)
+    return seen
+
+
+@pytest.mark.parametrize("backend", ["off", "python"])
+@pytest.mark.parametrize("trunk", ["eic", "measured"])
+def test_the_memory_is_newtons_warm_start_and_the_outputs_are_the_laws(backend, trunk, monkeypatch):
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    seen = _recording(monkeypatch, reic if backend == "off" else eic_compiled)
+    x, tau = _state(), 4.0
+    inputs = {"state": x, "reference": REF, "trunk_torque": np.array([tau])}
+    law = RiderEicLaw(P, G, trunk=trunk)
+    cold, memory = law(0.0, inputs, np.zeros(3))
+    warm_start = np.array([0.11, -0.02])
+    warm, _ = law(0.0, inputs, np.array([*warm_start, 1.0]))
+    assert seen[0] is None and len(seen) == 2
+    np.testing.assert_array_equal(seen[1], warm_start)
+    u, tau_h, d = rider_eic_control(P, G, x, REF, trunk=trunk, trunk_torque=tau)
+    for out in (cold, warm):
+        np.testing.assert_allclose(out["actuation"], u, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(out["trunk_torque"], [tau_h], rtol=1e-9, atol=1e-12)
+        want = [d[k] for k in DIAGNOSTIC_NAMES]
+        np.testing.assert_allclose(out["diagnostics"], want, rtol=1e-9, atol=1e-12)
+        assert out["diagnostics"].dtype == np.float64
+    if trunk == "measured":
+        assert tau_h == tau
+    # the memory is this sample's q_e and "warm"
+    np.testing.assert_allclose(memory, [d["roll_e"], d["trunk_e"], 1.0], rtol=1e-9)
+
+
+def test_only_float64_vectors_at_speed_take_the_compiled_path(monkeypatch):
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    fast = _recording(monkeypatch, eic_compiled)
+    generic = _recording(monkeypatch, reic)
+    law = RiderEicLaw(P, G, v_min=1.0)
+    x = _state()
+    ok = {"state": x, "reference": REF, "trunk_torque": np.array([0.0])}
+    law(0.0, ok, np.zeros(3))
+    assert (len(fast), len(generic)) == (1, 0)
+    for bad in (
+        {"reference": REF.astype(np.float32)},
+        {"state": x.astype(np.float32)},
+        {"trunk_torque": np.array([0.0], np.float32)},
+    ):
+        law(0.0, {**ok, **bad}, np.zeros(3))
+        assert (len(fast), len(generic)) == (1, 1), bad
+        generic.clear()
+    at_v_min = x.copy()
+    at_v_min[3] = 1.0  # the law runs at v_min (LowSpeedError is below it), compiled
+    law(0.0, {**ok, "state": at_v_min}, np.zeros(3))
+    assert (len(fast), len(generic)) == (2, 0)
+
+
+def test_a_pickled_law_drops_its_compiled_cache_and_gives_the_same_outputs(monkeypatch):
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    law = RiderEicLaw(P, G)
+    inputs = {"state": _state(), "reference": REF, "trunk_torque": np.array([0.0])}
+    a, _ = law(0.0, inputs, np.zeros(3))
+    assert law._compiled
+    copy = pickle.loads(pickle.dumps(law))
+    assert copy._compiled is None and law._compiled
+    assert (copy.params, copy.gains, copy.trunk, copy.v_min) == (law.params, law.gains, law.trunk, law.v_min)
+    b, _ = copy(0.0, inputs, np.zeros(3))
+    np.testing.assert_array_equal(b["actuation"], a["actuation"])
+
+
+def test_the_controller_system_samples_the_configured_law():
+    c = RiderEicController()
+    assert (c.period, c.offset) == (0.01, 0.0)
+    assert (c.law.params, c.law.gains, c.law.trunk, c.law.v_min) == (
+        BikebotParams(),
+        EicGains(),
+        "eic",
+        V_MIN,
+    )
+    assert c.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.01
+    p, g = P.replace(m_h=40.0), EicGains(a0=150.0)
+    c = RiderEicController(p, g, "measured", 0.02, 1.5)
+    assert (c.period, c.law.params, c.law.gains, c.law.trunk, c.law.v_min) == (0.02, p, g, "measured", 1.5)
+    assert RiderEicController(period=0.05).GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.05
+    for bad in (None, 0.0, -0.01, math.nan):
+        with pytest.raises(ValueError, match=rf"^RiderEicController\.period must be > 0 s, got {bad!r}"):
+            RiderEicController(period=bad)
