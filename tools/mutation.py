@@ -237,6 +237,9 @@ TESTS: dict[str, list[str]] = {
     # the derivation from a cold cache (split and equations_of_motion are memoized and not
     # mutated: mutmut skips decorated functions); about 2.5 s of sympy a mutant
     "bikebot_drake/rider/derivation.py": ["tests/test_mutants_rider_derivation.py"],
+    # the code generation on a small stand-in for Kane's equations (derive is memoized, so
+    # not mutated); the full regeneration, test_whipple.py's slow test, is left out (7 s a mutant)
+    "bikebot_drake/plant/whipple_derivation.py": ["tests/test_mutants_whipple_derivation.py"],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]

@@ -1,0 +1,169 @@
+"""plant/whipple_derivation.py's code generation on a small stand-in for
+Kane's equations: the memoized factor_terms and cse against sympy's own, the
+generated functions executed against sympy's values (floats, batches, object
+arrays, each argument holding only the names it uses), and the generated
+header and docstrings against the committed whipple_generated.py.
+
+``derive`` itself (Kane's method, memoized and so not mutated: mutmut skips
+decorated functions) and the whole regeneration, compared with the file
+(seconds of sympy), are test_whipple.py::test_generated_module_is_up_to_date's."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+
+import numpy as np
+import pytest
+
+sp = pytest.importorskip("sympy")
+
+from bikebot_drake.plant import whipple_derivation as wd  # noqa: E402
+
+S = {n: sp.Symbol(n) for n in (*wd.GEOMETRIC_NAMES, *wd.COORDINATE_NAMES, *wd.SPEED_NAMES, *wd.INPUT_NAMES)}
+
+
+def _stand_in():
+    """M (6 x 6, its bottom rows of q and k only), F (6 x 1) and the contact
+    height (1 x 1), with shared sub-expressions, signs, roots and powers."""
+    s = S
+    c = s["rR"] * sp.cos(s["roll"]) + s["forkoffset"] * sp.sin(s["steer"])
+    r = sp.sqrt(s["framelength"] ** 2 + s["forklength"] ** 2 * sp.cos(s["pitch"]) ** 2)
+    M = sp.zeros(6, 6)
+    for i in range(6):
+        for j in range(6):
+            M[i, j] = (i + 1) * c - j * r * sp.sin(s["pitch"] + s["steer"]) + int(i == j) * s["rF"]
+    M[0, 0] += s["Iframe11"] + s["I_z"] * sp.cos(s["pivot"]) ** 2
+    M[1, 2] = -2 * s["mframe"] * c**2 - 2 * s["mfork"] * c
+    F = sp.Matrix(
+        [
+            -s["g"] * s["mframe"] * sp.sin(s["roll"]) + s["rear_torque"] * c,
+            s["steer_torque"] - s["Iwr22"] * s["wheel_rate"] * s["roll_rate"],
+            s["I_z"] * s["omega_s"] * sp.cos(s["pivot"]) * s["pivot_rate"] - r * s["steer_rate"] ** 2,
+            -(s["yaw_rate"] ** 2) * c - s["pitch_rate"] * s["front_wheel_rate"],
+            c * r,
+            -3 * s["mwf"] * s["g"] / r,
+        ]
+    )
+    h = sp.Matrix([[s["rF"] * sp.cos(s["roll"]) - s["rR"] + s["framelength"] * sp.sin(s["pitch"])]])
+    return {"M": M, "F": F, "holonomic": h}
+
+
+@pytest.fixture(scope="module")
+def generated():
+    """The module generate() writes from the stand-in, executed, and the stand-in."""
+    d = _stand_in()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(wd, "derive", lambda: d)
+        text = wd.generate()
+    ns: dict = {}
+    exec(compile(text, "whipple_generated_stand_in.py", "exec"), ns)
+    return text, ns, d
+
+
+def _values(rng, names, shape=()):
+    return {n: rng.uniform(0.2, 1.2, shape) if shape else rng.uniform(0.2, 1.2) for n in names}
+
+
+def _used(exprs, names):
+    free = set().union(*(e.free_symbols for m in exprs for e in m))
+    return [n for n in names if S[n] in free]
+
+
+@pytest.mark.parametrize("shape", [(), (4,)])
+def test_the_generated_functions_compute_the_stand_in(generated, shape):
+    _, ns, d = generated
+    rng = np.random.default_rng(len(shape))
+    groups = (wd.GEOMETRIC_NAMES, wd.COORDINATE_NAMES, wd.SPEED_NAMES, wd.INPUT_NAMES)
+    cases = [
+        ("mass_forcing", [d["M"], d["F"]], 4),
+        ("velocity_constraints", [d["M"][3:, :]], 2),
+        ("holonomic", [d["holonomic"]], 2),
+    ]
+    for name, exprs, n_args in cases:
+        # each argument maps only the names its function uses: unpacking another one fails
+        args = [_values(rng, _used(exprs, g), shape) for g in groups[:n_args]]
+        got = ns[name](*args)
+        got = got if isinstance(got, tuple) else (got,)
+        values = {S[n]: v for a in args for n, v in a.items()}
+        for m, out in zip(exprs, got, strict=True):
+            entries = sp.lambdify(list(values), list(m), "numpy")(*values.values())
+            want = np.array([np.broadcast_to(e, shape) for e in entries]).reshape(m.shape + shape)
+            assert out.shape == m.shape + shape and out.dtype == np.float64, name
+            np.testing.assert_allclose(out, want, rtol=1e-12, err_msg=name)
+
+
+def test_autodiff_arrays_give_object_arrays_of_the_same_values(generated):
+    from pydrake.autodiffutils import AutoDiffXd
+
+    _, ns, d = generated
+    k = {n: 0.7 for n in _used([d["holonomic"]], wd.GEOMETRIC_NAMES)}
+    qf = {n: np.array([0.3, 0.4]) for n in _used([d["holonomic"]], wd.COORDINATE_NAMES)}
+    q = {n: np.array([AutoDiffXd(v, [1.0]) for v in qf[n]], dtype=object) for n in qf}
+    h = ns["holonomic"](k, q)
+    assert h.dtype == object and h.shape == (1, 1, 2)
+    np.testing.assert_allclose([e.value() for e in h.ravel()], ns["holonomic"](k, qf).ravel(), rtol=1e-15)
+
+
+def test_the_header_signatures_and_docstrings_are_the_committed_files(generated):
+    text, ns, _ = generated
+    committed = wd.GENERATED.read_text()
+    head = "def mass_forcing("
+    assert text.split(head)[0] == committed.split(head)[0]
+    module = importlib.import_module("bikebot_drake.plant.whipple_generated")
+    for name in ("mass_forcing", "velocity_constraints", "holonomic"):
+        mine, theirs = ns[name], getattr(module, name)
+        assert inspect.signature(mine) == inspect.signature(theirs), name
+        assert mine.__doc__ == theirs.__doc__, name
+    assert text.endswith("\n") and not text.endswith("\n\n")
+    # cse's temporaries are x0, x1, ... in each function, as in the file
+    for part in (text, committed):
+        for body in part.split("\ndef ")[2:]:
+            temps = [ln.split(" = ")[0].strip() for ln in body.splitlines() if ln.startswith("    x")]
+            assert temps == [f"x{i}" for i in range(len(temps))]
+    assert text.count("\n    x0 = ") == 2  # mass_forcing and velocity_constraints have shared terms
+    assert "numpy." not in text
+
+
+def _samples():
+    s = S
+    a, b, c = s["rR"], s["rF"], s["roll"]
+    return [
+        -2 * a * sp.cos(c) - 2 * b * sp.cos(c) ** 2,  # every term negative: the sign comes out
+        3 * a * b + 6 * a * sp.sin(c) ** 2,
+        sp.sqrt(4 * a**2 + 4 * a * b),
+        a ** (2 * b) + a ** (2 * b) * c,  # a power with a product exponent (sympy's "special")
+        sp.sin(2 * a + 2 * b) * (a * b + a * c),
+        (a * b + a * c) ** 3 - (-a - b),
+        -a,
+        a,
+        sp.Integer(4),
+        sp.Rational(-6, 4) * a * c + sp.Rational(3, 2) * b * c,
+        sp.cos(c) * (4 * a - 6 * b) / (2 * a + 2 * c),
+    ]
+
+
+def test_the_memoized_factor_terms_is_sympys():
+    do = wd._factor_terms_memo()
+    for e in _samples():
+        assert do(e) == sp.factor_terms(e), e
+        assert do(e) == sp.factor_terms(e), e  # from the memo too
+    assert do(3) == sp.factor_terms(3)
+
+
+def test_cse_is_sympys_basic_cse():
+    exprs = _samples()
+    want = sp.cse(exprs, symbols=sp.numbered_symbols("x"), optimizations="basic")
+    assert wd._cse(exprs) == want
+    exprs = list(_stand_in()["M"])
+    assert wd._cse(exprs) == sp.cse(exprs, symbols=sp.numbered_symbols("x"), optimizations="basic")
+
+
+def test_main_writes_the_generated_text(monkeypatch, tmp_path, capsys):
+    d = _stand_in()
+    monkeypatch.setattr(wd, "derive", lambda: d)
+    out = tmp_path / "whipple_generated.py"
+    monkeypatch.setattr(wd, "GENERATED", out)
+    wd.main()
+    assert out.read_text() == wd.generate()
+    assert capsys.readouterr().out == f"wrote {out}\n"
