@@ -214,3 +214,71 @@ def test_the_controller_system_samples_the_configured_law():
     for bad in (None, 0.0, -0.01, math.nan):
         with pytest.raises(ValueError, match=rf"^RiderEicController\.period must be > 0 s, got {bad!r}"):
             RiderEicController(period=bad)
+
+
+def _counting(calls):
+    def res(*a):
+        calls.append(a)
+        return bem_residual(P, *a)
+
+    return res
+
+
+@pytest.mark.parametrize(
+    "args", [(2.1, 0.35, 0.0, 0.0, 0.0), (3.0, -0.5, 0.4, 5.0, 0.3), (1.2, 0.2, -0.3, -3.0, -0.5)]
+)
+def test_newton_converges_quadratically_on_the_given_residual(args, monkeypatch):
+    # each iteration is one residual and four for the central-difference Jacobian; from the
+    # default start 2 iterations reach 1e-11 m_b g h_b, from 0.05 rad off the root 3; allow one
+    # more. A slower (linear) convergence, or a loop that never stops early, needs more.
+    monkeypatch.setattr(reic, "bem_residual", None)  # the given residual only (the compiled path's)
+    calls = []
+    q = solve_bem(P, *args, residual=_counting(calls))
+    assert len(calls) <= 16, len(calls)
+    F = bem_residual(P, *q, *args)  # this module's reference to the real one
+    assert np.all(np.abs(F) < reic.BEM_RELATIVE_TOLERANCE * P.m_b * P.g * P.h_b)
+    calls.clear()
+    q2 = solve_bem(P, *args, guess=q + 0.05, residual=_counting(calls))
+    assert len(calls) <= 21, len(calls)
+    np.testing.assert_allclose(q2, q, atol=1e-9)
+    assert all(len(a) == 7 and a[2:] == tuple(float(v) for v in args) for a in calls)
+
+
+def test_the_solve_hook_gets_the_bem_arguments_and_its_root_is_used():
+    x = _state()
+    x[8] = 0.4  # the pivot reaches the solve
+    seen = []
+
+    def solve(*a):
+        seen.append(a)
+        return solve_bem(P, *a)
+
+    tau = 2.5
+    want = reic.bem_derivatives(P, G, x, REF, tau)
+    got = reic.bem_derivatives(P, G, x, REF, tau, solve=solve)
+    speed, _, _, w, _, u_psi = (constant(j) for j in external_flow_jets(G, external_state(P, x), REF))
+    assert seen == [(speed, w, u_psi, tau, 0.4)]
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+    # the root the hook returns is the one the derivatives start from
+    shifted = reic.bem_derivatives(P, G, x, REF, tau, solve=lambda *a: solve_bem(P, *a) + 1e-3)
+    np.testing.assert_allclose(shifted[0], want[0] + 1e-3, atol=1e-15)
+
+
+def test_the_defaults_are_the_eic_trunk_at_zero_torque_and_v_min_reaches_the_law():
+    from bikebot_drake.controllers.eic_laws import LowSpeedError
+
+    x = _state()
+    u, tau_h, d = rider_eic_control(P, G, x, REF)
+    u2, tau2, d2 = rider_eic_control(P, G, x, REF, trunk="eic", trunk_torque=0.0)
+    np.testing.assert_array_equal(u, u2)
+    assert (tau_h, d) == (tau2, d2)
+    u, tau_h, d = rider_eic_control(P, G, x, REF, trunk="measured")
+    u2, tau2, d2 = rider_eic_control(P, G, x, REF, trunk="measured", trunk_torque=0.0)
+    np.testing.assert_array_equal(u, u2)
+    assert tau_h == tau2 == 0.0 and d == d2
+    internal = reic.RiderInternal()
+    assert (internal.trunk, internal.trunk_torque) == ("eic", 0.0)
+    assert reic.RiderInternal("measured").extra_inputs() == {"trunk_torque": 0.0}
+    with pytest.raises(LowSpeedError):
+        rider_eic_control(P, G, x, REF, v_min=3.0)  # 2.1 m/s is below it
