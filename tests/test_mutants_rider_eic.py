@@ -282,3 +282,60 @@ def test_the_defaults_are_the_eic_trunk_at_zero_torque_and_v_min_reaches_the_law
     assert reic.RiderInternal("measured").extra_inputs() == {"trunk_torque": 0.0}
     with pytest.raises(LowSpeedError):
         rider_eic_control(P, G, x, REF, v_min=3.0)  # 2.1 m/s is below it
+
+
+@pytest.mark.parametrize("name", ["speed", "yaw_rate", "yaw_accel", "trunk_torque", "pivot"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_non_finite_bem_input_is_refused_by_name(name, bad):
+    args = dict(speed=2.0, yaw_rate=0.3, yaw_accel=0.1, trunk_torque=1.0, pivot=0.2)
+    args[name] = bad
+    with pytest.raises(ValueError, match=rf"^rider solve_bem: {name} must be finite, got {bad!r}$"):
+        solve_bem(P, *args.values())
+
+
+def test_an_infeasible_bem_names_its_inputs_and_the_starts_tried():
+    with pytest.raises(RiderBemInfeasibleError) as e:
+        solve_bem(P, 2.0, 0.3, -0.25, 900.0, 0.1)
+    err = e.value
+    assert (err.speed, err.yaw_rate, err.yaw_accel, err.trunk_torque, err.time) == (
+        2.0,
+        0.3,
+        -0.25,
+        900.0,
+        None,
+    )
+    assert str(err).startswith(
+        "no bikebot-rider balance equilibrium (Eq. 9) with |phi_b|, |phi_b + phi_h| < 90 deg for speed "
+        "2.000 m/s, yaw rate 0.300 rad/s, u_psi^ext -0.250 rad/s^2, trunk torque 900.000 N m: "
+        "Newton did not converge from 27 starts (|F| = ["
+    )
+    assert err.reason.startswith("Newton did not converge from 27 starts")  # guess, default, 5 x 5 grid
+
+
+def test_the_starts_are_the_guess_the_default_then_the_grid():
+    first, default = np.array([0.1, 0.2]), np.array([0.3, 0.0])
+    starts = list(reic._starts(first, default))
+    assert len(starts) == 27
+    np.testing.assert_array_equal(starts[0], first)
+    np.testing.assert_array_equal(starts[1], default)
+    # a 5 x 5 grid of (phi_b, phi_b + phi_h) over +-60 deg, phi_b the outer loop
+    grid = [(b, h) for b in (-60, -30, 0, 30, 60) for h in (-60, -30, 0, 30, 60)]
+    got = [(math.degrees(s[0]), math.degrees(s[0] + s[1])) for s in starts[2:]]
+    np.testing.assert_allclose(got, grid, atol=1e-12)
+
+
+def test_the_grid_finds_a_root_the_first_two_starts_miss(monkeypatch):
+    # a residual whose only root is at phi_b = -50 deg, phi_b + phi_h = 25 deg, and which
+    # Newton cannot leave near the upright (flat there: a zero Jacobian); starts 0.6 rad from
+    # the root see a plane
+    root = np.radians([-50.0, 75.0])
+
+    def residual(roll, trunk, *args):
+        d = np.array([roll, trunk]) - root
+        return np.where(np.hypot(*d) < 0.6, 10.0 * d, 10.0)
+
+    calls = []
+    q = solve_bem(P, 2.0, 0.3, 0.0, 0.0, 0.0, residual=lambda *a: (calls.append(a), residual(*a))[1])
+    np.testing.assert_allclose(q, root, atol=1e-9)
+    # the two first starts fail at once, then grid starts until one is near enough
+    assert len(calls) < 27 * 5
