@@ -28,6 +28,53 @@ P = BikebotParams().replace(I_z=0.0, m_h=35.0, l_s=0.12, h_h=0.45)
 ARGS = (d.qb, d.qh, d.qbd, d.qhd, d.v, d.w, d.steer, d.yaw)
 
 
+# The cheap checks first (mutmut stops a mutant's run at its first failure): a changed
+# rotation or point otherwise reaches the sympy derivation, whose expressions then no
+# longer simplify and take many times the 2 s of the true one.
+
+
+def _num(m, values):
+    return np.array(m.subs(values).evalf(), dtype=float)
+
+
+@pytest.mark.parametrize("rot, axis", [(d._Rz, 2), (d._Rx, 0)])
+def test_the_rotations_are_proper_and_turn_about_their_axis(rot, axis):
+    for x in (0.7, -2.1):
+        R = np.array(rot(sp.Float(x)).evalf(), dtype=float)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
+        assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-14)
+        e = np.eye(3)
+        np.testing.assert_allclose(R @ e[axis], e[axis], atol=1e-15)
+        # right-handed: the next axis turns by +x towards the one after it
+        nxt, after = e[(axis + 1) % 3], e[(axis + 2) % 3]
+        np.testing.assert_allclose(R @ nxt, np.cos(x) * nxt + np.sin(x) * after, atol=1e-14)
+
+
+def test_the_points_are_where_the_geometry_puts_them():
+    rG, rH = d.positions()
+    rng = np.random.default_rng(2)
+    geometry = {d.l_b: 0.4, d.h_b: 0.5, d.l_s: 0.2, d.h_s: 0.8, d.h_h: 0.45, d.X: 1.5, d.Y: -0.7}
+    Xv, Yv = 1.5, -0.7
+    upright = {**geometry, d.phi_b: 0, d.phi_h: 0, d.psi: 0}
+    np.testing.assert_allclose(_num(rG, upright).ravel(), [Xv + 0.4, Yv, -0.5], atol=1e-15)
+    np.testing.assert_allclose(_num(rH, upright).ravel(), [Xv + 0.2, Yv, -0.8 - 0.45], atol=1e-15)
+    for _ in range(2):
+        b, h, y = rng.uniform(-1.2, 1.2, 3)
+        at = {**geometry, d.phi_b: b, d.phi_h: h, d.psi: y}
+        g, hh = _num(rG, at).ravel() - [Xv, Yv, 0], _num(rH, at).ravel() - [Xv, Yv, 0]
+        # B = N yawed by psi about Z (down), then rolled by phi_b about the new x: its
+        # axes are ex, ey_b, ez_b; the trunk's rod lies along -z of the frame rolled by
+        # phi_b + phi_h
+        down = np.array([0.0, 0.0, 1.0])
+        ex, ey = np.array([np.cos(y), np.sin(y), 0]), np.array([-np.sin(y), np.cos(y), 0])
+        ez_b = np.cross(ex, np.cos(b) * ey + np.sin(b) * down)
+        ez_a = np.cross(ex, np.cos(b + h) * ey + np.sin(b + h) * down)
+        np.testing.assert_allclose(g, 0.4 * ex - 0.5 * ez_b, atol=1e-14)
+        seat = 0.2 * ex - 0.8 * ez_b
+        rod = -0.45 * ez_a
+        np.testing.assert_allclose(hh - seat, rod, atol=1e-14)
+
+
 @pytest.fixture(scope="module")
 def derived():
     d.equations_of_motion.cache_clear()
