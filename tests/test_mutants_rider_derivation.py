@@ -75,6 +75,50 @@ def test_the_points_are_where_the_geometry_puts_them():
         np.testing.assert_allclose(hh - seat, rod, atol=1e-14)
 
 
+def _energy(expr):
+    """T or V in plain symbols, as a function of (state..., params...)."""
+    return sp.lambdify(ARGS + tuple(d.PARAM_SYMBOLS.values()), d._to_symbols(expr), "numpy")
+
+
+def test_the_energies_are_those_of_the_two_masses_and_the_roll_inertia():
+    # T and V (before Lagrange's equations, which take seconds when they do not simplify)
+    # against the point masses' speeds by central differences of their numeric positions
+    # along the motion (X' = v cos psi, Y' = v sin psi, psi' = w, q' given), and V against
+    # rider/equations.py's energy (gravity and the trail's support-line shift)
+    T, V = _energy(d.kinetic_energy()), _energy(d.potential_energy())
+    fns = (d.phi_b, d.phi_h, d.psi, d.X, d.Y)
+    plain = sp.symbols("b h y X Y")
+    pos = sp.lambdify(
+        (*plain, *d.PARAM_SYMBOLS.values()),
+        [r.xreplace(dict(zip(fns, plain, strict=True))) for r in d.positions()],
+    )
+    values = tuple(getattr(P, name) for name in d.PARAM_SYMBOLS)
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        speed, steer, roll, trunk, rb, rh, yaw = _sample(rng)
+        w = rng.uniform(-0.8, 0.8)
+
+        def at(dt):
+            q = (
+                roll + rb * dt,
+                trunk + rh * dt,
+                yaw + w * dt,
+                speed * np.cos(yaw) * dt,
+                speed * np.sin(yaw) * dt,
+            )
+            return [np.array(r, dtype=float).ravel() for r in pos(*q, *values)]
+
+        dt = 1e-6
+        (gp, hp), (gm, hm) = at(dt), at(-dt)
+        vG, vH = (gp - gm) / (2 * dt), (hp - hm) / (2 * dt)
+        want = 0.5 * P.m_b * vG @ vG + 0.5 * P.J_b * rb**2 + 0.5 * P.m_h * vH @ vH
+        state = (roll, trunk, rb, rh, speed, w, steer, yaw)
+        assert T(*state, *values) == pytest.approx(want, rel=1e-8)
+        x = np.zeros(11)
+        x[5], x[6], x[9] = steer, roll, trunk  # at rest: req.energy is V alone
+        assert V(*state, *values) == pytest.approx(req.energy(P, x), rel=1e-12)
+
+
 @pytest.fixture(scope="module")
 def derived():
     d.equations_of_motion.cache_clear()
