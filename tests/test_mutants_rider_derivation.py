@@ -119,17 +119,32 @@ def test_the_energies_are_those_of_the_two_masses_and_the_roll_inertia():
         assert V(*state, *values) == pytest.approx(req.energy(P, x), rel=1e-12)
 
 
+ALL_ARGS = ARGS + tuple(d.PARAM_SYMBOLS.values())
+VALUES = tuple(getattr(P, name) for name in d.PARAM_SYMBOLS)
+
+
 @pytest.fixture(scope="module")
 def derived():
+    """M, C, G, B as one numeric function of the state, derived from a cold cache
+    after the parts it is made of are checked (a broken part fails here in
+    milliseconds instead of in seconds of sympy that no longer simplifies)."""
+    for rot, axis in ((d._Rz, 2), (d._Rx, 0)):
+        test_the_rotations_are_proper_and_turn_about_their_axis(rot, axis)
+    test_the_points_are_where_the_geometry_puts_them()
+    test_the_energies_are_those_of_the_two_masses_and_the_roll_inertia()
     d.equations_of_motion.cache_clear()
     d.split.cache_clear()
     M, C, G, B = d.split()
-    h = d.jacobi_integral()
     # the parameters as arguments: lambdify is 20x cheaper than subs on these trees
-    args = ARGS + tuple(d.PARAM_SYMBOLS.values())
-    values = tuple(getattr(P, name) for name in d.PARAM_SYMBOLS)
-    f, h = sp.lambdify(args, [M, C, G, B], "numpy"), sp.lambdify(args, h, "numpy")
-    return (lambda *a: f(*a, *values)), (lambda *a: h(*a, *values))
+    f = sp.lambdify(ALL_ARGS, [M, C, G, B], "numpy")
+    return lambda *a: f(*a, *VALUES)
+
+
+@pytest.fixture(scope="module")
+def jacobi():
+    """The Jacobi integral as a numeric function (it does not need split)."""
+    h = sp.lambdify(ALL_ARGS, d.jacobi_integral(), "numpy")
+    return lambda *a: h(*a, *VALUES)
 
 
 def _parts(f, *args):
@@ -151,7 +166,7 @@ def _sample(rng):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_the_lagrangian_gives_the_closed_forms_of_eq_3(derived, seed):
-    f, _ = derived
+    f = derived
     speed, steer, roll, trunk, rb, rh, yaw = _sample(np.random.default_rng(seed))
     w = float(eq.yaw_rate(P, speed, steer, roll))
     M, C, G, B = _parts(f, roll, trunk, rb, rh, speed, w, steer, yaw)
@@ -168,10 +183,20 @@ def test_the_lagrangian_gives_the_closed_forms_of_eq_3(derived, seed):
     np.testing.assert_allclose(_parts(f, roll, trunk, rb, rh, speed, w, steer, yaw + 1.0)[2], G, rtol=1e-12)
 
 
-def test_the_jacobi_integral_is_conserved_in_a_steady_turn(derived):
+def test_the_jacobi_integral_at_standstill_is_the_energy(jacobi):
+    h = jacobi
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        _, steer, roll, trunk, rb, rh, yaw = _sample(rng)
+        x = np.zeros(11)
+        x[5], x[6], x[7], x[9], x[10] = steer, roll, rb, trunk, rh
+        assert h(roll, trunk, rb, rh, 0.0, 0.0, steer, yaw) == pytest.approx(req.energy(P, x), rel=1e-12)
+
+
+def test_the_jacobi_integral_is_conserved_in_a_steady_turn(derived, jacobi):
     # constant v, psi' and steering, no torque (u = 0): the Lagrangian is time-invariant,
     # so h = q' dL/dq' - L is constant along q'' = -M^-1 (C + G)
-    f, h = derived
+    f, h = derived, jacobi
     rng = np.random.default_rng(7)
     for _ in range(3):
         speed, steer, roll, trunk, rb, rh, yaw = _sample(rng)
@@ -185,13 +210,3 @@ def test_the_jacobi_integral_is_conserved_in_a_steady_turn(derived):
         assert abs(rate) < 1e-7 * power, (rate, power)
         # at speed it is not the energy of the roll motion alone
         assert abs(h(*x, speed, w, steer, yaw) - h(*x, 0.0, 0.0, steer, yaw)) > 1e-3
-
-
-def test_the_jacobi_integral_at_standstill_is_the_energy(derived):
-    _, h = derived
-    rng = np.random.default_rng(11)
-    for _ in range(3):
-        _, steer, roll, trunk, rb, rh, yaw = _sample(rng)
-        x = np.zeros(11)
-        x[5], x[6], x[7], x[9], x[10] = steer, roll, rb, trunk, rh
-        assert h(roll, trunk, rb, rh, 0.0, 0.0, steer, yaw) == pytest.approx(req.energy(P, x), rel=1e-12)
