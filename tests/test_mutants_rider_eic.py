@@ -339,3 +339,68 @@ def test_the_grid_finds_a_root_the_first_two_starts_miss(monkeypatch):
     np.testing.assert_allclose(q, root, atol=1e-9)
     # the two first starts fail at once, then grid starts until one is near enough
     assert len(calls) < 27 * 5
+
+
+def _linear(root, calls):
+    """F = 10 (q - root): one exact Newton step reaches the root."""
+
+    def res(roll, trunk, *args):
+        calls.append((roll, trunk))
+        return 10.0 * (np.array([roll, trunk]) - root)
+
+    return res
+
+
+def test_a_start_at_the_root_takes_one_residual_and_the_guess_is_that_start():
+    calls = []
+    root = np.array([0.3, -0.1])
+    q = solve_bem(P, 2.0, 0.3, 0.0, 0.0, 0.0, guess=root, residual=_linear(root, calls))
+    np.testing.assert_array_equal(q, root)
+    assert len(calls) == 1
+
+
+def test_newton_steps_at_most_0_2_rad_and_stops_outside_the_domain():
+    tol = 1e-9
+    calls = []
+    root = np.array([0.9, -0.6])
+    x, F = reic._newton(P, (), np.zeros(2), tol, residual=_linear(root, calls))
+    np.testing.assert_allclose(x, root, atol=1e-12)
+    # 0.9 rad in steps of at most 0.2: 5 steps, each 1 + 4 residuals, then the converged check
+    points = np.array(calls[::5])
+    assert len(calls) == 26
+    assert np.all(np.max(np.abs(np.diff(points, axis=0)), axis=1) <= 0.2 + 1e-12)
+    # a root beyond |phi_b| < 90 deg (its trunk in range): Newton gives up on leaving
+    for far in ([2.0, -0.5], [0.5, 1.2]):  # phi_b, then phi_b + phi_h beyond 90 deg
+        x, F = reic._newton(P, (), np.zeros(2), tol, residual=_linear(np.array(far), []))
+        assert x is None, far
+
+
+def test_newton_accepts_a_root_met_at_its_last_iteration_only():
+    # a cubic F = (q - r)^3: Newton's step cuts the distance by 2/3 (linear convergence), so
+    # after k steps |F| = (0.1 (2/3)^k)^3; with the tolerance between k = 39 and k = 40 the
+    # 40th and last step meets it, between 40 and 41 none does
+    r = np.array([0.2, 0.1])
+
+    def res(roll, trunk, *args):
+        return (np.array([roll, trunk]) - r) ** 3
+
+    F = [(0.1 * (2 / 3) ** k) ** 3 for k in (39, 40, 41)]
+    x, _ = reic._newton(P, (), r - 0.1, math.sqrt(F[0] * F[1]), residual=res)
+    assert x is not None and np.all(np.abs(x - r) < 0.1 * (2 / 3) ** 39)
+    x, last = reic._newton(P, (), r - 0.1, math.sqrt(F[1] * F[2]), residual=res)
+    assert x is None and np.all(np.abs(last) > math.sqrt(F[1] * F[2]))
+
+
+def test_the_generic_law_passes_v_min_and_a_cold_build_traces_the_solve_hook(monkeypatch):
+    from bikebot_drake.controllers.eic_laws import LowSpeedError
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    inputs = {"state": _state(), "reference": REF, "trunk_torque": np.array([0.0])}
+    with pytest.raises(LowSpeedError):
+        RiderEicLaw(P, G, v_min=3.0)(0.0, inputs, np.zeros(3))  # 2.1 m/s
+    # the compiled pieces built from nothing (the cache may hold them from an earlier test)
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    monkeypatch.setattr(eic_compiled, "_CACHE", {})
+    out, _ = RiderEicLaw(P, G)(0.0, inputs, np.zeros(3))
+    u, _, _ = rider_eic_control(P, G, inputs["state"], REF)
+    np.testing.assert_allclose(out["actuation"], u, rtol=1e-9, atol=1e-12)
