@@ -376,17 +376,18 @@ def test_newton_steps_at_most_0_2_rad_and_stops_outside_the_domain():
 
 
 def test_newton_accepts_a_root_met_at_its_last_iteration_only():
-    # a cubic F = (q - r)^3: Newton's step cuts the distance by 2/3 (linear convergence), so
-    # after k steps |F| = (0.1 (2/3)^k)^3; with the tolerance between k = 39 and k = 40 the
-    # 40th and last step meets it, between 40 and 41 none does
+    # F = (q - r)^5: Newton's step cuts the distance by 4/5 (linear convergence), so after
+    # k steps |F| = (0.1 0.8^k)^5 (the distance stays far above the Jacobian's 1e-7 step);
+    # with the tolerance between k = 39 and k = 40 the 40th and last step meets it, between
+    # 40 and 41 none does
     r = np.array([0.2, 0.1])
 
     def res(roll, trunk, *args):
-        return (np.array([roll, trunk]) - r) ** 3
+        return (np.array([roll, trunk]) - r) ** 5
 
-    F = [(0.1 * (2 / 3) ** k) ** 3 for k in (39, 40, 41)]
+    F = [(0.1 * 0.8**k) ** 5 for k in (39, 40, 41)]
     x, _ = reic._newton(P, (), r - 0.1, math.sqrt(F[0] * F[1]), residual=res)
-    assert x is not None and np.all(np.abs(x - r) < 0.1 * (2 / 3) ** 39)
+    assert x is not None and np.all(np.abs(x - r) < 0.1 * 0.8**39)
     x, last = reic._newton(P, (), r - 0.1, math.sqrt(F[1] * F[2]), residual=res)
     assert x is None and np.all(np.abs(last) > math.sqrt(F[1] * F[2]))
 
