@@ -140,9 +140,11 @@ def derived():
     return lambda *a: f(*a, *VALUES)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def jacobi():
-    """The Jacobi integral as a numeric function (it does not need split)."""
+    """The Jacobi integral as a numeric function (it does not need split). Made
+    for each test (0.3 s): mutmut maps a function to the tests that ran it, and
+    a module fixture runs only in the first test."""
     h = sp.lambdify(ALL_ARGS, d.jacobi_integral(), "numpy")
     return lambda *a: h(*a, *VALUES)
 

@@ -49,9 +49,11 @@ def _stand_in():
     return {"M": M, "F": F, "holonomic": h}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def generated():
-    """The module generate() writes from the stand-in, executed, and the stand-in."""
+    """The module generate() writes from the stand-in, executed, and the stand-in.
+    Generated for each test (0.1 s): mutmut maps a function to the tests that
+    ran it, and a module fixture runs only in the first test."""
     d = _stand_in()
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(wd, "derive", lambda: d)
