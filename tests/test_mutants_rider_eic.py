@@ -382,13 +382,13 @@ def test_newton_accepts_a_root_met_at_its_last_iteration_only():
     # 40 and 41 none does
     r = np.array([0.2, 0.1])
 
-    def res(roll, trunk, *args):
-        return (np.array([roll, trunk]) - r) ** 5
+    def res(roll, trunk, shift):  # the root moved by the solve's argument
+        return (np.array([roll, trunk]) - r - shift) ** 5
 
     F = [(0.1 * 0.8**k) ** 5 for k in (39, 40, 41)]
-    x, _ = reic._newton(P, (), r - 0.1, math.sqrt(F[0] * F[1]), residual=res)
-    assert x is not None and np.all(np.abs(x - r) < 0.1 * 0.8**39)
-    x, last = reic._newton(P, (), r - 0.1, math.sqrt(F[1] * F[2]), residual=res)
+    x, _ = reic._newton(P, (0.05,), r - 0.05, math.sqrt(F[0] * F[1]), residual=res)
+    assert x is not None and np.all(np.abs(x - r - 0.05) < 0.1 * 0.8**39)
+    x, last = reic._newton(P, (0.05,), r - 0.05, math.sqrt(F[1] * F[2]), residual=res)
     assert x is None and np.all(np.abs(last) > math.sqrt(F[1] * F[2]))
 
 
