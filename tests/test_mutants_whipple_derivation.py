@@ -142,6 +142,13 @@ def _samples():
         sp.Integer(4),
         sp.Rational(-6, 4) * a * c + sp.Rational(3, 2) * b * c,
         sp.cos(c) * (4 * a - 6 * b) / (2 * a + 2 * c),
+        # the flags' cases: rational and radical contents, fractions, an unevaluated product
+        sp.Rational(1, 2) * a * c + sp.Rational(1, 3) * b * c,
+        sp.sqrt(2) * a * c + sp.sqrt(6) * b * c,
+        a / (b + c) + c / (b + c) + a * c / (2 * b + 2 * c),
+        -sp.Rational(3, 4) * a / b - sp.Rational(3, 2) * c / b,
+        a ** sp.Mul(2, b, evaluate=False) + 2 * a * b,
+        (2 * a + 2 * b) ** sp.Rational(1, 2) + (3 * a * c + 3 * b * c) ** 2,
     ]
 
 
