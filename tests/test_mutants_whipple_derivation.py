@@ -149,6 +149,7 @@ def _samples():
         -sp.Rational(3, 4) * a / b - sp.Rational(3, 2) * c / b,
         a ** sp.Mul(2, b, evaluate=False) + 2 * a * b,
         (2 * a + 2 * b) ** sp.Rational(1, 2) + (3 * a * c + 3 * b * c) ** 2,
+        -sp.sin(a) * sp.cos(c) - sp.sin(c) * sp.cos(a),  # a term of Kane's M: its sign comes out
     ]
 
 
