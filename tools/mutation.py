@@ -217,6 +217,18 @@ TESTS: dict[str, list[str]] = {
         "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
         "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
     ],
+    # test_whipple.py without its sympy re-derivation and its `bikebot eigs` command test
+    "bikebot_drake/analysis/whipple_eigs.py": [
+        "tests/test_mutants_whipple_eigs.py",
+        "tests/test_whipple.py::test_benchmark_matrices_match_published",
+        "tests/test_whipple.py::test_eigenvalues_match_table_2",
+        "tests/test_whipple.py::test_weave_and_capsize_speeds",
+        "tests/test_whipple.py::test_jacobian_matches_drake_taylor_approximation",
+        "tests/test_whipple.py::test_kinematic_limit_lean_row",
+        "tests/test_whipple.py::test_eigen_sweep_json",
+    ],
+    # the Drake runs stood in for by a known classification, but one real row
+    "bikebot_drake/analysis/whipple_roa.py": ["tests/test_mutants_whipple_roa.py"],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
