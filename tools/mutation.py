@@ -229,6 +229,13 @@ TESTS: dict[str, list[str]] = {
     ],
     # the Drake runs stood in for by a known classification, but one real row
     "bikebot_drake/analysis/whipple_roa.py": ["tests/test_mutants_whipple_roa.py"],
+    # test_sos_gyro.py without its certificate run (a minute)
+    "bikebot_drake/analysis/sos_gyro.py": [
+        "tests/test_mutants_sos_gyro.py",
+        "tests/test_sos_gyro.py::test_face_minimum_of_the_unit_sphere_function_is_one",
+        "tests/test_sos_gyro.py::test_annulus_margin_of_a_linear_field_matches_the_hand_value",
+        "tests/test_sos_gyro.py::test_box_coordinates_are_the_fields_own",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]

@@ -1,0 +1,295 @@
+"""analysis/sos_gyro.py in seconds (issue 16's mutation score; the
+certificate itself, test_sos_gyro.py's slow test, takes a minute): the box
+coordinates, the SOS pieces on small problems against hand values and
+against sampling, and gyro_certificate's assembly with its three SOS steps
+and the 100 Hz validation replaced by stand-ins whose answers are known."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Polynomial, Variable, Variables
+
+from bikebot_drake.analysis import roa, sos, sos_gyro
+from bikebot_drake.analysis.roa import RoaConfig
+from bikebot_drake.controllers import gyro_laws as gl
+
+CFG = RoaConfig(speed=0.0, controller="gyro")
+
+
+def _unit_quadratic(mons):
+    """V = |w|^2 on the monomials ``mons``."""
+    return np.array([1.0 if sum(m) == 2 and max(m) == 2 else 0.0 for m in mons])
+
+
+def test_box_axes_are_roll_roll_rate_and_the_pivot_error():
+    """w = (1, 0, 0) is roll r; (0, 1, 0) roll rate omega_0 r with the pivot
+    at -L times it, so that s = pivot + L roll_rate is 0; (0, 0, 1) the
+    pivot error s_max alone."""
+    r, s_max = math.radians(0.2), 0.02
+    g = sos_gyro.gyro_box_field(CFG, roll_halfwidth=r, pivot_error_max=s_max)
+    L, _ = gl.orbit_constants(CFG.params, CFG.orbit)
+    w0 = gl.orbit_frequency(CFG.params, CFG.orbit)
+    np.testing.assert_allclose(g.to_state([1, 0, 0]), [r, 0, 0], rtol=1e-15)
+    np.testing.assert_allclose(g.to_state([0, 1, 0]), [0, w0 * r, -L * w0 * r], rtol=1e-15)
+    np.testing.assert_allclose(g.to_state([0, 0, 1]), [0, 0, s_max], rtol=1e-15)
+    W = np.random.default_rng(1).uniform(-1, 1, (3, 20))
+    X = g.to_state(W)
+    np.testing.assert_allclose((X[2] + L * X[1]) / s_max, W[2], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(g.to_w(X), W, rtol=1e-12, atol=1e-15)
+    assert np.allclose(g([np.zeros(1)] * 3), 0.0, atol=1e-15)  # upright at rest is the equilibrium
+
+
+def test_even_monomials_and_V_values_agree_with_drakes_polynomial():
+    mons = sos_gyro._even_monomials(4)
+    assert len(mons) == len(set(mons)) == 6 + 15  # every monomial of degree 2 and of degree 4 in 3 variables
+    assert {sum(m) for m in mons} == {2, 4}
+    assert len(sos_gyro._even_monomials(2)) == 6
+    rng = np.random.default_rng(2)
+    coef = rng.standard_normal(len(mons))
+    w = [Variable(f"w{i}") for i in range(3)]
+    P = sos_gyro._poly(coef, mons, w, Variables(w))
+    W = rng.uniform(-1, 1, (3, 5))
+    want = [P.Evaluate({w[i]: W[i, j] for i in range(3)}) for j in range(5)]
+    np.testing.assert_allclose(sos_gyro.V_values(coef, mons, W), want, rtol=1e-12)
+    assert isinstance(P, Polynomial) and P.TotalDegree() == 4
+
+
+@pytest.mark.parametrize(
+    "terms, want",
+    [
+        # 4 w1^2 + 9 w2^2 + w3^2 + w3/2: least on the face w3 = -1, 1 - 1/2
+        ({(2, 0, 0): 4.0, (0, 2, 0): 9.0, (0, 0, 2): 1.0, (0, 0, 1): 0.5}, 0.5),
+        # w1^2 + 4 w2^2 + 4 w3^2 - 3 w1 / 4: least on the face w1 = +1, 1 - 3/4
+        ({(2, 0, 0): 1.0, (0, 2, 0): 4.0, (0, 0, 2): 4.0, (1, 0, 0): -0.75}, 0.25),
+        # w1^2 + 9 w2^2 + 4 w3^2 + w2 (w2 = -1: 9 - 1)
+        ({(2, 0, 0): 9.0, (0, 2, 0): 9.0, (0, 0, 2): 9.0, (0, 1, 0): 1.0}, 8.0),
+    ],
+)
+def test_face_minimum_finds_the_least_face_by_hand(terms, want):
+    mons = list(terms)
+    assert sos_gyro.face_minimum(np.array(list(terms.values())), mons) == pytest.approx(want, abs=1e-6)
+
+
+def _linear(T_diag):
+    exps = sos._exponents(3, 3)
+    T = np.zeros((3, len(exps)))
+    for i, c in enumerate(T_diag):
+        T[i, exps.index(tuple(int(k == i) for k in range(3)))] = c
+    return exps, T
+
+
+def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field():
+    """V = |w|^2, T with quadratic terms (not odd, so each sign pattern of
+    the gradient counts) and a remainder bound different per component: the
+    margin is at most the least of -grad V . T - q sum |dV/dw_i| M_i over
+    400k samples of the annulus 1/4 <= V <= 1, and within 2 % of it."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    exps, T = _linear((-1.0, -1.5, -1.0))
+    T[0, exps.index((0, 2, 0))] = 0.3
+    T[2, exps.index((1, 1, 0))] = -0.4
+    M = np.array([0.02, 0.05, 0.01])
+    eps = sos_gyro.annulus_certificate((exps, T), M, coef, mons, level=1.0, inner=0.25)
+    W = np.random.default_rng(0).uniform(-1, 1, (3, 200_000))
+    r2 = (W**2).sum(0)
+    W = W[:, (r2 >= 0.25) & (r2 <= 1.0)]
+    grad = 2 * W
+    worst = (
+        -(grad * sos.evaluate_polynomials(exps, T, W)).sum(0)
+        - (W**4).sum(0) * (np.abs(grad) * M[:, None]).sum(0)
+    ).min()
+    assert 0.98 * worst <= eps <= worst + 1e-9
+
+
+def test_search_V_finds_a_lyapunov_function_of_a_stable_field_and_none_of_an_unstable_one():
+    T = _linear((-1.0, -2.0, -0.5))
+    coef, mons = sos_gyro.search_V(T)
+    assert all(sum(m) % 2 == 0 for m in mons)
+    W = np.random.default_rng(3).uniform(-1, 1, (3, 2000))
+    V = sos_gyro.V_values(coef, mons, W)
+    assert np.all(V >= W[0] ** 4 + W[1] ** 4 + W[2] ** 2 - 1e-6)
+    # dV/dt along T by central differences of V: negative in the box
+    h, F = 1e-6, sos.evaluate_polynomials(*T, W)
+    dV = (sos_gyro.V_values(coef, mons, W + h * F) - sos_gyro.V_values(coef, mons, W - h * F)) / (2 * h)
+    assert np.all(dV < 0)
+    assert sos_gyro.search_V(_linear((1.0, -1.0, -1.0))) is None
+
+
+def test_sample_set_returns_m_points_of_the_set_spread_over_it():
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    for level, m in ((0.05, 300), (3.5, 4000)):  # a small ball (2.6 % of the box); all of the box
+        W = sos_gyro.sample_set(coef, mons, level, m, np.random.default_rng(4))
+        assert W.shape == (3, m)
+        assert np.all(sos_gyro.V_values(coef, mons, W) <= level) and np.all(np.abs(W) <= 1)
+    # uniform in the box: each coordinate's mean 0 and variance 1/3 (4000 samples: sd 0.009, 0.0075)
+    assert np.all(np.abs(W.mean(axis=1)) < 0.05) and np.all(np.abs(W.var(axis=1) - 1 / 3) < 0.04)
+
+
+class _Stand:
+    """gyro_certificate's SOS steps and validation, replaced: V = |w|^2
+    from the search (on the quadratic monomials, to keep the slice's
+    evaluation cheap), its face bound 1, a table of annulus margins by inner
+    fraction, and a 100 Hz loop whose result is given."""
+
+    def __init__(self, monkeypatch, *, margins, found=True, recovered=None, final=None, face=1.0):
+        self.annulus, self.batch = [], []
+        mons = sos_gyro._even_monomials(2)
+        monkeypatch.setattr(sos_gyro, "search_V", lambda T: (_unit_quadratic(mons), mons) if found else None)
+        monkeypatch.setattr(sos_gyro, "face_minimum", lambda c, m: face)
+
+        def annulus(T, M, coef, mons, *, level, inner):
+            self.annulus.append((T, np.array(M), level, inner))
+            return margins[round(inner / level, 6)]
+
+        monkeypatch.setattr(sos_gyro, "annulus_certificate", annulus)
+
+        def batch(cfg, x0):
+            self.batch.append(x0)
+            n = x0.shape[1]
+            rec = np.ones(n, bool) if recovered is None else recovered(n)
+            fin = np.zeros((9, n)) if final is None else final(x0)
+            return SimpleNamespace(recovered=rec, final_state=fin)
+
+        monkeypatch.setattr(roa, "simulate_batch", batch)
+
+
+def test_the_certificate_keeps_the_last_inner_level_that_holds(monkeypatch):
+    stand = _Stand(monkeypatch, margins={0.1: 0.3, 0.05: 0.2, 0.02: -1e-3})
+    logged = []
+    out = sos_gyro.gyro_certificate(
+        CFG, inner_fractions=(0.1, 0.05, 0.02, 0.01), samples=50, log=logged.append
+    )
+    assert out["certified"] and out["face_minimum"] == 1.0
+    level = out["level"]
+    assert level == pytest.approx(0.999, rel=1e-12)
+    assert [t["inner_fraction"] for t in out["annulus_trials"]] == [0.1, 0.05, 0.02]  # stops at the failure
+    assert logged == out["annulus_trials"] and [t["eps"] for t in logged] == [0.3, 0.2, -1e-3]
+    assert out["inner"] == pytest.approx(0.05 * level) and out["eps"] == 0.2
+    assert out["convergence_time_bound_s"] == pytest.approx(0.95 * level / 0.2)
+    # every annulus program got the same Taylor cubic and remainder bound at this level
+    assert all(a[2] == level for a in stand.annulus)
+    T, M = stand.annulus[0][:2]
+    np.testing.assert_array_equal(M, out["M"])
+    # the remainder bound holds: |f - T| <= M ||w||_inf^4 at samples of the box
+    r = math.radians(sos_gyro.ROLL_HALFWIDTH_DEG)
+    field = sos_gyro.gyro_box_field(CFG, roll_halfwidth=r, pivot_error_max=sos_gyro.PIVOT_ERROR_MAX)
+    W = np.random.default_rng(6).uniform(-1, 1, (3, 500))
+    gap = np.abs(np.array(field(list(W))) - sos.evaluate_polynomials(T[0], T[1], W))
+    assert np.all(gap <= np.array(out["M"])[:, None] * np.abs(W).max(axis=0) ** 4 * (1 + 1e-9) + 1e-12)
+    # the linear part: the box field's Jacobian at 0 by central differences
+    h = 1e-7
+
+    def f1(w):
+        return np.array(field([np.array([wi]) for wi in w]), float)[:, 0]
+
+    A = np.array([(f1(h * e) - f1(-h * e)) / (2 * h) for e in np.eye(3)]).T
+    key = lambda e: (round(e.real, 6), e.imag)  # noqa: E731
+    got = sorted((complex(*e) for e in out["linear_eigenvalues"]), key=key)
+    np.testing.assert_allclose(sorted(np.linalg.eigvals(A), key=key), got, atol=1e-5)
+    # the docstring's linear part: 0 +- 1.18j and -3.00 rad/s
+    np.testing.assert_allclose(got, [-3.0, -1.18j, 1.18j], atol=0.01)
+    # the box, in degrees
+    w0 = gl.orbit_frequency(CFG.params, CFG.orbit)
+    assert out["box"] == {
+        "roll_halfwidth_deg": sos_gyro.ROLL_HALFWIDTH_DEG,
+        "roll_rate_halfwidth_deg_s": pytest.approx(w0 * sos_gyro.ROLL_HALFWIDTH_DEG, rel=1e-12),
+        "pivot_error_max_rad": sos_gyro.PIVOT_ERROR_MAX,
+    }
+    assert out["remainder_extra_orders"] == 2 and out["taylor_solve_residual"] < 1e-9
+
+
+def test_the_certified_slice_is_the_ellipse_of_the_level_set(monkeypatch):
+    """V = |w|^2 at pivot 0: w_3 = k w_2 with k = L omega_0 r / s_max, so
+    the slice is w_1^2 + (1 + k^2) w_2^2 <= level (inside the box): its roll
+    and roll-rate half-widths and its area pi a b, to the search's grid."""
+    _Stand(monkeypatch, margins={0.1: 0.3})
+    out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=20)
+    level, r = out["level"], sos_gyro.ROLL_HALFWIDTH_DEG
+    L, _ = gl.orbit_constants(CFG.params, CFG.orbit)
+    w0 = gl.orbit_frequency(CFG.params, CFG.orbit)
+    k = L * w0 * math.radians(r) / sos_gyro.PIVOT_ERROR_MAX
+    b2 = min(math.sqrt(level / (1 + k * k)), 1.0, 1.0 / abs(k))
+    assert b2 == math.sqrt(level / (1 + k * k))  # the box does not cut the ellipse
+    a, b = math.sqrt(level) * r, b2 * w0 * r
+    assert out["certified_roll_halfwidth_deg"] == pytest.approx(a, rel=3e-3)
+    assert out["certified_roll_halfwidth_deg"] <= a
+    assert out["certified_roll_rate_halfwidth_deg_s"] == pytest.approx(b, rel=3e-3)
+    assert out["certified_area_deg2_per_s"] == pytest.approx(math.pi * a * b, rel=1e-2)
+    bd = np.array(out["boundary_deg"])
+    assert bd.shape == (2, 361)
+    assert np.all((bd[0] / a) ** 2 + (bd[1] / b) ** 2 <= 1 + 1e-9)
+    assert out["certificate_seconds"] >= 0 and out["certificate_cpu_seconds"] >= 0
+    # all recovered and at the upright: rho is the level
+    assert out["validation_failures"] == 0 and out["left_set"] == 0 and out["rho"] == level
+
+
+def test_the_validation_counts_states_that_fall_or_leave_the_set(monkeypatch):
+    """20 samples of Omega start the 100 Hz loop at standstill; the stand-in
+    loop reports the first 3 fallen and ends the last 4 outside the box."""
+
+    def final(x0):
+        fin = np.zeros((9, x0.shape[1]))
+        fin[6, -4:] = math.radians(1.0)  # roll 1 deg: w_1 = 10, outside
+        return fin
+
+    stand = _Stand(monkeypatch, margins={0.1: 0.3}, recovered=lambda n: np.arange(n) >= 3, final=final)
+    out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=20)
+    (x0,) = stand.batch
+    assert x0.shape == (9, 20) and np.all(x0[3] == 0) and np.all(x0[[0, 1, 2, 4, 5]] == 0)
+    field = sos_gyro.gyro_box_field(
+        CFG,
+        roll_halfwidth=math.radians(sos_gyro.ROLL_HALFWIDTH_DEG),
+        pivot_error_max=sos_gyro.PIVOT_ERROR_MAX,
+    )
+    W = field.to_w(x0[[6, 7, 8]])
+    assert np.all((W**2).sum(0) <= out["level"]) and np.ptp(W[0]) > 0.5  # spread over Omega
+    assert out["validation_samples"] == 20
+    assert out["validation_not_recovered"] == 3 and out["left_set"] == 4
+    assert out["validation_failures"] == 7 and out["rho"] is None
+
+
+def test_a_certificate_that_fails_says_where(monkeypatch):
+    _Stand(monkeypatch, margins={}, found=False)
+    out = sos_gyro.gyro_certificate(CFG, samples=10)
+    assert not out["certified"] and out["note"] == "the SOS search found no V on the Taylor model"
+    assert out["certified_roll_halfwidth_deg"] is None and out["validation_failures"] is None
+    assert out["rho"] is None and out["certificate_cpu_seconds"] >= 0
+    stand = _Stand(monkeypatch, margins={0.1: -0.25})
+    out = sos_gyro.gyro_certificate(CFG, samples=10)
+    assert not out["certified"] and out["note"] == "the annulus condition failed (eps = -0.25)"
+    assert len(out["annulus_trials"]) == 1 and out["inner"] is None and not stand.batch
+    stand = _Stand(monkeypatch, margins={}, face=-1.0)  # V not above its level on the faces: no annulus
+    out = sos_gyro.gyro_certificate(CFG, samples=10)
+    assert out["note"] == "the annulus condition failed (eps = -inf)" and not stand.annulus
+
+
+def test_without_extra_orders_the_remainder_is_the_cruder_taylor_bound(monkeypatch):
+    stand = _Stand(monkeypatch, margins={0.1: -1.0})  # stops after the annulus: only M is looked at
+    sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5, extra_orders=0)
+    sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5)
+    crude, fine = stand.annulus[0][1], stand.annulus[1][1]
+    assert np.all(crude >= fine) and np.any(crude > 2 * fine)
+
+
+def test_the_study_certificate_gives_its_area_as_a_fraction_of_the_region(monkeypatch):
+    seen = []
+
+    def cert(cfg, *, samples, seed, **kw):
+        seen.append((samples, seed, kw))
+        return {"certified_area_deg2_per_s": 2.0}
+
+    monkeypatch.setattr(sos_gyro, "gyro_certificate", cert)
+    region = SimpleNamespace(area_deg2_per_s=8.0)
+    out = sos_gyro.gyro_study_certificate(CFG, samples=7, seed=3, region=region, extra_orders=1)
+    assert out["certified_area_fraction"] == 0.25 and seen == [(7, 3, {"extra_orders": 1})]
+    assert sos_gyro.gyro_study_certificate(CFG)["certified_area_fraction"] is None
+    assert seen[-1][:2] == (10_000, 0)
+    zero = SimpleNamespace(area_deg2_per_s=0.0)
+    assert sos_gyro.gyro_study_certificate(CFG, region=zero)["certified_area_fraction"] is None
+    monkeypatch.setattr(sos_gyro, "gyro_certificate", lambda cfg, **kw: {"certified_area_fraction": 0.5})
+    assert sos_gyro.gyro_study_certificate(CFG, region=region)["certified_area_fraction"] == 0.5
