@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -68,10 +69,13 @@ def _expected(cfg):
     return out
 
 
-def test_every_point_lands_in_its_own_cell_of_its_own_region(fake):
+def test_every_point_lands_in_its_own_cell_of_its_own_region(fake, capsys):
     a = _cfg(speed=0.8, grid=3)
     b = _cfg(speed=2.0, grid=4, roll_max=math.radians(6.0), controller="eic")
+    t0 = time.perf_counter()
     ra, rb = wr.whipple_regions([a, b], scheduler=IN)
+    elapsed = time.perf_counter() - t0
+    assert capsys.readouterr().err == ""  # no progress bar unless asked
     assert len(fake.calls) == 9 + 16
     assert {m for _, _, m in fake.calls} == {"whipple"}
     for cfg, res in ((a, ra), (b, rb)):
@@ -89,7 +93,7 @@ def test_every_point_lands_in_its_own_cell_of_its_own_region(fake):
         )
         assert res.area_deg2_per_s == pytest.approx(want.sum() * cell, rel=1e-12)
         assert res.fraction == pytest.approx(want.sum() / cfg.grid**2, rel=1e-12)
-        assert res.wall_s >= 0
+        assert 0 <= res.wall_s <= elapsed
     for cfg, x0, _ in fake.calls:
         assert x0[3] == cfg.speed
         assert np.all(x0[[0, 1, 2, 4, 5, 8]] == 0)
@@ -227,4 +231,38 @@ def test_the_study_joins_each_plants_regions_in_speed_order(monkeypatch, tmp_pat
     assert w["v2_star_mps"] == pytest.approx(capacity_crossing_speed(p, crit.steer_limit, 0.5))
     assert k["v2_star_mps"] is None
     assert w["v2_criterion"]["torque_ratio"] == 0.5
+    cells = [c for m in (w, k) for c in [*sum(m["recovered"].values(), []), *m["gyro_recovered"]]]
+    assert all(type(b) is int for row in cells for b in row)  # 0 and 1 in the JSON, not 0.0 and 1.0
     assert len(list(tmp_path.glob("*.json"))) == 3 * 3  # two EIC regions and the gyro's, 3 rows each
+
+
+def test_the_study_passes_its_engine_options_and_defaults_to_table_1(monkeypatch, tmp_path, capsys):
+    """jobs, fresh and progress reach the engine; without params and
+    criteria the study runs Table 1's bike and the default criteria."""
+    fake = FakeDrake()
+    monkeypatch.setattr(wr, "simulate_drake", fake)
+    monkeypatch.setattr(wr, "sampled_roa", _kinematic)
+    seen = []
+    real = engine.run_tasks
+
+    def spy(task, todo, **kw):
+        seen.append(kw["workers"])
+        real(task, todo, **{**kw, "scheduler": IN})
+
+    monkeypatch.setattr(engine, "run_tasks", spy)
+    kw = dict(speeds=[1.0], grid=3, horizon=0.3, jobs=3, store_dir=tmp_path)
+    out = wr.whipple_roa_study(**kw)
+    assert seen == [3] and len(fake.calls) == 18
+    assert capsys.readouterr().err == ""
+    for c, _, _ in fake.calls:
+        assert c.params == BikebotParams()
+    crossing = capacity_crossing_speed(
+        BikebotParams(), SwitchCriteria().steer_limit, SwitchCriteria().torque_ratio
+    )
+    assert out["kinematic"]["capacity_crossing_mps"] == pytest.approx(crossing)
+    wr.whipple_roa_study(**kw)
+    assert len(fake.calls) == 18  # stored: nothing rerun
+    wr.whipple_roa_study(**kw, fresh=True, progress=True)
+    assert len(fake.calls) == 36
+    bar = capsys.readouterr().err
+    assert "whipple roa" in bar and "row" in bar  # the bar names the sweep and counts rows
