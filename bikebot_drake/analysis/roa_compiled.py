@@ -260,9 +260,18 @@ def _module_source(cfg, law) -> tuple[str, list, list]:
         # solve_bem's acceptance test of Newton's root
         f"def bem_newton_tolerance(p):\n    return {tol!r} * p[{i['m_b']}] * p[{i['g']}] * p[{i['h_b']}]\n",
         gyro,
-        *(inspect.getsource(f) for f in _KERNEL_FUNCTIONS),
+        *(_function_source(f) for f in _KERNEL_FUNCTIONS),
     ]
     return "\n\n".join(parts), plant_names, p_names
+
+
+def _function_source(f) -> str:
+    """The text of ``f`` from its ``def`` on: a decorator (mutmut's
+    trampoline wraps every function it mutates) names nothing the generated
+    module defines."""
+    lines = inspect.getsource(f).splitlines(keepends=True)
+    start = next(i for i, line in enumerate(lines) if line.startswith("def "))
+    return "".join(lines[start:])
 
 
 def _stop_margin() -> float:
