@@ -236,6 +236,16 @@ TESTS: dict[str, list[str]] = {
         "tests/test_sos_gyro.py::test_annulus_margin_of_a_linear_field_matches_the_hand_value",
         "tests/test_sos_gyro.py::test_box_coordinates_are_the_fields_own",
     ],
+    # the kernel's own functions run as Python there (test_mutants_roa_compiled.py); a few
+    # compiled-batch tests for the code around the kernel, not the 4 s grid
+    "bikebot_drake/analysis/roa_compiled.py": [
+        "tests/test_mutants_roa_compiled.py",
+        "tests/test_compile_batch.py::test_compiled_batch_matches_the_generic_batch",
+        "tests/test_compile_batch.py::test_deferred_elements_are_run_by_the_generic_batch",
+        "tests/test_compile_batch.py::test_kernel_reports_the_samples_each_element_ran",
+        "tests/test_compile_batch.py::test_off_runs_the_generic_batch_and_refuses_the_kernel",
+        "tests/test_compile_batch.py::test_default_batch_is_the_compiled_one_where_numba_is",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
