@@ -7,6 +7,7 @@ and the 100 Hz validation replaced by stand-ins whose answers are known."""
 from __future__ import annotations
 
 import math
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -65,13 +66,37 @@ def test_even_monomials_and_V_values_agree_with_drakes_polynomial():
         ({(2, 0, 0): 4.0, (0, 2, 0): 9.0, (0, 0, 2): 1.0, (0, 0, 1): 0.5}, 0.5),
         # w1^2 + 4 w2^2 + 4 w3^2 - 3 w1 / 4: least on the face w1 = +1, 1 - 3/4
         ({(2, 0, 0): 1.0, (0, 2, 0): 4.0, (0, 0, 2): 4.0, (1, 0, 0): -0.75}, 0.25),
-        # w1^2 + 9 w2^2 + 4 w3^2 + w2 (w2 = -1: 9 - 1)
+        # 9 |w|^2 + w2: least on the face w2 = -1, 9 - 1
         ({(2, 0, 0): 9.0, (0, 2, 0): 9.0, (0, 0, 2): 9.0, (0, 1, 0): 1.0}, 8.0),
+        # -(w1^2 + w2^2) / 2 + w3^2: least on an edge (w1 = +-1, w2 = +-1, w3 = 0), -1: the face's
+        # multiplier of (1 - w2^2) has to carry it
+        ({(2, 0, 0): -0.5, (0, 2, 0): -0.5, (0, 0, 2): 1.0}, -1.0),
     ],
 )
 def test_face_minimum_finds_the_least_face_by_hand(terms, want):
     mons = list(terms)
     assert sos_gyro.face_minimum(np.array(list(terms.values())), mons) == pytest.approx(want, abs=1e-6)
+
+
+class _FailingSolver:
+    def Solve(self, prog):
+        return SimpleNamespace(is_success=lambda: False)
+
+
+def test_a_failed_program_gives_the_documented_answer():
+    """face_minimum -inf (no bound), annulus_certificate -inf (no margin),
+    search_V None: each refuses rather than certifies."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    assert sos_gyro.face_minimum(coef, mons, solver=_FailingSolver()) == -math.inf
+    T = _linear((-1.0, -1.0, -1.0))
+    assert (
+        sos_gyro.annulus_certificate(
+            T, np.zeros(3), coef, mons, level=1.0, inner=0.25, solver=_FailingSolver()
+        )
+        == -math.inf
+    )
+    assert sos_gyro.search_V(T, solver=_FailingSolver()) is None
 
 
 def _linear(T_diag):
@@ -255,9 +280,13 @@ def test_the_validation_counts_states_that_fall_or_leave_the_set(monkeypatch):
 
 def test_a_certificate_that_fails_says_where(monkeypatch):
     _Stand(monkeypatch, margins={}, found=False)
+    t0, c0 = time.perf_counter(), time.process_time()
     out = sos_gyro.gyro_certificate(CFG, samples=10)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert not out["certified"] and out["note"] == "the SOS search found no V on the Taylor model"
     assert out["certified_roll_halfwidth_deg"] is None and out["validation_failures"] is None
+    assert out["certified_area_fraction"] is None and out["validation_samples"] is None
+    assert 0 <= out["certificate_seconds"] <= wall and 0 <= out["certificate_cpu_seconds"] <= cpu + 1e-6
     assert out["rho"] is None and out["certificate_cpu_seconds"] >= 0
     stand = _Stand(monkeypatch, margins={0.1: -0.25})
     out = sos_gyro.gyro_certificate(CFG, samples=10)
@@ -280,6 +309,7 @@ def test_the_study_certificate_gives_its_area_as_a_fraction_of_the_region(monkey
     seen = []
 
     def cert(cfg, *, samples, seed, **kw):
+        assert cfg is CFG
         seen.append((samples, seed, kw))
         return {"certified_area_deg2_per_s": 2.0}
 
