@@ -144,6 +144,20 @@ def test_search_V_finds_a_lyapunov_function_of_a_stable_field_and_none_of_an_uns
     assert sos_gyro.search_V(_linear((1.0, -1.0, -1.0))) is None
 
 
+def test_search_V_uses_the_box_for_a_field_stable_only_inside_it():
+    """w_i' = -w_i + w_i^3 / 2: stable in the box, unstable beyond |w_i| =
+    sqrt 2, so no V decreases everywhere; the box multipliers let the
+    search find one that decreases in the box."""
+    exps, T = _linear((-1.0, -1.0, -1.0))
+    for i in range(3):
+        T[i, exps.index(tuple(3 * int(k == i) for k in range(3)))] = 0.5
+    coef, mons = sos_gyro.search_V((exps, T))
+    W = np.random.default_rng(7).uniform(-1, 1, (3, 2000))
+    h, F = 1e-6, sos.evaluate_polynomials(exps, T, W)
+    dV = (sos_gyro.V_values(coef, mons, W + h * F) - sos_gyro.V_values(coef, mons, W - h * F)) / (2 * h)
+    assert np.all(dV < 0)
+
+
 def test_sample_set_returns_m_points_of_the_set_spread_over_it():
     mons = sos_gyro._even_monomials(2)
     coef = _unit_quadratic(mons)
