@@ -214,6 +214,9 @@ def test_the_certificate_keeps_the_last_inner_level_that_holds(monkeypatch):
     assert all(a[2] == level for a in stand.annulus)
     T, M = stand.annulus[0][:2]
     np.testing.assert_array_equal(M, out["M"])
+    assert max(sum(e) for e in T[0]) == 3 and T[1].shape == (3, len(T[0]))  # the Taylor cubic
+    # labelled as the study labels the EIC's certificate of the loop itself (roa_study.certify_study_item)
+    assert out["model_kind"] == "taylor+remainder" and out["is_certificate"] is True
     # the remainder bound holds: |f - T| <= M ||w||_inf^4 at samples of the box
     r = math.radians(sos_gyro.ROLL_HALFWIDTH_DEG)
     field = sos_gyro.gyro_box_field(CFG, roll_halfwidth=r, pivot_error_max=sos_gyro.PIVOT_ERROR_MAX)
