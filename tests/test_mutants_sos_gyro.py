@@ -178,16 +178,28 @@ class _Stand:
     def __init__(self, monkeypatch, *, margins, found=True, recovered=None, final=None, face=1.0):
         self.annulus, self.batch = [], []
         mons = sos_gyro._even_monomials(2)
-        monkeypatch.setattr(sos_gyro, "search_V", lambda T: (_unit_quadratic(mons), mons) if found else None)
-        monkeypatch.setattr(sos_gyro, "face_minimum", lambda c, m: face)
+        V = _unit_quadratic(mons)
 
-        def annulus(T, M, coef, mons, *, level, inner):
+        def search(T):
+            assert len(T[0]) == T[1].shape[1] and T[1].shape[0] == 3  # the Taylor model, not None
+            return (V, mons) if found else None
+
+        def face_min(c, m):
+            assert c is V and m is mons  # the search's V
+            return face
+
+        monkeypatch.setattr(sos_gyro, "search_V", search)
+        monkeypatch.setattr(sos_gyro, "face_minimum", face_min)
+
+        def annulus(T, M, coef, m, *, level, inner):
+            assert coef is V and m is mons
             self.annulus.append((T, np.array(M), level, inner))
             return margins[round(inner / level, 6)]
 
         monkeypatch.setattr(sos_gyro, "annulus_certificate", annulus)
 
         def batch(cfg, x0):
+            assert cfg is CFG
             self.batch.append(x0)
             n = x0.shape[1]
             rec = np.ones(n, bool) if recovered is None else recovered(n)
@@ -198,14 +210,16 @@ class _Stand:
 
 
 def test_the_certificate_keeps_the_last_inner_level_that_holds(monkeypatch):
-    stand = _Stand(monkeypatch, margins={0.1: 0.3, 0.05: 0.2, 0.02: -1e-3})
+    stand = _Stand(monkeypatch, margins={0.1: 0.3, 0.05: 0.2, 0.02: -1e-3}, face=2.0)
     logged = []
     out = sos_gyro.gyro_certificate(
         CFG, inner_fractions=(0.1, 0.05, 0.02, 0.01), samples=50, log=logged.append
     )
-    assert out["certified"] and out["face_minimum"] == 1.0
+    assert out["certified"] and out["face_minimum"] == 2.0
     level = out["level"]
-    assert level == pytest.approx(0.999, rel=1e-12)
+    assert level == pytest.approx(0.999 * 2.0, rel=1e-12)
+    assert out["V_monomials"] == [list(m) for m in sos_gyro._even_monomials(2)]
+    assert out["V_coefficients"] == _unit_quadratic(sos_gyro._even_monomials(2)).tolist()
     assert [t["inner_fraction"] for t in out["annulus_trials"]] == [0.1, 0.05, 0.02]  # stops at the failure
     assert logged == out["annulus_trials"] and [t["eps"] for t in logged] == [0.3, 0.2, -1e-3]
     assert out["inner"] == pytest.approx(0.05 * level) and out["eps"] == 0.2
