@@ -267,6 +267,35 @@ TESTS: dict[str, list[str]] = {
     # the code generation on a small stand-in for Kane's equations (derive is memoized, so
     # not mutated); the full regeneration, test_whipple.py's slow test, is left out (7 s a mutant)
     "bikebot_drake/plant/whipple_derivation.py": ["tests/test_mutants_whipple_derivation.py"],
+    # test_whipple.py without its sympy re-derivation and its `bikebot eigs` command test
+    "bikebot_drake/analysis/whipple_eigs.py": [
+        "tests/test_mutants_whipple_eigs.py",
+        "tests/test_whipple.py::test_benchmark_matrices_match_published",
+        "tests/test_whipple.py::test_eigenvalues_match_table_2",
+        "tests/test_whipple.py::test_weave_and_capsize_speeds",
+        "tests/test_whipple.py::test_jacobian_matches_drake_taylor_approximation",
+        "tests/test_whipple.py::test_kinematic_limit_lean_row",
+        "tests/test_whipple.py::test_eigen_sweep_json",
+    ],
+    # the Drake runs stood in for by a known classification, but one real row
+    "bikebot_drake/analysis/whipple_roa.py": ["tests/test_mutants_whipple_roa.py"],
+    # test_sos_gyro.py without its certificate run (a minute)
+    "bikebot_drake/analysis/sos_gyro.py": [
+        "tests/test_mutants_sos_gyro.py",
+        "tests/test_sos_gyro.py::test_face_minimum_of_the_unit_sphere_function_is_one",
+        "tests/test_sos_gyro.py::test_annulus_margin_of_a_linear_field_matches_the_hand_value",
+        "tests/test_sos_gyro.py::test_box_coordinates_are_the_fields_own",
+    ],
+    # the kernel's own functions run as Python there (test_mutants_roa_compiled.py); a few
+    # compiled-batch tests for the code around the kernel, not the 4 s grid
+    "bikebot_drake/analysis/roa_compiled.py": [
+        "tests/test_mutants_roa_compiled.py",
+        "tests/test_compile_batch.py::test_compiled_batch_matches_the_generic_batch",
+        "tests/test_compile_batch.py::test_deferred_elements_are_run_by_the_generic_batch",
+        "tests/test_compile_batch.py::test_kernel_reports_the_samples_each_element_ran",
+        "tests/test_compile_batch.py::test_off_runs_the_generic_batch_and_refuses_the_kernel",
+        "tests/test_compile_batch.py::test_default_batch_is_the_compiled_one_where_numba_is",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
