@@ -354,3 +354,14 @@ def test_the_study_certificate_gives_its_area_as_a_fraction_of_the_region(monkey
     assert sos_gyro.gyro_study_certificate(CFG, region=zero)["certified_area_fraction"] is None
     monkeypatch.setattr(sos_gyro, "gyro_certificate", lambda cfg, **kw: {"certified_area_fraction": 0.5})
     assert sos_gyro.gyro_study_certificate(CFG, region=region)["certified_area_fraction"] == 0.5
+
+
+def test_sample_set_refuses_a_set_it_cannot_sample_instead_of_drawing_for_ever(monkeypatch):
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)  # V = |w|^2 >= 0: the level -1 set is empty
+    monkeypatch.setattr(sos_gyro, "SAMPLE_ROUNDS", 5)
+    with pytest.raises(ValueError, match=r"level = -1\.0: 0 of 200 points .* fewer than the m = 10"):
+        sos_gyro.sample_set(coef, mons, -1.0, 10, np.random.default_rng(0))
+    # within the same rounds, the unit ball (half the box) is sampled
+    W = sos_gyro.sample_set(coef, mons, 1.0, 10, np.random.default_rng(0))
+    assert W.shape == (3, 10)

@@ -231,12 +231,26 @@ def V_values(coef, mons, W: np.ndarray) -> np.ndarray:
 
 
 def sample_set(coef, mons, level: float, m: int, rng) -> np.ndarray:
-    """m points (3, m) uniform in {V <= level} inside the box (rejection from the box)."""
-    out = []
-    while sum(x.shape[1] for x in out) < m:
+    """m points (3, m) uniform in {V <= level} inside the box (rejection from the box).
+
+    Raises ValueError when the first SAMPLE_ROUNDS draws of 4 m points each
+    hold none of the set (it is empty, or too small a part of the box to
+    sample by rejection), instead of drawing for ever."""
+    out, got = [], 0
+    for _ in range(SAMPLE_ROUNDS):
         W = rng.uniform(-1.0, 1.0, (3, 4 * m))
         out.append(W[:, V_values(coef, mons, W) <= level])
-    return np.concatenate(out, axis=1)[:, :m]
+        got += out[-1].shape[1]
+        if got >= m:
+            return np.concatenate(out, axis=1)[:, :m]
+    raise ValueError(
+        f"sample_set: level = {level!r}: {got} of {SAMPLE_ROUNDS * 4 * m} points drawn in the box have "
+        f"V <= level, fewer than the m = {m} asked: the set is empty or too small to sample by rejection"
+    )
+
+
+#: How many draws of 4 m box points :func:`sample_set` makes before it gives up.
+SAMPLE_ROUNDS = 1000
 
 
 def gyro_certificate(cfg, *, roll_halfwidth_deg: float = ROLL_HALFWIDTH_DEG,
