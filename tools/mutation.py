@@ -217,6 +217,18 @@ TESTS: dict[str, list[str]] = {
         "tests/test_rider_equations.py::test_batched_dynamics_match_single_samples",
         "tests/test_rider_equations.py::test_unphysical_rider_is_refused",
     ],
+    # test_theorem1.py without its three closed-loop runs (a 12 s circle each)
+    "bikebot_drake/analysis/theorem1.py": [
+        "tests/test_mutants_theorem1.py",
+        "tests/test_theorem1.py::test_lyapunov_matrix_against_the_kronecker_solve_and_the_integral",
+        "tests/test_theorem1.py::test_b1_inequality_holds_at_random_states",
+        "tests/test_theorem1.py::test_error_bound_holds_on_a_simulated_perturbed_system",
+        "tests/test_theorem1.py::test_fit_k_covers_every_sample_and_beats_a_brute_force_grid",
+        "tests/test_theorem1.py::test_impulse_l1_norm_against_closed_forms",
+        "tests/test_theorem1.py::test_eq27_reading_by_integrating_the_roll_law",
+        "tests/test_theorem1.py::test_free_response_sup_is_a_decreasing_envelope",
+        "tests/test_theorem1.py::test_linearized_cbar_with_no_dead_band_has_the_designed_poles_yet_a_larger_steering_gain",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
