@@ -229,6 +229,11 @@ TESTS: dict[str, list[str]] = {
         "tests/test_theorem1.py::test_free_response_sup_is_a_decreasing_envelope",
         "tests/test_theorem1.py::test_linearized_cbar_with_no_dead_band_has_the_designed_poles_yet_a_larger_steering_gain",
     ],
+    "bikebot_drake/analysis/handover.py": [
+        "tests/test_mutants_handover.py",
+        "tests/test_handover.py",
+        "tests/test_coverage_gaps.py::test_the_study_runs_each_gyro_handover_through_the_region_criterion",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
