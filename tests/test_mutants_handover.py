@@ -154,7 +154,8 @@ def test_the_study_is_its_regions_and_its_runs_handovers(monkeypatch):
     np.testing.assert_allclose(study["roll_rates_deg_s"], np.linspace(-10.0, 10.0, 5), rtol=1e-12)
     rec = study["runs"]["a"]
     assert {k: v for k, v in rec.items() if k != "handovers"} == {
-        "controller": "Cbar", "sensors": "paper", "seed": 7, "omega_s_rad_s": 314.16, "end_cause": "fell"}  # fmt: skip
+        "controller": "Cbar", "sensors": "paper", "seed": 7, "omega_s_rad_s": 314.16,
+        "end_cause": "fell"}  # fmt: skip
     hs = rec["handovers"]
     assert "recovers" not in hs[0]  # stationary -> moving: the EIC takes over
     for h in hs[1:]:
