@@ -234,6 +234,18 @@ TESTS: dict[str, list[str]] = {
         "tests/test_handover.py",
         "tests/test_coverage_gaps.py::test_the_study_runs_each_gyro_handover_through_the_region_criterion",
     ],
+    # without test_sos_cli.py's two tests that run whole studies with figures (9 and 17 s each
+    # on the loaded machine, for every mutant of run_roa_study): test_mutants_roa_study.py
+    # checks the same store and certificate fields through a stand-in engine
+    "bikebot_drake/analysis/roa_study.py": [
+        "tests/test_mutants_roa_study.py",
+        "tests/test_sos_cli.py::test_bad_sos_options_exit_2_naming_the_option",
+        "tests/test_sos_cli.py::test_the_remainder_settings_reach_the_certificate",
+        "tests/test_sos_cli.py::test_fitted_model_is_labelled_not_a_certificate",
+        "tests/test_roa.py::test_bad_input_exits_nonzero_with_one_line",
+        "tests/test_roa.py::test_parse_speeds_includes_the_stop",
+        "tests/test_switching_criteria.py::test_roa_json_keeps_the_speeds_and_adds_the_criteria_used",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
