@@ -261,3 +261,45 @@ def test_cbar_reads_d_bar_0_and_lists_where_it_exceeds_d_0():
     ]
     # under C the gyro's diagnostics are not read
     assert th.check_run(logged_run(controller="C", gyro=(d0, db)))["theorem1_assumptions"] == []
+
+
+# -- Lemma 1's linear comparison ---------------------------------------------------------
+
+
+def test_the_jerk_channel_is_the_designed_cubic_and_the_options_reach_both_loops():
+    """On a straight line the jerk disturbance enters the along-track error
+    alone, which obeys the designed cubic under C and C-bar: |e_p / jerk|
+    at s = j w is 1 / |s^3 + b2 s^2 + b1 s + b0| (a cubic with a resonance
+    near 2 rad/s here, so the peak is not at an end of the grid). The
+    eigenvalues are those of linearize_line with the same bike and gains."""
+    from bikebot_drake.analysis.linearization import linearize_line
+    from bikebot_drake.params import BikebotParams
+
+    g = EicGains(b0=2.0, b1=4.2, b2=0.9)  # (s + 0.5)(s^2 + 0.4 s + 4)
+    p = BikebotParams().replace(m_b=30.0)
+    w = np.logspace(-1, 1, 81)
+    rec = th.linear_disturbance_gains(p, g, speed=1.5, frequencies=w)
+    assert rec["speed_mps"] == 1.5 and rec["frequencies_rad_s"] == w.tolist()
+    cubic = 1 / np.abs((1j * w) ** 3 + g.b2 * (1j * w) ** 2 + g.b1 * (1j * w) + g.b0)
+    lins = {"C": linearize_line(p, g, speed=1.5, controller="C"),
+            "Cbar": linearize_line(p.replace(eps_d=0.0), g, speed=1.5, controller="Cbar")}  # fmt: skip
+    for name, lin in lins.items():
+        loop = rec["loops"][name]
+        jerk = loop["jerk"]
+        np.testing.assert_allclose(jerk["magnitude_m"], cubic, rtol=1e-9)
+        assert jerk["peak_m"] == pytest.approx(cubic.max(), rel=1e-9)
+        assert (
+            jerk["peak_frequency_rad_s"] == w[np.argmax(cubic)] and 1.0 < jerk["peak_frequency_rad_s"] < 3.0
+        )
+        assert jerk["steady_state_m"] == pytest.approx(1 / g.b0, rel=1e-9)
+        steer = loop["steer_rate"]
+        assert len(steer["magnitude_m"]) == len(w) and steer["peak_m"] == max(steer["magnitude_m"])
+        assert steer["peak_frequency_rad_s"] == w[int(np.argmax(steer["magnitude_m"]))]
+        got = np.array([complex(*e) for e in loop["eigenvalues"]])
+        np.testing.assert_allclose(got, np.sort_complex(lin.eigenvalues), atol=1e-9)
+    # the defaults are Table 1's bike and EicGains()
+    d = th.linear_disturbance_gains(speed=1.5, frequencies=w[:3])
+    e = th.linear_disturbance_gains(BikebotParams(), EicGains(), speed=1.5, frequencies=w[:3])
+    assert d == e
+    assert d["loops"]["C"]["eigenvalues"] != th.linear_disturbance_gains(
+        p, speed=1.5, frequencies=w[:3])["loops"]["C"]["eigenvalues"]  # fmt: skip
