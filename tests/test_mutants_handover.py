@@ -129,9 +129,10 @@ def _steady():
 
 
 def test_the_study_is_its_regions_and_its_runs_handovers(monkeypatch):
-    monkeypatch.setattr(loop_run, "run", lambda config: _Run())
     sim = SimulationConfig(scenario="switching", speed=2.1, controller="Cbar", sensors="paper", params=P2,
                            seed=7)  # fmt: skip
+    asked = []
+    monkeypatch.setattr(loop_run, "run", lambda config: asked.append(config) or _Run())
     cfg = CFG.replace(roll_tol=math.radians(1.5), rate_tol=math.radians(2.5), period=0.02)
     pivots, rates = (-20.0, 20.0), (-0.5, 0.5)
     study = ho.handover_study(cfg, {"a": sim}, pivots_deg=pivots, pivot_rates=rates)
@@ -152,6 +153,7 @@ def test_the_study_is_its_regions_and_its_runs_handovers(monkeypatch):
     assert study["criterion"] == {"roll_tol_deg": pytest.approx(1.5), "rate_tol_deg_s": pytest.approx(2.5)}
     np.testing.assert_allclose(study["rolls_deg"], np.linspace(-3.0, 3.0, 5), rtol=1e-12)
     np.testing.assert_allclose(study["roll_rates_deg_s"], np.linspace(-10.0, 10.0, 5), rtol=1e-12)
+    assert asked == [sim]
     rec = study["runs"]["a"]
     assert {k: v for k, v in rec.items() if k != "handovers"} == {
         "controller": "Cbar", "sensors": "paper", "seed": 7, "omega_s_rad_s": 314.16,

@@ -30,7 +30,8 @@ DT, T_END, T0 = 0.01, 3.0, 1.0
 SPEED = 2.0
 D = 0.4  # m/s^3, the constant disturbance of the x channel
 E0 = np.array([[0.6, 0.0, 0.0], [-0.3, 0.1, 0.0]])  # e, e', e'' of x and y at t = 0
-ROLL0 = math.radians(3.0)  # the roll error at t0, at rest there
+ROLL0, RATE0 = math.radians(3.0), 0.2  # the roll error (rad) and its rate (rad/s) at t0
+CURV = 0.01  # rad/s^2: phi_b^e = 1e-3 t + CURV t^2
 
 
 def _p_matrix(gains):
@@ -55,9 +56,10 @@ def _errors(t, gains=GAINS, d=D):
 
 
 def _roll_error(t):
-    """e'' + a1 e' + a0 e = 0, at rest with ROLL0 at T0: (5 e^-2s - 2 e^-5s) / 3."""
+    """e'' + a1 e' + a0 e = 0 through (ROLL0, RATE0) at T0: A e^-2s + B e^-5s."""
     s = t - T0
-    return ROLL0 * (5 * np.exp(-2 * s) - 2 * np.exp(-5 * s)) / 3
+    B = -(RATE0 + 2 * ROLL0) / 3
+    return (ROLL0 - B) * np.exp(-2 * s) + B * np.exp(-5 * s)
 
 
 def logged_run(*, d0_scale=1.0, roll_lie_rate=0.0, roll_lie_accel=0.0, saturated=None, controller="C",
@@ -70,7 +72,7 @@ def logged_run(*, d0_scale=1.0, roll_lie_rate=0.0, roll_lie_accel=0.0, saturated
     x = SPEED * t
     state = np.zeros((9, len(t)))
     state[0], state[3] = x, SPEED
-    roll_e = 1e-3 * t  # linear: np.gradient gives its rates exactly
+    roll_e = 1e-3 * t + CURV * t**2
     state[6] = roll_e + _roll_error(t)
     ref = np.zeros((10, len(t)))
     ref[0], ref[1] = x - e[0, 0], -e[0, 1]
@@ -80,8 +82,8 @@ def logged_run(*, d0_scale=1.0, roll_lie_rate=0.0, roll_lie_accel=0.0, saturated
     diag = {
         "d_0": d0,
         "roll_e": roll_e,
-        "roll_e_rate": 1e-3 + roll_lie_rate + 0 * t,
-        "roll_e_accel": roll_lie_accel + 0 * t,
+        "roll_e_rate": 1e-3 + 2 * CURV * t + roll_lie_rate,
+        "roll_e_accel": 2 * CURV + roll_lie_accel + 0 * t,
         "speed": SPEED + 0 * t,
         "saturated": np.zeros(len(t)) if saturated is None else saturated,
     }
@@ -95,12 +97,14 @@ def logged_run(*, d0_scale=1.0, roll_lie_rate=0.0, roll_lie_accel=0.0, saturated
     return Result(config=cfg, t=t, series=series, names=names, metrics={})
 
 
-@pytest.fixture(scope="module")
+# function-scoped: mutmut maps each test to the functions it reaches, and a
+# module fixture's calls would count only for the first test that made it
+@pytest.fixture
 def run():
     return logged_run()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def checked(run):
     return th.check_run(run)
 
@@ -173,21 +177,28 @@ def test_the_bounds_of_a_run_against_their_closed_forms(run, checked):
 
 def test_the_roll_bound_is_the_free_response_plus_h1_times_d_phi():
     """With the law's L phi_e, L^2 phi_e off the true rates by c1, c2,
-    d_phi = c2 + a1 c1 (Eq. 27); the roll error is a free response at rest
-    at t0 (overdamped: its sup is its value there), ||h||_1 = 1 / a0."""
+    d_phi = c2 + a1 c1 (Eq. 27); with them exact, d_phi is only the error of
+    np.gradient's one-sided ends on phi_b^e = 1e-3 t + CURV t^2: CURV in the
+    acceleration and CURV DT in the rate at the last sample. The roll error
+    is the free response through (ROLL0, RATE0) at t0, whose sup the closed
+    form gives; ||h||_1 = 1 / a0."""
     c1, c2 = 0.01, -0.3
     base = th.check_run(logged_run())
     off = th.check_run(logged_run(roll_lie_rate=c1, roll_lie_accel=c2))
-    dphi = abs(c2 + GAINS.a1 * c1)
+    dphi, ends = abs(c2 + GAINS.a1 * c1), CURV * (1 + GAINS.a1 * DT)
     assert off["theorem1_d_phi_max_rad_s2"] == pytest.approx(dphi, rel=1e-9)
-    assert base["theorem1_d_phi_max_rad_s2"] == pytest.approx(0.0, abs=1e-9)
-    assert base["theorem1_roll_error_sup_deg"] == pytest.approx(3.0, rel=1e-12)
-    assert off["theorem1_roll_error_sup_deg"] == pytest.approx(3.0, rel=1e-12)
-    assert base["theorem1_roll_bound_deg"] == pytest.approx(3.0, rel=1e-3)
+    assert base["theorem1_d_phi_max_rad_s2"] == pytest.approx(ends, rel=1e-6)
+    t = np.arange(int(round(T_END / DT)) + 1) * DT
+    sampled = math.degrees(np.abs(_roll_error(t[t >= T0])).max())
+    assert base["theorem1_roll_error_sup_deg"] == pytest.approx(sampled, rel=1e-12)
+    assert off["theorem1_roll_error_sup_deg"] == pytest.approx(sampled, rel=1e-12)
+    free = math.degrees(np.abs(_roll_error(T0 + np.linspace(0, 20, 200001))).max())
+    assert free > 3.5  # the rate at t0 carries it beyond ROLL0 = 3 deg
+    assert base["theorem1_roll_bound_deg"] == pytest.approx(free + math.degrees(ends / GAINS.a0), rel=1e-3)
     assert off["theorem1_roll_bound_deg"] - base["theorem1_roll_bound_deg"] == pytest.approx(
-        math.degrees(dphi / GAINS.a0), rel=1e-4
+        math.degrees((dphi - ends) / GAINS.a0), rel=1e-4
     )
-    assert off["theorem1_roll_holds"] is True
+    assert off["theorem1_roll_holds"] is True and base["theorem1_roll_holds"] is True
 
 
 def test_three_samples_after_the_transient_are_enough_two_are_not():
