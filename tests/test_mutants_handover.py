@@ -165,3 +165,13 @@ def test_the_study_is_its_regions_and_its_runs_handovers(monkeypatch):
                                   math.radians(h["pivot_deg"]), h["pivot_rate_rad_s"])  # fmt: skip
         assert h["recovers"] is bool(one.recovered[0])
     assert {k: v for k, v in hs[1].items() if k != "recovers"} == ho.handover_states(_Run())[1]
+
+
+def test_consecutive_switches_each_name_the_mode_just_before():
+    r = _Run()
+    r.s["mode"] = np.array([0, 0, 1, 2, 0, 1, 1, 1], float)
+    states = ho.handover_states(r)
+    want = [("stationary", "moving"), ("moving", "transition"), ("transition", "stationary")]
+    assert [(s["from"], s["to"]) for s in states] == [*want, ("stationary", "moving")]
+    # the rate held at the sample before each switch: 0.1 i - 0.3 at i = 1, 2, 3, 4
+    np.testing.assert_allclose([s["pivot_rate_rad_s"] for s in states], [-0.2, -0.1, 0.0, 0.1], atol=1e-12)
