@@ -314,3 +314,20 @@ def test_the_jerk_channel_is_the_designed_cubic_and_the_options_reach_both_loops
     assert d == e
     assert d["loops"]["C"]["eigenvalues"] != th.linear_disturbance_gains(
         p, speed=1.5, frequencies=w[:3])["loops"]["C"]["eigenvalues"]  # fmt: skip
+
+
+def test_the_default_frequency_grid_finds_a_resonance_peak():
+    """Without ``frequencies`` the grid must still resolve the H-infinity
+    norm: for the jerk channel, the peak of 1 / |p(jw)| of a cubic with a
+    lightly damped pair (zeta = 0.1 at 2 rad/s), found here by a dense
+    search, to 1 %."""
+    g = EicGains(b0=2.0, b1=4.2, b2=0.9)
+    rec = th.linear_disturbance_gains(gains=g, speed=1.5)
+    w = np.asarray(rec["frequencies_rad_s"])
+    assert np.all(np.isfinite(w)) and np.all(np.diff(w) > 0) and w[0] < 0.1 and w[-1] > 10.0
+    dense = np.linspace(1.0, 3.0, 200001)
+    peak = (1 / np.abs((1j * dense) ** 3 + g.b2 * (1j * dense) ** 2 + g.b1 * (1j * dense) + g.b0)).max()
+    for name in ("C", "Cbar"):
+        jerk = rec["loops"][name]["jerk"]
+        assert jerk["peak_m"] == pytest.approx(peak, rel=0.01) and jerk["peak_m"] <= peak * (1 + 1e-9)
+        assert len(jerk["magnitude_m"]) == len(w)
