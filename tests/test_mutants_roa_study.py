@@ -55,6 +55,7 @@ def test_parse_speeds_values(text, want):
         ("-1:1:0.5", "speeds must be finite and > 0 m/s"),
         ("1,inf", "speeds must be finite and > 0 m/s"),
         ("1,2,1.0000000001", "1 m/s is given more than once"),
+        ("1,3,2,3", "3 m/s is given more than once"),
     ],
 )
 def test_parse_speeds_errors_name_the_option_and_the_text(text, why):
@@ -172,6 +173,7 @@ def _stand_in(calls, *, certified=True, failures=0):
 
     def fake(cfg, **kw):
         calls.append(kw)
+        assert isinstance(cfg, RoaConfig) and cfg.controller == "eic"
         P = np.eye(8)
         P[6:, 6:] = [[4.0, 1.0], [1.0, 2.0]]
         return {"certified": certified, "level": 0.5, "P": P.tolist(), "scale": [1.0] * 6 + [0.02, 0.1],
@@ -225,16 +227,24 @@ def test_an_uncertified_or_failed_item_has_no_rho(monkeypatch):
 
 def test_the_gyro_and_the_fitted_model_go_to_their_own_certificates(monkeypatch):
     got = {}
-    monkeypatch.setattr(sos_gyro, "gyro_study_certificate", lambda cfg, **kw: got.setdefault("gyro", kw))
-    monkeypatch.setattr(sos, "certify_item", lambda cfg, **kw: dict(got.setdefault("fitted", kw)))
+    monkeypatch.setattr(
+        sos_gyro, "gyro_study_certificate", lambda cfg, **kw: got.setdefault("gyro", (cfg, kw))
+    )
+    monkeypatch.setattr(
+        sos, "certify_item", lambda cfg, **kw: {"cfg": got.setdefault("fitted", (cfg, kw))[0]}
+    )
     gyro = RoaConfig(speed=0.0, controller="gyro", grid=3)
     region = _region(gyro)
     rs.certify_study_item(gyro, rs.SosSettings(samples=5, seed=2), region)
-    assert got["gyro"] == {"samples": 5, "seed": 2, "region": region}
+    assert got["gyro"] == (gyro, {"samples": 5, "seed": 2, "region": region})
     out = rs.certify_study_item(gyro, rs.SosSettings(model="fitted", samples=6, seed=1, scenario=4), region)
-    assert got["fitted"] == {"samples": 6, "seed": 1, "iterations": 1, "region": region, "scenario": 4}
-    assert out["model_kind"] == "fitted" and out["is_certificate"] is False
-    assert out["note"].startswith("NOT A CERTIFICATE: a least-squares fit")
+    assert got["fitted"] == (
+        gyro,
+        {"samples": 6, "seed": 1, "iterations": 1, "region": region, "scenario": 4},
+    )
+    assert out["model_kind"] == "fitted" and out["is_certificate"] is False and out["cfg"] is gyro
+    assert out["note"] == ("NOT A CERTIFICATE: a least-squares fit of the loop with no error bound; "
+                           "the default --sos-model taylor certifies the loop itself")  # fmt: skip
 
 
 # -- one item -----------------------------------------------------------------------
