@@ -46,7 +46,7 @@ def _errors(t, gains=GAINS, d=D):
     """e, e', e'' (3, 2, N) of Eq. (17) from E0 with d = (d, 0): the exact solution."""
     _, A0 = _p_matrix(gains)
     ss = np.array([d / gains.b0, 0.0, 0.0])
-    step = expm(A0 * (t[1] - t[0]))  # t is uniform: e^{A t_i} = step^i
+    step = expm(A0 * DT)  # t is uniform from 0: e^{A t_i} = step^i
     out = np.empty((3, 2, len(t)))
     z = np.array([E0[0] - ss, E0[1]]).T
     for i in range(len(t)):
@@ -254,9 +254,9 @@ def test_cbar_reads_d_bar_0_and_lists_where_it_exceeds_d_0():
     n = int(round(T_END / DT)) + 1
     i0 = int(round(T0 / DT))
     d0 = np.full(n, D / SPEED)
-    # d-bar_0 = d_0 but larger on 10 samples after t0 (by more than 1e-9) and on 5 before
+    # d-bar_0 = d_0 but larger on 50 samples after t0 (by more than 1e-9) and on 5 before
     db = d0.copy()
-    db[i0 + 10 : i0 + 20] += 1e-6
+    db[i0 + 10 : i0 + 60] += 1e-6
     db[:5] += 1.0
     db[i0 + 30] += 5e-10  # within the tolerance: not counted
     r = logged_run(controller="Cbar", gyro=(d0, db))
@@ -267,7 +267,7 @@ def test_cbar_reads_d_bar_0_and_lists_where_it_exceeds_d_0():
     np.testing.assert_allclose(th.run_errors(r_eic)["d_p_norm"], SPEED * np.abs(db))
     out = th.check_run(r)["theorem1_assumptions"]
     assert out == [
-        f"Lemma 1 (|d-bar_0| <= |d_0|): fails on {100 * 10 / (n - i0):.1f} % of samples "
+        f"Lemma 1 (|d-bar_0| <= |d_0|): fails on {100 * 50 / (n - i0):.1f} % of samples "
         "(gamma_w^max holds the pivot back)"
     ]
     # under C the gyro's diagnostics are not read
@@ -331,3 +331,46 @@ def test_the_default_frequency_grid_finds_a_resonance_peak():
         jerk = rec["loops"][name]["jerk"]
         assert jerk["peak_m"] == pytest.approx(peak, rel=0.01) and jerk["peak_m"] <= peak * (1 + 1e-9)
         assert len(jerk["magnitude_m"]) == len(w)
+
+
+def test_a_cbar_log_without_the_gyros_diagnostics_reads_the_eics_d_0():
+    r = logged_run(controller="Cbar", d0_scale=0.5)
+    np.testing.assert_allclose(th.run_errors(r)["d_p_norm"], 0.5 * D, rtol=1e-12)
+
+
+def test_run_errors_of_one_and_two_samples():
+    """Two samples: the third derivative is their difference quotient; one: none."""
+    for n in (1, 2):
+        r = logged_run(n=n)
+        err = th.run_errors(r)
+        e = _errors(np.arange(3) * DT)
+        e3 = (e[2, :, 1] - e[2, :, 0]) / DT if n == 2 else np.zeros(2)
+        want = e3 + GAINS.b2 * e[2, :, 0] + GAINS.b1 * e[1, :, 0] + GAINS.b0 * e[0, :, 0]
+        np.testing.assert_allclose(err["d_eff"][:, 0], want, rtol=1e-12, atol=1e-15)
+        assert err["e_x"].shape == (6, n)
+
+
+def test_k0_is_the_smallest_that_covers_every_sample():
+    rng = np.random.default_rng(5)
+    ex = rng.uniform(0.1, 3.0, 50)
+    d = 0.3 + 0.2 * ex + rng.uniform(0, 0.1, 50)
+    for k1 in (0.0, 0.05, 0.5):
+        k0 = th.k0_for(d, ex, k1)
+        slack = k0 + k1 * ex - d
+        assert slack.min() == pytest.approx(0.0, abs=1e-12) and np.all(slack >= -1e-12)
+
+
+def test_fit_k_finds_the_slope_of_a_linear_disturbance_on_its_grid():
+    """||d|| = a + b ||e_x|| on ||e_x|| in [0, 3], b = 0.3 k1_max: the
+    smallest k0 is a + 3 (b - k1) for k1 < b and a above, and v is
+    proportional to 1 - k1 / k1_max, so the bound (a ratio of linear
+    functions of k1 on each side) is smallest at k1 = b when a < 3 (k1_max -
+    b) = 2.1 k1_max; b is a point of the documented grid j k1_max / n. With
+    no disturbance every k1 ties at k0 = 0: the fastest decay, k1 = 0."""
+    c = th.constants(EicGains())
+    a, b = 0.5 * c.k1_max, 0.3 * c.k1_max
+    ex = np.linspace(0.0, 3.0, 61)
+    for reading in th.READINGS:
+        k0, k1 = th.fit_k(c, a + b * ex, ex, reading)
+        assert k1 == pytest.approx(b, rel=1e-9) and k0 == pytest.approx(a, rel=1e-9)
+    assert th.fit_k(c, np.zeros(5), np.linspace(0, 1, 5)) == (0.0, 0.0)
