@@ -296,6 +296,35 @@ TESTS: dict[str, list[str]] = {
         "tests/test_compile_batch.py::test_off_runs_the_generic_batch_and_refuses_the_kernel",
         "tests/test_compile_batch.py::test_default_batch_is_the_compiled_one_where_numba_is",
     ],
+    # test_theorem1.py without its three closed-loop runs (a 12 s circle each)
+    "bikebot_drake/analysis/theorem1.py": [
+        "tests/test_mutants_theorem1.py",
+        "tests/test_theorem1.py::test_lyapunov_matrix_against_the_kronecker_solve_and_the_integral",
+        "tests/test_theorem1.py::test_b1_inequality_holds_at_random_states",
+        "tests/test_theorem1.py::test_error_bound_holds_on_a_simulated_perturbed_system",
+        "tests/test_theorem1.py::test_fit_k_covers_every_sample_and_beats_a_brute_force_grid",
+        "tests/test_theorem1.py::test_impulse_l1_norm_against_closed_forms",
+        "tests/test_theorem1.py::test_eq27_reading_by_integrating_the_roll_law",
+        "tests/test_theorem1.py::test_free_response_sup_is_a_decreasing_envelope",
+        "tests/test_theorem1.py::test_linearized_cbar_with_no_dead_band_has_the_designed_poles_yet_a_larger_steering_gain",
+    ],
+    "bikebot_drake/analysis/handover.py": [
+        "tests/test_mutants_handover.py",
+        "tests/test_handover.py",
+        "tests/test_coverage_gaps.py::test_the_study_runs_each_gyro_handover_through_the_region_criterion",
+    ],
+    # without test_sos_cli.py's two tests that run whole studies with figures (9 and 17 s each
+    # on the loaded machine, for every mutant of run_roa_study): test_mutants_roa_study.py
+    # checks the same store and certificate fields through a stand-in engine
+    "bikebot_drake/analysis/roa_study.py": [
+        "tests/test_mutants_roa_study.py",
+        "tests/test_sos_cli.py::test_bad_sos_options_exit_2_naming_the_option",
+        "tests/test_sos_cli.py::test_the_remainder_settings_reach_the_certificate",
+        "tests/test_sos_cli.py::test_fitted_model_is_labelled_not_a_certificate",
+        "tests/test_roa.py::test_bad_input_exits_nonzero_with_one_line",
+        "tests/test_roa.py::test_parse_speeds_includes_the_stop",
+        "tests/test_switching_criteria.py::test_roa_json_keeps_the_speeds_and_adds_the_criteria_used",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
