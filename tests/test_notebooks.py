@@ -6,8 +6,12 @@ import ast
 import os
 from pathlib import Path
 
-import nbformat
 import pytest
+
+# All on one pytest-xdist worker (`make test`: --dist loadgroup), so that only
+# that worker imports nbformat (1.2 s CPU; imported inside the tests, not here):
+# docs/testing.md, "Cutting the suite's CPU".
+pytestmark = pytest.mark.xdist_group("notebooks")
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 ALLOWED_IMPORTS = {"bikebot_drake", "numpy", "matplotlib", "IPython", "math", "warnings"}
@@ -26,6 +30,8 @@ def test_the_six_notebooks_exist():
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_is_committed_clean_and_imports_only_the_package(path):
+    import nbformat
+
     nb = nbformat.read(path, as_version=4)
     for cell in nb.cells:
         if cell.cell_type != "code":
@@ -44,6 +50,7 @@ def test_notebook_is_committed_clean_and_imports_only_the_package(path):
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_runs(path, tmp_path, monkeypatch):
+    import nbformat
     from nbclient import NotebookClient
 
     monkeypatch.setenv("BIKEBOT_NOTEBOOK_QUICK", "1")
