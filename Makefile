@@ -66,12 +66,14 @@ format: $(STAMP)
 # default: the CI machine's cores (`-n auto` counts physical cores, 1 on a
 # 2-vCPU machine with hyper-threads; say TEST_WORKERS=auto or 8 on a bigger
 # one). --dist loadgroup keeps the tests that share a module-scoped fixture
-# on one worker (tests/conftest.py). `make test TEST_WORKERS=0` runs the
+# on one worker (tests/conftest.py), which also orders the groups longest first
+# (tests/durations.json); --no-loadscope-reorder keeps that order (xdist would put
+# the groups with most tests first). `make test TEST_WORKERS=0` runs the
 # suite in this one process, and so does `make test` where pytest-xdist is
 # missing (with a note). docs/testing.md, "Running the suite in parallel".
 TEST_WORKERS ?= 2
 XDIST = $(shell $(BIN)/python -c "import xdist" >/dev/null 2>&1 && echo yes)
-PARALLEL = $(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),-n $(TEST_WORKERS) --dist loadgroup))
+PARALLEL = $(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),-n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder))
 test: setup lint
 	@$(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),:,echo "note: pytest-xdist not found; running the suite in one process"),:)
 	MPLBACKEND=Agg $(BIN)/python -m pytest $(PARALLEL)

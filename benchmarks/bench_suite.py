@@ -1,9 +1,10 @@
 """Benchmark (not a test): CPU of two costs of the test suite (docs/testing.md,
 "Cutting the suite's CPU").
 
-    .venv/bin/python benchmarks/bench_suite.py imports [--root OTHER_CHECKOUT]
+    .venv/bin/python benchmarks/bench_suite.py imports [--root OTHER_CHECKOUT | --fork]
     .venv/bin/python benchmarks/bench_suite.py agreement [--speed 1.2]
     .venv/bin/python benchmarks/bench_suite.py derivation [--root OTHER_CHECKOUT]
+    .venv/bin/python benchmarks/bench_suite.py durations REPORT
 
 ``imports``: every module of the package imported alone in a fresh
 interpreter, as tests/test_layers.py does; prints the total CPU of those
@@ -12,18 +13,26 @@ and, with --root, for another one timed in the same run, and their ratio.
 ``agreement``: tests/test_roa.py's batch-vs-Drake agreement case at --speed
 (15 x 15 grid, 2 s horizon) with the Drake runs in this process (jobs=1)
 and on a 2-worker local Dask cluster (jobs=2); prints the CPU of each, this
-process and its children included, and their ratio.
+process and its children included, and their ratio. ``imports --fork``:
+the same imports as fresh interpreters and as the children of test_layers'
+import server (tests/_import_alone.py), two interleaved rounds each, and
+the ratio.
 ``derivation``: tests/test_whipple.py's regeneration of the Whipple
 equations (``whipple_derivation.derive()`` then ``generate()``, sympy) in a
 fresh interpreter, for this checkout and, with --root, another one timed
 in the same run: the CPU of each step, whether the text equals that
 checkout's whipple_generated.py byte for byte, and the ratio.
+``durations``: writes tests/durations.json (seconds per test) from the
+report of ``pytest -n 2 --dist loadgroup --durations=0``; tests/conftest.py
+hands xdist's work out longest first by it (not a benchmark: a tool of the
+same passage).
 Asserts nothing; on a loaded machine compare the ratios, not the seconds.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import subprocess
@@ -55,13 +64,34 @@ def _modules(root: Path) -> list[str]:
     return ["bikebot_drake"] + sorted(out.stdout.split())
 
 
-def imports_cpu(root: Path) -> tuple[int, float]:
-    """(number of modules, CPU s) of importing each module of ``root`` alone."""
+def imports_cpu(root: Path, fork: bool = False) -> tuple[int, float]:
+    """(number of modules, CPU s) of importing each module of ``root`` alone:
+    one fresh interpreter per module, or with ``fork`` one child per module
+    of this checkout's import server (tests/_import_alone.py, as
+    tests/test_layers.py runs it), the server's own start included."""
     env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
     mods = _modules(root)
     c0 = _children_cpu()
-    for m in mods:
-        subprocess.run([sys.executable, "-c", f"import {m}"], env=env, cwd=root, check=True)
+    if fork:
+        code = (ROOT / "tests" / "_import_alone.py").read_text()
+        server = subprocess.Popen(
+            [sys.executable, "-c", code],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+            cwd=root,
+            text=True,
+        )
+        assert json.loads(server.stdout.readline()) == {"ready": []}
+        for m in mods:
+            server.stdin.write(m + "\n")
+            server.stdin.flush()
+            assert json.loads(server.stdout.readline())["returncode"] == 0, m
+        server.stdin.close()
+        server.wait()
+    else:
+        for m in mods:
+            subprocess.run([sys.executable, "-c", f"import {m}"], env=env, cwd=root, check=True)
     return len(mods), _children_cpu() - c0
 
 
@@ -87,12 +117,55 @@ def derivation_cpu(root: Path) -> tuple[float, float, bool]:
     return float(derive), float(generate), same == "True"
 
 
+def durations(report: Path, out: Path, floor: float = 0.2) -> dict[str, float]:
+    """tests/durations.json from a pytest ``--durations=0`` report: seconds per
+    test (setup + call + teardown, a group's module fixture in its first test),
+    the tests of at least ``floor`` s. tests/conftest.py orders xdist's work by it."""
+    total: dict[str, float] = {}
+    for line in report.read_text().splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0].endswith("s") and parts[1] in ("setup", "call", "teardown"):
+            try:
+                sec = float(parts[0][:-1])
+            except ValueError:
+                continue
+            nodeid = parts[2].split("@", 1)[0]
+            total[nodeid] = total.get(nodeid, 0.0) + sec
+    kept = {k: round(v, 2) for k, v in sorted(total.items(), key=lambda kv: -kv[1]) if v >= floor}
+    out.write_text(json.dumps(kept, indent=0) + "\n")
+    return kept
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=("imports", "agreement", "derivation"))
+    ap.add_argument("what", choices=("imports", "agreement", "derivation", "durations"))
+    ap.add_argument("report", nargs="?", type=Path, help="durations: a pytest --durations=0 report")
     ap.add_argument("--root", type=Path, help="imports, derivation: another checkout to time in the same run")
+    ap.add_argument(
+        "--fork",
+        action="store_true",
+        help="imports: fresh interpreters against tests/_import_alone.py's forks",
+    )
     ap.add_argument("--speed", type=float, default=1.2, help="agreement: m/s (0 for the gyro at standstill)")
     args = ap.parse_args(argv)
+    if args.what == "durations":
+        if args.report is None:
+            ap.error("durations: give the --durations=0 report")
+        kept = durations(args.report, ROOT / "tests" / "durations.json")
+        print(f"tests/durations.json: {len(kept)} tests, {sum(kept.values()):.1f} s")
+        return
+    if args.what == "imports" and args.fork:
+        # alternate the two ways, twice, so that the machine's load falls on both alike
+        cpu = {False: 0.0, True: 0.0}
+        for fork in (False, True, True, False):
+            n, c = imports_cpu(ROOT, fork=fork)
+            cpu[fork] += c / 2
+        print(f"{ROOT}: {n} modules imported alone, mean of 2 interleaved rounds each:")
+        print(f"  one fresh interpreter per module: {cpu[False]:.1f} s CPU ({cpu[False] / n:.2f} s each)")
+        fork = cpu[True]
+        print(f"  one import server, a forked child per module: {fork:.1f} s CPU ({fork / n:.2f} s each)")
+        print(f"ratio fork / fresh: {cpu[True] / cpu[False]:.2f}")
+        return
     if args.what == "imports":
         n, here = imports_cpu(ROOT)
         print(f"{ROOT}: {n} modules imported alone, {here:.1f} s CPU ({here / n:.2f} s each)")

@@ -1,4 +1,6 @@
+import json
 import os
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -6,14 +8,47 @@ import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 
+#: Seconds per test (setup + call + teardown) from a `--durations=0` run,
+#: written by `benchmarks/bench_suite.py durations`; only the order in which
+#: pytest-xdist hands tests out depends on it (below), never what they assert.
+DURATIONS = Path(__file__).with_name("durations.json")
+
+
+def _group(item) -> str:
+    marker = item.get_closest_marker("xdist_group")
+    if marker is None:
+        return item.nodeid
+    return marker.args[0] if marker.args else marker.kwargs.get("name", "default")
+
+
+def _longest_first(items) -> None:
+    """Sort the work units (an xdist group, or a test alone) by their known
+    seconds, longest first, keeping each group's tests in their order: the
+    scheduler hands the next unit to whichever worker runs short, so the
+    long ones start early and the two workers end within a short test of
+    each other (docs/testing.md, "Cutting the suite's CPU"). Tests not in
+    DURATIONS count 0 s and keep their collection order at the end."""
+    try:
+        seconds = json.loads(DURATIONS.read_text())
+    except (OSError, ValueError):
+        return
+    total: dict[str, float] = {}
+    first: dict[str, int] = {}
+    for i, item in enumerate(items):
+        g = _group(item)
+        total[g] = total.get(g, 0.0) + seconds.get(item.nodeid.split("@", 1)[0], 0.0)
+        first.setdefault(g, i)
+    items.sort(key=lambda item: (-total[_group(item)], first[_group(item)]))
+
 
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (`make test`: -n 2 --dist loadgroup), keep
     the tests of a module that share one of its module- or class-scoped
     fixtures (a closed-loop run, a Dask cluster, a Meshcat server) on one
     worker, so that the fixture is built once, as in a serial run; every
-    other test goes to whichever worker is free. Without xdist nothing
-    changes."""
+    other test goes to whichever worker is free. Then, on xdist's workers
+    only, the longest work units first (_longest_first). Without xdist
+    nothing changes."""
     if not config.pluginmanager.hasplugin("xdist"):
         return
     import pytest
@@ -30,3 +65,5 @@ def pytest_collection_modifyitems(config, items):
         )
         if shared:
             item.add_marker(pytest.mark.xdist_group(module))
+    if hasattr(config, "workerinput"):
+        _longest_first(items)
