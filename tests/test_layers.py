@@ -7,6 +7,8 @@ import functools
 import json
 import os
 import pkgutil
+import select
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -64,18 +66,27 @@ class _ImportServer:
             env=env,
             cwd=ROOT,
             text=True,
+            start_new_session=True,  # a process group: a hung child is killed with the server
         )
         atexit.register(self.close)
         ready = json.loads(self.proc.stdout.readline())
         assert ready == {"ready": []}, f"the import server has loaded {ready}"
 
     def close(self):
-        self.proc.stdin.close()
-        self.proc.wait(timeout=60)
+        if self.proc.poll() is None:
+            self.proc.stdin.close()
+            self.proc.wait(timeout=60)
 
-    def run(self, module: str) -> dict:
+    def run(self, module: str, timeout: float = 300.0) -> dict:
+        """The child's exit status and output; an import that does not end
+        within ``timeout`` s fails the test (as the fresh interpreter's did)."""
         self.proc.stdin.write(module + "\n")
         self.proc.stdin.flush()
+        if not select.select([self.proc.stdout], [], [], timeout)[0]:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+            _server.cache_clear()
+            pytest.fail(f"import {module} did not end within {timeout:.0f} s")
         return json.loads(self.proc.stdout.readline())
 
 
