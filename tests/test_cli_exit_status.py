@@ -20,7 +20,7 @@ COMPLETED = {
             "--out", "o/roa"],
     "study": ["study", "--duration", "2", "--seeds", "1", "--workers", "1", "--out", "o/study"],
     "compare": ["compare", "--scenario", "line", "--seeds", "1", "--duration", "1.5",
-                "--set", "transient=0.5", "--out", "o/compare"],
+                "--set", "transient=0.5", "--workers", "1", "--out", "o/compare"],
     "diagram": ["diagram", "--format", "svg", "--out", "o/diagram"],
     "simulate": ["simulate", "--scenario", "line", "--duration", "2", "--transient", "0", "--out", "o/sim"],
     "simulate --model rider": ["simulate", "--model", "rider", "--duration", "2", "--transient", "0",
@@ -30,6 +30,9 @@ COMPLETED = {
     "handover": ["handover", "--grid", "3", "--horizon", "0.5", "--seeds", "0", "--pivots-deg", "0",
                  "--pivot-rates", "0", "--out", "o/handover"],
 }  # fmt: skip
+# roa, study and compare complete on a local cluster of their own, of one
+# worker process (the one test where roa and compare do; the engine's own
+# behaviour is test_distributed.py's and test_whipple_engine.py's).
 # Completed elsewhere, and slow: demo --quick (a 15 s "8" and every figure,
 # test_open_loop_and_cli.py), eigs (test_linearize.py) and campaign (on a
 # real LocalCluster, test_distributed.py).

@@ -335,7 +335,10 @@ def test_linearization_record_of_the_standstill():
 
 def test_eigs_cli_writes_figure_json_csv_and_the_stability_boundary(tmp_path, capsys):
     out = tmp_path / "eigs"
-    assert main(["eigs", "--speeds", "0.5:0.7:0.1", "--out", str(out), "--quiet"]) == 0
+    # on a local cluster of its own, of one worker process (the sweep on a cluster
+    # equals the in-process one: test_distributed.py's eigs test)
+    argv = ["eigs", "--speeds", "0.5:0.7:0.1", "--out", str(out), "--quiet", "--workers", "1"]
+    assert main(argv) == 0
     text = capsys.readouterr().out
     # the stability in words, never "stable above -" (issue 15)
     assert "above -" not in text
