@@ -281,8 +281,9 @@ def test_interrupted_roa_resumes_to_the_same_json(tmp_path):
         "--check",
         "0",
     ]
-    whole = _run_cli([*args, "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
-    assert whole.wait(timeout=300) == 0, whole.stderr.read().decode()
+    # the whole run and the resumed one in this process (only the killed run
+    # needs a process of its own): one interpreter's start instead of three
+    assert cli.main(["roa", *args, "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")]) == 0
     out_b = tmp_path / "b"
     first = _run_cli([*args, "--out", str(out_b), "--json", str(tmp_path / "b.json")])
     items = out_b / "items"
@@ -294,8 +295,7 @@ def test_interrupted_roa_resumes_to_the_same_json(tmp_path):
     done = {p.name: p.stat().st_mtime_ns for p in items.glob("*.json")}
     assert 1 <= len(done) < 4, "the kill must land mid-sweep"
     assert not (tmp_path / "b.json").exists()
-    again = _run_cli([*args, "--out", str(out_b), "--json", str(tmp_path / "b.json")])
-    assert again.wait(timeout=300) == 0, again.stderr.read().decode()
+    assert cli.main(["roa", *args, "--out", str(out_b), "--json", str(tmp_path / "b.json")]) == 0
     # what was finished before the kill was kept, not recomputed
     assert all((items / n).stat().st_mtime_ns == t for n, t in done.items())
     assert json.loads((tmp_path / "a.json").read_text()) == json.loads((tmp_path / "b.json").read_text())
