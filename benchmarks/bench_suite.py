@@ -14,8 +14,8 @@ and, with --root, for another one timed in the same run, and their ratio.
 (15 x 15 grid, 2 s horizon) with the Drake runs in this process (jobs=1)
 and on a 2-worker local Dask cluster (jobs=2); prints the CPU of each, this
 process and its children included, and their ratio. ``imports --fork``:
-the same imports as fresh interpreters and as the children of test_layers'
-import server (tests/_import_alone.py), two interleaved rounds each, and
+the same imports as fresh interpreters and as the children of the
+import server test_layers tried and dropped (benchmarks/import_server.py), two interleaved rounds each, and
 the ratio.
 ``derivation``: tests/test_whipple.py's regeneration of the Whipple
 equations (``whipple_derivation.derive()`` then ``generate()``, sympy) in a
@@ -67,13 +67,13 @@ def _modules(root: Path) -> list[str]:
 def imports_cpu(root: Path, fork: bool = False) -> tuple[int, float]:
     """(number of modules, CPU s) of importing each module of ``root`` alone:
     one fresh interpreter per module, or with ``fork`` one child per module
-    of this checkout's import server (tests/_import_alone.py, as
-    tests/test_layers.py runs it), the server's own start included."""
+    of this checkout's import server (benchmarks/import_server.py, which
+    tests/test_layers.py tried and dropped), the server's start included."""
     env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
     mods = _modules(root)
     c0 = _children_cpu()
     if fork:
-        code = (ROOT / "tests" / "_import_alone.py").read_text()
+        code = (ROOT / "benchmarks" / "import_server.py").read_text()
         server = subprocess.Popen(
             [sys.executable, "-c", code],
             stdin=subprocess.PIPE,
@@ -144,7 +144,7 @@ def main(argv=None):
     ap.add_argument(
         "--fork",
         action="store_true",
-        help="imports: fresh interpreters against tests/_import_alone.py's forks",
+        help="imports: fresh interpreters against benchmarks/import_server.py's forks",
     )
     ap.add_argument("--speed", type=float, default=1.2, help="agreement: m/s (0 for the gyro at standstill)")
     args = ap.parse_args(argv)

@@ -2,13 +2,9 @@
 own in a fresh interpreter, no module below viz loads matplotlib or viz when
 imported, and viz leaves the choice of matplotlib's backend to the user."""
 
-import atexit
 import functools
-import json
 import os
 import pkgutil
-import select
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -50,60 +46,17 @@ def test_the_layers_are_all_found():
         assert gone not in MODULES
 
 
-class _ImportServer:
-    """One server per test process (tests/_import_alone.py): it has imported
-    pydrake, numpy, scipy, numba and dask but no module of the package and
-    not matplotlib, and forks one child per module, which imports that
-    module alone as a fresh interpreter would."""
-
-    def __init__(self):
-        env = dict(os.environ, PYTHONPATH=str(ROOT))
-        code = (Path(__file__).parent / "_import_alone.py").read_text()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-c", code],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            env=env,
-            cwd=ROOT,
-            text=True,
-            start_new_session=True,  # a process group: a hung child is killed with the server
-        )
-        atexit.register(self.close)
-        ready = json.loads(self.proc.stdout.readline())
-        assert ready == {"ready": []}, f"the import server has loaded {ready}"
-
-    def close(self):
-        if self.proc.poll() is None:
-            self.proc.stdin.close()
-            self.proc.wait(timeout=60)
-
-    def run(self, module: str, timeout: float = 300.0) -> dict:
-        """The child's exit status and output; an import that does not end
-        within ``timeout`` s fails the test (as the fresh interpreter's did)."""
-        self.proc.stdin.write(module + "\n")
-        self.proc.stdin.flush()
-        if not select.select([self.proc.stdout], [], [], timeout)[0]:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
-            _server.cache_clear()
-            pytest.fail(f"import {module} did not end within {timeout:.0f} s")
-        return json.loads(self.proc.stdout.readline())
-
-
-@functools.cache
-def _server() -> _ImportServer:
-    return _ImportServer()
-
-
 @functools.cache
 def _import_alone(module: str) -> str:
-    """``import {module}`` alone, in a child of the import server (failing
-    on a non-zero exit); prints the matplotlib and viz modules that import
-    loaded. One child per module serves both tests below: printing
-    sys.modules after the import changes nothing in the import itself."""
-    out = _server().run(module)
-    assert out["returncode"] == 0, out["stderr"]
-    return out["stdout"].strip()
+    """``import {module}`` in a fresh interpreter (failing on a non-zero
+    exit); prints the matplotlib and viz modules that import loaded. One
+    interpreter per module serves both tests below: printing sys.modules
+    after the import changes nothing in the import itself."""
+    return _run(
+        f"import sys, {module}\n"
+        "print(sorted({'matplotlib' if m.startswith('matplotlib') else m for m in sys.modules "
+        "if m.split('.')[0] == 'matplotlib' or m.startswith('bikebot_drake.viz')}))"
+    )
 
 
 def _per_module(modules):

@@ -1,21 +1,22 @@
-"""An import server for tests/test_layers.py (run as ``python -c <this
-file's text>``, not imported): it imports the third-party libraries the
-package builds on and no module of the package, then, for each module name
-it reads on stdin, forks one child that imports that module alone into the
-fresh ``sys.modules`` of the package and reports what the import loaded.
+"""The import server that tests/test_layers.py tried and dropped (run as
+``python -c <this file's text>``, not imported; `python
+benchmarks/bench_suite.py imports --fork` times it against fresh
+interpreters): it imports the third-party libraries the package builds on
+and no module of the package, then, for each module name it reads on stdin,
+forks one child that imports that module alone into a ``sys.modules``
+without the package and reports what the import loaded (its first reply
+lists any ``bikebot_drake`` or matplotlib module it has loaded itself).
 
-Each child starts from an interpreter in which no ``bikebot_drake`` module
-and no matplotlib module is loaded (the server checks that before it
-serves), so an import cycle inside the package fails in it as in a fresh
-interpreter, and a module that loads matplotlib or the viz layer shows it.
-What it saves is the 85 imports of pydrake, numpy, scipy, numba and dask
-(docs/testing.md, "Cutting the suite's CPU"). The child then ends as an
-interpreter does (``sys.exit``: atexit handlers, non-daemon threads joined,
-stdio flushed), and its exit status and output are what the test sees.
+It does not pay: the children cost more CPU than fresh interpreters, not
+less. The third-party imports it saves are a small part of a module's
+import (pydrake's own start is cheap; the package's modules instantiate
+Drake templates at import), and with about 1900 modules in ``sys.modules``
+every pydrake template lookup (``inspect.stack()``, which scans
+``sys.modules`` for each frame) is several times slower
+(docs/testing.md, "Cutting the suite's CPU", second session).
 
 Protocol: one line in (a module name), one JSON line out:
-``{"returncode": int, "stdout": str, "stderr": str}``; the first line out is
-``{"ready": [modules that must not be loaded but are]}``.
+``{"returncode": int, "stdout": str, "stderr": str}``.
 """
 
 import json
