@@ -1,7 +1,7 @@
 """Benchmark (not a test): CPU of two costs of the test suite (docs/testing.md,
 "Cutting the suite's CPU").
 
-    .venv/bin/python benchmarks/bench_suite.py imports [--root OTHER_CHECKOUT | --fork]
+    .venv/bin/python benchmarks/bench_suite.py imports [--root OTHER_CHECKOUT | --fork [--modules M1,M2]]
     .venv/bin/python benchmarks/bench_suite.py agreement [--speed 1.2]
     .venv/bin/python benchmarks/bench_suite.py derivation [--root OTHER_CHECKOUT]
     .venv/bin/python benchmarks/bench_suite.py durations REPORT
@@ -64,13 +64,13 @@ def _modules(root: Path) -> list[str]:
     return ["bikebot_drake"] + sorted(out.stdout.split())
 
 
-def imports_cpu(root: Path, fork: bool = False) -> tuple[int, float]:
+def imports_cpu(root: Path, fork: bool = False, only: list[str] | None = None) -> tuple[int, float]:
     """(number of modules, CPU s) of importing each module of ``root`` alone:
     one fresh interpreter per module, or with ``fork`` one child per module
     of this checkout's import server (benchmarks/import_server.py, which
     tests/test_layers.py tried and dropped), the server's start included."""
     env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
-    mods = _modules(root)
+    mods = only or _modules(root)
     c0 = _children_cpu()
     if fork:
         code = (ROOT / "benchmarks" / "import_server.py").read_text()
@@ -146,6 +146,7 @@ def main(argv=None):
         action="store_true",
         help="imports: fresh interpreters against benchmarks/import_server.py's forks",
     )
+    ap.add_argument("--modules", help="imports --fork: these modules (comma list) instead of all")
     ap.add_argument("--speed", type=float, default=1.2, help="agreement: m/s (0 for the gyro at standstill)")
     args = ap.parse_args(argv)
     if args.what == "durations":
@@ -158,7 +159,7 @@ def main(argv=None):
         # alternate the two ways, twice, so that the machine's load falls on both alike
         cpu = {False: 0.0, True: 0.0}
         for fork in (False, True, True, False):
-            n, c = imports_cpu(ROOT, fork=fork)
+            n, c = imports_cpu(ROOT, fork=fork, only=args.modules.split(",") if args.modules else None)
             cpu[fork] += c / 2
         print(f"{ROOT}: {n} modules imported alone, mean of 2 interleaved rounds each:")
         print(f"  one fresh interpreter per module: {cpu[False]:.1f} s CPU ({cpu[False] / n:.2f} s each)")
