@@ -298,13 +298,23 @@ def run_item(payload: dict) -> dict:
         out["agreement"] = agreement(cfg, check, seed=int(round(cfg.speed * 1000)))
     if settings is not None:
         out["certificate"] = certify_study_item(cfg, settings, region)
+    if payload.get("full_state"):
+        from bikebot_drake.analysis import full_state
+
+        fs = full_state.FullStateSettings(**payload["full_state"])
+        out["full_state"] = full_state.study_estimate(cfg, fs, out["certificate"])
     return out
 
 
-def _item_config(cfg: RoaConfig, check: int, certify: SosSettings | None) -> dict:
+def _item_config(cfg: RoaConfig, check: int, certify: SosSettings | None, full_state=None) -> dict:
     """What an item's result depends on: the region's config, the number of
-    agreement checks and every setting of its certificate (False: none)."""
-    return {"roa": cfg.to_dict(), "check": check, "certify": False if certify is None else certify.to_dict()}
+    agreement checks, every setting of its certificate (False: none) and,
+    when asked, of its full-state estimate (a FullStateSettings; absent
+    otherwise, so the keys of stores made without it stay the same)."""
+    out = {"roa": cfg.to_dict(), "check": check, "certify": False if certify is None else certify.to_dict()}
+    if full_state is not None:
+        out["full_state"] = full_state.to_dict()
+    return out
 
 
 def _check_result(grid: int):
@@ -333,6 +343,7 @@ def run_roa_study(
     fresh: bool = False,
     check: int = 2,
     certify: bool | dict | SosSettings = False,
+    full_state=None,
     criteria: SwitchCriteria | None = None,
     params: BikebotParams | None = None,
     progress: bool = True,
@@ -358,6 +369,9 @@ def run_roa_study(
         certify: the SOS certificate of each item (docs/roa.md): False (none),
             True (the default :class:`SosSettings`), a SosSettings or a dict of
             its fields.
+        full_state: None, or the FullStateSettings (or a dict of its fields) of
+            each item's full-state scenario estimate
+            (:mod:`bikebot_drake.analysis.full_state`).
         criteria: SwitchCriteria of v1*/v2*.
         announce: gets the line naming the cluster and its dashboard.
         report: called with one line per item as its result arrives (the
@@ -378,21 +392,27 @@ def run_roa_study(
     crit = SwitchCriteria() if criteria is None else criteria
     p = BikebotParams() if params is None else params
     certify = sos_settings(certify)
+    if isinstance(full_state, dict):
+        from bikebot_drake.analysis.full_state import FullStateSettings
+
+        full_state = FullStateSettings(**full_state)
+    if full_state is not None and full_state.shape == "certificate" and certify is None:
+        raise ValueError("--full-state-shape 'certificate': needs --sos (the certificate's set)")
     items = study_items(speeds, grid=grid, horizon=horizon, params=p)
     out = Path(out_dir)
     store = ResultStore(out / "items", fresh=fresh)
-    by_key = {store.key(item_key(c), _item_config(c, check, certify)): c for c in items}
+    by_key = {store.key(item_key(c), _item_config(c, check, certify, full_state)): c for c in items}
     records = {}
 
     def keep(key, result):
         cfg = by_key[key]
-        store.put(key, _item_config(cfg, check, certify), result)
+        store.put(key, _item_config(cfg, check, certify, full_state), result)
         records[item_key(cfg)] = {"key": item_key(cfg), "config": cfg.to_dict(), **result}
         if report is not None:
             report(item_line(cfg, result))
 
     for key, cfg in by_key.items():
-        rec = store.get(key, _item_config(cfg, check, certify), check=_check_result(grid))
+        rec = store.get(key, _item_config(cfg, check, certify, full_state), check=_check_result(grid))
         if rec is not None:
             records[item_key(cfg)] = {"key": item_key(cfg), "config": cfg.to_dict(), **rec["result"]}
             if report is not None:
@@ -401,7 +421,8 @@ def run_roa_study(
     # Largest batches first, so the last task is short.
     todo.sort(key=lambda kc: kc[1].controller != "eic")
     sent = False if certify is None else certify.to_dict()
-    payloads = [(k, {"config": c.to_dict(), "check": check, "certify": sent}) for k, c in todo]
+    extra = {} if full_state is None else {"full_state": full_state.to_dict()}
+    payloads = [(k, {"config": c.to_dict(), "check": check, "certify": sent, **extra}) for k, c in todo]
     try:
         run_tasks(
             run_item, payloads, on_result=keep, workers=jobs, scheduler=scheduler, total=len(items),
@@ -479,8 +500,22 @@ def summarize(speeds, items, records: dict, crit: SwitchCriteria, p: BikebotPara
 
 
 def item_line(cfg: RoaConfig, result: dict) -> str:
-    """One line on a finished item: its sampled area, and its certificate's
-    figures (or why there is none)."""
+    """One line on a finished item: its sampled area, its certificate's
+    figures (or why there is none) and its full-state estimate's scale."""
+    line = _certificate_line(cfg, result)
+    fs = result.get("full_state")
+    if not fs:
+        return line
+    if fs.get("scale") is None:
+        return f"{line}; full state: none ({fs.get('note', '?')})"
+    return (
+        f"{line}; full state: r* = {fs['scale']:.3g} x {fs['shape']['name']} "
+        f"(roll {fs['roll_halfwidth_deg']:.3g} deg), {fs['samples']} states per level, "
+        f"eps {fs['eps']:.2g} at confidence {fs['confidence']:g}"
+    )
+
+
+def _certificate_line(cfg: RoaConfig, result: dict) -> str:
     what = "EIC" if cfg.controller == "eic" else "gyro"
     line = (
         f"roa: {what} at {cfg.speed:g} m/s: sampled area {result['roa']['area_deg2_per_s']:.4g} deg x deg/s"
@@ -513,4 +548,13 @@ def _item_row(rec: dict) -> dict:
         **({"fitted_rho_not_a_certificate": cert.get("rho")} if cert and not rigorous else {}),
         "certificate": {k: v for k, v in cert.items() if k != "rho"} or None,
         "agreement": None if a is None else {"n": a["n"], "agree": a["agree"], "fraction": a["fraction"]},
+        **_full_state_row(rec.get("full_state")),
     }
+
+
+def _full_state_row(fs: dict | None) -> dict:
+    """The row's keys of the item's full-state estimate (none without one)."""
+    if fs is None:
+        return {}
+    keys = ("scale", "samples", "eps", "beta", "roll_halfwidth_deg", "roll_rate_halfwidth_deg_s")
+    return {**{f"full_state_{k}": fs.get(k) for k in keys}, "full_state": fs}

@@ -417,6 +417,40 @@ def add_roa(sub):
         default=0,
         help="--sos fitted: states of the full-state scenario estimate (0: none)",
     )
+    ro.add_argument(
+        "--full-state",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also estimate each region on the full state: the largest scale r of a shape at which all of N "
+        "fresh states per tested level recover, with the scenario bound (docs/roa.md; 0: none)",
+    )
+    ro.add_argument(
+        "--confidence",
+        type=float,
+        default=0.999,
+        help="--full-state: confidence 1 - beta of the bound (default 0.999)",
+    )
+    ro.add_argument(
+        "--full-state-shape",
+        default="box",
+        help="--full-state: box (default: the Taylor model's scale per coordinate) or certificate (the SOS "
+        "certificate's set; needs --sos)",
+    )
+    ro.add_argument(
+        "--full-state-max",
+        type=float,
+        default=None,
+        help="--full-state: top of the search, a multiple of the shape (default 4 for box, 100 for "
+        "certificate)",
+    )
+    ro.add_argument(
+        "--full-state-steps",
+        type=int,
+        default=8,
+        help="--full-state: bisection steps below the top (default 8)",
+    )
+    ro.add_argument("--full-state-seed", type=int, default=0, help="--full-state: seed of the states")
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
     ro.add_argument("--switch-roll-deg", type=float, default=0.5, help="v2*: switch state's roll box (deg)")
     ro.add_argument("--switch-rate-deg-s", type=float, default=1.0, help="v2*: its roll-rate box (deg/s)")
@@ -464,20 +498,40 @@ def roa(args) -> int:
             )  # fmt: skip
         except ValueError as e:
             raise CliError(str(e)) from None
+    full_state = None
+    if args.full_state < 0:
+        raise CliError(
+            f"--full-state {args.full_state!r}: must be an integer >= 0 (states per level; 0: none)"
+        )
+    if args.full_state:
+        from bikebot_drake.analysis.full_state import FullStateSettings
+
+        try:
+            full_state = FullStateSettings(
+                samples=args.full_state, confidence=args.confidence, shape=args.full_state_shape,
+                r_max=args.full_state_max, steps=args.full_state_steps, seed=args.full_state_seed,
+            )  # fmt: skip
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        if full_state.shape == "certificate" and not args.sos:
+            raise CliError("--full-state-shape 'certificate': needs --sos (the certificate's set)")
     out = Path(args.out)
     if args.model == "whipple":
+        if full_state is not None:
+            raise CliError("--full-state applies to --model bikebot only (the batch of the kinematic plant)")
         return _whipple_roa(args, speeds, crit, p, out)
     args.grid = 41 if args.grid is None else args.grid
     args.horizon = 10.0 if args.horizon is None else args.horizon
     save_run_config(
         out / "config.yaml", speeds=[float(v) for v in speeds], grid=args.grid, horizon=args.horizon,
         check=args.check, sos=certify.to_dict() if certify else False, criteria=crit, params=p,
+        **({"full_state": full_state.to_dict()} if full_state else {}),
     )  # fmt: skip
     s = roa_study.run_roa_study(
         out, speeds=speeds, grid=args.grid, horizon=args.horizon, jobs=args.workers,
         scheduler=args.scheduler, fresh=args.fresh, check=args.check, certify=certify, criteria=crit,
-        params=p, progress=sys.stderr.isatty(),
-        report=(lambda line: print(line, file=sys.stderr, flush=True)) if args.sos else None,
+        params=p, progress=sys.stderr.isatty(), full_state=full_state,
+        report=(lambda line: print(line, file=sys.stderr, flush=True)) if args.sos or full_state else None,
     )  # fmt: skip
     json_path = Path(args.json or out / "roa.json")
     write_atomic(json_path, json.dumps(s, indent=2) + "\n")
