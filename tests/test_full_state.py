@@ -203,3 +203,22 @@ def test_roa_writes_the_full_state_keys_and_resumes_them(tmp_path):
     assert len(list((tmp_path / "items").glob("*.json"))) == len(items) + 2  # another seed: recomputed
     # without --full-state an item's store config has no full_state entry: old stores keep their keys
     assert "full_state" not in roa_study._item_config(_EIC, 0, None)
+
+
+def test_states_past_the_stops_are_not_drawn():
+    """A box reaching past the steering stop (80 deg against 40) is cut at
+    it: every state drawn has |steer| <= steer_max, about half are rejected
+    at r = 1, and the states inside stay uniform (the mean |steer| is 20 deg)."""
+    h = np.ones(8)
+    h[5] = math.radians(80.0)
+    seen = []
+
+    def rec(X):
+        seen.append(X)
+        return np.ones(X.shape[1], bool)
+
+    out = fs.full_state_scale(_EIC, fs.box_shape(_EIC, h), samples=4000, r_max=1.0, recovers=rec)
+    steer = np.abs(seen[0][5])
+    assert steer.max() <= _EIC.params.steer_max and seen[0].shape == (8, 4000)
+    assert 0.4 < out["levels"][0]["rejected_past_stops"] / 8000 < 0.6
+    assert math.degrees(steer.mean()) == pytest.approx(20.0, abs=1.0)

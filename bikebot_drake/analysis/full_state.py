@@ -19,12 +19,17 @@ under the same recovery criterion. The shapes S (:class:`Shape`):
   {z'Pz <= level} of the EIC (x = scale z) or the gyro's
   Omega = {V <= c} inside its box; r S is that set scaled about the upright.
 
+The states are drawn uniform in r S intersected with the plant's stops
+(:func:`admissible`: |steer| <= 40 deg for the EIC, |pivot| <= 90 deg for
+the gyro; a scaled set can reach past them, and the bike cannot be there).
+
 The search (:func:`full_state_scale`) tests r = r_max, then bisects on
 [0, r_max] ``steps`` times. Each tested level draws N fresh states (its own
 random stream), and passes when all N recover; r* is the largest level that
 passed. What holds (Campi and Garatti's scenario bound with one decision
 variable and no failure, i.e. the binomial tail at zero): for one level r
-fixed before its N states are drawn, if a state uniform in r S fails with
+fixed before its N states are drawn, if a state uniform in r S (within the
+stops, throughout) fails with
 probability p > eps, all N recover with probability (1 - p)^N < (1 - eps)^N.
 With at most m = steps + 1 levels, each at confidence 1 - beta / m, the
 union bound gives: **with confidence at least 1 - beta, every level that
@@ -145,6 +150,33 @@ def certificate_shape(cfg, certificate: dict) -> Shape:
                  f"the certificate's Omega = {{V <= {level:.4g}}} inside its box")  # fmt: skip
 
 
+def admissible(cfg, X: np.ndarray) -> np.ndarray:
+    """(m,) bool: the states X (n, m) the plant can be in, its angle within
+    the mechanical stop (EIC: |steer| <= steer_max; gyro: |pivot| <=
+    phi_w_max). A state past its fall angle or below the EIC's minimum speed
+    is admissible: the loop fails there, and that counts."""
+    p = cfg.params
+    names = [k for k, _ in COORDINATES[cfg.controller]]
+    which, limit = ("steer", p.steer_max) if cfg.controller == "eic" else ("pivot", p.phi_w_max)
+    return np.abs(np.asarray(X)[names.index(which)]) <= limit
+
+
+def _sample_admissible(cfg, shape: Shape, r: float, m: int, rng) -> tuple[np.ndarray, int]:
+    """m states uniform in r S intersected with :func:`admissible` (rejection),
+    and the number rejected."""
+    out, got, rejected = [], 0, 0
+    for _ in range(10_000):
+        X = r * shape.sample(m, rng)
+        ok = admissible(cfg, X)
+        out.append(X[:, ok])
+        got, rejected = got + int(ok.sum()), rejected + int((~ok).sum())
+        if got >= m:
+            return np.concatenate(out, axis=1)[:, :m], rejected
+    raise ValueError(
+        f"r {r!r}: the shape's states are almost all past the stops (admissible {got} of {got + rejected})"
+    )
+
+
 def zero_failure_eps(samples: int, beta: float) -> float:
     """The eps of N = ``samples`` i.i.d. states with no failure at confidence
     1 - beta: the p with (1 - p)^N = beta, the binomial tail at zero
@@ -226,9 +258,9 @@ def full_state_scale(cfg, shape: Shape, *, samples: int = 1000, beta: float = 1e
     levels = []
 
     def passes(r):
-        X = r * shape.sample(samples, np.random.default_rng([seed, len(levels)]))
+        X, rejected = _sample_admissible(cfg, shape, r, samples, np.random.default_rng([seed, len(levels)]))
         k = int(np.count_nonzero(~np.asarray(recovers(X), bool)))
-        levels.append({"r": float(r), "failures": k})
+        levels.append({"r": float(r), "failures": k, "rejected_past_stops": rejected})
         return k == 0
 
     if passes(float(r_max)):
@@ -247,7 +279,8 @@ def full_state_scale(cfg, shape: Shape, *, samples: int = 1000, beta: float = 1e
         "confidence": 1.0 - beta, "levels_max": m, "eps": eps, "seed": seed,
         "statement": (
             f"with confidence >= {1 - beta:g} (union bound over <= {m} levels, each {samples} fresh "
-            f"states, none failing at the levels that passed), a state uniform in {best:.4g} x S fails "
+            f"states, none failing at the levels that passed), a state uniform in {best:.4g} x S "
+            "(within the mechanical stop) fails "
             f"with probability <= {eps:.3g}" if best > 0 else "no level passed: no statement"
         ),
         "levels": levels, "simulated": samples * len(levels),
