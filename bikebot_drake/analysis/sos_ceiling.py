@@ -26,7 +26,8 @@ def taylor_ceiling(cfg, *, degree: int = 5, iterations: int = 2, taylor=None, lo
     degree ``degree`` - 1 rounded up to even).
 
     Args:
-        degree: of the Taylor model, 3 to 7 (odd or even).
+        degree: of the Taylor model: 3 (the alternation's degree-2 multipliers
+            cannot take the degree-6 dV/dt of a quintic; :func:`margins_on_model`).
         iterations: V steps (>= 0).
         taylor: (exps, coef, residual) of :func:`sos.taylor_polynomials` of
             that degree, if already computed.
@@ -36,8 +37,13 @@ def taylor_ceiling(cfg, *, degree: int = 5, iterations: int = 2, taylor=None, lo
         (deg/s) half-widths; the best's, its steering-rate command bound
         (rad/s), P, the Taylor model's seconds and the search's (wall, CPU).
     """
-    if not (isinstance(degree, int) and 3 <= degree <= 7):
-        raise ValueError(f"degree {degree!r}: must be an integer from 3 to 7 (of the Taylor model)")
+    if degree != 3:
+        # on T5, dV/dt has degree 6 and the alternation's degree-2 multiplier cannot balance its
+        # top part: Drake refuses the program as trivially infeasible (measured); see margins_on_model
+        raise ValueError(
+            f"degree {degree!r}: the alternation runs on the Taylor cubic only (3); "
+            "margins_on_model takes higher degrees"
+        )
     if not (isinstance(iterations, int) and iterations >= 0):
         raise ValueError(f"iterations {iterations!r}: must be an integer >= 0 (V steps)")
     wall, cpu = time.perf_counter(), time.process_time()
@@ -64,4 +70,39 @@ def taylor_ceiling(cfg, *, degree: int = 5, iterations: int = 2, taylor=None, lo
                    steer_rate_command_bound=max(hi, lo))  # fmt: skip
     out["seconds"] = time.perf_counter() - wall - taylor_wall
     out["cpu_seconds"] = time.process_time() - cpu - taylor_cpu
+    return out
+
+
+def margins_on_model(cfg, P, levels, *, degree: int = 5, lam_degree: int = 4, taylor=None, log=None) -> list:
+    """The margin eps of the multiplier step (:func:`sos.multiplier_step`,
+    multiplier of degree ``lam_degree``) for V = z'Pz at each of ``levels``
+    on the Taylor polynomial of degree ``degree`` of the EIC loop, no
+    remainder: eps > 0 says dV/dt <= -eps z'z on {z'Pz <= level} for that
+    polynomial model (not for the loop).
+
+    Returns:
+        per level a dict: level, eps, roll and roll-rate half-widths of its
+        slice (deg, deg/s), seconds (wall) and cpu_seconds.
+    """
+    if not (isinstance(lam_degree, int) and lam_degree >= 0 and lam_degree % 2 == 0):
+        raise ValueError(f"lam_degree {lam_degree!r}: must be an even integer >= 0 (an SOS multiplier)")
+    field, scale = sos.eic_line_field(cfg)
+    exps, coef, _ = sos.taylor_polynomials(field, 8, degree) if taylor is None else taylor
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(8, "z"))
+    f = [sos.to_polynomial(exps, coef[i], z) for i in range(8)]
+    out = []
+    for s in levels:
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            eps, _ = sos.multiplier_step(f, z, P / s, lam_degree=lam_degree)
+        except RuntimeError as e:  # a program Drake refuses before solving
+            eps = f"refused: {e}"
+        w = sos.slice_halfwidths(P, s, (6, 7))
+        out.append({"level": float(s), "eps": eps, "roll_halfwidth_deg": math.degrees(w[0] * scale[6]),
+                    "roll_rate_halfwidth_deg_s": math.degrees(w[1] * scale[7]),
+                    "seconds": time.perf_counter() - wall,
+                    "cpu_seconds": time.process_time() - cpu})  # fmt: skip
+        if log:
+            log(out[-1])
     return out
