@@ -57,7 +57,9 @@ def test_the_true_loop_recovers_near_the_upright_and_not_past_the_fall_angle():
     (0.1 deg of roll) recovers whole; one with 45 deg of roll cannot pass
     above 30/45 of it (|roll| > 30 deg is a fall by the criterion)."""
     small = fs.full_state_scale(_EIC, fs.box_shape(_EIC), samples=40, r_max=0.02, steps=2)
-    assert small["scale"] == 0.02 and small["levels"] == [{"r": 0.02, "failures": 0}]
+    assert small["scale"] == 0.02 and small["levels"] == [
+        {"r": 0.02, "failures": 0, "rejected_past_stops": 0}
+    ]
     h = np.array(fs.box_shape(_EIC).halfwidths)
     h[6] = math.radians(45.0)
     wide = fs.full_state_scale(_EIC, fs.box_shape(_EIC, h), samples=40, r_max=1.0, steps=2)
