@@ -39,8 +39,8 @@ def test_a_loop_that_always_recovers_gives_the_top_in_one_level():
                               recovers=lambda X: np.ones(X.shape[1], bool))  # fmt: skip
     assert out["scale"] == 3.0 and len(out["levels"]) == 1 and out["simulated"] == 50
     # the union bound is over every level the search could have tested
-    assert out["levels_max"] == 9
-    assert binom.pmf(0, 50, out["eps"]) * 9 == pytest.approx(1e-3, rel=1e-9)
+    assert out["levels_max"] == 11
+    assert binom.pmf(0, 50, out["eps"]) * 11 == pytest.approx(1e-3, rel=1e-9)
 
 
 def test_a_loop_failing_outside_a_box_is_resolved_below_it():

@@ -59,8 +59,8 @@ COORDINATES = {
 SHAPES = ("box", "certificate")
 #: Default top of the search, r_max, per shape: the box of the Taylor model's
 #: scale (5 deg of roll, 20 deg/s for the EIC) and the certificate's set
-#: (0.15 deg of roll at 2 m/s: 100 times is 15 deg).
-R_MAX = {"box": 4.0, "certificate": 100.0}
+#: (measured r* = 63 to 111 of it at 1 to 3 m/s, docs/roa.md).
+R_MAX = {"box": 4.0, "certificate": 1000.0}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -207,7 +207,7 @@ def _check_beta(name, beta):
 
 
 def full_state_scale(cfg, shape: Shape, *, samples: int = 1000, beta: float = 1e-3,
-                     r_max: float | None = None, steps: int = 8, seed: int = 0,
+                     r_max: float | None = None, steps: int = 10, seed: int = 0,
                      recovers=None) -> dict:  # fmt: skip
     """The largest scale r* in [0, r_max] of ``shape`` at which all of
     ``samples`` fresh states uniform in r S recover (module docstring: the
@@ -311,7 +311,7 @@ class FullStateSettings:
     confidence: float = 0.999
     shape: str = "box"
     r_max: float | None = None
-    steps: int = 8
+    steps: int = 10
     seed: int = 0
 
     def __post_init__(self):

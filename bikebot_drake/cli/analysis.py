@@ -441,14 +441,14 @@ def add_roa(sub):
         "--full-state-max",
         type=float,
         default=None,
-        help="--full-state: top of the search, a multiple of the shape (default 4 for box, 100 for "
+        help="--full-state: top of the search, a multiple of the shape (default 4 for box, 1000 for "
         "certificate)",
     )
     ro.add_argument(
         "--full-state-steps",
         type=int,
-        default=8,
-        help="--full-state: bisection steps below the top (default 8)",
+        default=10,
+        help="--full-state: bisection steps below the top (default 10)",
     )
     ro.add_argument("--full-state-seed", type=int, default=0, help="--full-state: seed of the states")
     ro.add_argument("--margin-deg", type=float, default=1.0, help="v1*: roll margin on the orbit (deg)")
