@@ -224,3 +224,17 @@ def test_states_past_the_stops_are_not_drawn():
     assert steer.max() <= _EIC.params.steer_max and seen[0].shape == (8, 4000)
     assert 0.4 < out["levels"][0]["rejected_past_stops"] / 8000 < 0.6
     assert math.degrees(steer.mean()) == pytest.approx(20.0, abs=1.0)
+
+
+def test_the_polynomial_ceiling_refuses_what_it_cannot_run():
+    """sos_ceiling (docs/roa.md, What binds): the alternation's degree-2
+    multipliers cannot take a quintic's degree-6 dV/dt, so degree 5 is
+    refused in one line, and an SOS multiplier of odd degree too."""
+    from bikebot_drake.analysis import sos_ceiling
+
+    with pytest.raises(ValueError, match="^degree 5: the alternation runs on the Taylor cubic only"):
+        sos_ceiling.taylor_ceiling(_EIC, degree=5)
+    with pytest.raises(ValueError, match="^iterations -1: must be"):
+        sos_ceiling.taylor_ceiling(_EIC, iterations=-1)
+    with pytest.raises(ValueError, match="^lam_degree 3: must be an even integer"):
+        sos_ceiling.margins_on_model(_EIC, np.eye(8), [1.0], lam_degree=3)

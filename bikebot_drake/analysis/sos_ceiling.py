@@ -16,7 +16,7 @@ from pydrake.solvers import MathematicalProgram
 from bikebot_drake.analysis import sos
 
 
-def taylor_ceiling(cfg, *, degree: int = 5, iterations: int = 2, taylor=None, log=None) -> dict:
+def taylor_ceiling(cfg, *, degree: int = 3, iterations: int = 2, taylor=None, log=None) -> dict:
     """The bilinear alternation of :func:`sos.optimise_quadratic_V` (from
     the Lyapunov P of the exact linear part, ``iterations`` V steps) on the
     Taylor polynomial of degree ``degree`` of :func:`sos.eic_line_field` at
