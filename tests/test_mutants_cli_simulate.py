@@ -273,6 +273,10 @@ def test_a_rider_config_file_is_the_base_not_the_cli_defaults(tmp_path):
             "--result: no saved run in 'NODIR' (expected result.json, series.npz)",
         ),
         (["animate", "--trunk", "eic"], "--trunk applies to --model rider only"),
+        (  # the series by --set, where --trunk-series' own check does not look
+            ["simulate", "--model", "rider", "--trunk", "eic", "--set", "series_csv=t.csv"],
+            "RiderConfig.series_csv = 't.csv' is replayed by trunk 'replay' only, got trunk 'eic'",
+        ),
     ],
 )
 def test_a_misplaced_option_exits_2_naming_it(argv, line, tmp_path, capsys):

@@ -37,6 +37,11 @@ BASE = RiderConfig(radius=4.0, speed=1.8, duration=2.0)
             r"^RiderConfig\.series_csv: trunk 'replay' needs a trunk torque series \(CSV\)$",
         ),
         (dict(trunk="replay", series_csv=""), r"RiderConfig\.series_csv: trunk 'replay' needs"),
+        (  # a series no trunk but replay reads: refused, not silently unused
+            dict(trunk="eic", series_csv="tau.csv"),
+            r"^RiderConfig\.series_csv = 'tau\.csv' is replayed by trunk 'replay' only, got trunk 'eic'$",
+        ),
+        (dict(series_csv="tau.csv"), r"RiderConfig\.series_csv = 'tau\.csv' .* got trunk 'passive'$"),
         (dict(period=0.0), r"RiderConfig\.period must be > 0 s, got 0\.0"),
         (dict(period=-0.01), r"RiderConfig\.period must be > 0 s, got -0\.01"),
         (dict(period=math.nan), r"RiderConfig\.period must be > 0 s, got nan"),

@@ -219,6 +219,9 @@ def rider_config(args):
             f"--period: the rider model runs sampled only (a number of seconds), got {args.period!r}"
         )
     base = None if args.config else RiderConfig(**RIDER_CLI_DEFAULTS)
+    trunk = args.trunk or (base.trunk if base is not None else None)  # None: --config's, read below
+    if args.trunk_series is not None and trunk not in (None, "replay"):  # the file would never be read
+        raise CliError(f"--trunk-series is replayed with --trunk replay only, got --trunk {trunk}")
     fields = {
         "radius": args.radius,
         "speed": args.speed,
@@ -230,8 +233,7 @@ def rider_config(args):
     }
     cfg = build_config(RiderConfig, args, base=base, fields=fields)
     check_transient(cfg, given=args.transient is not None)
-    if args.trunk_series is not None and cfg.trunk != "replay":  # the file would never be read
-        raise CliError(f"--trunk-series is replayed with --trunk replay only, got --trunk {cfg.trunk}")
+    # a series with a trunk from --config other than replay: RiderConfig refuses it, naming both fields
     if cfg.trunk == "replay" and cfg.series_csv:
         trunk_series(cfg.series_csv)  # a bad file is named now, before the riderless run
     return cfg

@@ -67,6 +67,11 @@ class RiderConfig(config_io.Record):
             raise ValueError(f"RiderConfig.trunk must be one of {TRUNK_DRIVES}, got {self.trunk!r}")
         if self.trunk == "replay" and not self.series_csv:
             raise ValueError("RiderConfig.series_csv: trunk 'replay' needs a trunk torque series (CSV)")
+        if self.series_csv and self.trunk != "replay":  # the file would never be read
+            raise ValueError(
+                f"RiderConfig.series_csv = {self.series_csv!r} is replayed by trunk 'replay' only, "
+                f"got trunk {self.trunk!r}"
+            )
         req.check_rider(self.params)
         for name in ("period", "log_period"):
             v = getattr(self, name)
