@@ -238,3 +238,10 @@ def test_the_polynomial_ceiling_refuses_what_it_cannot_run():
         sos_ceiling.taylor_ceiling(_EIC, iterations=-1)
     with pytest.raises(ValueError, match="^lam_degree 3: must be an even integer"):
         sos_ceiling.margins_on_model(_EIC, np.eye(8), [1.0], lam_degree=3)
+
+
+def test_the_study_refuses_the_certificates_shape_without_a_certificate(tmp_path):
+    # the API's refusal, the one the command's --full-state-shape case above also reaches
+    with pytest.raises(ValueError, match=r"^--full-state-shape 'certificate': needs --sos"):
+        roa_study.run_roa_study(tmp_path, speeds=[2.0], full_state={"shape": "certificate"}, progress=False)
+    assert not (tmp_path / "items").exists()

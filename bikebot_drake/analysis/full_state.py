@@ -337,6 +337,13 @@ class FullStateSettings:
         return dataclasses.asdict(self)
 
 
+def check_certified(settings: FullStateSettings, certify) -> None:
+    """Refuse the certificate's shape for a study without a certificate
+    (``certify``: the study's SOS settings, or whether ``--sos`` was given)."""
+    if settings.shape == "certificate" and not certify:
+        raise ValueError("--full-state-shape 'certificate': needs --sos (the certificate's set)")
+
+
 def study_estimate(cfg, settings: FullStateSettings, certificate: dict | None) -> dict:
     """The estimate of one study item under ``settings``: on the box, or on
     ``certificate``'s set (a note instead when it certified nothing)."""

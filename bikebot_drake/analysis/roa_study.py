@@ -392,12 +392,12 @@ def run_roa_study(
     crit = SwitchCriteria() if criteria is None else criteria
     p = BikebotParams() if params is None else params
     certify = sos_settings(certify)
-    if isinstance(full_state, dict):
-        from bikebot_drake.analysis.full_state import FullStateSettings
+    if full_state is not None:
+        from bikebot_drake.analysis.full_state import FullStateSettings, check_certified
 
-        full_state = FullStateSettings(**full_state)
-    if full_state is not None and full_state.shape == "certificate" and certify is None:
-        raise ValueError("--full-state-shape 'certificate': needs --sos (the certificate's set)")
+        if isinstance(full_state, dict):
+            full_state = FullStateSettings(**full_state)
+        check_certified(full_state, certify)
     items = study_items(speeds, grid=grid, horizon=horizon, params=p)
     out = Path(out_dir)
     store = ResultStore(out / "items", fresh=fresh)

@@ -504,17 +504,16 @@ def roa(args) -> int:
             f"--full-state {args.full_state!r}: must be an integer >= 0 (states per level; 0: none)"
         )
     if args.full_state:
-        from bikebot_drake.analysis.full_state import FullStateSettings
+        from bikebot_drake.analysis.full_state import FullStateSettings, check_certified
 
         try:
             full_state = FullStateSettings(
                 samples=args.full_state, confidence=args.confidence, shape=args.full_state_shape,
                 r_max=args.full_state_max, steps=args.full_state_steps, seed=args.full_state_seed,
             )  # fmt: skip
+            check_certified(full_state, args.sos)
         except ValueError as e:
             raise CliError(str(e)) from None
-        if full_state.shape == "certificate" and not args.sos:
-            raise CliError("--full-state-shape 'certificate': needs --sos (the certificate's set)")
     out = Path(args.out)
     if args.model == "whipple":
         if full_state is not None:
