@@ -2,6 +2,8 @@ import json
 import os
 from pathlib import Path
 
+import pytest
+
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import matplotlib  # noqa: E402
@@ -67,3 +69,44 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(module))
     if hasattr(config, "workerinput"):
         _longest_first(items)
+
+
+class RecordedBar:
+    """A stand-in for ``tqdm.tqdm`` that records its arguments (``kwargs``;
+    each also an attribute, tqdm's default where not given), the count of
+    its updates (``n``) and whether it was closed. No real bar: its monitor
+    thread made mutmut's forked runs spin until their CPU limit
+    (docs/testing.md)."""
+
+    DEFAULTS = {"total": None, "desc": None, "unit": "it", "leave": True, "bar_format": None}
+
+    def __init__(self, made, **kwargs):
+        self.kwargs, self.n, self.closed = kwargs, 0, False
+        made.append(self)
+
+    def __getattr__(self, name):
+        if name in RecordedBar.DEFAULTS:
+            return self.kwargs.get(name, RecordedBar.DEFAULTS[name])
+        raise AttributeError(name)
+
+    def update(self, n=1):
+        self.n += n
+
+    def close(self):
+        self.closed = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+@pytest.fixture
+def tqdm_bars(monkeypatch):
+    """The bars made through ``tqdm.tqdm`` during the test (RecordedBar)."""
+    import tqdm
+
+    made = []
+    monkeypatch.setattr(tqdm, "tqdm", lambda **kwargs: RecordedBar(made, **kwargs))
+    return made

@@ -582,36 +582,7 @@ class _Run:
     run_duration = 12.3456
 
 
-class _Bar:
-    """tqdm, recorded: no real bar (its monitor thread made mutmut's forked
-    runs of these tests spin until their CPU limit, docs/testing.md)."""
-
-    def __init__(self, total=None, desc=None, unit="it", leave=True, bar_format=None):
-        self.total, self.desc, self.unit, self.leave, self.bar_format = total, desc, unit, leave, bar_format
-        self.n = 0
-        self.closed = False
-        _Bar.made.append(self)
-
-    def update(self, n=1):
-        self.n += n
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.closed = True
-
-
-@pytest.fixture
-def fake_tqdm(monkeypatch):
-    import tqdm
-
-    _Bar.made = []
-    monkeypatch.setattr(tqdm, "tqdm", _Bar)
-    return _Bar.made
-
-
-def test_the_progress_bar_counts_simulated_seconds_in_whole_steps(fake_tqdm):
+def test_the_progress_bar_counts_simulated_seconds_in_whole_steps(tqdm_bars):
     from tqdm.std import tqdm as real  # the class itself, not the patched name
 
     bar, update = sim._progress_bar(_Run(), "circle")
@@ -839,7 +810,7 @@ def test_an_unwritable_json_is_refused_before_the_run(fake_run, no_figures, tmp_
 
 
 def test_a_gyro_summary_lists_switches_orbit_and_each_note_once(
-    fake_run, fake_tqdm, no_figures, tmp_path, capsys
+    fake_run, tqdm_bars, no_figures, tmp_path, capsys
 ):
     cfg = SimulationConfig(scenario="stationary", duration=1.0, transient=0.0)
     fake_run.metrics = {**BASE, **GYRO}
@@ -849,7 +820,7 @@ def test_a_gyro_summary_lists_switches_orbit_and_each_note_once(
     assert sim.run_simulation(cfg, out, progress="stationary", observe=observe) == 0
     (call,) = fake_run.calls
     assert callable(call["progress"]) and call["observe"] is observe  # the bar and the live view
-    assert [(b.desc, b.n, b.closed) for b in fake_tqdm] == [("stationary", cfg.run_duration, True)]
+    assert [(b.desc, b.n, b.closed) for b in tqdm_bars] == [("stationary", cfg.run_duration, True)]
     assert capsys.readouterr().out.splitlines() == [
         "stationary: duration reached at t = 3.46 s (real-time factor 12.3)",  # no speed, no errors
         "switches: stationary->moving at 1.23 s (0.46 m/s), moving->stationary at 2.50 s (0.10 m/s); "

@@ -20,7 +20,6 @@ import threading
 import types
 
 import pytest
-import tqdm
 
 from bikebot_drake.sweeps import engine
 
@@ -155,30 +154,7 @@ def test_good_engine_options_pass(workers, scheduler):
 # ------------------------------------------------------- run_tasks, in-process
 
 
-class Bar:
-    """A stand-in for tqdm that records its arguments and updates."""
-
-    made: list = []
-
-    def __init__(self, **kwargs):
-        self.kwargs, self.updates, self.closed = kwargs, 0, False
-        Bar.made.append(self)
-
-    def update(self, n=1):
-        self.updates += n
-
-    def close(self):
-        self.closed = True
-
-
-@pytest.fixture
-def bar(monkeypatch):
-    Bar.made = []
-    monkeypatch.setattr(tqdm, "tqdm", Bar)
-    return Bar.made
-
-
-def test_in_process_runs_each_item_once_here_in_order(bar, monkeypatch):
+def test_in_process_runs_each_item_once_here_in_order(tqdm_bars, monkeypatch):
     monkeypatch.setattr(engine, "dask_client", lambda **kw: pytest.fail("no Dask in-process"))
     got = []
     engine.run_tasks(
@@ -192,39 +168,39 @@ def test_in_process_runs_each_item_once_here_in_order(bar, monkeypatch):
         announce=pytest.fail,
     )
     assert got == [("a", 4, True), ("b", 9, True), ("c", 16, True)]
-    (b,) = bar
+    (b,) = tqdm_bars
     # the items not in todo count as done; the bar is off unless asked for
     assert b.kwargs == {"total": 5, "initial": 2, "desc": "roa", "unit": "point", "disable": True}
-    assert b.updates == 3 and b.closed
+    assert b.n == 3 and b.closed
 
 
-def test_the_bar_defaults_to_the_todo_and_shows_when_asked(bar):
+def test_the_bar_defaults_to_the_todo_and_shows_when_asked(tqdm_bars):
     engine.run_tasks(
         square, [("a", 1)], on_result=lambda k, v: None, scheduler=engine.IN_PROCESS, progress=True
     )
-    (b,) = bar
+    (b,) = tqdm_bars
     assert b.kwargs == {"total": 1, "initial": 0, "desc": "sweep", "unit": "item", "disable": False}
-    assert b.updates == 1 and b.closed
+    assert b.n == 1 and b.closed
 
 
-def test_nothing_to_do_starts_no_engine_and_closes_the_bar(bar, monkeypatch):
+def test_nothing_to_do_starts_no_engine_and_closes_the_bar(tqdm_bars, monkeypatch):
     monkeypatch.setattr(engine, "dask_client", lambda **kw: pytest.fail("no cluster for nothing"))
     engine.run_tasks(square, [], on_result=pytest.fail, total=4)
-    (b,) = bar
-    assert b.kwargs["total"] == b.kwargs["initial"] == 4 and b.updates == 0 and b.closed
+    (b,) = tqdm_bars
+    assert b.kwargs["total"] == b.kwargs["initial"] == 4 and b.n == 0 and b.closed
 
 
-def test_bad_engine_options_are_refused_before_anything_runs(bar):
+def test_bad_engine_options_are_refused_before_anything_runs(tqdm_bars):
     with pytest.raises(ValueError, match="--jobs/--workers"):
         engine.run_tasks(
             pytest.fail, [("a", 1)], on_result=pytest.fail, workers=0, scheduler=engine.IN_PROCESS
         )
     with pytest.raises(ValueError, match="--scheduler"):
         engine.run_tasks(pytest.fail, [("a", 1)], on_result=pytest.fail, scheduler=" ")
-    assert bar == []
+    assert tqdm_bars == []
 
 
-def test_an_error_of_a_task_closes_the_bar_keeping_the_finished_items(bar):
+def test_an_error_of_a_task_closes_the_bar_keeping_the_finished_items(tqdm_bars):
     got = []
 
     def task(x):
@@ -239,13 +215,13 @@ def test_an_error_of_a_task_closes_the_bar_keeping_the_finished_items(bar):
             on_result=lambda k, v: got.append(k),
             scheduler=engine.IN_PROCESS,
         )
-    assert got == ["a"] and bar[0].updates == 1 and bar[0].closed
+    assert got == ["a"] and tqdm_bars[0].n == 1 and tqdm_bars[0].closed
 
 
 # ------------------------------------------------------- run_tasks, on Dask
 
 
-def test_on_dask_every_item_is_submitted_impure_and_stored_under_its_key(fake_dask, bar):
+def test_on_dask_every_item_is_submitted_impure_and_stored_under_its_key(fake_dask, tqdm_bars):
     got = {}
     lines = []
     engine.run_tasks(
@@ -263,10 +239,10 @@ def test_on_dask_every_item_is_submitted_impure_and_stored_under_its_key(fake_da
     (cluster,) = fake_dask.clusters
     assert cluster.kwargs["n_workers"] == 3
     assert lines == ["dask: local cluster of 3 worker processes, dashboard http://127.0.0.1:4242/status"]
-    assert bar[0].updates == 3 and bar[0].closed
+    assert tqdm_bars[0].n == 3 and tqdm_bars[0].closed
 
 
-def test_on_dask_a_scheduler_address_is_used_as_given(fake_dask, bar):
+def test_on_dask_a_scheduler_address_is_used_as_given(fake_dask, tqdm_bars):
     lines = []
     engine.run_tasks(
         square, [("a", 2)], on_result=lambda k, v: None, scheduler="tcp://h:8786", announce=lines.append
