@@ -226,7 +226,8 @@ def test_a_logged_d_p_that_is_not_the_runs_disturbance_is_listed():
     # no d_p at all: every mismatch is listed (no division by zero)
     zero = th.check_run(logged_run(d0_scale=0.0))["theorem1_assumptions"]
     assert len(zero) == 1 and zero[0].startswith("Eq. (17) driven by d_p of Eq. (19) alone")
-    assert zero[0].endswith(" x max ||d_p|| = 0 m/s^3")
+    # ... and it names the missing d_p, not a ratio to the 1e-12 floor (once printed as 4e11 x)
+    assert zero[0].endswith(", while max ||d_p|| = 0 m/s^3"), zero[0]
 
 
 def test_saturation_sensors_and_an_early_end_are_listed_over_the_samples_after_t0(run):

@@ -343,9 +343,11 @@ def violated_assumptions(result, err: dict, cause: str = "duration reached", mas
     dp_max = float(err["d_p_norm"].max())
     diff = float(err["d_diff_norm"].max())
     if diff > EQ17_TOLERANCE * max(dp_max, 1e-12):
+        # with no d_p logged (max ||d_p|| at the floor) a ratio to it means nothing
+        ratio = f"{diff / dp_max:.2f} x max ||d_p||" if dp_max > 1e-12 else "while max ||d_p||"
         out.append(
             f"Eq. (17) driven by d_p of Eq. (19) alone: max | ||d|| - ||d_p|| | = {diff:.3g} m/s^3, "
-            f"{diff / max(dp_max, 1e-12):.2f} x max ||d_p|| = {dp_max:.3g} m/s^3"
+            f"{ratio} = {dp_max:.3g} m/s^3"
         )
     sat = result.get("saturated")[m]
     if np.any(sat > 0.5):
