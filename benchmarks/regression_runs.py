@@ -5,11 +5,14 @@
 
 Runs six riderless scenarios (circle; C-bar "8" with paper-like sensors;
 stationary and switching on the demo's flywheel, so the supervisor switches;
-the continuous-time line and stationary) and two
-rider runs (passive trunk, Eq. 10 trunk), and saves their logged states.
-``--compare`` prints the largest state difference of each run: 0.0 means
-bit-identical. Issue 11's refactor (pure laws, SampledLaw, the one run
-without ApplySimulatorConfig) gave 0.0 against the loop it replaced, with
+the continuous-time line and stationary), two
+rider runs (passive trunk, Eq. 10 trunk) and issue 12's benchmark run (the
+60 s "8", controller C, paper-like sensors), and saves their logged states
+and their numeric metrics (the wall-clock ones left out). ``--compare``
+prints the largest state difference of each run (0.0 means bit-identical)
+and the largest relative difference of its metrics, naming the metric.
+Issue 11's refactor (pure laws, SampledLaw, the one run without
+ApplySimulatorConfig) gave 0.0 against the loop it replaced, with
 the same BEM method.
 """
 
@@ -33,25 +36,65 @@ RIDERLESS = [
     dict(scenario="stationary", duration=4, period=None, params=GYRO),
 ]
 RIDER = [dict(duration=10.0, trunk="passive", transient=2.0), dict(duration=10.0, trunk="eic", transient=2.0)]
+#: Issue 12's benchmark run (benchmarks/bench_speed.py's figure8), recorded after the others
+#: so that run0-run7 keep their names in older records.
+BENCHMARK = [dict(scenario="figure8", radius=6.0, speed=2.1, duration=60.0, sensors="paper")]
+#: Metrics that measure the machine, not the run.
+CLOCK_METRICS = ("wall_time_s", "real_time_factor")
+
+
+def _numeric_metrics(metrics: dict) -> dict:
+    return {
+        k: float(v)
+        for k, v in metrics.items()
+        if k not in CLOCK_METRICS and isinstance(v, (int, float)) and not isinstance(v, bool)
+    }
 
 
 def record(path: str) -> None:
     warnings.simplefilter("ignore")  # the gyro scenarios warn of their orbit design
     out = {}
     configs = [SimulationConfig(**c) for c in RIDERLESS] + [RiderConfig(**c) for c in RIDER]
+    configs += [SimulationConfig(**c) for c in BENCHMARK]
     for i, cfg in enumerate(configs):
         r = run(config=cfg)
         out[f"run{i}"] = r.series["state"]
+        metrics = _numeric_metrics(r.metrics)
+        out[f"run{i}_metric_names"] = np.array(list(metrics))
+        out[f"run{i}_metrics"] = np.array(list(metrics.values()))
         print(f"run{i}: {type(cfg).__name__} {r.metrics['end_cause']}, {r.t[-1]:.2f} s simulated")
     np.savez(path, **out)
+
+
+def _relative(a: float, b: float) -> float:
+    """|a - b| relative to the larger; 0 when equal (inf and inf, NaN and NaN too)."""
+    if a == b or (np.isnan(a) and np.isnan(b)):
+        return 0.0
+    return float(abs(a - b) / max(abs(a), abs(b)))
 
 
 def compare(a_path: str, b_path: str) -> None:
     a, b = np.load(a_path), np.load(b_path)
     for k in a:
+        if "_metric" in k:
+            continue
+        if k not in b:
+            print(f"{k}: only in {a_path}")
+            continue
         same_shape = a[k].shape == b[k].shape
         diff = float(np.abs(a[k] - b[k]).max()) if same_shape else float("nan")
-        print(f"{k}: max |state difference| = {diff:.3g}" + ("" if same_shape else " (lengths differ)"))
+        line = f"{k}: max |state difference| = {diff:.3g}" + ("" if same_shape else " (lengths differ)")
+        if f"{k}_metrics" in a and f"{k}_metrics" in b:
+            ma, mb = ({str(n): v for n, v in zip(r[f"{k}_metric_names"], r[f"{k}_metrics"], strict=True)
+                       if n not in CLOCK_METRICS} for r in (a, b))  # fmt: skip
+            rel = {n: _relative(ma[n], mb[n]) for n in ma if n in mb}
+            worst = max(rel, key=rel.get, default=None)
+            differ = sorted(set(ma) ^ set(mb))
+            if worst is not None:
+                line += f"; metrics: max relative difference {rel[worst]:.3g} ({worst})"
+            if differ:
+                line += f"; metrics in one record only: {', '.join(differ)}"
+        print(line)
 
 
 if __name__ == "__main__":

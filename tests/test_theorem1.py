@@ -137,6 +137,44 @@ def test_eq27_reading_by_integrating_the_roll_law():
     np.testing.assert_allclose(e2 + a1 * e1 + a0 * e, dp, atol=1e-9)
 
 
+def test_orbit_by_doubling_equals_repeated_products():
+    """_orbit's columns against step^k x0 by k products in a loop (the
+    computation it replaced), for lengths that are and are not powers of 2."""
+    rng = np.random.default_rng(3)
+    step = expm(th._companion((6.0, 11.0, 6.0)) * 0.05)
+    x0 = rng.normal(size=3)
+    for n in (1, 2, 3, 8, 13):
+        X = th._orbit(step, x0, n)
+        x, loop = x0.copy(), []
+        for _ in range(n):
+            loop.append(x)
+            x = step @ x
+        assert X.shape == (3, n)
+        np.testing.assert_allclose(X, np.array(loop).T, rtol=1e-13, atol=1e-15)
+
+
+def test_free_response_sup_at_later_times_than_the_grid_start():
+    """free_response_sup at times off its grid (t_i > t[0]) for the roll
+    error's system (Eq. 27, underdamped) against its free response from the
+    eigendecomposition (x(s) = V e^{Lambda s} V^-1 x0), sampled densely: the
+    sup over s >= t_i of the same function, so the two agree to the
+    sampling's resolution and neither is below the response at t_i."""
+    g = EicGains()
+    A = th._companion((g.a0, g.a1))
+    C = np.array([[1.0, 0.0]])
+    x0 = np.array([0.05, -0.3])
+    t = np.array([0.1, 0.37, 1.5])
+    lam, V = np.linalg.eig(A)
+    coef = np.linalg.solve(V, x0)
+    s = np.linspace(0.1, 0.1 + 20.0 / -lam.real.max(), 200001)
+    direct = np.abs((C @ V) @ (coef[:, None] * np.exp(lam[:, None] * s)))[0]
+    ref = np.array([direct[s >= ti].max() for ti in t])
+    sup = th.free_response_sup(A, C, x0, t)
+    np.testing.assert_allclose(sup, ref, rtol=2e-3)
+    at_t = np.abs((C @ V) @ (coef[:, None] * np.exp(lam[:, None] * t)))[0]
+    assert np.all(sup >= at_t * (1 - 1e-12))
+
+
 def test_free_response_sup_is_a_decreasing_envelope():
     g = EicGains()
     A, _ = th.error_system(g)

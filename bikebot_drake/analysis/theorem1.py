@@ -152,50 +152,62 @@ def _companion(coefficients) -> np.ndarray:
     return A
 
 
+def _orbit(step: np.ndarray, x0: np.ndarray, n: int) -> np.ndarray:
+    """The n columns x0, step x0, step^2 x0, ..., step^(n-1) x0, by doubling:
+    the first m columns times step^m give the next m, so about log2(n)
+    matrix products on blocks instead of n products of a matrix and a
+    vector in a Python loop (each column is reached through about log2(k)
+    products, not k, so its rounding error grows no faster)."""
+    X = np.empty((len(x0), n))
+    X[:, 0] = x0
+    power, m = step, 1
+    while m < n:
+        k = min(m, n - m)
+        X[:, m : m + k] = power @ X[:, :k]
+        m += k
+        if m < n:
+            power = power @ power
+    return X
+
+
 def impulse_l1_norm(coefficients, *, horizon: float | None = None, n: int = 20001) -> float:
     """int_0^inf |h(t)| dt of the impulse response h of 1 / (s^n + c_{n-1}
     s^{n-1} + ... + c_0) (Hurwitz; in s^n / unit, e.g. s^3 for Eq. 17): the
     peak-to-peak gain from a disturbance to the error. Trapezoid on n points
-    up to ``horizon`` (default 40 / the slowest decay rate)."""
+    up to ``horizon`` (default 40 / the slowest decay rate); h at the points
+    from the companion system's state, one matrix exponential of the grid's
+    step propagated by :func:`_orbit`."""
     A = _companion(coefficients)
     slow = -np.max(np.linalg.eigvals(A).real)
     if slow <= 0:
         raise ValueError(f"impulse_l1_norm: s^n + ... with coefficients {coefficients} is not Hurwitz")
     T = 40.0 / slow if horizon is None else horizon
     t = np.linspace(0.0, T, n)
-    step = expm(A * (t[1] - t[0]))
     x = np.zeros(len(A))
     x[-1] = 1.0
-    h = np.empty(n)
-    for i in range(n):
-        h[i] = x[0]
-        x = step @ x
+    h = _orbit(expm(A * (t[1] - t[0])), x, n)[0]
     return float(np.trapezoid(np.abs(h), t))
 
 
 def free_response_sup(A: np.ndarray, C: np.ndarray, x0, t) -> np.ndarray:
     """sup_{s >= t_i} ||C e^{A s} x0|| for the times t (increasing), by
-    sampling at t and at 20 more points per unit of the fastest mode's
-    time up to t[-1] + 20 / the slowest decay rate."""
+    sampling at t and on a uniform grid of 4000 points from t[0] to
+    t[-1] + 20 / the slowest decay rate (propagated from x(t[0]) = e^{A t[0]}
+    x0 by one matrix exponential of the grid's step, :func:`_orbit`; at the
+    other t_i by e^{A (t_i - t[0])}). Each matrix exponential is a LAPACK
+    solve, whose OpenBLAS threads cost milliseconds of CPU per call on a
+    loaded machine (docs/performance.md), so a run's check makes few."""
     slow = -np.max(np.linalg.eigvals(A).real)
     t = np.asarray(t, float)
-    fine = np.union1d(t, np.linspace(t[0], t[-1] + 20.0 / slow, 4000))
-    dt = np.diff(fine)
-    x = expm(A * fine[0]) @ np.asarray(x0, float)
-    y = np.empty(len(fine))
-    # one matrix exponential per distinct step (the grid is mostly uniform:
-    # its steps differ in the last digits only), not one per point: the
-    # 4000 expm calls were most of a run's cost when its metrics are taken
-    steps: dict[float, np.ndarray] = {}
-    for i in range(len(fine)):
-        y[i] = np.linalg.norm(C @ x)
-        if i < len(dt):
-            h = float(f"{dt[i]:.12g}")
-            if h not in steps:
-                steps[h] = expm(A * h)
-            x = steps[h] @ x
-    suffix = np.maximum.accumulate(y[::-1])[::-1]
-    return suffix[np.searchsorted(fine, t)]
+    grid = np.linspace(t[0], t[-1] + 20.0 / slow, 4000)
+    start = expm(A * t[0]) @ np.asarray(x0, float)
+    X = _orbit(expm(A * (grid[1] - grid[0])), start, len(grid))
+    at_t = np.array([start, *(expm(A * (s - t[0])) @ start for s in t[1:])]).T
+    times = np.concatenate([grid, t])
+    y = np.linalg.norm(C @ np.hstack([X, at_t]), axis=0)
+    order = np.argsort(times, kind="stable")
+    suffix = np.maximum.accumulate(y[order][::-1])[::-1]
+    return suffix[np.searchsorted(times[order], t)]
 
 
 def d_phi(a1, roll_e_lie_rate, roll_e_lie_accel, roll_e_rate, roll_e_accel):
