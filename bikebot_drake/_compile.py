@@ -396,7 +396,11 @@ class CompiledFunction:
     into the float array ``out``.
 
     Attributes: name, source (the generated Python), backend ("numba" or
-    "python"), n_out (the number of outputs), into.
+    "python"), n_out (the number of outputs), into, call (what calling the
+    object calls: numba's dispatcher, or the generated Python with its
+    domain errors as :class:`CompiledDomainError`; a caller that runs it
+    hundreds of times a simulated second keeps ``call`` and saves the
+    wrapper's Python frame).
     """
 
     def __init__(self, name: str, source: str, n_out: int, use_numba: bool, into: bool = False):
@@ -405,11 +409,11 @@ class CompiledFunction:
         exec(compile(source, f"<bikebot_drake._compile {name}>", "exec"), scope)
         self.python = scope[name]
         self.backend = "python"
-        self._fn = self._python_call
+        self.call = self._python_call
         if use_numba:
             self.numba = _numba_function(name, source)
             self.backend = "numba"
-            self._fn = self.numba
+            self.call = self.numba
 
     def _python_call(self, *arrays):
         args = [a.tolist() if isinstance(a, np.ndarray) else a for a in arrays]
@@ -421,7 +425,7 @@ class CompiledFunction:
             raise CompiledDomainError(f"{self.name}: {exc}") from exc
 
     def __call__(self, *arrays):
-        return self._fn(*arrays)
+        return self.call(*arrays)
 
 
 def cache_dir() -> Path:

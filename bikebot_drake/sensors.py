@@ -78,6 +78,17 @@ class SensorConfig:
         )  # fmt: skip
 
 
+def uint32_words(n: int) -> list[int]:
+    """The integer n >= 0 as numpy's SeedSequence reads an int of its
+    entropy: 32-bit words, least significant first ([0] for 0)."""
+    words = [n & 0xFFFFFFFF]
+    n >>= 32
+    while n:
+        words.append(n & 0xFFFFFFFF)
+        n >>= 32
+    return words
+
+
 class Sensors(LeafSystem):
     """Sampled, noisy measurement of BikebotPlant's state.
 
@@ -104,6 +115,7 @@ class Sensors(LeafSystem):
         if not (isinstance(seed, (int, np.integer)) and seed >= 0):
             raise ValueError(f"Sensors.seed must be an integer >= 0, got {seed!r}")
         self.config, self.seed = config, int(seed)
+        self._seed_words = uint32_words(self.seed)
         self._gps_every = int(round(config.gps_period / config.period))
         self._sigmas = config.sigmas()
         n = len(STATE_NAMES)
@@ -114,8 +126,13 @@ class Sensors(LeafSystem):
         self.DeclareStateOutputPort("measured_state", self._xd)
 
     def noise(self, k: int) -> np.ndarray:
-        """The noise vector of sample k (deterministic in seed and k)."""
-        return np.random.default_rng((self.seed, k)).standard_normal(len(STATE_NAMES)) * self._sigmas
+        """The noise vector of sample k (deterministic in seed and k): the
+        draws of ``numpy.random.default_rng((seed, k))``, its SeedSequence
+        given the same 32-bit words as a uint32 array (numpy converts the
+        tuple to them on every call: 1.4 us of the 10 us a sample costs)."""
+        entropy = np.array(self._seed_words + uint32_words(k), dtype=np.uint32)
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
+        return rng.standard_normal(len(STATE_NAMES)) * self._sigmas
 
     def _update(self, context, discrete_state):
         k = int(round(context.get_time() / self.config.period))

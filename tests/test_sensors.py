@@ -11,7 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from bikebot_drake.sensors import SensorConfig, Sensors
+from bikebot_drake.sensors import SensorConfig, Sensors, uint32_words
 
 PERIOD = 0.01
 
@@ -92,6 +92,21 @@ def test_noise_is_reproducible_per_seed_and_differs_between_seeds():
     a, b, c = (_measure(src(), cfg, seed=s, n=20) for s in (5, 5, 6))
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a[:, 6], c[:, 6])
+
+
+@pytest.mark.parametrize("seed", [0, 7, 2**32 - 1, 2**32, 3 * 2**40 + 11])
+def test_noise_is_the_documented_default_rng_draw(seed):
+    """noise(k) gives its SeedSequence the 32-bit words of (seed, k) itself:
+    the same draws as default_rng((seed, k)), also for seeds and sample
+    indices of more than one word, and uint32_words reads an int as numpy's
+    SeedSequence does (its entropy, converted back, is the int)."""
+    sensors = Sensors(SensorConfig(), seed=seed)
+    for k in (0, 1, 99, 2**31, 2**32 - 1, 2**32, 2**45 + 3):
+        expected = np.random.default_rng((seed, k)).standard_normal(9) * SensorConfig().sigmas()
+        np.testing.assert_array_equal(sensors.noise(k), expected)
+    words = uint32_words(seed)
+    assert sum(w << (32 * i) for i, w in enumerate(words)) == seed and all(0 <= w < 2**32 for w in words)
+    assert (len(words) == 1) == (seed < 2**32)
 
 
 def test_zero_sigmas_measure_the_truth_at_each_sample():

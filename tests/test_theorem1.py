@@ -137,6 +137,23 @@ def test_eq27_reading_by_integrating_the_roll_law():
     np.testing.assert_allclose(e2 + a1 * e1 + a0 * e, dp, atol=1e-9)
 
 
+def test_expm_by_scaling_and_squaring_agrees_with_scipy():
+    """_expm against scipy.linalg.expm (Pade) on the checks' own matrices
+    (the error systems of Eqs. 17 and 27 at the default and random gains)
+    and random matrices, over steps from 1e-5 s to 40 s (0 to 14 squarings),
+    and e^0 = I exactly."""
+    rng = np.random.default_rng(11)
+    mats = [th.error_system(EicGains())[0], th._companion((EicGains().a0, EicGains().a1))]
+    mats += [th._companion(rng.uniform(0.5, 50.0, size=n)) for n in (2, 3, 4)]
+    mats += [rng.normal(size=(n, n)) for n in (1, 3, 6)]
+    for M in mats:
+        for h in (1e-5, 3e-3, 0.1, 1.0, 7.3, 40.0):
+            ref = expm(M * h)
+            scale = max(1.0, float(np.abs(ref).max()))
+            np.testing.assert_allclose(th._expm(M * h), ref, rtol=1e-11, atol=1e-12 * scale)
+    assert np.array_equal(th._expm(np.zeros((3, 3))), np.eye(3))
+
+
 def test_orbit_by_doubling_equals_repeated_products():
     """_orbit's columns against step^k x0 by k products in a loop (the
     computation it replaced), for lengths that are and are not powers of 2."""

@@ -46,7 +46,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
+from scipy.linalg import solve_continuous_lyapunov
 
 from bikebot_drake.controllers.eic_laws import EicGains, external_state, tracking_errors
 
@@ -152,6 +152,28 @@ def _companion(coefficients) -> np.ndarray:
     return A
 
 
+def _expm(M: np.ndarray) -> np.ndarray:
+    """e^M of a small square matrix: its Taylor series to order 18 after
+    scaling M by 2^-s to a 1-norm <= 1/4 (the remainder is then below
+    1e-28 relative), squared s times (Moler and Van Loan's scaling and
+    squaring). numpy matrix products only: scipy.linalg.expm agrees to
+    rounding (tests/test_theorem1.py), but each call wakes scipy's OpenBLAS
+    worker threads, which then spin for tens of milliseconds of CPU on a
+    loaded machine (docs/performance.md, 2026-12-15): a run's Theorem-1
+    check made four such calls, more CPU than its own arithmetic."""
+    M = np.asarray(M, float)
+    norm = float(np.abs(M).sum(axis=0).max()) if M.size else 0.0
+    squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    X = M / 2.0**squarings
+    term = E = np.eye(len(M))
+    for k in range(1, 19):
+        term = term @ X / k
+        E = E + term
+    for _ in range(squarings):
+        E = E @ E
+    return E
+
+
 def _orbit(step: np.ndarray, x0: np.ndarray, n: int) -> np.ndarray:
     """The n columns x0, step x0, step^2 x0, ..., step^(n-1) x0, by doubling:
     the first m columns times step^m give the next m, so about log2(n)
@@ -176,7 +198,7 @@ def impulse_l1_norm(coefficients, *, horizon: float | None = None, n: int = 2000
     peak-to-peak gain from a disturbance to the error. Trapezoid on n points
     up to ``horizon`` (default 40 / the slowest decay rate); h at the points
     from the companion system's state, one matrix exponential of the grid's
-    step propagated by :func:`_orbit`."""
+    step (:func:`_expm`) propagated by :func:`_orbit`."""
     A = _companion(coefficients)
     slow = -np.max(np.linalg.eigvals(A).real)
     if slow <= 0:
@@ -185,7 +207,7 @@ def impulse_l1_norm(coefficients, *, horizon: float | None = None, n: int = 2000
     t = np.linspace(0.0, T, n)
     x = np.zeros(len(A))
     x[-1] = 1.0
-    h = _orbit(expm(A * (t[1] - t[0])), x, n)[0]
+    h = _orbit(_expm(A * (t[1] - t[0])), x, n)[0]
     return float(np.trapezoid(np.abs(h), t))
 
 
@@ -194,15 +216,13 @@ def free_response_sup(A: np.ndarray, C: np.ndarray, x0, t) -> np.ndarray:
     sampling at t and on a uniform grid of 4000 points from t[0] to
     t[-1] + 20 / the slowest decay rate (propagated from x(t[0]) = e^{A t[0]}
     x0 by one matrix exponential of the grid's step, :func:`_orbit`; at the
-    other t_i by e^{A (t_i - t[0])}). Each matrix exponential is a LAPACK
-    solve, whose OpenBLAS threads cost milliseconds of CPU per call on a
-    loaded machine (docs/performance.md), so a run's check makes few."""
+    other t_i by e^{A (t_i - t[0])}; :func:`_expm`)."""
     slow = -np.max(np.linalg.eigvals(A).real)
     t = np.asarray(t, float)
     grid = np.linspace(t[0], t[-1] + 20.0 / slow, 4000)
-    start = expm(A * t[0]) @ np.asarray(x0, float)
-    X = _orbit(expm(A * (grid[1] - grid[0])), start, len(grid))
-    at_t = np.array([start, *(expm(A * (s - t[0])) @ start for s in t[1:])]).T
+    start = _expm(A * t[0]) @ np.asarray(x0, float)
+    X = _orbit(_expm(A * (grid[1] - grid[0])), start, len(grid))
+    at_t = np.array([start, *(_expm(A * (s - t[0])) @ start for s in t[1:])]).T
     times = np.concatenate([grid, t])
     y = np.linalg.norm(C @ np.hstack([X, at_t]), axis=0)
     order = np.argsort(times, kind="stable")

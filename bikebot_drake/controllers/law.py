@@ -175,8 +175,8 @@ def SampledLaw_(T):
         def _call(self, context, memory):
             """(outputs, [new memory, outputs...] flat): the law's sample."""
             outputs, new_memory = self.law(context.get_time(), self._inputs(context), memory)
-            flats = (np.asarray(outputs[name]).reshape(-1) for name in self._sizes)
-            held = np.concatenate([np.asarray(new_memory).reshape(-1), *flats])
+            # axis=None flattens each piece (as reshape(-1) did) in the one call
+            held = np.concatenate([new_memory, *(outputs[name] for name in self._sizes)], axis=None)
             # math.isfinite on the list: a tenth of np.all(np.isfinite(...)) on 20 floats
             if T is float and not all(map(math.isfinite, held.tolist())):
                 flat = held[self._n_m :]

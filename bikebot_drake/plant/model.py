@@ -192,7 +192,9 @@ def PlantSystem_(T):
                 inputs = [port.Eval(context) for port in self._in]
                 if self._fast is None:
                     fast = self.model.compiled_dynamics()
-                    self._fast = (*fast, np.empty(len(self.model.state_names))) if fast else False
+                    # the compiled function's own callable: about 600 calls a simulated second
+                    out = np.empty(len(self.model.state_names))
+                    self._fast = (fast[0].call, fast[1], out) if fast else False
                 if self._fast:
                     fn, p, out = self._fast
                     try:
