@@ -47,16 +47,21 @@ def test_the_layers_are_all_found():
 
 
 @functools.cache
-def _import_alone(module: str) -> str:
+def _import_alone(module: str) -> tuple[str, str]:
     """``import {module}`` in a fresh interpreter (failing on a non-zero
-    exit); prints the matplotlib and viz modules that import loaded. One
-    interpreter per module serves both tests below: printing sys.modules
-    after the import changes nothing in the import itself."""
-    return _run(
+    exit); returns the matplotlib and viz modules that import loaded, and
+    the scipy subpackages it loaded. One interpreter per module serves the
+    three tests below: printing sys.modules after the import changes nothing
+    in the import itself."""
+    out = _run(
         f"import sys, {module}\n"
         "print(sorted({'matplotlib' if m.startswith('matplotlib') else m for m in sys.modules "
-        "if m.split('.')[0] == 'matplotlib' or m.startswith('bikebot_drake.viz')}))"
+        "if m.split('.')[0] == 'matplotlib' or m.startswith('bikebot_drake.viz')}))\n"
+        "print(sorted({'.'.join(m.split('.')[:2]) for m in sys.modules "
+        "if m.startswith('scipy.') and not m.split('.')[1].startswith('_')}))"
     )
+    viz, scipy = out.splitlines()
+    return viz, scipy
 
 
 def _per_module(modules):
@@ -75,7 +80,18 @@ def test_every_module_imports_alone_in_a_fresh_interpreter(module):
 
 @pytest.mark.parametrize("module", _per_module(BELOW_VIZ))
 def test_modules_below_viz_load_neither_matplotlib_nor_viz(module):
-    loaded = _import_alone(module)
+    loaded, _ = _import_alone(module)
+    assert loaded == "[]", f"importing {module} loads {loaded}"
+
+
+@pytest.mark.parametrize("module", _per_module(MODULES))
+def test_no_module_loads_scipy_when_imported(module):
+    """scipy.optimize and scipy.linalg are imported inside the functions that
+    call them (brentq, expm, solve_continuous_lyapunov): at module level they
+    were 0.3-0.4 s of CPU in every fresh interpreter that imported the
+    controllers, i.e. every command, Dask worker and notebook kernel
+    (docs/performance.md, `make test`)."""
+    _, loaded = _import_alone(module)
     assert loaded == "[]", f"importing {module} loads {loaded}"
 
 

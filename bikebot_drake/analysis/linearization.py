@@ -71,7 +71,6 @@ from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 from pydrake.systems.scalar_conversion import TemplateSystem
-from scipy.linalg import expm
 
 from bikebot_drake._math import stack
 from bikebot_drake._templates import quick_scope_lookup
@@ -360,6 +359,8 @@ def _is_pivot_mode(vec) -> bool:
 
 def zoh(A: np.ndarray, B: np.ndarray, period: float):
     """(Phi, Gamma) of the zero-order-hold discretisation of x' = A x + B u."""
+    from scipy.linalg import expm  # here: scipy.linalg's import is 0.15 s (docs/performance.md)
+
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:] = A, B

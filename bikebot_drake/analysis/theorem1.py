@@ -46,7 +46,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
 
 from bikebot_drake.controllers.eic_laws import EicGains, external_state, tracking_errors
 
@@ -69,6 +68,8 @@ def error_system(gains: EicGains) -> tuple[np.ndarray, np.ndarray]:
 
 def lyapunov_matrix(gains: EicGains) -> np.ndarray:
     """P = P^T > 0 with A^T P + P A = -I_6 (Appendix B; s, for A in 1/s)."""
+    from scipy.linalg import solve_continuous_lyapunov  # here: 0.15 s to import
+
     A, _ = error_system(gains)
     P = solve_continuous_lyapunov(A.T, -np.eye(6))
     return 0.5 * (P + P.T)
@@ -161,6 +162,8 @@ def impulse_l1_norm(coefficients, *, horizon: float | None = None, n: int = 2000
     slow = -np.max(np.linalg.eigvals(A).real)
     if slow <= 0:
         raise ValueError(f"impulse_l1_norm: s^n + ... with coefficients {coefficients} is not Hurwitz")
+    from scipy.linalg import expm  # here: 0.15 s to import
+
     T = 40.0 / slow if horizon is None else horizon
     t = np.linspace(0.0, T, n)
     step = expm(A * (t[1] - t[0]))
@@ -177,6 +180,8 @@ def free_response_sup(A: np.ndarray, C: np.ndarray, x0, t) -> np.ndarray:
     """sup_{s >= t_i} ||C e^{A s} x0|| for the times t (increasing), by
     sampling at t and at 20 more points per unit of the fastest mode's
     time up to t[-1] + 20 / the slowest decay rate."""
+    from scipy.linalg import expm  # here: 0.15 s to import
+
     slow = -np.max(np.linalg.eigvals(A).real)
     t = np.asarray(t, float)
     fine = np.union1d(t, np.linspace(t[0], t[-1] + 20.0 / slow, 4000))

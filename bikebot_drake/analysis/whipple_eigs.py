@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.forwarddiff import jacobian
-from scipy.optimize import brentq
 
 from bikebot_drake.params import BikebotParams
 from bikebot_drake.plant import equations as eq
@@ -59,6 +58,8 @@ def stable_band(model: WhippleModel, v_max: float = 10.0, step: float = 0.1) -> 
     where every lean-steer eigenvalue has a negative real part, each found
     by Brent's method (1e-13 m/s) on the largest real part between grid
     speeds where it changes sign. NaN where the band has no such edge."""
+    from scipy.optimize import brentq  # here: its import is 0.4 s (docs/performance.md)
+
     grid = np.arange(0.0, v_max + step / 2, step)
     f = np.array([_max_real(model, v) for v in grid])
     up, down = np.nan, np.nan

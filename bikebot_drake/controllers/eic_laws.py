@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.symbolic import Expression
-from scipy.optimize import brentq
 
 from bikebot_drake._jets import Jet, constant, taylor_root, value_and_derivative
 from bikebot_drake._math import FLOAT_OPS, clip_symmetric, hypot
@@ -241,6 +240,10 @@ def _newton(residual, x, args, p: BikebotParams, ops):
 
 def _bracket_root(f, guess):
     """Root of scalar f in (-pi/2, pi/2) nearest to ``guess``, or None."""
+    # scipy.optimize here, not at the top: it was 0.37 s of every fresh
+    # interpreter that imports the controllers (docs/performance.md, `make test`)
+    from scipy.optimize import brentq
+
     grid = np.linspace(-_ROLL_LIMIT, _ROLL_LIMIT, 721)
     vals = np.array([f(g) for g in grid])
     sign_change = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) <= 0)[0]
