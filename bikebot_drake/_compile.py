@@ -28,12 +28,14 @@ them itself.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import importlib.util
 import math
 import os
 import sys
+import threading
 import types
 from pathlib import Path
 
@@ -430,25 +432,93 @@ def cache_dir() -> Path:
     return Path(os.environ.get("BIKEBOT_CACHE_DIR") or Path.home() / ".cache" / "bikebot_drake")
 
 
+#: Per cache file: the in-process lock and how deeply this process holds
+#: the file's cross-process lock (a function's compilation compiles the
+#: functions of its module it calls, in the same thread).
+_HELD: dict[Path, list] = {}
+_HELD_GUARD = threading.Lock()
+
+
+@contextlib.contextmanager
+def _cache_lock(path: Path):
+    """Hold ``path``'s lock file (``path`` + ".lock", ``fcntl.flock``) while
+    a process writes the cached source or compiles and saves its machine
+    code: a second process (the other pytest-xdist worker, a Dask worker)
+    that wants the same kernel waits, then loads it from numba's cache
+    instead of compiling it again at the same time (docs/performance.md,
+    `make test`). Reentrant within a process; no lock where fcntl is
+    missing or the lock file cannot be opened."""
+    with _HELD_GUARD:
+        held = _HELD.setdefault(path, [threading.RLock(), 0, None])
+    with held[0]:
+        if held[1] == 0:
+            try:
+                import fcntl
+
+                f = open(path.with_name(path.name + ".lock"), "a")  # closed below
+            except (ImportError, OSError):
+                f = None
+            else:
+                try:
+                    fcntl.flock(f, fcntl.LOCK_EX)
+                except OSError:
+                    f.close()
+                    f = None
+            held[2] = f
+        held[1] += 1
+        try:
+            yield
+        finally:
+            held[1] -= 1
+            if held[1] == 0 and held[2] is not None:
+                held[2].close()  # releases the flock
+                held[2] = None
+
+
+def _write_once(path: Path, text: str) -> None:
+    """``text`` to ``path`` unless it is there (under :func:`_cache_lock`):
+    numba's index keys the machine code by the source file's time stamp, so
+    the file is never rewritten under a process that has compiled it."""
+    if not path.exists():
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+
+
+def _locked_compile(dispatcher, path: Path):
+    """``dispatcher`` whose ``compile`` (numba calls it for each new
+    signature: a cache load or a compilation and save) runs under
+    :func:`_cache_lock` of ``path``; calls of signatures already compiled
+    never reach it."""
+    compile_ = dispatcher.compile
+
+    def compile(sig):
+        with _cache_lock(path):
+            return compile_(sig)
+
+    dispatcher.compile = compile
+    return dispatcher
+
+
 def _numba_function(name: str, source: str):
     """``name`` from ``source``, compiled by numba with its on-disk cache: the
     source goes to a file named by its hash (numba caches by file), so a
-    second process loads the machine code instead of compiling again."""
+    second process loads the machine code instead of compiling again, and
+    one that wants it while another compiles it waits for it
+    (:func:`_cache_lock`)."""
     import numba
 
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     path = cache_dir() / f"{name}_{digest}.py"
     try:
-        if not path.exists():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text("import math\n\n\n" + source)
-            os.replace(tmp, path)  # atomic: concurrent processes write the same text
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with _cache_lock(path):
+            _write_once(path, "import math\n\n\n" + source)
         spec = importlib.util.spec_from_file_location(f"_bikebot_compiled_{name}_{digest}", path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[spec.name] = module  # numba's cache finds the function's module by name
         spec.loader.exec_module(module)
-        return numba.njit(error_model="numpy", cache=True)(getattr(module, name))
+        return _locked_compile(numba.njit(error_model="numpy", cache=True)(getattr(module, name)), path)
     except OSError:  # no writable cache: compile in memory
         scope = {"math": math}
         exec(compile(source, f"<bikebot_drake._compile {name}>", "exec"), scope)
@@ -577,11 +647,9 @@ def compile_module(name: str, source: str, functions, nrt: bool = True):
     path = cache_dir() / f"{name}_{digest}.py"
     module = None
     try:
-        if not path.exists():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(source)
-            os.replace(tmp, path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with _cache_lock(path):
+            _write_once(path, source)
         spec = importlib.util.spec_from_file_location(modname, path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[modname] = module
@@ -594,5 +662,5 @@ def compile_module(name: str, source: str, functions, nrt: bool = True):
         cache = False
     for f in functions:
         fn = numba.njit(error_model="numpy", cache=cache, _nrt=nrt)(getattr(module, f))
-        setattr(module, f, fn)
+        setattr(module, f, _locked_compile(fn, path) if cache else fn)
     return module

@@ -430,3 +430,67 @@ def test_trajectories_compile_only_when_enabled(monkeypatch):
     assert Line().compiled_reference() is None  # not written traceably
     monkeypatch.setenv("BIKEBOT_COMPILE", "off")
     assert FigureEight().compiled_reference() is None
+
+
+_TWO_PROCESSES = r"""
+import sys, time
+from pathlib import Path
+import numpy as np
+from bikebot_drake import _compile
+
+single = _compile._numba_function(
+    "lock_probe", "def lock_probe(a):\n    return math.sin(a[0]) + a[1] * a[2]\n"
+)
+module = _compile.compile_module(
+    "lock_probe_module",
+    "def inner(x):\n    return x * x + 1.0\n\n\ndef outer(a):\n    return inner(a[0]) - a[1]\n",
+    ["inner", "outer"],
+)
+Path(sys.argv[2]).touch()  # ready
+while not Path(sys.argv[1]).exists():  # go: both at once
+    time.sleep(0.002)
+a = np.array([0.3, 2.0, 5.0])
+values = [single(a), module.outer(a)]
+fns = {"single": single, "inner": module.inner, "outer": module.outer}
+print({k: (sum(f.stats.cache_misses.values()), sum(f.stats.cache_hits.values())) for k, f in fns.items()})
+print(values)
+"""
+
+
+@pytest.mark.skipif(_compile.backend() != "numba", reason="numba's cache only")
+def test_two_processes_compiling_the_same_new_kernels_at_once_compile_each_once(tmp_path):
+    """Both pytest-xdist workers (or Dask workers) on an empty cache want the
+    same kernels at the same moment: the lock on each cache file makes the
+    second wait and load the first one's machine code. Counted by numba's
+    own statistics (cache misses = compilations), in two processes released
+    together on a new BIKEBOT_CACHE_DIR; ``outer`` calls ``inner``, so a
+    compilation takes its module's lock again in the same thread."""
+    import ast
+    import os
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, BIKEBOT_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(root))
+    go = tmp_path / "go"
+    procs = []
+    for i in range(2):
+        ready = tmp_path / f"ready{i}"
+        cmd = [sys.executable, "-c", _TWO_PROCESSES, str(go), str(ready)]
+        procs.append((ready, subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)))
+    deadline = time.monotonic() + 120
+    while not all(r.exists() for r, _ in procs) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    go.touch()
+    outs = [p.communicate(timeout=120)[0].splitlines() for _, p in procs]
+    assert all(p.returncode == 0 for _, p in procs)
+    stats = [ast.literal_eval(o[0]) for o in outs]
+    for name in ("single", "inner", "outer"):
+        assert sum(s[name][0] for s in stats) == 1, (name, stats)  # compiled once in all
+    for name in ("single", "outer"):  # what each process called: loaded by the other
+        assert sorted(s[name] for s in stats) == [(0, 1), (1, 0)], (name, stats)
+    expected = [math.sin(0.3) + 2.0 * 5.0, 0.3 * 0.3 + 1.0 - 2.0]
+    for o in outs:
+        assert ast.literal_eval(o[1]) == pytest.approx(expected, rel=1e-15)
