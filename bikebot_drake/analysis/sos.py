@@ -1302,9 +1302,27 @@ def marginal_lyapunov(A: np.ndarray, solver=None) -> np.ndarray | None:
 
 
 def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
-    """The polynomials (rows of ``coef`` over ``exps``) at the points Z (n, m)."""
-    M = np.stack([np.prod(Z ** np.array(e)[:, None], axis=0) for e in exps], axis=1)
-    return coef @ M.T
+    """The polynomials (rows of ``coef`` over ``exps``) at the points Z (n, m).
+    Each power Z_i ** d is taken once (numpy's power of a row by a column of
+    exponents, as for one monomial's column, so the same numbers) and each
+    monomial is their product in the order of the variables (as ``np.prod``
+    over them): the same values as one power per monomial and variable,
+    without its repeats (an RK4 loop that evaluates V at every step spent
+    most of its time there)."""
+    Z = np.asarray(Z)
+    E = np.asarray(exps).reshape(len(exps), len(Z))
+    powers = []
+    for i in range(len(Z)):
+        degrees = np.unique(E[:, i])
+        table = Z[i][None, :] ** degrees[:, None]
+        powers.append(dict(zip(degrees.tolist(), table, strict=True)))
+    columns = []
+    for e in E.tolist():
+        m = powers[0][e[0]]
+        for i in range(1, len(e)):
+            m = m * powers[i][e[i]]
+        columns.append(m)
+    return coef @ np.stack(columns, axis=1).T
 
 
 def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2,
