@@ -2,8 +2,10 @@
 "Cutting the suite's CPU").
 
     .venv/bin/python benchmarks/bench_suite.py imports [--root OTHER_CHECKOUT | --fork [--modules M1,M2]]
+    .venv/bin/python benchmarks/bench_suite.py imports --commands [--root OTHER_CHECKOUT] [--rounds 3]
     .venv/bin/python benchmarks/bench_suite.py agreement [--speed 1.2]
     .venv/bin/python benchmarks/bench_suite.py derivation [--root OTHER_CHECKOUT]
+    .venv/bin/python benchmarks/bench_suite.py notebooks [--root OTHER_CHECKOUT]
     .venv/bin/python benchmarks/bench_suite.py durations REPORT
 
 ``imports``: every module of the package imported alone in a fresh
@@ -13,7 +15,14 @@ and, with --root, for another one timed in the same run, and their ratio.
 ``agreement``: tests/test_roa.py's batch-vs-Drake agreement case at --speed
 (15 x 15 grid, 2 s horizon) with the Drake runs in this process (jobs=1)
 and on a 2-worker local Dask cluster (jobs=2); prints the CPU of each, this
-process and its children included, and their ratio. ``imports --fork``:
+process and its children included, and their ratio. ``imports --commands``: the
+CPU of one fresh interpreter per command of the ``bikebot`` command, run
+on a bad input that it refuses (exit 2) after importing what it runs on
+(tests/test_cli_exit_status.py's BAD lines; so its imports, no
+simulation), and of what a Dask worker imports before its first sweep item
+(distributed and the task's module); with --root the same for another
+checkout, the two interleaved over --rounds rounds, and the ratio per line
+and in total. ``imports --fork``:
 the same imports as fresh interpreters and as the children of the
 import server test_layers tried and dropped (benchmarks/import_server.py), two interleaved rounds each, and
 the ratio.
@@ -22,6 +31,12 @@ equations (``whipple_derivation.derive()`` then ``generate()``, sympy) in a
 fresh interpreter, for this checkout and, with --root, another one timed
 in the same run: the CPU of each step, whether the text equals that
 checkout's whipple_generated.py byte for byte, and the ratio.
+``notebooks``: each notebook as tests/test_notebooks.py runs it
+(BIKEBOT_NOTEBOOK_QUICK=1, a python3 kernel through nbclient), and a
+notebook of its import statements only (a kernel's start and the imports,
+no work): the CPU of each (this process and the kernel), the rest being
+the notebook's own work; with --root the same for another checkout, in
+the same run.
 ``durations``: writes tests/durations.json (seconds per test) from the
 report of ``pytest -n 2 --dist loadgroup --durations=0``; tests/conftest.py
 hands xdist's work out longest first by it (not a benchmark: a tool of the
@@ -107,6 +122,81 @@ print(t1 - t0, t2 - t1, text == w.GENERATED.read_text())
 """
 
 
+#: One refused input per command (exit 2 after its imports), as
+#: tests/test_cli_exit_status.py's BAD table; "dask worker" is what a
+#: LocalCluster worker imports before a campaign's first item.
+COMMAND_LINES = {
+    "params": ["params", "--json", "/proc/no-such-dir/p.json"],
+    "gains": ["gains", "--speed", "-1"],
+    "linearize": ["linearize", "--speed", "2", "--period", "abc"],
+    "eigs": ["eigs", "--speeds", "abc", "--quiet"],
+    "orbit-feasibility": ["orbit-feasibility", "--b", "-1"],
+    "roa": ["roa", "--grid", "2"],
+    "study": ["study", "--seeds", "0"],
+    "compare": ["compare", "--speed", "-1"],
+    "diagram": ["diagram", "--format", "bmp"],
+    "simulate": ["simulate", "--speed", "-1"],
+    "open-loop": ["open-loop", "--duration", "-1"],
+    "animate": ["animate", "--speed", "-1"],
+    "campaign": ["campaign", "--fault", "delay", "--values", "fast"],
+    "handover": ["handover", "--pivots-deg", "abc"],
+}
+DASK_WORKER = "import distributed, bikebot_drake.scenarios.campaign"
+
+
+def command_imports_cpu(root: Path, name: str) -> float:
+    """CPU s of one fresh interpreter: ``bikebot`` on COMMAND_LINES[name]
+    (refused, exit 2) or, for "dask worker", DASK_WORKER."""
+    env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
+    if name == "dask worker":
+        cmd = [sys.executable, "-c", DASK_WORKER]
+    else:
+        cmd = [sys.executable, "-m", "bikebot_drake.cli", *COMMAND_LINES[name]]
+    c0 = _children_cpu()
+    out = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True)
+    if out.returncode != (0 if name == "dask worker" else 2):
+        raise SystemExit(f"{name} in {root}: exit {out.returncode}: {out.stderr.strip()[-300:]}")
+    return _children_cpu() - c0
+
+
+def _notebook_cpu(root: Path, path: Path, imports_only: bool) -> float:
+    """CPU s (this process and the kernel) of executing ``path`` as
+    tests/test_notebooks.py does, or only its import statements."""
+    import ast
+    import tempfile
+
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(path, as_version=4)
+    if imports_only:
+        lines = [
+            ast.unparse(node)
+            for cell in nb.cells
+            if cell.cell_type == "code"
+            for node in ast.parse(cell.source).body
+            if isinstance(node, ast.Import | ast.ImportFrom)
+        ]
+        nb.cells = [nbformat.v4.new_code_cell("\n".join(lines))]
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {"BIKEBOT_NOTEBOOK_QUICK": "1", "BIKEBOT_NOTEBOOK_OUT": tmp, "MPLBACKEND": "Agg"}
+        env["PYTHONPATH"] = str(root)
+        old = {k: os.environ.get(k) for k in env}
+        os.environ.update(env)
+        try:
+            c0 = _cpu()
+            NotebookClient(
+                nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": tmp}}
+            ).execute()
+            return _cpu() - c0
+        finally:
+            for k, v in old.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
+
 def derivation_cpu(root: Path) -> tuple[float, float, bool]:
     """(derive CPU s, generate CPU s, byte-identical) of ``root``'s derivation."""
     env = dict(os.environ, PYTHONPATH=str(root))
@@ -138,7 +228,7 @@ def durations(report: Path, out: Path, floor: float = 0.2) -> dict[str, float]:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=("imports", "agreement", "derivation", "durations"))
+    ap.add_argument("what", choices=("imports", "agreement", "derivation", "durations", "notebooks"))
     ap.add_argument("report", nargs="?", type=Path, help="durations: a pytest --durations=0 report")
     ap.add_argument("--root", type=Path, help="imports, derivation: another checkout to time in the same run")
     ap.add_argument(
@@ -147,6 +237,8 @@ def main(argv=None):
         help="imports: fresh interpreters against benchmarks/import_server.py's forks",
     )
     ap.add_argument("--modules", help="imports --fork: these modules (comma list) instead of all")
+    ap.add_argument("--commands", action="store_true", help="imports: each command's imports (see above)")
+    ap.add_argument("--rounds", type=int, default=3, help="imports --commands: interleaved rounds")
     ap.add_argument("--speed", type=float, default=1.2, help="agreement: m/s (0 for the gyro at standstill)")
     args = ap.parse_args(argv)
     if args.what == "durations":
@@ -167,6 +259,26 @@ def main(argv=None):
         print(f"  one import server, a forked child per module: {fork:.1f} s CPU ({fork / n:.2f} s each)")
         print(f"ratio fork / fresh: {cpu[True] / cpu[False]:.2f}")
         return
+    if args.what == "imports" and args.commands:
+        roots = [ROOT] + ([args.root.resolve()] if args.root is not None else [])
+        names = [*COMMAND_LINES, "dask worker"]
+        cpu = {(r, n): 0.0 for r in roots for n in names}
+        for k in range(args.rounds):  # interleaved: the load falls on both alike
+            for n in names:
+                for r in roots if k % 2 == 0 else roots[::-1]:
+                    cpu[r, n] += command_imports_cpu(r, n) / args.rounds
+        print(
+            f"CPU s per fresh interpreter, mean of {args.rounds} interleaved rounds: "
+            + " | ".join(map(str, roots))
+        )
+        for n in names:
+            line = " ".join(f"{cpu[r, n]:6.2f}" for r in roots)
+            ratio = f"  ratio {cpu[roots[0], n] / cpu[roots[1], n]:.2f}" if len(roots) == 2 else ""
+            print(f"  {n:18s} {line}{ratio}")
+        tot = [sum(cpu[r, n] for n in names) for r in roots]
+        ratio = f"  ratio {tot[0] / tot[1]:.2f}" if len(roots) == 2 else ""
+        print(f"  {'total':18s} " + " ".join(f"{t:6.2f}" for t in tot) + ratio)
+        return
     if args.what == "imports":
         n, here = imports_cpu(ROOT)
         print(f"{ROOT}: {n} modules imported alone, {here:.1f} s CPU ({here / n:.2f} s each)")
@@ -174,6 +286,23 @@ def main(argv=None):
             n2, there = imports_cpu(args.root.resolve())
             print(f"{args.root}: {n2} modules imported alone, {there:.1f} s CPU ({there / n2:.2f} s each)")
             print(f"ratio here / there: {here / there:.2f}")
+        return
+    if args.what == "notebooks":
+        roots = [ROOT] + ([args.root.resolve()] if args.root is not None else [])
+        total = {(r, k): 0.0 for r in roots for k in (True, False)}
+        for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
+            for r in roots:
+                start = _notebook_cpu(r, r / "notebooks" / path.name, imports_only=True)
+                whole = _notebook_cpu(r, r / "notebooks" / path.name, imports_only=False)
+                total[r, True] += start
+                total[r, False] += whole
+                print(f"{r}: {path.name}: kernel + imports {start:.1f} s, whole {whole:.1f} s CPU")
+        for r in roots:
+            st, wh = total[r, True], total[r, False]
+            print(
+                f"{r}: all six: kernel + imports {st:.1f} s of {wh:.1f} s CPU ({st / wh:.0%}); "
+                f"own work {wh - st:.1f} s"
+            )
         return
     if args.what == "derivation":
         totals = []
