@@ -46,7 +46,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from bikebot_drake.controllers.eic_laws import EicGains, external_state, tracking_errors
 
@@ -69,6 +68,8 @@ def error_system(gains: EicGains) -> tuple[np.ndarray, np.ndarray]:
 
 def lyapunov_matrix(gains: EicGains) -> np.ndarray:
     """P = P^T > 0 with A^T P + P A = -I_6 (Appendix B; s, for A in 1/s)."""
+    from scipy.linalg import solve_continuous_lyapunov  # here: 0.15 s to import
+
     A, _ = error_system(gains)
     P = solve_continuous_lyapunov(A.T, -np.eye(6))
     return 0.5 * (P + P.T)
