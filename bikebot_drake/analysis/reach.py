@@ -1,0 +1,350 @@
+"""Validated reachability into a certified invariant set (issue 14).
+
+A Lyapunov certificate (analysis.sos) proves that the set {z'Pz <= s} is
+invariant and attracted to the equilibrium. A state outside it is in the
+region of attraction too if its solution is proved to enter the set: this
+module proves that for every state of a small box (a *cell*) at once, by a
+tube around one float trajectory.
+
+For a cell with centre c and the field f (:func:`sos.eic_line_field`, the
+law's own code, or any field written for the project's jets):
+
+1. **Centre path.** RK4 of f from c, nodes y_k every D, and between nodes
+   the cubic Hermite interpolant y(t) (values y_k, slopes f(y_k)). Its
+   defect d(t) = y'(t) - f(y(t)) vanishes at both nodes (up to the float
+   rounding of f(y_k), a stated margin), so on the interval
+   |d_i| <= margin + D^2/8 max |d_i''|, d'' = y''' - H(y)[y', y'] - J(y) y''
+   (:func:`hermite_defect_bound`).
+2. **Global derivative bounds.** |J_ij| and |H_ijk| over a box G enclose
+   every point of G: jets of order 2 with :class:`sos.Interval`
+   coefficients, base point the box, directions e_j and e_j + e_k
+   (:func:`interval_derivative_bounds`). A jet evaluation that meets an
+   undecided guard raises, so G's guards are decided: f is the smooth
+   branch there.
+3. **Tube.** e = x - y obeys e' = Jbar e - d, Jbar the mean Jacobian on
+   the segment [y, x]; in the norm ||e||_M = ||L e|| (M = L'L),
+   D+ ||e||_M <= mu_M(Jbar) ||e||_M + ||d||_M with mu_M the logarithmic
+   norm, and mu_M(Jbar) <= mu_M(J(y_k)) + ||H[y(t) - y_k]||_M
+   + ||H[e]||_M / 2 (the H terms from the interval bound, entrywise).
+   The scalar bound r' = a r + b is integrated exactly per interval
+   (Gronwall), a and b evaluated with an a-priori radius R that the result
+   must not exceed (the solution of a linear scalar ODE is monotone, so
+   its maximum on the interval is at an end).
+4. **Terminal test.** At a node, {||x - y_k||_M <= r_k} inside
+   {z'Pz <= s}: ||y_k||_P + r_k ||L_P L^-1|| <= sqrt(s).
+   Along the tube, the tube's box stays in G, and (``cmd``) the field's
+   command component stays within +-cmd_max (the field is the loop's).
+
+Rigorous for the continuous field up to float rounding: the RK4 path is
+any path (its defect is what is bounded), the derivative bounds are
+interval enclosures, but J(y_k), the log norm's eigenvalue and the scalar
+recursion are computed in float with a relative margin
+(:data:`FLOAT_MARGIN`), not outward rounded. A sampled-data loop (the
+100 Hz hold) is not covered.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from dataclasses import field as dc_field
+
+import numpy as np
+
+from bikebot_drake.analysis import sos
+
+#: Relative margin for the float parts (J(y_k), its log norm, f(y_k), the
+#: scalar recursion): far above their rounding (1e-13 relative at most).
+FLOAT_MARGIN = 1e-9
+
+
+def _check_field(field, n: int, name: str = "field"):
+    if not callable(field):
+        raise ValueError(f"{name} {field!r}: must be callable field(z) -> list of >= n components")
+    out = field([np.zeros(1) for _ in range(n)])
+    if len(out) < n:
+        raise ValueError(f"{name}: returns {len(out)} components, needs at least n = {n}")
+    return len(out)
+
+
+def interval_derivative_bounds(field, n: int, box) -> tuple[np.ndarray, np.ndarray]:
+    """Upper bounds of |df_i/dz_j| and |d2f_i/dz_j dz_k| over ``box``.
+
+    For a direction u, the jet of f along G + t u with G the box (interval
+    coefficients) has c1 = J u and c2 = u'H u / 2 enclosed for every base
+    point in G. u = e_j gives J's column j and H_jj = 2 c2; u = e_j + e_k
+    gives H_jk = c2(e_j + e_k) - H_jj / 2 - H_kk / 2, in intervals
+    (n (n + 1) / 2 jet evaluations).
+
+    Args:
+        box: (n, 2) lower and upper bounds of z.
+
+    Returns:
+        (Jbar (m, n), Hbar (m, n, n)), m the field's components (all of
+        them: a command component is bounded too).
+
+    Raises:
+        sos.UndecidedGuardError: a guard of the field is undecided on the box.
+    """
+    from bikebot_drake._jets import coefficient
+
+    I = sos.Interval
+    box = np.asarray(box, float)
+    if box.shape != (n, 2) or not np.all(box[:, 0] <= box[:, 1]):
+        raise ValueError(f"box {box.tolist()}: must be (n = {n}, 2) with lower <= upper")
+    base = [I(lo, hi) for lo, hi in box]
+
+    def jet(u):
+        out = field([sos.BranchJet((base[i], I(float(u[i])), I(0.0))) for i in range(n)])
+        c = []
+        for o in out:
+            c1, c2 = coefficient(o, 1, 1), coefficient(o, 2, 1)
+            if isinstance(c1, sos._Poison) or isinstance(c2, sos._Poison):
+                raise sos.UndecidedGuardError(f"a guard of the field is undecided on the box {box.tolist()}")
+            c.append((I._of(c1), I._of(c2)))
+        return c
+
+    eye = np.eye(n)
+    diag = [jet(eye[j]) for j in range(n)]
+    m = len(diag[0])
+    Jbar, Hbar = np.zeros((m, n)), np.zeros((m, n, n))
+    Hjj = [[I(2.0) * diag[j][i][1] for j in range(n)] for i in range(m)]
+    for i in range(m):
+        for j in range(n):
+            Jbar[i, j] = diag[j][i][0].mag
+            Hbar[i, j, j] = Hjj[i][j].mag
+    for j, k in itertools.combinations(range(n), 2):
+        c = jet(eye[j] + eye[k])
+        for i in range(m):
+            h = c[i][1] - I(0.5) * Hjj[i][j] - I(0.5) * Hjj[i][k]
+            Hbar[i, j, k] = Hbar[i, k, j] = h.mag
+    return Jbar, Hbar
+
+
+def point_jacobians(field, n: int, Y: np.ndarray) -> np.ndarray:
+    """J(y) (m, n) at each column of Y (n, N), from float jets of order 1
+    (one field call with n N columns): shape (N, m, n)."""
+    from bikebot_drake._jets import coefficient
+
+    Y = np.asarray(Y, float)
+    N = Y.shape[1]
+    base = np.tile(Y, (1, n))  # block j: direction e_j
+    dirs = np.repeat(np.eye(n), N, axis=1)
+    out = field([sos.BranchJet((base[i], dirs[i])) for i in range(n)])
+    J = np.empty((N, len(out), n))
+    for i, o in enumerate(out):
+        c = coefficient(o, 1, 1)
+        if isinstance(c, sos._Poison):
+            raise sos.UndecidedGuardError("a guard of the field differs between the points")
+        J[:, i, :] = np.broadcast_to(np.asarray(c, float), (n * N,)).reshape(n, N).T
+    return J
+
+
+def hermite_defect_bound(y0, y1, f0, f1, D: float, Jbar, Hbar, margin=0.0):
+    """|y'(t) - f(y(t))| per component on [t_k, t_k + D], y the cubic
+    Hermite interpolant of (y0, f0), (y1, f1) (arrays (n, N)), with
+    Jbar, Hbar bounds of |J|, |H| over a box containing y([t_k, t_k + D])
+    and ``margin`` a bound of |f0 - f(y0)| and |f1 - f(y1)| (the float
+    rounding of the slopes).
+
+    The defect minus its linear interpolant vanishes at both ends, so it
+    is at most D^2/8 max |d''| (Rolle / the linear interpolation error),
+    d'' = y''' - H[y', y'] - J y'', with |y'| bounded by the Bernstein
+    coefficients of the quadratic y' and |y''| by its ends.
+
+    Returns:
+        (bound (n, N), |y'| bound (n, N)).
+    """
+    y0, y1, f0, f1 = (np.asarray(a, float) for a in (y0, y1, f0, f1))
+    c = (3.0 * (y1 - y0) / D - 2.0 * f0 - f1) / D
+    e = (2.0 * (y0 - y1) / D + f0 + f1) / D**2
+    d1 = np.maximum.reduce([np.abs(f0), np.abs(f0 + c * D), np.abs(f0 + 2 * c * D + 3 * e * D**2)])
+    d2 = np.maximum(np.abs(2 * c), np.abs(2 * c + 6 * e * D))
+    n = y0.shape[0]
+    Jb, Hb = np.asarray(Jbar)[:n, :n], np.asarray(Hbar)[:n, :n, :n]
+    dd = np.abs(6 * e) + np.einsum("ijk,j...,k...->i...", Hb, d1, d1) + np.einsum("ij,j...->i...", Jb, d2)
+    return margin + D**2 / 8.0 * dd * (1.0 + FLOAT_MARGIN), d1
+
+
+@dataclass
+class TubeResult:
+    """Per cell: proved (entered the set), the time it did (s of the
+    field's time; nan if not), why it failed ("", "time", "box",
+    "command", "growth"), and the radius ||e||_M at the end."""
+
+    proved: np.ndarray
+    time: np.ndarray
+    reason: np.ndarray
+    radius: np.ndarray
+    stats: dict = dc_field(default_factory=dict)
+
+
+def _sqrtm_factor(M):
+    M = np.asarray(M, float)
+    if M.ndim != 2 or M.shape[0] != M.shape[1] or not np.allclose(M, M.T):
+        raise ValueError(f"metric M of shape {M.shape}: must be a symmetric positive definite matrix")
+    try:
+        return np.linalg.cholesky(M).T
+    except np.linalg.LinAlgError:
+        raise ValueError("metric M: must be symmetric positive definite") from None
+
+
+def _rk4(field, n, z, D, k1=None):
+    k1 = np.array(field(list(z)))[:n] if k1 is None else k1
+    k2 = np.array(field(list(z + 0.5 * D * k1)))[:n]
+    k3 = np.array(field(list(z + 0.5 * D * k2)))[:n]
+    k4 = np.array(field(list(z + D * k3)))[:n]
+    return z + D / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: float, T: float,
+                cmd_index=None, cmd_max=None) -> TubeResult:  # fmt: skip
+    """Prove, for each cell (a centre column of ``centres`` (n, N) and the
+    M-ball of radius r0[c] about it, which must contain the cell), that
+    every solution from it enters {z'Pz <= level} by time T (the tube of
+    the module's docstring).
+
+    Args:
+        boxes: list of (t_start, t_end, box (n, 2)): the box G that holds
+            the tubes on [t_start, t_end] (the windows must cover [0, T]),
+            with its bounds (Jbar, Hbar) from
+            :func:`interval_derivative_bounds`: (t0, t1, box, Jbar, Hbar).
+        cmd_index, cmd_max: a component of the field (e.g. the steering-rate
+            command) whose |value| must stay <= cmd_max on the tube.
+    """
+    Y = np.array(centres, float)
+    if Y.ndim != 2 or Y.shape[0] != n:
+        raise ValueError(f"centres of shape {Y.shape}: must be (n = {n}, cells)")
+    N = Y.shape[1]
+    r = np.broadcast_to(np.asarray(r0, float), (N,)).copy()
+    if not np.all(np.isfinite(r)) or np.any(r < 0):
+        raise ValueError("r0: must be finite and >= 0")
+    if not (D > 0 and T > 0 and math.isfinite(D) and math.isfinite(T)):
+        raise ValueError(f"D = {D}, T = {T}: must be finite and > 0 (s)")
+    if not (level > 0 and math.isfinite(level)):
+        raise ValueError(f"level {level}: must be finite and > 0")
+    L = _sqrtm_factor(M)
+    Li = np.linalg.inv(L)
+    LP = _sqrtm_factor(P)
+    c_PM = float(np.linalg.norm(LP @ Li, 2)) * (1 + FLOAT_MARGIN)
+    sigma = np.sqrt(np.diag(np.linalg.inv(np.asarray(M, float))))  # max |e_j| on the unit M-ball
+    absL, absLi = np.abs(L), np.abs(Li)
+    root_s = math.sqrt(level)
+
+    def hnorm(Hb, w):  # || |L| (sum_j Hb_ijk w_j) |L^-1| ||_F, w (n, N) or (n,)
+        X = np.einsum("ijk,j...->...ik", Hb[:n, :n, :n], w)
+        return np.linalg.norm(absL @ X @ absLi, axis=(-2, -1))
+
+    proved = np.zeros(N, bool)
+    reason = np.full(N, "", dtype=object)
+    when = np.full(N, np.nan)
+    active = np.ones(N, bool)
+    steps = int(math.ceil(T / D))
+    win = sorted(boxes, key=lambda b: b[0])
+    kappa_e = {id(b): float(hnorm(b[4], sigma)) for b in win if b[2] is not None}
+    F = np.array(field(list(Y)))
+    done = np.einsum("in,ij,jn->n", Y, P, Y) ** 0.5 + r * c_PM <= root_s * (1 - FLOAT_MARGIN)
+    proved[done], when[done], active[done] = True, 0.0, False
+    t = 0.0
+    for k in range(steps):
+        if not active.any():
+            break
+        idx = np.nonzero(active)[0]
+        w = [b for b in win if b[0] <= t + 1e-9 * D and t + D <= b[1] + 1e-9 * D]
+        if not w:
+            raise ValueError(f"boxes: no window covers [{t}, {t + D}] s")
+        t0_, t1_, G, Jb, Hb = w[0]
+        if G is None:  # no box with decided guards here
+            reason[idx] = np.where(reason[idx] == "", "box", reason[idx])
+            active[idx] = False
+            break
+        y0, f0 = Y[:, idx], F[:, idx]
+        y1 = _rk4(field, n, y0, D, f0[:n])
+        F1 = np.array(field(list(y1)))
+        f1 = F1[:n]
+        margin = FLOAT_MARGIN * (1.0 + np.maximum(np.abs(f0[:n]), np.abs(f1)))
+        dbar, d1 = hermite_defect_bound(y0, y1, f0[:n], f1, D, Jb, Hb, margin)
+        delta = d1 * D  # |y(t) - y_k| on the interval
+        J = point_jacobians(field, n, y0)[:, :n, :]
+        B = np.einsum("ij,njk,kl->nil", L, J, Li)
+        mu = np.linalg.eigvalsh(0.5 * (B + np.swapaxes(B, 1, 2)))[:, -1]
+        mu = mu + FLOAT_MARGIN * (1.0 + np.linalg.norm(B, axis=(1, 2)))
+        kd = hnorm(Hb, delta)
+        b = np.linalg.norm(absL @ dbar, axis=0) * (1 + FLOAT_MARGIN)
+        rk = r[idx]
+        R = 1.05 * rk + 2.0 * b * D + 1e-300
+        a = mu + kd + 0.5 * kappa_e[id(w[0])] * R
+        aD = a * D
+        phi = np.where(np.abs(aD) > 1e-12, np.expm1(aD) / np.where(aD == 0, 1, aD), 1.0)
+        r1 = (rk * np.exp(aD) + b * D * phi) * (1 + FLOAT_MARGIN)
+        bad_growth = r1 > R
+        # the tube's box on the interval inside G; the command's bound
+        lo = np.minimum(y0, y1) - delta - R * sigma[:, None]
+        hi = np.maximum(y0, y1) + delta + R * sigma[:, None]
+        bad_box = np.any(lo < G[:, :1], axis=0) | np.any(hi > G[:, 1:], axis=0)
+        bad_cmd = np.zeros(len(idx), bool)
+        if cmd_index is not None:
+            g = Jb[cmd_index, :n]
+            cb = np.abs(f0[cmd_index]) + g @ delta + R * float(g @ sigma)
+            bad_cmd = cb > cmd_max
+        bad = bad_growth | bad_box | bad_cmd
+        for mask, why in ((bad_box, "box"), (bad_cmd, "command"), (bad_growth, "growth")):
+            reason[idx[mask & (reason[idx] == "")]] = why
+        Y[:, idx], F[:, idx], r[idx] = y1, F1, r1
+        t = (k + 1) * D
+        done = ~bad & (np.einsum("in,ij,jn->n", y1, P, y1) ** 0.5 + r1 * c_PM <= root_s * (1 - FLOAT_MARGIN))
+        proved[idx[done]], when[idx[done]] = True, t
+        active[idx[bad | done]] = False
+    reason[active] = "time"
+    return TubeResult(proved=proved, time=when, reason=reason, radius=r, stats={"steps": k + 1})
+
+
+def window_boxes(field, n: int, centres, *, D: float, T: float, pad, window: float = 0.5,
+                 min_window: float = 0.02, stats: dict | None = None) -> list:  # fmt: skip
+    """The boxes G of :func:`reach_tubes`: a float RK4 run of the centres
+    (the same steps as the tube's), the hull of the nodes in each time
+    window padded by ``pad`` (n,) (the tube's room), and its interval
+    bounds. A window whose box has an undecided guard is halved, down to
+    ``min_window`` s (then the box is dropped: cells there fail "box").
+
+    Returns:
+        [(t0, t1, box, Jbar, Hbar), ...] covering [0, T].
+    """
+    Y = np.array(centres, float)
+    pad = np.broadcast_to(np.asarray(pad, float), (n,))
+    steps = int(math.ceil(T / D))
+    nodes = [Y.copy()]
+    for _ in range(steps):
+        Y = _rk4(field, n, Y, D)
+        nodes.append(Y.copy())
+    # per step hull (n, steps + 1, 2) over the cells
+    lo = np.array([y.min(axis=1) for y in nodes])
+    hi = np.array([y.max(axis=1) for y in nodes])
+    out, pending, evaluated, dropped = [], [(0, min(steps, max(1, int(round(window / D)))))], 0, 0
+    while pending:
+        a, b = pending.pop()
+        if a >= steps:
+            continue
+        b = min(b, steps)
+        box = np.stack([lo[a : b + 1].min(0) - pad, hi[a : b + 1].max(0) + pad], axis=1)
+        evaluated += 1
+        try:
+            Jb, Hb = interval_derivative_bounds(field, n, box)
+        except sos.UndecidedGuardError:
+            if (b - a) * D / 2 < min_window:
+                dropped += 1
+                out.append((a * D, b * D, None, None, None))
+                pending.append((b, b + (b - a)))
+                continue
+            m = (a + b) // 2
+            pending.append((m, b))
+            pending.append((a, m))
+            continue
+        out.append((a * D, b * D, box, Jb, Hb))
+        if not any(p[0] == b for p in pending):
+            pending.append((b, b + max(1, int(round(window / D)))))
+        pending.sort(key=lambda p: -p[0])
+    if stats is not None:
+        stats.update(boxes_evaluated=evaluated, windows=len(out), windows_dropped=dropped)
+    return sorted(out, key=lambda w: w[0])
