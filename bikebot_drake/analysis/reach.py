@@ -171,12 +171,17 @@ def hermite_defect_bound(y0, y1, f0, f1, D: float, Jbar, Hbar, margin=0.0):
 class TubeResult:
     """Per cell: proved (entered the set), the time it did (s of the
     field's time; nan if not), why it failed ("", "time", "box",
-    "command", "growth"), and the radius ||e||_M at the end."""
+    "command", "growth"), the radius ||e||_M and the centre y at the end
+    (where the cell stopped), and (``record``) the nodes' history
+    [(t, centres (n, N), radii (N,))]: cells that stopped keep their last
+    values."""
 
     proved: np.ndarray
     time: np.ndarray
     reason: np.ndarray
     radius: np.ndarray
+    centre: np.ndarray
+    history: list = dc_field(default_factory=list)
     stats: dict = dc_field(default_factory=dict)
 
 
@@ -199,7 +204,7 @@ def _rk4(field, n, z, D, k1=None):
 
 
 def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: float, T: float,
-                cmd_index=None, cmd_max=None) -> TubeResult:  # fmt: skip
+                cmd_index=None, cmd_max=None, record: bool = False) -> TubeResult:  # fmt: skip
     """Prove, for each cell (a centre column of ``centres`` (n, N) and the
     M-ball of radius r0[c] about it, which must contain the cell), that
     every solution from it enters {z'Pz <= level} by time T (the tube of
@@ -213,9 +218,14 @@ def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: flo
         cmd_index, cmd_max: a component of the field (e.g. the steering-rate
             command) whose |value| must stay <= cmd_max on the tube.
     """
+    m = _check_field(field, n)
+    if cmd_index is not None and not (0 <= cmd_index < m and cmd_max is not None and cmd_max > 0):
+        raise ValueError(
+            f"cmd_index {cmd_index}, cmd_max {cmd_max}: a component of the field and a bound > 0"
+        )
     Y = np.array(centres, float)
-    if Y.ndim != 2 or Y.shape[0] != n:
-        raise ValueError(f"centres of shape {Y.shape}: must be (n = {n}, cells)")
+    if Y.ndim != 2 or Y.shape[0] != n or not np.all(np.isfinite(Y)):
+        raise ValueError(f"centres of shape {Y.shape}: must be finite, (n = {n}, cells)")
     N = Y.shape[1]
     r = np.broadcast_to(np.asarray(r0, float), (N,)).copy()
     if not np.all(np.isfinite(r)) or np.any(r < 0):
@@ -247,6 +257,8 @@ def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: flo
     done = np.einsum("in,ij,jn->n", Y, P, Y) ** 0.5 + r * c_PM <= root_s * (1 - FLOAT_MARGIN)
     proved[done], when[done], active[done] = True, 0.0, False
     t = 0.0
+    history = [(0.0, Y.copy(), r.copy())] if record else []
+    k = -1
     for k in range(steps):
         if not active.any():
             break
@@ -296,8 +308,11 @@ def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: flo
         done = ~bad & (np.einsum("in,ij,jn->n", y1, P, y1) ** 0.5 + r1 * c_PM <= root_s * (1 - FLOAT_MARGIN))
         proved[idx[done]], when[idx[done]] = True, t
         active[idx[bad | done]] = False
+        if record:
+            history.append((t, Y.copy(), r.copy()))
     reason[active] = "time"
-    return TubeResult(proved=proved, time=when, reason=reason, radius=r, stats={"steps": k + 1})
+    return TubeResult(proved=proved, time=when, reason=reason, radius=r, centre=Y, history=history,
+                      stats={"steps": k + 1})  # fmt: skip
 
 
 def window_boxes(field, n: int, centres, *, D: float, T: float, pad, window: float = 0.5,
@@ -311,6 +326,7 @@ def window_boxes(field, n: int, centres, *, D: float, T: float, pad, window: flo
     Returns:
         [(t0, t1, box, Jbar, Hbar), ...] covering [0, T].
     """
+    _check_field(field, n)
     Y = np.array(centres, float)
     pad = np.broadcast_to(np.asarray(pad, float), (n,))
     steps = int(math.ceil(T / D))
