@@ -249,6 +249,7 @@ def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: flo
     proved = np.zeros(N, bool)
     reason = np.full(N, "", dtype=object)
     when = np.full(N, np.nan)
+    stopped = np.full(N, np.nan)
     active = np.ones(N, bool)
     steps = int(math.ceil(T / D))
     win = sorted(boxes, key=lambda b: b[0])
@@ -303,6 +304,7 @@ def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: flo
         bad = bad_growth | bad_box | bad_cmd
         for mask, why in ((bad_box, "box"), (bad_cmd, "command"), (bad_growth, "growth")):
             reason[idx[mask & (reason[idx] == "")]] = why
+        stopped[idx[bad]] = t
         Y[:, idx], F[:, idx], r[idx] = y1, F1, r1
         t = (k + 1) * D
         done = ~bad & (np.einsum("in,ij,jn->n", y1, P, y1) ** 0.5 + r1 * c_PM <= root_s * (1 - FLOAT_MARGIN))
@@ -312,7 +314,7 @@ def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: flo
             history.append((t, Y.copy(), r.copy()))
     reason[active] = "time"
     return TubeResult(proved=proved, time=when, reason=reason, radius=r, centre=Y, history=history,
-                      stats={"steps": k + 1})  # fmt: skip
+                      stats={"steps": k + 1, "failed_at": stopped})  # fmt: skip
 
 
 def window_boxes(field, n: int, centres, *, D: float, T: float, pad, window: float = 0.5,
@@ -335,8 +337,12 @@ def window_boxes(field, n: int, centres, *, D: float, T: float, pad, window: flo
         Y = _rk4(field, n, Y, D)
         nodes.append(Y.copy())
     # per step hull (n, steps + 1, 2) over the cells
-    lo = np.array([y.min(axis=1) for y in nodes])
-    hi = np.array([y.max(axis=1) for y in nodes])
+    # per step hull over the cells, widened by twice the step (the
+    # interpolant's excursion between nodes, |y(t) - y_k| <= |y'| D)
+    step = [np.abs(b - a).max(axis=1) for a, b in zip(nodes[:-1], nodes[1:], strict=True)]
+    step = np.array(step + [step[-1]])
+    lo = np.array([y.min(axis=1) for y in nodes]) - 2.0 * step
+    hi = np.array([y.max(axis=1) for y in nodes]) + 2.0 * step
     out, pending, evaluated, dropped = [], [(0, min(steps, max(1, int(round(window / D)))))], 0, 0
     while pending:
         a, b = pending.pop()
@@ -364,3 +370,113 @@ def window_boxes(field, n: int, centres, *, D: float, T: float, pad, window: flo
     if stats is not None:
         stats.update(boxes_evaluated=evaluated, windows=len(out), windows_dropped=dropped)
     return sorted(out, key=lambda w: w[0])
+
+
+def lognorm_growth(field, n: int, Z0, M, *, D: float = 5e-3, T: float = 15.0, every: int = 4) -> dict:
+    """The feasibility figure of a log-norm tube: along the float RK4 paths
+    from the columns of Z0 (n, N), g(t) = exp(int_0^t mu_M(J(y)) dt) (J
+    every ``every`` steps), the factor by which a tiny tube about the path
+    grows (the linear part alone; the H term adds to it).
+
+    Returns:
+        dict of arrays (N,): max_growth, final_growth (at T), t_max (s), and
+        the path's nodes ``paths`` (steps // every + 1, n, N).
+    """
+    L = _sqrtm_factor(M)
+    Li = np.linalg.inv(L)
+    Y = np.array(Z0, float)
+    nodes = [Y]
+    for _ in range(int(math.ceil(T / D))):
+        Y = _rk4(field, n, Y, D)
+        nodes.append(Y)
+    sub = np.array(nodes[::every])
+    K, _, N = sub.shape
+    J = point_jacobians(field, n, np.concatenate([sub[k] for k in range(K)], axis=1))[:, :n, :]
+    B = L @ J @ Li
+    mu = np.linalg.eigvalsh(0.5 * (B + np.swapaxes(B, 1, 2)))[:, -1].reshape(K, N)
+    log_g = np.cumsum(mu, axis=0) * every * D
+    return {"max_growth": np.exp(log_g.max(axis=0)), "final_growth": np.exp(log_g[-1]),
+            "t_max": log_g.argmax(axis=0) * every * D, "paths": sub}  # fmt: skip
+
+
+def hessian_kappa(Hb, M, n: int) -> float:
+    """|| |L| (sum_j Hb_ijk sigma_j) |L^-1| ||_F, sigma_j = max |e_j| on the
+    unit M-ball: the tube's rate a gains kappa r / 2 from the curvature
+    (:func:`reach_tubes`), so a tube of radius r contracts only where
+    mu_M(J) + kappa r / 2 < 0."""
+    L = _sqrtm_factor(M)
+    sigma = np.sqrt(np.diag(np.linalg.inv(np.asarray(M, float))))
+    X = np.einsum("ijk,j->ik", np.asarray(Hb)[:n, :n, :n], sigma)
+    return float(np.linalg.norm(np.abs(L) @ X @ np.abs(np.linalg.inv(L))))
+
+
+def _eic_feasibility(cert_path: str | None, speed: float = 2.0) -> None:
+    """Print the figures of docs/roa.md's "Reach into the certificate":
+    growth factors along paths from roll 1, 2, 3 deg in the certificate's
+    metric P and in contraction metrics, and the curvature term."""
+    import json
+    import time
+
+    import scipy.linalg as sl
+
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=speed)
+    field, scale = sos.eic_line_field(cfg)
+    n = 8
+    if cert_path:
+        with open(cert_path) as fh:
+            cert = json.load(fh)
+    else:
+        cert = sos.rigorous_eic_certificate(cfg, samples=1)
+    P, s = np.array(cert["P"]), float(cert["level"])
+    A = point_jacobians(field, n, np.zeros((n, 1)))[0, :n]
+    a = -max(np.linalg.eigvals(A).real)
+    metrics = {"P (the certificate's)": P}
+    for frac in (0.5, 0.8):  # (A + beta I)'M + M(A + beta I) = -I: mu_M(A) < -beta
+        metrics[f"contraction, beta = {frac} x {a:.3f}"] = sl.solve_continuous_lyapunov(
+            (A + frac * a * np.eye(n)).T, -np.eye(n)
+        )
+    rolls = np.array([1.0, 2.0, 3.0])
+    Z0 = np.zeros((n, 3))
+    Z0[6] = np.radians(rolls) / scale[6]
+    cpu = time.process_time()
+    print(f"EIC at {speed} m/s, level s = {s:.4g}; slowest eigenvalue real part {-a:.4f} 1/s")
+    for name, M in metrics.items():
+        L = _sqrtm_factor(M)
+        B = L @ A @ np.linalg.inv(L)
+        g = lognorm_growth(field, n, Z0, M)
+        print(f"{name}: cond {np.linalg.cond(M):.3g}, mu_M(A) {np.linalg.eigvalsh(0.5 * (B + B.T))[-1]:.4f}")
+        for k, roll in enumerate(rolls):
+            print(f"  roll {roll:.0f} deg: max growth {g['max_growth'][k]:.3g} (t = {g['t_max'][k]:.2f} s), "
+                  f"growth at 15 s {g['final_growth'][k]:.3g}")  # fmt: skip
+    paths = g["paths"]
+    V = np.einsum("kin,ij,kjn->kn", paths, P, paths)
+    for k, roll in enumerate(rolls):
+        hit = np.nonzero(V[:, k] <= s)[0]
+        when = hit[0] * 4 * 5e-3 if len(hit) else None
+        print(f"  roll {roll:.0f} deg: the centre enters z'Pz <= s at {when} s")
+    c = Z0[:, :1]
+    for w in (1e-3, 1e-2):
+        Jb, Hb = interval_derivative_bounds(field, n, np.concatenate([c - w, c + w], axis=1))
+        print(
+            f"box +-{w} about roll 1 deg: max Hbar {Hb[:n].max():.3g}, kappa_P {hessian_kappa(Hb, P, n):.3g}"
+        )
+    y = paths[:, :, 0]
+    for t0 in (0.0, 5.0):
+        k0 = int(round(t0 / (4 * 5e-3)))
+        seg = y[k0 : k0 + 6]
+        box = np.stack([seg.min(0) - 1e-3, seg.max(0) + 1e-3], axis=1)
+        try:
+            Jb, Hb = interval_derivative_bounds(field, n, box)
+            print(f"window box {t0}..{t0 + 0.1} s of the 1 deg path (+-1e-3): max Hbar {Hb[:n].max():.3g}, "
+                  f"kappa_P {hessian_kappa(Hb, P, n):.3g}")  # fmt: skip
+        except sos.UndecidedGuardError as e:
+            print(f"window box {t0}..{t0 + 0.1} s: undecided ({e})")
+    print(f"CPU {time.process_time() - cpu:.1f} s")
+
+
+if __name__ == "__main__":
+    import sys
+
+    _eic_feasibility(sys.argv[1] if len(sys.argv) > 1 else None)
