@@ -457,7 +457,7 @@ def _eic_feasibility(cert_path: str | None, speed: float = 2.0) -> None:
         when = hit[0] * 4 * 5e-3 if len(hit) else None
         print(f"  roll {roll:.0f} deg: the centre enters z'Pz <= s at {when} s")
     c = Z0[:, :1]
-    for w in (1e-3, 1e-2):
+    for w in (1e-6, 1e-3, 1e-2):
         Jb, Hb = interval_derivative_bounds(field, n, np.concatenate([c - w, c + w], axis=1))
         print(
             f"box +-{w} about roll 1 deg: max Hbar {Hb[:n].max():.3g}, kappa_P {hessian_kappa(Hb, P, n):.3g}"
@@ -476,7 +476,57 @@ def _eic_feasibility(cert_path: str | None, speed: float = 2.0) -> None:
     print(f"CPU {time.process_time() - cpu:.1f} s")
 
 
+def eic_axis_cells(cfg, P, level: float, *, roll_deg, halfwidth_deg: float, D: float = 5e-3, T: float = 6.0,
+                   window: float = 0.25) -> tuple[TubeResult, dict]:  # fmt: skip
+    """Cells on the roll axis of the EIC slice (roll rate 0, the other
+    errors 0): square cells of roll half-width ``halfwidth_deg`` deg and
+    roll-rate half-width ``halfwidth_deg`` deg/s centred at ``roll_deg``,
+    each proved to enter {z'Pz <= level} by :func:`reach_tubes` in the
+    metric P, the command bounded by steer_rate_max.
+
+    Returns:
+        (the tubes' result, stats of the window boxes and CPU seconds).
+    """
+    import time
+
+    cpu = time.process_time()
+    field, scale = sos.eic_line_field(cfg)
+    n = 8
+    P = np.asarray(P, float)
+    rolls = np.atleast_1d(np.asarray(roll_deg, float))
+    C = np.zeros((n, len(rolls)))
+    C[6] = np.radians(rolls) / scale[6]
+    h = np.radians(halfwidth_deg) / scale[6:8]
+    r0 = math.sqrt(
+        max(np.array([a, b]) @ P[6:, 6:] @ np.array([a, b]) for a in (-h[0], h[0]) for b in (-h[1], h[1]))
+    )
+    sigma = np.sqrt(np.diag(np.linalg.inv(P)))
+    st = {"r0": r0}
+    boxes = window_boxes(field, n, C, D=D, T=T, pad=2 * r0 * sigma, window=window, stats=st)
+    res = reach_tubes(field, n, C, r0, P, P=P, level=level, boxes=boxes, D=D, T=T, cmd_index=n,
+                      cmd_max=cfg.params.steer_rate_max)  # fmt: skip
+    st["cpu_seconds"] = time.process_time() - cpu
+    return res, st
+
+
 if __name__ == "__main__":
+    import json
     import sys
 
-    _eic_feasibility(sys.argv[1] if len(sys.argv) > 1 else None)
+    if len(sys.argv) > 2 and sys.argv[2] == "cells":  # CERT.json cells FROM TO HALFWIDTH [WINDOW D T]
+        from bikebot_drake.analysis.roa import RoaConfig
+
+        with open(sys.argv[1]) as fh:
+            cert = json.load(fh)
+        a0, a1, hw = (float(x) for x in sys.argv[3:6])
+        win, D, T = (float(x) for x in (sys.argv[6:9] + ["0.25", "5e-3", "6"][len(sys.argv[6:9]) :]))
+        rolls = np.arange(a0 + hw, a1, 2 * hw)
+        res, st = eic_axis_cells(RoaConfig(speed=2.0), cert["P"], cert["level"], roll_deg=rolls,
+                                 halfwidth_deg=hw, D=D, T=T, window=win)  # fmt: skip
+        why, count = np.unique(res.reason.astype(str), return_counts=True)
+        reasons = dict(zip(why.tolist(), count.tolist(), strict=True))
+        print(f"cells {len(res.proved)}, proved {int(res.proved.sum())}, reasons {reasons}, "
+              f"first failure at {np.nanmin(res.stats['failed_at'])} s, r0 {st['r0']:.4g}, "
+              f"windows {st.get('windows')}, CPU {st['cpu_seconds']:.1f} s")  # fmt: skip
+    else:
+        _eic_feasibility(sys.argv[1] if len(sys.argv) > 1 else None)
