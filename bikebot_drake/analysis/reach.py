@@ -528,5 +528,18 @@ if __name__ == "__main__":
         print(f"cells {len(res.proved)}, proved {int(res.proved.sum())}, reasons {reasons}, "
               f"first failure at {np.nanmin(res.stats['failed_at'])} s, r0 {st['r0']:.4g}, "
               f"windows {st.get('windows')}, CPU {st['cpu_seconds']:.1f} s")  # fmt: skip
+        print("proved cells (roll deg):", [(round(r - hw, 5), round(r + hw, 5)) for r in rolls[res.proved]])
+        if res.proved.any():  # validation: states uniform in the proved cells on the true 100 Hz loop
+            from bikebot_drake.analysis.roa import simulate_batch
+
+            cfg = RoaConfig(speed=2.0)
+            _, scale = sos.eic_line_field(cfg)
+            rng = np.random.default_rng(0)
+            k = rng.integers(0, int(res.proved.sum()), 10_000)
+            X = np.zeros((8, 10_000))
+            X[6] = np.radians(rolls[res.proved][k] + rng.uniform(-hw, hw, 10_000))
+            X[7] = np.radians(rng.uniform(-hw, hw, 10_000))
+            out = simulate_batch(cfg, sos._plant_states(cfg, X))
+            print(f"validation: {int((~out.recovered).sum())} of 10000 failed on the 100 Hz loop")
     else:
         _eic_feasibility(sys.argv[1] if len(sys.argv) > 1 else None)
