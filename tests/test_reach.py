@@ -184,3 +184,26 @@ def test_bad_input_is_refused_naming_it(kwargs, word):
                           level=args["level"], boxes=boxes, D=args["D"], T=0.1)  # fmt: skip
     with pytest.raises(ValueError, match="box"):
         reach.interval_derivative_bounds(_pendulum, 2, np.array([[1.0, 0.0], [0.0, 1.0]]))
+
+
+def test_lognorm_growth_of_a_linear_field_is_exp_mu_t():
+    """x' = A x: J = A everywhere, so the growth is exp(mu_M(A) t), its
+    largest value 1 at t = 0 when mu < 0, in the Lyapunov metric and in I
+    (where mu > 0: the largest is the last)."""
+    for M in (sos.quadratic_lyapunov(A_LIN), np.eye(2)):
+        L = np.linalg.cholesky(M).T
+        B = L @ A_LIN @ np.linalg.inv(L)
+        mu = np.linalg.eigvalsh(0.5 * (B + B.T))[-1]
+        g = reach.lognorm_growth(_linear, 2, np.array([[0.3], [0.1]]), M, D=0.01, T=2.0, every=1)
+        assert g["final_growth"][0] == pytest.approx(math.exp(mu * 2.0), rel=1e-9)
+        assert g["max_growth"][0] == pytest.approx(max(1.0, math.exp(mu * 2.0)), rel=1e-9)
+
+
+def test_hessian_kappa_in_the_identity_metric_is_the_weighted_hessian_norm():
+    """M = I: sigma = 1 and L = I, so kappa is the Frobenius norm of
+    sum_j Hbar_ijk; with M = 4 I it is halved (sigma = 1/2)."""
+    Hb = np.zeros((2, 2, 2))
+    Hb[1, 0, 0], Hb[0, 1, 0], Hb[0, 0, 1] = 3.0, 1.0, 1.0
+    X = Hb.sum(axis=1)
+    assert reach.hessian_kappa(Hb, np.eye(2), 2) == pytest.approx(np.linalg.norm(X))
+    assert reach.hessian_kappa(Hb, 4 * np.eye(2), 2) == pytest.approx(np.linalg.norm(X) / 2)

@@ -394,7 +394,8 @@ def lognorm_growth(field, n: int, Z0, M, *, D: float = 5e-3, T: float = 15.0, ev
     J = point_jacobians(field, n, np.concatenate([sub[k] for k in range(K)], axis=1))[:, :n, :]
     B = L @ J @ Li
     mu = np.linalg.eigvalsh(0.5 * (B + np.swapaxes(B, 1, 2)))[:, -1].reshape(K, N)
-    log_g = np.cumsum(mu, axis=0) * every * D
+    # int_0^{t_k} mu dt by the left rule on the sub-sampled nodes (t_k = k every D)
+    log_g = np.concatenate([np.zeros((1, N)), np.cumsum(mu[:-1], axis=0)]) * every * D
     return {"max_growth": np.exp(log_g.max(axis=0)), "final_growth": np.exp(log_g[-1]),
             "t_max": log_g.argmax(axis=0) * every * D, "paths": sub}  # fmt: skip
 
