@@ -150,6 +150,10 @@ def _samples():
         a ** sp.Mul(2, b, evaluate=False) + 2 * a * b,
         (2 * a + 2 * b) ** sp.Rational(1, 2) + (3 * a * c + 3 * b * c) ** 2,
         -sp.sin(a) * sp.cos(c) - sp.sin(c) * sp.cos(a),  # a term of Kane's M: its sign comes out
+        # terms over different denominators: factor_terms (fraction=False) keeps them apart,
+        # gcd_terms' default (fraction=True) would put them over rF
+        c + a / b,
+        a * b + a * c / b,
     ]
 
 
