@@ -123,3 +123,50 @@ def test_no_speeds_still_gives_the_band_and_no_edge_gives_null():
     assert e["weave_speed_mps"] is None and e["capsize_speed_mps"] is None
     e = we.EigenSweep(np.array([1.0]), np.zeros((1, 4), complex), 4.5, 6.0).to_json()
     assert (e["weave_speed_mps"], e["capsize_speed_mps"]) == (4.5, 6.0)
+
+
+def _scaled_gravity(capsize):
+    """The benchmark bicycle under gravity s g, s chosen to put its capsize
+    edge at ``capsize`` m/s. Meijaard's M q'' + v C1 q' + (g K0 + v^2 K2) q
+    = 0 is unchanged by g -> s g, v -> sqrt(s) v, t -> t / sqrt(s), so the
+    eigenvalues scale by sqrt(s) and both band edges by sqrt(s)."""
+    s = (capsize / CAPSIZE_SPEED) ** 2
+    wp = benchmark().replace(g=benchmark().g * s)
+    return wp, math.sqrt(s)
+
+
+def test_gravity_scales_the_eigenvalues_and_the_band_edges_by_its_square_root():
+    wp, r = _scaled_gravity(9.95)
+    e = we.lean_steer_eigenvalues(WhippleModel(wp), [r * 2.5])
+    np.testing.assert_allclose(e, r * we.lean_steer_eigenvalues(WhippleModel(benchmark()), [2.5]), rtol=1e-10)
+    # the default range (0 to 10 m/s in 0.1 m/s steps) reaches an edge at 9.95 m/s
+    band = we.stable_band(WhippleModel(wp))
+    assert band == pytest.approx((r * WEAVE_SPEED, 9.95), abs=1e-9)
+    # both edges below 1 m/s: the grid starts at rest
+    wp, r = _scaled_gravity(0.8)
+    assert we.stable_band(WhippleModel(wp), v_max=1.2) == pytest.approx((r * WEAVE_SPEED, 0.8), abs=1e-9)
+
+
+def test_an_edge_beyond_the_search_range_is_missing_until_the_range_covers_it():
+    """Capsize at 10.5 m/s: past stable_band's default 10 m/s and a sweep's
+    range, max(10 m/s, its top speed), until a sweep's speeds pass it."""
+    wp, r = _scaled_gravity(10.5)
+    up, down = we.stable_band(WhippleModel(wp))
+    assert up == pytest.approx(r * WEAVE_SPEED, abs=1e-9) and math.isnan(down)
+    s = we.eigen_sweep(params=wp, speeds=[1.0])
+    assert s.weave_speed_mps == pytest.approx(up, abs=1e-12) and math.isnan(s.capsize_speed_mps)
+    s = we.eigen_sweep(params=wp, speeds=[1.0, 10.6])
+    assert s.capsize_speed_mps == pytest.approx(10.5, abs=1e-9)
+
+
+@pytest.mark.parametrize("J_b", [0.3, 2.5, 9.0])
+def test_the_limit_bodys_inertia_is_physically_valid(J_b):
+    """The placeholders IByy and IBzz (the lean row does not see them) keep
+    the rear body a rigid body Drake accepts: positive principal moments
+    obeying the triangle inequality, for small and large roll inertias."""
+    from pydrake.multibody.tree import RotationalInertia
+
+    wp = we.kinematic_limit_params(BikebotParams(J_b=J_b))
+    inertia = RotationalInertia(wp.IBxx, wp.IByy, wp.IBzz, 0.0, wp.IBxz, 0.0)
+    assert inertia.CouldBePhysicallyValid()
+    assert min(wp.IBxx, wp.IByy, wp.IBzz) > 0.0
