@@ -157,3 +157,51 @@ def test_the_reference_table_samples_the_line_every_period():
     for k in range(5):
         np.testing.assert_array_equal(table[k], traj.reference_vector(0.02 * k))
     assert not np.array_equal(table[1], table[0])
+
+
+@pytest.mark.parametrize("choice", ["python", "off", "auto"])
+def test_the_kernel_is_available_only_where_numba_compiles(monkeypatch, choice):
+    """available() is the numba backend: the generated Python would run the
+    loop slower than the numpy batch, so python and off give None."""
+    import importlib.util
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", choice)
+    numba = importlib.util.find_spec("numba") is not None
+    assert roa_compiled.available() is (choice == "auto" and numba)
+    if choice != "auto":
+        cfg = roa.RoaConfig(speed=2.0, horizon=0.1)
+        assert roa_compiled.simulate_compiled(cfg, roa.initial_states(cfg, np.zeros(1), np.zeros(1))) is None
+
+
+def test_the_kernel_module_is_built_once_per_controller_parameters_gains_orbit_and_period(monkeypatch):
+    """kernel_module with compile_module stood in for by an exec of the text
+    (BIKEBOT_COMPILE=python pieces, no numba): the generated text of the
+    config, its entry points, no numba runtime; one build per key, the
+    speed (given to the kernel per element) not part of it."""
+    from bikebot_drake import _compile
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    monkeypatch.setattr(roa_compiled, "_KERNELS", {})
+    builds = []
+
+    def build(name, source, functions, nrt=True):
+        ns: dict = {}
+        exec(compile(source, "<roa_batch>", "exec"), ns)
+        builds.append((name, source, list(functions), nrt))
+        return SimpleNamespace(**ns)
+
+    monkeypatch.setattr(_compile, "compile_module", build)
+    cfg = roa.RoaConfig(speed=2.0)
+    module, p_names = roa_compiled.kernel_module(cfg)
+    source, _, want_names = roa_compiled._module_source(cfg, roa.loop_laws(cfg))
+    assert builds == [("roa_batch", source, roa_compiled._entries(source), False)]
+    assert p_names == want_names and callable(module.batch_kernel)
+    assert roa_compiled.kernel_module(roa.RoaConfig(speed=3.0)) == (module, p_names)
+    assert len(builds) == 1
+    for other in (
+        roa.RoaConfig(speed=0.0, controller="gyro"),
+        roa.RoaConfig(speed=2.0, period=0.02),
+        roa.RoaConfig(speed=2.0, params=BikebotParams(m_b=40.0)),
+    ):
+        assert roa_compiled.kernel_module(other)[0] is not module
+    assert len(builds) == 4

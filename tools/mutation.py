@@ -286,16 +286,10 @@ TESTS: dict[str, list[str]] = {
         "tests/test_sos_gyro.py::test_annulus_margin_of_a_linear_field_matches_the_hand_value",
         "tests/test_sos_gyro.py::test_box_coordinates_are_the_fields_own",
     ],
-    # the kernel's own functions run as Python there (test_mutants_roa_compiled.py); a few
-    # compiled-batch tests for the code around the kernel, not the 4 s grid
-    "bikebot_drake/analysis/roa_compiled.py": [
-        "tests/test_mutants_roa_compiled.py",
-        "tests/test_compile_batch.py::test_compiled_batch_matches_the_generic_batch",
-        "tests/test_compile_batch.py::test_deferred_elements_are_run_by_the_generic_batch",
-        "tests/test_compile_batch.py::test_kernel_reports_the_samples_each_element_ran",
-        "tests/test_compile_batch.py::test_off_runs_the_generic_batch_and_refuses_the_kernel",
-        "tests/test_compile_batch.py::test_default_batch_is_the_compiled_one_where_numba_is",
-    ],
+    # the kernel's own functions and the generated module of BIKEBOT_COMPILE=python run as
+    # Python there, numba stood in for by an exec of the text: no mutant recompiles the
+    # kernel (test_compile_batch.py's numba runs stay in the full suite)
+    "bikebot_drake/analysis/roa_compiled.py": ["tests/test_mutants_roa_compiled.py"],
     # test_theorem1.py without its three closed-loop runs (a 12 s circle each)
     "bikebot_drake/analysis/theorem1.py": [
         "tests/test_mutants_theorem1.py",
