@@ -365,3 +365,31 @@ def test_sample_set_refuses_a_set_it_cannot_sample_instead_of_drawing_for_ever(m
     # within the same rounds, the unit ball (half the box) is sampled
     W = sos_gyro.sample_set(coef, mons, 1.0, 10, np.random.default_rng(0))
     assert W.shape == (3, 10)
+
+
+def test_sample_set_draws_the_points_its_refusal_counts(monkeypatch):
+    """The refusal says how many box points were drawn: SAMPLE_ROUNDS draws
+    of 4 m each, counted on the generator itself."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    monkeypatch.setattr(sos_gyro, "SAMPLE_ROUNDS", 3)
+    rng, drawn = np.random.default_rng(1), []
+
+    class Counting:
+        def uniform(self, low, high, size):
+            drawn.append(size)
+            return rng.uniform(low, high, size)
+
+    with pytest.raises(ValueError, match=r"0 of 84 points drawn"):
+        sos_gyro.sample_set(coef, mons, -1.0, 7, Counting())
+    assert drawn == [(3, 28)] * 3
+
+
+def test_the_study_certificate_is_gyro_certificate_with_its_defaults(monkeypatch):
+    """gyro_study_certificate's defaults (samples, seed) are gyro_certificate's:
+    the same validation states reach the loop either way."""
+    stand = _Stand(monkeypatch, margins={0.1: 0.3, 0.05: 0.2, 0.02: 0.1, 0.01: 0.05})
+    sos_gyro.gyro_certificate(CFG)
+    sos_gyro.gyro_study_certificate(CFG)
+    a, b = stand.batch
+    assert a.shape == b.shape and np.array_equal(a, b)
