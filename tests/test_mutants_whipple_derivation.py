@@ -154,6 +154,8 @@ def _samples():
         # gcd_terms' default (fraction=True) would put them over rF
         c + a / b,
         a * b + a * c / b,
+        # a term whose factored exponent is an unevaluated product, -(rF + 2): sympy's "special"
+        a ** (-b - 2) + a,
     ]
 
 
@@ -181,3 +183,55 @@ def test_main_writes_the_generated_text(monkeypatch, tmp_path, capsys):
     wd.main()
     assert out.read_text() == wd.generate()
     assert capsys.readouterr().out == f"wrote {out}\n"
+
+
+def test_what_is_not_a_sum_product_power_or_function_is_sympys_factor_terms():
+    a, b, c = S["rR"], S["rF"], S["roll"]
+    do = wd._factor_terms_memo()
+    for e in (sp.Tuple(2 * a + 2 * b, c), sp.Eq(2 * a + 2 * b, c)):
+        assert do(e) == sp.factor_terms(e) != e, e
+
+
+def test_the_memo_factors_each_distinct_sub_expression_once(monkeypatch):
+    """The point of the memo: a + b, inside a sine, a cosine and a power,
+    goes through gcd_terms once (sympy's factor_terms: once per occurrence),
+    and a second call of the whole expression not at all."""
+    import sympy.core.exprtools as exprtools
+
+    a, b, c = S["rR"], S["rF"], S["roll"]
+    e = sp.sin(a + b) + sp.cos(a + b) * c + (a + b) ** 3 * c
+    want = sp.factor_terms(e)
+    seen = []
+    real = exprtools.gcd_terms
+    monkeypatch.setattr(exprtools, "gcd_terms", lambda terms, **kw: seen.append(terms) or real(terms, **kw))
+    do = wd._factor_terms_memo()
+    assert do(e) == want
+    assert seen.count(a + b) == 1 and len(seen) == 2
+    assert do(e) == want and len(seen) == 2
+
+
+def test_the_printer_refuses_a_function_numpy_does_not_have():
+    """An unknown function in Kane's output would be printed as a call of a
+    name the generated module does not define: the printer refuses it."""
+    f = sp.Function("f")(S["rR"])
+    with pytest.raises(Exception, match="Unsupported"):
+        wd._code(wd._printer(), f)
+    assert wd._code(wd._printer(), sp.sin(S["rR"])) == "np.sin(rR)"
+
+
+def test_a_function_of_three_matrices_returns_each_its_own_entries(generated):
+    """_function's flat cse output is split back matrix by matrix, whatever
+    their number and shapes (the package's functions have one or two)."""
+    _, ns, _ = generated
+    a, b, c = S["rR"], S["rF"], S["roll"]
+    mats = {
+        "A": sp.Matrix([[a + b, a * b], [sp.sin(c), 2 * a]]),
+        "B": sp.Matrix([[b**2, a - c, 3 * b]]),
+        "C": sp.Matrix([[sp.cos(c) * a], [a + b + c]]),
+    }
+    scope = {"np": np, "_matrix": ns["_matrix"]}
+    exec("\n".join(wd._function("three", "doc", "k, q", mats)), scope)
+    k, q = {"rR": 0.3, "rF": 0.7}, {"roll": 0.2}
+    values = {a: 0.3, b: 0.7, c: 0.2}
+    for got, m in zip(scope["three"](k, q), mats.values(), strict=True):
+        np.testing.assert_allclose(got, np.array(m.subs(values), float), rtol=1e-14)
