@@ -393,3 +393,16 @@ def test_the_study_certificate_is_gyro_certificate_with_its_defaults(monkeypatch
     sos_gyro.gyro_study_certificate(CFG)
     a, b = stand.batch
     assert a.shape == b.shape and np.array_equal(a, b)
+
+
+def test_a_zero_face_bound_or_a_zero_margin_proves_nothing(monkeypatch):
+    """eps must be > 0 (the entry time bound is (level - inner) / eps) and V
+    above 0 on the faces; with neither, eps is reported as -inf, the value
+    of a failed program, not a margin."""
+    stand = _Stand(monkeypatch, margins={}, face=0.0)
+    out = sos_gyro.gyro_certificate(CFG, samples=10)
+    assert not out["certified"] and not stand.annulus and out["eps"] == -math.inf
+    stand = _Stand(monkeypatch, margins={0.1: 0.0})
+    out = sos_gyro.gyro_certificate(CFG, samples=10)
+    assert not out["certified"] and out["inner"] is None and out["eps"] == -math.inf
+    assert len(stand.annulus) == 1 and not stand.batch
