@@ -406,3 +406,34 @@ def test_a_zero_face_bound_or_a_zero_margin_proves_nothing(monkeypatch):
     out = sos_gyro.gyro_certificate(CFG, samples=10)
     assert not out["certified"] and out["inner"] is None and out["eps"] == -math.inf
     assert len(stand.annulus) == 1 and not stand.batch
+
+
+def test_where_the_box_cuts_the_set_the_slice_and_the_validation_keep_to_the_box(monkeypatch):
+    """V = |w|^2 with a face bound of 2: {V <= level} holds the box's roll
+    axis to past its face, so the slice's roll half-width is the box's; of five
+    end states (inside; in the box above the level; outside the box in roll,
+    in roll rate, in the pivot error, each below the level) the last four
+    have left Omega. The validation states repeat with the seed."""
+    field = sos_gyro.gyro_box_field(
+        CFG,
+        roll_halfwidth=math.radians(sos_gyro.ROLL_HALFWIDTH_DEG),
+        pivot_error_max=sos_gyro.PIVOT_ERROR_MAX,
+    )
+    ends = np.array([[0.3, 0.3, 0.3], [0.9, 0.9, 0.9], [1.2, 0, 0], [0, 1.3, 0], [0, 0, 1.3]]).T
+    face = 2.0  # level 1.998: (0.9, 0.9, 0.9) is above it (2.43), the three outside the box below it
+
+    def final(x0):
+        fin = np.zeros((9, x0.shape[1]))
+        fin[[6, 7, 8]] = field.to_state(ends)
+        return fin
+
+    stand = _Stand(monkeypatch, margins={0.1: 0.3}, final=final, face=face)
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5, seed=3)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    assert out["certified"] and 1.69 < out["level"] < 2.43
+    assert out["certified_roll_halfwidth_deg"] == pytest.approx(sos_gyro.ROLL_HALFWIDTH_DEG, rel=1e-9)
+    assert out["left_set"] == 4 and out["validation_not_recovered"] == 0 and out["validation_failures"] == 4
+    assert 0 <= out["certificate_seconds"] <= wall and 0 <= out["certificate_cpu_seconds"] <= cpu + 1e-6
+    sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5, seed=3)
+    np.testing.assert_array_equal(stand.batch[0], stand.batch[1])
