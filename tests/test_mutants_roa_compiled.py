@@ -205,3 +205,45 @@ def test_the_kernel_module_is_built_once_per_controller_parameters_gains_orbit_a
     ):
         assert roa_compiled.kernel_module(other)[0] is not module
     assert len(builds) == 4
+
+
+def test_the_kernels_step_onto_the_stops_is_roas_step(python_kernel):
+    """One split step per element against roa._step: angles driven onto
+    their stops (steer and pivot, either side, the roll of either sign),
+    each set onto its own stop by its own sign."""
+    from bikebot_drake import _compile
+
+    cfg = roa.RoaConfig(speed=2.0)
+    python_kernel(cfg)
+    _, plant_names, _ = roa_compiled._module_source(cfg, roa.loop_laws(cfg))
+    pp = _compile.record_values(P, plant_names)
+    rng = np.random.default_rng(9)
+    n = 16
+    x = np.zeros((9, n))
+    x[3] = 2.0
+    side = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+    x[5] = side * rng.uniform(0.95, 0.999, n) * P.steer_max
+    x[6] = -side * rng.uniform(0.01, 0.2, n) * np.where(np.arange(n) % 4 < 2, 1.0, -1.0)
+    x[8] = -side * rng.uniform(0.95, 0.999, n) * P.phi_w_max
+    u = np.zeros((3, n))
+    u[1], u[2] = side * 50.0, -side * 50.0
+    h = cfg.period / cfg.substeps
+    want, reached = roa._step(P, x, u, h)
+    assert reached.all() and np.all(np.abs(want[5]) == P.steer_max) and np.all(np.sign(want[5]) == side)
+    assert np.any(np.sign(x[6]) != np.sign(x[5])) and np.any(np.sign(x[6]) == np.sign(x[5]))
+    for j in range(n):
+        xj = x[:, j].copy()
+        assert roa_compiled._step(xj, u[:, j].copy(), h, pp, P.steer_max, P.phi_w_max, *np.empty((5, 9)))
+        np.testing.assert_allclose(xj, want[:, j], rtol=0, atol=1e-12)
+
+
+def test_the_kernel_reads_no_scratch_it_did_not_write(python_kernel, monkeypatch):
+    """The scratch handed in (``work``) filled with NaN gives the same
+    elements as the generic batch: the kernel writes before it reads."""
+    cfg = roa.RoaConfig(speed=2.0, horizon=0.2)
+    python_kernel(cfg)
+    kernel, p_names = roa_compiled.kernel_module(cfg)
+    nan_work = SimpleNamespace(batch_kernel=lambda *a: kernel.batch_kernel(*a[:-1], np.full((7, 9), np.nan)))
+    monkeypatch.setattr(roa_compiled, "kernel_module", lambda c: (nan_work, p_names))
+    status, _, _ = _compare(cfg, _releases(cfg, 3, 1))
+    assert (status == roa_compiled.ALIVE).any()
