@@ -44,7 +44,12 @@ def python_kernel(monkeypatch):
         ns["_bem_res"] = roa_compiled._bem_res  # the generated Newton loop calls this module's wrapper
         kernel = SimpleNamespace(batch_kernel=roa_compiled.batch_kernel)
         monkeypatch.setattr(roa_compiled, "available", lambda: True)
-        monkeypatch.setattr(roa_compiled, "kernel_module", lambda c: (kernel, p_names))
+
+        def module(c):
+            assert c is cfg  # the config simulate_compiled was given
+            return kernel, p_names
+
+        monkeypatch.setattr(roa_compiled, "kernel_module", module)
         return ns
 
     return use
@@ -237,13 +242,43 @@ def test_the_kernels_step_onto_the_stops_is_roas_step(python_kernel):
         np.testing.assert_allclose(xj, want[:, j], rtol=0, atol=1e-12)
 
 
-def test_the_kernel_reads_no_scratch_it_did_not_write(python_kernel, monkeypatch):
+@pytest.mark.parametrize("controller, speed", [("eic", 2.0), ("gyro", 0.0)])
+def test_the_kernel_reads_no_scratch_it_did_not_write(python_kernel, monkeypatch, controller, speed):
     """The scratch handed in (``work``) filled with NaN gives the same
     elements as the generic batch: the kernel writes before it reads."""
-    cfg = roa.RoaConfig(speed=2.0, horizon=0.2)
+    cfg = roa.RoaConfig(speed=speed, controller=controller, horizon=0.2)
     python_kernel(cfg)
     kernel, p_names = roa_compiled.kernel_module(cfg)
     nan_work = SimpleNamespace(batch_kernel=lambda *a: kernel.batch_kernel(*a[:-1], np.full((7, 9), np.nan)))
     monkeypatch.setattr(roa_compiled, "kernel_module", lambda c: (nan_work, p_names))
     status, _, _ = _compare(cfg, _releases(cfg, 3, 1))
     assert (status == roa_compiled.ALIVE).any()
+
+
+def test_an_element_whose_newton_loop_fails_is_handed_back_at_its_start(python_kernel, monkeypatch):
+    """No root accepted (the tolerance below 0): every EIC element is
+    DEFERRED at its first sample, its state the release, one sample run, no
+    target, no stop; the generic batch then runs it (roa.simulate_batch)."""
+    cfg = roa.RoaConfig(speed=2.0, horizon=0.1)
+    python_kernel(cfg)
+    monkeypatch.setattr(roa_compiled, "bem_newton_tolerance", lambda pv: -1.0)
+    x0 = _releases(cfg, 3, 2)
+    final, status, target, saturated, samples = roa_compiled.simulate_compiled(cfg, x0)
+    assert list(status) == [roa_compiled.DEFERRED] * 3 and list(samples) == [1, 1, 1]
+    np.testing.assert_array_equal(final, x0)
+    assert not target.any() and not saturated.any()
+
+
+def test_on_a_stop_moving_inward_no_hit_is_predicted(python_kernel):
+    """An angle on its stop whose rate points inward leaves it: no hit
+    time (roa._time_to_stops gives inf), not the time to the other stop."""
+    python_kernel(roa.RoaConfig(speed=2.0))
+    x = np.zeros((9, 2))
+    x[5], x[8] = (P.steer_max, -P.steer_max), (-P.phi_w_max, P.phi_w_max)
+    u = np.zeros((3, 2))
+    u[1], u[2] = (-100.0, 100.0), (100.0, -100.0)
+    ts, tp = roa._time_to_stops(P, x, u)
+    assert np.isinf(ts).all() and np.isinf(tp).all()
+    for j in range(2):
+        assert math.isinf(roa_compiled._time_to_stop(x[5, j], u[1, j], P.steer_max))
+        assert math.isinf(roa_compiled._time_to_stop(x[8, j], u[2, j], P.phi_w_max))
