@@ -44,7 +44,12 @@ def python_kernel(monkeypatch):
         ns["_bem_res"] = roa_compiled._bem_res  # the generated Newton loop calls this module's wrapper
         kernel = SimpleNamespace(batch_kernel=roa_compiled.batch_kernel)
         monkeypatch.setattr(roa_compiled, "available", lambda: True)
-        monkeypatch.setattr(roa_compiled, "kernel_module", lambda c: (kernel, p_names))
+
+        def module(c):
+            assert c is cfg  # the config simulate_compiled was given
+            return kernel, p_names
+
+        monkeypatch.setattr(roa_compiled, "kernel_module", module)
         return ns
 
     return use
@@ -157,3 +162,123 @@ def test_the_reference_table_samples_the_line_every_period():
     for k in range(5):
         np.testing.assert_array_equal(table[k], traj.reference_vector(0.02 * k))
     assert not np.array_equal(table[1], table[0])
+
+
+@pytest.mark.parametrize("choice", ["python", "off", "auto"])
+def test_the_kernel_is_available_only_where_numba_compiles(monkeypatch, choice):
+    """available() is the numba backend: the generated Python would run the
+    loop slower than the numpy batch, so python and off give None."""
+    import importlib.util
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", choice)
+    numba = importlib.util.find_spec("numba") is not None
+    assert roa_compiled.available() is (choice == "auto" and numba)
+    if choice != "auto":
+        cfg = roa.RoaConfig(speed=2.0, horizon=0.1)
+        assert roa_compiled.simulate_compiled(cfg, roa.initial_states(cfg, np.zeros(1), np.zeros(1))) is None
+
+
+def test_the_kernel_module_is_built_once_per_controller_parameters_gains_orbit_and_period(monkeypatch):
+    """kernel_module with compile_module stood in for by an exec of the text
+    (BIKEBOT_COMPILE=python pieces, no numba): the generated text of the
+    config, its entry points, no numba runtime; one build per key, the
+    speed (given to the kernel per element) not part of it."""
+    from bikebot_drake import _compile
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", "python")
+    monkeypatch.setattr(roa_compiled, "_KERNELS", {})
+    builds = []
+
+    def build(name, source, functions, nrt=True):
+        ns: dict = {}
+        exec(compile(source, "<roa_batch>", "exec"), ns)
+        builds.append((name, source, list(functions), nrt))
+        return SimpleNamespace(**ns)
+
+    monkeypatch.setattr(_compile, "compile_module", build)
+    cfg = roa.RoaConfig(speed=2.0)
+    module, p_names = roa_compiled.kernel_module(cfg)
+    source, _, want_names = roa_compiled._module_source(cfg, roa.loop_laws(cfg))
+    assert builds == [("roa_batch", source, roa_compiled._entries(source), False)]
+    assert p_names == want_names and callable(module.batch_kernel)
+    assert roa_compiled.kernel_module(roa.RoaConfig(speed=3.0)) == (module, p_names)
+    assert len(builds) == 1
+    for other in (
+        roa.RoaConfig(speed=0.0, controller="gyro"),
+        roa.RoaConfig(speed=2.0, period=0.02),
+        roa.RoaConfig(speed=2.0, params=BikebotParams(m_b=40.0)),
+    ):
+        assert roa_compiled.kernel_module(other)[0] is not module
+    assert len(builds) == 4
+
+
+def test_the_kernels_step_onto_the_stops_is_roas_step(python_kernel):
+    """One split step per element against roa._step: angles driven onto
+    their stops (steer and pivot, either side, the roll of either sign),
+    each set onto its own stop by its own sign."""
+    from bikebot_drake import _compile
+
+    cfg = roa.RoaConfig(speed=2.0)
+    python_kernel(cfg)
+    _, plant_names, _ = roa_compiled._module_source(cfg, roa.loop_laws(cfg))
+    pp = _compile.record_values(P, plant_names)
+    rng = np.random.default_rng(9)
+    n = 16
+    x = np.zeros((9, n))
+    x[3] = 2.0
+    side = np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+    x[5] = side * rng.uniform(0.95, 0.999, n) * P.steer_max
+    x[6] = -side * rng.uniform(0.01, 0.2, n) * np.where(np.arange(n) % 4 < 2, 1.0, -1.0)
+    x[8] = -side * rng.uniform(0.95, 0.999, n) * P.phi_w_max
+    u = np.zeros((3, n))
+    u[1], u[2] = side * 50.0, -side * 50.0
+    h = cfg.period / cfg.substeps
+    want, reached = roa._step(P, x, u, h)
+    assert reached.all() and np.all(np.abs(want[5]) == P.steer_max) and np.all(np.sign(want[5]) == side)
+    assert np.any(np.sign(x[6]) != np.sign(x[5])) and np.any(np.sign(x[6]) == np.sign(x[5]))
+    for j in range(n):
+        xj = x[:, j].copy()
+        assert roa_compiled._step(xj, u[:, j].copy(), h, pp, P.steer_max, P.phi_w_max, *np.empty((5, 9)))
+        np.testing.assert_allclose(xj, want[:, j], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("controller, speed", [("eic", 2.0), ("gyro", 0.0)])
+def test_the_kernel_reads_no_scratch_it_did_not_write(python_kernel, monkeypatch, controller, speed):
+    """The scratch handed in (``work``) filled with NaN gives the same
+    elements as the generic batch: the kernel writes before it reads."""
+    cfg = roa.RoaConfig(speed=speed, controller=controller, horizon=0.2)
+    python_kernel(cfg)
+    kernel, p_names = roa_compiled.kernel_module(cfg)
+    nan_work = SimpleNamespace(batch_kernel=lambda *a: kernel.batch_kernel(*a[:-1], np.full((7, 9), np.nan)))
+    monkeypatch.setattr(roa_compiled, "kernel_module", lambda c: (nan_work, p_names))
+    status, _, _ = _compare(cfg, _releases(cfg, 3, 1))
+    assert (status == roa_compiled.ALIVE).any()
+
+
+def test_an_element_whose_newton_loop_fails_is_handed_back_at_its_start(python_kernel, monkeypatch):
+    """No root accepted (the tolerance below 0): every EIC element is
+    DEFERRED at its first sample, its state the release, one sample run, no
+    target, no stop; the generic batch then runs it (roa.simulate_batch)."""
+    cfg = roa.RoaConfig(speed=2.0, horizon=0.1)
+    python_kernel(cfg)
+    monkeypatch.setattr(roa_compiled, "bem_newton_tolerance", lambda pv: -1.0)
+    x0 = _releases(cfg, 3, 2)
+    final, status, target, saturated, samples = roa_compiled.simulate_compiled(cfg, x0)
+    assert list(status) == [roa_compiled.DEFERRED] * 3 and list(samples) == [1, 1, 1]
+    np.testing.assert_array_equal(final, x0)
+    assert not target.any() and not saturated.any()
+
+
+def test_on_a_stop_moving_inward_no_hit_is_predicted(python_kernel):
+    """An angle on its stop whose rate points inward leaves it: no hit
+    time (roa._time_to_stops gives inf), not the time to the other stop."""
+    python_kernel(roa.RoaConfig(speed=2.0))
+    x = np.zeros((9, 2))
+    x[5], x[8] = (P.steer_max, -P.steer_max), (-P.phi_w_max, P.phi_w_max)
+    u = np.zeros((3, 2))
+    u[1], u[2] = (-100.0, 100.0), (100.0, -100.0)
+    ts, tp = roa._time_to_stops(P, x, u)
+    assert np.isinf(ts).all() and np.isinf(tp).all()
+    for j in range(2):
+        assert math.isinf(roa_compiled._time_to_stop(x[5, j], u[1, j], P.steer_max))
+        assert math.isinf(roa_compiled._time_to_stop(x[8, j], u[2, j], P.phi_w_max))

@@ -365,3 +365,75 @@ def test_sample_set_refuses_a_set_it_cannot_sample_instead_of_drawing_for_ever(m
     # within the same rounds, the unit ball (half the box) is sampled
     W = sos_gyro.sample_set(coef, mons, 1.0, 10, np.random.default_rng(0))
     assert W.shape == (3, 10)
+
+
+def test_sample_set_draws_the_points_its_refusal_counts(monkeypatch):
+    """The refusal says how many box points were drawn: SAMPLE_ROUNDS draws
+    of 4 m each, counted on the generator itself."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    monkeypatch.setattr(sos_gyro, "SAMPLE_ROUNDS", 3)
+    rng, drawn = np.random.default_rng(1), []
+
+    class Counting:
+        def uniform(self, low, high, size):
+            drawn.append(size)
+            return rng.uniform(low, high, size)
+
+    with pytest.raises(ValueError, match=r"0 of 84 points drawn"):
+        sos_gyro.sample_set(coef, mons, -1.0, 7, Counting())
+    assert drawn == [(3, 28)] * 3
+
+
+def test_the_study_certificate_is_gyro_certificate_with_its_defaults(monkeypatch):
+    """gyro_study_certificate's defaults (samples, seed) are gyro_certificate's:
+    the same validation states reach the loop either way."""
+    stand = _Stand(monkeypatch, margins={0.1: 0.3, 0.05: 0.2, 0.02: 0.1, 0.01: 0.05})
+    sos_gyro.gyro_certificate(CFG)
+    sos_gyro.gyro_study_certificate(CFG)
+    a, b = stand.batch
+    assert a.shape == b.shape and np.array_equal(a, b)
+
+
+def test_a_zero_face_bound_or_a_zero_margin_proves_nothing(monkeypatch):
+    """eps must be > 0 (the entry time bound is (level - inner) / eps) and V
+    above 0 on the faces; with neither, eps is reported as -inf, the value
+    of a failed program, not a margin."""
+    stand = _Stand(monkeypatch, margins={}, face=0.0)
+    out = sos_gyro.gyro_certificate(CFG, samples=10)
+    assert not out["certified"] and not stand.annulus and out["eps"] == -math.inf
+    stand = _Stand(monkeypatch, margins={0.1: 0.0})
+    out = sos_gyro.gyro_certificate(CFG, samples=10)
+    assert not out["certified"] and out["inner"] is None and out["eps"] == -math.inf
+    assert len(stand.annulus) == 1 and not stand.batch
+
+
+def test_where_the_box_cuts_the_set_the_slice_and_the_validation_keep_to_the_box(monkeypatch):
+    """V = |w|^2 with a face bound of 2: {V <= level} holds the box's roll
+    axis to past its face, so the slice's roll half-width is the box's; of five
+    end states (inside; in the box above the level; outside the box in roll,
+    in roll rate, in the pivot error, each below the level) the last four
+    have left Omega. The validation states repeat with the seed."""
+    field = sos_gyro.gyro_box_field(
+        CFG,
+        roll_halfwidth=math.radians(sos_gyro.ROLL_HALFWIDTH_DEG),
+        pivot_error_max=sos_gyro.PIVOT_ERROR_MAX,
+    )
+    ends = np.array([[0.3, 0.3, 0.3], [0.9, 0.9, 0.9], [1.2, 0, 0], [0, 1.3, 0], [0, 0, 1.3]]).T
+    face = 2.0  # level 1.998: (0.9, 0.9, 0.9) is above it (2.43), the three outside the box below it
+
+    def final(x0):
+        fin = np.zeros((9, x0.shape[1]))
+        fin[[6, 7, 8]] = field.to_state(ends)
+        return fin
+
+    stand = _Stand(monkeypatch, margins={0.1: 0.3}, final=final, face=face)
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5, seed=3)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    assert out["certified"] and 1.69 < out["level"] < 2.43
+    assert out["certified_roll_halfwidth_deg"] == pytest.approx(sos_gyro.ROLL_HALFWIDTH_DEG, rel=1e-9)
+    assert out["left_set"] == 4 and out["validation_not_recovered"] == 0 and out["validation_failures"] == 4
+    assert 0 <= out["certificate_seconds"] <= wall and 0 <= out["certificate_cpu_seconds"] <= cpu + 1e-6
+    sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5, seed=3)
+    np.testing.assert_array_equal(stand.batch[0], stand.batch[1])
