@@ -20,6 +20,7 @@ from pydrake.symbolic import Polynomial, Variables
 from bikebot_drake._jets import Jet, coefficient
 from bikebot_drake._math import where
 from bikebot_drake.analysis import sos
+from bikebot_drake.params import BikebotParams
 
 Iv = sos.Interval
 ULP = 4 * np.finfo(float).eps  # a few ulps of slack, relative
@@ -825,3 +826,239 @@ def test_direction_split_takes_the_largest_piece_over_the_whole_box_by_hand():
     M = sos.taylor_remainder_bound(field, 2, [h, h], 3, direction_split=((0,), 1), stats=st)
     np.testing.assert_allclose(M, h**4 * (1 + 5 * h) * np.ones(3), rtol=1e-12)
     assert st["boxes"] == 2
+
+
+# ---------------------------------------------------------------------------
+# The rigorous margin and level in closed form (branch mutsos)
+# ---------------------------------------------------------------------------
+
+
+def test_rigorous_margin_of_a_linear_loop_is_the_closed_form_of_each_robust_term():
+    """On the linear loop with -dV/dt = z'z the multiplier cannot help a
+    quadratic target (its constant term must vanish), so the margin is
+    closed-form: the quadratic form K z'H^-2 z leaves eps = 1 - K / min h_i^2;
+    the form (V / level)^2 is met by lambda = K V / level^2, leaving eps = 1 -
+    K lambda_max(P) / level. The quartic form vanishes to 4th order at 0, so
+    it certifies more than the quadratic and less than no remainder; the
+    per-coordinate K_j add up to the max-norm K and certify at least as much.
+    A 2-D M with another form is its row sums."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    level = 0.3
+    h = np.sqrt(level * np.diag(np.linalg.inv(P)))
+    M = np.array([0.01, 0.02])
+    C = np.array([[0.004, 0.006], [0.01, 0.01]])  # rows summing to M
+    K = 2 * math.sqrt(level) * (math.sqrt(P[0, 0]) * 0.01 + math.sqrt(P[1, 1]) * 0.02)
+    eps_q, K_q, _ = sos.rigorous_margin_step(f, z, P, level, M)
+    assert K_q == pytest.approx(K, rel=1e-12)
+    assert eps_q == pytest.approx(1 - K / h.min() ** 2, abs=1e-5)
+    eps_v, _, _ = sos.rigorous_margin_step(f, z, P, level, M, form="V")
+    assert eps_v == pytest.approx(1 - K * np.linalg.eigvalsh(P).max() / level, abs=1e-5)
+    eps_4, K_4, _ = sos.rigorous_margin_step(f, z, P, level, M, form="quartic")
+    assert K_4 == pytest.approx(K, rel=1e-12) and eps_q + 1e-3 < eps_4 < 1 - 1e-3
+    eps_c, K_c, _ = sos.rigorous_margin_step(f, z, P, level, C, form="quartic")
+    assert np.shape(K_c) == (2,) and float(np.sum(K_c)) == pytest.approx(K, rel=1e-12)
+    np.testing.assert_allclose(K_c, 2 * math.sqrt(level) * np.sqrt(np.diag(P)) @ C, rtol=1e-12)
+    assert eps_c >= eps_4 - 1e-6
+    for form, eps in (("quadratic", eps_q), ("V", eps_v)):
+        e, k, _ = sos.rigorous_margin_step(f, z, P, level, C, form=form)
+        assert np.ndim(k) == 0 and k == pytest.approx(K, rel=1e-12) and e == pytest.approx(eps, abs=1e-6)
+
+
+def test_rigorous_margin_holds_for_the_worst_remainder_at_sampled_points():
+    """The claim itself: for every field A z + r with |r_i| <= M_i
+    ||z/h||_inf^4 on the set, dV/dt <= -eps z'z. The worst r at a point
+    pushes each component along sign(dV/dz_i); at 4000 points of the set
+    the rate stays below -eps z'z, and a remainder large enough to break
+    the linear decay at the set's edge gives no margin."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    level = 0.3
+    M = np.array([0.05, 0.1])
+    rng = np.random.default_rng(3)
+    Z = sos._sample_ellipsoid(P, level, 4000, rng)
+    for form in ("quadratic", "quartic", "V"):
+        eps, _, h = sos.rigorous_margin_step(f, z, P, level, M, form=form)
+        assert eps > 0
+        grad = 2 * P @ Z
+        w = np.abs(Z / h[:, None]).max(axis=0) ** 4
+        worst = np.sum(grad * (A2 @ Z), axis=0) + np.sum(np.abs(grad) * M[:, None], axis=0) * w
+        assert np.all(worst <= -eps * np.sum(Z * Z, axis=0) + 1e-9)
+    eps_bad, _, _ = sos.rigorous_margin_step(f, z, P, level, np.array([5.0, 5.0]))
+    assert eps_bad < 0
+
+
+class _FailedSolver:
+    """A solver whose every solve fails (what a numerical failure returns)."""
+
+    def Solve(self, prog):  # noqa: N802 (Drake's name)
+        class Result:
+            def is_success(self):
+                return False
+
+        return Result()
+
+
+def test_rigorous_margin_of_a_failed_program_is_minus_infinity_without_a_multiplier():
+    """The solver given is the one used; its failure gives eps = -inf and no
+    multiplier, with K and h still those of the set."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    eps, K, h, lam = sos.rigorous_margin_step(
+        f, z, P, 0.3, np.array([0.1, 0.0]), solver=_FailedSolver(), return_multiplier=True
+    )
+    assert eps == -math.inf and lam is None
+    assert K == pytest.approx(2 * math.sqrt(0.3 * P[0, 0]) * 0.1)
+    np.testing.assert_allclose(h, np.sqrt(0.3 * np.diag(np.linalg.inv(P))), rtol=1e-12)
+
+
+def _quartic_perturbed(c=0.5):
+    """x' = y, y' = -2 x - 1.5 y + c x^4: the Taylor cubic is the linear loop
+    A2 and the remainder is c x^4 itself, whose 4th coefficient along xi + t z
+    is c z_x^4 exactly, so M = (0, c h_x^4) on any box."""
+
+    def field(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + c * x**4]
+
+    P = sos.quadratic_lyapunov(A2)
+    Pi = np.linalg.inv(P)
+    # eps(s) = 1 - K(s) / min h(s)^2 with h(s)^2 = s diag(P^-1), K(s) = 2 sqrt(s P_11) c h_x(s)^4:
+    # eps(s) > 0 exactly below s_quad; for the form (V / level)^2, eps = 1 - K lambda_max(P) / s
+    k = 2 * math.sqrt(P[1, 1]) * c * Pi[0, 0] ** 2
+    s_quad = (Pi.diagonal().min() / k) ** (2 / 3)
+    s_V = (1 / (k * np.linalg.eigvalsh(P).max())) ** (2 / 3)
+    return field, P, Pi, s_quad, s_V
+
+
+def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
+    """rigorous_level's bisection ends within tol below the level where the
+    closed-form margin reaches 0, searching down from level_max by factors of
+    4 first; the form reaches the margin step (V's level is another one);
+    the reported M is c h_x^4 at the level found, eps and K are the margin
+    step's there; a log receives every trial; without the remainder the
+    linear loop holds at level_max."""
+    field, P, Pi, s_quad, s_V = _quartic_perturbed()
+    tol = 0.01
+    logged = []
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, log=logged.append)
+    s = out["level"]
+    assert s_quad / (1 + tol) <= s <= s_quad
+    assert [t["level"] for t in out["trials"][:3]] == pytest.approx(
+        [10 * s_quad, 2.5 * s_quad, 0.625 * s_quad]
+    )
+    assert logged == out["trials"] and all(t["eps"] > 0 for t in logged if t["level"] <= s)
+    np.testing.assert_allclose(out["M"], [0.0, 0.5 * (s * Pi[0, 0]) ** 2], rtol=1e-9, atol=1e-15)
+    f, z, _ = _linear(A2)
+    eps, K, _ = sos.rigorous_margin_step(f, z, P, s, np.array(out["M"]))
+    assert out["eps"] == pytest.approx(eps, abs=1e-6) and out["K"] == pytest.approx(K, rel=1e-9)
+    assert out["taylor_solve_residual"] < 1e-12
+    np.testing.assert_allclose(out["taylor_coefficients"][:, :2], A2, atol=1e-12)
+    v = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, form="V")
+    assert s_V / (1 + tol) <= v["level"] <= s_V
+    free = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, remainder=False)
+    assert free["level"] == 10 * s_quad and free["M"] == [0.0, 0.0] and len(free["trials"]) == 1
+    # a level_known that fails is tried first, then the search from level_max runs as without it
+    k = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, level_known=2 * s_quad)
+    assert k["trials"][0]["level"] == 2 * s_quad and k["trials"][0]["eps"] < 0
+    assert s_quad / (1 + tol) <= k["level"] <= s_quad
+
+
+def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkeypatch):
+    """extra_orders = 1: the degree-4 Taylor polynomial holds c x^4 exactly,
+    so its order-5 interval part is 0 and the bound is the same c h_x^4
+    (rounded outward by 1e-12), the same level; with weights, C charges all
+    of it to x (the coordinate of x^4), none to y, and the quartic form
+    reports one K per coordinate, K_y = 0; given taylor and higher, the
+    same level without computing them."""
+    field, P, Pi, s_quad, _ = _quartic_perturbed()
+    tol = 0.01
+    base = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol)
+    hi = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1)
+    assert hi["level"] == pytest.approx(base["level"], rel=1e-9)
+    assert np.all(np.array(hi["M"]) >= np.array(base["M"])) and "C" not in hi
+    w = sos.rigorous_level(
+        field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1, weights=True, form="quartic"
+    )
+    s = w["level"]
+    np.testing.assert_allclose(w["C"], [[0.0, 0.0], [0.5 * (s * Pi[0, 0]) ** 2, 0.0]], rtol=1e-9, atol=1e-12)
+    assert len(w["K"]) == 2 and abs(w["K"][1]) < 1e-9 < w["K"][0]
+    taylor = sos.taylor_polynomials(field, 2, 3)
+    higher = sos.taylor_polynomials(field, 2, 4)[:2]
+
+    def refuse(*_, **__):
+        raise AssertionError("recomputed")
+
+    monkeypatch.setattr(sos, "taylor_polynomials", refuse)
+    g = sos.rigorous_level(
+        field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1, taylor=taylor, higher=higher
+    )
+    assert g["level"] == hi["level"]
+
+
+# ---------------------------------------------------------------------------
+# The BEM root on intervals and jets (branch mutsos)
+# ---------------------------------------------------------------------------
+
+
+def test_interval_bem_root_of_a_point_is_the_float_root_to_rounding_and_of_a_family_is_tight():
+    """Point intervals: the enclosure holds solve_bem's root and is a few
+    ulps of the residual wide; u_psi in [-w, w]: it holds the roots of the
+    whole family (monotone in u_psi, so the ends are the extremes) and is no
+    wider than a few percent above their spread for a small family (the
+    slope over X is nearly constant), 1.6 times for one 10 times wider (the
+    slope's spread over X widens N(X))."""
+    from bikebot_drake.controllers.eic_laws import solve_bem
+
+    p = BikebotParams()
+    m = float(solve_bem(p, 2.0, 0.01, -0.05, 0.0))
+    X = sos.interval_bem_root(p, Iv(2.0), Iv(0.01), Iv(-0.05), 0.0)
+    assert X.lo <= m <= X.hi and X.hi - X.lo < 1e-10
+    for w, ratio in ((1.0, 1.05), (10.0, 1.6)):
+        X = sos.interval_bem_root(p, 2.0, Iv(0.0), Iv(-w, w), Iv(0.0))
+        roots = solve_bem(p, np.full(201, 2.0), np.zeros(201), np.linspace(-w, w, 201), np.zeros(201))
+        assert X.lo <= roots.min() and roots.max() <= X.hi
+        assert X.hi - X.lo <= ratio * (roots.max() - roots.min())
+
+
+def test_interval_bem_root_refuses_what_it_cannot_enclose_naming_why():
+    """A speed interval holding 0: no enclosure of the residual at the
+    midpoint root; a u_psi family too wide for one root per residual: the
+    slope is not sign-definite; no widening step allowed: no enclosure."""
+    p = BikebotParams()
+    with pytest.raises(sos.UndecidedGuardError, match="no enclosure at the midpoint root"):
+        sos.interval_bem_root(p, Iv(-1.0, 5.0), Iv(0.01), Iv(0.0), Iv(0.0))
+    with pytest.raises(sos.UndecidedGuardError, match="not sign-definite on Interval"):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-20.0, 20.0), Iv(0.0))
+    with pytest.raises(sos.UndecidedGuardError, match="no interval Newton enclosure of the root"):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-1.0, 1.0), Iv(0.0), steps=0)
+
+
+def test_bem_root_on_jets_is_the_root_along_the_curve_by_differences():
+    """The root's jet along (v, psi', u_psi, phi_w)(t) = base + t dir: its
+    coefficients are the root's derivatives along the curve / k! (central
+    differences of solve_bem); on floats it is solve_bem; poison in a base
+    value poisons the whole jet; an interval base gives the interval Newton
+    enclosure as the value."""
+    from bikebot_drake.controllers.eic_laws import solve_bem
+
+    p = BikebotParams()
+    solve = sos._bem_root_on_jets(p)
+    base = np.array([2.0, 0.02, -0.1, 0.0])
+    d = np.array([0.3, 0.05, 0.4, 0.0])
+    args = [sos.BranchJet((float(b), float(e), 0.0, 0.0)) for b, e in zip(base, d, strict=True)]
+    jet = solve(*args)
+    assert isinstance(jet, sos.BranchJet) and len(jet.c) == 4
+    r = lambda t: float(solve_bem(p, *(base + t * d)))  # noqa: E731
+    s = 1e-3
+    want = [r(0.0), (r(s) - r(-s)) / (2 * s), (r(s) - 2 * r(0.0) + r(-s)) / (2 * s * s)]
+    assert jet.c[0] == pytest.approx(want[0], abs=1e-12)
+    assert jet.c[1] == pytest.approx(want[1], rel=1e-5)
+    assert jet.c[2] == pytest.approx(want[2], rel=1e-3)
+    assert solve(*base) == pytest.approx(want[0], abs=1e-12)
+    poisoned = solve(sos.BranchJet((sos._POISON, 1.0, 0.0, 0.0)), *args[1:])
+    assert all(isinstance(c, sos._Poison) for c in poisoned.c) and len(poisoned.c) == 4
+    box = [sos.BranchJet((Iv(b - 1e-3, b + 1e-3), float(e), 0.0, 0.0)) for b, e in zip(base, d, strict=True)]
+    enc = solve(*box).c[0]
+    want_enc = sos.interval_bem_root(p, *[Iv(b - 1e-3, b + 1e-3) for b in base])
+    assert (enc.lo, enc.hi) == (want_enc.lo, want_enc.hi) and enc.lo <= want[0] <= enc.hi
