@@ -1062,3 +1062,33 @@ def test_bem_root_on_jets_is_the_root_along_the_curve_by_differences():
     enc = solve(*box).c[0]
     want_enc = sos.interval_bem_root(p, *[Iv(b - 1e-3, b + 1e-3) for b in base])
     assert (enc.lo, enc.hi) == (want_enc.lo, want_enc.hi) and enc.lo <= want[0] <= enc.hi
+
+
+def test_eic_line_field_on_floats_and_on_jets_is_the_eic_loop():
+    """The fast check of eic_line_field (test_sos_eic.py's Taylor model
+    takes seconds): on floats, at 40 points and at a single point, it equals
+    _eic_model's loop (EicLaw's own float path), all 8 rates and the
+    steering-rate command; on jets, its linear part (a degree-1 Taylor
+    model) equals central differences of that loop; the scale is the
+    documented one (m, rad, m/s, m/s^2 per unit of z)."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=2.0)
+    field, scale = sos.eic_line_field(cfg)
+    fun, n, scale_model, _ = sos._eic_model(cfg)
+    np.testing.assert_array_equal(scale, scale_model)
+    np.testing.assert_allclose(
+        scale, [0.3, 0.3, math.radians(10), 0.6, 0.5, math.radians(10), math.radians(5), math.radians(20)]
+    )
+    Z = np.random.default_rng(21).uniform(-0.5, 0.5, (8, 40))
+    np.testing.assert_allclose(np.array(field(list(Z))), fun(Z), rtol=1e-12, atol=1e-12)
+    z1 = Z[:, 3]
+    np.testing.assert_allclose(
+        np.array(field(list(z1[:, None])))[:, 0], fun(z1[:, None])[:, 0], rtol=1e-12, atol=1e-12
+    )
+    _, coef, resid = sos.taylor_polynomials(field, 8, 1)
+    d = 1e-5
+    E = np.eye(8) * d
+    J = (fun(E) - fun(-E)) / (2 * d)
+    assert coef.shape == (9, 8) and resid < 1e-10
+    np.testing.assert_allclose(coef, J, rtol=1e-5, atol=1e-5 * np.abs(J).max())
