@@ -520,6 +520,17 @@ def test_split_on_a_guard_goes_along_the_heaviest_coordinate_and_counts_its_piec
     assert st["boxes"] == 3
     with pytest.raises(sos.UndecidedGuardError):
         sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1e-3, 1.0])
+    # the direction of y cut at 0: each half (base box hull(0, W), x still whole) is split on x
+    # as the unsplit box was, with the same weights and limit on the pieces and the box named
+    st = {}
+    M = sos.taylor_remainder_bound(
+        field, 2, h, max_boxes=16, weights=[1.0, 1e-3], stats=st, direction_split=((1,), 1)
+    )
+    assert np.all(M < 1e-300) and st["boxes"] == 6
+    with pytest.raises(sos.UndecidedGuardError, match=r"on the box \[0.5, 0.5\] \(1 pieces"):
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=2, direction_split=((1,), 1))
+    with pytest.raises(sos.UndecidedGuardError):  # y weighted: y is cut, which never settles it
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1e-3, 1.0], direction_split=((1,), 1))
 
 
 # ---------------------------------------------------------------------------
