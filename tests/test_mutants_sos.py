@@ -965,6 +965,9 @@ def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
     assert out["eps"] == pytest.approx(eps, abs=1e-6) and out["K"] == pytest.approx(K, rel=1e-9)
     assert out["taylor_solve_residual"] < 1e-12
     np.testing.assert_allclose(out["taylor_coefficients"][:, :2], A2, atol=1e-12)
+    # the default tolerance: 2 %, relative
+    default = sos.rigorous_level(field, 2, P, level_max=10 * s_quad)
+    assert s_quad / 1.02 <= default["level"] <= s_quad
     v = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, form="V")
     assert s_V / (1 + tol) <= v["level"] <= s_V
     free = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, remainder=False)
@@ -1001,6 +1004,10 @@ def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkey
         raise AssertionError("recomputed")
 
     monkeypatch.setattr(sos, "taylor_polynomials", refuse)
+    assert (
+        sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, taylor=taylor)["level"]
+        == base["level"]
+    )
     g = sos.rigorous_level(
         field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1, taylor=taylor, higher=higher
     )
@@ -1103,3 +1110,27 @@ def test_eic_line_field_on_floats_and_on_jets_is_the_eic_loop():
     J = (fun(E) - fun(-E)) / (2 * d)
     assert coef.shape == (9, 8) and resid < 1e-10
     np.testing.assert_allclose(coef, J, rtol=1e-5, atol=1e-5 * np.abs(J).max())
+
+
+def test_rigorous_level_takes_its_degree_and_bounds_the_remainder_of_that_degree():
+    """The Taylor model and the remainder are of the degree asked: to degree 1
+    the model is the linear part (2 monomials) and M is the interval bound
+    of order 2 at the level found; with an x^5 term the default (no extra
+    orders) reports the interval bound of order 4 at its level, which the
+    model of degree 4 (extra_orders = 1) lowers, so it certifies more. (An
+    even degree gives dV/dt of odd degree, which no SOS program certifies.)"""
+    field, P, Pi, s_quad, _ = _quartic_perturbed()
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, degree=1, tol=0.01)
+    assert len(out["taylor_exponents"]) == 2 and 0 < out["level"] < s_quad
+    h1 = np.sqrt(out["level"] * np.diag(Pi))
+    np.testing.assert_allclose(out["M"], sos.taylor_remainder_bound(field, 2, h1, 1), rtol=1e-12)
+
+    def field5(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + 0.5 * x**4 + 2.0 * x**5]
+
+    a = sos.rigorous_level(field5, 2, P, level_max=10 * s_quad, tol=0.01)
+    h = np.sqrt(a["level"] * np.diag(Pi))
+    np.testing.assert_allclose(a["M"], sos.taylor_remainder_bound(field5, 2, h, 3), rtol=1e-12)
+    b = sos.rigorous_level(field5, 2, P, level_max=10 * s_quad, tol=0.01, extra_orders=1)
+    assert b["level"] > a["level"] * 1.01
