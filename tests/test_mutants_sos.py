@@ -1134,3 +1134,29 @@ def test_rigorous_level_takes_its_degree_and_bounds_the_remainder_of_that_degree
     np.testing.assert_allclose(a["M"], sos.taylor_remainder_bound(field5, 2, h, 3), rtol=1e-12)
     b = sos.rigorous_level(field5, 2, P, level_max=10 * s_quad, tol=0.01, extra_orders=1)
     assert b["level"] > a["level"] * 1.01
+
+
+def test_rigorous_margin_and_level_refuse_unknown_options_naming_them():
+    """A misspelt form was taken as the quadratic one, a power other than 4
+    as 2, and an even degree reached the solver as a program it refuses
+    outright (dV/dt of odd degree): each is now a ValueError naming the
+    option and its value, before any Taylor model or SDP."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    for kw, msg in (
+        ({"form": "quadratc"}, r"form: 'quadratc' is not one of quadratic, quartic, V"),
+        ({"power": 3}, r"power: 3 is not 2 or 4"),
+    ):
+        with pytest.raises(ValueError, match=msg):
+            sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2), **kw)
+        with pytest.raises(ValueError, match=msg):
+            sos.rigorous_level(_refuse_call, 2, P, level_max=1.0, **kw)
+    for degree in (0, 2, 4):
+        with pytest.raises(ValueError, match=rf"degree: {degree} is not an odd degree >= 1"):
+            sos.rigorous_level(_refuse_call, 2, P, level_max=1.0, degree=degree)
+    for form in sos.REMAINDER_FORMS:  # every documented form is accepted
+        assert sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2), form=form)[0] > 0
+
+
+def _refuse_call(z):
+    raise AssertionError("the field was evaluated before the options were checked")

@@ -1307,6 +1307,19 @@ def evaluate_polynomials(exps, coef, Z: np.ndarray) -> np.ndarray:
     return coef @ M.T
 
 
+#: The remainder's SOS terms of :func:`rigorous_margin_step`
+REMAINDER_FORMS = ("quadratic", "quartic", "V")
+
+
+def _check_margin_options(form, power) -> None:
+    """A ValueError naming ``form`` or ``power`` if the margin step does not
+    know it (an unknown form would otherwise be taken as the quadratic one)."""
+    if form not in REMAINDER_FORMS:
+        raise ValueError(f"form: {form!r} is not one of {', '.join(REMAINDER_FORMS)}")
+    if power not in (2, 4):
+        raise ValueError(f"power: {power!r} is not 2 or 4")
+
+
 def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2,
                          form: str = "quadratic", solver=None, halfwidths=None,
                          return_multiplier: bool = False):  # fmt: skip
@@ -1349,7 +1362,11 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
     Returns:
         (eps, K, halfwidths), and lambda if asked: eps = -inf if the program
         fails; K an array (one per coordinate) for a 2-D ``M``.
+
+    Raises:
+        ValueError: ``form`` or ``power`` not one of the above (named).
     """
+    _check_margin_options(form, power)
     zs = Variables(z)
     h = np.sqrt(level * np.diag(np.linalg.inv(P)))
     if halfwidths is not None:
@@ -1422,7 +1439,16 @@ def rigorous_level(field, n: int, P: np.ndarray, *, level_max: float, degree: in
         (max-norm form, per component) and with ``weights`` C (per
         coordinate), the Taylor model (exps, coef) and its solve residual,
         the trials.
+
+    Raises:
+        ValueError: an even ``degree`` (dV/dt of the model would have odd
+            degree, which no SOS program certifies: the solver refuses the
+            program outright), or a ``form`` or ``power`` the margin step
+            does not know, each named.
     """
+    if degree < 1 or degree % 2 == 0:
+        raise ValueError(f"degree: {degree!r} is not an odd degree >= 1 (dV/dt would have odd degree)")
+    _check_margin_options(form, power)
     exps, coef, resid = taylor if taylor is not None else taylor_polynomials(field, n, degree)
     if higher is None and extra_orders > 0:
         higher = taylor_polynomials(field, n, degree + extra_orders)[:2]
