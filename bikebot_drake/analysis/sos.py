@@ -1638,10 +1638,6 @@ def rigorous_optimise_V(field, n: int, P: np.ndarray, slice_index, *, level: flo
 # ---------------------------------------------------------------------------
 
 
-def _hull(a: Interval, b: Interval) -> Interval:
-    return Interval(min(a.lo, b.lo), max(a.hi, b.hi))
-
-
 def interval_bem_root(p, speed, yaw_rate_, yaw_accel_, pivot, *, steps: int = 8) -> Interval:
     """An interval enclosing, for every (v, psi', u_psi, phi_w) in the
     given intervals, the one root of Eq. (13) (:func:`eic_laws.bem_residual`)
