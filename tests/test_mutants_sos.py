@@ -1160,3 +1160,45 @@ def test_rigorous_margin_and_level_refuse_unknown_options_naming_them():
 
 def _refuse_call(z):
     raise AssertionError("the field was evaluated before the options were checked")
+
+
+def test_rigorous_level_passes_the_piece_options_to_the_remainder():
+    """x^5 - x^5 is 0, but interval evaluation bounds its 4th coefficient
+    5 xi z^4 - 5 xi z^4 by 10 h_x^5 (the dependency problem); with x's
+    direction cut at 0 each piece's base box is hull(0, W), so the bound is
+    5 h_x^5: rigorous_level reports that M at its level and certifies more
+    with the split. A guard left open on the whole box (x - x > -0.6, as
+    above) is undecided once 2 h_x >= 0.6: with the default max_boxes every
+    such trial is refused, so the level stays below; with 16 pieces it goes
+    higher. A given ``higher`` is ignored without
+    extra orders."""
+    P = sos.quadratic_lyapunov(A2)
+    Pi = np.linalg.inv(P)
+
+    def field(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + x**5 - x**5]
+
+    h = [0.4, 0.6]
+    assert sos.taylor_remainder_bound(field, 2, h, 3)[1] == pytest.approx(10 * 0.4**5, rel=1e-12)
+    assert sos.taylor_remainder_bound(field, 2, h, 3, direction_split=((0,), 1))[1] == pytest.approx(
+        5 * 0.4**5, rel=1e-12
+    )
+    whole = sos.rigorous_level(field, 2, P, level_max=20.0, tol=0.05)
+    cut = sos.rigorous_level(field, 2, P, level_max=20.0, tol=0.05, direction_split=((0,), 1))
+    assert cut["M"][1] == pytest.approx(5 * (cut["level"] * Pi[0, 0]) ** 2.5, rel=1e-9)
+    assert whole["M"][1] == pytest.approx(10 * (whole["level"] * Pi[0, 0]) ** 2.5, rel=1e-9)
+    assert cut["level"] > 1.1 * whole["level"]
+    higher = sos.taylor_polynomials(field, 2, 4)[:2]
+    assert sos.rigorous_level(field, 2, P, level_max=20.0, tol=0.05, higher=higher)["M"] == whole["M"]
+
+    def guarded(z):
+        x, y = z
+        return [y, where(x - x > -0.6, -2.0 * x, -x) - 1.5 * y + x**4]
+
+    one = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05)
+    wide = [t for t in one["trials"] if 2 * math.sqrt(t["level"] * Pi[0, 0]) >= 0.6]  # x - x reaches -0.6
+    assert wide and all("undecided" in t["note"] and t["eps"] == -math.inf for t in wide)
+    assert 2 * math.sqrt(one["level"] * Pi[0, 0]) < 0.6
+    split = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05, max_boxes=16)
+    assert split["level"] > 1.1 * one["level"]
