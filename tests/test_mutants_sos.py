@@ -991,6 +991,8 @@ def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkey
     hi = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1)
     assert hi["level"] == pytest.approx(base["level"], rel=1e-9)
     assert np.all(np.array(hi["M"]) >= np.array(base["M"])) and "C" not in hi
+    # rounded outward twice by 1e-12 (the weights' sum, then M's), never below the exact c h_x^4
+    assert hi["M"][1] >= 0.5 * (hi["level"] * Pi[0, 0]) ** 2 * (1 + 1.5e-12)
     w = sos.rigorous_level(
         field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1, weights=True, form="quartic"
     )
@@ -1202,3 +1204,30 @@ def test_rigorous_level_passes_the_piece_options_to_the_remainder():
     assert 2 * math.sqrt(one["level"] * Pi[0, 0]) < 0.6
     split = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05, max_boxes=16)
     assert split["level"] > 1.1 * one["level"]
+    # the same through the model of degree 4 (extra_orders = 1): the guard, and x^6 - x^6, whose
+    # order-5 coefficient 6 xi z^5 - 6 xi z^5 is bounded by 12 h_x^6, 6 h_x^6 with the cut
+    one4 = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05, extra_orders=1)
+    split4 = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05, extra_orders=1, max_boxes=16)
+    assert split4["level"] > 1.1 * one4["level"] > 0
+
+    def field6(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + x**6 - x**6]
+
+    cut6 = sos.rigorous_level(
+        field6, 2, P, level_max=20.0, tol=0.05, extra_orders=1, direction_split=((0,), 1)
+    )
+    assert cut6["M"][1] == pytest.approx(6 * (cut6["level"] * Pi[0, 0]) ** 3, rel=1e-9)
+
+
+def test_rigorous_level_passes_the_power_on():
+    """The center with cubic damping (remainder 0: a cubic field): with
+    power 4 its margin is 1 at level_max (test above), with power 2 it is 0
+    up to the solver's tolerance."""
+
+    def field(z):
+        x, y = z
+        return [-(x**3) + y, -x - y**3]
+
+    out = sos.rigorous_level(field, 2, np.eye(2), level_max=0.5, tol=0.05, power=4)
+    assert out["level"] == 0.5 and out["eps"] == pytest.approx(1.0, abs=1e-3)
