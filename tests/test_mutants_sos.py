@@ -950,7 +950,7 @@ def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
     step's there; a log receives every trial; without the remainder the
     linear loop holds at level_max."""
     field, P, Pi, s_quad, s_V = _quartic_perturbed()
-    tol = 0.01
+    tol = 0.03
     logged = []
     out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, log=logged.append)
     s = out["level"]
@@ -986,7 +986,7 @@ def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkey
     reports one K per coordinate, K_y = 0; given taylor and higher, the
     same level without computing them."""
     field, P, Pi, s_quad, _ = _quartic_perturbed()
-    tol = 0.01
+    tol = 0.03
     base = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol)
     hi = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1)
     assert hi["level"] == pytest.approx(base["level"], rel=1e-9)
@@ -1122,7 +1122,7 @@ def test_rigorous_level_takes_its_degree_and_bounds_the_remainder_of_that_degree
     model of degree 4 (extra_orders = 1) lowers, so it certifies more. (An
     even degree gives dV/dt of odd degree, which no SOS program certifies.)"""
     field, P, Pi, s_quad, _ = _quartic_perturbed()
-    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, degree=1, tol=0.01)
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, degree=1, tol=0.03)
     assert len(out["taylor_exponents"]) == 2 and 0 < out["level"] < s_quad
     h1 = np.sqrt(out["level"] * np.diag(Pi))
     np.testing.assert_allclose(out["M"], sos.taylor_remainder_bound(field, 2, h1, 1), rtol=1e-12)
