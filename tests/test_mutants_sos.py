@@ -952,7 +952,8 @@ def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
     field, P, Pi, s_quad, s_V = _quartic_perturbed()
     tol = 0.03
     logged = []
-    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, log=logged.append)
+    # level_known 0 is no level: the search starts from level_max as without it
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, log=logged.append, level_known=0.0)
     s = out["level"]
     assert s_quad / (1 + tol) <= s <= s_quad
     assert [t["level"] for t in out["trials"][:3]] == pytest.approx(
@@ -963,6 +964,8 @@ def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
     f, z, _ = _linear(A2)
     eps, K, _ = sos.rigorous_margin_step(f, z, P, s, np.array(out["M"]))
     assert out["eps"] == pytest.approx(eps, abs=1e-6) and out["K"] == pytest.approx(K, rel=1e-9)
+    (best,) = [t for t in out["trials"] if t["level"] == s]  # the trial it came from, as logged
+    assert best["K"] == out["K"] and best["M"] == out["M"] and best["eps"] == out["eps"]
     assert out["taylor_solve_residual"] < 1e-12
     np.testing.assert_allclose(out["taylor_coefficients"][:, :2], A2, atol=1e-12)
     # the default tolerance: 2 %, relative
