@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -1109,6 +1110,10 @@ def test_eic_line_field_on_floats_and_on_jets_is_the_eic_loop():
     np.testing.assert_allclose(
         np.array(field(list(z1[:, None])))[:, 0], fun(z1[:, None])[:, 0], rtol=1e-12, atol=1e-12
     )
+    # at the line itself (e = 0) the law's |e_p| divides 0 by 0 for a diagnostic: silenced, not warned
+    with np.errstate(divide="warn", invalid="warn"), warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(np.array(field(list(np.zeros((8, 1))))), fun(np.zeros((8, 1))), atol=1e-12)
     _, coef, resid = sos.taylor_polynomials(field, 8, 1)
     d = 1e-5
     E = np.eye(8) * d
