@@ -1038,6 +1038,11 @@ def test_interval_bem_root_of_a_point_is_the_float_root_to_rounding_and_of_a_fam
     m = float(solve_bem(p, 2.0, 0.01, -0.05, 0.0))
     X = sos.interval_bem_root(p, Iv(2.0), Iv(0.01), Iv(-0.05), 0.0)
     assert X.lo <= m <= X.hi and X.hi - X.lo < 1e-10
+    # an asymmetric family (the residual is linear in u_psi, so a family in u_psi alone is
+    # symmetric about the midpoint root): the speed in [1.5, 2.5] in a turn
+    X = sos.interval_bem_root(p, Iv(1.5, 2.5), Iv(0.3), Iv(0.0), Iv(0.0))
+    roots = solve_bem(p, np.linspace(1.5, 2.5, 201), np.full(201, 0.3), np.zeros(201), np.zeros(201))
+    assert X.lo <= roots.min() and roots.max() <= X.hi
     for w, ratio in ((1.0, 1.05), (10.0, 1.6)):
         X = sos.interval_bem_root(p, 2.0, Iv(0.0), Iv(-w, w), Iv(0.0))
         roots = solve_bem(p, np.full(201, 2.0), np.zeros(201), np.linspace(-w, w, 201), np.zeros(201))
@@ -1050,12 +1055,25 @@ def test_interval_bem_root_refuses_what_it_cannot_enclose_naming_why():
     midpoint root; a u_psi family too wide for one root per residual: the
     slope is not sign-definite; no widening step allowed: no enclosure."""
     p = BikebotParams()
-    with pytest.raises(sos.UndecidedGuardError, match="no enclosure at the midpoint root"):
+    with pytest.raises(
+        sos.UndecidedGuardError,
+        match="^interval_bem_root: the residual has no enclosure at the midpoint root$",
+    ):
         sos.interval_bem_root(p, Iv(-1.0, 5.0), Iv(0.01), Iv(0.0), Iv(0.0))
     with pytest.raises(sos.UndecidedGuardError, match="not sign-definite on Interval"):
         sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-20.0, 20.0), Iv(0.0))
-    with pytest.raises(sos.UndecidedGuardError, match="no interval Newton enclosure of the root"):
+    with pytest.raises(
+        sos.UndecidedGuardError, match="^interval_bem_root: no interval Newton enclosure of the root$"
+    ):
         sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-1.0, 1.0), Iv(0.0), steps=0)
+    # u_psi in +-14: N(X) is not inside the first X; widening X (doubling) reaches a slope
+    # interval across 0 before an enclosure, so the refusal names the slope, not the steps
+    with pytest.raises(sos.UndecidedGuardError, match="^interval_bem_root: no interval Newton enclosure"):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-14.0, 14.0), Iv(0.0), steps=1)
+    with pytest.raises(
+        sos.UndecidedGuardError, match=r"^interval_bem_root: dF/dphi Interval\(.* not sign-definite"
+    ):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-14.0, 14.0), Iv(0.0))
 
 
 def test_bem_root_on_jets_is_the_root_along_the_curve_by_differences():
