@@ -898,6 +898,14 @@ def test_rigorous_margin_holds_for_the_worst_remainder_at_sampled_points():
         assert np.all(worst <= -eps * np.sum(Z * Z, axis=0) + 1e-9)
     eps_bad, _, _ = sos.rigorous_margin_step(f, z, P, level, np.array([5.0, 5.0]))
     assert eps_bad < 0
+    # the per-coordinate quartic term, |r_i| <= sum_j C_ij (z_j / h_j)^4, near its limit (eps ~ 0.1)
+    C = np.array([[0.08, 0.12], [0.16, 0.24]])
+    eps, _, h = sos.rigorous_margin_step(f, z, P, level, C, form="quartic")
+    assert 0 < eps < 0.3
+    grad = 2 * P @ Z
+    r = C @ (Z / h[:, None]) ** 4
+    worst = np.sum(grad * (A2 @ Z), axis=0) + np.sum(np.abs(grad) * r, axis=0)
+    assert np.all(worst <= -eps * np.sum(Z * Z, axis=0) + 1e-9)
 
 
 class _FailedSolver:
