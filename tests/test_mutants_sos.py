@@ -1265,3 +1265,25 @@ def test_rigorous_level_passes_the_power_on():
 
     out = sos.rigorous_level(field, 2, np.eye(2), level_max=0.5, tol=0.05, power=4)
     assert out["level"] == 0.5 and out["eps"] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_split_pieces_keep_zero_in_their_base_box_and_the_unweighted_split_takes_the_widest():
+    """x^4 - x^6 has the 4th coefficient z^4 (1 - 15 xi^2), largest (h^4) at
+    xi = 0: with x's direction cut in 4, every piece's base box hull(0, W)
+    holds 0, so the bound stays >= h^4. A guard on y (y - y > -0.6) with no
+    weights: the first cut takes x (all relative widths tie at 2), its two
+    halves are still open and are cut along y, the widest relative to h
+    now: 1 + 2 + 4 = 7 pieces."""
+    h = 0.3
+    M = sos.taylor_remainder_bound(
+        lambda z: [z[0] ** 4 - z[0] ** 6, z[1]], 2, [h, h], 3, direction_split=((0,), 2)
+    )
+    assert M[0] >= h**4
+
+    def field(z):
+        x, y = z
+        return [x, where(y - y > -0.6, -y, -2 * y) - x]
+
+    st = {}
+    M = sos.taylor_remainder_bound(field, 2, [0.5, 0.5], max_boxes=16, stats=st)
+    assert st["boxes"] == 7 and np.all(M < 1e-300)
