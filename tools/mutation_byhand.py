@@ -27,7 +27,11 @@ def run(names: list[str], tests: list[str]) -> None:
     sys.path[:0] = [os.getcwd(), os.path.join(os.getcwd(), "tests")]
     import test_mutants_sos as tests_module
 
-    for name in names:
+    for t in tests:  # only plain test functions (a parametrized one would need its cases)
+        extra = set(inspect.signature(getattr(tests_module, t)).parameters) - {"monkeypatch"}
+        if extra:
+            raise SystemExit(f"error: tests: {t} takes {sorted(extra)}; name tests without parameters")
+    for name in [""] + names:  # first without a mutant: every test must pass
         set_mutant_under_test(name)
         verdict = "survived"
         for t in tests:
@@ -43,7 +47,10 @@ def run(names: list[str], tests: list[str]) -> None:
             finally:
                 if mp:
                     mp.undo()
-        print(name.rsplit(".", 1)[1], verdict, flush=True)
+        if not name and verdict != "survived":
+            raise SystemExit(f"error: tests: without a mutant, {verdict.removeprefix('killed by ')}")
+        if name:
+            print(name.rsplit(".", 1)[1], verdict, flush=True)
     set_mutant_under_test("")
 
 
