@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -20,6 +21,7 @@ from pydrake.symbolic import Polynomial, Variables
 from bikebot_drake._jets import Jet, coefficient
 from bikebot_drake._math import where
 from bikebot_drake.analysis import sos
+from bikebot_drake.params import BikebotParams
 
 Iv = sos.Interval
 ULP = 4 * np.finfo(float).eps  # a few ulps of slack, relative
@@ -519,6 +521,17 @@ def test_split_on_a_guard_goes_along_the_heaviest_coordinate_and_counts_its_piec
     assert st["boxes"] == 3
     with pytest.raises(sos.UndecidedGuardError):
         sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1e-3, 1.0])
+    # the direction of y cut at 0: each half (base box hull(0, W), x still whole) is split on x
+    # as the unsplit box was, with the same weights and limit on the pieces and the box named
+    st = {}
+    M = sos.taylor_remainder_bound(
+        field, 2, h, max_boxes=16, weights=[1.0, 1e-3], stats=st, direction_split=((1,), 1)
+    )
+    assert np.all(M < 1e-300) and st["boxes"] == 6
+    with pytest.raises(sos.UndecidedGuardError, match=r"on the box \[0.5, 0.5\] \(1 pieces"):
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=2, direction_split=((1,), 1))
+    with pytest.raises(sos.UndecidedGuardError):  # y weighted: y is cut, which never settles it
+        sos.taylor_remainder_bound(field, 2, h, max_boxes=16, weights=[1e-3, 1.0], direction_split=((1,), 1))
 
 
 # ---------------------------------------------------------------------------
@@ -825,3 +838,452 @@ def test_direction_split_takes_the_largest_piece_over_the_whole_box_by_hand():
     M = sos.taylor_remainder_bound(field, 2, [h, h], 3, direction_split=((0,), 1), stats=st)
     np.testing.assert_allclose(M, h**4 * (1 + 5 * h) * np.ones(3), rtol=1e-12)
     assert st["boxes"] == 2
+
+
+# ---------------------------------------------------------------------------
+# The rigorous margin and level in closed form (branch mutsos)
+# ---------------------------------------------------------------------------
+
+
+def test_rigorous_margin_of_a_linear_loop_is_the_closed_form_of_each_robust_term():
+    """On the linear loop with -dV/dt = z'z the multiplier cannot help a
+    quadratic target (its constant term must vanish), so the margin is
+    closed-form: the quadratic form K z'H^-2 z leaves eps = 1 - K / min h_i^2;
+    the form (V / level)^2 is met by lambda = K V / level^2, leaving eps = 1 -
+    K lambda_max(P) / level. The quartic form vanishes to 4th order at 0, so
+    it certifies more than the quadratic and less than no remainder; the
+    per-coordinate K_j add up to the max-norm K and certify at least as much.
+    A 2-D M with another form is its row sums."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    level = 0.3
+    h = np.sqrt(level * np.diag(np.linalg.inv(P)))
+    M = np.array([0.01, 0.02])
+    C = np.array([[0.004, 0.006], [0.01, 0.01]])  # rows summing to M
+    K = 2 * math.sqrt(level) * (math.sqrt(P[0, 0]) * 0.01 + math.sqrt(P[1, 1]) * 0.02)
+    eps_q, K_q, _ = sos.rigorous_margin_step(f, z, P, level, M)
+    assert K_q == pytest.approx(K, rel=1e-12)
+    assert eps_q == pytest.approx(1 - K / h.min() ** 2, abs=1e-5)
+    eps_v, _, _ = sos.rigorous_margin_step(f, z, P, level, M, form="V")
+    assert eps_v == pytest.approx(1 - K * np.linalg.eigvalsh(P).max() / level, abs=1e-5)
+    eps_4, K_4, _ = sos.rigorous_margin_step(f, z, P, level, M, form="quartic")
+    assert K_4 == pytest.approx(K, rel=1e-12) and eps_q + 1e-3 < eps_4 < 1 - 1e-3
+    eps_c, K_c, _ = sos.rigorous_margin_step(f, z, P, level, C, form="quartic")
+    assert np.shape(K_c) == (2,) and float(np.sum(K_c)) == pytest.approx(K, rel=1e-12)
+    np.testing.assert_allclose(K_c, 2 * math.sqrt(level) * np.sqrt(np.diag(P)) @ C, rtol=1e-12)
+    assert eps_c >= eps_4 - 1e-6
+    for form, eps in (("quadratic", eps_q), ("V", eps_v)):
+        e, k, _ = sos.rigorous_margin_step(f, z, P, level, C, form=form)
+        assert np.ndim(k) == 0 and k == pytest.approx(K, rel=1e-12) and e == pytest.approx(eps, abs=1e-6)
+
+
+def test_rigorous_margin_holds_for_the_worst_remainder_at_sampled_points():
+    """The claim itself: for every field A z + r with |r_i| <= M_i
+    ||z/h||_inf^4 on the set, dV/dt <= -eps z'z. The worst r at a point
+    pushes each component along sign(dV/dz_i); at 4000 points of the set
+    the rate stays below -eps z'z, and a remainder large enough to break
+    the linear decay at the set's edge gives no margin."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    level = 0.3
+    M = np.array([0.05, 0.1])
+    rng = np.random.default_rng(3)
+    Z = sos._sample_ellipsoid(P, level, 4000, rng)
+    for form in ("quadratic", "quartic", "V"):
+        eps, _, h = sos.rigorous_margin_step(f, z, P, level, M, form=form)
+        assert eps > 0
+        grad = 2 * P @ Z
+        w = np.abs(Z / h[:, None]).max(axis=0) ** 4
+        worst = np.sum(grad * (A2 @ Z), axis=0) + np.sum(np.abs(grad) * M[:, None], axis=0) * w
+        assert np.all(worst <= -eps * np.sum(Z * Z, axis=0) + 1e-9)
+    eps_bad, _, _ = sos.rigorous_margin_step(f, z, P, level, np.array([5.0, 5.0]))
+    assert eps_bad < 0
+    # the per-coordinate quartic term, |r_i| <= sum_j C_ij (z_j / h_j)^4, near its limit (eps ~ 0.1)
+    C = np.array([[0.08, 0.12], [0.16, 0.24]])
+    eps, _, h = sos.rigorous_margin_step(f, z, P, level, C, form="quartic")
+    assert 0 < eps < 0.3
+    grad = 2 * P @ Z
+    r = C @ (Z / h[:, None]) ** 4
+    worst = np.sum(grad * (A2 @ Z), axis=0) + np.sum(np.abs(grad) * r, axis=0)
+    assert np.all(worst <= -eps * np.sum(Z * Z, axis=0) + 1e-9)
+
+
+class _FailedSolver:
+    """A solver whose every solve fails (what a numerical failure returns)."""
+
+    def Solve(self, prog):  # noqa: N802 (Drake's name)
+        class Result:
+            def is_success(self):
+                return False
+
+        return Result()
+
+
+def test_rigorous_margin_of_a_failed_program_is_minus_infinity_without_a_multiplier():
+    """The solver given is the one used; its failure gives eps = -inf and no
+    multiplier, with K and h still those of the set."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    eps, K, h, lam = sos.rigorous_margin_step(
+        f, z, P, 0.3, np.array([0.1, 0.0]), solver=_FailedSolver(), return_multiplier=True
+    )
+    assert eps == -math.inf and lam is None
+    assert K == pytest.approx(2 * math.sqrt(0.3 * P[0, 0]) * 0.1)
+    np.testing.assert_allclose(h, np.sqrt(0.3 * np.diag(np.linalg.inv(P))), rtol=1e-12)
+
+
+def _quartic_perturbed(c=0.5):
+    """x' = y, y' = -2 x - 1.5 y + c x^4: the Taylor cubic is the linear loop
+    A2 and the remainder is c x^4 itself, whose 4th coefficient along xi + t z
+    is c z_x^4 exactly, so M = (0, c h_x^4) on any box."""
+
+    def field(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + c * x**4]
+
+    P = sos.quadratic_lyapunov(A2)
+    Pi = np.linalg.inv(P)
+    # eps(s) = 1 - K(s) / min h(s)^2 with h(s)^2 = s diag(P^-1), K(s) = 2 sqrt(s P_11) c h_x(s)^4:
+    # eps(s) > 0 exactly below s_quad; for the form (V / level)^2, eps = 1 - K lambda_max(P) / s
+    k = 2 * math.sqrt(P[1, 1]) * c * Pi[0, 0] ** 2
+    s_quad = (Pi.diagonal().min() / k) ** (2 / 3)
+    s_V = (1 / (k * np.linalg.eigvalsh(P).max())) ** (2 / 3)
+    return field, P, Pi, s_quad, s_V
+
+
+def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
+    """rigorous_level's bisection ends within tol below the level where the
+    closed-form margin reaches 0, searching down from level_max by factors of
+    4 first; the form reaches the margin step (V's level is another one);
+    the reported M is c h_x^4 at the level found, eps and K are the margin
+    step's there; a log receives every trial; without the remainder the
+    linear loop holds at level_max."""
+    field, P, Pi, s_quad, s_V = _quartic_perturbed()
+    tol = 0.03
+    logged = []
+    # level_known 0 is no level: the search starts from level_max as without it
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, log=logged.append, level_known=0.0)
+    s = out["level"]
+    assert s_quad / (1 + tol) <= s <= s_quad
+    assert [t["level"] for t in out["trials"][:3]] == pytest.approx(
+        [10 * s_quad, 2.5 * s_quad, 0.625 * s_quad]
+    )
+    assert logged == out["trials"] and all(t["eps"] > 0 for t in logged if t["level"] <= s)
+    np.testing.assert_allclose(out["M"], [0.0, 0.5 * (s * Pi[0, 0]) ** 2], rtol=1e-9, atol=1e-15)
+    f, z, _ = _linear(A2)
+    eps, K, _ = sos.rigorous_margin_step(f, z, P, s, np.array(out["M"]))
+    assert out["eps"] == pytest.approx(eps, abs=1e-6) and out["K"] == pytest.approx(K, rel=1e-9)
+    (best,) = [t for t in out["trials"] if t["level"] == s]  # the trial it came from, as logged
+    assert best["K"] == out["K"] and best["M"] == out["M"] and best["eps"] == out["eps"]
+    assert out["taylor_solve_residual"] < 1e-12
+    np.testing.assert_allclose(out["taylor_coefficients"][:, :2], A2, atol=1e-12)
+    # the default tolerance: 2 %, relative
+    default = sos.rigorous_level(field, 2, P, level_max=10 * s_quad)
+    assert s_quad / 1.02 <= default["level"] <= s_quad
+    v = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, form="V")
+    assert s_V / (1 + tol) <= v["level"] <= s_V
+    free = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, remainder=False)
+    assert free["level"] == 10 * s_quad and free["M"] == [0.0, 0.0] and len(free["trials"]) == 1
+    # a level_known that fails is tried first, then the search from level_max runs as without it
+    k = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, level_known=2 * s_quad)
+    assert k["trials"][0]["level"] == 2 * s_quad and k["trials"][0]["eps"] < 0
+    assert s_quad / (1 + tol) <= k["level"] <= s_quad
+
+
+def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkeypatch):
+    """extra_orders = 1: the degree-4 Taylor polynomial holds c x^4 exactly,
+    so its order-5 interval part is 0 and the bound is the same c h_x^4
+    (rounded outward by 1e-12), the same level; with weights, C charges all
+    of it to x (the coordinate of x^4), none to y, and the quartic form
+    reports one K per coordinate, K_y = 0; given taylor and higher, the
+    same level without computing them."""
+    field, P, Pi, s_quad, _ = _quartic_perturbed()
+    tol = 0.03
+    base = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol)
+    hi = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1)
+    assert hi["level"] == pytest.approx(base["level"], rel=1e-9)
+    assert np.all(np.array(hi["M"]) >= np.array(base["M"])) and "C" not in hi
+    # rounded outward twice by 1e-12 (the weights' sum, then M's), never below the exact c h_x^4
+    assert hi["M"][1] >= 0.5 * (hi["level"] * Pi[0, 0]) ** 2 * (1 + 1.5e-12)
+    w = sos.rigorous_level(
+        field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1, weights=True, form="quartic"
+    )
+    s = w["level"]
+    np.testing.assert_allclose(w["C"], [[0.0, 0.0], [0.5 * (s * Pi[0, 0]) ** 2, 0.0]], rtol=1e-9, atol=1e-12)
+    assert len(w["K"]) == 2 and abs(w["K"][1]) < 1e-9 < w["K"][0]
+    taylor = sos.taylor_polynomials(field, 2, 3)
+    higher = sos.taylor_polynomials(field, 2, 4)[:2]
+
+    def refuse(*_, **__):
+        raise AssertionError("recomputed")
+
+    monkeypatch.setattr(sos, "taylor_polynomials", refuse)
+    assert (
+        sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, taylor=taylor)["level"]
+        == base["level"]
+    )
+    g = sos.rigorous_level(
+        field, 2, P, level_max=10 * s_quad, tol=tol, extra_orders=1, taylor=taylor, higher=higher
+    )
+    assert g["level"] == hi["level"]
+
+
+# ---------------------------------------------------------------------------
+# The BEM root on intervals and jets (branch mutsos)
+# ---------------------------------------------------------------------------
+
+
+def test_interval_bem_root_of_a_point_is_the_float_root_to_rounding_and_of_a_family_is_tight():
+    """Point intervals: the enclosure holds solve_bem's root and is a few
+    ulps of the residual wide; u_psi in [-w, w]: it holds the roots of the
+    whole family (monotone in u_psi, so the ends are the extremes) and is no
+    wider than a few percent above their spread for a small family (the
+    slope over X is nearly constant), 1.6 times for one 10 times wider (the
+    slope's spread over X widens N(X))."""
+    from bikebot_drake.controllers.eic_laws import solve_bem
+
+    p = BikebotParams()
+    m = float(solve_bem(p, 2.0, 0.01, -0.05, 0.0))
+    X = sos.interval_bem_root(p, Iv(2.0), Iv(0.01), Iv(-0.05), 0.0)
+    assert X.lo <= m <= X.hi and X.hi - X.lo < 1e-10
+    # an asymmetric family (the residual is linear in u_psi, so a family in u_psi alone is
+    # symmetric about the midpoint root): the speed in [1.5, 2.5] in a turn
+    X = sos.interval_bem_root(p, Iv(1.5, 2.5), Iv(0.3), Iv(0.0), Iv(0.0))
+    roots = solve_bem(p, np.linspace(1.5, 2.5, 201), np.full(201, 0.3), np.zeros(201), np.zeros(201))
+    assert X.lo <= roots.min() and roots.max() <= X.hi
+    for w, ratio in ((1.0, 1.05), (10.0, 1.6)):
+        X = sos.interval_bem_root(p, 2.0, Iv(0.0), Iv(-w, w), Iv(0.0))
+        roots = solve_bem(p, np.full(201, 2.0), np.zeros(201), np.linspace(-w, w, 201), np.zeros(201))
+        assert X.lo <= roots.min() and roots.max() <= X.hi
+        assert X.hi - X.lo <= ratio * (roots.max() - roots.min())
+
+
+def test_interval_bem_root_refuses_what_it_cannot_enclose_naming_why():
+    """A speed interval holding 0: no enclosure of the residual at the
+    midpoint root; a u_psi family too wide for one root per residual: the
+    slope is not sign-definite; no widening step allowed: no enclosure."""
+    p = BikebotParams()
+    with pytest.raises(
+        sos.UndecidedGuardError,
+        match="^interval_bem_root: the residual has no enclosure at the midpoint root$",
+    ):
+        sos.interval_bem_root(p, Iv(-1.0, 5.0), Iv(0.01), Iv(0.0), Iv(0.0))
+    with pytest.raises(sos.UndecidedGuardError, match="not sign-definite on Interval"):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-20.0, 20.0), Iv(0.0))
+    with pytest.raises(
+        sos.UndecidedGuardError, match="^interval_bem_root: no interval Newton enclosure of the root$"
+    ):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-1.0, 1.0), Iv(0.0), steps=0)
+    # u_psi in +-14: N(X) is not inside the first X; widening X (doubling) reaches a slope
+    # interval across 0 before an enclosure, so the refusal names the slope, not the steps
+    with pytest.raises(sos.UndecidedGuardError, match="^interval_bem_root: no interval Newton enclosure"):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-14.0, 14.0), Iv(0.0), steps=1)
+    with pytest.raises(
+        sos.UndecidedGuardError, match=r"^interval_bem_root: dF/dphi Interval\(.* not sign-definite"
+    ):
+        sos.interval_bem_root(p, Iv(2.0), Iv(0.0), Iv(-14.0, 14.0), Iv(0.0))
+
+
+def test_bem_root_on_jets_is_the_root_along_the_curve_by_differences():
+    """The root's jet along (v, psi', u_psi, phi_w)(t) = base + t dir: its
+    coefficients are the root's derivatives along the curve / k! (central
+    differences of solve_bem); on floats it is solve_bem; poison in a base
+    value poisons the whole jet; an interval base gives the interval Newton
+    enclosure as the value."""
+    from bikebot_drake.controllers.eic_laws import solve_bem
+
+    p = BikebotParams()
+    solve = sos._bem_root_on_jets(p)
+    base = np.array([2.0, 0.02, -0.1, 0.0])
+    d = np.array([0.3, 0.05, 0.4, 0.0])
+    args = [sos.BranchJet((float(b), float(e), 0.0, 0.0)) for b, e in zip(base, d, strict=True)]
+    jet = solve(*args)
+    assert isinstance(jet, sos.BranchJet) and len(jet.c) == 4
+    r = lambda t: float(solve_bem(p, *(base + t * d)))  # noqa: E731
+    s = 1e-3
+    want = [r(0.0), (r(s) - r(-s)) / (2 * s), (r(s) - 2 * r(0.0) + r(-s)) / (2 * s * s)]
+    assert jet.c[0] == pytest.approx(want[0], abs=1e-12)
+    assert jet.c[1] == pytest.approx(want[1], rel=1e-5)
+    assert jet.c[2] == pytest.approx(want[2], rel=1e-3)
+    assert solve(*base) == pytest.approx(want[0], abs=1e-12)
+    poisoned = solve(sos.BranchJet((sos._POISON, 1.0, 0.0, 0.0)), *args[1:])
+    assert all(isinstance(c, sos._Poison) for c in poisoned.c) and len(poisoned.c) == 4
+    box = [sos.BranchJet((Iv(b - 1e-3, b + 1e-3), float(e), 0.0, 0.0)) for b, e in zip(base, d, strict=True)]
+    enc = solve(*box).c[0]
+    want_enc = sos.interval_bem_root(p, *[Iv(b - 1e-3, b + 1e-3) for b in base])
+    assert (enc.lo, enc.hi) == (want_enc.lo, want_enc.hi) and enc.lo <= want[0] <= enc.hi
+
+
+def test_eic_line_field_on_floats_and_on_jets_is_the_eic_loop():
+    """The fast check of eic_line_field (test_sos_eic.py's Taylor model
+    takes seconds): on floats, at 40 points and at a single point, it equals
+    _eic_model's loop (EicLaw's own float path), all 8 rates and the
+    steering-rate command; on jets, its linear part (a degree-1 Taylor
+    model) equals central differences of that loop; the scale is the
+    documented one (m, rad, m/s, m/s^2 per unit of z)."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=2.0)
+    field, scale = sos.eic_line_field(cfg)
+    fun, n, scale_model, _ = sos._eic_model(cfg)
+    np.testing.assert_array_equal(scale, scale_model)
+    np.testing.assert_allclose(
+        scale, [0.3, 0.3, math.radians(10), 0.6, 0.5, math.radians(10), math.radians(5), math.radians(20)]
+    )
+    Z = np.random.default_rng(21).uniform(-0.5, 0.5, (8, 40))
+    np.testing.assert_allclose(np.array(field(list(Z))), fun(Z), rtol=1e-12, atol=1e-12)
+    z1 = Z[:, 3]
+    np.testing.assert_allclose(
+        np.array(field(list(z1[:, None])))[:, 0], fun(z1[:, None])[:, 0], rtol=1e-12, atol=1e-12
+    )
+    # at the line itself (e = 0) the law's |e_p| divides 0 by 0 for a diagnostic: silenced, not warned
+    with np.errstate(divide="warn", invalid="warn"), warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(np.array(field(list(np.zeros((8, 1))))), fun(np.zeros((8, 1))), atol=1e-12)
+    _, coef, resid = sos.taylor_polynomials(field, 8, 1)
+    d = 1e-5
+    E = np.eye(8) * d
+    J = (fun(E) - fun(-E)) / (2 * d)
+    assert coef.shape == (9, 8) and resid < 1e-10
+    np.testing.assert_allclose(coef, J, rtol=1e-5, atol=1e-5 * np.abs(J).max())
+
+
+def test_rigorous_level_takes_its_degree_and_bounds_the_remainder_of_that_degree():
+    """The Taylor model and the remainder are of the degree asked: to degree 1
+    the model is the linear part (2 monomials) and M is the interval bound
+    of order 2 at the level found; with an x^5 term the default (no extra
+    orders) reports the interval bound of order 4 at its level, which the
+    model of degree 4 (extra_orders = 1) lowers, so it certifies more. (An
+    even degree gives dV/dt of odd degree, which no SOS program certifies.)"""
+    field, P, Pi, s_quad, _ = _quartic_perturbed()
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, degree=1, tol=0.03)
+    assert len(out["taylor_exponents"]) == 2 and 0 < out["level"] < s_quad
+    h1 = np.sqrt(out["level"] * np.diag(Pi))
+    np.testing.assert_allclose(out["M"], sos.taylor_remainder_bound(field, 2, h1, 1), rtol=1e-12)
+
+    def field5(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + 0.5 * x**4 + 2.0 * x**5]
+
+    a = sos.rigorous_level(field5, 2, P, level_max=10 * s_quad, tol=0.01)
+    h = np.sqrt(a["level"] * np.diag(Pi))
+    np.testing.assert_allclose(a["M"], sos.taylor_remainder_bound(field5, 2, h, 3), rtol=1e-12)
+    b = sos.rigorous_level(field5, 2, P, level_max=10 * s_quad, tol=0.01, extra_orders=1)
+    assert b["level"] > a["level"] * 1.01
+
+
+def test_rigorous_margin_and_level_refuse_unknown_options_naming_them():
+    """A misspelt form was taken as the quadratic one, a power other than 4
+    as 2, and an even degree reached the solver as a program it refuses
+    outright (dV/dt of odd degree): each is now a ValueError naming the
+    option and its value, before any Taylor model or SDP."""
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    for kw, msg in (
+        ({"form": "quadratc"}, r"form: 'quadratc' is not one of quadratic, quartic, V"),
+        ({"power": 3}, r"power: 3 is not 2 or 4"),
+    ):
+        with pytest.raises(ValueError, match=msg):
+            sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2), **kw)
+        with pytest.raises(ValueError, match=msg):
+            sos.rigorous_level(_refuse_call, 2, P, level_max=1.0, **kw)
+    for degree in (0, 2, 4):
+        with pytest.raises(ValueError, match=rf"degree: {degree} is not an odd degree >= 1"):
+            sos.rigorous_level(_refuse_call, 2, P, level_max=1.0, degree=degree)
+    for form in sos.REMAINDER_FORMS:  # every documented form is accepted
+        assert sos.rigorous_margin_step(f, z, P, 0.3, np.zeros(2), form=form)[0] > 0
+
+
+def _refuse_call(z):
+    raise AssertionError("the field was evaluated before the options were checked")
+
+
+def test_rigorous_level_passes_the_piece_options_to_the_remainder():
+    """x^5 - x^5 is 0, but interval evaluation bounds its 4th coefficient
+    5 xi z^4 - 5 xi z^4 by 10 h_x^5 (the dependency problem); with x's
+    direction cut at 0 each piece's base box is hull(0, W), so the bound is
+    5 h_x^5: rigorous_level reports that M at its level and certifies more
+    with the split. A guard left open on the whole box (x - x > -0.6, as
+    above) is undecided once 2 h_x >= 0.6: with the default max_boxes every
+    such trial is refused, so the level stays below; with 16 pieces it goes
+    higher. A given ``higher`` is ignored without
+    extra orders."""
+    P = sos.quadratic_lyapunov(A2)
+    Pi = np.linalg.inv(P)
+
+    def field(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + x**5 - x**5]
+
+    h = [0.4, 0.6]
+    assert sos.taylor_remainder_bound(field, 2, h, 3)[1] == pytest.approx(10 * 0.4**5, rel=1e-12)
+    assert sos.taylor_remainder_bound(field, 2, h, 3, direction_split=((0,), 1))[1] == pytest.approx(
+        5 * 0.4**5, rel=1e-12
+    )
+    whole = sos.rigorous_level(field, 2, P, level_max=20.0, tol=0.05)
+    cut = sos.rigorous_level(field, 2, P, level_max=20.0, tol=0.05, direction_split=((0,), 1))
+    assert cut["M"][1] == pytest.approx(5 * (cut["level"] * Pi[0, 0]) ** 2.5, rel=1e-9)
+    assert whole["M"][1] == pytest.approx(10 * (whole["level"] * Pi[0, 0]) ** 2.5, rel=1e-9)
+    assert cut["level"] > 1.1 * whole["level"]
+    higher = sos.taylor_polynomials(field, 2, 4)[:2]
+    assert sos.rigorous_level(field, 2, P, level_max=20.0, tol=0.05, higher=higher)["M"] == whole["M"]
+
+    def guarded(z):
+        x, y = z
+        return [y, where(x - x > -0.6, -2.0 * x, -x) - 1.5 * y + x**4]
+
+    one = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05)
+    wide = [t for t in one["trials"] if 2 * math.sqrt(t["level"] * Pi[0, 0]) >= 0.6]  # x - x reaches -0.6
+    assert wide and all("undecided" in t["note"] and t["eps"] == -math.inf for t in wide)
+    assert 2 * math.sqrt(one["level"] * Pi[0, 0]) < 0.6
+    split = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05, max_boxes=16)
+    assert split["level"] > 1.1 * one["level"]
+    # the same through the model of degree 4 (extra_orders = 1): the guard, and x^6 - x^6, whose
+    # order-5 coefficient 6 xi z^5 - 6 xi z^5 is bounded by 12 h_x^6, 6 h_x^6 with the cut
+    one4 = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05, extra_orders=1)
+    split4 = sos.rigorous_level(guarded, 2, P, level_max=1.0, tol=0.05, extra_orders=1, max_boxes=16)
+    assert split4["level"] > 1.1 * one4["level"] > 0
+
+    def field6(z):
+        x, y = z
+        return [y, -2.0 * x - 1.5 * y + x**6 - x**6]
+
+    cut6 = sos.rigorous_level(
+        field6, 2, P, level_max=20.0, tol=0.05, extra_orders=1, direction_split=((0,), 1)
+    )
+    assert cut6["M"][1] == pytest.approx(6 * (cut6["level"] * Pi[0, 0]) ** 3, rel=1e-9)
+
+
+def test_rigorous_level_passes_the_power_on():
+    """The center with cubic damping (remainder 0: a cubic field): with
+    power 4 its margin is 1 at level_max (test above), with power 2 it is 0
+    up to the solver's tolerance."""
+
+    def field(z):
+        x, y = z
+        return [-(x**3) + y, -x - y**3]
+
+    out = sos.rigorous_level(field, 2, np.eye(2), level_max=0.5, tol=0.05, power=4)
+    assert out["level"] == 0.5 and out["eps"] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_split_pieces_keep_zero_in_their_base_box_and_the_unweighted_split_takes_the_widest():
+    """x^4 - x^6 has the 4th coefficient z^4 (1 - 15 xi^2), largest (h^4) at
+    xi = 0: with x's direction cut in 4, every piece's base box hull(0, W)
+    holds 0, so the bound stays >= h^4. A guard on y (y - y > -0.6) with no
+    weights: the first cut takes x (all relative widths tie at 2), its two
+    halves are still open and are cut along y, the widest relative to h
+    now: 1 + 2 + 4 = 7 pieces."""
+    h = 0.3
+    M = sos.taylor_remainder_bound(
+        lambda z: [z[0] ** 4 - z[0] ** 6, z[1]], 2, [h, h], 3, direction_split=((0,), 2)
+    )
+    assert M[0] >= h**4
+
+    def field(z):
+        x, y = z
+        return [x, where(y - y > -0.6, -y, -2 * y) - x]
+
+    st = {}
+    M = sos.taylor_remainder_bound(field, 2, [0.5, 0.5], max_boxes=16, stats=st)
+    assert st["boxes"] == 7 and np.all(M < 1e-300)
