@@ -74,9 +74,15 @@ format: $(STAMP)
 TEST_WORKERS ?= 2
 XDIST = $(shell $(BIN)/python -c "import xdist" >/dev/null 2>&1 && echo yes)
 PARALLEL = $(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),-n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder))
+# One OpenBLAS thread per test process (numpy's and scipy's): with a worker per
+# core, BLAS's own threads only compete with the other worker, and after each
+# call they spin-wait for tens of ms of CPU (docs/performance.md, bench_glue.py
+# --parts blas). BLAS_THREADS= (empty) leaves OpenBLAS its default.
+BLAS_THREADS ?= 1
+BLAS_ENV = $(if $(BLAS_THREADS),OPENBLAS_NUM_THREADS=$(BLAS_THREADS))
 test: setup lint
 	@$(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),:,echo "note: pytest-xdist not found; running the suite in one process"),:)
-	MPLBACKEND=Agg $(BIN)/python -m pytest $(PARALLEL)
+	$(BLAS_ENV) MPLBACKEND=Agg $(BIN)/python -m pytest $(PARALLEL)
 
 # Mutation testing, not in CI (slow): every core module of [tool.mutmut], or
 # one: make mutation MODULE=bikebot_drake/controllers/supervisor.py, which runs
@@ -103,7 +109,7 @@ docs-figures: $(STAMP)
 # (pyproject.toml) starts coverage in each worker and in every Python they start.
 coverage: $(STAMP)
 	rm -rf out/coverage && mkdir -p out/coverage
-	MPLBACKEND=Agg $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider $(PARALLEL)
+	$(BLAS_ENV) MPLBACKEND=Agg $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider $(PARALLEL)
 	$(BIN)/python -m coverage combine -q
 	$(BIN)/python -m coverage report
 	@echo "total coverage: $$($(BIN)/python -m coverage report --format=total)%"
