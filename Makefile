@@ -80,9 +80,14 @@ PARALLEL = $(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),-n $(TEST_WORKERS)
 # --parts blas). BLAS_THREADS= (empty) leaves OpenBLAS its default.
 BLAS_THREADS ?= 1
 BLAS_ENV = $(if $(BLAS_THREADS),OPENBLAS_NUM_THREADS=$(BLAS_THREADS))
+# The suite starts a few hundred Pythons (the console scripts, Dask's workers, the
+# notebooks' kernels, test_layers' imports): each would compile the package from
+# source again where PYTHONDONTWRITEBYTECODE is set (as on the machines this
+# project is built on), so the test run writes bytecode (an empty value is "not set").
+TEST_ENV = $(BLAS_ENV) PYTHONDONTWRITEBYTECODE=
 test: setup lint
 	@$(if $(filter-out 0,$(TEST_WORKERS)),$(if $(XDIST),:,echo "note: pytest-xdist not found; running the suite in one process"),:)
-	$(BLAS_ENV) MPLBACKEND=Agg $(BIN)/python -m pytest $(PARALLEL)
+	$(TEST_ENV) MPLBACKEND=Agg $(BIN)/python -m pytest $(PARALLEL)
 
 # Mutation testing, not in CI (slow): every core module of [tool.mutmut], or
 # one: make mutation MODULE=bikebot_drake/controllers/supervisor.py, which runs
@@ -109,7 +114,7 @@ docs-figures: $(STAMP)
 # (pyproject.toml) starts coverage in each worker and in every Python they start.
 coverage: $(STAMP)
 	rm -rf out/coverage && mkdir -p out/coverage
-	$(BLAS_ENV) MPLBACKEND=Agg $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider $(PARALLEL)
+	$(TEST_ENV) MPLBACKEND=Agg $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider $(PARALLEL)
 	$(BIN)/python -m coverage combine -q
 	$(BIN)/python -m coverage report
 	@echo "total coverage: $$($(BIN)/python -m coverage report --format=total)%"
