@@ -284,16 +284,23 @@ def test_interrupted_roa_resumes_to_the_same_json(tmp_path):
     # the whole run and the resumed one in this process (only the killed run
     # needs a process of its own): one interpreter's start instead of three
     assert cli.main(["roa", *args, "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")]) == 0
-    out_b = tmp_path / "b"
-    first = _run_cli([*args, "--out", str(out_b), "--json", str(tmp_path / "b.json")])
-    items = out_b / "items"
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(items.glob("*.json"))) < 1:
-        time.sleep(0.05)
-    first.send_signal(signal.SIGKILL)
-    first.wait()
-    done = {p.name: p.stat().st_mtime_ns for p in items.glob("*.json")}
-    assert 1 <= len(done) < 4, "the kill must land mid-sweep"
+    # the kill lands when the first item is stored; the items are short, so
+    # on a quiet machine the others may all be stored before it does: then
+    # the attempt is not a mid-sweep kill, and a new one starts (at most 4)
+    for attempt in range(4):
+        out_b = tmp_path / f"b{attempt}"
+        first = _run_cli([*args, "--out", str(out_b), "--json", str(tmp_path / "b.json")])
+        items = out_b / "items"
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list(items.glob("*.json"))) < 1:
+            time.sleep(0.005)
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+        done = {p.name: p.stat().st_mtime_ns for p in items.glob("*.json")}
+        if len(done) < 4:
+            break
+        (tmp_path / "b.json").unlink(missing_ok=True)
+    assert 1 <= len(done) < 4, f"the kill must land mid-sweep ({attempt + 1} attempts)"
     assert not (tmp_path / "b.json").exists()
     assert cli.main(["roa", *args, "--out", str(out_b), "--json", str(tmp_path / "b.json")]) == 0
     # what was finished before the kill was kept, not recomputed
