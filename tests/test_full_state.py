@@ -240,6 +240,37 @@ def test_the_polynomial_ceiling_refuses_what_it_cannot_run():
         sos_ceiling.margins_on_model(_EIC, np.eye(8), [1.0], lam_degree=3)
 
 
+def test_the_model_margin_of_a_linear_field_is_the_lyapunov_equations_and_scales_with_the_level():
+    """margins_on_model on a linear Taylor model z' = A z (given as
+    ``taylor``): for V = z'Pz / s with A'P + PA = -Q, dV/dt = -z'Qz / s, and
+    the multiplier (a constant here, lam_degree 0) must vanish, as the SOS
+    polynomial is -lambda at z = 0, so the largest eps is lambda_min(Q) / s
+    at every level s; the
+    slice's roll half-width is scale x sqrt(s (S^-1)_00), S the slice's
+    block of P (by hand, not by slice_halfwidths)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from bikebot_drake.analysis import sos, sos_ceiling
+
+    rng = np.random.default_rng(3)
+    A = -2.0 * np.eye(8) + 0.2 * rng.standard_normal((8, 8))
+    assert np.linalg.eigvals(A).real.max() < 0
+    Q = np.diag(np.linspace(1.0, 2.0, 8))
+    P = solve_continuous_lyapunov(A.T, -Q)
+    exps = sos._exponents(8, 1)
+    cols = [int(np.argmax(e)) for e in exps]  # the unit exponent of each column
+    coef = np.zeros((9, len(exps)))
+    coef[:8] = A[:, cols]
+    _, scale = sos.eic_line_field(_EIC)
+    rows = sos_ceiling.margins_on_model(_EIC, P, [0.5, 2.0], degree=1, lam_degree=0, taylor=(exps, coef, 0.0))
+    S = P[np.ix_([6, 7], [6, 7])]
+    for row, s in zip(rows, (0.5, 2.0), strict=True):
+        assert row["level"] == s
+        assert row["eps"] == pytest.approx(1.0 / s, rel=1e-3)  # lambda_min(Q) = 1
+        roll = math.degrees(scale[6] * math.sqrt(s * np.linalg.inv(S)[0, 0]))
+        assert row["roll_halfwidth_deg"] == pytest.approx(roll, rel=1e-12)
+
+
 def test_the_study_refuses_the_certificates_shape_without_a_certificate(tmp_path):
     # the API's refusal, the one the command's --full-state-shape case above also reaches
     with pytest.raises(ValueError, match=r"^--full-state-shape 'certificate': needs --sos"):
