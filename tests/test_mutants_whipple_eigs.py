@@ -170,3 +170,30 @@ def test_the_limit_bodys_inertia_is_physically_valid(J_b):
     inertia = RotationalInertia(wp.IBxx, wp.IByy, wp.IBzz, 0.0, wp.IBxz, 0.0)
     assert inertia.CouldBePhysicallyValid()
     assert min(wp.IBxx, wp.IByy, wp.IBzz) > 0.0
+
+
+def test_the_band_search_stops_at_v_max_whatever_the_step(model):
+    """The grid spans [0, v_max] exactly: with v_max = 6.01 m/s (below the
+    6.024 m/s capsize edge) and a 1.6 m/s step, a grid of whole steps would
+    reach 6.4 m/s and report the capsize edge past the range asked for."""
+    up, down = we.stable_band(model, v_max=6.01, step=1.6)
+    assert up == pytest.approx(WEAVE_SPEED, abs=1e-12) and math.isnan(down)
+    for v_max, step in ((6.1, 1.6), (6.03, 0.7), (7.3, 2.9)):
+        up, down = we.stable_band(model, v_max=v_max, step=step)
+        assert down == pytest.approx(CAPSIZE_SPEED, abs=1e-12), (v_max, step)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"v_max": 0.0}, "v_max"),
+        ({"v_max": float("nan")}, "v_max"),
+        ({"step": -0.1}, "step"),
+        ({"step": float("inf")}, "step"),
+        ({"v_max": "6"}, "v_max"),
+        ({"step": True}, "step"),
+    ],
+)
+def test_the_band_search_refuses_a_bad_range_naming_it(model, kwargs, name):
+    with pytest.raises(ValueError, match=rf"stable_band: {name} must be a finite speed > 0 in m/s, got "):
+        we.stable_band(model, **kwargs)

@@ -9,6 +9,8 @@ own equations; nothing is restated. ``bikebot eigs --model whipple`` calls
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,10 +59,15 @@ def stable_band(model: WhippleModel, v_max: float = 10.0, step: float = 0.1) -> 
     """(weave speed, capsize speed) in m/s: the edges of the self-stable band
     where every lean-steer eigenvalue has a negative real part, each found
     by Brent's method (1e-13 m/s) on the largest real part between grid
-    speeds where it changes sign. NaN where the band has no such edge."""
+    speeds where it changes sign, the grid spanning [0, v_max] in intervals
+    of at most ``step`` m/s. NaN where the band has no such edge in that range."""
+    for name, value in (("v_max", v_max), ("step", step)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (0 < value < math.inf):
+            raise ValueError(f"stable_band: {name} must be a finite speed > 0 in m/s, got {value!r}")
     from scipy.optimize import brentq  # here: its import is 0.4 s (docs/performance.md)
 
-    grid = np.arange(0.0, v_max + step / 2, step)
+    # the search range is [0, v_max] exactly: intervals of at most `step`
+    grid = np.linspace(0.0, v_max, math.ceil(v_max / step - 1e-9) + 1)
     f = np.array([_max_real(model, v) for v in grid])
     up, down = np.nan, np.nan
     for a, b, fa, fb in zip(grid[:-1], grid[1:], f[:-1], f[1:], strict=True):
