@@ -286,6 +286,34 @@ def test_continuous_memory_integrates_its_rate():
     assert sys2.CreateDefaultContext().num_continuous_states() == 0
 
 
+def test_only_a_law_with_continuous_memory_has_a_python_derivative_and_it_survives_conversion():
+    """Drake calls every subsystem's DoCalcTimeDerivatives at each derivative
+    of a diagram, so only the systems with a memory rate define one in Python
+    (the others' type has none to call). The rate still integrates after a
+    scalar conversion and in a law_system subclass."""
+    sampled = SampledLaw(Toy(continuous=True), period=0.1)
+    memoryless = SampledLaw(Memoryless(), period=None)
+    flowing = SampledLaw(Toy(continuous=True, initial=(1.0, 3.0)), period=None)
+    for s in (sampled, memoryless):
+        assert "DoCalcTimeDerivatives" not in vars(type(s)) and type(s) is SampledLaw_[float]
+    assert "DoCalcTimeDerivatives" in vars(type(flowing))
+    assert isinstance(flowing, SampledLaw_[float]) and type(flowing).__name__ == SampledLaw_[float].__name__
+    ad = flowing.ToAutoDiffXd()
+    assert isinstance(ad, SampledLaw_[AutoDiffXd]) and "DoCalcTimeDerivatives" in vars(type(ad))
+    ctx = ad.CreateDefaultContext()
+    ad.get_input_port(0).FixValue(ctx, [AutoDiffXd(2.0, [1.0]), AutoDiffXd(0.5, [0.0])])
+    d = ad.EvalTimeDerivatives(ctx).CopyToVector()
+    assert [v.value() for v in d] == [2.0, -0.5] and d[0].derivatives()[0] == 1.0
+    back = ad.ToScalarType[float]()
+    assert type(back) is type(flowing)  # one class per instantiation, cached
+    assert type(ToySystem_[None](None)) is ToySystem_[float]  # its law has no continuous memory
+    for s in (sampled, memoryless):
+        c = s.CreateDefaultContext()
+        deriv = s.AllocateTimeDerivatives()
+        s.CalcTimeDerivatives(c, deriv)  # LeafSystem's: no state, nothing to compute
+        assert deriv.size() == 0
+
+
 # ------------------------------------------------------------ law_system
 
 

@@ -193,6 +193,11 @@ def SampledLaw_(T):
             self._continuous = self.law.continuous_memory and n_m > 0
             if self._continuous:
                 self.DeclareContinuousState(BasicVector_[T](self.law.initial_memory()))
+                # Only this case has a rate; Drake calls every subsystem's
+                # DoCalcTimeDerivatives at every derivative of the diagram
+                # (600 a simulated second in the "8"), so the sampled and
+                # memoryless systems keep LeafSystem's (no Python call).
+                self.__class__ = _with_memory_rate(type(self))
             self._cache = self.DeclareCacheEntry(
                 "law",
                 ValueProducer(
@@ -217,16 +222,41 @@ def SampledLaw_(T):
         def _calc_cache(self, context, value):
             value.get_mutable_value().SetFromVector(self._call(context, self._memory(context))[1])
 
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            if self.period is not None or not self._continuous:
-                return
-            memory = self._memory(context)
-            held = self._cache.Eval(context).CopyToVector()
-            outputs = {name: held[a:b] for name, (a, b) in self._slices.items()}
-            rate = self.law.memory_rate(context.get_time(), self._inputs(context), memory, outputs)
-            derivatives.get_mutable_vector().SetFromVector(np.asarray(rate).reshape(-1))
-
     return Impl
+
+
+def _memory_rate_derivatives(self, context, derivatives):
+    """DoCalcTimeDerivatives of a continuous-time law with continuous
+    memory: the memory's rate, :meth:`Law.memory_rate`."""
+    memory = self._memory(context)
+    held = self._cache.Eval(context).CopyToVector()
+    outputs = {name: held[a:b] for name, (a, b) in self._slices.items()}
+    rate = self.law.memory_rate(context.get_time(), self._inputs(context), memory, outputs)
+    derivatives.get_mutable_vector().SetFromVector(np.asarray(rate).reshape(-1))
+
+
+_WITH_RATE: dict = {}
+
+
+def _with_memory_rate(cls: type) -> type:
+    """``cls`` (a SampledLaw_ instantiation or a subclass) with the memory
+    rate as its DoCalcTimeDerivatives: the class of the systems whose law
+    keeps continuous memory. pybind11 looks a Python override up on the
+    instance's type, so the other systems, of ``cls`` itself, have none.
+    Same name, module and docstring; a subclass, so isinstance and pydrake's
+    scalar conversion (which constructs ``cls``'s template) see ``cls``."""
+    if getattr(cls, "_has_memory_rate", False):
+        return cls
+    if cls not in _WITH_RATE:
+        body = {
+            "DoCalcTimeDerivatives": _memory_rate_derivatives,
+            "_has_memory_rate": True,
+            "__module__": cls.__module__,
+            "__qualname__": cls.__qualname__,
+            "__doc__": cls.__doc__,
+        }
+        _WITH_RATE[cls] = type(cls.__name__, (cls,), body)
+    return _WITH_RATE[cls]
 
 
 with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
