@@ -90,8 +90,11 @@ class EicLaw(Law):
             out = None  # the generic path has numpy's inf/NaN and the typed errors
         if out is None:
             return None
-        u, d = np.array(out[0]), np.array(out[1])
-        return {"actuation": u, "diagnostics": d}, np.array([d[_ROLL_E], 1.0])  # guess, warm
+        u, d = out
+        # one array, its pieces views: [guess, warm, actuation, diagnostics]
+        held = np.array((d[_ROLL_E], 1.0, *u, *d))
+        n = 2 + len(u)
+        return {"actuation": held[2:n], "diagnostics": held[n:]}, held[:2]
 
     def __call__(self, time, inputs, memory):
         x, ref = inputs["state"], inputs["reference"]

@@ -112,7 +112,9 @@ class Model:
 
     def fallen(self, x) -> bool:
         """True where the bike has fallen: |roll| beyond ``params.roll_fall``."""
-        return np.abs(x[self.state_names.index(self.roll_name)]) > self.params.roll_fall
+        # abs() is np.abs on arrays and numpy scalars, and a tenth of its
+        # cost on one float (the run's monitor asks after every step)
+        return abs(x[self.state_names.index(self.roll_name)]) > self.params.roll_fall
 
     def describe(self) -> str:
         rows = [f"{self.system_name}: state"]
@@ -189,21 +191,25 @@ def PlantSystem_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
             if T is float:
-                inputs = [port.Eval(context) for port in self._in]
                 if self._fast is None:
                     fast = self.model.compiled_dynamics()
                     # the compiled function's own callable: about 600 calls a simulated second
                     out = np.empty(len(self.model.state_names))
-                    self._fast = (fast[0].call, fast[1], out) if fast else False
+                    single = self._in[0] if len(self._in) == 1 else None
+                    self._fast = (fast[0].call, fast[1], out, single) if fast else False
                 if self._fast:
-                    fn, p, out = self._fast
+                    fn, p, out, single = self._fast
                     try:
-                        finite = fn(x, *inputs, p, out)
+                        if single is not None:  # one input port (the riderless plant): no list
+                            finite = fn(x, single.Eval(context), p, out)
+                        else:
+                            finite = fn(x, *[port.Eval(context) for port in self._in], p, out)
                     except _compile.CompiledDomainError:
                         finite = 0.0  # the generic path below gives numpy's inf/NaN instead
                     if finite == 1.0:
                         derivatives.SetFromVector(out)
                         return
+                inputs = [port.Eval(context) for port in self._in]
                 values = np.concatenate([x, *inputs])
                 if not np.all(np.isfinite(values)):
                     self._raise_non_finite(context, values)
