@@ -99,6 +99,8 @@ class CompiledEic:
 
     def __init__(self, p: BikebotParams, gains: EicGains, pieces):
         self.root_args, self.at_root, residual, p_names, g_names = pieces
+        # their own callables (numba's dispatchers): no wrapper frame, 100 samples a simulated second
+        self._root_args, self._at_root = self.root_args.call, self.at_root.call
         self.p = p
         self.p_values = _compile.record_values(p, p_names)
         self.g_values = _compile.record_values(gains, g_names)
@@ -110,13 +112,13 @@ class CompiledEic:
             self.newton = lambda x0, v, w, u, pw: loop(x0, v, w, u, pw, pv)
 
     def __call__(self, state, reference, guess, time):
-        finite, v, w, u, pw = self.root_args(state, reference, self.g_values, self.p_values)
+        finite, v, w, u, pw = self._root_args(state, reference, self.g_values, self.p_values)
         if finite != 1.0:
             return None
         phi_0 = solve_bem(
             self.p, v, w, u, pw, guess=guess, time=time, residual=self.residual, newton=self.newton
         )
-        out = self.at_root(state, reference, (phi_0,), self.g_values, self.p_values)
+        out = self._at_root(state, reference, (phi_0,), self.g_values, self.p_values)
         return out[:3], out[3:]
 
 

@@ -282,7 +282,8 @@ def solve_bem(
         BemInfeasibleError: no root in (-pi/2, pi/2) for some element.
     """
     args = (speed, yaw_rate_, yaw_accel_, pivot)
-    if (residual is not None or newton is not None) and all(type(a) is float for a in args):
+    floats = type(speed) is type(yaw_rate_) is type(yaw_accel_) is type(pivot) is float
+    if (residual is not None or newton is not None) and floats:
         x0 = math.atan(speed * yaw_rate_ / p.g) if guess is None else float(guess)
         x, F = newton(x0, *args) if newton is not None else _newton(residual, x0, args, p, FLOAT_OPS)
         if abs(F) < BEM_RELATIVE_TOLERANCE * p.m_b * p.g * p.h_b:

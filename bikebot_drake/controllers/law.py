@@ -150,13 +150,13 @@ def SampledLaw_(T):
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
             self.DeclareInitializationDiscreteUpdateEvent(self._update)
             held = {self.discrete_state_ticket(self._xd)}
+            xd = self._xd
             for name, (a, b) in slices.items():
-                self.DeclareVectorOutputPort(
-                    name,
-                    b - a,
-                    lambda c, o, a=a, b=b: o.SetFromVector(self._held(c)[a:b]),
-                    prerequisites_of_calc=held,
-                )
+                if T is float:  # the held vector by reference, no _held frame (200 calls a simulated second)
+                    calc = lambda c, o, a=a, b=b: o.SetFromVector(c.get_discrete_state(xd).value()[a:b])  # noqa: E731
+                else:
+                    calc = lambda c, o, a=a, b=b: o.SetFromVector(self._held(c)[a:b])  # noqa: E731
+                self.DeclareVectorOutputPort(name, b - a, calc, prerequisites_of_calc=held)
 
         def _held(self, context):
             """The held [memory, outputs]: value() references a float state

@@ -50,7 +50,8 @@ class TrajectorySource(LeafSystem):
     def _calc(self, context, output):
         t = context.get_time()
         if self._fast is None:
-            self._fast = self.trajectory.compiled_reference() or False
+            fast = self.trajectory.compiled_reference()
+            self._fast = (fast[0].call, fast[1]) if fast else False  # no wrapper frame
         if self._fast:
             fn, values = self._fast
             try:
