@@ -348,6 +348,35 @@ def test_eic_law_float_path_matches_the_generic_path_and_keeps_its_errors(monkey
     assert np.all(out["actuation"] == 0.0) and np.array_equal(new, [0.3, 1.0])
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_eic_law_flat_sample_is_its_call_flattened_and_none_where_the_generic_path_runs(backend, monkeypatch):
+    """SampledLaw_ holds EicLaw.held_sample's floats on float updates: they must
+    be __call__'s [memory, actuation, diagnostics], bit for bit."""
+    from bikebot_drake.controllers.eic import EicLaw
+
+    monkeypatch.setenv("BIKEBOT_COMPILE", backend)
+    law = EicLaw(P)
+    for x, ref, t in _eic_samples(8, seed=4):
+        for memory in (np.array([0.0, 0.0]), np.array([x[6], 1.0])):
+            inputs = {"state": x, "reference": ref}
+            out, new = law(t, inputs, memory)
+            flat = law.held_sample(t, inputs, memory)
+            assert type(flat) is tuple and all(type(v) is float for v in flat)
+            assert np.array_equal(np.array(flat), np.concatenate([new, out["actuation"], out["diagnostics"]]))
+    x, ref, t = _eic_samples(1)[0]
+    slow, bad = x.copy(), ref.copy()
+    slow[3], bad[4] = 0.2, np.nan
+    for inputs, memory in (
+        ({"state": slow, "reference": ref}, np.zeros(2)),  # below v_min: the typed error or the idling
+        ({"state": x, "reference": bad}, np.zeros(2)),  # non-finite input: the typed error
+        ({"state": x[:, None], "reference": ref[:, None]}, np.zeros((2, 1))),  # a batch
+        ({"state": x.astype(object), "reference": ref}, np.zeros(2)),  # not float64
+    ):
+        assert law.held_sample(t, inputs, memory) is None
+    monkeypatch.setenv("BIKEBOT_COMPILE", "off")
+    assert EicLaw(P).held_sample(t, {"state": x, "reference": ref}, np.zeros(2)) is None
+
+
 def test_a_python_branch_on_a_traced_value_says_where_to_go():
     tape = _compile.Tape()
     (a,) = tape.inputs("a", 1)

@@ -314,6 +314,65 @@ def test_only_a_law_with_continuous_memory_has_a_python_derivative_and_it_surviv
         assert deriv.size() == 0
 
 
+class HeldToy(Toy):
+    """Toy with a flat float sample: ``flat(memory)`` decides what it gives."""
+
+    def __init__(self, flat):
+        super().__init__()
+        self.flat, self.seen = flat, []
+
+    def held_sample(self, time, inputs, memory):
+        self.seen.append((time, inputs["u"].tolist(), memory.tolist()))
+        return self.flat(self, time, inputs, memory)
+
+
+def _toy_flat(law, time, inputs, memory):
+    out, new = Toy.__call__(law, time, inputs, memory)
+    return (*new, *out["y"], *out["z_out"])
+
+
+def test_the_base_law_has_no_flat_sample():
+    assert Toy().held_sample(0.0, {"u": np.array([1.0, 2.0])}, np.zeros(2)) is None
+
+
+@pytest.mark.parametrize(
+    "flat, want",
+    [
+        (_toy_flat, "call"),  # the same floats as __call__
+        (lambda law, t, i, m: (7.0, 8.0, 9.0, 10.0, 11.0), "flat"),  # what the shell holds is the flat sample
+        (lambda law, t, i, m: None, "call"),  # None: __call__ runs
+        (lambda law, t, i, m: (math.nan, 8.0, 9.0, 10.0, 11.0), "call"),  # not finite: __call__ runs
+    ],
+)
+def test_a_float_update_holds_the_laws_flat_sample_or_its_call(flat, want):
+    law = HeldToy(flat)
+    sys_ = SampledLaw(law, period=0.1)
+    ctx = sys_.CreateDefaultContext()
+    sys_.get_input_port(0).FixValue(ctx, [2.0, 3.0])
+    ctx.SetTime(0.3)
+    ctx.get_mutable_discrete_state_vector().SetFromVector([4.0, 1.0, 0, 0, 0])
+    held = sys_.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+    assert law.seen == [(0.3, [2.0, 3.0], [4.0, 1.0])]
+    expected = [7.0, 8.0, 9.0, 10.0, 11.0] if want == "flat" else [5.0, 2.0, 9.0, 6.0, 0.3]
+    assert held.tolist() == expected
+
+
+def test_a_non_finite_flat_sample_leaves_the_non_finite_check_to_call():
+    law = HeldToy(lambda law, t, i, m: (math.inf,) * 5)
+    diagram, sys_ = _loop(SampledLaw(law, period=0.1), [math.nan, 1.0])
+    with pytest.raises(NonFiniteOutputError, match="y.s"):
+        Simulator(diagram).Initialize()
+
+
+def test_an_autodiff_update_never_asks_for_a_flat_sample():
+    law = HeldToy(lambda law, t, i, m: pytest.fail("flat sample asked in AutoDiffXd"))
+    ad = SampledLaw(law, period=0.1).ToAutoDiffXd()
+    ctx = ad.CreateDefaultContext()
+    ad.get_input_port(0).FixValue(ctx, [AutoDiffXd(2.0, [1.0]), AutoDiffXd(3.0, [0.0])])
+    values = ad.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+    assert [v.value() for v in values] == [1.0, 2.0, 5.0, 6.0, 0.0] and law.seen == []
+
+
 # ------------------------------------------------------------ law_system
 
 

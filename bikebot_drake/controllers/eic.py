@@ -28,6 +28,7 @@ EicMemory = namedview("EicMemory", ("roll_e_guess", "warm"))
 PAPER_PERIOD = 0.01
 LOW_SPEED_MODES = ("raise", "idle")
 _ROLL_E = DIAGNOSTIC_NAMES.index("roll_e")
+_N_U = len(ACTUATION_NAMES)
 
 
 class EicLaw(Law):
@@ -73,11 +74,12 @@ class EicLaw(Law):
         # the compiled functions are a cache, rebuilt on the first float call
         return {**self.__dict__, "_compiled": None}
 
-    def _float_call(self, time, x, ref, memory):
-        """One float sample on the compiled path (:mod:`.eic_compiled`), or
-        None where the generic path must run: compiling off, non-finite
-        inputs, a speed below v_min or a domain error of the generated
-        Python (its typed errors and idling live there)."""
+    def _float_held(self, time, x, ref, memory):
+        """One float sample on the compiled path (:mod:`.eic_compiled`) as
+        the tuple [guess, warm, actuation, diagnostics], or None where the
+        generic path must run: compiling off, non-finite inputs, a speed
+        below v_min or a domain error of the generated Python (its typed
+        errors and idling live there)."""
         if self._compiled is None:
             self._compiled = compiled_eic(self.params, self.gains) or False
         if not self._compiled or not x[3] >= self.v_min:
@@ -91,10 +93,24 @@ class EicLaw(Law):
         if out is None:
             return None
         u, d = out
-        # one array, its pieces views: [guess, warm, actuation, diagnostics]
-        held = np.array((d[_ROLL_E], 1.0, *u, *d))
-        n = 2 + len(u)
+        return (d[_ROLL_E], 1.0, *u, *d)
+
+    def _float_call(self, time, x, ref, memory):
+        """:meth:`_float_held` as the law's outputs and memory (views of one array)."""
+        held = self._float_held(time, x, ref, memory)
+        if held is None:
+            return None
+        held = np.array(held)
+        n = 2 + _N_U
         return {"actuation": held[2:n], "diagnostics": held[n:]}, held[:2]
+
+    def held_sample(self, time, inputs, memory):
+        """:meth:`Law.held_sample`: the compiled float sample, flat (the
+        same floats as :meth:`__call__`'s outputs and memory)."""
+        x, ref = inputs["state"], inputs["reference"]
+        if is_float_vector(x, 9) and is_float_vector(ref, 10) and is_float_vector(memory, 2):
+            return self._float_held(time, x, ref, memory)
+        return None
 
     def __call__(self, time, inputs, memory):
         x, ref = inputs["state"], inputs["reference"]

@@ -73,6 +73,15 @@ class Law:
     def memory_rate(self, time, inputs: dict, memory, outputs: dict):
         raise NotImplementedError(f"{type(self).__name__} has no continuous memory")
 
+    def held_sample(self, time: float, inputs: dict, memory):
+        """The sample of :meth:`__call__` on float inputs as one flat
+        sequence of floats, ``[new memory, outputs in port order]`` (what
+        :class:`SampledLaw_` holds), or None to have the caller run
+        :meth:`__call__`. A law whose float sample is compiled may give it
+        here without building the outputs' arrays; it must equal
+        ``__call__``'s, bit for bit. The default gives None."""
+        return None
+
     def views(self) -> dict:
         """namedview classes of the law's ports and memory, by name."""
         out = {
@@ -172,9 +181,11 @@ def SampledLaw_(T):
         def _inputs(self, context) -> dict:
             return {name: port.Eval(context) for name, port in self._in.items()}
 
-        def _call(self, context, memory):
+        def _call(self, context, memory, inputs=None):
             """(outputs, [new memory, outputs...] flat): the law's sample."""
-            outputs, new_memory = self.law(context.get_time(), self._inputs(context), memory)
+            if inputs is None:
+                inputs = self._inputs(context)
+            outputs, new_memory = self.law(context.get_time(), inputs, memory)
             # axis=None flattens each piece (as reshape(-1) did) in the one call
             held = np.concatenate([new_memory, *(outputs[name] for name in self._sizes)], axis=None)
             # math.isfinite on the list: a tenth of np.all(np.isfinite(...)) on 20 floats
@@ -187,7 +198,13 @@ def SampledLaw_(T):
 
         def _update(self, context, discrete_state):
             memory = context.get_discrete_state(self._xd).CopyToVector()[: self._n_m]
-            discrete_state.set_value(self._xd, self._call(context, memory)[1])
+            inputs = self._inputs(context)
+            if T is float:  # the law's flat float sample, when it has one (Law.held_sample)
+                held = self.law.held_sample(context.get_time(), inputs, memory)
+                if held is not None and all(map(math.isfinite, held)):
+                    discrete_state.set_value(self._xd, np.array(held))
+                    return
+            discrete_state.set_value(self._xd, self._call(context, memory, inputs)[1])
 
         def _declare_continuous(self, n_m, n_out):
             self._continuous = self.law.continuous_memory and n_m > 0
