@@ -132,12 +132,14 @@ class Sensors(LeafSystem):
         tuple to them on every call: 1.4 us of the 10 us a sample costs)."""
         entropy = np.array(self._seed_words + uint32_words(k), dtype=np.uint32)
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
-        return rng.standard_normal(len(STATE_NAMES)) * self._sigmas
+        noise = rng.standard_normal(len(STATE_NAMES))
+        noise *= self._sigmas  # in place: the same products, one array fewer
+        return noise
 
     def _update(self, context, discrete_state):
         k = int(round(context.get_time() / self.config.period))
-        truth = self._in.Eval(context)
-        measured = truth + self.noise(k)
+        measured = self.noise(k)
+        measured += self._in.Eval(context)  # truth + noise (the same sums)
         if k % self._gps_every != 0:
             measured[:2] = context.get_discrete_state(self._xd).value()[:2]
         discrete_state.set_value(self._xd, measured)

@@ -111,6 +111,7 @@ def run(*, config, faults=None, progress=None, observe=None) -> Result:
     outcome = {"cause": "duration reached"}
 
     plant_context = plant.GetMyContextFromRoot(context)  # the monitor sees this root context
+    succeeded = EventStatus.Succeeded()  # returned (copied by Drake) after every step
 
     def monitor(root_context):
         if progress is not None:
@@ -124,7 +125,7 @@ def run(*, config, faults=None, progress=None, observe=None) -> Result:
         elif model.fallen(x):
             outcome["cause"] = "fell"
         else:
-            return EventStatus.Succeeded()
+            return succeeded
         return EventStatus.ReachedTermination(diagram, outcome["cause"])
 
     simulator.set_monitor(monitor)
