@@ -80,6 +80,22 @@ def controller_update(repeat: int) -> float:
     return _per_call(lambda: law(0.0, inputs, memory), repeat)
 
 
+def controller_update_flat(repeat: int) -> float:
+    """controller_update through ``EicLaw.held_sample``, the flat float
+    sample SampledLaw_ holds in a Drake run (since 2026-12-15)."""
+    from bikebot_drake.controllers.eic import EicLaw
+    from bikebot_drake.simulation import SimulationConfig
+
+    cfg = SimulationConfig(scenario="figure8", radius=6.0, speed=2.1)
+    x0 = cfg.initial_state()
+    inputs = {"state": x0, "reference": cfg.trajectory().reference_vector(0.0)}
+    law = EicLaw()
+    if not hasattr(law, "held_sample"):  # a checkout before it
+        return float("nan")
+    memory = np.array([x0[6], 1.0])
+    return _per_call(lambda: law.held_sample(0.0, inputs, memory), repeat)
+
+
 def controller_update_python_newton(repeat: int) -> float:
     """controller_update with the BEM Newton loop run in Python on floats
     (the law's compiled loop switched off; before 2026-12-15 the only way)."""
@@ -401,9 +417,11 @@ def main(argv=None):
         ]
         fast = _with_backend("auto", lambda: controller_update(n_law))
         loop = _with_backend("auto", lambda: controller_update_python_newton(n_law))
+        flat = _with_backend("auto", lambda: controller_update_flat(n_law))
         print(
             f"controller update (EicLaw, float): Newton loop compiled {fast * 1e6:.2f} us, "
-            f"in Python {loop * 1e6:.2f} us, ratio {loop / fast:.2f}x"
+            f"in Python {loop * 1e6:.2f} us, ratio {loop / fast:.2f}x; "
+            f"the flat sample a Drake run holds (held_sample) {flat * 1e6:.2f} us"
         )
     for name, fn, scale, unit, target in rows:
         fast = _with_backend("auto", fn) * scale
