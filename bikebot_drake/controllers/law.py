@@ -179,7 +179,13 @@ def SampledLaw_(T):
 
         # -- evaluation ------------------------------------------------------
         def _inputs(self, context) -> dict:
-            return {name: port.Eval(context) for name, port in self._in.items()}
+            inputs = {}
+            for (
+                name,
+                port,
+            ) in self._in.items():  # a loop: no comprehension frame, 100 calls a simulated second
+                inputs[name] = port.Eval(context)
+            return inputs
 
         def _call(self, context, memory, inputs=None):
             """(outputs, [new memory, outputs...] flat): the law's sample."""
