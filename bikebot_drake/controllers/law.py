@@ -179,11 +179,9 @@ def SampledLaw_(T):
 
         # -- evaluation ------------------------------------------------------
         def _inputs(self, context) -> dict:
+            # a loop, not a comprehension: one frame fewer, 100 calls a simulated second
             inputs = {}
-            for (
-                name,
-                port,
-            ) in self._in.items():  # a loop: no comprehension frame, 100 calls a simulated second
+            for name, port in self._in.items():
                 inputs[name] = port.Eval(context)
             return inputs
 
