@@ -64,10 +64,17 @@ def part_callbacks(duration: float) -> None:
         return wrapper
 
     # before the systems are built: they register their bound methods as callbacks
+    # the held output ports' calc functions, as SampledLaw_ declares them (since 2026-12-15
+    # the float ports no longer call _held, so they are wrapped where they are declared)
+    declare = SampledLaw_[float].DeclareVectorOutputPort
+
+    def declare_timed(self, name, size, calc, *args, **kwargs):
+        return declare(self, name, size, timed(calc, "held output ports"), *args, **kwargs)
+
+    SampledLaw_[float].DeclareVectorOutputPort = declare_timed
     for cls, name, key in (
         (PlantSystem_[float], "DoCalcTimeDerivatives", "plant derivative"),
         (SampledLaw_[float], "_update", "controller update"),
-        (SampledLaw_[float], "_held", "held output ports"),
         (Sensors, "_update", "sensors"),
         (TrajectorySource, "_calc", "reference"),
         (SimulationConfig, "metrics", "metrics (once a run)"),
