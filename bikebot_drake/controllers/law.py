@@ -73,6 +73,15 @@ class Law:
     def memory_rate(self, time, inputs: dict, memory, outputs: dict):
         raise NotImplementedError(f"{type(self).__name__} has no continuous memory")
 
+    def held_sample(self, time: float, inputs: dict, memory):
+        """The sample of :meth:`__call__` on float inputs as one flat
+        sequence of floats, ``[new memory, outputs in port order]`` (what
+        :class:`SampledLaw_` holds), or None to have the caller run
+        :meth:`__call__`. A law whose float sample is compiled may give it
+        here without building the outputs' arrays; it must equal
+        ``__call__``'s, bit for bit. The default gives None."""
+        return None
+
     def views(self) -> dict:
         """namedview classes of the law's ports and memory, by name."""
         out = {
@@ -150,13 +159,13 @@ def SampledLaw_(T):
             self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
             self.DeclareInitializationDiscreteUpdateEvent(self._update)
             held = {self.discrete_state_ticket(self._xd)}
+            xd = self._xd
             for name, (a, b) in slices.items():
-                self.DeclareVectorOutputPort(
-                    name,
-                    b - a,
-                    lambda c, o, a=a, b=b: o.SetFromVector(self._held(c)[a:b]),
-                    prerequisites_of_calc=held,
-                )
+                if T is float:  # the held vector by reference, no _held frame (200 calls a simulated second)
+                    calc = lambda c, o, a=a, b=b: o.SetFromVector(c.get_discrete_state(xd).value()[a:b])  # noqa: E731
+                else:
+                    calc = lambda c, o, a=a, b=b: o.SetFromVector(self._held(c)[a:b])  # noqa: E731
+                self.DeclareVectorOutputPort(name, b - a, calc, prerequisites_of_calc=held)
 
         def _held(self, context):
             """The held [memory, outputs]: value() references a float state
@@ -170,11 +179,17 @@ def SampledLaw_(T):
 
         # -- evaluation ------------------------------------------------------
         def _inputs(self, context) -> dict:
-            return {name: port.Eval(context) for name, port in self._in.items()}
+            # a loop, not a comprehension: one frame fewer, 100 calls a simulated second
+            inputs = {}
+            for name, port in self._in.items():
+                inputs[name] = port.Eval(context)
+            return inputs
 
-        def _call(self, context, memory):
+        def _call(self, context, memory, inputs=None):
             """(outputs, [new memory, outputs...] flat): the law's sample."""
-            outputs, new_memory = self.law(context.get_time(), self._inputs(context), memory)
+            if inputs is None:
+                inputs = self._inputs(context)
+            outputs, new_memory = self.law(context.get_time(), inputs, memory)
             # axis=None flattens each piece (as reshape(-1) did) in the one call
             held = np.concatenate([new_memory, *(outputs[name] for name in self._sizes)], axis=None)
             # math.isfinite on the list: a tenth of np.all(np.isfinite(...)) on 20 floats
@@ -187,12 +202,23 @@ def SampledLaw_(T):
 
         def _update(self, context, discrete_state):
             memory = context.get_discrete_state(self._xd).CopyToVector()[: self._n_m]
-            discrete_state.set_value(self._xd, self._call(context, memory)[1])
+            inputs = self._inputs(context)
+            if T is float:  # the law's flat float sample, when it has one (Law.held_sample)
+                held = self.law.held_sample(context.get_time(), inputs, memory)
+                if held is not None and all(map(math.isfinite, held)):
+                    discrete_state.set_value(self._xd, np.array(held))
+                    return
+            discrete_state.set_value(self._xd, self._call(context, memory, inputs)[1])
 
         def _declare_continuous(self, n_m, n_out):
             self._continuous = self.law.continuous_memory and n_m > 0
             if self._continuous:
                 self.DeclareContinuousState(BasicVector_[T](self.law.initial_memory()))
+                # Only this case has a rate; Drake calls every subsystem's
+                # DoCalcTimeDerivatives at every derivative of the diagram
+                # (600 a simulated second in the "8"), so the sampled and
+                # memoryless systems keep LeafSystem's (no Python call).
+                self.__class__ = _with_memory_rate(type(self))
             self._cache = self.DeclareCacheEntry(
                 "law",
                 ValueProducer(
@@ -217,16 +243,41 @@ def SampledLaw_(T):
         def _calc_cache(self, context, value):
             value.get_mutable_value().SetFromVector(self._call(context, self._memory(context))[1])
 
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            if self.period is not None or not self._continuous:
-                return
-            memory = self._memory(context)
-            held = self._cache.Eval(context).CopyToVector()
-            outputs = {name: held[a:b] for name, (a, b) in self._slices.items()}
-            rate = self.law.memory_rate(context.get_time(), self._inputs(context), memory, outputs)
-            derivatives.get_mutable_vector().SetFromVector(np.asarray(rate).reshape(-1))
-
     return Impl
+
+
+def _memory_rate_derivatives(self, context, derivatives):
+    """DoCalcTimeDerivatives of a continuous-time law with continuous
+    memory: the memory's rate, :meth:`Law.memory_rate`."""
+    memory = self._memory(context)
+    held = self._cache.Eval(context).CopyToVector()
+    outputs = {name: held[a:b] for name, (a, b) in self._slices.items()}
+    rate = self.law.memory_rate(context.get_time(), self._inputs(context), memory, outputs)
+    derivatives.get_mutable_vector().SetFromVector(np.asarray(rate).reshape(-1))
+
+
+_WITH_RATE: dict = {}
+
+
+def _with_memory_rate(cls: type) -> type:
+    """``cls`` (a SampledLaw_ instantiation or a subclass) with the memory
+    rate as its DoCalcTimeDerivatives: the class of the systems whose law
+    keeps continuous memory. pybind11 looks a Python override up on the
+    instance's type, so the other systems, of ``cls`` itself, have none.
+    Same name, module and docstring; a subclass, so isinstance and pydrake's
+    scalar conversion (which constructs ``cls``'s template) see ``cls``."""
+    if getattr(cls, "_has_memory_rate", False):
+        return cls
+    if cls not in _WITH_RATE:
+        body = {
+            "DoCalcTimeDerivatives": _memory_rate_derivatives,
+            "_has_memory_rate": True,
+            "__module__": cls.__module__,
+            "__qualname__": cls.__qualname__,
+            "__doc__": cls.__doc__,
+        }
+        _WITH_RATE[cls] = type(cls.__name__, (cls,), body)
+    return _WITH_RATE[cls]
 
 
 with quick_scope_lookup():  # pydrake's lookup without inspect.stack (_templates)
