@@ -114,3 +114,31 @@ def test_ctrl_c_in_any_command_exits_130_with_one_line(command, monkeypatch, cap
     assert main(argv) == EXIT_INTERRUPTED == 130
     err = capsys.readouterr().err.strip()
     assert err == f"bikebot {command}: interrupted; finished results are kept"
+
+
+@pytest.mark.parametrize(("argv", "match"), BAD.values(), ids=BAD.keys())
+def test_bad_input_is_refused_before_matplotlib_is_imported(argv, match, tmp_path, monkeypatch, capsys):
+    # matplotlib.pyplot and every module of viz/ that draws with it made
+    # unimportable (None in sys.modules; the diagram's Graphviz and the
+    # Meshcat animation need no matplotlib): a command that imported them
+    # before checking its options fails with an ImportError instead of its
+    # one line. So a refused option costs no 0.45 s of matplotlib in a fresh
+    # `bikebot` (docs/performance.md, `make test`).
+    import pkgutil
+    import sys
+
+    import bikebot_drake.viz
+
+    names = ["matplotlib.pyplot"] + [
+        f"bikebot_drake.viz.{m.name}"
+        for m in pkgutil.iter_modules(bikebot_drake.viz.__path__)
+        if m.name not in ("diagrams", "animation")
+    ]
+    assert "bikebot_drake.viz.common" in names and len(names) >= 10
+    for name in names:
+        monkeypatch.setitem(sys.modules, name, None)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad.json").write_text("{not json")
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err

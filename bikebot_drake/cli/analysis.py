@@ -70,8 +70,6 @@ def gains(args) -> int:
 
     from bikebot_drake.analysis.linearization import gain_stability_map, linearize_line
     from bikebot_drake.controllers import EicGains
-    from bikebot_drake.viz.analysis import plot_gain_map
-    from bikebot_drake.viz.common import save_figure
 
     positive(args.period, "--period", "seconds")
     p = params_from(args)
@@ -82,6 +80,10 @@ def gains(args) -> int:
     cont = gain_stability_map(a0s, a1s, speed=args.speed, period=None, params=p)
     samp = gain_stability_map(a0s, a1s, speed=args.speed, period=args.period, params=p)
     marks = [("defaults (a0=180, a1=25)", (180, 25), "o"), ("printed (a0=25, a1=180)", (25, 180), "X")]
+    # matplotlib (0.45 s) only now: a refused option exits before it (docs/performance.md)
+    from bikebot_drake.viz.analysis import plot_gain_map
+    from bikebot_drake.viz.common import save_figure
+
     fig = plot_gain_map(a0s, a1s, cont, samp, speed=args.speed, period=args.period, marks=marks)
     paths = save_figure(fig, out / "gain_map")
     for name, g in (("defaults", EicGains()), ("printed", EicGains.paper())):
@@ -253,8 +255,6 @@ def eigs(args) -> int:
     from tqdm import tqdm
 
     from bikebot_drake.analysis import eigs as eigs_
-    from bikebot_drake.viz.analysis import plot_eig_sweep
-    from bikebot_drake.viz.common import save_figure
 
     p, g, period = _linear_inputs(args)
     speeds = eigs_.parse_speed_range(args.speeds)
@@ -271,6 +271,10 @@ def eigs(args) -> int:
             scheduler=args.scheduler, store_dir=out / "runs", fresh=args.fresh,
         )  # fmt: skip
     paths = eigs_.write_sweep(sweep, out)
+    # matplotlib (0.45 s) only now: a refused option exits before it (docs/performance.md)
+    from bikebot_drake.viz.analysis import plot_eig_sweep
+    from bikebot_drake.viz.common import save_figure
+
     fig_paths = save_figure(plot_eig_sweep(sweep), out / "eigs")
     for name, kinds in sweep.boundaries.items():
         print(f"{name:10s} " + "; ".join(_stability_words(sweep, name, k) for k in kinds))
@@ -301,8 +305,6 @@ def orbit_feasibility(args) -> int:
         momentum_for_orbit,
         orbit_requirements,
     )
-    from bikebot_drake.viz.common import save_figure
-    from bikebot_drake.viz.gyro import plot_orbit_feasibility
 
     p = params_from(args)
     g = OrbitGains(b=args.b, amplitude=math.radians(args.amplitude_deg))
@@ -332,6 +334,10 @@ def orbit_feasibility(args) -> int:
     s50 = math.sin(math.radians(50.0))
     H50 = req.sin_pivot_max * H / s50 if math.isfinite(req.sin_pivot_max) else float("nan")
     print(f"momentum for the pivot swing of +-50 deg that Sec. 4.2 reports at this orbit: {H50:.2f} N m s")
+    # matplotlib (0.45 s) only now: a refused option exits before it (docs/performance.md)
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.gyro import plot_orbit_feasibility
+
     paths = save_figure(plot_orbit_feasibility(p, paper_amplitude=g.amplitude), out / "orbit_feasibility")
     print(f"wrote {paths[0]} (also .pdf, .svg)")
     return 0
@@ -666,13 +672,6 @@ def compare(args) -> int:
     from bikebot_drake.cli._common import build_config
     from bikebot_drake.scenarios import compare as cmp
     from bikebot_drake.simulation import SimulationConfig
-    from bikebot_drake.viz.claims import (
-        plot_compare_summary,
-        plot_factor_sweep,
-        plot_linear_gap,
-        plot_theorem1,
-    )
-    from bikebot_drake.viz.common import save_figure
 
     cases = cmp.parse_cases(args.scenario)
     if args.seeds < 1 or args.seed < 0:
@@ -686,6 +685,15 @@ def compare(args) -> int:
     seeds = list(range(args.seed, args.seed + args.seeds))
     save_run_config(out / "config.yaml", cases=[list(c) for c in cases], seeds=seeds, factors=args.factors,
                     base=base)  # fmt: skip
+    # matplotlib (0.45 s) only now: a refused option exits before it (docs/performance.md)
+    from bikebot_drake.viz.claims import (
+        plot_compare_summary,
+        plot_factor_sweep,
+        plot_linear_gap,
+        plot_theorem1,
+    )
+    from bikebot_drake.viz.common import save_figure
+
     engine = dict(store_dir=out / "runs", workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
                   progress=sys.stderr.isatty())  # fmt: skip
     rows = cmp.compare_c_cbar(
@@ -786,8 +794,6 @@ def campaign(args) -> int:
     from bikebot_drake.cli._common import build_config
     from bikebot_drake.scenarios import campaign as cp
     from bikebot_drake.simulation import SimulationConfig
-    from bikebot_drake.viz.common import save_figure
-    from bikebot_drake.viz.robustness import plot_campaign
 
     try:
         values = [float(t) for t in args.values.split(",") if t.strip()]
@@ -811,6 +817,10 @@ def campaign(args) -> int:
         scheduler=args.scheduler, fresh=args.fresh, progress=sys.stderr.isatty(),
     )  # fmt: skip
     json_path = Path(args.json or out / f"campaign_{args.fault.replace(':', '_')}.json")
+    # matplotlib (0.45 s) only now: a refused option exits before it (docs/performance.md)
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.robustness import plot_campaign
+
     s["figure"] = str(save_figure(plot_campaign(s), json_path.with_suffix(""))[0])  # beside the JSON
     json_path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(json_path, json.dumps(figures_relative(s, json_path), indent=2) + "\n")

@@ -62,8 +62,6 @@ def handover(args) -> int:
     from bikebot_drake.analysis.handover import handover_study
     from bikebot_drake.analysis.roa import RoaConfig
     from bikebot_drake.simulation import SimulationConfig
-    from bikebot_drake.viz.common import save_figure
-    from bikebot_drake.viz.switching_speeds import plot_handover_regions
 
     check_writable(args.json)
     pivots = _floats(args.pivots_deg, "--pivots-deg", "deg")
@@ -94,6 +92,10 @@ def handover(args) -> int:
     save_run_config(out / "config.yaml", roa=cfg, switching=base, pivots_deg=pivots, pivot_rates=rates,
                     controllers=controllers, sensors=sensors, seeds=args.seeds)  # fmt: skip
     study = handover_study(cfg, runs, pivots_deg=pivots, pivot_rates=rates)
+    # matplotlib (0.45 s) only now: a refused option exits before it (docs/performance.md)
+    from bikebot_drake.viz.common import save_figure
+    from bikebot_drake.viz.switching_speeds import plot_handover_regions
+
     study["figure"] = str(save_figure(plot_handover_regions(study), out / "handover_roa")[0])
     json_path = Path(args.json or out / "handover.json")
     json_path.parent.mkdir(parents=True, exist_ok=True)
