@@ -5,7 +5,7 @@
     .venv/bin/python benchmarks/bench_suite.py imports --commands [--root OTHER_CHECKOUT] [--rounds 3]
     .venv/bin/python benchmarks/bench_suite.py agreement [--speed 1.2]
     .venv/bin/python benchmarks/bench_suite.py derivation [--root OTHER_CHECKOUT]
-    .venv/bin/python benchmarks/bench_suite.py notebooks [--root OTHER_CHECKOUT]
+    .venv/bin/python benchmarks/bench_suite.py notebooks [--root OTHER_CHECKOUT] [--only 02_tracking,...]
     .venv/bin/python benchmarks/bench_suite.py durations REPORT
 
 ``imports``: every module of the package imported alone in a fresh
@@ -20,7 +20,8 @@ CPU of one fresh interpreter per command of the ``bikebot`` command, run
 on a bad input that it refuses (exit 2) after importing what it runs on
 (tests/test_cli_exit_status.py's BAD lines; so its imports, no
 simulation), and of what a Dask worker imports before its first sweep item
-(distributed and the task's module); with --root the same for another
+(distributed and the task's module), each marked * where it imported
+matplotlib.pyplot; with --root the same for another
 checkout, the two interleaved over --rounds rounds, and the ratio per line
 and in total. ``imports --fork``:
 the same imports as fresh interpreters and as the children of the
@@ -142,21 +143,33 @@ COMMAND_LINES = {
     "handover": ["handover", "--pivots-deg", "abc"],
 }
 DASK_WORKER = "import distributed, bikebot_drake.scenarios.campaign"
+#: `python -m bikebot_drake.cli ARGS`, and at the interpreter's exit one
+#: line on stderr saying whether matplotlib.pyplot had been imported.
+_COMMAND = (
+    "import atexit, runpy, sys; "
+    "atexit.register(lambda: sys.stderr.write('\\npyplot %s\\n' % ('matplotlib.pyplot' in sys.modules))); "
+    "sys.argv[0] = 'bikebot'; runpy.run_module('bikebot_drake.cli', run_name='__main__')"
+)
 
 
-def command_imports_cpu(root: Path, name: str) -> float:
-    """CPU s of one fresh interpreter: ``bikebot`` on COMMAND_LINES[name]
-    (refused, exit 2) or, for "dask worker", DASK_WORKER."""
+def command_imports_cpu(root: Path, name: str) -> tuple[float, bool]:
+    """(CPU s, whether matplotlib.pyplot was imported) of one fresh
+    interpreter: ``bikebot`` on COMMAND_LINES[name] (refused, exit 2) or,
+    for "dask worker", DASK_WORKER."""
     env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
     if name == "dask worker":
-        cmd = [sys.executable, "-c", DASK_WORKER]
+        cmd = [
+            sys.executable,
+            "-c",
+            DASK_WORKER + "; import sys; print('pyplot', 'matplotlib.pyplot' in sys.modules)",
+        ]
     else:
-        cmd = [sys.executable, "-m", "bikebot_drake.cli", *COMMAND_LINES[name]]
+        cmd = [sys.executable, "-c", _COMMAND, *COMMAND_LINES[name]]
     c0 = _children_cpu()
     out = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True)
     if out.returncode != (0 if name == "dask worker" else 2):
         raise SystemExit(f"{name} in {root}: exit {out.returncode}: {out.stderr.strip()[-300:]}")
-    return _children_cpu() - c0
+    return _children_cpu() - c0, "pyplot True" in out.stdout + out.stderr
 
 
 def _notebook_cpu(root: Path, path: Path, imports_only: bool) -> float:
@@ -240,6 +253,7 @@ def main(argv=None):
     ap.add_argument("--commands", action="store_true", help="imports: each command's imports (see above)")
     ap.add_argument("--rounds", type=int, default=3, help="imports --commands: interleaved rounds")
     ap.add_argument("--speed", type=float, default=1.2, help="agreement: m/s (0 for the gyro at standstill)")
+    ap.add_argument("--only", help="notebooks: these notebooks (comma list of names, e.g. 02_tracking)")
     args = ap.parse_args(argv)
     if args.what == "durations":
         if args.report is None:
@@ -263,21 +277,23 @@ def main(argv=None):
         roots = [ROOT] + ([args.root.resolve()] if args.root is not None else [])
         names = [*COMMAND_LINES, "dask worker"]
         cpu = {(r, n): 0.0 for r in roots for n in names}
+        pyplot = {}
         for k in range(args.rounds):  # interleaved: the load falls on both alike
             for n in names:
                 for r in roots if k % 2 == 0 else roots[::-1]:
-                    cpu[r, n] += command_imports_cpu(r, n) / args.rounds
+                    c, pyplot[r, n] = command_imports_cpu(r, n)
+                    cpu[r, n] += c / args.rounds
         print(
-            f"CPU s per fresh interpreter, mean of {args.rounds} interleaved rounds: "
-            + " | ".join(map(str, roots))
+            f"CPU s per fresh interpreter, mean of {args.rounds} interleaved rounds "
+            "(* matplotlib.pyplot imported): " + " | ".join(map(str, roots))
         )
         for n in names:
-            line = " ".join(f"{cpu[r, n]:6.2f}" for r in roots)
+            line = " ".join(f"{cpu[r, n]:6.2f}{'*' if pyplot[r, n] else ' '}" for r in roots)
             ratio = f"  ratio {cpu[roots[0], n] / cpu[roots[1], n]:.2f}" if len(roots) == 2 else ""
             print(f"  {n:18s} {line}{ratio}")
         tot = [sum(cpu[r, n] for n in names) for r in roots]
         ratio = f"  ratio {tot[0] / tot[1]:.2f}" if len(roots) == 2 else ""
-        print(f"  {'total':18s} " + " ".join(f"{t:6.2f}" for t in tot) + ratio)
+        print(f"  {'total':18s} " + " ".join(f"{t:6.2f} " for t in tot) + ratio)
         return
     if args.what == "imports":
         n, here = imports_cpu(ROOT)
@@ -290,7 +306,10 @@ def main(argv=None):
     if args.what == "notebooks":
         roots = [ROOT] + ([args.root.resolve()] if args.root is not None else [])
         total = {(r, k): 0.0 for r in roots for k in (True, False)}
+        only = None if args.only is None else {n.strip().removesuffix(".ipynb") for n in args.only.split(",")}
         for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
+            if only is not None and path.stem not in only:
+                continue
             for r in roots:
                 start = _notebook_cpu(r, r / "notebooks" / path.name, imports_only=True)
                 whole = _notebook_cpu(r, r / "notebooks" / path.name, imports_only=False)
@@ -300,7 +319,8 @@ def main(argv=None):
         for r in roots:
             st, wh = total[r, True], total[r, False]
             print(
-                f"{r}: all six: kernel + imports {st:.1f} s of {wh:.1f} s CPU ({st / wh:.0%}); "
+                f"{r}: {'all six' if only is None else ', '.join(sorted(only))}: "
+                f"kernel + imports {st:.1f} s of {wh:.1f} s CPU ({st / wh:.0%}); "
                 f"own work {wh - st:.1f} s"
             )
         return
