@@ -226,7 +226,7 @@ def durations(report: Path, out: Path, floor: float = 0.2) -> dict[str, float]:
     the tests of at least ``floor`` s. tests/conftest.py orders xdist's work by it."""
     total: dict[str, float] = {}
     for line in report.read_text().splitlines():
-        parts = line.split()
+        parts = line.strip().split(None, 2)  # a test id may hold spaces (parametrize ids of messages)
         if len(parts) == 3 and parts[0].endswith("s") and parts[1] in ("setup", "call", "teardown"):
             try:
                 sec = float(parts[0][:-1])

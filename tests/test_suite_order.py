@@ -50,3 +50,30 @@ def test_without_the_file_the_order_stays(tmp_path, monkeypatch):
     items = [_Item("b::x"), _Item("a::y")]
     conftest._longest_first(items)
     assert [i.nodeid for i in items] == ["b::x", "a::y"]
+
+
+def test_the_durations_file_keeps_test_ids_with_spaces(tmp_path):
+    # benchmarks/bench_suite.py durations: a --durations=0 line is "SECONDSs PHASE NODEID", and a
+    # parametrize id made of a message holds spaces (test_open_loop_and_cli's bad options: they
+    # were left out, so xdist handed them out last, as tests of 0 s)
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_suite.py"
+    spec = importlib.util.spec_from_file_location("bench_suite_under_test", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    spaced = "tests/t.py::test_bad[argv0-m_b must be > 0, got -3.0]"
+    report = tmp_path / "report.txt"
+    report.write_text(
+        "============================= slowest durations =============================\n"
+        f"0.80s call     {spaced}\n"
+        f"0.10s setup    {spaced}\n"
+        "3.00s call     tests/t.py::test_long\n"
+        "0.05s call     tests/t.py::test_short\n"
+        "(12 durations < 0.005s hidden.)\n"
+    )
+    kept = bench.durations(report, tmp_path / "durations.json")
+    assert kept == {"tests/t.py::test_long": 3.0, spaced: 0.9}
+    assert list(kept) == ["tests/t.py::test_long", spaced]  # longest first
+    assert json.loads((tmp_path / "durations.json").read_text()) == kept
