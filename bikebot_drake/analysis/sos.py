@@ -510,6 +510,45 @@ def gyro_standstill_field(cfg):
     return field, scale
 
 
+def gyro_standstill_point_field(cfg):
+    """:func:`gyro_standstill_field` at one point whose coordinates are
+    scalars of a type its batch branch cannot take: the compiled path's
+    traced values (:class:`bikebot_drake._compile.Traced`; that branch makes
+    a float array) or floats. The same law, inputs and state rows, the
+    lines of its jet branch (tests/test_sos_gyro.py checks that the two
+    fields agree); added beside it, not into it, while the mutation runs on
+    this module were under way (docs/performance.md, `make test`).
+
+    Returns:
+        (field, scale): field(z) -> [roll', roll_rate', pivot'] / scale,
+        three scalars of z's type.
+    """
+    from bikebot_drake.analysis.roa import trajectory
+    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
+    from bikebot_drake.controllers.gyro import GyroLaw
+    from bikebot_drake.controllers.supervisor import STATIONARY
+    from bikebot_drake.plant import equations as eq
+
+    p = cfg.params
+    law = GyroLaw(p, cfg.gains, cfg.orbit, period=None, pivot_servo=False)
+    ref = trajectory(cfg).reference_vector(0.0)
+    fixed = {"eic_actuation": np.zeros(3), "eic_diagnostics": np.zeros(len(DIAGNOSTIC_NAMES)),
+             "mode": np.array([float(STATIONARY), 0.0, 0.0])}  # fmt: skip
+    _, scale = gyro_standstill_field(cfg)
+    rows = (6, 7, 8)
+
+    def field(z):
+        X = np.empty(9, object)
+        X[:] = 0.0
+        for k, r in enumerate(rows):
+            X[r] = scale[k] * z[k]
+        outputs, _ = law(0.0, {"state": X, "reference": ref, **fixed}, law.initial_memory())
+        dx = eq.plant_dynamics(p, X, np.array(list(outputs["actuation"]), object))
+        return [dx[r] / scale[k] for k, r in enumerate(rows)]
+
+    return field, scale
+
+
 def _eic_model(cfg):
     """State error (x - v t, y, yaw, speed - v, accel, steer, roll,
     roll_rate) from the straight line at ``cfg.speed`` under the continuous

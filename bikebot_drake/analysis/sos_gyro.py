@@ -106,6 +106,28 @@ def gyro_box_field(cfg, *, roll_halfwidth: float, pivot_error_max: float):
     return field
 
 
+def gyro_box_field_source(cfg, *, roll_halfwidth: float, pivot_error_max: float, name: str) -> str:
+    """:func:`gyro_box_field` traced for the compiled path
+    (:mod:`bikebot_drake._compile`): the source of one scalar function
+    ``name(w)`` -> the 3 components of dw/dt, w a float array (3,), for a
+    module of :func:`bikebot_drake._compile.compile_module` (a loop that
+    integrates it, as tests/test_sos_gyro.py's RK4 does). The law and the
+    plant are :func:`sos.gyro_standstill_point_field`'s, the box's linear
+    map is gyro_box_field's own (read from its ``to_state``)."""
+    from bikebot_drake import _compile
+
+    f, scale = sos.gyro_standstill_point_field(cfg)
+    box = gyro_box_field(cfg, roll_halfwidth=roll_halfwidth, pivot_error_max=pivot_error_max)
+    Zw = box.to_state(np.eye(3)) / scale[:, None]  # z = Zw w, the field's scaled state
+    Wz = np.linalg.inv(Zw)
+    tape = _compile.Tape()
+    w = tape.inputs("w", 3)
+    z = [sum(Zw[i, j] * w[j] for j in range(3) if Zw[i, j] != 0.0) for i in range(3)]
+    F = f(z)
+    out = [sum(Wz[i, j] * F[j] for j in range(3) if Wz[i, j] != 0.0) for i in range(3)]
+    return _compile.emit_source(name, tape, ["w"], out)
+
+
 def _poly(coef, mons, w, ws):
     out = Polynomial()
     for c, m in zip(coef, mons, strict=True):
