@@ -319,6 +319,23 @@ TESTS: dict[str, list[str]] = {
         "tests/test_roa.py::test_parse_speeds_includes_the_stop",
         "tests/test_switching_criteria.py::test_roa_json_keeps_the_speeds_and_adds_the_criteria_used",
     ],
+    # test_full_state.py without sos_ceiling's two tests (another module's)
+    "bikebot_drake/analysis/full_state.py": [
+        "tests/test_mutants_full_state.py",
+        "tests/test_full_state.py::test_zero_failure_eps_is_the_binomial_tail_at_zero",
+        "tests/test_full_state.py::test_a_loop_that_always_recovers_gives_the_top_in_one_level",
+        "tests/test_full_state.py::test_a_loop_failing_outside_a_box_is_resolved_below_it",
+        "tests/test_full_state.py::test_the_true_loop_recovers_near_the_upright_and_not_past_the_fall_angle",
+        "tests/test_full_state.py::test_the_same_seed_gives_the_same_search_and_another_seed_other_states",
+        "tests/test_full_state.py::test_the_statement_holds_over_many_seeds",
+        "tests/test_full_state.py::test_the_certificate_shapes_sample_inside_their_sets",
+        "tests/test_full_state.py::test_bad_arguments_give_one_line_naming_the_field_and_value",
+        "tests/test_full_state.py::test_bad_shapes_and_bound_inputs_are_refused",
+        "tests/test_full_state.py::test_bad_options_exit_2_naming_the_option",
+        "tests/test_full_state.py::test_roa_writes_the_full_state_keys_and_resumes_them",
+        "tests/test_full_state.py::test_states_past_the_stops_are_not_drawn",
+        "tests/test_full_state.py::test_the_study_refuses_the_certificates_shape_without_a_certificate",
+    ],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
