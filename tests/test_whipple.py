@@ -227,6 +227,7 @@ def test_eigen_sweep_json():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("whipple_derive")  # with test_mutants_whipple_generated.py: one derive()
 def test_generated_module_is_up_to_date():
     """Regenerate the equations (sympy, ~35 s) and compare with the file."""
     pytest.importorskip("sympy")
