@@ -135,7 +135,9 @@ def point_jacobians(field, n: int, Y: np.ndarray) -> np.ndarray:
     J = np.empty((N, len(out), n))
     for i, o in enumerate(out):
         c = coefficient(o, 1, 1)
-        if isinstance(c, sos._Poison):
+        # a guard decided differently at some of the points poisons the whole
+        # batch: _Poison itself, or an object array of them
+        if isinstance(c, sos._Poison) or any(isinstance(e, sos._Poison) for e in np.ravel(np.asarray(c, object))):
             raise sos.UndecidedGuardError("a guard of the field differs between the points")
         J[:, i, :] = np.broadcast_to(np.asarray(c, float), (n * N,)).reshape(n, N).T
     return J
