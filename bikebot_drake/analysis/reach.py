@@ -137,7 +137,9 @@ def point_jacobians(field, n: int, Y: np.ndarray) -> np.ndarray:
         c = coefficient(o, 1, 1)
         # a guard decided differently at some of the points poisons the whole
         # batch: _Poison itself, or an object array of them
-        if isinstance(c, sos._Poison) or any(isinstance(e, sos._Poison) for e in np.ravel(np.asarray(c, object))):
+        if isinstance(c, sos._Poison) or any(
+            isinstance(e, sos._Poison) for e in np.ravel(np.asarray(c, object))
+        ):
             raise sos.UndecidedGuardError("a guard of the field differs between the points")
         J[:, i, :] = np.broadcast_to(np.asarray(c, float), (n * N,)).reshape(n, N).T
     return J
@@ -413,70 +415,127 @@ def hessian_kappa(Hb, M, n: int) -> float:
     return float(np.linalg.norm(np.abs(L) @ X @ np.abs(np.linalg.inv(L))))
 
 
-def _eic_feasibility(cert_path: str | None, speed: float = 2.0) -> None:
-    """Print the figures of docs/roa.md's "Reach into the certificate":
-    growth factors along paths from roll 1, 2, 3 deg in the certificate's
-    metric P and in contraction metrics, and the curvature term."""
-    import json
+def feasibility(field, n: int, P, level: float, Z0, *, D: float = 5e-3, T: float = 15.0, every: int = 4,
+                fractions=(0.5, 0.8), point_halfwidths=(1e-6, 1e-3, 1e-2), window_starts=(0.0, 5.0),
+                window_nodes: int = 6, window_pad: float = 1e-3) -> dict:  # fmt: skip
+    """The figures of a log-norm tube's feasibility (docs/roa.md, "Reach
+    into the certificate") for ``field`` (n states, equilibrium at z = 0,
+    A = J(0) Hurwitz), the certificate's set {z'Pz <= level} and the paths
+    from the columns of ``Z0`` (n, N).
+
+    Metrics: P itself, and per fraction b of a = -max Re eig(A) the
+    contraction metric M of (A + b a I)'M + M(A + b a I) = -I (so mu_M(A) <
+    -b a). For each: cond M, mu_M(A) (1/s) and :func:`lognorm_growth` along
+    the paths (D s steps to T s, J every ``every`` steps). Then the time
+    each path enters the set (s, to every D; None: not by T), and the
+    interval bounds' curvature (max Hbar over the field's n components and
+    :func:`hessian_kappa` in P) on boxes of ``point_halfwidths`` about the
+    first path's start and on windows of the first path (``window_nodes``
+    of its sub-sampled nodes from each of ``window_starts`` s, padded by
+    ``window_pad``; a window with an undecided guard is reported as such).
+
+    Returns:
+        dict: slowest_real (max Re eig(A), 1/s), level, metrics [{name,
+        cond, mu_A, max_growth, t_max, final_growth} (lists over the
+        paths)], entry_time, points [{halfwidth, max_H, kappa_P}],
+        windows [{t0, t1, max_H, kappa_P} or {t0, t1, undecided}], cpu_seconds.
+    """
     import time
 
     import scipy.linalg as sl
 
+    cpu = time.process_time()
+    P = np.asarray(P, float)
+    _sqrtm_factor(P)
+    if not (isinstance(level, (int, float)) and math.isfinite(level) and level > 0):
+        raise ValueError(f"level {level!r}: must be a finite number > 0")
+    Z0 = np.asarray(Z0, float)
+    if Z0.ndim != 2 or Z0.shape[0] != n or Z0.shape[1] < 1 or not np.all(np.isfinite(Z0)):
+        raise ValueError(f"Z0 of shape {Z0.shape}: must be finite, (n = {n}, paths >= 1)")
+    A = point_jacobians(field, n, np.zeros((n, 1)))[0, :n]
+    slowest = float(max(np.linalg.eigvals(A).real))
+    if slowest >= 0:
+        raise ValueError(
+            f"the field's Jacobian at 0 has an eigenvalue of real part {slowest:.4g} >= 0: not Hurwitz"
+        )
+    metrics = {"P (the certificate's)": P}
+    for frac in fractions:  # (A + beta I)'M + M(A + beta I) = -I: mu_M(A) < -beta
+        metrics[f"contraction, beta = {frac} x {-slowest:.3f}"] = sl.solve_continuous_lyapunov(
+            (A - frac * slowest * np.eye(n)).T, -np.eye(n)
+        )
+    rows = []
+    for name, M in metrics.items():
+        L = _sqrtm_factor(M)
+        B = L @ A @ np.linalg.inv(L)
+        g = lognorm_growth(field, n, Z0, M, D=D, T=T, every=every)
+        rows.append({"name": name, "cond": float(np.linalg.cond(M)),
+                     "mu_A": float(np.linalg.eigvalsh(0.5 * (B + B.T))[-1]),
+                     **{k: g[k].tolist() for k in ("max_growth", "t_max", "final_growth")}})  # fmt: skip
+    paths = g["paths"]
+    V = np.einsum("kin,ij,kjn->kn", paths, P, paths)
+    entry = []
+    for k in range(Z0.shape[1]):
+        hit = np.nonzero(V[:, k] <= level)[0]
+        entry.append(float(hit[0] * every * D) if len(hit) else None)
+    c = Z0[:, :1]
+    points = []
+    for w in point_halfwidths:
+        Jb, Hb = interval_derivative_bounds(field, n, np.concatenate([c - w, c + w], axis=1))
+        points.append({"halfwidth": w, "max_H": float(Hb[:n].max()), "kappa_P": hessian_kappa(Hb, P, n)})
+    y = paths[:, :, 0]
+    windows = []
+    for t0 in window_starts:
+        k0 = int(round(t0 / (every * D)))
+        seg = y[k0 : k0 + window_nodes]
+        row = {"t0": t0, "t1": t0 + (len(seg) - 1) * every * D}
+        box = np.stack([seg.min(0) - window_pad, seg.max(0) + window_pad], axis=1)
+        try:
+            Jb, Hb = interval_derivative_bounds(field, n, box)
+            row.update(max_H=float(Hb[:n].max()), kappa_P=hessian_kappa(Hb, P, n))
+        except sos.UndecidedGuardError as e:
+            row["undecided"] = str(e)
+        windows.append(row)
+    return {"slowest_real": slowest, "level": float(level), "metrics": rows, "entry_time": entry,
+            "points": points, "windows": windows, "cpu_seconds": time.process_time() - cpu}  # fmt: skip
+
+
+def _eic_feasibility(cert: dict | None, speed: float = 2.0) -> None:
+    """Print the figures of docs/roa.md's "Reach into the certificate"
+    (:func:`feasibility` of the EIC line field at ``speed``, paths from roll
+    1, 2, 3 deg); ``cert`` None: the certificate is computed (minutes)."""
     from bikebot_drake.analysis.roa import RoaConfig
 
     cfg = RoaConfig(speed=speed)
     field, scale = sos.eic_line_field(cfg)
     n = 8
-    if cert_path:
-        with open(cert_path) as fh:
-            cert = json.load(fh)
-    else:
+    if cert is None:
         cert = sos.rigorous_eic_certificate(cfg, samples=1)
     P, s = np.array(cert["P"]), float(cert["level"])
-    A = point_jacobians(field, n, np.zeros((n, 1)))[0, :n]
-    a = -max(np.linalg.eigvals(A).real)
-    metrics = {"P (the certificate's)": P}
-    for frac in (0.5, 0.8):  # (A + beta I)'M + M(A + beta I) = -I: mu_M(A) < -beta
-        metrics[f"contraction, beta = {frac} x {a:.3f}"] = sl.solve_continuous_lyapunov(
-            (A + frac * a * np.eye(n)).T, -np.eye(n)
-        )
     rolls = np.array([1.0, 2.0, 3.0])
     Z0 = np.zeros((n, 3))
     Z0[6] = np.radians(rolls) / scale[6]
-    cpu = time.process_time()
-    print(f"EIC at {speed} m/s, level s = {s:.4g}; slowest eigenvalue real part {-a:.4f} 1/s")
-    for name, M in metrics.items():
-        L = _sqrtm_factor(M)
-        B = L @ A @ np.linalg.inv(L)
-        g = lognorm_growth(field, n, Z0, M)
-        print(f"{name}: cond {np.linalg.cond(M):.3g}, mu_M(A) {np.linalg.eigvalsh(0.5 * (B + B.T))[-1]:.4f}")
+    rep = feasibility(field, n, P, s, Z0)
+    print(
+        f"EIC at {speed} m/s, level s = {s:.4g}; slowest eigenvalue real part {rep['slowest_real']:.4f} 1/s"
+    )
+    for row in rep["metrics"]:
+        print(f"{row['name']}: cond {row['cond']:.3g}, mu_M(A) {row['mu_A']:.4f}")
         for k, roll in enumerate(rolls):
-            print(f"  roll {roll:.0f} deg: max growth {g['max_growth'][k]:.3g} (t = {g['t_max'][k]:.2f} s), "
-                  f"growth at 15 s {g['final_growth'][k]:.3g}")  # fmt: skip
-    paths = g["paths"]
-    V = np.einsum("kin,ij,kjn->kn", paths, P, paths)
-    for k, roll in enumerate(rolls):
-        hit = np.nonzero(V[:, k] <= s)[0]
-        when = hit[0] * 4 * 5e-3 if len(hit) else None
+            g, t, end = row["max_growth"][k], row["t_max"][k], row["final_growth"][k]
+            print(f"  roll {roll:.0f} deg: max growth {g:.3g} (t = {t:.2f} s), growth at 15 s {end:.3g}")
+    for roll, when in zip(rolls, rep["entry_time"], strict=True):
         print(f"  roll {roll:.0f} deg: the centre enters z'Pz <= s at {when} s")
-    c = Z0[:, :1]
-    for w in (1e-6, 1e-3, 1e-2):
-        Jb, Hb = interval_derivative_bounds(field, n, np.concatenate([c - w, c + w], axis=1))
-        print(
-            f"box +-{w} about roll 1 deg: max Hbar {Hb[:n].max():.3g}, kappa_P {hessian_kappa(Hb, P, n):.3g}"
-        )
-    y = paths[:, :, 0]
-    for t0 in (0.0, 5.0):
-        k0 = int(round(t0 / (4 * 5e-3)))
-        seg = y[k0 : k0 + 6]
-        box = np.stack([seg.min(0) - 1e-3, seg.max(0) + 1e-3], axis=1)
-        try:
-            Jb, Hb = interval_derivative_bounds(field, n, box)
-            print(f"window box {t0}..{t0 + 0.1} s of the 1 deg path (+-1e-3): max Hbar {Hb[:n].max():.3g}, "
-                  f"kappa_P {hessian_kappa(Hb, P, n):.3g}")  # fmt: skip
-        except sos.UndecidedGuardError as e:
-            print(f"window box {t0}..{t0 + 0.1} s: undecided ({e})")
-    print(f"CPU {time.process_time() - cpu:.1f} s")
+    for pt in rep["points"]:
+        h, kp = pt["max_H"], pt["kappa_P"]
+        print(f"box +-{pt['halfwidth']} about roll 1 deg: max Hbar {h:.3g}, kappa_P {kp:.3g}")
+    for w in rep["windows"]:
+        if "undecided" in w:
+            print(f"window box {w['t0']}..{w['t1']:.3g} s: undecided ({w['undecided']})")
+        else:
+            h, kp = w["max_H"], w["kappa_P"]
+            where = f"window box {w['t0']}..{w['t1']:.3g} s of the 1 deg path (+-1e-3)"
+            print(f"{where}: max Hbar {h:.3g}, kappa_P {kp:.3g}")
+    print(f"CPU {rep['cpu_seconds']:.1f} s")
 
 
 def eic_axis_cells(cfg, P, level: float, *, roll_deg, halfwidth_deg: float, D: float = 5e-3, T: float = 6.0,
@@ -512,37 +571,164 @@ def eic_axis_cells(cfg, P, level: float, *, roll_deg, halfwidth_deg: float, D: f
     return res, st
 
 
-if __name__ == "__main__":
+def axis_cells_report(cert: dict, roll_from: float, roll_to: float, halfwidth: float, *, window: float = 0.25,
+                      D: float = 5e-3, T: float = 6.0, validate: int = 10_000,
+                      speed: float = 2.0) -> dict:  # fmt: skip
+    """The ``cells`` report: cells of roll half-width ``halfwidth`` deg
+    (and roll rate ``halfwidth`` deg/s) centred from ``roll_from`` +
+    halfwidth in steps of 2 halfwidth below ``roll_to`` (deg), proved by
+    :func:`eic_axis_cells` into ``cert``'s {z'Pz <= level}; then
+    ``validate`` states uniform in the proved cells run on the true 100 Hz
+    loop (:func:`~bikebot_drake.analysis.roa.simulate_batch`, seed 0).
+
+    Returns:
+        dict: rolls (the centres, deg), cells, proved (per cell), reasons
+        ({reason: count}), first_failure (s; None if none failed), r0,
+        windows, cpu_seconds, proved_cells [(from, to) deg], validated,
+        validation_failed (None when nothing was validated).
+    """
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=speed)
+    rolls = np.arange(roll_from + halfwidth, roll_to, 2 * halfwidth)
+    res, st = eic_axis_cells(cfg, cert["P"], cert["level"], roll_deg=rolls, halfwidth_deg=halfwidth, D=D, T=T,
+                             window=window)  # fmt: skip
+    why, count = np.unique(res.reason.astype(str), return_counts=True)
+    failed = res.stats["failed_at"]
+    out = {
+        "rolls": rolls.tolist(), "cells": len(res.proved), "proved": res.proved.tolist(),
+        "reasons": dict(zip(why.tolist(), count.tolist(), strict=True)),
+        "first_failure": float(np.nanmin(failed)) if np.any(np.isfinite(failed)) else None,
+        "r0": st["r0"], "windows": st.get("windows"), "cpu_seconds": st["cpu_seconds"],
+        "proved_cells": [(round(r - halfwidth, 5), round(r + halfwidth, 5)) for r in rolls[res.proved]],
+        "validated": 0, "validation_failed": None,
+    }  # fmt: skip
+    if res.proved.any() and validate > 0:  # states uniform in the proved cells on the true 100 Hz loop
+        from bikebot_drake.analysis.roa import simulate_batch
+
+        rng = np.random.default_rng(0)
+        k = rng.integers(0, int(res.proved.sum()), validate)
+        X = np.zeros((8, validate))
+        X[6] = np.radians(rolls[res.proved][k] + rng.uniform(-halfwidth, halfwidth, validate))
+        X[7] = np.radians(rng.uniform(-halfwidth, halfwidth, validate))
+        sim = simulate_batch(cfg, sos._plant_states(cfg, X))
+        out.update(validated=validate, validation_failed=int((~sim.recovered).sum()))
+    return out
+
+
+USAGE = (
+    "python -m bikebot_drake.analysis.reach [CERT.json [cells FROM TO HALFWIDTH [WINDOW D T]]] [--validate N]"
+)
+
+
+class _RefusedError(Exception):
+    """A bad command line or certificate file: one line, exit 2."""
+
+
+def _number(name: str, text: str, unit: str, positive: bool = False) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v) or (positive and v <= 0):
+        raise _RefusedError(f"{name} {text!r}: must be a finite number{' > 0' if positive else ''} ({unit})")
+    return v
+
+
+def _read_certificate(path: str) -> dict:
     import json
+
+    try:
+        with open(path) as fh:
+            cert = json.load(fh)
+    except OSError as e:
+        raise _RefusedError(f"CERT.json {path!r}: cannot be read ({e.strerror})") from None
+    except ValueError as e:
+        raise _RefusedError(f"CERT.json {path!r}: not JSON ({str(e).splitlines()[0]})") from None
+    if not isinstance(cert, dict) or "P" not in cert or "level" not in cert:
+        raise _RefusedError(f"CERT.json {path!r}: must be an object with the certificate's P and level")
+    try:
+        P = np.array(cert["P"], float)
+        _sqrtm_factor(P)
+    except (TypeError, ValueError):
+        raise _RefusedError(
+            f"CERT.json {path!r}: its P must be a symmetric positive definite matrix"
+        ) from None
+    if P.shape != (8, 8):
+        raise _RefusedError(
+            f"CERT.json {path!r}: its P is {P.shape[0]} x {P.shape[1]}, the EIC's set needs 8 x 8"
+        )
+    level = cert["level"]
+    if (
+        isinstance(level, bool)
+        or not isinstance(level, (int, float))
+        or not (math.isfinite(level) and level > 0)
+    ):
+        raise _RefusedError(f"CERT.json {path!r}: its level {level!r} must be a finite number > 0")
+    return cert
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m bikebot_drake.analysis.reach``: the feasibility report
+    (CERT.json, or none: the certificate computed, minutes) or the ``cells``
+    report (:func:`axis_cells_report`); bad input: one line, exit 2."""
+    import argparse
     import sys
 
-    if len(sys.argv) > 2 and sys.argv[2] == "cells":  # CERT.json cells FROM TO HALFWIDTH [WINDOW D T]
-        from bikebot_drake.analysis.roa import RoaConfig
+    class Parser(argparse.ArgumentParser):
+        def error(self, message):
+            raise _RefusedError(f"{message} (usage: {USAGE})")
 
-        with open(sys.argv[1]) as fh:
-            cert = json.load(fh)
-        a0, a1, hw = (float(x) for x in sys.argv[3:6])
-        win, D, T = (float(x) for x in (sys.argv[6:9] + ["0.25", "5e-3", "6"][len(sys.argv[6:9]) :]))
-        rolls = np.arange(a0 + hw, a1, 2 * hw)
-        res, st = eic_axis_cells(RoaConfig(speed=2.0), cert["P"], cert["level"], roll_deg=rolls,
-                                 halfwidth_deg=hw, D=D, T=T, window=win)  # fmt: skip
-        why, count = np.unique(res.reason.astype(str), return_counts=True)
-        reasons = dict(zip(why.tolist(), count.tolist(), strict=True))
-        print(f"cells {len(res.proved)}, proved {int(res.proved.sum())}, reasons {reasons}, "
-              f"first failure at {np.nanmin(res.stats['failed_at'])} s, r0 {st['r0']:.4g}, "
-              f"windows {st.get('windows')}, CPU {st['cpu_seconds']:.1f} s")  # fmt: skip
-        print("proved cells (roll deg):", [(round(r - hw, 5), round(r + hw, 5)) for r in rolls[res.proved]])
-        if res.proved.any():  # validation: states uniform in the proved cells on the true 100 Hz loop
-            from bikebot_drake.analysis.roa import simulate_batch
+    ap = Parser(
+        prog="python -m bikebot_drake.analysis.reach", usage=USAGE, description=__doc__.splitlines()[0]
+    )
+    ap.add_argument(
+        "words", nargs="*", help="CERT.json, then optionally: cells FROM TO HALFWIDTH [WINDOW D T]"
+    )
+    ap.add_argument("--validate", default="10000", help="states run on the 100 Hz loop in the proved cells")
+    try:
+        args = ap.parse_args(argv)
+        words = args.words
+        v = args.validate
+        if not (v.isdigit() and int(v) >= 0):
+            raise _RefusedError(f"--validate {v!r}: must be an integer >= 0 (states)")
+        if len(words) <= 1:
+            cert = _read_certificate(words[0]) if words else None
+            _eic_feasibility(cert)
+            return 0
+        if words[1] != "cells":
+            raise _RefusedError(f"{words[1]!r}: the second word must be 'cells' (usage: {USAGE})")
+        numbers = words[2:]
+        if not 3 <= len(numbers) <= 6:
+            raise _RefusedError(f"cells: needs FROM TO HALFWIDTH [WINDOW D T], got {len(numbers)} numbers")
+        names = [("FROM", "deg", False), ("TO", "deg", False), ("HALFWIDTH", "deg", True),
+                 ("WINDOW", "s", True), ("D", "s", True), ("T", "s", True)]  # fmt: skip
+        a0, a1, hw, win, D, T = (
+            _number(name, text, unit, pos)
+            for (name, unit, pos), text in zip(
+                names, numbers + ["0.25", "5e-3", "6"][len(numbers) - 3 :], strict=True
+            )
+        )
+        if not a0 + hw < a1:
+            raise _RefusedError(
+                f"TO {numbers[1]!r}: must exceed FROM + HALFWIDTH = {a0 + hw:g} deg (no cell otherwise)"
+            )
+        if D > T:
+            raise _RefusedError(f"D {numbers[4]!r}: must be at most T = {T:g} s")
+        cert = _read_certificate(words[0])
+    except _RefusedError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    rep = axis_cells_report(cert, a0, a1, hw, window=win, D=D, T=T, validate=int(v))
+    first = "none" if rep["first_failure"] is None else f"{rep['first_failure']} s"
+    print(f"cells {rep['cells']}, proved {sum(rep['proved'])}, reasons {rep['reasons']}, first failure at "
+          f"{first}, r0 {rep['r0']:.4g}, windows {rep['windows']}, "
+          f"CPU {rep['cpu_seconds']:.1f} s")  # fmt: skip
+    print("proved cells (roll deg):", rep["proved_cells"])
+    if rep["validation_failed"] is not None:
+        print(f"validation: {rep['validation_failed']} of {rep['validated']} failed on the 100 Hz loop")
+    return 0
 
-            cfg = RoaConfig(speed=2.0)
-            _, scale = sos.eic_line_field(cfg)
-            rng = np.random.default_rng(0)
-            k = rng.integers(0, int(res.proved.sum()), 10_000)
-            X = np.zeros((8, 10_000))
-            X[6] = np.radians(rolls[res.proved][k] + rng.uniform(-hw, hw, 10_000))
-            X[7] = np.radians(rng.uniform(-hw, hw, 10_000))
-            out = simulate_batch(cfg, sos._plant_states(cfg, X))
-            print(f"validation: {int((~out.recovered).sum())} of 10000 failed on the 100 Hz loop")
-    else:
-        _eic_feasibility(sys.argv[1] if len(sys.argv) > 1 else None)
+
+if __name__ == "__main__":
+    raise SystemExit(main())
