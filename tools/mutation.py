@@ -336,6 +336,10 @@ TESTS: dict[str, list[str]] = {
         "tests/test_full_state.py::test_states_past_the_stops_are_not_drawn",
         "tests/test_full_state.py::test_the_study_refuses_the_certificates_shape_without_a_certificate",
     ],
+    "bikebot_drake/analysis/reach.py": ["tests/test_mutants_reach.py", "tests/test_reach.py"],
+    # the generated equations against derive()'s trees (derive is memoized: run once, in mutmut's
+    # stats run, before the forks); test_whipple.py's tests of the plant built on it are whipple.py's
+    "bikebot_drake/plant/whipple_generated.py": ["tests/test_mutants_whipple_generated.py"],
 }
 
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
