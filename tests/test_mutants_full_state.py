@@ -140,6 +140,10 @@ def test_the_bounds_refuse_their_arguments_by_name():
         fs.samples_needed(0.1, 0)
     # at the edges that are allowed: one state, 30 steps, no bisection
     assert fs.zero_failure_eps(1, 0.25) == pytest.approx(0.75)
+    # 30 steps allowed: a shape of one fixed state (x_0 = 0.01 r) failing above r = 0.3
+    fixed = _shape(lambda m, rng: np.full((8, m), 0.01))
+    deep = fs.full_state_scale(_EIC, fixed, samples=2, steps=30, r_max=1.0, recovers=lambda X: X[0] <= 0.003)
+    assert len(deep["levels"]) == 31 and 0.3 - 2.0**-30 <= deep["scale"] <= 0.3
     with pytest.raises(ValueError, match=r"^steps 31: must be an integer from 0 to 30$"):
         fs.full_state_scale(_EIC, fs.box_shape(_EIC, np.ones(8)), steps=31, recovers=_all)
     with pytest.raises(ValueError, match=r"^samples 0: must be an integer >= 1$"):
