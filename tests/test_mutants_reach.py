@@ -217,6 +217,11 @@ _GOOD = {"P": np.eye(8).tolist(), "level": 0.5}
         ),
         (
             ["{cert}"],
+            {"raw": '["P", "level"]'},
+            "error: CERT.json '{cert}': must be an object with the certificate's P and level",
+        ),
+        (
+            ["{cert}"],
             {"P": [[1.0, 2.0], [2.0, 1.0]], "level": 1.0},
             "error: CERT.json '{cert}': its P must be a symmetric positive definite",
         ),
@@ -302,6 +307,8 @@ def test_bad_input_exits_2_with_one_line_naming_the_argument_and_value(args, cer
     err = out.err.strip()
     assert len(err.splitlines()) == 1
     assert err.startswith(start.format(cert=path, missing=missing))
+    if "not JSON" in start:  # with the parser's reason
+        assert err.endswith("(Expecting property name enclosed in double quotes: line 1 column 2 (char 1))")
 
 
 def _eic_lyapunov():
@@ -427,6 +434,34 @@ def test_the_cells_command_passes_its_numbers_and_prints_the_report(tmp_path, ca
     assert got[-1][4] == {"window": 0.1, "D": 1e-3, "T": 2.0, "validate": 10_000}
     lines = capsys.readouterr().out.splitlines()
     assert "first failure at 0.5 s" in lines[0] and len(lines) == 2
+
+
+def test_without_a_certificate_file_the_report_computes_the_certificate_at_its_speed(capsys, monkeypatch):
+    """No CERT.json: the certificate is sos.rigorous_eic_certificate's at the
+    report's speed (one sample: only P and level are read), and the
+    report's field is the EIC line field there (both stood in for)."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    asked, fields = [], []
+
+    def certificate(cfg, **kw):
+        asked.append((cfg.speed, cfg.controller, kw))
+        return {"P": (2.0 * np.eye(8)).tolist(), "level": 0.25}
+
+    def feas(field, n, P, level, Z0, **kw):
+        fields.append(field)
+        assert np.array_equal(P, 2.0 * np.eye(8)) and level == 0.25
+        return {"slowest_real": -0.3, "level": level, "metrics": [], "entry_time": [None] * 3, "points": [],
+                "windows": [], "cpu_seconds": 0.0}  # fmt: skip
+
+    monkeypatch.setattr(sos, "rigorous_eic_certificate", certificate)
+    monkeypatch.setattr(reach, "feasibility", feas)
+    reach._eic_feasibility(None, speed=3.0)
+    assert asked == [(3.0, "eic", {"samples": 1})]
+    assert capsys.readouterr().out.startswith("EIC at 3.0 m/s, level s = 0.25;")
+    z = list(np.random.default_rng(0).uniform(-0.5, 0.5, (8, 3)))
+    want, _ = sos.eic_line_field(RoaConfig(speed=3.0))
+    assert np.allclose(np.array(fields[0](z)), np.array(want(z)), rtol=1e-12, atol=1e-12)
 
 
 def test_the_feasibility_command_reads_the_certificate_and_prints_its_figures(tmp_path, capsys, monkeypatch):
