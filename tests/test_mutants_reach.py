@@ -242,6 +242,7 @@ _GOOD = {"P": np.eye(8).tolist(), "level": 0.5}
             "error: CERT.json '{cert}': its level True must be",
         ),
         (["{cert}", "cell", "0", "1", "0.1"], _GOOD, "error: 'cell': the second word must be 'cells'"),
+        (["{cert}", "cells"], _GOOD, "error: cells: needs FROM TO HALFWIDTH [WINDOW D T], got 0 numbers"),
         (
             ["{cert}", "cells", "0", "1"],
             _GOOD,
@@ -429,11 +430,26 @@ def test_the_cells_command_passes_its_numbers_and_prints_the_report(tmp_path, ca
         "proved cells (roll deg): [(-1.0, -0.6)]",
         "validation: 1 of 7 failed on the 100 Hz loop",
     ]
+    assert reach.main([path, "cells", "-1", "0.6", "0.2", "--validate", "0"]) == 0  # no validation: allowed
+    assert got[-1][4]["validate"] == 0
+    capsys.readouterr()
     rep.update(first_failure=0.5, validation_failed=None)
     assert reach.main([path, "cells", "-1", "0.6", "0.2", "0.1", "1e-3", "2"]) == 0
     assert got[-1][4] == {"window": 0.1, "D": 1e-3, "T": 2.0, "validate": 10_000}
     lines = capsys.readouterr().out.splitlines()
     assert "first failure at 0.5 s" in lines[0] and len(lines) == 2
+
+
+def test_help_names_the_command_its_usage_and_its_arguments(capsys):
+    with pytest.raises(SystemExit) as e:
+        reach.main(["--help"])
+    assert e.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps the lines
+    assert out.startswith(
+        f"usage: {reach.USAGE} Validated reachability into a certified invariant set (issue 14)."
+    )
+    assert "words CERT.json, then optionally: cells FROM TO HALFWIDTH [WINDOW D T]" in out
+    assert "--validate VALIDATE states run on the 100 Hz loop in the proved cells" in out
 
 
 def test_without_a_certificate_file_the_report_computes_the_certificate_at_its_speed(capsys, monkeypatch):
