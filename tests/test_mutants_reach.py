@@ -121,24 +121,59 @@ def test_point_jacobians_refuse_points_on_both_sides_of_a_kink_and_agree_with_th
 def test_feasibility_curvature_of_the_pendulum_encloses_the_true_second_derivative():
     """x'' = -sin x - x' shifted to have J(0) Hurwitz: the only second
     derivative is d2/dx2 of -sin x = sin x, so on a box of half-width w
-    about x0 the bound is at least |sin| there and, for small w, close to
-    it; kappa in the identity-like metric follows hessian_kappa."""
+    about x0 the bound is at least the largest |sin| there and, for small
+    w, close to it; kappa follows hessian_kappa."""
 
     def pend(z):
         x, y = z
         return [y, -np.sin(x) - y]
 
     P = sos.quadratic_lyapunov(np.array([[0.0, 1.0], [-1.0, -1.0]]))
-    x0 = 1.0
+    x0 = 2.0  # past pi/2: the largest |sin| on [x0 - w, x0 + w] is at x0 - w
     rep = reach.feasibility(pend, 2, P, 0.01, np.array([[x0], [0.0]]), D=0.01, T=0.2, every=1, fractions=(),
                             point_halfwidths=(1e-4, 0.3), window_starts=(), window_nodes=3)  # fmt: skip
     small, wide = rep["points"]
-    assert math.sin(x0 + 1e-4) <= small["max_H"] <= math.sin(x0 + 1e-4) + 1e-6
-    assert wide["max_H"] >= math.sin(x0 + 0.3) and wide["max_H"] > small["max_H"]
+    assert math.sin(x0 - 1e-4) <= small["max_H"] <= math.sin(x0 - 1e-4) + 1e-6
+    assert wide["max_H"] >= math.sin(x0 - 0.3) and wide["max_H"] > small["max_H"]
     Hb = np.zeros((2, 2, 2))
     Hb[1, 0, 0] = small["max_H"]
     # the off-diagonal entries are intervals of width ~1e-4 about 0, not 0
     assert small["kappa_P"] == pytest.approx(reach.hessian_kappa(Hb, P, 2), rel=1e-3)
+
+
+def test_feasibility_in_three_states_has_the_largest_log_norm_and_refuses_a_zero_eigenvalue():
+    """x' = A x in 3 states, M = P and a contraction metric: mu_M(A) is the
+    largest eigenvalue of the symmetric part of L A L^-1 (by hand); a field
+    whose J(0) has an eigenvalue 0 is refused (not Hurwitz)."""
+    A = np.array([[-1.0, 2.0, 0.0], [-2.0, -1.0, 0.5], [0.0, 0.0, -3.0]])
+
+    def lin(z):
+        return [sum(A[i, j] * z[j] for j in range(3)) for i in range(3)]
+
+    P = sos.quadratic_lyapunov(A)
+    rep = reach.feasibility(lin, 3, P, 0.1, np.ones((3, 1)), D=0.01, T=0.1, every=1, fractions=(0.5,),
+                            point_halfwidths=(), window_starts=())  # fmt: skip
+    M = sl.solve_continuous_lyapunov((A + 0.5 * 1.0 * np.eye(3)).T, -np.eye(3))
+    assert [r["mu_A"] for r in rep["metrics"]] == pytest.approx([_mu(A, P), _mu(A, M)], rel=1e-9)
+    assert rep["slowest_real"] == pytest.approx(-1.0)
+    with pytest.raises(ValueError, match="^the field's Jacobian at 0 has an eigenvalue of real part 0 >= 0"):
+        reach.feasibility(lambda z: [z[1], -z[1]], 2, np.eye(2), 0.1, np.ones((2, 1)), T=0.05, fractions=(),
+                          point_halfwidths=(), window_starts=())  # fmt: skip
+
+
+def test_a_metric_must_be_a_square_symmetric_positive_definite_matrix_and_a_field_callable():
+    for M in (np.ones((2, 3)), np.ones(2), np.array([[2.0, 1.0], [0.0, 2.0]])):
+        with pytest.raises(ValueError) as e:
+            reach._sqrtm_factor(M)
+        assert str(e.value) == f"metric M of shape {M.shape}: must be a symmetric positive definite matrix"
+    with pytest.raises(ValueError, match="^metric M: must be symmetric positive definite$"):
+        reach._sqrtm_factor(np.array([[1.0, 2.0], [2.0, 1.0]]))
+    with pytest.raises(
+        ValueError, match=r"^field 3: must be callable field\(z\) -> list of >= n components$"
+    ):
+        reach.reach_tubes(
+            3, 2, np.zeros((2, 1)), 0.1, np.eye(2), P=np.eye(2), level=0.1, boxes=[], D=0.01, T=0.1
+        )
 
 
 @pytest.mark.parametrize(
@@ -399,11 +434,27 @@ def test_the_cells_report_counts_what_the_tubes_and_the_loop_return(monkeypatch)
     assert near.max() <= 0.2 + 1e-12 and np.abs(rate).max() <= 0.2 + 1e-12
     assert (roll < -0.6).any() and (np.abs(roll) < 0.2).any()  # both proved cells drawn
     assert rep["validated"] == 400 and rep["validation_failed"] == int((X[6] >= 0).sum()) > 0
+    assert rate.min() < -0.1 and rate.max() > 0.1 and len(np.unique(rate)) == 400  # uniform, not one value
     rep = reach.axis_cells_report(cert, -1.0, 0.6, 0.2, validate=0)
     assert rep["validated"] == 0 and rep["validation_failed"] is None and len(seen) == 1
     none = reach.axis_cells_report({"P": cert["P"], "level": 0.5}, -1.0, 0.6, 0.2, validate=10)
     assert none["proved_cells"] == [] and none["validation_failed"] is None and len(seen) == 1
     assert none["first_failure"] == 0.5
+    one = reach.axis_cells_report(cert, -1.0, 0.6, 0.2, validate=1)
+    assert one["validated"] == 1 and len(seen) == 2 and seen[-1].shape == (8, 1)
+    done = reach.TubeResult(
+        proved=np.ones(2, bool),
+        time=np.zeros(2),
+        reason=np.array(["", ""], dtype=object),
+        radius=np.zeros(2),
+        centre=np.zeros((8, 2)),
+        stats={"failed_at": np.full(2, np.nan)},
+    )
+    monkeypatch.setattr(
+        reach, "eic_axis_cells", lambda cfg, P, level, **kw: (done, {"r0": 0.1, "cpu_seconds": 0})
+    )
+    every = reach.axis_cells_report(cert, -0.4, 0.4, 0.2, validate=0)
+    assert every["first_failure"] is None and every["windows"] is None and every["reasons"] == {"": 2}
 
 
 def test_the_cells_command_passes_its_numbers_and_prints_the_report(tmp_path, capsys, monkeypatch):

@@ -95,10 +95,13 @@ def _expected(name: str, values: dict) -> np.ndarray:
 
 def _close(got, want):
     # the generated code's common sub-expressions round differently from the
-    # tree: agreement to 1e-9 of each matrix's largest entry per sample
+    # tree: 1e-12 relative per entry at most here; allowed 1e-9 of the entry
+    # plus 1e-12 of the matrix's largest entry per sample (some entries are
+    # zero up to rounding: 1e-20 of the largest)
     scale = np.abs(want).max(axis=(0, 1), keepdims=True)
     assert got.shape == want.shape
-    assert np.all(np.abs(got - want) <= 1e-9 * scale + 1e-12), np.abs(got - want).max()
+    err = np.abs(got - want)
+    assert np.all(err <= 1e-9 * np.abs(want) + 1e-12 * scale), (err / (np.abs(want) + scale)).max()
 
 
 @pytest.mark.parametrize("seed", [0, 1])
