@@ -442,6 +442,7 @@ def test_the_cells_report_counts_what_the_tubes_and_the_loop_return(monkeypatch)
     assert none["first_failure"] == 0.5
     one = reach.axis_cells_report(cert, -1.0, 0.6, 0.2, validate=1)
     assert one["validated"] == 1 and len(seen) == 2 and seen[-1].shape == (8, 1)
+    assert calls[-1][0] == 2.0  # the speed of the command (and of docs/roa.md's certificate) by default
     done = reach.TubeResult(
         proved=np.ones(2, bool),
         time=np.zeros(2),
