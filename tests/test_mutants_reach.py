@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -96,12 +97,15 @@ def test_feasibility_reports_a_window_across_the_kink_as_undecided_and_the_curva
     so is the point box at the start; the slowest eigenvalue is that of
     [[0, 1], [-1.5, -1]] (real part -0.5)."""
     P = sos.quadratic_lyapunov(np.array([[0.0, 1.0], [-1.5, -1.0]]))
+    cpu = time.process_time()
     rep = reach.feasibility(_kinked, 2, P, 0.01, np.array([[0.45], [0.0]]), D=0.01, T=4.0, every=1,
                             fractions=(),
                             point_halfwidths=(1e-3,), window_starts=(0.0, 3.0), window_nodes=5,
                             window_pad=0.2)  # fmt: skip
     assert rep["slowest_real"] == pytest.approx(-0.5, abs=1e-12)
-    assert "undecided" in rep["windows"][0] and "max_H" not in rep["windows"][0]
+    assert rep["windows"][0]["undecided"].startswith("a guard of the field is undecided on the box")
+    assert "max_H" not in rep["windows"][0]
+    assert 0 <= rep["cpu_seconds"] <= time.process_time() - cpu
     assert rep["windows"][1]["max_H"] < 1e-300 and "undecided" not in rep["windows"][1]
     assert rep["points"][0]["max_H"] < 1e-300
 
@@ -276,6 +280,7 @@ _GOOD = {"P": np.eye(8).tolist(), "level": 0.5}
             {"P": np.eye(8).tolist(), "level": True},
             "error: CERT.json '{cert}': its level True must be",
         ),
+        (["{cert}"], {"P": np.eye(8).tolist(), "level": 0}, "error: CERT.json '{cert}': its level 0 must be"),
         (["{cert}", "cell", "0", "1", "0.1"], _GOOD, "error: 'cell': the second word must be 'cells'"),
         (["{cert}", "cells"], _GOOD, "error: cells: needs FROM TO HALFWIDTH [WINDOW D T], got 0 numbers"),
         (
@@ -311,9 +316,9 @@ _GOOD = {"P": np.eye(8).tolist(), "level": 0.5}
             "error: T '-6': must be a finite number > 0 (s)",
         ),
         (
-            ["{cert}", "cells", "0", "0.1", "0.1"],
+            ["{cert}", "cells", "0", "0.05", "0.1"],
             _GOOD,
-            "error: TO '0.1': must exceed FROM + HALFWIDTH = 0.1 deg",
+            "error: TO '0.05': must exceed FROM + HALFWIDTH = 0.1 deg",
         ),
         (
             ["{cert}", "cells", "0", "1", "0.1", "0.1", "0.5", "0.2"],
@@ -490,6 +495,8 @@ def test_the_cells_command_passes_its_numbers_and_prints_the_report(tmp_path, ca
     assert got[-1][4] == {"window": 0.1, "D": 1e-3, "T": 2.0, "validate": 10_000}
     lines = capsys.readouterr().out.splitlines()
     assert "first failure at 0.5 s" in lines[0] and len(lines) == 2
+    assert reach.main([path, "cells", "-1", "0.6", "0.2", "0.1", "2", "2"]) == 0  # one step of D = T: allowed
+    assert got[-1][4]["D"] == got[-1][4]["T"] == 2.0
 
 
 def test_help_names_the_command_its_usage_and_its_arguments(capsys):
