@@ -4,6 +4,13 @@ polynomial of a given degree, with no remainder. A rigorous certificate of
 that V class adds the remainder to the same conditions, so it can certify
 no more than this: the figure is an upper bound of such certificates, an
 estimate of the model, not a certificate of the loop.
+
+:func:`sampled_ceiling` (:func:`eic_sampled_ceiling` for the EIC loop, on
+its true field or on T3) asks the same question by sampling: the largest
+set of a quadratic or quartic V whose conditions (dV/dt <= -eps z'z, the
+box, the steering-rate limit) hold at sampled points, on the field itself.
+That is an estimate as well (a sampled point set is no proof), never a
+certificate.
 """
 
 from __future__ import annotations
@@ -249,7 +256,7 @@ def _sample_set(Vc: _GramV, Q, m: int, interior: int, rng, slice_index=None):
 
 def _worst_boundary(field, Vc, Q, B, eps, box, limit, *, starts: int = 200, steps: int = 25):
     """Boundary points that the sampling missed: from the ``starts`` boundary
-    points of B where dV/dt + eps z'z (over z'z) is largest, a projected
+    points of B where dV/dt + eps V (over V) is largest, a projected
     ascent of it over the ray directions (central differences, step halved
     when it does not rise), each point kept on V = 1. Returns the points (n, starts)."""
     rate, _, _ = _violations(field, Vc, Q, B, eps, box, limit)
@@ -283,11 +290,11 @@ def _worst_boundary(field, Vc, Q, B, eps, box, limit, *, starts: int = 200, step
 
 
 def _violations(field, Vc, Q, Z, eps, box, limit):
-    """Per point: the margin (dV/dt + eps z'z) / z'z (<= 0 holds), |cmd| / limit, max_i |z_i| / h_i
+    """Per point: the margin (dV/dt + eps V) / V (<= 0 holds), |cmd| / limit, max_i |z_i| / h_i
     (inf for a quartic V that does not grow along the ray there)."""
     F, cmd = field(Z)
-    zz = np.sum(Z * Z, axis=0)
-    rate = (Vc.rate(Q, Z, F) + eps * zz) / np.maximum(zz, 1e-300)
+    V = Vc.value(Q, Z)
+    rate = (Vc.rate(Q, Z, F) + eps * V) / np.maximum(V, 1e-300)
     rate = np.where(np.isfinite(rate), rate, np.inf)  # a field that is not finite fails the point
     use = np.zeros(Z.shape[1]) if (limit is None or cmd is None) else np.abs(cmd) / limit
     inbox = np.max(np.abs(Z) / box[:, None], axis=0)
@@ -300,7 +307,7 @@ def _violations(field, Vc, Q, Z, eps, box, limit):
 
 def _reduce_level(field, Vc, Q, eps, box, limit, samples, interior, rng, slice_index, passes: int = 12):
     """The largest level of Q at which every sampled point of the set holds
-    (dV/dt <= -eps z'z, the command within the limit, inside the box): the
+    (dV/dt <= -eps V, the command within the limit, inside the box): the
     least V over the failing points of {V <= 1}, resampled until none fails.
     Returns (Q normalised to that level, the level)."""
     total = 1.0
@@ -326,7 +333,7 @@ def _shape_step(field, Vc, Q, slice_index, *, eps, box, limit, delta, samples, i
                 A=None, solver=None):  # fmt: skip
     """One V step on sampled points: the Q whose set is largest in the slice (V pushed below
     gamma at the current set's extreme slice points grown by 1 + delta, gamma minimised) with
-    dV/dt <= -eps z'z at the points of the current set and, near 0, A'Q11 + Q11 A <= -eps I
+    dV/dt <= -eps V at the points of the current set and, near 0, A'Q11 + Q11 A <= -eps Q11
     (A the field's Jacobian at 0, Q11 V's quadratic block), V >= 1 at the current set's boundary
     grown by 1 + 2 delta (a trust region), at sampled points of that grown shell where the command
     exceeds the limit, and where the rays leave the box (for the quartic; the quadratic's box is
@@ -353,11 +360,12 @@ def _shape_step(field, Vc, Q, slice_index, *, eps, box, limit, delta, samples, i
     prog = MathematicalProgram()
     Qv = prog.NewSymmetricContinuousVariables(k, "Q")
     q = Qv[Vc.iu]
-    # the set shrinks at most 2-fold in any direction per step (Qh <= 4 I): with 100-fold (1e4 I)
-    # the EIC's V steps collapse the set to a sliver whose huge eigenvalues turn the field's small
-    # nonlinear terms into dV/dt > 0 between the sampled points (found by the level's fresh points,
-    # at a level 0.006); unbounded, Clarabel stops short (InsufficientProgress)
-    prog.AddPositiveSemidefiniteConstraint(4.0 * np.eye(k) - Qv)
+    # the set shrinks at most by 1 + 4 delta in any direction per step (Qh <= (1 + 4 delta)^2 I):
+    # with 100-fold (1e4 I) the EIC's V steps collapse the set to a sliver whose huge eigenvalues
+    # turn the field's small nonlinear terms into dV/dt > 0 between the sampled points (found by
+    # the level's fresh points, at a level 0.006), and with 2-fold at any delta the steps after the
+    # second failed at levels 0.02 to 0.35; unbounded, Clarabel stops short (InsufficientProgress)
+    prog.AddPositiveSemidefiniteConstraint((1.0 + 4 * delta) ** 2 * np.eye(k) - Qv)
 
     added = []
 
@@ -369,7 +377,8 @@ def _shape_step(field, Vc, Q, slice_index, *, eps, box, limit, delta, samples, i
 
     ok = np.all(np.isfinite(F), axis=0)
     Rd = Vc.row_dV(w(Z[:, ok]), w(F[:, ok]))
-    rows(Rd, np.full(len(Rd), -np.inf), -eps * zz[ok])
+    Rd = Rd + eps * Vc.row_V(w(Z[:, ok]))
+    rows(Rd, np.full(len(Rd), -np.inf), np.zeros(len(Rd)))
     _, ends, disc = _slice_extents(Vc, Q, slice_index)
     grown = np.concatenate([B, np.stack(ends, axis=1)], axis=1) * (
         1.0 + 2 * delta
@@ -384,10 +393,10 @@ def _shape_step(field, Vc, Q, slice_index, *, eps, box, limit, delta, samples, i
         Rr = Vc.row_dV(w(Z), w(Z))
         rows(Rr, 1e-3 * zz, np.full(len(Rr), np.inf))
     if A is not None:  # the local condition: V's quadratic block a Lyapunov matrix of the linear part,
-        # A'Q11 + Q11 A <= -eps I (in w: Aw = T^-1 A T), which sampled points near 0 would miss
+        # A'Q11 + Q11 A <= -eps Q11 (in w: Aw = T^-1 A T), which sampled points near 0 would miss
         Aw = Ti @ A @ T
         Q11 = Qv[:n, :n]
-        prog.AddPositiveSemidefiniteConstraint(-(Aw.T @ Q11 + Q11 @ Aw) - eps * (T.T @ T))
+        prog.AddPositiveSemidefiniteConstraint(-(Aw.T @ Q11 + Q11 @ Aw) - eps * Q11)
     if Vc.degree == 2:
         for i in range(n):
             e = T[i][:, None] / box[i]
@@ -432,12 +441,12 @@ def _shape_step(field, Vc, Q, slice_index, *, eps, box, limit, delta, samples, i
 
 
 def sampled_ceiling(field, n: int, slice_index, *, degree: int = 2, Q0=None, box=None, limit=None,
-                    eps: float = 1e-3, objective: str = "roll", samples: int = 2000, interior: int = 2,
+                    eps: float = 0.05, objective: str = "roll", samples: int = 2000, interior: int = 2,
                     rounds: int = 30, trust: float = 0.3, delta_min: float = 0.01, rtol: float = 0.002,
                     check: int = 100_000, seed: int = 0, log=None) -> dict:  # fmt: skip
     """The sampled ceiling of a V class (an estimate, never a certificate):
     the largest set {V <= 1} in the slice such that, at sampled points,
-    dV/dt <= -eps z'z on the set (its boundary and inside), the set lies in
+    dV/dt <= -eps V on the set (its boundary and inside), the set lies in
     the box |z_i| <= box_i and |command| <= limit on it. For fixed points
     these conditions are linear in V's Gram matrix Q (the quadratic's box
     is an exact LMI); the points depend on V, so the V step
@@ -457,7 +466,7 @@ def sampled_ceiling(field, n: int, slice_index, *, degree: int = 2, Q0=None, box
 
     Returns:
         a dict: Q, its roll half-width and disc radius (scaled units), per round the history,
-        the final check (points, failures, the largest dV/dt margin / z'z, the command's and
+        the final check (points, failures, the largest (dV/dt + eps V) / V, the command's and
         the box's largest use of their limits on the set; where a check point failed, the level
         is lowered below it (by 3 % at least) and checked afresh, at most 12 times, and each cut
         is listed), what binds (the conditions that fail at fresh points of the set grown to
@@ -470,7 +479,7 @@ def sampled_ceiling(field, n: int, slice_index, *, degree: int = 2, Q0=None, box
     if not (isinstance(samples, int) and samples >= 10):
         raise ValueError(f"samples {samples!r}: must be an integer >= 10 (boundary points per step)")
     if not (eps >= 0 and math.isfinite(eps)):
-        raise ValueError(f"eps {eps!r}: must be finite and >= 0 (the decay margin, 1/s)")
+        raise ValueError(f"eps {eps!r}: must be finite and >= 0 (the decay rate of V, 1/s)")
     if limit is not None and not limit > 0:
         raise ValueError(f"limit {limit!r}: must be > 0 (the command's limit) or None")
     wall, cpu = time.perf_counter(), time.process_time()
@@ -523,7 +532,7 @@ def sampled_ceiling(field, n: int, slice_index, *, degree: int = 2, Q0=None, box
         Q = Q / lev
     rate_b = rate[: B.shape[1]]
     roll, _, disc = _slice_extents(Vc, Q, slice_index)
-    margin = float(rate_b.max())  # at the boundary: + eps z'z included, so 0 is the limit
+    margin = float(rate_b.max())  # at the boundary: + eps V included, so 0 is the limit
     final = {"boundary_points": int(B.shape[1]), "inside_points": int(Inner.shape[1]),
              "failures": int(bad.sum()), "largest_rate_margin": float(rate.max()),
              "boundary_rate_margin": margin, "command_use": float(use.max()), "box_use": float(inbox.max()),
