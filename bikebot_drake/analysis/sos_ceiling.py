@@ -309,18 +309,19 @@ def _reduce_level(field, Vc, Q, eps, box, limit, samples, interior, rng, slice_i
     """The largest level of Q at which every sampled point of the set holds
     (dV/dt <= -eps V, the command within the limit, inside the box): the
     least V over the failing points of {V <= 1}, resampled until none fails.
-    Returns (Q normalised to that level, the level)."""
-    total = 1.0
+    Returns (Q normalised to that level, the level, the failing points found)."""
+    total, failed = 1.0, []
     for _ in range(passes):
         B, Inner = _sample_set(Vc, Q, samples, interior, rng, slice_index)
         Z = np.concatenate([B, Inner, _worst_boundary(field, Vc, Q, B, eps, box, limit)], axis=1)
         rate, use, inbox = _violations(field, Vc, Q, Z, eps, box, limit)
         bad = (rate > 0) | (use > 1) | (inbox > 1)
         if not bad.any():
-            return Q, total
+            break
+        failed.append(Z[:, bad])
         level = min(0.99 * float(np.min(Vc.value(Q, Z[:, bad]))), 0.97)
         Q, total = Q / level, total * level
-    return Q, total
+    return Q, total, (np.concatenate(failed, axis=1) if failed else np.zeros((Vc.n, 0)))
 
 
 def _jacobian(field, n: int, h: float = 1e-6):
@@ -330,10 +331,12 @@ def _jacobian(field, n: int, h: float = 1e-6):
 
 
 def _shape_step(field, Vc, Q, slice_index, *, eps, box, limit, delta, samples, interior, objective, rng,
-                A=None, solver=None):  # fmt: skip
+                A=None, pool=None, solver=None):  # fmt: skip
     """One V step on sampled points: the Q whose set is largest in the slice (V pushed below
     gamma at the current set's extreme slice points grown by 1 + delta, gamma minimised) with
-    dV/dt <= -eps V at the points of the current set and, near 0, A'Q11 + Q11 A <= -eps Q11
+    dV/dt <= -eps V at the points of the current set (sampled, its worst boundary points by
+    ascent, and the ``pool`` of points where earlier candidates failed that lie in it) and, near
+    0, A'Q11 + Q11 A <= -eps Q11
     (A the field's Jacobian at 0, Q11 V's quadratic block), V >= 1 at the current set's boundary
     grown by 1 + 2 delta (a trust region), at sampled points of that grown shell where the command
     exceeds the limit, and where the rays leave the box (for the quartic; the quadratic's box is
@@ -342,7 +345,10 @@ def _shape_step(field, Vc, Q, slice_index, *, eps, box, limit, delta, samples, i
 
     n, k = Vc.n, Vc.k
     B, Inner = _sample_set(Vc, Q, samples, interior, rng, slice_index)
-    Z = np.concatenate([B, Inner], axis=1)
+    Z = [B, Inner, _worst_boundary(field, Vc, Q, B, eps, box, limit)]
+    if pool is not None and pool.shape[1]:  # points where earlier candidates failed, inside this set
+        Z.append(pool[:, Vc.value(Q, pool) < 1.0])
+    Z = np.concatenate(Z, axis=1)
     rate, use, inbox = _violations(field, Vc, Q, Z, eps, box, limit)
     bad = (rate > 0) | (use > 1) | (inbox > 1)
     if bad.any():  # fresh points the current Q fails: keep the part of its set below them (feasible for it)
@@ -495,7 +501,7 @@ def sampled_ceiling(field, n: int, slice_index, *, degree: int = 2, Q0=None, box
         Q[: len(Q0), : len(Q0)] = Q0
     if degree == 2:
         Q = Q / sos._box_level(Q)
-    Q, _ = _reduce_level(field, Vc, Q, eps, box, limit, samples, interior, rng, slice_index)
+    Q, _, pool = _reduce_level(field, Vc, Q, eps, box, limit, samples, interior, rng, slice_index)
     score = lambda Q: _slice_extents(Vc, Q, slice_index)[0 if objective == "roll" else 2]  # noqa: E731
     best, history, delta = score(Q), [], trust
     history.append({"round": 0, "objective": best, "delta": delta, "accepted": True})
@@ -503,10 +509,14 @@ def sampled_ceiling(field, n: int, slice_index, *, degree: int = 2, Q0=None, box
         if delta < delta_min:
             break
         Qn = _shape_step(field, Vc, Q, slice_index, eps=eps, box=box, limit=limit, delta=delta,
-                         samples=samples, interior=interior, objective=objective, rng=rng, A=A)  # fmt: skip
+                         samples=samples, interior=interior, objective=objective, rng=rng, A=A,
+                         pool=pool)  # fmt: skip
         got, level = None, None
         if Qn is not None and np.all(np.isfinite(Qn)):
-            Qn, level = _reduce_level(field, Vc, Qn, eps, box, limit, samples, interior, rng, slice_index)
+            Qn, level, failed = _reduce_level(
+                field, Vc, Qn, eps, box, limit, samples, interior, rng, slice_index
+            )
+            pool = np.concatenate([pool, failed], axis=1)[:, -5000:]  # the cuts: kept for the next steps
             got = score(Qn)
         accepted = got is not None and got > best
         history.append({"round": k, "objective": got, "level": level, "delta": delta, "accepted": accepted,
