@@ -475,7 +475,8 @@ def sampled_ceiling(field, n: int, slice_index, *, degree: int = 2, Q0=None, box
         the final check (points, failures, the largest (dV/dt + eps V) / V, the command's and
         the box's largest use of their limits on the set; where a check point failed, the level
         is lowered below it (by 3 % at least) and checked afresh, at most 12 times, and each cut
-        is listed), what binds (the conditions that fail at fresh points of the set grown to
+        is listed; "failures" are the last check's, and after the 12th the level is cut below
+        them unchecked), what binds (the conditions that fail at fresh points of the set grown to
         level 1.1), seconds and cpu_seconds.
     """
     if degree not in V_DEGREES:
