@@ -118,3 +118,18 @@ def test_the_eic_field_is_the_loops_own_code_or_its_cubic():
     err = np.max(np.abs(np.vstack([F - Fc, cmd - cc])), axis=0) / np.max(np.abs(Z), axis=0) ** 4
     assert err.max() < 1e3
     assert sc._jacobian(true, 8) == pytest.approx(tay[1][:8, :8], abs=1e-6)
+
+
+def test_the_box_ceiling_is_the_box_on_a_linear_field_and_the_invariant_line_on_the_cubic():
+    """On z' = A z (A + A' = -2I) |z| never grows: every point of the unit
+    disc stays in the box, so the bound is the grid's last roll inside it; on
+    the cubic (box 2) every point with z1 > 1 runs off to the box, so the bound
+    is the last roll below 1. Points outside the box at t = 0 never survive."""
+    rolls = np.linspace(0.0, 1.5, 16)
+    lin = sc.box_ceiling(_linear, 2, (0, 1), rolls, [0.0], horizon=3.0, dt=0.01)
+    assert lin["largest_roll"] == pytest.approx(1.0)
+    assert lin["surviving_rates"] == [1] * 11 + [0] * 5
+    cub = sc.box_ceiling(_cubic, 2, (0, 1), rolls, [-0.5, 0.0, 0.5], box=np.array([2.0, 2.0]), horizon=6.0)
+    assert cub["largest_roll"] == pytest.approx(1.0)  # z1 = 1 itself is an equilibrium: it stays
+    assert cub["surviving_rates"] == [3] * 11 + [0] * 5
+    assert set(np.array(cub["why"])[11:].ravel()) == {"box"}

@@ -621,3 +621,54 @@ def eic_sampled_ceiling(cfg, *, degree: int = 2, model: str = "true", objective:
                disc_roll_deg=math.degrees(out["disc_radius"] * scale[6]),
                disc_roll_rate_deg_s=math.degrees(out["disc_radius"] * scale[7]))  # fmt: skip
     return out
+
+
+def box_ceiling(field, n: int, slice_index, rolls, rates, *, box=None, limit=None, horizon: float = 10.0,
+                dt: float = 0.01) -> dict:  # fmt: skip
+    """A bound above every certificate on the box, whatever its V: a set
+    that a certificate shows invariant lies in the box and keeps the command
+    within its limit, so it holds the whole trajectory of each of its
+    points. From each slice point (roll r, roll rate w, the others 0) the
+    field is integrated (RK4, step ``dt``, ``horizon`` s); a point whose
+    trajectory leaves the box or exceeds the limit is in no such set. The
+    largest r with some surviving w bounds the half-width of every
+    certificate's slice (on the grid, and up to the integration's error;
+    a survivor over ``horizon`` is not shown to stay).
+
+    Returns:
+        a dict: the roll grid, per roll the count of surviving rates, the
+        largest surviving roll (scaled; nan if none) and per point why it left
+        ("box", "limit", or "" for a survivor).
+    """
+    if not (horizon > 0 and dt > 0 and math.isfinite(horizon)):
+        raise ValueError(f"horizon {horizon!r}, dt {dt!r}: must be positive and finite (s)")
+    box = np.ones(n) if box is None else np.asarray(box, float)
+    rolls, rates = np.asarray(rolls, float), np.asarray(rates, float)
+    R, W = np.meshgrid(rolls, rates, indexing="ij")
+    Z = np.zeros((n, R.size))
+    i, j = slice_index
+    Z[i], Z[j] = R.ravel(), W.ravel()
+    alive = np.ones(R.size, bool)
+    why = np.full(R.size, "", object)
+
+    def check(Z):
+        F, cmd = field(Z)
+        out = np.any(np.abs(Z) > box[:, None], axis=0) | ~np.all(np.isfinite(F), axis=0)
+        over = np.zeros(Z.shape[1], bool) if (limit is None or cmd is None) else np.abs(cmd) > limit
+        return F, out, over
+
+    for _ in range(int(math.ceil(horizon / dt))):
+        F, out, over = check(Z)
+        for mask, name in ((out, "box"), (over & ~out, "limit")):
+            hit = alive & mask
+            why[hit] = name
+            alive &= ~hit
+        k2 = field(Z + 0.5 * dt * F)[0]
+        k3 = field(Z + 0.5 * dt * k2)[0]
+        k4 = field(Z + dt * k3)[0]
+        Z = np.where(alive, Z + dt / 6 * (F + 2 * k2 + 2 * k3 + k4), Z)
+    surv = alive.reshape(R.shape).sum(axis=1)
+    ok = rolls[surv > 0]
+    return {"rolls": rolls.tolist(), "surviving_rates": surv.tolist(),
+            "largest_roll": float(np.max(np.abs(ok))) if ok.size else math.nan,
+            "why": why.reshape(R.shape).tolist()}  # fmt: skip
