@@ -109,15 +109,16 @@ def _linear(T_diag):
 
 def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field():
     """V = |w|^2, T with quadratic terms (not odd, so each sign pattern of
-    the gradient counts) and a remainder bound different per component: the
-    margin is at most the least of -grad V . T - q sum |dV/dw_i| M_i over
-    400k samples of the annulus 1/4 <= V <= 1, and within 2 % of it."""
+    the gradient counts) and a remainder bound different per component, large
+    enough to move the margin by a third: the margin is at most the least of
+    -grad V . T - q sum |dV/dw_i| M_i over 200k samples of the box (the
+    annulus 1/4 <= V <= 1 of them), and within 2 % of it."""
     mons = sos_gyro._even_monomials(2)
     coef = _unit_quadratic(mons)
     exps, T = _linear((-1.0, -1.5, -1.0))
     T[0, exps.index((0, 2, 0))] = 0.3
     T[2, exps.index((1, 1, 0))] = -0.4
-    M = np.array([0.02, 0.05, 0.01])
+    M = np.array([0.3, 0.5, 0.2])
     eps = sos_gyro.annulus_certificate((exps, T), M, coef, mons, level=1.0, inner=0.25)
     W = np.random.default_rng(0).uniform(-1, 1, (3, 200_000))
     r2 = (W**2).sum(0)
@@ -437,3 +438,228 @@ def test_where_the_box_cuts_the_set_the_slice_and_the_validation_keep_to_the_box
     assert 0 <= out["certificate_seconds"] <= wall and 0 <= out["certificate_cpu_seconds"] <= cpu + 1e-6
     sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5, seed=3)
     np.testing.assert_array_equal(stand.batch[0], stand.batch[1])
+
+
+class _Recording:
+    """Clarabel, keeping its result: search_V returns only V, and the margin
+    eps it maximised is the negated optimal cost of its program."""
+
+    def Solve(self, prog):
+        from pydrake.solvers import ClarabelSolver
+
+        self.result = ClarabelSolver().Solve(prog)
+        return self.result
+
+
+def _field(terms):
+    """The cubic field with the given {(component, exponent): coefficient}."""
+    exps = sos._exponents(3, 3)
+    T = np.zeros((3, len(exps)))
+    for (i, e), c in terms.items():
+        T[i, exps.index(e)] = c
+    return exps, T
+
+
+def _search(T):
+    rec = _Recording()
+    found = sos_gyro.search_V(T, solver=rec)
+    assert found is not None and rec.result.is_success()
+    return found[0], found[1], -rec.result.get_optimal_cost()
+
+
+def _claims_hold(T, coef, mons, eps, rng):
+    """What search_V's two SOS conditions imply, checked at samples: V - (w1^4
+    + w2^4 + w3^2) >= 0 everywhere (a global SOS; sampled on |w_i| <= 3), and
+    -dV/dt >= eps (r^6 + w3^2) in the box (the box multipliers vanish on its
+    faces only; dV/dt by central differences of V along T)."""
+    W = rng.uniform(-3, 3, (3, 3000))
+    low = W[0] ** 4 + W[1] ** 4 + W[2] ** 2
+    assert np.all(sos_gyro.V_values(coef, mons, W) >= low - 1e-6 * (1 + low))
+    W = rng.uniform(-1, 1, (3, 3000))
+    h, F = 1e-6, sos.evaluate_polynomials(*T, W)
+    dV = (sos_gyro.V_values(coef, mons, W + h * F) - sos_gyro.V_values(coef, mons, W - h * F)) / (2 * h)
+    weight = (W[0] ** 2 + W[1] ** 2) ** 3 + W[2] ** 2
+    scale = np.abs(coef).max()
+    assert np.all(-dV >= eps * weight - 1e-6 * scale)
+
+
+@pytest.mark.parametrize(
+    "terms, want",
+    [
+        # roll axis unstable, cubic: w1' = k w1^3 (k = 1), the rest stable
+        ({(0, (3, 0, 0)): 1.0, (1, (0, 1, 0)): -1.0, (2, (0, 0, 1)): -1.0}, -4.0),
+        # roll-rate axis unstable, cubic, k = 2
+        ({(0, (1, 0, 0)): -1.0, (1, (0, 3, 0)): 2.0, (2, (0, 0, 1)): -1.0}, -8.0),
+        # pivot-error axis unstable, linear: w3' = k w3, k = 1.5
+        ({(0, (1, 0, 0)): -1.0, (1, (0, 1, 0)): -1.0, (2, (0, 0, 1)): 1.5}, -3.0),
+    ],
+)
+def test_search_V_margin_of_a_field_unstable_on_one_axis_is_the_hand_value(terms, want):
+    """The search's optimum, derived by hand. On the roll axis (w2 = w3 = 0)
+    V = a w1^2 + b w1^4 with b >= 1 and a >= 0 (V - (w1^4 + w2^4 + w3^2) is
+    SOS), and w1' = k w1^3 gives -dV/dt = -k (2 a w1^4 + 4 b w1^6), which must
+    be >= eps w1^6 on the box (the weight r^6 + w3^2 there; the box
+    multipliers only lower the left side inside the box): a = 0 and eps <=
+    -4 k b <= -4 k. V = w1^4 + w2^4 + w3^2 attains it (-dV/dt + 4 k (r^6 +
+    w3^2) = 4 k (r^6 - w1^6) + 4 w2^4 + (2 + 4 k) w3^2, SOS). The same on
+    the roll-rate axis; on the pivot-error axis V = c w3^2 + d w3^4 with c >=
+    1, w3' = k w3 gives -2 k c w3^2 - 4 k d w3^4 >= eps w3^2: eps = -2 k.
+    So each term of the normalisation and of the margin's weight decides one
+    of these numbers."""
+    T = _field(terms)
+    coef, mons, eps = _search(T)
+    assert eps == pytest.approx(want, rel=1e-6)
+    _claims_hold(T, coef, mons, eps, np.random.default_rng(11))
+
+
+def test_search_V_decreases_on_the_box_and_not_beyond_it():
+    """w_i' = -w_i + 0.6 w_i^3 has equilibria at |w_i| = 1/sqrt(0.6) = 1.29,
+    outside the box |w_i| <= 1 and inside |w_i| <= sqrt 2: the search finds
+    a strict decrease (eps > 0) on the box; on the box that reaches an
+    equilibrium no V can decrease (dV/dt = 0 there), so a search over a
+    larger box would not."""
+    terms = {(i, tuple(int(j == i) for j in range(3))): -1.0 for i in range(3)}
+    terms |= {(i, tuple(3 * int(j == i) for j in range(3))): 0.6 for i in range(3)}
+    T = _field(terms)
+    coef, mons, eps = _search(T)
+    assert eps > 0
+    _claims_hold(T, coef, mons, eps, np.random.default_rng(12))
+
+
+def test_search_V_claims_hold_for_a_stable_rotating_field():
+    """A field like the gyro's (a rotation in (w1, w2) with cubic damping, a
+    decaying w3, coupled): the margin is positive and both conditions hold
+    at samples."""
+    T = _field(
+        {
+            (0, (0, 1, 0)): 1.0,
+            (1, (1, 0, 0)): -1.0,
+            (1, (0, 1, 0)): -0.3,
+            (1, (0, 0, 1)): 0.2,
+            (2, (0, 0, 1)): -3.0,
+            (0, (3, 0, 0)): -0.5,
+            (1, (0, 3, 0)): -0.5,
+        }
+    )
+    coef, mons, eps = _search(T)
+    assert eps > 0
+    _claims_hold(T, coef, mons, eps, np.random.default_rng(13))
+
+
+def _cubic_damped(c):
+    """w_i' = -w_i + c w_i^3, each axis on its own."""
+    terms = {(i, tuple(int(j == i) for j in range(3))): -1.0 for i in range(3)}
+    return _field(terms | {(i, tuple(3 * int(j == i) for j in range(3))): c for i in range(3)})
+
+
+def test_the_box_bounds_the_annulus_where_the_level_set_leaves_it():
+    """V = |w|^2 at level 2.5: the sphere of radius 1.58 leaves the box, and
+    w_i' = -w_i + w_i^3 / 2 is unstable beyond |w_i| = sqrt 2 (at w = (1.58,
+    0, 0), -grad V . T = 2 V - V^2 = -1.25). Inside the box -grad V . T =
+    sum 2 w_i^2 - w_i^4 >= |w|^2, least on the inner sphere V = 1/4 at an
+    axis: 1/2 - 1/16 = 0.4375. So the margin is positive and at most that;
+    without the box (or with a box reaching sqrt 2) it would be <= 0."""
+    mons = sos_gyro._even_monomials(2)
+    eps = sos_gyro.annulus_certificate(
+        _cubic_damped(0.5), np.zeros(3), _unit_quadratic(mons), mons, level=2.5, inner=0.25
+    )
+    assert 1e-3 < eps <= 0.4375 + 1e-9  # positive beyond the solver tolerance, and sound
+
+
+def test_the_level_bounds_the_annulus_where_the_box_would_not():
+    """V = |w|^2 at level 1/2 and w_i' = -w_i + 1.5 w_i^3 (equilibria at |w_i|
+    = 0.816, inside the box, outside the level set of radius 0.707): on the
+    sphere V = s, -grad V . T = 2 s - 3 sum w_i^4 is least at an axis, 2 s -
+    3 s^2, and over 1/4 <= s <= 1/2 least at s = 1/2: 0.25. Past the level,
+    at w = (1, 0, 0), it is -1."""
+    mons = sos_gyro._even_monomials(2)
+    eps = sos_gyro.annulus_certificate(
+        _cubic_damped(1.5), np.zeros(3), _unit_quadratic(mons), mons, level=0.5, inner=0.25
+    )
+    assert 1e-3 < eps <= 0.25 + 1e-9
+
+
+def test_face_minimum_of_a_quartic_needs_quadratic_multipliers():
+    """V = -(w1^4 + w2^4 + w3^4) / 2, least at the box's corners: -3/2. On a
+    face, V - gamma - sum nu_j (1 - w_j^2) can only cancel the -w_j^4 / 2
+    terms with nu_j of degree 2 (nu_j = w_j^2 / 2 gives the bound exactly)."""
+    mons = [(4, 0, 0), (0, 4, 0), (0, 0, 4)]
+    assert sos_gyro.face_minimum(np.full(3, -0.5), mons) == pytest.approx(-1.5, abs=1e-6)
+
+
+def test_box_field_on_the_fields_own_scale_is_the_matrix_product():
+    """A box of the standstill field's own scale (r = scale_roll, s_max =
+    scale_pivot) makes the map z = Zw w hold exact ones; the box field is
+    still Zw^-1 f(Zw w), here evaluated by plain matrix products."""
+    f, scale = sos.gyro_standstill_field(CFG)
+    g = sos_gyro.gyro_box_field(CFG, roll_halfwidth=float(scale[0]), pivot_error_max=float(scale[2]))
+    Zw = g.to_state(np.eye(3)) / scale[:, None]
+    assert Zw[0, 0] == 1.0 and Zw[2, 2] == 1.0
+    W = np.random.default_rng(14).uniform(-1, 1, (3, 40))
+    want = np.linalg.solve(Zw, np.array(f(list(Zw @ W))))
+    np.testing.assert_allclose(np.array(g(list(W))), want, rtol=1e-10, atol=1e-14)
+
+
+def test_coefficients_that_do_not_match_the_monomials_are_refused():
+    """One coefficient fewer than monomials: an error, not a V silently cut
+    to the first terms (face_minimum, annulus_certificate and search_V's
+    result all go through the same pairing)."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    with pytest.raises(ValueError, match="zip"):
+        sos_gyro.face_minimum(coef[:-1], mons)
+    with pytest.raises(ValueError, match="zip"):
+        sos_gyro.annulus_certificate(
+            _linear((-1.0, -1.0, -1.0)), np.zeros(3), coef, mons[:-1], level=1.0, inner=0.5
+        )
+    w = [Variable(f"w{i}") for i in range(3)]
+    with pytest.raises(ValueError, match="zip"):
+        sos_gyro._poly(list(coef) + [1.0], mons, w, Variables(w))
+
+
+def test_even_monomials_stop_at_the_degree_asked():
+    """The even degrees 2, 4, ... up to ``degree``: an odd degree adds none."""
+    for degree, degrees in ((2, {2}), (3, {2}), (4, {2, 4}), (5, {2, 4})):
+        assert {sum(m) for m in sos_gyro._even_monomials(degree)} == degrees
+
+
+class _Designed:
+    """A generator whose draws are given: ``rounds`` arrays, counted."""
+
+    def __init__(self, rounds):
+        self.rounds, self.calls = list(rounds), 0
+
+    def uniform(self, low, high, size):
+        self.calls += 1
+        out = self.rounds.pop(0)
+        assert out.shape == size
+        return out
+
+
+def test_sample_set_keeps_the_level_sets_boundary_and_stops_when_it_has_m():
+    """{V <= level} is closed: points with V exactly at the level are in it.
+    A first draw of 4 m points of which exactly m are in is enough: no second
+    draw."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    m = 3
+    W = np.zeros((3, 4 * m))
+    W[0, :m] = [0.5, -0.5, 0.0]
+    W[1, :m] = [0.0, 0.0, 0.5]  # V = 0.25 exactly (binary fractions) at the first three
+    W[:, m:] = 0.9  # V = 2.43 at the rest
+    rng = _Designed([W, np.zeros((3, 4 * m))])
+    got = sos_gyro.sample_set(coef, mons, 0.25, m, rng)
+    np.testing.assert_array_equal(got, W[:, :m])
+    assert rng.calls == 1
+
+
+def test_a_level_below_the_slice_grid_certifies_no_half_width(monkeypatch):
+    """The slice is searched on rays in steps of 1/400 of the box: a level
+    set smaller than the first step holds no grid point but the upright,
+    so the certified half-widths are 0, not the first step outside the set."""
+    _Stand(monkeypatch, margins={0.1: 0.3}, face=1e-6)
+    # too small a set to sample by rejection: the validation starts at the upright
+    monkeypatch.setattr(sos_gyro, "sample_set", lambda coef, mons, level, m, rng: np.zeros((3, m)))
+    out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5)
+    assert out["certified"] and out["level"] < 0.0025**2
+    assert out["certified_roll_halfwidth_deg"] == 0.0 and out["certified_roll_rate_halfwidth_deg_s"] == 0.0
