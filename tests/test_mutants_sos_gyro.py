@@ -107,18 +107,29 @@ def _linear(T_diag):
     return exps, T
 
 
-def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field():
+@pytest.mark.parametrize(
+    "w1_squared, M, within",
+    [
+        (0.0, (0.3, 0.5, 0.2), 0.02),
+        # a w1^2 term that weakens the decrease where w1 < 0, so the least margin lies
+        # where the gradient's first component is negative (only all sign patterns see it)
+        (-0.5, (0.4, 0.5, 0.2), 0.05),
+    ],
+)
+def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field(w1_squared, M, within):
     """V = |w|^2, T with quadratic terms (not odd, so each sign pattern of
     the gradient counts) and a remainder bound different per component, large
     enough to move the margin by a third: the margin is at most the least of
     -grad V . T - q sum |dV/dw_i| M_i over 200k samples of the box (the
-    annulus 1/4 <= V <= 1 of them), and within 2 % of it."""
+    annulus 1/4 <= V <= 1 of them), and close to it (the SOS relaxation's
+    gap, 2 % and 5 % here)."""
     mons = sos_gyro._even_monomials(2)
     coef = _unit_quadratic(mons)
     exps, T = _linear((-1.0, -1.5, -1.0))
     T[0, exps.index((0, 2, 0))] = 0.3
     T[2, exps.index((1, 1, 0))] = -0.4
-    M = np.array([0.3, 0.5, 0.2])
+    T[0, exps.index((2, 0, 0))] = w1_squared
+    M = np.array(M)
     eps = sos_gyro.annulus_certificate((exps, T), M, coef, mons, level=1.0, inner=0.25)
     W = np.random.default_rng(0).uniform(-1, 1, (3, 200_000))
     r2 = (W**2).sum(0)
@@ -128,7 +139,7 @@ def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field():
         -(grad * sos.evaluate_polynomials(exps, T, W)).sum(0)
         - (W**4).sum(0) * (np.abs(grad) * M[:, None]).sum(0)
     ).min()
-    assert 0.98 * worst <= eps <= worst + 1e-9
+    assert worst > 0 and (1 - within) * worst <= eps <= worst + 1e-9
 
 
 def test_search_V_finds_a_lyapunov_function_of_a_stable_field_and_none_of_an_unstable_one():
