@@ -674,3 +674,48 @@ def test_a_level_below_the_slice_grid_certifies_no_half_width(monkeypatch):
     out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=5)
     assert out["certified"] and out["level"] < 0.0025**2
     assert out["certified_roll_halfwidth_deg"] == 0.0 and out["certified_roll_rate_halfwidth_deg_s"] == 0.0
+
+
+def test_V_values_at_integer_points_are_the_float_values():
+    """Integer points are evaluated in floating point: w1 = 60000 gives
+    w1^4 = 1.296e19, past int64."""
+    mons = [(4, 0, 0), (0, 0, 2)]
+    got = sos_gyro.V_values(np.array([1.0, 1.0]), mons, np.array([[60_000], [0], [3]]))
+    np.testing.assert_allclose(got, [60_000.0**4 + 9.0], rtol=1e-15)
+
+
+def _face_for_level(level):
+    """The face bound whose level 0.999 * face is ``level`` to the last bit."""
+    face = level / 0.999
+    while 0.999 * face != level:
+        face = np.nextafter(face, np.inf if 0.999 * face < level else -np.inf)
+    return face
+
+
+def test_omega_is_closed_in_the_slice_and_in_the_validation(monkeypatch):
+    """Omega = {V <= level} in the box |w_i| <= 1 is a closed set: a slice
+    grid point with V exactly at the level is in it (V = |w|^2 at level 1/4:
+    the ray along roll reaches w_1 = 1/2, the grid's 200th step, exactly),
+    and so are end states with V exactly at the level or on a face of the box."""
+    field = sos_gyro.gyro_box_field(
+        CFG,
+        roll_halfwidth=math.radians(sos_gyro.ROLL_HALFWIDTH_DEG),
+        pivot_error_max=sos_gyro.PIVOT_ERROR_MAX,
+    )
+    for face, ends in (
+        (_face_for_level(0.25), [[0.5], [0.0], [0.0]]),
+        (2.0, [[1.0, 0.0], [0.0, -1.0], [0.0, 0.0]]),
+    ):
+
+        def final(x0, ends=np.array(ends)):
+            fin = np.zeros((9, x0.shape[1]))
+            fin[[6, 7, 8]] = field.to_state(ends)
+            return fin
+
+        _Stand(monkeypatch, margins={0.1: 0.3}, final=final, face=face)
+        out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=len(ends[0]))
+        assert out["left_set"] == 0 and out["validation_failures"] == 0
+    _Stand(monkeypatch, margins={0.1: 0.3}, face=_face_for_level(0.25))
+    out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=1)
+    assert out["level"] == 0.25
+    assert out["certified_roll_halfwidth_deg"] == pytest.approx(0.5 * sos_gyro.ROLL_HALFWIDTH_DEG, rel=1e-12)
