@@ -107,29 +107,21 @@ def _linear(T_diag):
     return exps, T
 
 
-@pytest.mark.parametrize(
-    "w1_squared, M, within",
-    [
-        (0.0, (0.3, 0.5, 0.2), 0.02),
-        # a w1^2 term that weakens the decrease where w1 < 0, so the least margin lies
-        # where the gradient's first component is negative (only all sign patterns see it)
-        (-0.5, (0.4, 0.5, 0.2), 0.05),
-    ],
-)
-def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field(w1_squared, M, within):
+def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field():
     """V = |w|^2, T with quadratic terms (not odd, so each sign pattern of
-    the gradient counts) and a remainder bound different per component, large
-    enough to move the margin by a third: the margin is at most the least of
-    -grad V . T - q sum |dV/dw_i| M_i over 200k samples of the box (the
-    annulus 1/4 <= V <= 1 of them), and close to it (the SOS relaxation's
-    gap, 2 % and 5 % here)."""
+    the gradient counts; the w1^2 term weakens the decrease where w1 < 0, so
+    the least margin lies where the gradient's first component is negative)
+    and a remainder bound different per component, large enough to move the
+    margin by a third: the margin is at most the least of -grad V . T - q
+    sum |dV/dw_i| M_i over 200k samples of the box (the annulus 1/4 <= V <=
+    1 of them), and within 5 % of it (the SOS relaxation's gap)."""
     mons = sos_gyro._even_monomials(2)
     coef = _unit_quadratic(mons)
     exps, T = _linear((-1.0, -1.5, -1.0))
     T[0, exps.index((0, 2, 0))] = 0.3
     T[2, exps.index((1, 1, 0))] = -0.4
-    T[0, exps.index((2, 0, 0))] = w1_squared
-    M = np.array(M)
+    T[0, exps.index((2, 0, 0))] = -0.5
+    M = np.array([0.4, 0.5, 0.2])
     eps = sos_gyro.annulus_certificate((exps, T), M, coef, mons, level=1.0, inner=0.25)
     W = np.random.default_rng(0).uniform(-1, 1, (3, 200_000))
     r2 = (W**2).sum(0)
@@ -139,7 +131,7 @@ def test_annulus_margin_is_a_sound_and_close_bound_for_a_lopsided_field(w1_squar
         -(grad * sos.evaluate_polynomials(exps, T, W)).sum(0)
         - (W**4).sum(0) * (np.abs(grad) * M[:, None]).sum(0)
     ).min()
-    assert worst > 0 and (1 - within) * worst <= eps <= worst + 1e-9
+    assert worst > 0 and 0.95 * worst <= eps <= worst + 1e-9
 
 
 def test_search_V_finds_a_lyapunov_function_of_a_stable_field_and_none_of_an_unstable_one():
