@@ -16,6 +16,7 @@ no tests T, timeout O``. Not in CI (slow). ``make mutation MODULE=...`` runs it.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import os
 import re
 import shutil
@@ -321,6 +322,59 @@ TESTS: dict[str, list[str]] = {
     ],
 }
 
+# Function groups of a module too big for one run (mutmut name globs), run with ``--group G``: only
+# that group's mutants, by name, in the module's scratch, and the score line over them alone.
+# analysis/sos.py: docs/testing.md (Scores) lists each group's functions and why they are grouped.
+_SOS = "bikebot_drake.analysis.sos.x"
+GROUPS: dict[str, dict[str, list[str]]] = {
+    "bikebot_drake/analysis/sos.py": {
+        # B, the small SDPs
+        "B": [
+            f"{_SOS}_{name}__mutmut_*"
+            for name in [
+                "_feasible",
+                "certify_region",
+                "known_case_rho",
+                "_solver",
+                "_quadratic",
+                "_vdot",
+                "level_of_V",
+                "multiplier_step",
+                "bound_on_set",
+            ]
+        ],
+        # C, the rigorous certificate's steps
+        "C": [
+            f"{_SOS}_{name}__mutmut_*"
+            for name in [
+                "rigorous_margin_step",
+                "_check_margin_options",
+                "rigorous_level",
+                "interval_bem_root",
+                "_bem_root_on_jets",
+                "eic_line_field",
+            ]
+        ],
+        # D, the V steps, the certificates and the loop models
+        "D": [
+            f"{_SOS}_{name}__mutmut_*"
+            for name in [
+                "reshape_V",
+                "optimise_quadratic_V",
+                "rigorous_optimise_V",
+                "rigorous_eic_certificate",
+                "certify_item",
+                "scenario_level",
+                "gyro_standstill_field",
+                "_gyro_model",
+                "_eic_model",
+                "_loop_field",
+                "_plant_states",
+            ]
+        ],
+    },
+}
+
 COPY = ["bikebot_drake", "tests", "docs", "notebooks", "diagrams", "benchmarks", "README.md", "Makefile"]
 
 
@@ -356,6 +410,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("module", help="a file under bikebot_drake/, e.g. bikebot_drake/sensors.py")
     parser.add_argument("--tests", nargs="+", help="test files (default: TESTS[module])")
     parser.add_argument("--max-children", type=int, default=1, help="mutmut workers (default 1)")
+    parser.add_argument("--group", help="only this function group of the module (GROUPS), e.g. D")
+    parser.add_argument("--mutants", nargs="+", help="only these mutant names or globs (e.g. survivors)")
     args = parser.parse_args(argv)
     module = args.module
     if not (ROOT / module).is_file() or not module.endswith(".py"):
@@ -363,24 +419,36 @@ def main(argv: list[str] | None = None) -> int:
     tests = args.tests or TESTS.get(module)
     if not tests:
         parser.exit(2, f"error: --tests: none given and no default for module {module!r}\n")
+    groups = GROUPS.get(module, {})
+    if args.group is not None and args.group not in groups:
+        parser.exit(
+            2, f"error: --group: {args.group!r} is not a group of {module!r} ({sorted(groups) or 'none'})\n"
+        )
+    scope = groups[args.group] if args.group is not None else None
     tests = [t for t in tests if (ROOT / t.split("::")[0]).exists()]  # a file or a test node id
     work = _scratch(module, tests)
     mutmut = Path(sys.executable).with_name("mutmut")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"MPLBACKEND": "Agg"}
-    run = subprocess.run([str(mutmut), "run", "--max-children", str(args.max_children)], cwd=work, env=env)
+    names = args.mutants or scope or []
+    run = subprocess.run(
+        [str(mutmut), "run", "--max-children", str(args.max_children), *names], cwd=work, env=env
+    )
     if run.returncode != 0:
         return run.returncode
     res = subprocess.run(
         [str(mutmut), "results", "--all", "true"], cwd=work, env=env, capture_output=True, text=True
     )
     lines = [ln.strip() for ln in res.stdout.splitlines() if ":" in ln]
+    if scope is not None:  # the score over the group's mutants only
+        lines = [ln for ln in lines if any(fnmatch.fnmatchcase(ln.rsplit(":", 1)[0], g) for g in scope)]
     status = [ln.rsplit(":", 1)[1].strip() for ln in lines]
     n = len(status)
     killed = status.count("killed")
     surv = [ln for ln in lines if ln.endswith("survived")]
     print("\n".join(surv))
+    what = module if args.group is None else f"{module} group {args.group}"
     print(
-        f"{module}: killed {killed} / {n} ({100 * killed / max(n, 1):.0f} %), survived {len(surv)}, "
+        f"{what}: killed {killed} / {n} ({100 * killed / max(n, 1):.0f} %), survived {len(surv)}, "
         f"no tests {status.count('no tests')}, timeout {status.count('timeout')}"
     )
     return 0
