@@ -1287,3 +1287,180 @@ def test_split_pieces_keep_zero_in_their_base_box_and_the_unweighted_split_takes
     st = {}
     M = sos.taylor_remainder_bound(field, 2, [0.5, 0.5], max_boxes=16, stats=st)
     assert st["boxes"] == 7 and np.all(M < 1e-300)
+
+
+# ---------------------------------------------------------------------------
+# Group D: the fitted certificate and the loop models, on toy models (branch mutsos)
+# ---------------------------------------------------------------------------
+
+_TOY_SCALE = np.array([0.01, 0.02, 0.05])
+
+
+def _toy_rates(Z):
+    """Reversed Van der Pol in (roll, roll rate), a decaying pivot (scaled states)."""
+    x, y, w = Z
+    return np.array([-y, x + (x**2 - 1.0) * y, -w])
+
+
+def _toy_gyro_model(bound=2.0, sign=1.0):
+    """A stand-in for _gyro_model: the rates and two commands (y and x), a cubic, so the fit is exact."""
+
+    def fun(Z):
+        F = _toy_rates(Z)
+        F[1] *= sign
+        return np.vstack([F, Z[1], Z[0]])
+
+    return lambda cfg: (fun, 3, _TOY_SCALE, [("pivot_rate", 3, bound), ("pivot_accel", 4, bound)])
+
+
+class _Region:
+    area_deg2_per_s = 4.0
+
+
+def _stand_in_batch(monkeypatch, fail=None):
+    """simulate_batch stood in for: records the plant states, fails where ``fail``(x0) holds."""
+    from bikebot_drake.analysis import roa
+
+    seen = []
+
+    def fake(cfg, x0):
+        seen.append(np.array(x0))
+        bad = np.zeros(x0.shape[1], bool) if fail is None else fail(x0)
+        return roa.BatchOutcome(~bad, *([None] * 5))
+
+    monkeypatch.setattr(roa, "simulate_batch", fake)
+    return seen
+
+
+def _shoelace(b):
+    x, y = np.asarray(b)
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def test_certify_item_on_a_toy_model_reports_the_set_it_certified(monkeypatch):
+    """certify_item with _gyro_model stood in for by a cubic toy (reversed Van
+    der Pol, a decaying pivot) and the 100 Hz loop by a recorder: the fit is
+    exact, the linear eigenvalues are the toy's by hand, the validation
+    states lie in {z'Pz <= 1} as plant states (roll, roll rate, pivot at rows
+    6, 7, 8), dV/dt of the true toy is negative there, the slice's
+    half-widths and boundary are the sampled ellipse's (deg, deg/s), the area
+    fraction the shoelace area over the region's, and the scenario estimate
+    is made on the same P. A state that fails leaves rho None, with no P."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model())
+    seen = _stand_in_batch(monkeypatch)
+    out = sos.certify_item(cfg, samples=300, region=_Region(), scenario=40, scenario_level_max=2.0)
+    assert max(out["fit_residual_max"]) < 1e-9 and out["rho"] == 1.0 and out["rho_sos"] == 1.0
+    lin = sorted(out["linear_eigenvalues"])
+    assert np.allclose(lin, [[-1.0, 0.0], [-0.5, -math.sqrt(3) / 2], [-0.5, math.sqrt(3) / 2]], atol=1e-9)
+    P = np.array(out["P"])
+    assert out["scale"] == _TOY_SCALE.tolist()
+    x0 = seen[0]
+    assert x0.shape == (9, 300) and np.all(x0[[0, 1, 2, 4, 5]] == 0) and np.all(x0[3] == cfg.speed)
+    Z = x0[6:9] / _TOY_SCALE[:, None]
+    assert np.all(np.einsum("im,ij,jm->m", Z, P, Z) <= 1.0 + 1e-9)
+    rel = 2 * np.einsum("im,ij,jm->m", Z, P, _toy_rates(Z)) / np.einsum("im,im->m", Z, Z)
+    assert out["true_vdot_violations"] == 0 and out["true_vdot_max_relative"] == pytest.approx(rel.max())
+    assert (
+        out["validation_samples"] == out["samples"] == 300
+        and out["validation_failures"] == out["failures"] == 0
+    )
+    th = np.linspace(0, 2 * np.pi, 20001)
+    c = np.array([np.cos(th), np.sin(th)])
+    S = P[:2, :2]
+    b = np.degrees(c * np.sqrt(1.0 / np.einsum("im,ij,jm->m", c, S, c)) * _TOY_SCALE[:2, None])
+    assert out["certified_roll_halfwidth_deg"] == pytest.approx(b[0].max(), rel=1e-6)
+    assert out["certified_roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max(), rel=1e-6)
+    assert out["certified_area_deg2_per_s"] == pytest.approx(_shoelace(b), rel=1e-6)
+    assert out["certified_area_fraction"] == pytest.approx(_shoelace(b) / 4.0, rel=1e-6)
+    bd = np.array(out["boundary_deg"])
+    assert bd.shape == (2, 73) and bd[0].max() == pytest.approx(b[0].max(), rel=1e-3)
+    for h in out["history"]:
+        assert h["halfwidths_deg"] == pytest.approx(np.degrees(np.array(h["halfwidths"]) * _TOY_SCALE[:2]))
+    # the scenario estimate: on the same P, with as many fresh states to check
+    sc = out["scenario"]
+    assert sc["samples"] == sc["check_samples"] == 40 and sc["level"] == 2.0 and sc["level_max"] == 2.0
+    assert sc["roll_halfwidth_deg"] == pytest.approx(b[0].max() * math.sqrt(2.0), rel=1e-6)
+    assert sc["roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max() * math.sqrt(2.0), rel=1e-6)
+    assert np.array(sc["boundary_deg"]).shape == (2, 73) and len(seen) == 3
+    Zs = seen[1][6:9] / _TOY_SCALE[:, None]
+    assert np.einsum("im,ij,jm->m", Zs, P, Zs).max() <= 2.0 * (1 + 1e-9)  # in {V <= level_max}
+    # states that fail: counted, no rho, no P
+    seen = _stand_in_batch(monkeypatch, fail=lambda x: x[6] > 0)
+    out = sos.certify_item(cfg, samples=200, region=_Region(), scenario=40)
+    assert out["rho"] is None and out["rho_sos"] == 1.0 and "P" not in out and "scenario" not in out
+    assert out["validation_failures"] == out["failures"] == int((seen[0][6] > 0).sum()) > 0
+    assert len(seen) == 1
+
+
+def test_certify_item_refuses_an_unstable_model_and_a_broken_limit(monkeypatch):
+    """A toy whose linear part is not Hurwitz gets the note and no
+    certificate; a command bound the first set breaks gives no rho_sos."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    seen = _stand_in_batch(monkeypatch)
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(sign=-1.0))
+    out = sos.certify_item(cfg, samples=50, region=_Region())
+    assert out["note"] == "linear part not Hurwitz: no quadratic certificate" and out["rho"] is None
+    assert "rho_sos" not in out and out["certificate_seconds"] >= 0
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(bound=1e-3))
+    out = sos.certify_item(cfg, samples=50, region=_Region())
+    assert out["rho_sos"] is None and out["rho"] is None and out["history"][0]["certified"] is False
+    assert seen == []
+
+
+def test_plant_states_put_each_model_state_in_its_named_slot():
+    """_plant_states against the plant's STATE_NAMES: the gyro model's
+    (roll, roll rate, pivot) at standstill, the EIC model's errors from the
+    line (x, y, yaw, speed - v, accel, steer, roll, roll rate) with the
+    speed v added back and the pivot at 0."""
+    from bikebot_drake.analysis.roa import RoaConfig
+    from bikebot_drake.plant.bikebot import STATE_NAMES
+
+    row = {name: k for k, name in enumerate(STATE_NAMES)}
+    rng = np.random.default_rng(21)
+    G = rng.uniform(-1, 1, (3, 5))
+    x = sos._plant_states(RoaConfig(speed=0.0, controller="gyro"), G)
+    assert x.shape == (9, 5)
+    for k, name in enumerate(("roll", "roll_rate", "pivot")):
+        assert np.array_equal(x[row[name]], G[k])
+    assert not np.any(x[[row[n] for n in STATE_NAMES if n not in ("roll", "roll_rate", "pivot")]])
+    E = rng.uniform(-1, 1, (8, 5))
+    x = sos._plant_states(RoaConfig(speed=2.5), E)
+    names = ("x", "y", "yaw", "speed", "accel", "steer", "roll", "roll_rate")
+    for k, name in enumerate(names):
+        assert np.allclose(x[row[name]], E[k] + (2.5 if name == "speed" else 0.0), rtol=0, atol=1e-15)
+    assert not np.any(x[row["pivot"]])
+
+
+def test_gyro_model_is_the_standstill_loop_with_its_command_and_rate(monkeypatch):
+    """_gyro_model's rows against two other routes: the rates equal
+    gyro_standstill_field's (the diagram's law with its limited actuation:
+    the same inside the limits), the command row is the pivot's own rate
+    (an ideal pivot), the command's rate along the flow equals its gradient
+    (central differences per coordinate) times the flow; the pivot-rate
+    limit is the rate from which braking at gamma_w_max stops at phi_w_max
+    from the box's pivot angle."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    fun, n, scale, limits = sos._gyro_model(cfg)
+    field, scale2 = sos.gyro_standstill_field(cfg)
+    assert n == 3 and np.array_equal(scale, scale2)
+    Z = np.random.default_rng(22).uniform(-0.3, 0.3, (3, 7))
+    F = fun(Z)
+    assert F.shape == (5, 7)
+    assert np.allclose(F[:3], np.array(field(list(Z))), rtol=1e-9, atol=1e-12)
+    assert np.allclose(F[3], F[2] * scale[2], rtol=1e-9, atol=1e-12)
+    h = 1e-4
+    grad = [(fun(Z + h * e[:, None])[3] - fun(Z - h * e[:, None])[3]) / (2 * h) for e in np.eye(3)]
+    assert np.allclose(F[4], sum(g * F[k] for k, g in enumerate(grad)), rtol=1e-4, atol=1e-8)
+    p = cfg.params
+    (name1, row1, b1), (name2, row2, b2) = limits
+    assert (name1, row1, name2, row2) == ("pivot_rate", 3, "pivot_accel", 4) and b2 == p.gamma_w_max
+    assert b1 <= p.u_w_max
+    if b1 < p.u_w_max:
+        assert scale[2] + b1**2 / (2 * p.gamma_w_max) == pytest.approx(p.phi_w_max, rel=1e-12)
