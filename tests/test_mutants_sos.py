@@ -990,6 +990,28 @@ def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
     assert s_quad / (1 + tol) <= k["level"] <= s_quad
 
 
+def test_rigorous_level_bisects_to_a_small_level_and_gives_up_after_40_factors_of_4():
+    """The bisection's tolerance is relative to the level: with c 100 times
+    larger the closed-form level is 100^(2/3) times smaller, and it is still
+    found within tol below; an unstable loop is certified at no level: level
+    0, no eps, after level_max and 40 factors of 4 below it (41 trials). (From
+    level_max 4^30, so no trial is below 1e-6: below about 1e-12 the solver
+    reports the margin at its bound 1e3 for this unstable loop, a numerical
+    failure left open, docs/testing.md.)"""
+    field, P, _, s_quad, _ = _quartic_perturbed(c=50.0)
+    tol = 0.03
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol)
+    assert s_quad < 0.1 and s_quad / (1 + tol) <= out["level"] <= s_quad
+
+    def unstable(z):
+        x, y = z
+        return [-y, 2.0 * x + 1.5 * y]
+
+    out = sos.rigorous_level(unstable, 2, np.eye(2), level_max=4.0**30, remainder=False)
+    assert out["level"] == 0.0 and "eps" not in out and "M" not in out
+    assert [t["level"] for t in out["trials"]] == pytest.approx([4.0 ** (30 - k) for k in range(41)])
+
+
 def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkeypatch):
     """extra_orders = 1: the degree-4 Taylor polynomial holds c x^4 exactly,
     so its order-5 interval part is 0 and the bound is the same c h_x^4
