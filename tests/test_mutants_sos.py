@@ -906,6 +906,15 @@ def test_rigorous_margin_holds_for_the_worst_remainder_at_sampled_points():
     r = C @ (Z / h[:, None]) ** 4
     worst = np.sum(grad * (A2 @ Z), axis=0) + np.sum(np.abs(grad) * r, axis=0)
     assert np.all(worst <= -eps * np.sum(Z * Z, axis=0) + 1e-9)
+    # the max-norm quartic term K sum_i (z_i / h_i)^4 near its limit, on a box with h_i < 1
+    Zs = sos._sample_ellipsoid(P, 0.05, 4000, rng)
+    M = np.array([0.03, 0.06])
+    eps, _, h = sos.rigorous_margin_step(f, z, P, 0.05, M, form="quartic")
+    assert 0 < eps < 0.3 and np.all(h < 0.5)
+    grad = 2 * P @ Zs
+    w = np.abs(Zs / h[:, None]).max(axis=0) ** 4
+    worst = np.sum(grad * (A2 @ Zs), axis=0) + np.sum(np.abs(grad) * M[:, None], axis=0) * w
+    assert np.all(worst <= -eps * np.sum(Zs * Zs, axis=0) + 1e-9)
 
 
 class _FailedSolver:
