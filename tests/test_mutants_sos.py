@@ -1476,8 +1476,11 @@ def test_gyro_model_is_the_standstill_loop_with_its_command_and_rate(monkeypatch
     limit is the rate from which braking at gamma_w_max stops at phi_w_max
     from the box's pivot angle."""
     from bikebot_drake.analysis.roa import RoaConfig
+    from bikebot_drake.controllers.eic_laws import EicGains
 
-    cfg = RoaConfig(speed=0.0, controller="gyro")
+    # not the defaults, so the law is seen to take the config's bike and gains
+    bike = BikebotParams().replace(J_b=3.0, I_z=0.05, gamma_w_max=5.0)
+    cfg = RoaConfig(speed=0.0, controller="gyro", params=bike, gains=EicGains(a0=150.0, a1=20.0))
     fun, n, scale, limits = sos._gyro_model(cfg)
     field, scale2 = sos.gyro_standstill_field(cfg)
     assert n == 3 and np.array_equal(scale, scale2)
