@@ -647,8 +647,9 @@ def test_bound_on_set_of_a_linear_function_is_the_support_function():
 def test_certify_region_bisects_to_the_known_levels():
     """x' = -x + x^3, V = x^2: rho -> 1 (known_case_rho); with the limit
     0.25 - x^2 >= 0 on the set, rho -> 0.25; an rho_max already feasible is
-    returned as is; an unstable field gives None."""
-    assert sos.known_case_rho() == pytest.approx(1.0, rel=2e-3)
+    returned as is; an unstable field gives None. known_case_rho bisects to
+    its tolerance, 1e-5 of its rho_max 2, from below."""
+    assert 1.0 - 2e-5 <= sos.known_case_rho() <= 1.0
     prog = MathematicalProgram()
     x = prog.NewIndeterminates(1, "x")[0]
     xs = Variables([x])
