@@ -1328,21 +1328,25 @@ def test_split_pieces_keep_zero_in_their_base_box_and_the_unweighted_split_takes
 _TOY_SCALE = np.array([0.01, 0.02, 0.05])
 
 
-def _toy_rates(Z):
+def _toy_rates(Z, damping=1.0):
     """Reversed Van der Pol in (roll, roll rate), a decaying pivot (scaled states)."""
     x, y, w = Z
-    return np.array([-y, x + (x**2 - 1.0) * y, -w])
+    return np.array([-y, x + (x**2 - damping) * y, -w])
 
 
-def _toy_gyro_model(bound=2.0, sign=1.0):
-    """A stand-in for _gyro_model: the rates and two commands (y and x), a cubic, so the fit is exact."""
+def _toy_gyro_model(bound=2.0, damping=1.0, seen=None):
+    """A stand-in for _gyro_model: the rates, a cubic (so their fit is exact), and two
+    commands, y and x + 0.01 x^4 (whose degree-3 fit leaves a residual); records its cfg."""
 
     def fun(Z):
-        F = _toy_rates(Z)
-        F[1] *= sign
-        return np.vstack([F, Z[1], Z[0]])
+        return np.vstack([_toy_rates(Z, damping), Z[1], Z[0] + 0.01 * Z[0] ** 4])
 
-    return lambda cfg: (fun, 3, _TOY_SCALE, [("pivot_rate", 3, bound), ("pivot_accel", 4, bound)])
+    def model(cfg):
+        if seen is not None:
+            seen.append(cfg)
+        return fun, 3, _TOY_SCALE, [("pivot_rate", 3, bound), ("pivot_accel", 4, bound)]
+
+    return model
 
 
 class _Region:
@@ -1381,10 +1385,14 @@ def test_certify_item_on_a_toy_model_reports_the_set_it_certified(monkeypatch):
     from bikebot_drake.analysis.roa import RoaConfig
 
     cfg = RoaConfig(speed=0.0, controller="gyro")
-    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model())
+    cfgs = []
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(seen=cfgs))
     seen = _stand_in_batch(monkeypatch)
-    out = sos.certify_item(cfg, samples=300, region=_Region(), scenario=40, scenario_level_max=2.0)
-    assert max(out["fit_residual_max"]) < 1e-9 and out["rho"] == 1.0 and out["rho_sos"] == 1.0
+    out = sos.certify_item(cfg, samples=300, region=_Region(), scenario=40)
+    assert cfgs == [cfg] and out["rho"] == 1.0 and out["rho_sos"] == 1.0
+    # degree 3: the rates exactly, not the command's x^4
+    assert max(out["fit_residual_max"][:4]) < 1e-9 < 1e-5 < out["fit_residual_max"][4]
+    assert len(out["history"]) <= 2 and 0 < out["certificate_seconds"] < 600  # iterations=1: two steps
     lin = sorted(out["linear_eigenvalues"])
     assert np.allclose(lin, [[-1.0, 0.0], [-0.5, -math.sqrt(3) / 2], [-0.5, math.sqrt(3) / 2]], atol=1e-9)
     P = np.array(out["P"])
@@ -1412,13 +1420,13 @@ def test_certify_item_on_a_toy_model_reports_the_set_it_certified(monkeypatch):
     for h in out["history"]:
         assert h["halfwidths_deg"] == pytest.approx(np.degrees(np.array(h["halfwidths"]) * _TOY_SCALE[:2]))
     # the scenario estimate: on the same P, with as many fresh states to check
-    sc = out["scenario"]
-    assert sc["samples"] == sc["check_samples"] == 40 and sc["level"] == 2.0 and sc["level_max"] == 2.0
-    assert sc["roll_halfwidth_deg"] == pytest.approx(b[0].max() * math.sqrt(2.0), rel=1e-6)
-    assert sc["roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max() * math.sqrt(2.0), rel=1e-6)
+    sc = out["scenario"]  # on {V <= 400} by default: nothing fails, so the level is 400
+    assert sc["samples"] == sc["check_samples"] == 40 and sc["level"] == 400.0 and sc["level_max"] == 400.0
+    assert sc["roll_halfwidth_deg"] == pytest.approx(b[0].max() * 20.0, rel=1e-6)
+    assert sc["roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max() * 20.0, rel=1e-6)
     assert np.array(sc["boundary_deg"]).shape == (2, 73) and len(seen) == 3
     Zs = seen[1][6:9] / _TOY_SCALE[:, None]
-    assert np.einsum("im,ij,jm->m", Zs, P, Zs).max() <= 2.0 * (1 + 1e-9)  # in {V <= level_max}
+    assert np.einsum("im,ij,jm->m", Zs, P, Zs).max() <= 400.0 * (1 + 1e-9)  # in {V <= level_max}
     # states that fail: counted, no rho, no P
     seen = _stand_in_batch(monkeypatch, fail=lambda x: x[6] > 0)
     out = sos.certify_item(cfg, samples=200, region=_Region(), scenario=40)
@@ -1434,10 +1442,13 @@ def test_certify_item_refuses_an_unstable_model_and_a_broken_limit(monkeypatch):
 
     cfg = RoaConfig(speed=0.0, controller="gyro")
     seen = _stand_in_batch(monkeypatch)
-    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(sign=-1.0))
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(damping=-0.5))  # eigenvalues 0.25 +- 0.97j
     out = sos.certify_item(cfg, samples=50, region=_Region())
     assert out["note"] == "linear part not Hurwitz: no quadratic certificate" and out["rho"] is None
-    assert "rho_sos" not in out and out["certificate_seconds"] >= 0
+    assert "rho_sos" not in out and 0 <= out["certificate_seconds"] < 600
+    assert out["model"] == "gyro loop, 3 states, fitted degree 3 on |z| <= 1"
+    for key in ("certified_roll_halfwidth_deg", "certified_area_fraction", "validation_failures"):
+        assert out[key] is None
     monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(bound=1e-3))
     out = sos.certify_item(cfg, samples=50, region=_Region())
     assert out["rho_sos"] is None and out["rho"] is None and out["history"][0]["certified"] is False
