@@ -766,6 +766,29 @@ def test_alternation_with_a_limit_keeps_it_and_refuses_one_the_first_set_breaks(
     assert P is None and not any(h["certified"] for h in hist)
 
 
+def test_alternation_on_van_der_pol_stops_by_its_rule_and_keeps_the_widest_slice():
+    """The reversed Van der Pol oscillator (scaled by 3), default rtol and
+    margin: the history's steps are numbered from 0 with the same fields;
+    every step but the last grew the slice's smaller extent by more than
+    rtol = 2 %, and it stops at the step that grew less or after
+    ``iterations`` V steps (here it grows, so at least one V step is made);
+    the P returned is the widest step's, certified at 1."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    f = [Polynomial(-z[1], zs), Polynomial(z[0] + (9.0 * z[0] * z[0] - 1) * z[1], zs)]
+    P0 = sos.quadratic_lyapunov(np.array([[0.0, -1.0], [1.0, -1.0]]))
+    P, hist = sos.optimise_quadratic_V(f, z, P0, (0, 1), iterations=3)
+    assert [h["step"] for h in hist] == list(range(len(hist))) and len(hist) >= 2
+    assert all(set(h) == {"step", "eps", "halfwidths", "limit_bounds", "certified"} for h in hist)
+    assert all(h["certified"] and h["eps"] > 0 for h in hist)
+    m = [min(h["halfwidths"]) for h in hist]
+    assert all(b > 1.02 * a for a, b in zip(m[:-2], m[1:-1], strict=True))
+    assert len(hist) == 4 or m[-1] <= 1.02 * m[-2]
+    assert min(sos.slice_halfwidths(P, 1.0, (0, 1))) == pytest.approx(max(m), rel=1e-9)
+    assert sos.multiplier_step(f, z, P)[0] > 0
+
+
 def test_rigorous_level_of_a_polynomial_field_is_its_taylor_level_and_a_known_level_is_kept():
     """A cubic field is its own Taylor polynomial (remainder 0 over any box):
     the level with the remainder equals the one without; a level_known is
