@@ -1373,7 +1373,7 @@ def _toy_gyro_model(bound=2.0, damping=1.0, seen=None):
 
 
 class _Region:
-    area_deg2_per_s = 4.0
+    area_deg2_per_s = 0.5  # deg^2/s, below 1 (an area, not a fraction)
 
 
 def _stand_in_batch(monkeypatch, fail=None):
@@ -1382,7 +1382,8 @@ def _stand_in_batch(monkeypatch, fail=None):
 
     seen = []
 
-    def fake(cfg, x0):
+    def fake(cfg_, x0):
+        assert cfg_.controller in ("gyro", "eic")  # the item's config, not None
         seen.append(np.array(x0))
         bad = np.zeros(x0.shape[1], bool) if fail is None else fail(x0)
         return roa.BatchOutcome(~bad, *([None] * 5))
@@ -1437,9 +1438,11 @@ def test_certify_item_on_a_toy_model_reports_the_set_it_certified(monkeypatch):
     assert out["certified_roll_halfwidth_deg"] == pytest.approx(b[0].max(), rel=1e-6)
     assert out["certified_roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max(), rel=1e-6)
     assert out["certified_area_deg2_per_s"] == pytest.approx(_shoelace(b), rel=1e-6)
-    assert out["certified_area_fraction"] == pytest.approx(_shoelace(b) / 4.0, rel=1e-6)
+    assert out["certified_area_fraction"] == pytest.approx(_shoelace(b) / 0.5, rel=1e-6)
     bd = np.array(out["boundary_deg"])
     assert bd.shape == (2, 73) and bd[0].max() == pytest.approx(b[0].max(), rel=1e-3)
+    assert bd[1].max() == pytest.approx(b[1].max(), rel=1e-3)
+    assert _shoelace(bd) == pytest.approx(_shoelace(b), rel=5e-3)  # 73 points on the same ellipse
     for h in out["history"]:
         assert h["halfwidths_deg"] == pytest.approx(np.degrees(np.array(h["halfwidths"]) * _TOY_SCALE[:2]))
     # the scenario estimate: on the same P, with as many fresh states to check
@@ -1447,12 +1450,20 @@ def test_certify_item_on_a_toy_model_reports_the_set_it_certified(monkeypatch):
     assert sc["samples"] == sc["check_samples"] == 40 and sc["level"] == 400.0 and sc["level_max"] == 400.0
     assert sc["roll_halfwidth_deg"] == pytest.approx(b[0].max() * 20.0, rel=1e-6)
     assert sc["roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max() * 20.0, rel=1e-6)
-    assert np.array(sc["boundary_deg"]).shape == (2, 73) and len(seen) == 3
+    bs = np.array(sc["boundary_deg"])
+    assert bs.shape == (2, 73) and len(seen) == 3
+    assert bs[0].max() == pytest.approx(20.0 * bd[0].max()) and bs[1].max() == pytest.approx(
+        20.0 * bd[1].max()
+    )
+    assert _shoelace(bs) == pytest.approx(400.0 * _shoelace(bd), rel=1e-9)
     Zs = seen[1][6:9] / _TOY_SCALE[:, None]
     assert np.einsum("im,ij,jm->m", Zs, P, Zs).max() <= 400.0 * (1 + 1e-9)  # in {V <= level_max}
     # states that fail: counted, no rho, no P
     seen = _stand_in_batch(monkeypatch, fail=lambda x: x[6] > 0)
-    out = sos.certify_item(cfg, samples=200, region=_Region(), scenario=40)
+    empty = _Region()
+    empty.area_deg2_per_s = 0.0  # a region with no recovered state: no fraction
+    out = sos.certify_item(cfg, samples=200, region=empty, scenario=40)
+    assert out["certified_area_fraction"] is None and out["certified_area_deg2_per_s"] > 0
     assert out["rho"] is None and out["rho_sos"] == 1.0 and "P" not in out and "scenario" not in out
     assert out["validation_failures"] == out["failures"] == int((seen[0][6] > 0).sum()) > 0
     assert len(seen) == 1
