@@ -766,6 +766,32 @@ def test_alternation_with_a_limit_keeps_it_and_refuses_one_the_first_set_breaks(
     assert P is None and not any(h["certified"] for h in hist)
 
 
+def test_reshape_V_with_a_multiplier_keeps_the_sos_condition_it_was_given():
+    """The V step with the multiplier lambda(z) of the multiplier step (not 0)
+    on reversed Van der Pol: the P it returns satisfies -dV/dt - lambda (1 - V)
+    - eps z'z >= 0, an SOS condition, at every one of 300 points of the plane,
+    inside the set and outside it (where 1 - V < 0 makes the sign matter)."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    f = [Polynomial(-z[1], zs), Polynomial(z[0] + (9.0 * z[0] * z[0] - 1) * z[1], zs)]
+    P0 = sos.quadratic_lyapunov(np.array([[0.0, -1.0], [1.0, -1.0]]))
+    rho, _ = sos.level_of_V(f, z, P0)
+    eps0, lam = sos.multiplier_step(f, z, P0 / (0.98 * rho))
+    assert eps0 > 0 and lam.TotalDegree() == 2
+    eps = 0.5 * eps0
+    P = sos.reshape_V(f, z, lam, (0, 1), eps=eps)
+    Z = np.random.default_rng(23).uniform(-2, 2, (2, 300))
+    x, y = Z
+    fx, fy = -y, x + (9.0 * x * x - 1) * y
+    V = np.einsum("im,ij,jm->m", Z, P, Z)
+    vdot = 2 * ((P[0, 0] * x + P[0, 1] * y) * fx + (P[1, 0] * x + P[1, 1] * y) * fy)
+    lv = np.array([lam.Evaluate({z[0]: a, z[1]: b}) for a, b in Z.T])
+    assert np.all(lv >= -1e-9)
+    cond = -vdot - lv * (1 - V) - eps * (x * x + y * y)
+    assert np.all(cond >= -1e-6 * (1 + np.abs(vdot) + np.abs(lv * V)))
+
+
 def test_alternation_on_van_der_pol_stops_by_its_rule_and_keeps_the_widest_slice():
     """The reversed Van der Pol oscillator (scaled by 3), default rtol and
     margin: the history's steps are numbered from 0 with the same fields;
