@@ -1570,3 +1570,46 @@ def test_gyro_model_is_the_standstill_loop_with_its_command_and_rate(monkeypatch
     assert b1 <= p.u_w_max
     if b1 < p.u_w_max:
         assert scale[2] + b1**2 / (2 * p.gamma_w_max) == pytest.approx(p.phi_w_max, rel=1e-12)
+
+
+def test_scenario_level_statistics_against_sampling_and_the_binomial(monkeypatch):
+    """scenario_level on a 3-state P (the gyro's states) with a stand-in loop
+    that fails where |roll| > 0.5 scale: eps is the scenario theorem's, in
+    (0, 1); the set's share eps_within_set is eps over the sampled share of
+    {V <= level_max} that lies in {V < level} (the volume ratio
+    (level / level_max)^(n/2)); the check's failures are the stand-in's on
+    the fresh states, and its upper bound is Clopper-Pearson's, the u at which
+    P(Binomial(check, u) <= k) = beta; the defaults: beta 1e-3, no check."""
+    from scipy.stats import binom
+
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    scale = np.array([0.01, 0.02, 0.05])
+    seen = _stand_in_batch(monkeypatch, fail=lambda x: np.abs(x[6]) > 0.5 * 0.01)
+    P = np.diag([1.0, 2.0, 0.5])
+    out = sos.scenario_level(cfg, P, scale, level_max=4.0, samples=3000, check=800, beta=0.01)
+    assert set(out) >= {
+        "level",
+        "level_max",
+        "eps",
+        "beta",
+        "samples",
+        "failures",
+        "eps_within_set",
+        "seconds",
+    }
+    assert out["beta"] == 0.01 and out["samples"] == 3000 and 0 < out["seconds"] < 600
+    assert 0 < out["eps"] < 1 and (1 - out["eps"]) ** 3000 == pytest.approx(0.01, rel=1e-9)
+    s = out["level"]
+    assert 0.25 <= s < 4.0  # {V <= 0.25} keeps |z_0| <= 0.5
+    Z = seen[0][6:9] / scale[:, None]
+    share = np.mean(np.einsum("im,ij,jm->m", Z, P, Z) < s)
+    assert share == pytest.approx((s / 4.0) ** 1.5, rel=0.15)
+    assert out["eps_within_set"] == pytest.approx(min(1.0, out["eps"] / share), rel=0.15)
+    k = int((np.abs(seen[1][6]) > 0.005).sum())
+    assert out["check_samples"] == 800 and out["check_failures"] == k
+    u = out["check_failure_upper"]
+    assert k / 800 < u < 1 and binom.cdf(k, 800, u) == pytest.approx(0.01, rel=1e-6)
+    plain = sos.scenario_level(cfg, P, scale, level_max=4.0, samples=200)
+    assert plain["beta"] == 1e-3 and "check_samples" not in plain and len(seen) == 3
