@@ -1203,10 +1203,14 @@ def test_eic_line_field_on_floats_and_on_jets_is_the_eic_loop():
     model) equals central differences of that loop; the scale is the
     documented one (m, rad, m/s, m/s^2 per unit of z)."""
     from bikebot_drake.analysis.roa import RoaConfig
+    from bikebot_drake.controllers.eic_laws import EicGains
 
-    cfg = RoaConfig(speed=2.0)
+    # a bike and gains that are not the defaults, so both are seen to take the config's
+    bike = BikebotParams().replace(J_b=3.0, steer_rate_max=5.0)
+    cfg = RoaConfig(speed=2.0, params=bike, gains=EicGains(a0=150.0, a1=20.0))
     field, scale = sos.eic_line_field(cfg)
-    fun, n, scale_model, _ = sos._eic_model(cfg)
+    fun, n, scale_model, limits = sos._eic_model(cfg)
+    assert n == 8 and limits == [("steer_rate", 8, 5.0)]  # the command is row 8 of fun's 9
     np.testing.assert_array_equal(scale, scale_model)
     np.testing.assert_allclose(
         scale, [0.3, 0.3, math.radians(10), 0.6, 0.5, math.radians(10), math.radians(5), math.radians(20)]
