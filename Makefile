@@ -95,9 +95,10 @@ test: setup lint
 # that module mutated and only the tests of tools/mutation.py's TESTS selected;
 # TESTS="tests/a.py tests/b.py" overrides them). Results stay there (rerunning
 # resumes); the last line is the module's score.
+# GROUP=D: only that function group of the module (tools/mutation.py: GROUPS).
 mutation: $(STAMP)
 ifdef MODULE
-	$(BIN)/python tools/mutation.py $(MODULE) $(if $(TESTS),--tests $(TESTS))
+	$(BIN)/python tools/mutation.py $(MODULE) $(if $(TESTS),--tests $(TESTS)) $(if $(GROUP),--group $(GROUP))
 else
 	$(BIN)/mutmut run
 	$(BIN)/mutmut results
