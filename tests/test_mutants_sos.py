@@ -1617,3 +1617,41 @@ def test_scenario_level_statistics_against_sampling_and_the_binomial(monkeypatch
     assert k / 800 < u < 1 and binom.cdf(k, 800, u) == pytest.approx(0.01, rel=1e-6)
     plain = sos.scenario_level(cfg, P, scale, level_max=4.0, samples=200)
     assert plain["beta"] == 1e-3 and "check_samples" not in plain and len(seen) == 3
+
+
+def _tri3(z):
+    """test_sos_eic.py's damped pendulum driven by a third, decaying state."""
+    x, y, w = z
+    return [y, -np.sin(x) - y + 0.5 * w * x, -2.0 * w + x * y]
+
+
+def test_rigorous_V_step_with_a_limit_logs_its_steps_and_keeps_the_limit():
+    """rigorous_optimise_V with a limit on component 2 (w' as a stand-in
+    command) and a log: step 0 records the given P at its level; every step
+    is logged; a step kept has the limit's bound on its set at most b, and
+    that bound is above |w'| of the true field at 2000 states of the
+    returned set; a limit the old set already breaks stops at once with the
+    given P kept (its Taylor model computed when not given)."""
+    taylor = sos.taylor_polynomials(_tri3, 3, 3)
+    higher = sos.taylor_polynomials(_tri3, 3, 5)[:2]
+    P = sos.quadratic_lyapunov(taylor[1][:, :3])
+    s0 = sos.rigorous_level(_tri3, 3, P, level_max=100.0, form="quartic", extra_orders=2, weights=True,
+                            taylor=taylor, higher=higher)["level"]  # fmt: skip
+    logged = []
+    out = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, taylor=taylor, iterations=1,
+                                  limit=(2, 10.0), log=logged.append)  # fmt: skip
+    h0 = out["history"][0]
+    assert h0 == {"step": 0, "halfwidths": list(sos.slice_halfwidths(P, s0, (0, 1))), "level_of_given_P": s0,
+                  "certified": True}  # fmt: skip
+    assert logged[0] == h0 and all(h in logged for h in out["history"])
+    step = out["history"][1]
+    assert step["step"] == 1 and 0 < step["limit_bound_old_on_box"] <= 10.0
+    assert step["certified"] and step["limit_bound"] <= 10.0 and out["limit_bound"] == step["limit_bound"]
+    Pb = np.array(out["P"])
+    Z = sos._sample_ellipsoid(Pb, 1.0, 2000, np.random.default_rng(24))
+    assert np.abs(np.array(_tri3(list(Z)))[2]).max() <= out["limit_bound"]
+    tight = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, iterations=1,
+                                    limit=(2, 1e-6))  # fmt: skip
+    assert tight["history"][1]["stopped"] == "the old P has no margin on the box"
+    assert tight["history"][1]["certified"] is False and tight["history"][1]["limit_bound_old_on_box"] > 1e-6
+    np.testing.assert_allclose(tight["P"], P / s0, rtol=1e-12)
