@@ -1647,7 +1647,14 @@ def test_rigorous_V_step_with_a_limit_logs_its_steps_and_keeps_the_limit():
     step = out["history"][1]
     assert step["step"] == 1 and 0 < step["limit_bound_old_on_box"] <= 10.0
     assert step["certified"] and step["limit_bound"] <= 10.0 and out["limit_bound"] == step["limit_bound"]
+    # the step's record, and the kept P: the new one normalised to its certified level
+    assert step["inflate"] == 1.0 and step["eps_old_on_box"] > 0 and step["trials"] >= 1
+    assert step["level"] >= 1.0 and step["eps"] > 0 and "stopped" not in step
+    assert set(out) == {"P", "level", "eps", "K", "M", "C", "limit_bound", "history"}
+    assert out["level"] == 1.0 and out["eps"] == step["eps"] and len(out["K"]) == 3
+    assert np.array(out["M"]).shape == (3,) and np.array(out["C"]).shape == (3, 3)
     Pb = np.array(out["P"])
+    assert list(sos.slice_halfwidths(Pb, 1.0, (0, 1))) == pytest.approx(step["halfwidths"], rel=1e-12)
     Z = sos._sample_ellipsoid(Pb, 1.0, 2000, np.random.default_rng(24))
     assert np.abs(np.array(_tri3(list(Z)))[2]).max() <= out["limit_bound"]
     tight = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, iterations=1,
