@@ -1662,3 +1662,15 @@ def test_rigorous_V_step_with_a_limit_logs_its_steps_and_keeps_the_limit():
     assert tight["history"][1]["stopped"] == "the old P has no margin on the box"
     assert tight["history"][1]["certified"] is False and tight["history"][1]["limit_bound_old_on_box"] > 1e-6
     np.testing.assert_allclose(tight["P"], P / s0, rtol=1e-12)
+    # a margin no V can meet: the V step fails, recorded, and the given P is kept
+    fail = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, taylor=taylor, iterations=2,
+                                   eps_fraction=1e3)  # fmt: skip
+    assert fail["history"][1]["stopped"] == "V step failed" and fail["history"][1]["certified"] is False
+    assert len(fail["history"]) == 2 and "eps" not in fail
+    np.testing.assert_allclose(fail["P"], P / s0, rtol=1e-12)
+    # a growth of less than rtol (here 1000 %) ends the search after the step that made it
+    slow = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, taylor=taylor, iterations=2,
+                                   rtol=10.0)  # fmt: skip
+    assert (
+        len(slow["history"]) == 2 and slow["history"][1]["certified"] and "stopped" not in slow["history"][1]
+    )
