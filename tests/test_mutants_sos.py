@@ -647,8 +647,9 @@ def test_bound_on_set_of_a_linear_function_is_the_support_function():
 def test_certify_region_bisects_to_the_known_levels():
     """x' = -x + x^3, V = x^2: rho -> 1 (known_case_rho); with the limit
     0.25 - x^2 >= 0 on the set, rho -> 0.25; an rho_max already feasible is
-    returned as is; an unstable field gives None."""
-    assert sos.known_case_rho() == pytest.approx(1.0, rel=2e-3)
+    returned as is; an unstable field gives None. known_case_rho bisects to
+    its tolerance, 1e-5 of its rho_max 2, from below."""
+    assert 1.0 - 2e-5 <= sos.known_case_rho() <= 1.0
     prog = MathematicalProgram()
     x = prog.NewIndeterminates(1, "x")[0]
     xs = Variables([x])
@@ -763,6 +764,55 @@ def test_alternation_with_a_limit_keeps_it_and_refuses_one_the_first_set_breaks(
     f_bad, z_bad, _ = _linear(-A2)
     P, hist = sos.optimise_quadratic_V(f_bad, z_bad, P0, (0, 1))
     assert P is None and not any(h["certified"] for h in hist)
+
+
+def test_reshape_V_with_a_multiplier_keeps_the_sos_condition_it_was_given():
+    """The V step with the multiplier lambda(z) of the multiplier step (not 0)
+    on reversed Van der Pol: the P it returns satisfies -dV/dt - lambda (1 - V)
+    - eps z'z >= 0, an SOS condition, at every one of 300 points of the plane,
+    inside the set and outside it (where 1 - V < 0 makes the sign matter)."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    f = [Polynomial(-z[1], zs), Polynomial(z[0] + (9.0 * z[0] * z[0] - 1) * z[1], zs)]
+    P0 = sos.quadratic_lyapunov(np.array([[0.0, -1.0], [1.0, -1.0]]))
+    rho, _ = sos.level_of_V(f, z, P0)
+    eps0, lam = sos.multiplier_step(f, z, P0 / (0.98 * rho))
+    assert eps0 > 0 and lam.TotalDegree() == 2
+    eps = 0.5 * eps0
+    P = sos.reshape_V(f, z, lam, (0, 1), eps=eps)
+    Z = np.random.default_rng(23).uniform(-2, 2, (2, 300))
+    x, y = Z
+    fx, fy = -y, x + (9.0 * x * x - 1) * y
+    V = np.einsum("im,ij,jm->m", Z, P, Z)
+    vdot = 2 * ((P[0, 0] * x + P[0, 1] * y) * fx + (P[1, 0] * x + P[1, 1] * y) * fy)
+    lv = np.array([lam.Evaluate({z[0]: a, z[1]: b}) for a, b in Z.T])
+    assert np.all(lv >= -1e-9)
+    cond = -vdot - lv * (1 - V) - eps * (x * x + y * y)
+    assert np.all(cond >= -1e-6 * (1 + np.abs(vdot) + np.abs(lv * V)))
+
+
+def test_alternation_on_van_der_pol_stops_by_its_rule_and_keeps_the_widest_slice():
+    """The reversed Van der Pol oscillator (scaled by 3), default rtol and
+    margin: the history's steps are numbered from 0 with the same fields;
+    every step but the last grew the slice's smaller extent by more than
+    rtol = 2 %, and it stops at the step that grew less or after
+    ``iterations`` V steps (here it grows, so at least one V step is made);
+    the P returned is the widest step's, certified at 1."""
+    prog = MathematicalProgram()
+    z = list(prog.NewIndeterminates(2, "z"))
+    zs = Variables(z)
+    f = [Polynomial(-z[1], zs), Polynomial(z[0] + (9.0 * z[0] * z[0] - 1) * z[1], zs)]
+    P0 = sos.quadratic_lyapunov(np.array([[0.0, -1.0], [1.0, -1.0]]))
+    P, hist = sos.optimise_quadratic_V(f, z, P0, (0, 1), iterations=3)
+    assert [h["step"] for h in hist] == list(range(len(hist))) and len(hist) >= 2
+    assert all(set(h) == {"step", "eps", "halfwidths", "limit_bounds", "certified"} for h in hist)
+    assert all(h["certified"] and h["eps"] > 0 for h in hist)
+    m = [min(h["halfwidths"]) for h in hist]
+    assert all(b > 1.02 * a for a, b in zip(m[:-2], m[1:-1], strict=True))
+    assert len(hist) == 4 or m[-1] <= 1.02 * m[-2]
+    assert min(sos.slice_halfwidths(P, 1.0, (0, 1))) == pytest.approx(max(m), rel=1e-9)
+    assert sos.multiplier_step(f, z, P)[0] > 0
 
 
 def test_rigorous_level_of_a_polynomial_field_is_its_taylor_level_and_a_known_level_is_kept():
@@ -906,6 +956,15 @@ def test_rigorous_margin_holds_for_the_worst_remainder_at_sampled_points():
     r = C @ (Z / h[:, None]) ** 4
     worst = np.sum(grad * (A2 @ Z), axis=0) + np.sum(np.abs(grad) * r, axis=0)
     assert np.all(worst <= -eps * np.sum(Z * Z, axis=0) + 1e-9)
+    # the max-norm quartic term K sum_i (z_i / h_i)^4 near its limit, on a box with h_i < 1
+    Zs = sos._sample_ellipsoid(P, 0.05, 4000, rng)
+    M = np.array([0.03, 0.06])
+    eps, _, h = sos.rigorous_margin_step(f, z, P, 0.05, M, form="quartic")
+    assert 0 < eps < 0.3 and np.all(h < 0.5)
+    grad = 2 * P @ Zs
+    w = np.abs(Zs / h[:, None]).max(axis=0) ** 4
+    worst = np.sum(grad * (A2 @ Zs), axis=0) + np.sum(np.abs(grad) * M[:, None], axis=0) * w
+    assert np.all(worst <= -eps * np.sum(Zs * Zs, axis=0) + 1e-9)
 
 
 class _FailedSolver:
@@ -988,6 +1047,28 @@ def test_rigorous_level_is_the_closed_form_level_of_a_known_remainder():
     k = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol, level_known=2 * s_quad)
     assert k["trials"][0]["level"] == 2 * s_quad and k["trials"][0]["eps"] < 0
     assert s_quad / (1 + tol) <= k["level"] <= s_quad
+
+
+def test_rigorous_level_bisects_to_a_small_level_and_gives_up_after_40_factors_of_4():
+    """The bisection's tolerance is relative to the level: with c 100 times
+    larger the closed-form level is 100^(2/3) times smaller, and it is still
+    found within tol below; an unstable loop is certified at no level: level
+    0, no eps, after level_max and 40 factors of 4 below it (41 trials). (From
+    level_max 4^30, so no trial is below 1e-6: below about 1e-12 the solver
+    reports the margin at its bound 1e3 for this unstable loop, a numerical
+    failure left open, docs/testing.md.)"""
+    field, P, _, s_quad, _ = _quartic_perturbed(c=50.0)
+    tol = 0.03
+    out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol)
+    assert s_quad < 0.1 and s_quad / (1 + tol) <= out["level"] <= s_quad
+
+    def unstable(z):
+        x, y = z
+        return [-y, 2.0 * x + 1.5 * y]
+
+    out = sos.rigorous_level(unstable, 2, np.eye(2), level_max=4.0**30, remainder=False)
+    assert out["level"] == 0.0 and "eps" not in out and "M" not in out
+    assert [t["level"] for t in out["trials"]] == pytest.approx([4.0 ** (30 - k) for k in range(41)])
 
 
 def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkeypatch):
@@ -1122,10 +1203,14 @@ def test_eic_line_field_on_floats_and_on_jets_is_the_eic_loop():
     model) equals central differences of that loop; the scale is the
     documented one (m, rad, m/s, m/s^2 per unit of z)."""
     from bikebot_drake.analysis.roa import RoaConfig
+    from bikebot_drake.controllers.eic_laws import EicGains
 
-    cfg = RoaConfig(speed=2.0)
+    # a bike and gains that are not the defaults, so both are seen to take the config's
+    bike = BikebotParams().replace(J_b=3.0, steer_rate_max=5.0)
+    cfg = RoaConfig(speed=2.0, params=bike, gains=EicGains(a0=150.0, a1=20.0))
     field, scale = sos.eic_line_field(cfg)
-    fun, n, scale_model, _ = sos._eic_model(cfg)
+    fun, n, scale_model, limits = sos._eic_model(cfg)
+    assert n == 8 and limits == [("steer_rate", 8, 5.0)]  # the command is row 8 of fun's 9
     np.testing.assert_array_equal(scale, scale_model)
     np.testing.assert_allclose(
         scale, [0.3, 0.3, math.radians(10), 0.6, 0.5, math.radians(10), math.radians(5), math.radians(20)]
@@ -1287,3 +1372,305 @@ def test_split_pieces_keep_zero_in_their_base_box_and_the_unweighted_split_takes
     st = {}
     M = sos.taylor_remainder_bound(field, 2, [0.5, 0.5], max_boxes=16, stats=st)
     assert st["boxes"] == 7 and np.all(M < 1e-300)
+
+
+# ---------------------------------------------------------------------------
+# Group D: the fitted certificate and the loop models, on toy models (branch mutsos)
+# ---------------------------------------------------------------------------
+
+_TOY_SCALE = np.array([0.01, 0.02, 0.05])
+
+
+def _toy_rates(Z, damping=1.0):
+    """Reversed Van der Pol in (roll, roll rate), a decaying pivot (scaled states)."""
+    x, y, w = Z
+    return np.array([-y, x + (x**2 - damping) * y, -w])
+
+
+def _toy_gyro_model(bound=2.0, damping=1.0, seen=None):
+    """A stand-in for _gyro_model: the rates, a cubic (so their fit is exact), and two
+    commands, y and x + 0.01 x^4 (whose degree-3 fit leaves a residual); records its cfg."""
+
+    def fun(Z):
+        return np.vstack([_toy_rates(Z, damping), Z[1], Z[0] + 0.01 * Z[0] ** 4])
+
+    def model(cfg):
+        if seen is not None:
+            seen.append(cfg)
+        return fun, 3, _TOY_SCALE, [("pivot_rate", 3, bound), ("pivot_accel", 4, bound)]
+
+    return model
+
+
+class _Region:
+    area_deg2_per_s = 0.5  # deg^2/s, below 1 (an area, not a fraction)
+
+
+def _stand_in_batch(monkeypatch, fail=None):
+    """simulate_batch stood in for: records the plant states, fails where ``fail``(x0) holds."""
+    from bikebot_drake.analysis import roa
+
+    seen = []
+
+    def fake(cfg_, x0):
+        assert cfg_.controller in ("gyro", "eic")  # the item's config, not None
+        seen.append(np.array(x0))
+        bad = np.zeros(x0.shape[1], bool) if fail is None else fail(x0)
+        return roa.BatchOutcome(~bad, *([None] * 5))
+
+    monkeypatch.setattr(roa, "simulate_batch", fake)
+    return seen
+
+
+def _shoelace(b):
+    x, y = np.asarray(b)
+    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def test_certify_item_on_a_toy_model_reports_the_set_it_certified(monkeypatch):
+    """certify_item with _gyro_model stood in for by a cubic toy (reversed Van
+    der Pol, a decaying pivot) and the 100 Hz loop by a recorder: the fit is
+    exact, the linear eigenvalues are the toy's by hand, the validation
+    states lie in {z'Pz <= 1} as plant states (roll, roll rate, pivot at rows
+    6, 7, 8), dV/dt of the true toy is negative there, the slice's
+    half-widths and boundary are the sampled ellipse's (deg, deg/s), the area
+    fraction the shoelace area over the region's, and the scenario estimate
+    is made on the same P. A state that fails leaves rho None, with no P."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    cfgs = []
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(seen=cfgs))
+    seen = _stand_in_batch(monkeypatch)
+    out = sos.certify_item(cfg, samples=300, region=_Region(), scenario=40)
+    assert cfgs == [cfg] and out["rho"] == 1.0 and out["rho_sos"] == 1.0
+    # degree 3: the rates exactly, not the command's x^4
+    assert max(out["fit_residual_max"][:4]) < 1e-9 < 1e-5 < out["fit_residual_max"][4]
+    assert len(out["history"]) <= 2 and 0 < out["certificate_seconds"] < 600  # iterations=1: two steps
+    lin = sorted(out["linear_eigenvalues"])
+    assert np.allclose(lin, [[-1.0, 0.0], [-0.5, -math.sqrt(3) / 2], [-0.5, math.sqrt(3) / 2]], atol=1e-9)
+    P = np.array(out["P"])
+    assert out["scale"] == _TOY_SCALE.tolist()
+    x0 = seen[0]
+    assert x0.shape == (9, 300) and np.all(x0[[0, 1, 2, 4, 5]] == 0) and np.all(x0[3] == cfg.speed)
+    Z = x0[6:9] / _TOY_SCALE[:, None]
+    assert np.all(np.einsum("im,ij,jm->m", Z, P, Z) <= 1.0 + 1e-9)
+    rel = 2 * np.einsum("im,ij,jm->m", Z, P, _toy_rates(Z)) / np.einsum("im,im->m", Z, Z)
+    assert out["true_vdot_violations"] == 0 and out["true_vdot_max_relative"] == pytest.approx(rel.max())
+    assert (
+        out["validation_samples"] == out["samples"] == 300
+        and out["validation_failures"] == out["failures"] == 0
+    )
+    th = np.linspace(0, 2 * np.pi, 20001)
+    c = np.array([np.cos(th), np.sin(th)])
+    S = P[:2, :2]
+    b = np.degrees(c * np.sqrt(1.0 / np.einsum("im,ij,jm->m", c, S, c)) * _TOY_SCALE[:2, None])
+    assert out["certified_roll_halfwidth_deg"] == pytest.approx(b[0].max(), rel=1e-6)
+    assert out["certified_roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max(), rel=1e-6)
+    assert out["certified_area_deg2_per_s"] == pytest.approx(_shoelace(b), rel=1e-6)
+    assert out["certified_area_fraction"] == pytest.approx(_shoelace(b) / 0.5, rel=1e-6)
+    bd = np.array(out["boundary_deg"])
+    assert bd.shape == (2, 73) and bd[0].max() == pytest.approx(b[0].max(), rel=1e-3)
+    assert bd[1].max() == pytest.approx(b[1].max(), rel=1e-3)
+    assert _shoelace(bd) == pytest.approx(_shoelace(b), rel=5e-3)  # 73 points on the same ellipse
+    for h in out["history"]:
+        assert h["halfwidths_deg"] == pytest.approx(np.degrees(np.array(h["halfwidths"]) * _TOY_SCALE[:2]))
+    # the scenario estimate: on the same P, with as many fresh states to check
+    sc = out["scenario"]  # on {V <= 400} by default: nothing fails, so the level is 400
+    assert sc["samples"] == sc["check_samples"] == 40 and sc["level"] == 400.0 and sc["level_max"] == 400.0
+    assert sc["roll_halfwidth_deg"] == pytest.approx(b[0].max() * 20.0, rel=1e-6)
+    assert sc["roll_rate_halfwidth_deg_s"] == pytest.approx(b[1].max() * 20.0, rel=1e-6)
+    bs = np.array(sc["boundary_deg"])
+    assert bs.shape == (2, 73) and len(seen) == 3
+    assert bs[0].max() == pytest.approx(20.0 * bd[0].max()) and bs[1].max() == pytest.approx(
+        20.0 * bd[1].max()
+    )
+    assert _shoelace(bs) == pytest.approx(400.0 * _shoelace(bd), rel=1e-9)
+    Zs = seen[1][6:9] / _TOY_SCALE[:, None]
+    assert np.einsum("im,ij,jm->m", Zs, P, Zs).max() <= 400.0 * (1 + 1e-9)  # in {V <= level_max}
+    # states that fail: counted, no rho, no P
+    seen = _stand_in_batch(monkeypatch, fail=lambda x: x[6] > 0)
+    empty = _Region()
+    empty.area_deg2_per_s = 0.0  # a region with no recovered state: no fraction
+    out = sos.certify_item(cfg, samples=200, region=empty, scenario=40)
+    assert out["certified_area_fraction"] is None and out["certified_area_deg2_per_s"] > 0
+    assert out["rho"] is None and out["rho_sos"] == 1.0 and "P" not in out and "scenario" not in out
+    assert out["validation_failures"] == out["failures"] == int((seen[0][6] > 0).sum()) > 0
+    assert len(seen) == 1
+
+
+def test_certify_item_refuses_an_unstable_model_and_a_broken_limit(monkeypatch):
+    """A toy whose linear part is not Hurwitz gets the note and no
+    certificate; a command bound the first set breaks gives no rho_sos."""
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    seen = _stand_in_batch(monkeypatch)
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(damping=-0.5))  # eigenvalues 0.25 +- 0.97j
+    out = sos.certify_item(cfg, samples=50, region=_Region())
+    assert out["note"] == "linear part not Hurwitz: no quadratic certificate" and out["rho"] is None
+    assert "rho_sos" not in out and 0 <= out["certificate_seconds"] < 600
+    assert out["model"] == "gyro loop, 3 states, fitted degree 3 on |z| <= 1"
+    for key in ("certified_roll_halfwidth_deg", "certified_area_fraction", "validation_failures"):
+        assert out[key] is None
+    monkeypatch.setattr(sos, "_gyro_model", _toy_gyro_model(bound=1e-3))
+    out = sos.certify_item(cfg, samples=50, region=_Region())
+    assert out["rho_sos"] is None and out["rho"] is None and out["history"][0]["certified"] is False
+    assert seen == []
+
+
+def test_plant_states_put_each_model_state_in_its_named_slot():
+    """_plant_states against the plant's STATE_NAMES: the gyro model's
+    (roll, roll rate, pivot) at standstill, the EIC model's errors from the
+    line (x, y, yaw, speed - v, accel, steer, roll, roll rate) with the
+    speed v added back and the pivot at 0."""
+    from bikebot_drake.analysis.roa import RoaConfig
+    from bikebot_drake.plant.bikebot import STATE_NAMES
+
+    row = {name: k for k, name in enumerate(STATE_NAMES)}
+    rng = np.random.default_rng(21)
+    G = rng.uniform(-1, 1, (3, 5))
+    x = sos._plant_states(RoaConfig(speed=0.0, controller="gyro"), G)
+    assert x.shape == (9, 5)
+    for k, name in enumerate(("roll", "roll_rate", "pivot")):
+        assert np.array_equal(x[row[name]], G[k])
+    assert not np.any(x[[row[n] for n in STATE_NAMES if n not in ("roll", "roll_rate", "pivot")]])
+    E = rng.uniform(-1, 1, (8, 5))
+    x = sos._plant_states(RoaConfig(speed=2.5), E)
+    names = ("x", "y", "yaw", "speed", "accel", "steer", "roll", "roll_rate")
+    for k, name in enumerate(names):
+        assert np.allclose(x[row[name]], E[k] + (2.5 if name == "speed" else 0.0), rtol=0, atol=1e-15)
+    assert not np.any(x[row["pivot"]])
+
+
+def test_gyro_model_is_the_standstill_loop_with_its_command_and_rate(monkeypatch):
+    """_gyro_model's rows against two other routes: the rates equal
+    gyro_standstill_field's (the diagram's law with its limited actuation:
+    the same inside the limits), the command row is the pivot's own rate
+    (an ideal pivot), the command's rate along the flow equals its gradient
+    (central differences per coordinate) times the flow; the pivot-rate
+    limit is the rate from which braking at gamma_w_max stops at phi_w_max
+    from the box's pivot angle."""
+    from bikebot_drake.analysis.roa import RoaConfig
+    from bikebot_drake.controllers.eic_laws import EicGains
+
+    # not the defaults, so the law is seen to take the config's bike and gains
+    bike = BikebotParams().replace(J_b=3.0, I_z=0.05, gamma_w_max=5.0)
+    cfg = RoaConfig(speed=0.0, controller="gyro", params=bike, gains=EicGains(a0=150.0, a1=20.0))
+    fun, n, scale, limits = sos._gyro_model(cfg)
+    field, scale2 = sos.gyro_standstill_field(cfg)
+    assert n == 3 and np.array_equal(scale, scale2)
+    Z = np.random.default_rng(22).uniform(-0.3, 0.3, (3, 7))
+    F = fun(Z)
+    assert F.shape == (5, 7)
+    assert np.allclose(F[:3], np.array(field(list(Z))), rtol=1e-9, atol=1e-12)
+    assert np.allclose(F[3], F[2] * scale[2], rtol=1e-9, atol=1e-12)
+    h = 1e-4
+    grad = [(fun(Z + h * e[:, None])[3] - fun(Z - h * e[:, None])[3]) / (2 * h) for e in np.eye(3)]
+    assert np.allclose(F[4], sum(g * F[k] for k, g in enumerate(grad)), rtol=1e-4, atol=1e-8)
+    p = cfg.params
+    (name1, row1, b1), (name2, row2, b2) = limits
+    assert (name1, row1, name2, row2) == ("pivot_rate", 3, "pivot_accel", 4) and b2 == p.gamma_w_max
+    assert b1 <= p.u_w_max
+    if b1 < p.u_w_max:
+        assert scale[2] + b1**2 / (2 * p.gamma_w_max) == pytest.approx(p.phi_w_max, rel=1e-12)
+
+
+def test_scenario_level_statistics_against_sampling_and_the_binomial(monkeypatch):
+    """scenario_level on a 3-state P (the gyro's states) with a stand-in loop
+    that fails where |roll| > 0.5 scale: eps is the scenario theorem's, in
+    (0, 1); the set's share eps_within_set is eps over the sampled share of
+    {V <= level_max} that lies in {V < level} (the volume ratio
+    (level / level_max)^(n/2)); the check's failures are the stand-in's on
+    the fresh states, and its upper bound is Clopper-Pearson's, the u at which
+    P(Binomial(check, u) <= k) = beta; the defaults: beta 1e-3, no check."""
+    from scipy.stats import binom
+
+    from bikebot_drake.analysis.roa import RoaConfig
+
+    cfg = RoaConfig(speed=0.0, controller="gyro")
+    scale = np.array([0.01, 0.02, 0.05])
+    seen = _stand_in_batch(monkeypatch, fail=lambda x: np.abs(x[6]) > 0.5 * 0.01)
+    P = np.diag([1.0, 2.0, 0.5])
+    out = sos.scenario_level(cfg, P, scale, level_max=4.0, samples=3000, check=800, beta=0.01)
+    assert set(out) >= {
+        "level",
+        "level_max",
+        "eps",
+        "beta",
+        "samples",
+        "failures",
+        "eps_within_set",
+        "seconds",
+    }
+    assert out["beta"] == 0.01 and out["samples"] == 3000 and 0 < out["seconds"] < 600
+    assert 0 < out["eps"] < 1 and (1 - out["eps"]) ** 3000 == pytest.approx(0.01, rel=1e-9)
+    s = out["level"]
+    assert 0.25 <= s < 4.0  # {V <= 0.25} keeps |z_0| <= 0.5
+    Z = seen[0][6:9] / scale[:, None]
+    share = np.mean(np.einsum("im,ij,jm->m", Z, P, Z) < s)
+    assert share == pytest.approx((s / 4.0) ** 1.5, rel=0.15)
+    assert out["eps_within_set"] == pytest.approx(min(1.0, out["eps"] / share), rel=0.15)
+    k = int((np.abs(seen[1][6]) > 0.005).sum())
+    assert out["check_samples"] == 800 and out["check_failures"] == k
+    u = out["check_failure_upper"]
+    assert k / 800 < u < 1 and binom.cdf(k, 800, u) == pytest.approx(0.01, rel=1e-6)
+    plain = sos.scenario_level(cfg, P, scale, level_max=4.0, samples=200)
+    assert plain["beta"] == 1e-3 and "check_samples" not in plain and len(seen) == 3
+
+
+def _tri3(z):
+    """test_sos_eic.py's damped pendulum driven by a third, decaying state."""
+    x, y, w = z
+    return [y, -np.sin(x) - y + 0.5 * w * x, -2.0 * w + x * y]
+
+
+def test_rigorous_V_step_with_a_limit_logs_its_steps_and_keeps_the_limit():
+    """rigorous_optimise_V with a limit on component 2 (w' as a stand-in
+    command) and a log: step 0 records the given P at its level; every step
+    is logged; a step kept has the limit's bound on its set at most b, and
+    that bound is above |w'| of the true field at 2000 states of the
+    returned set; a limit the old set already breaks stops at once with the
+    given P kept (its Taylor model computed when not given)."""
+    taylor = sos.taylor_polynomials(_tri3, 3, 3)
+    higher = sos.taylor_polynomials(_tri3, 3, 5)[:2]
+    P = sos.quadratic_lyapunov(taylor[1][:, :3])
+    s0 = sos.rigorous_level(_tri3, 3, P, level_max=100.0, form="quartic", extra_orders=2, weights=True,
+                            taylor=taylor, higher=higher)["level"]  # fmt: skip
+    logged = []
+    out = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, taylor=taylor, iterations=1,
+                                  limit=(2, 10.0), log=logged.append)  # fmt: skip
+    h0 = out["history"][0]
+    assert h0 == {"step": 0, "halfwidths": list(sos.slice_halfwidths(P, s0, (0, 1))), "level_of_given_P": s0,
+                  "certified": True}  # fmt: skip
+    assert logged[0] == h0 and all(h in logged for h in out["history"])
+    step = out["history"][1]
+    assert step["step"] == 1 and 0 < step["limit_bound_old_on_box"] <= 10.0
+    assert step["certified"] and step["limit_bound"] <= 10.0 and out["limit_bound"] == step["limit_bound"]
+    # the step's record, and the kept P: the new one normalised to its certified level
+    assert step["inflate"] == 1.0 and step["eps_old_on_box"] > 0 and step["trials"] >= 1
+    assert step["level"] >= 1.0 and step["eps"] > 0 and "stopped" not in step
+    assert set(out) == {"P", "level", "eps", "K", "M", "C", "limit_bound", "history"}
+    assert out["level"] == 1.0 and out["eps"] == step["eps"] and len(out["K"]) == 3
+    assert np.array(out["M"]).shape == (3,) and np.array(out["C"]).shape == (3, 3)
+    Pb = np.array(out["P"])
+    assert list(sos.slice_halfwidths(Pb, 1.0, (0, 1))) == pytest.approx(step["halfwidths"], rel=1e-12)
+    Z = sos._sample_ellipsoid(Pb, 1.0, 2000, np.random.default_rng(24))
+    assert np.abs(np.array(_tri3(list(Z)))[2]).max() <= out["limit_bound"]
+    tight = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, iterations=1,
+                                    limit=(2, 1e-6))  # fmt: skip
+    assert tight["history"][1]["stopped"] == "the old P has no margin on the box"
+    assert tight["history"][1]["certified"] is False and tight["history"][1]["limit_bound_old_on_box"] > 1e-6
+    np.testing.assert_allclose(tight["P"], P / s0, rtol=1e-12)
+    # a margin no V can meet: the V step fails, recorded, and the given P is kept
+    fail = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, taylor=taylor, iterations=2,
+                                   eps_fraction=1e3)  # fmt: skip
+    assert fail["history"][1]["stopped"] == "V step failed" and fail["history"][1]["certified"] is False
+    assert len(fail["history"]) == 2 and "eps" not in fail
+    np.testing.assert_allclose(fail["P"], P / s0, rtol=1e-12)
+    # a growth of less than rtol (here 1000 %) ends the search after the step that made it
+    slow = sos.rigorous_optimise_V(_tri3, 3, P, (0, 1), level=s0, higher=higher, taylor=taylor, iterations=2,
+                                   rtol=10.0)  # fmt: skip
+    assert (
+        len(slow["history"]) == 2 and slow["history"][1]["certified"] and "stopped" not in slow["history"][1]
+    )
