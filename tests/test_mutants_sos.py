@@ -1053,10 +1053,10 @@ def test_rigorous_level_bisects_to_a_small_level_and_gives_up_after_40_factors_o
     """The bisection's tolerance is relative to the level: with c 100 times
     larger the closed-form level is 100^(2/3) times smaller, and it is still
     found within tol below; an unstable loop is certified at no level: level
-    0, no eps, after level_max and 40 factors of 4 below it (41 trials). (From
-    level_max 4^30, so no trial is below 1e-6: below about 1e-12 the solver
-    reports the margin at its bound 1e3 for this unstable loop, a numerical
-    failure left open, docs/testing.md.)"""
+    0, no eps, after level_max and 40 factors of 4 below it (41 trials), from
+    level_max 4^30 and from level_max 1, whose trials go down to 1e-24 (the
+    program posed at level 1: before, below about 1e-12 the solver reported
+    the margin at its bound 1e3 for this loop and certified it at 1.2e-12)."""
     field, P, _, s_quad, _ = _quartic_perturbed(c=50.0)
     tol = 0.03
     out = sos.rigorous_level(field, 2, P, level_max=10 * s_quad, tol=tol)
@@ -1069,6 +1069,28 @@ def test_rigorous_level_bisects_to_a_small_level_and_gives_up_after_40_factors_o
     out = sos.rigorous_level(unstable, 2, np.eye(2), level_max=4.0**30, remainder=False)
     assert out["level"] == 0.0 and "eps" not in out and "M" not in out
     assert [t["level"] for t in out["trials"]] == pytest.approx([4.0 ** (30 - k) for k in range(41)])
+    out = sos.rigorous_level(unstable, 2, np.eye(2), level_max=1.0, remainder=False)
+    assert out["level"] == 0.0 and len(out["trials"]) == 41
+    # the margin of V = z'z is the same at every level: the largest eigenvalue of A + A' over 2, negated
+    A = np.array([[0.0, -1.0], [2.0, 1.5]])
+    exact = -np.linalg.eigvalsh(A + A.T).max()
+    assert [t["eps"] for t in out["trials"]] == pytest.approx([exact] * 41, abs=1e-5)
+
+
+@pytest.mark.parametrize("level", [1e-14, 1e-6, 1.0, 1e6])
+def test_rigorous_margin_step_is_the_same_program_at_any_level(level):
+    """The condition is posed at level 1 (z = sqrt(level) w, divided by the
+    level): on a linear loop, whose margin does not depend on the level, the
+    stable A2 gives its Lyapunov margin 1 and the unstable one -3.30 at
+    every level from 1e-14 to 1e6."""
+    f, z, _ = _linear(A2)
+    eps, _, h = sos.rigorous_margin_step(f, z, sos.quadratic_lyapunov(A2), level, np.zeros(2))
+    assert eps == pytest.approx(1.0, abs=1e-4)
+    np.testing.assert_allclose(h, np.sqrt(level * np.diag(np.linalg.inv(sos.quadratic_lyapunov(A2)))))
+    A = np.array([[0.0, -1.0], [2.0, 1.5]])
+    f, z, _ = _linear(A)
+    eps, _, _ = sos.rigorous_margin_step(f, z, np.eye(2), level, np.zeros(2))
+    assert eps == pytest.approx(-np.linalg.eigvalsh(A + A.T).max(), abs=1e-4)
 
 
 def test_rigorous_level_through_a_higher_order_model_charges_x4_to_x_only(monkeypatch):

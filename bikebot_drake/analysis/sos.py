@@ -1377,6 +1377,15 @@ def _check_margin_options(form, power) -> None:
         raise ValueError(f"power: {power!r} is not 2 or 4")
 
 
+def _at_unit_level(p: Polynomial, level: float) -> Polynomial:
+    """p(sqrt(level) w) / level, in the same indeterminates (named z, read
+    as w): each monomial of degree d scaled by level^(d/2 - 1)."""
+    s = math.sqrt(level)
+    return Polynomial(
+        {m: c * (s ** m.total_degree() / level) for m, c in p.monomial_to_coefficient_map().items()}
+    )
+
+
 def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, power: int = 2,
                          form: str = "quadratic", solver=None, halfwidths=None,
                          return_multiplier: bool = False):  # fmt: skip
@@ -1456,7 +1465,12 @@ def rigorous_margin_step(f, z, P: np.ndarray, level: float, M: np.ndarray, *, po
         robust = K * ww
     lam, _ = prog.NewSosPolynomial(zs, 2)
     eps = prog.NewContinuousVariables(1, "eps")[0]
-    prog.AddSosConstraint(-_vdot(V, f, z) - robust - lam * (level - V) - Polynomial(eps, zs) * zz)
+    condition = -_vdot(V, f, z) - robust - lam * (level - V) - Polynomial(eps, zs) * zz
+    # posed at level 1: z = sqrt(level) w and the whole condition / level (an SOS polynomial stays
+    # one under both, so the program is the same; only its scaling changes). In z, a small level
+    # puts lambda's constant term into coefficients of order level, below the solver's tolerance:
+    # an unstable loop (x' = -y, y' = 2x + 1.5y) was "certified" with eps at its bound at 1.2e-12
+    prog.AddSosConstraint(_at_unit_level(condition, level))
     prog.AddBoundingBoxConstraint(-1e3, 1e3, eps)
     prog.AddLinearCost(-eps)
     result = (solver or _solver()).Solve(prog)
