@@ -53,19 +53,20 @@ def test_box_coordinates_are_the_fields_own():
 
 
 def test_the_point_field_and_the_traced_box_field_are_the_generic_ones():
-    """sos.gyro_standstill_point_field on floats equals gyro_standstill_field
-    column by column, and the box field traced from it (run as generated
+    """gyro_standstill_field at one point of AutoDiffXd (its branch for
+    scalars that are not floats, which the traced values take) equals its
+    float batch column by column, and the box field traced from it (run as generated
     Python, no numba) equals gyro_box_field, at random states of the box and
     beyond it (where the law's pivot-rate bounds act)."""
     from bikebot_drake import _compile
 
     cfg = RoaConfig(speed=0.0, controller="gyro")
-    f, scale = sos.gyro_standstill_field(cfg)
-    fp, scale_p = sos.gyro_standstill_point_field(cfg)
-    np.testing.assert_array_equal(scale_p, scale)
+    from pydrake.autodiffutils import AutoDiffXd
+
+    f, _ = sos.gyro_standstill_field(cfg)
     Z = np.random.default_rng(1).uniform(-30, 30, (3, 40))
     batch = np.array(f(list(Z)))
-    points = np.array([fp(list(Z[:, j])) for j in range(Z.shape[1])], float).T
+    points = np.array([[d.value() for d in f([AutoDiffXd(v) for v in Z[:, j]])] for j in range(Z.shape[1])]).T
     np.testing.assert_allclose(points, batch, rtol=1e-12, atol=1e-12)
     box = dict(roll_halfwidth=math.radians(0.1), pivot_error_max=0.01)
     g = sos_gyro.gyro_box_field(cfg, **box)

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 
 import numpy as np
 from pydrake.solvers import ClarabelSolver, CsdpSolver, MathematicalProgram
@@ -472,8 +473,11 @@ def gyro_standstill_field(cfg):
     state z = (roll, roll rate, pivot) / scale, for a Taylor model: the
     diagram's GyroLaw (stationary mode, continuous, no pivot servo, its rate
     bounds applied) and plant_dynamics, the steering and speed at zero. Runs
-    on float arrays (one column per point) and on :data:`BranchJet` of
-    floats or :class:`Interval` (the law's guards through ``where``).
+    on float arrays (one column per point) and at one point of other
+    scalars: :data:`BranchJet` of floats or :class:`Interval` (the law's
+    guards through ``where``), AutoDiffXd, and the compiled path's traced
+    values (:class:`bikebot_drake._compile.Traced`, for
+    :func:`~bikebot_drake.analysis.sos_gyro.gyro_box_field_source`).
 
     Returns:
         (field, scale): field(z) -> [roll', roll_rate', pivot'] / scale.
@@ -498,52 +502,13 @@ def gyro_standstill_field(cfg):
         for k, r in enumerate(rows):
             X[r] = scale[k] * z[k]
         inputs = {"state": X, "reference": ref, **fixed}
-        if not isinstance(z[0], BranchJet):  # a batch: one column per point
+        if isinstance(z[0], np.ndarray | numbers.Real):  # a batch: one column per point
             X = np.array([np.broadcast_to(x, np.shape(z[0])) for x in X], float)
             inputs = {"state": X, **{k: v[:, None] for k, v in inputs.items() if k != "state"}}
         with np.errstate(divide="ignore", invalid="ignore"):  # the moving branch, dropped, divides by 0
             outputs, _ = law(0.0, inputs, law.initial_memory())
             batch = X.dtype != object
             dx = eq.plant_dynamics(p, X, np.array(list(outputs["actuation"]), float if batch else object))
-        return [dx[r] / scale[k] for k, r in enumerate(rows)]
-
-    return field, scale
-
-
-def gyro_standstill_point_field(cfg):
-    """:func:`gyro_standstill_field` at one point whose coordinates are
-    scalars of a type its batch branch cannot take: the compiled path's
-    traced values (:class:`bikebot_drake._compile.Traced`; that branch makes
-    a float array) or floats. The same law, inputs and state rows, the
-    lines of its jet branch (tests/test_sos_gyro.py checks that the two
-    fields agree); added beside it, not into it, while the mutation runs on
-    this module were under way (docs/performance.md, `make test`).
-
-    Returns:
-        (field, scale): field(z) -> [roll', roll_rate', pivot'] / scale,
-        three scalars of z's type.
-    """
-    from bikebot_drake.analysis.roa import trajectory
-    from bikebot_drake.controllers.eic_laws import DIAGNOSTIC_NAMES
-    from bikebot_drake.controllers.gyro import GyroLaw
-    from bikebot_drake.controllers.supervisor import STATIONARY
-    from bikebot_drake.plant import equations as eq
-
-    p = cfg.params
-    law = GyroLaw(p, cfg.gains, cfg.orbit, period=None, pivot_servo=False)
-    ref = trajectory(cfg).reference_vector(0.0)
-    fixed = {"eic_actuation": np.zeros(3), "eic_diagnostics": np.zeros(len(DIAGNOSTIC_NAMES)),
-             "mode": np.array([float(STATIONARY), 0.0, 0.0])}  # fmt: skip
-    _, scale = gyro_standstill_field(cfg)
-    rows = (6, 7, 8)
-
-    def field(z):
-        X = np.empty(9, object)
-        X[:] = 0.0
-        for k, r in enumerate(rows):
-            X[r] = scale[k] * z[k]
-        outputs, _ = law(0.0, {"state": X, "reference": ref, **fixed}, law.initial_memory())
-        dx = eq.plant_dynamics(p, X, np.array(list(outputs["actuation"]), object))
         return [dx[r] / scale[k] for k, r in enumerate(rows)]
 
     return field, scale

@@ -112,11 +112,12 @@ def gyro_box_field_source(cfg, *, roll_halfwidth: float, pivot_error_max: float,
     ``name(w)`` -> the 3 components of dw/dt, w a float array (3,), for a
     module of :func:`bikebot_drake._compile.compile_module` (a loop that
     integrates it, as tests/test_sos_gyro.py's RK4 does). The law and the
-    plant are :func:`sos.gyro_standstill_point_field`'s, the box's linear
+    plant are :func:`sos.gyro_standstill_field`'s (at one point of traced
+    scalars), the box's linear
     map is gyro_box_field's own (read from its ``to_state``)."""
     from bikebot_drake import _compile
 
-    f, scale = sos.gyro_standstill_point_field(cfg)
+    f, scale = sos.gyro_standstill_field(cfg)
     box = gyro_box_field(cfg, roll_halfwidth=roll_halfwidth, pivot_error_max=pivot_error_max)
     Zw = box.to_state(np.eye(3)) / scale[:, None]  # z = Zw w, the field's scaled state
     Wz = np.linalg.inv(Zw)
