@@ -711,3 +711,90 @@ def test_omega_is_closed_in_the_slice_and_in_the_validation(monkeypatch):
     out = sos_gyro.gyro_certificate(CFG, inner_fractions=(0.1,), samples=1)
     assert out["level"] == 0.25
     assert out["certified_roll_halfwidth_deg"] == pytest.approx(0.5 * sos_gyro.ROLL_HALFWIDTH_DEG, rel=1e-12)
+
+
+class _CostRecorder:
+    """Clarabel, recording each program's optimal cost (-eps)."""
+
+    def __init__(self):
+        self.costs = []
+
+    def Solve(self, prog):
+        from pydrake.solvers import ClarabelSolver
+
+        result = ClarabelSolver().Solve(prog)
+        self.costs.append(result.get_optimal_cost())
+        return result
+
+
+def _odd_coupled_field():
+    """An odd cubic field with coupling (each term of degree 1 or 3) whose
+    sign patterns differ: a lopsided remainder M makes each pattern's
+    margin its own, and the mirror pairs equal."""
+    return _field(
+        {
+            (0, (1, 0, 0)): -1.0,
+            (0, (0, 1, 0)): 0.4,
+            (1, (1, 0, 0)): -0.7,
+            (1, (0, 1, 0)): -1.2,
+            (2, (0, 0, 1)): -0.9,
+            (2, (1, 0, 0)): 0.3,
+            (0, (1, 2, 0)): 0.2,
+            (1, (0, 1, 2)): -0.3,
+            (2, (2, 0, 1)): 0.25,
+        }  # fmt: skip
+    )
+
+
+def test_the_mirror_sign_patterns_of_an_odd_field_have_the_same_margin():
+    """For an odd T and an even V the program of sigma and that of -sigma
+    (w -> -w) have the same optimum: all 8 solved, pattern k and 7 - k agree;
+    with the symmetry (the default) only the 4 with sigma_1 = +1 are solved
+    and the margin is the same least one."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons) + np.array([0.2 if m == (1, 1, 0) else 0.0 for m in mons])
+    T, M = _odd_coupled_field(), np.array([0.3, 0.05, 0.15])
+    full = _CostRecorder()
+    eps8 = sos_gyro.annulus_certificate(
+        T, M, coef, mons, level=0.8, inner=0.2, solver=full, use_symmetry=False
+    )
+    assert len(full.costs) == 8
+    costs = np.array(full.costs)
+    assert np.ptp(costs) > 1e-3  # the patterns differ ...
+    np.testing.assert_allclose(costs, costs[::-1], rtol=1e-5, atol=1e-7)  # ... in mirror pairs
+    half = _CostRecorder()
+    eps4 = sos_gyro.annulus_certificate(T, M, coef, mons, level=0.8, inner=0.2, solver=half)
+    assert len(half.costs) == 4
+    assert eps4 == pytest.approx(eps8, rel=1e-5, abs=1e-7) and eps8 == pytest.approx(-costs.max(), rel=1e-9)
+
+
+class _CountingSolver:
+    """Solves nothing: counts the programs and reports eps = 0 for each."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def Solve(self, prog):
+        self.calls += 1
+        return SimpleNamespace(is_success=lambda: True, GetSolution=lambda v: 0.0)
+
+
+def test_a_field_or_V_that_is_not_odd_or_even_solves_all_8_patterns():
+    """One even-degree term in T, or one odd-degree term in V, and the
+    symmetry no longer holds: all 8 programs are posed (4 for the odd field
+    and even V)."""
+    mons = sos_gyro._even_monomials(2)
+    coef = _unit_quadratic(mons)
+    exps, T = _odd_coupled_field()
+
+    def count(T, coef, mons):
+        rec = _CountingSolver()
+        sos_gyro.annulus_certificate(T, np.full(3, 0.1), coef, mons, level=0.8, inner=0.2, solver=rec)
+        return rec.calls
+
+    assert count((exps, T), coef, mons) == 4
+    T[0, exps.index((0, 2, 0))] = 0.05
+    assert count((exps, T), coef, mons) == 8
+    assert count(_odd_coupled_field(), [*coef, 0.01], [*mons, (1, 0, 0)]) == 8
+    # an odd monomial whose coefficient is exactly 0 keeps V even
+    assert count(_odd_coupled_field(), [*coef, 0.0], [*mons, (1, 0, 0)]) == 4

@@ -204,7 +204,17 @@ def face_minimum(coef, mons, *, solver=None) -> float:
     return best
 
 
-def annulus_certificate(T, M, coef, mons, *, level: float, inner: float, solver=None):
+def _odd_field_even_V(T, coef, mons) -> bool:
+    """True when every even-degree coefficient of T and every odd-degree one
+    of V is exactly 0 (:func:`annulus_certificate`'s symmetry)."""
+    exps, C = T
+    C = np.asarray(C, float)
+    odd_T = all(sum(e) % 2 == 1 or not np.any(C[:, k]) for k, e in enumerate(exps))
+    return odd_T and all(sum(m) % 2 == 0 or c == 0.0 for c, m in zip(coef, mons, strict=True))
+
+
+def annulus_certificate(T, M, coef, mons, *, level: float, inner: float, solver=None,
+                        use_symmetry: bool = True):  # fmt: skip
     """The largest eps with dV/dt <= -eps on {inner <= V <= level} inside
     the box for every field f with |f_i - T_i| <= M_i ||w||_inf^4 on the
     box (T of degree 3, :func:`sos.taylor_remainder_bound`): with
@@ -216,11 +226,21 @@ def annulus_certificate(T, M, coef, mons, *, level: float, inner: float, solver=
     (dV/dt = grad V . T + grad V . (f - T) <= grad V . T + q sum_i |dV/dw_i| M_i,
     which is one of the 8 left-hand sides at every w).
 
+    When T has only odd-degree terms and V only even-degree ones (exact
+    zeros; the gyro loop at standstill is odd in (roll, roll rate, pivot
+    error)), w -> -w maps the program of sigma onto that of -sigma (grad V .
+    T and q even, each dV/dw_i odd, V - inner, level - V, 1 - w_j^2 even,
+    an SOS multiplier stays SOS), so both have the same optimum and only the
+    4 with sigma_1 = +1 are solved; ``use_symmetry=False`` solves all 8.
+
     Returns:
         eps (-inf if a program fails).
     """
+    patterns = list(itertools.product((-1.0, 1.0), repeat=3))
+    if use_symmetry and _odd_field_even_V(T, coef, mons):
+        patterns = [sigma for sigma in patterns if sigma[0] > 0]
     worst = math.inf
-    for sigma in itertools.product((-1.0, 1.0), repeat=3):
+    for sigma in patterns:
         prog = MathematicalProgram()
         w = list(prog.NewIndeterminates(3, "w"))
         ws = Variables(w)
