@@ -1696,3 +1696,32 @@ def test_rigorous_V_step_with_a_limit_logs_its_steps_and_keeps_the_limit():
     assert (
         len(slow["history"]) == 2 and slow["history"][1]["certified"] and "stopped" not in slow["history"][1]
     )
+
+
+def test_quadratic_part_of_dV_dt_is_the_lyapunov_matrix():
+    """For V = z'Pz on a field with linear part A (plus cubic terms, which do
+    not enter), the degree-2 part of dV/dt is z'(A'P + PA)z."""
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(3, 3))
+    B = rng.normal(size=(3, 3))
+    P = B @ B.T + np.eye(3)
+    f, z, zs = _linear(A)
+    f = [fi + Polynomial(0.7 * z[i] ** 3 - 0.2 * z[0] * z[1] * z[2], zs) for i, fi in enumerate(f)]
+    V = sos._quadratic(P, z, zs)
+    np.testing.assert_allclose(sos._quadratic_part(sos._vdot(V, f, z), z), A.T @ P + P @ A, atol=1e-12)
+
+
+def test_level_of_V_is_zero_where_the_linear_part_is_not_decreasing():
+    """An unstable loop (x' = -y, y' = 2x + 1.5y) with the Lyapunov P of its
+    mirror: no level (the program returned 2.9e-12 before, within the
+    solver's tolerance); the stable A2 with its Lyapunov P (dV/dt = -z'z at
+    second order) keeps its level for eps = 0.5 and has none at eps = 1, where
+    dV/dt + eps z'z has no negative quadratic part."""
+    A = np.array([[0.0, -1.0], [2.0, 1.5]])
+    f, z, _ = _linear(A)
+    assert sos.level_of_V(f, z, sos.quadratic_lyapunov(-A)) == (0.0, 0.0)
+    f, z, _ = _linear(A2)
+    P = sos.quadratic_lyapunov(A2)
+    rho, lam = sos.level_of_V(f, z, P, eps=0.5)
+    assert rho == pytest.approx(sos._box_level(P), rel=1e-6) and lam > 0
+    assert sos.level_of_V(f, z, P, eps=1.0) == (0.0, 0.0)

@@ -122,6 +122,22 @@ def _box_level(P: np.ndarray) -> float:
     return float(1.0 / np.max(np.diag(np.linalg.inv(P))))
 
 
+def _quadratic_part(p: Polynomial, z) -> np.ndarray:
+    """The symmetric matrix Q of p's degree-2 terms, z'Qz (p's coefficients
+    constants)."""
+    index = {zi.get_id(): i for i, zi in enumerate(z)}
+    Q = np.zeros((len(z), len(z)))
+    for m, c in p.monomial_to_coefficient_map().items():
+        if m.total_degree() != 2:
+            continue
+        (a, b) = [index[v.get_id()] for v, k in m.get_powers().items() for _ in range(k)]
+        value = float(c.Evaluate())
+        Q[a, b] += value if a == b else value / 2
+        if a != b:
+            Q[b, a] += value / 2
+    return Q
+
+
 def level_of_V(f, z, P: np.ndarray, *, eps: float = 0.0, solver=None) -> tuple[float, float]:
     """The largest level rho (capped at the box |z_i| <= 1) for V = z'Pz, in
     one SDP (Drake's RegionOfAttraction formulation, no bisection):
@@ -134,6 +150,11 @@ def level_of_V(f, z, P: np.ndarray, *, eps: float = 0.0, solver=None) -> tuple[f
     -(rho / lambda) z'z), and the punctured ellipsoid is connected (n >= 2),
     so it is negative on all of it: dV/dt < -eps z'z there.
 
+    So no rho > 0 exists unless that quadratic part is negative definite;
+    where it is not (the loop's linear part unstable for this V), the answer
+    is rho = 0 without a solve: the program would otherwise return a level
+    of order 1e-12, within the solver's tolerance of 0.
+
     Returns:
         (rho, lambda); rho = 0.0 if the program fails.
     """
@@ -142,6 +163,8 @@ def level_of_V(f, z, P: np.ndarray, *, eps: float = 0.0, solver=None) -> tuple[f
     prog.AddIndeterminates(z)
     V = _quadratic(P, z, zs)
     zz = sum(Polynomial(zi * zi, zs) for zi in z)
+    if np.linalg.eigvalsh(_quadratic_part(_vdot(V, f, z) + eps * zz, z)).max() >= 0.0:
+        return 0.0, 0.0
     rho, lam = prog.NewContinuousVariables(2, "rl")
     prog.AddSosConstraint(zz * (V - Polynomial(rho, zs)) - Polynomial(lam, zs) * (_vdot(V, f, z) + eps * zz))
     prog.AddBoundingBoxConstraint(0.0, _box_level(P), rho)
