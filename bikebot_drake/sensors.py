@@ -81,6 +81,8 @@ class SensorConfig:
 def uint32_words(n: int) -> list[int]:
     """The integer n >= 0 as numpy's SeedSequence reads an int of its
     entropy: 32-bit words, least significant first ([0] for 0)."""
+    if n <= 0xFFFFFFFF:  # one word: the sensors' sample index, every sample
+        return [n]
     words = [n & 0xFFFFFFFF]
     n >>= 32
     while n:
@@ -130,8 +132,7 @@ class Sensors(LeafSystem):
         draws of ``numpy.random.default_rng((seed, k))``, its SeedSequence
         given the same 32-bit words as a uint32 array (numpy converts the
         tuple to them on every call: 1.4 us of the 10 us a sample costs)."""
-        words = [k] if 0 <= k <= 0xFFFFFFFF else uint32_words(k)  # uint32_words(k) for one word
-        entropy = np.array(self._seed_words + words, dtype=np.uint32)
+        entropy = np.array(self._seed_words + uint32_words(k), dtype=np.uint32)
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
         noise = rng.standard_normal(len(STATE_NAMES))
         noise *= self._sigmas  # in place: the same products, one array fewer
