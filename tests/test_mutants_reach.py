@@ -217,7 +217,7 @@ def test_the_tube_radius_follows_the_scalar_recursion_written_out():
     mu = _mu(A_LIN, np.eye(2))
     y, r = c[:, 0], r0
     for _, Yk, rk in res.history[1:]:
-        y1 = reach._rk4(_linear, 2, y[:, None], D)[:, 0]
+        y1 = reach.rk4_step(_linear, 2, y[:, None], D)[:, 0]
         f0, f1 = A_LIN @ y, A_LIN @ y1
         margin = reach.FLOAT_MARGIN * (1 + np.maximum(np.abs(f0), np.abs(f1)))
         dbar, _ = reach.hermite_defect_bound(y[:, None], y1[:, None], f0[:, None], f1[:, None], D,

@@ -199,7 +199,10 @@ def _sqrtm_factor(M):
         raise ValueError("metric M: must be symmetric positive definite") from None
 
 
-def _rk4(field, n, z, D, k1=None):
+def rk4_step(field, n, z, D, k1=None):
+    """One classical RK4 step of length D of the first ``n`` components of
+    ``field`` (called on the list of z's rows: a point or a batch of columns),
+    from z, with k1 = field(z)[:n] if already known."""
     k1 = np.array(field(list(z)))[:n] if k1 is None else k1
     k2 = np.array(field(list(z + 0.5 * D * k1)))[:n]
     k3 = np.array(field(list(z + 0.5 * D * k2)))[:n]
@@ -277,7 +280,7 @@ def reach_tubes(field, n: int, centres, r0, M, *, P, level: float, boxes, D: flo
             active[idx] = False
             break
         y0, f0 = Y[:, idx], F[:, idx]
-        y1 = _rk4(field, n, y0, D, f0[:n])
+        y1 = rk4_step(field, n, y0, D, f0[:n])
         F1 = np.array(field(list(y1)))
         f1 = F1[:n]
         margin = FLOAT_MARGIN * (1.0 + np.maximum(np.abs(f0[:n]), np.abs(f1)))
@@ -338,7 +341,7 @@ def window_boxes(field, n: int, centres, *, D: float, T: float, pad, window: flo
     steps = int(math.ceil(T / D))
     nodes = [Y.copy()]
     for _ in range(steps):
-        Y = _rk4(field, n, Y, D)
+        Y = rk4_step(field, n, Y, D)
         nodes.append(Y.copy())
     # per step hull (n, steps + 1, 2) over the cells
     # per step hull over the cells, widened by twice the step (the
@@ -391,7 +394,7 @@ def lognorm_growth(field, n: int, Z0, M, *, D: float = 5e-3, T: float = 15.0, ev
     Y = np.array(Z0, float)
     nodes = [Y]
     for _ in range(int(math.ceil(T / D))):
-        Y = _rk4(field, n, Y, D)
+        Y = rk4_step(field, n, Y, D)
         nodes.append(Y)
     sub = np.array(nodes[::every])
     K, _, N = sub.shape

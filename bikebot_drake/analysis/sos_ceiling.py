@@ -21,7 +21,7 @@ import time
 import numpy as np
 from pydrake.solvers import MathematicalProgram
 
-from bikebot_drake.analysis import sos
+from bikebot_drake.analysis import reach, sos
 
 
 def taylor_ceiling(cfg, *, degree: int = 3, iterations: int = 2, taylor=None, log=None) -> dict:
@@ -657,16 +657,16 @@ def box_ceiling(field, n: int, slice_index, rolls, rates, *, box=None, limit=Non
         over = np.zeros(Z.shape[1], bool) if (limit is None or cmd is None) else np.abs(cmd) > limit
         return F, out, over
 
+    def rates_of(rows):  # the field's rates, for reach.rk4_step
+        return field(np.asarray(rows))[0]
+
     for _ in range(int(math.ceil(horizon / dt))):
         F, out, over = check(Z)
         for mask, name in ((out, "box"), (over & ~out, "limit")):
             hit = alive & mask
             why[hit] = name
             alive &= ~hit
-        k2 = field(Z + 0.5 * dt * F)[0]
-        k3 = field(Z + 0.5 * dt * k2)[0]
-        k4 = field(Z + dt * k3)[0]
-        Z = np.where(alive, Z + dt / 6 * (F + 2 * k2 + 2 * k3 + k4), Z)
+        Z = np.where(alive, reach.rk4_step(rates_of, n, Z, dt, F), Z)
     surv = alive.reshape(R.shape).sum(axis=1)
     ok = rolls[surv > 0]
     return {"rolls": rolls.tolist(), "surviving_rates": surv.tolist(),
